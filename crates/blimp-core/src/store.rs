@@ -1,0 +1,1 @@
+//! Flash parameter store (skeleton: filled in by its issue).
