@@ -7,4 +7,14 @@
 //! postcard and crc.
 #![cfg_attr(not(feature = "std"), no_std)]
 
+pub mod autonomy;
+pub mod camera;
+pub mod config;
+pub mod control;
+pub mod estimate;
+pub mod math;
+pub mod mix;
 pub mod store;
+pub mod supervisor;
+
+pub use estimate::Sensors;

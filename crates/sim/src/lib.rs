@@ -1,3 +1,20 @@
-//! the digital twin: physics, arena, sensors, camera, air, simulated dongles.
+//! # mochi-sim — the digital twin of a MochiSwarm
 //!
-//! (skeleton: filled in by its issue)
+//! Runs the real blimp brain (`mochi-blimp`) and the real bridge logic (`mochi-dongle`) in
+//! software against a physical model of the blimps and their arena, and talks to hosts with
+//! the same serial bytes a USB dongle would: through an in-process byte duplex or a
+//! pseudo-terminal.
+//!
+//! Layers: [`physics`] (the paper's Newton–Euler model), [`wind`], [`world`] (arena,
+//! balloons, hoops, collisions, events), [`sensors`], [`camera`] (geometric pinhole camera
+//! speaking the original iBus frames).
+//!
+//! May depend on: mochi-proto, mochi-params, mochi-blimp, mochi-dongle, mochi-perception,
+//! nalgebra, rand/rand_chacha, tokio, nix. Nothing in the station or the CLI.
+
+pub mod camera;
+pub mod physics;
+pub mod rng;
+pub mod sensors;
+pub mod wind;
+pub mod world;

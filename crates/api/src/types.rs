@@ -1,0 +1,478 @@
+//! What the station tells its clients: swarm snapshots, events, parameter reports.
+//!
+//! Every type here is plain data (serde), shared by the station (which fills it) and every
+//! client (console, CLI, scripts). Blimps are referred to by name, radio id or MAC
+//! (`"aa:bb:cc:dd:ee:ff"`); `"all"` selects every blimp where a list is taken.
+
+use serde::{Deserialize, Serialize};
+use serde_json::Value;
+
+/// The station's view of the whole swarm at one instant.
+#[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]
+pub struct SwarmSnapshot {
+    /// Station time, ms since the station started.
+    pub t_ms: u64,
+    /// Wall-clock time, ms since the Unix epoch.
+    pub wall_ms: u64,
+    /// The link(s) to the dongle(s).
+    pub links: Vec<LinkStatus>,
+    /// One entry per blimp, roster order first, then unknown blimps by MAC.
+    pub blimps: Vec<BlimpView>,
+    /// Messages dropped on bounded channels inside the station, by place.
+    pub drops: Drops,
+    /// Whether an e-stop is latched (until `estop.release`).
+    pub estop_latched: bool,
+}
+
+/// Drop counters of the station's bounded channels.
+#[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]
+pub struct Drops {
+    /// Inbound radio frames dropped between link and swarm state.
+    pub link_rx: u64,
+    /// Outbound frames dropped between swarm state and link.
+    pub link_tx: u64,
+    /// Notifications dropped towards slow API clients (all clients together).
+    pub api: u64,
+    /// Frames that failed authentication.
+    pub auth_failed: u64,
+    /// Serial frames that failed to decode (CRC, COBS, postcard).
+    pub bad_frames: u64,
+    /// Frames the dongle dropped from its queues (from its stats).
+    pub dongle_queue: u64,
+}
+
+/// State of one link (dongle).
+#[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]
+pub struct LinkStatus {
+    /// Driver name and target, e.g. `native:/dev/ttyACM0`.
+    pub name: String,
+    /// `up`, `connecting`, `down` or `incompatible`.
+    pub state: String,
+    /// Last problem, shown to the operator (e.g. a protocol-version mismatch).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub error: Option<String>,
+    /// Dongle MAC, once it said Hello.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub dongle_mac: Option<String>,
+    /// Dongle radio channel.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub channel: Option<u8>,
+    /// Dongle firmware version string.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub firmware: Option<String>,
+    /// How many times the link came up.
+    pub connects: u32,
+    /// Capabilities of the driver.
+    pub capabilities: Capabilities,
+}
+
+/// What a link driver can do; clients grey out what it cannot.
+#[derive(Debug, Clone, Copy, Default, Serialize, Deserialize, PartialEq, Eq)]
+pub struct Capabilities {
+    /// It can transmit at all (a replay cannot).
+    pub transmit: bool,
+    /// Blimps honour a Manual lease.
+    pub leases: bool,
+    /// Blimps confirm commands (mode switches, stop, e-stop).
+    pub confirmations: bool,
+    /// Parameter values can be read back, hashes are reported.
+    pub read_back: bool,
+    /// Parameters can be committed to flash.
+    pub commit: bool,
+    /// Time can be paused and sought (replay).
+    pub seek: bool,
+    /// Frames are authenticated.
+    pub authenticated: bool,
+}
+
+/// One blimp as the station sees it.
+#[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]
+pub struct BlimpView {
+    /// Its MAC, the identity.
+    pub mac: String,
+    /// Roster name (`None` for an unknown blimp).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub name: Option<String>,
+    /// Radio id from the roster.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub id: Option<u8>,
+    /// Channel from the roster.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub channel: Option<u8>,
+    /// In the roster. An unknown blimp that sends valid heartbeats appears with `false`;
+    /// `roster.add` adopts it.
+    pub known: bool,
+    /// Heard within the offline timeout.
+    pub online: bool,
+    /// Mode the blimp reports (`stop`, `manual`, `auto`, `land`, `estop`…).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub mode: Option<String>,
+    /// Flight state the blimp reports.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub state: Option<String>,
+    /// Protocol major version the blimp reports; a mismatch sets `proto_mismatch`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub proto: Option<u16>,
+    /// The blimp speaks another protocol major version than this station.
+    pub proto_mismatch: bool,
+    /// Battery voltage, V.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub battery_v: Option<f32>,
+    /// Last telemetry.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub telemetry: Option<TelemetryView>,
+    /// Last camera grid.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub camera: Option<CameraView>,
+    /// Link health.
+    pub link: LinkHealth,
+    /// Parameter hashes and drift.
+    pub params: ParamState,
+    /// The Manual lease, when a client holds the blimp.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub lease: Option<LeaseView>,
+    /// E-stop confirmation state: `none`, `pending`, `confirmed`, `unreachable`.
+    pub estop: String,
+}
+
+impl BlimpView {
+    /// Name if known, else the MAC.
+    pub fn label(&self) -> &str {
+        self.name.as_deref().unwrap_or(&self.mac)
+    }
+}
+
+/// Last telemetry of a blimp.
+#[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]
+pub struct TelemetryView {
+    /// Blimp time, ms since its boot.
+    pub t_ms: u32,
+    /// Station time of reception, ms.
+    pub rx_ms: u64,
+    /// Height, m.
+    pub height: f32,
+    /// Vertical speed, m/s.
+    pub vz: f32,
+    /// Yaw, rad.
+    pub yaw: f32,
+    /// Yaw rate, rad/s.
+    pub yaw_rate: f32,
+    /// Height setpoint, m.
+    pub height_sp: f32,
+    /// Yaw setpoint, rad.
+    pub yaw_sp: f32,
+    /// Forward command, -1…1.
+    pub forward: f32,
+    /// Actuator outputs (motors 0…1, servos in degrees), as the blimp reports them.
+    pub actuators: Vec<f32>,
+    /// Any further fields the blimp sends, by name.
+    #[serde(default, skip_serializing_if = "serde_json::Map::is_empty")]
+    pub extra: serde_json::Map<String, Value>,
+}
+
+/// The last camera grid of a blimp.
+#[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]
+pub struct CameraView {
+    /// Station time of reception, ms.
+    pub rx_ms: u64,
+    /// Grid rows.
+    pub rows: u8,
+    /// Grid columns.
+    pub cols: u8,
+    /// Activated cells, `[row, col]`.
+    pub cells: Vec<[u8; 2]>,
+    /// Detected centre in grid coordinates (`[row, col]`, fractional), if any.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub centre: Option<[f32; 2]>,
+    /// What was detected (`balloon`, `goal`…), if anything.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub detection: Option<String>,
+}
+
+/// Link health of one blimp.
+#[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]
+pub struct LinkHealth {
+    /// Fraction of the blimp's frames lost on the way down (from sequence gaps), 0…1.
+    pub rx_loss: f32,
+    /// Fraction of the station's frames the blimp did not acknowledge, 0…1.
+    pub tx_loss: f32,
+    /// Last RSSI, dBm.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rssi: Option<i8>,
+    /// Unicast sends the dongle reported as not MAC-acknowledged.
+    pub mac_fail: u32,
+    /// Frames received from the blimp.
+    pub rx_frames: u64,
+    /// Frames sent to the blimp.
+    pub tx_frames: u64,
+    /// Milliseconds since the last valid frame (`None` when never heard).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub age_ms: Option<u64>,
+    /// Frames rejected as replays or duplicates.
+    pub duplicates: u64,
+}
+
+/// Parameter state of one blimp: the hashes it reports against the expected ones.
+#[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]
+pub struct ParamState {
+    /// Schema hash the blimp reports (hex).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub schema_hash: Option<String>,
+    /// Active-bank value hash (hex).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub active_hash: Option<String>,
+    /// Stored-bank value hash (hex).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub stored_hash: Option<String>,
+    /// Expected value hash (last pushed profile), if the station knows one.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub expected_hash: Option<String>,
+    /// The blimp's schema differs from this station's table.
+    pub schema_drift: bool,
+    /// Active values differ from what flash holds (uncommitted changes).
+    pub uncommitted: bool,
+    /// Active values differ from the expected profile.
+    pub drift: bool,
+}
+
+/// A Manual lease.
+#[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]
+pub struct LeaseView {
+    /// The client holding the blimp.
+    pub holder: String,
+    /// Milliseconds since the holder last sent an input.
+    pub input_age_ms: u64,
+    /// The blimp confirmed it is in Manual.
+    pub confirmed: bool,
+}
+
+/// Something that happened (for the event log).
+#[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]
+pub struct Event {
+    /// Station time, ms.
+    pub t_ms: u64,
+    /// `info`, `warn` or `error`.
+    pub level: String,
+    /// The blimp concerned (label), if any.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub blimp: Option<String>,
+    /// Machine-readable kind, e.g. `joined`, `left`, `estop_confirmed`, `link_up`.
+    pub kind: String,
+    /// Human-readable text.
+    pub message: String,
+}
+
+/// One sample of a blimp's time series.
+#[derive(Debug, Clone, Copy, Default, Serialize, Deserialize, PartialEq)]
+pub struct SeriesPoint {
+    /// Station time, ms.
+    pub t_ms: u64,
+    /// Height, m.
+    pub height: f32,
+    /// Height setpoint, m.
+    pub height_sp: f32,
+    /// Yaw, rad.
+    pub yaw: f32,
+    /// Yaw setpoint, rad.
+    pub yaw_sp: f32,
+    /// Forward command.
+    pub forward: f32,
+    /// Battery, V.
+    pub battery_v: f32,
+    /// First four actuator outputs.
+    pub actuators: [f32; 4],
+}
+
+/// Description of one parameter (from the parameter table).
+#[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]
+pub struct ParamInfo {
+    /// Numeric id.
+    pub id: u16,
+    /// Name (≤ 15 characters).
+    pub name: String,
+    /// Type: `bool`, `i32`, `u32`, `f32`…
+    #[serde(rename = "type")]
+    pub ty: String,
+    /// Default value.
+    pub default: Value,
+    /// Minimum, if bounded.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub min: Option<Value>,
+    /// Maximum, if bounded.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub max: Option<Value>,
+    /// Unit.
+    pub unit: String,
+    /// Documentation.
+    pub doc: String,
+}
+
+/// One parameter's banks on one blimp.
+#[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]
+pub struct ParamEntry {
+    /// Name.
+    pub name: String,
+    /// Value in RAM, if read.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub active: Option<Value>,
+    /// Value in flash, if read.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub stored: Option<Value>,
+    /// Table default.
+    pub default: Value,
+}
+
+/// Parameter values of one blimp (answer of `param.get`).
+#[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]
+pub struct BlimpParams {
+    /// Blimp label.
+    pub blimp: String,
+    /// Entries, table order.
+    pub entries: Vec<ParamEntry>,
+    /// Why reading failed, if it did.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub error: Option<String>,
+}
+
+/// One difference between a blimp and a reference (answer of `param.diff`).
+#[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]
+pub struct ParamDiff {
+    /// Blimp label.
+    pub blimp: String,
+    /// Parameter name.
+    pub name: String,
+    /// Reference value (profile, or default when no profile is given).
+    pub expected: Value,
+    /// Active value on the blimp.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub active: Option<Value>,
+    /// Stored value on the blimp.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub stored: Option<Value>,
+}
+
+/// How a per-blimp parameter transaction ended.
+#[derive(Debug, Clone, Copy, Default, Serialize, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum Outcome {
+    /// Values active, verified, stored and the stored hash confirmed.
+    Committed,
+    /// Values active and verified (no commit requested).
+    Applied,
+    /// Values active and verified, but the blimp refused to write flash (not in a safe state).
+    NotCommitted,
+    /// Something failed; see `reason`.
+    #[default]
+    Failed,
+}
+
+/// The result of a parameter transaction on one blimp.
+#[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]
+pub struct BlimpResult {
+    /// Blimp label.
+    pub blimp: String,
+    /// MAC.
+    pub mac: String,
+    /// Outcome.
+    pub outcome: Outcome,
+    /// The stage reached: `set`, `verify`, `commit`, `confirm`, `done`.
+    pub stage: String,
+    /// Why it failed or was not committed.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub reason: Option<String>,
+    /// Requests sent (retries included).
+    pub attempts: u32,
+    /// Stored hash confirmed at the end (hex).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub stored_hash: Option<String>,
+    /// Time the transaction took on this blimp, ms.
+    pub elapsed_ms: u64,
+}
+
+/// Report of a push (`param.push`, `param.set`, `param.revert`).
+#[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]
+pub struct PushReport {
+    /// One result per selected blimp.
+    pub results: Vec<BlimpResult>,
+}
+
+impl PushReport {
+    /// True when every blimp ended committed (or applied when no commit was asked).
+    pub fn all_ok(&self) -> bool {
+        self.results
+            .iter()
+            .all(|r| matches!(r.outcome, Outcome::Committed | Outcome::Applied))
+    }
+}
+
+/// Progress of a parameter transaction (notification `param.progress`).
+#[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]
+pub struct PushProgress {
+    /// Operation id (the request's `op` or a station-chosen number).
+    pub op: u64,
+    /// Blimp label.
+    pub blimp: String,
+    /// Stage reached.
+    pub stage: String,
+    /// Blimps finished so far.
+    pub done: usize,
+    /// Blimps in the transaction.
+    pub total: usize,
+}
+
+/// Result of `estop.all`: each blimp's confirmation.
+#[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]
+pub struct EstopReport {
+    /// Blimps that confirmed.
+    pub confirmed: Vec<String>,
+    /// Blimps that never confirmed before the deadline.
+    pub unreachable: Vec<String>,
+    /// Broadcast frames sent in the burst.
+    pub burst: u32,
+}
+
+/// Result of a command that the blimp confirms.
+#[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]
+pub struct CommandResult {
+    /// Blimp label.
+    pub blimp: String,
+    /// The blimp confirmed.
+    pub confirmed: bool,
+    /// Requests sent (retries included).
+    pub attempts: u32,
+    /// Time to confirmation, ms.
+    pub elapsed_ms: u64,
+    /// Detail (the blimp's refusal, for example).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub detail: Option<String>,
+}
+
+/// A roster entry (answer of `roster.list`, `roster.add`).
+#[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]
+pub struct RosterEntry {
+    /// Name.
+    pub name: String,
+    /// Radio id.
+    pub id: u8,
+    /// MAC.
+    pub mac: String,
+    /// Channel.
+    pub channel: u8,
+}
+
+/// Answer of `station.info`.
+#[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]
+pub struct StationInfo {
+    /// Station version.
+    pub version: String,
+    /// Radio protocol major version.
+    pub proto_major: u16,
+    /// The station's persisted epoch.
+    pub epoch: u32,
+    /// Socket path.
+    pub socket: String,
+    /// Blimps in the roster.
+    pub roster: usize,
+    /// This client's name as the station knows it.
+    pub client: String,
+}

@@ -1,0 +1,357 @@
+//! Authentication of radio frames (sans-IO; used by the station and the blimp alike).
+//!
+//! `tag = HMAC-SHA256(swarm key, header ‖ body)[0..8]`, appended to the frame. Replay
+//! protection: every sender has a persisted `epoch` (bumped at each boot/start, stored
+//! before the first frame is sent) and a `counter` per stream that only grows within an
+//! epoch; each receiver keeps a [`ReplayWindow`] per stream it accepts.
+
+use core::fmt;
+
+use hmac::digest::KeyInit;
+use hmac::{Hmac, Mac as _};
+use sha2::Sha256;
+
+use crate::radio::{
+    BodyDecodeError, BodyEncodeError, Body, HEADER_LEN, Header, MAX_RADIO_FRAME, TAG_LEN,
+};
+use crate::version::{PROTO_MAJOR, VersionError, split_proto_byte};
+
+type HmacSha256 = Hmac<Sha256>;
+
+/// A 32-byte swarm key. `Debug` never shows it.
+#[derive(Clone, PartialEq, Eq)]
+pub struct Key(pub [u8; 32]);
+
+impl fmt::Debug for Key {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str("Key(<redacted>)")
+    }
+}
+
+impl Key {
+    /// Wrap raw key bytes.
+    pub const fn new(bytes: [u8; 32]) -> Self {
+        Key(bytes)
+    }
+
+    fn mac(&self) -> HmacSha256 {
+        // HMAC pads a key shorter than the SHA-256 block (64 bytes) with zeros, so the
+        // zero-padded 64-byte key gives the same MAC and makes construction infallible.
+        let mut block = [0u8; 64];
+        block[..32].copy_from_slice(&self.0);
+        <HmacSha256 as KeyInit>::new(&block.into())
+    }
+
+    /// The 8-byte tag over `data`.
+    pub fn tag(&self, data: &[u8]) -> [u8; TAG_LEN] {
+        let mut m = self.mac();
+        m.update(data);
+        let full = m.finalize().into_bytes();
+        let mut t = [0u8; TAG_LEN];
+        t.copy_from_slice(&full[..TAG_LEN]);
+        t
+    }
+
+    /// Constant-time check of an 8-byte tag over `data`.
+    pub fn verify(&self, data: &[u8], tag: &[u8]) -> bool {
+        let mut m = self.mac();
+        m.update(data);
+        tag.len() == TAG_LEN && m.verify_truncated_left(tag).is_ok()
+    }
+}
+
+/// Why a frame could not be sealed.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum SealError {
+    /// The sealed frame would exceed 250 bytes (or the output buffer).
+    TooLong,
+    /// The counter reached `u32::MAX`: bump the epoch.
+    CounterExhausted,
+}
+
+impl fmt::Display for SealError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(match self {
+            SealError::TooLong => "sealed frame longer than 250 bytes",
+            SealError::CounterExhausted => "frame counter exhausted; bump the epoch",
+        })
+    }
+}
+
+#[cfg(feature = "std")]
+impl std::error::Error for SealError {}
+
+/// Why a received frame was rejected.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum OpenError {
+    /// Shorter than header + tag.
+    Truncated,
+    /// Longer than 250 bytes.
+    TooLong,
+    /// Another major protocol version (nothing else was read).
+    Version(VersionError),
+    /// The tag does not match: forged, damaged, or sealed with another key.
+    BadTag,
+    /// Authentic but already seen, or older than the replay window.
+    Replayed(ReplayError),
+    /// Authentic, but a kind this build does not know (newer minor version): skip, count.
+    UnknownKind(u8),
+    /// Authentic, known kind, but the body does not decode.
+    Decode,
+}
+
+impl fmt::Display for OpenError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            OpenError::Truncated => f.write_str("radio frame truncated"),
+            OpenError::TooLong => f.write_str("radio frame longer than 250 bytes"),
+            OpenError::Version(v) => write!(f, "{v}"),
+            OpenError::BadTag => f.write_str("authentication tag mismatch (forged or wrong key)"),
+            OpenError::Replayed(r) => write!(f, "replayed frame: {r}"),
+            OpenError::UnknownKind(k) => write!(f, "unknown message kind 0x{k:02x}"),
+            OpenError::Decode => f.write_str("radio body does not decode"),
+        }
+    }
+}
+
+#[cfg(feature = "std")]
+impl std::error::Error for OpenError {}
+
+impl From<BodyDecodeError> for OpenError {
+    fn from(e: BodyDecodeError) -> Self {
+        match e {
+            BodyDecodeError::UnknownKind(k) => OpenError::UnknownKind(k),
+            BodyDecodeError::Decode => OpenError::Decode,
+        }
+    }
+}
+
+/// Seal `body` under `header` into `out`: writes header (with `kind` taken from the body),
+/// body and tag; returns the frame length (≤ 250).
+pub fn seal(key: &Key, header: &Header, body: &Body, out: &mut [u8]) -> Result<usize, SealError> {
+    let mut h = *header;
+    h.kind = body.kind() as u8;
+    let cap = out.len().min(MAX_RADIO_FRAME);
+    if cap < HEADER_LEN + TAG_LEN {
+        return Err(SealError::TooLong);
+    }
+    out[..HEADER_LEN].copy_from_slice(&h.to_bytes());
+    let n = body
+        .encode(&mut out[HEADER_LEN..cap - TAG_LEN])
+        .map_err(|_: BodyEncodeError| SealError::TooLong)?;
+    let end = HEADER_LEN + n;
+    let tag = key.tag(&out[..end]);
+    out[end..end + TAG_LEN].copy_from_slice(&tag);
+    Ok(end + TAG_LEN)
+}
+
+/// Read the version byte and header of a frame without authenticating it (for logging and
+/// routing only: nothing in it is trustworthy before [`open`]).
+pub fn peek_header(frame: &[u8]) -> Result<Header, OpenError> {
+    let first = *frame.first().ok_or(OpenError::Truncated)?;
+    let (major, _) = split_proto_byte(first);
+    if major != PROTO_MAJOR {
+        return Err(OpenError::Version(VersionError::VersionNotSupported {
+            found: major,
+            supported: PROTO_MAJOR,
+        }));
+    }
+    if frame.len() < HEADER_LEN + TAG_LEN {
+        return Err(OpenError::Truncated);
+    }
+    if frame.len() > MAX_RADIO_FRAME {
+        return Err(OpenError::TooLong);
+    }
+    let mut hb = [0u8; HEADER_LEN];
+    hb.copy_from_slice(&frame[..HEADER_LEN]);
+    Ok(Header::from_bytes(&hb))
+}
+
+/// Authenticate a frame; returns its header and raw body bytes (not yet decoded).
+pub fn authenticate<'a>(key: &Key, frame: &'a [u8]) -> Result<(Header, &'a [u8]), OpenError> {
+    let h = peek_header(frame)?;
+    let (signed, tag) = frame.split_at(frame.len() - TAG_LEN);
+    if !key.verify(signed, tag) {
+        return Err(OpenError::BadTag);
+    }
+    Ok((h, &signed[HEADER_LEN..]))
+}
+
+/// Authenticate and decode a frame (no replay check: see [`open_checked`]).
+pub fn open(key: &Key, frame: &[u8]) -> Result<(Header, Body), OpenError> {
+    let (h, b) = authenticate(key, frame)?;
+    Ok((h, Body::decode(h.kind, b)?))
+}
+
+/// Authenticate, check and update `window`, then decode. A frame of an unknown kind still
+/// advances the window (it is authentic) before `UnknownKind` is returned.
+pub fn open_checked(
+    key: &Key,
+    frame: &[u8],
+    window: &mut ReplayWindow,
+) -> Result<(Header, Body), OpenError> {
+    let (h, b) = authenticate(key, frame)?;
+    window
+        .accept(h.epoch, h.counter)
+        .map_err(OpenError::Replayed)?;
+    Ok((h, Body::decode(h.kind, b)?))
+}
+
+/// A sender's `epoch ‖ counter` for one stream.
+///
+/// The epoch must be persisted and bumped (and stored) at every boot or station start
+/// before the first frame is sealed; the counter restarts at 0 in each epoch.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct TxCounter {
+    epoch: u32,
+    next: u32,
+}
+
+impl TxCounter {
+    /// Start a stream in `epoch`.
+    pub const fn new(epoch: u32) -> Self {
+        Self { epoch, next: 0 }
+    }
+
+    /// The epoch.
+    pub const fn epoch(&self) -> u32 {
+        self.epoch
+    }
+
+    /// The counter the next frame will get.
+    pub const fn peek(&self) -> u32 {
+        self.next
+    }
+
+    /// Take the next (epoch, counter).
+    pub fn take(&mut self) -> Result<(u32, u32), SealError> {
+        if self.next == u32::MAX {
+            return Err(SealError::CounterExhausted);
+        }
+        let c = self.next;
+        self.next += 1;
+        Ok((self.epoch, c))
+    }
+}
+
+/// Width of the replay bitmap.
+pub const REPLAY_WINDOW: u32 = 64;
+
+/// Why a replay window refused a frame.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ReplayError {
+    /// From an epoch older than the newest seen (or the persisted floor).
+    OldEpoch,
+    /// More than 64 counters behind the newest seen.
+    TooOld,
+    /// This (epoch, counter) was already accepted.
+    Duplicate,
+}
+
+impl fmt::Display for ReplayError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(match self {
+            ReplayError::OldEpoch => "older epoch",
+            ReplayError::TooOld => "counter behind the window",
+            ReplayError::Duplicate => "duplicate counter",
+        })
+    }
+}
+
+/// Per-stream anti-replay state: the newest (epoch, counter) accepted and a 64-bit bitmap
+/// of the counters just below it.
+///
+/// * a higher epoch resets the window (the peer rebooted or restarted);
+/// * a lower epoch is refused;
+/// * within the epoch, a counter is accepted once, if not more than 63 behind the newest.
+///
+/// Across the receiver's own reboot, persist [`floor_epoch`](Self::floor_epoch) and start
+/// again with [`with_floor`](Self::with_floor): frames of older epochs stay refused, frames
+/// of the floor epoch and newer are accepted. Residual risk (documented in
+/// docs/protocol.md): frames of the peer's *current* epoch recorded before the receiver's
+/// reboot can be replayed once each after it, until the peer starts a new epoch.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct ReplayWindow {
+    epoch: u32,
+    top: u32,
+    bits: u64,
+    seen: bool,
+}
+
+impl Default for ReplayWindow {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl ReplayWindow {
+    /// A window that accepts any first frame (floor epoch 0).
+    pub const fn new() -> Self {
+        Self::with_floor(0)
+    }
+
+    /// A window that refuses epochs below `epoch` (restored from the receiver's flash).
+    pub const fn with_floor(epoch: u32) -> Self {
+        Self {
+            epoch,
+            top: 0,
+            bits: 0,
+            seen: false,
+        }
+    }
+
+    /// The epoch to persist: the newest epoch of the peer accepted (or the floor).
+    pub const fn floor_epoch(&self) -> u32 {
+        self.epoch
+    }
+
+    /// The newest (epoch, counter) accepted, if any.
+    pub const fn newest(&self) -> Option<(u32, u32)> {
+        if self.seen {
+            Some((self.epoch, self.top))
+        } else {
+            None
+        }
+    }
+
+    /// Would this (epoch, counter) be accepted? Does not change the window.
+    pub fn check(&self, epoch: u32, counter: u32) -> Result<(), ReplayError> {
+        if epoch < self.epoch {
+            return Err(ReplayError::OldEpoch);
+        }
+        if epoch > self.epoch || !self.seen || counter > self.top {
+            return Ok(());
+        }
+        let behind = self.top - counter;
+        if behind >= REPLAY_WINDOW {
+            return Err(ReplayError::TooOld);
+        }
+        if self.bits & (1u64 << behind) != 0 {
+            Err(ReplayError::Duplicate)
+        } else {
+            Ok(())
+        }
+    }
+
+    /// Check and, if accepted, record this (epoch, counter). Call only for authentic frames.
+    pub fn accept(&mut self, epoch: u32, counter: u32) -> Result<(), ReplayError> {
+        self.check(epoch, counter)?;
+        if epoch > self.epoch || !self.seen {
+            self.epoch = epoch;
+            self.top = counter;
+            self.bits = 1;
+            self.seen = true;
+        } else if counter > self.top {
+            let shift = counter - self.top;
+            self.bits = if shift >= REPLAY_WINDOW {
+                0
+            } else {
+                self.bits << shift
+            } | 1;
+            self.top = counter;
+        } else {
+            self.bits |= 1u64 << (self.top - counter);
+        }
+        Ok(())
+    }
+}

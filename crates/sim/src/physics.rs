@@ -1,0 +1,467 @@
+//! Rigid-body dynamics of one Mochi blimp: the paper's Newton–Euler model.
+//!
+//! ```text
+//! m_t r̈      = R f + f_e − D_f (ṙ − w)              (newton; w = local wind)
+//! J ω̇ + ω×Jω = τ + τ_e − D_τ ω                      (euler)
+//! f = Σ f_i [cos α_i, 0, sin α_i]ᵀ                   (forceB)
+//! τ = Σ f_i p_i × [cos α_i, 0, sin α_i]ᵀ             (torqueB)
+//! f_e = [0, 0, f_b − m g]ᵀ,  τ_e = (R [0,0,l]ᵀ) × [0, 0, f_b]ᵀ
+//! ```
+//!
+//! `m_t` is the moving mass plus the added mass of a sphere (½ ρ V). Every constant is derived
+//! from the paper's numbers in [`BlimpParams::derive`]; `docs/sim.md` shows the arithmetic.
+//! Integration: classic RK4 at a fixed step (200 Hz by default), inputs held over the step.
+
+use nalgebra::{Matrix3, UnitQuaternion, Vector3};
+
+/// Physical facts the model is derived from (paper and textbook values).
+#[derive(Clone, Debug, PartialEq)]
+pub struct PhysicalSpec {
+    /// Air density, kg/m³ (20 °C, sea level).
+    pub rho_air: f64,
+    /// Helium density, kg/m³ (20 °C, 1 atm).
+    pub rho_helium: f64,
+    /// Kinematic viscosity of air, m²/s.
+    pub nu_air: f64,
+    /// Gravity, m/s².
+    pub g: f64,
+    /// Balloon radius, m (50-inch diameter → 0.635 m).
+    pub radius: f64,
+    /// Net lift of the filled balloon, kg (paper: 120 g).
+    pub net_lift: f64,
+    /// Frame mass, kg (paper: 18.7 g); part of the gondola mass.
+    pub frame_mass: f64,
+    /// How much heavier than neutral the blimp is trimmed, kg (positive sinks).
+    pub trim_heavy: f64,
+    /// Depth of the gondola (frame, electronics) below the balloon centre, m.
+    pub gondola_depth: f64,
+    /// Mass of the two motor stacks at the arm ends, kg (part of the gondola mass).
+    pub motor_stack_mass: f64,
+    /// Half arm length d: each rotor sits d from the body z axis, m (original `lx` 0.1).
+    pub arm_half: f64,
+    /// Drag coefficient of the sphere (sub-critical Reynolds number).
+    pub sphere_cd: f64,
+    /// Area of the capture net and gondola seen broadside, m².
+    pub net_area: f64,
+    /// Lever of the net about the yaw axis, m.
+    pub net_lever: f64,
+    /// Maximum thrust of one rotor, N (original ESC model: 35 g).
+    pub max_thrust: f64,
+    /// Reference yaw rate for linearising rotational drag, rad/s.
+    pub omega_ref: f64,
+    /// First-order time constant of a rotor's thrust, s.
+    pub motor_tau: f64,
+    /// Slew rate of a tilt servo, rad/s.
+    pub servo_rate: f64,
+}
+
+impl Default for PhysicalSpec {
+    fn default() -> Self {
+        Self {
+            rho_air: 1.204,
+            rho_helium: 0.1664,
+            nu_air: 1.516e-5,
+            g: 9.81,
+            radius: 0.635,
+            net_lift: 0.120,
+            frame_mass: 0.0187,
+            trim_heavy: 0.002,
+            gondola_depth: 0.685,
+            motor_stack_mass: 0.016,
+            arm_half: 0.10,
+            sphere_cd: 0.47,
+            net_area: 0.09,
+            net_lever: 0.30,
+            max_thrust: 0.035 * 9.81,
+            omega_ref: 1.0,
+            motor_tau: 0.05,
+            servo_rate: 6.0,
+        }
+    }
+}
+
+/// Model constants of one blimp (SI units), derived from a [`PhysicalSpec`].
+#[derive(Clone, Debug, PartialEq)]
+pub struct BlimpParams {
+    /// Balloon radius, m.
+    pub radius: f64,
+    /// Total mass m (helium, envelope, gondola), kg.
+    pub mass: f64,
+    /// Added mass of the sphere, ½ ρ V, kg.
+    pub added_mass: f64,
+    /// Buoyant force f_b = ρ V g, N.
+    pub buoyancy: f64,
+    /// Gravity, m/s².
+    pub g: f64,
+    /// Height of the centre of buoyancy above the centre of mass, l, m.
+    pub cob_height: f64,
+    /// Depth of the rotor arm below the centre of mass, l_b, m.
+    pub arm_drop: f64,
+    /// Half arm length d, m.
+    pub arm_half: f64,
+    /// Translational damping D_f (diagonal), N·s/m.
+    pub drag_lin: Vector3<f64>,
+    /// Rotational damping D_τ (diagonal), N·m·s.
+    pub drag_rot: Vector3<f64>,
+    /// Inertia J (diagonal, about the centre of mass), kg·m².
+    pub inertia: Vector3<f64>,
+    /// Maximum thrust per rotor, N.
+    pub max_thrust: f64,
+    /// Rotor time constant, s.
+    pub motor_tau: f64,
+    /// Servo slew rate, rad/s.
+    pub servo_rate: f64,
+}
+
+impl Default for BlimpParams {
+    fn default() -> Self {
+        Self::derive(&PhysicalSpec::default())
+    }
+}
+
+impl BlimpParams {
+    /// Derives every constant from physics (see `docs/sim.md`).
+    pub fn derive(s: &PhysicalSpec) -> Self {
+        use core::f64::consts::PI;
+        let r = s.radius;
+        let volume = 4.0 / 3.0 * PI * r.powi(3);
+        let m_air = s.rho_air * volume;
+        let m_he = s.rho_helium * volume;
+        // Net lift = (ρ_air − ρ_He) V − m_env  ⇒  the envelope mass.
+        let m_env = (s.rho_air - s.rho_helium) * volume - s.net_lift;
+        // Gondola (frame, electronics, battery, ballast) trims to neutral (+ trim_heavy).
+        let m_g = s.net_lift + s.trim_heavy;
+        let mass = m_he + m_env + m_g;
+        let added_mass = 0.5 * m_air;
+        let buoyancy = m_air * s.g;
+        // Centre of mass below the balloon centre; buoyancy acts at the balloon centre.
+        let z_c = m_g * s.gondola_depth / mass;
+        let arm_drop = s.gondola_depth - z_c;
+        // Inertia: thin spherical shell (envelope), helium does not co-rotate (ideal fluid),
+        // gondola as a point mass, motors at the arm ends, parallel-axis terms for the shift.
+        let shell = 2.0 / 3.0 * m_env * r * r;
+        let shift = (m_env + m_he + added_mass) * z_c * z_c;
+        let j_zz = shell + s.motor_stack_mass * s.arm_half * s.arm_half;
+        let j_xx = shell + shift + m_g * arm_drop * arm_drop;
+        let j_yy = j_xx;
+        // Linear drag: least-squares fit of ½ρC_dA v² over [0, v_t], v_t the quadratic
+        // terminal speed at full thrust: D = ¾ · ½ρC_dA · v_t.
+        let area = PI * r * r;
+        let k_quad = 0.5 * s.rho_air * s.sphere_cd * area;
+        let v_t = (2.0 * s.max_thrust / k_quad).sqrt();
+        let d_f = 0.75 * k_quad * v_t;
+        // Rotational drag: laminar boundary layer on a rotating sphere, C_M = 6.8/√Re,
+        // T = C_M ½ρω²r⁵, plus the net's pressure drag, both linearised at ω_ref; roll and
+        // pitch also feel the sphere's drag acting l above the centre of mass (D_f l²).
+        let w = s.omega_ref;
+        let re = w * r * r / s.nu_air;
+        let skin = 6.8 / re.sqrt() * 0.5 * s.rho_air * w * w * r.powi(5) / w;
+        let net = 0.5 * s.rho_air * 1.2 * s.net_area * s.net_lever.powi(3) * w;
+        let d_yaw = skin + net;
+        let d_tilt = skin + net + d_f * z_c * z_c;
+        Self {
+            radius: r,
+            mass,
+            added_mass,
+            buoyancy,
+            g: s.g,
+            cob_height: z_c,
+            arm_drop,
+            arm_half: s.arm_half,
+            drag_lin: Vector3::new(d_f, d_f, d_f),
+            drag_rot: Vector3::new(d_tilt, d_tilt, d_yaw),
+            inertia: Vector3::new(j_xx, j_yy, j_zz),
+            max_thrust: s.max_thrust,
+            motor_tau: s.motor_tau,
+            servo_rate: s.servo_rate,
+        }
+    }
+
+    /// Moving mass used for translation: m + added mass.
+    pub fn translational_mass(&self) -> f64 {
+        self.mass + self.added_mass
+    }
+
+    /// Position of rotor i (0 or 1) in the body frame: p_1 = [0, −d, −l_b], p_2 = [0, d, −l_b].
+    pub fn rotor_position(&self, i: usize) -> Vector3<f64> {
+        let s = if i == 0 { -1.0 } else { 1.0 };
+        Vector3::new(0.0, s * self.arm_half, -self.arm_drop)
+    }
+}
+
+/// Commanded actuation of the two servo–rotor stacks.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Actuation {
+    /// Commanded thrust of each rotor as a fraction of full thrust, 0..=1.
+    pub thrust: [f64; 2],
+    /// Commanded tilt α_i of each stack, rad (0 = along x_B, +π/2 = up).
+    pub tilt: [f64; 2],
+}
+
+/// Dynamic state of one blimp.
+#[derive(Clone, Debug, PartialEq)]
+pub struct BlimpState {
+    /// Position of the centre of mass in the world frame {W} (x north, z up), m.
+    pub pos: Vector3<f64>,
+    /// Velocity in {W}, m/s.
+    pub vel: Vector3<f64>,
+    /// Attitude: rotation from {B} to {W}.
+    pub att: UnitQuaternion<f64>,
+    /// Body rates in {B}, rad/s.
+    pub omega: Vector3<f64>,
+    /// Actual thrust of each rotor (after the motor lag), N.
+    pub thrust: [f64; 2],
+    /// Actual tilt of each stack (after the servo slew), rad.
+    pub tilt: [f64; 2],
+}
+
+impl BlimpState {
+    /// A blimp at rest at `pos` heading `yaw` rad.
+    pub fn at_rest(pos: Vector3<f64>, yaw: f64) -> Self {
+        Self {
+            pos,
+            vel: Vector3::zeros(),
+            att: UnitQuaternion::from_euler_angles(0.0, 0.0, yaw),
+            omega: Vector3::zeros(),
+            thrust: [0.0; 2],
+            tilt: [0.0; 2],
+        }
+    }
+
+    /// Roll, pitch, yaw (rad).
+    pub fn euler(&self) -> (f64, f64, f64) {
+        self.att.euler_angles()
+    }
+
+    /// Centre of the balloon (and of its collision sphere) in {W}.
+    pub fn balloon_centre(&self, p: &BlimpParams) -> Vector3<f64> {
+        self.pos + self.att * Vector3::new(0.0, 0.0, p.cob_height)
+    }
+}
+
+/// Net body-frame force and torque of the rotors (eqs. forceB, torqueB).
+pub fn rotor_wrench(p: &BlimpParams, thrust: [f64; 2], tilt: [f64; 2]) -> (Vector3<f64>, Vector3<f64>) {
+    let mut f = Vector3::zeros();
+    let mut tau = Vector3::zeros();
+    for i in 0..2 {
+        let dir = Vector3::new(tilt[i].cos(), 0.0, tilt[i].sin());
+        let fi = dir * thrust[i];
+        f += fi;
+        tau += p.rotor_position(i).cross(&fi);
+    }
+    (f, tau)
+}
+
+#[derive(Clone, Copy)]
+struct Deriv {
+    dpos: Vector3<f64>,
+    dvel: Vector3<f64>,
+    datt: nalgebra::Quaternion<f64>,
+    domega: Vector3<f64>,
+}
+
+fn derivative(
+    p: &BlimpParams,
+    pos_vel: (&Vector3<f64>, &Vector3<f64>),
+    att: &UnitQuaternion<f64>,
+    omega: &Vector3<f64>,
+    f_b: &Vector3<f64>,
+    tau_b: &Vector3<f64>,
+    wind: &Vector3<f64>,
+    f_ext: &Vector3<f64>,
+) -> Deriv {
+    let (_, vel) = pos_vel;
+    let f_e = Vector3::new(0.0, 0.0, p.buoyancy - p.mass * p.g);
+    let rel = vel - wind;
+    let drag = -p.drag_lin.component_mul(&rel);
+    let dvel = (att * f_b + f_e + drag + f_ext) / p.translational_mass();
+    let cob_w = att * Vector3::new(0.0, 0.0, p.cob_height);
+    let tau_e_w = cob_w.cross(&Vector3::new(0.0, 0.0, p.buoyancy));
+    let tau_e = att.inverse() * tau_e_w;
+    let j = Matrix3::from_diagonal(&p.inertia);
+    let gyro = omega.cross(&(j * omega));
+    let rhs = tau_b + tau_e - p.drag_rot.component_mul(omega) - gyro;
+    let domega = rhs.component_div(&p.inertia);
+    let wq = nalgebra::Quaternion::new(0.0, omega.x, omega.y, omega.z);
+    let datt = att.quaternion() * wq * 0.5;
+    Deriv { dpos: *vel, dvel, datt, domega }
+}
+
+/// Advances `s` by `dt` seconds under actuation `cmd`, local wind `wind` (m/s, {W}) and an
+/// extra world-frame force `f_ext` (N; collisions, tethers). Classic RK4; the rotor lag and
+/// servo slew are advanced exactly (first order) and held over the step.
+pub fn step(
+    p: &BlimpParams,
+    s: &mut BlimpState,
+    cmd: &Actuation,
+    wind: &Vector3<f64>,
+    f_ext: &Vector3<f64>,
+    dt: f64,
+) {
+    let a = 1.0 - (-dt / p.motor_tau.max(1e-6)).exp();
+    for i in 0..2 {
+        let target = cmd.thrust[i].clamp(0.0, 1.0) * p.max_thrust;
+        s.thrust[i] += (target - s.thrust[i]) * a;
+        let dmax = p.servo_rate * dt;
+        let e = cmd.tilt[i] - s.tilt[i];
+        s.tilt[i] += e.clamp(-dmax, dmax);
+    }
+    let (f_b, tau_b) = rotor_wrench(p, s.thrust, s.tilt);
+    let eval = |pos: &Vector3<f64>, vel: &Vector3<f64>, q: &nalgebra::Quaternion<f64>, w: &Vector3<f64>| {
+        let uq = UnitQuaternion::new_normalize(*q);
+        derivative(p, (pos, vel), &uq, w, &f_b, &tau_b, wind, f_ext)
+    };
+    let q0 = *s.att.quaternion();
+    let k1 = eval(&s.pos, &s.vel, &q0, &s.omega);
+    let h = dt / 2.0;
+    let k2 = eval(
+        &(s.pos + k1.dpos * h),
+        &(s.vel + k1.dvel * h),
+        &(q0 + k1.datt * h),
+        &(s.omega + k1.domega * h),
+    );
+    let k3 = eval(
+        &(s.pos + k2.dpos * h),
+        &(s.vel + k2.dvel * h),
+        &(q0 + k2.datt * h),
+        &(s.omega + k2.domega * h),
+    );
+    let k4 = eval(
+        &(s.pos + k3.dpos * dt),
+        &(s.vel + k3.dvel * dt),
+        &(q0 + k3.datt * dt),
+        &(s.omega + k3.domega * dt),
+    );
+    let w6 = dt / 6.0;
+    s.pos += (k1.dpos + k2.dpos * 2.0 + k3.dpos * 2.0 + k4.dpos) * w6;
+    s.vel += (k1.dvel + k2.dvel * 2.0 + k3.dvel * 2.0 + k4.dvel) * w6;
+    s.omega += (k1.domega + k2.domega * 2.0 + k3.domega * 2.0 + k4.domega) * w6;
+    let q = q0 + (k1.datt + k2.datt * 2.0 + k3.datt * 2.0 + k4.datt) * w6;
+    s.att = UnitQuaternion::new_normalize(q);
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const DT: f64 = 1.0 / 200.0;
+
+    fn run(p: &BlimpParams, s: &mut BlimpState, cmd: &Actuation, wind: Vector3<f64>, secs: f64) {
+        let n = (secs / DT).round() as usize;
+        for _ in 0..n {
+            step(p, s, cmd, &wind, &Vector3::zeros(), DT);
+        }
+    }
+
+    #[test]
+    fn derived_constants_match_the_paper() {
+        let p = BlimpParams::default();
+        // At (near) neutral buoyancy the moving mass is about ρ_air·V ≈ 1.29 kg.
+        assert!((p.mass - 1.293).abs() < 0.01, "mass {}", p.mass);
+        assert!((p.added_mass - 0.646).abs() < 0.01);
+        // Trimmed 2 g heavy.
+        let net = p.buoyancy - p.mass * p.g;
+        assert!((net + 0.002 * 9.81).abs() < 1e-9, "net {net}");
+        assert!(p.cob_height > 0.03 && p.cob_height < 0.1);
+    }
+
+    /// Terminal forward speed at full thrust on both rotors: band 1.0–2.5 m/s.
+    #[test]
+    fn terminal_speed_at_full_thrust_is_in_band() {
+        let p = BlimpParams::default();
+        let mut s = BlimpState::at_rest(Vector3::new(0.0, 0.0, 5.0), 0.0);
+        let cmd = Actuation { thrust: [1.0, 1.0], tilt: [0.0, 0.0] };
+        run(&p, &mut s, &cmd, Vector3::zeros(), 40.0);
+        let v = s.vel.x;
+        assert!((1.0..2.5).contains(&v), "terminal speed {v}");
+        // It flies forward (x) and hardly sideways.
+        assert!(s.vel.y.abs() < 0.05);
+    }
+
+    /// Height time constant (open loop, step of vertical thrust): band 3–10 s.
+    #[test]
+    fn height_time_constant_is_in_band() {
+        let p = BlimpParams::default();
+        let mut s = BlimpState::at_rest(Vector3::new(0.0, 0.0, 5.0), 0.0);
+        let half_pi = core::f64::consts::FRAC_PI_2;
+        let cmd = Actuation { thrust: [0.3, 0.3], tilt: [half_pi, half_pi] };
+        let mut t63 = None;
+        let mut speeds = vec![];
+        for k in 0..(60.0 / DT) as usize {
+            step(&p, &mut s, &cmd, &Vector3::zeros(), &Vector3::zeros(), DT);
+            speeds.push((k as f64 * DT, s.vel.z));
+        }
+        let v_end = speeds.last().map(|x| x.1).unwrap_or(0.0);
+        assert!(v_end > 0.1, "climbs: {v_end}");
+        for (t, v) in &speeds {
+            if *v >= 0.632 * v_end {
+                t63 = Some(*t);
+                break;
+            }
+        }
+        let tau = t63.unwrap_or(f64::MAX);
+        assert!((3.0..10.0).contains(&tau), "height time constant {tau}");
+    }
+
+    /// Yaw time constant (open loop, differential thrust step): lightly damped, band 20–200 s,
+    /// and the spin-up under 20 % differential thrust is a few tenths of a rad/s after 5 s.
+    #[test]
+    fn yaw_time_constant_is_in_band() {
+        let p = BlimpParams::default();
+        let tau = p.inertia.z / p.drag_rot.z;
+        assert!((20.0..200.0).contains(&tau), "yaw time constant {tau}");
+        let mut s = BlimpState::at_rest(Vector3::new(0.0, 0.0, 5.0), 0.0);
+        let cmd = Actuation { thrust: [0.2, 0.0], tilt: [0.0, 0.0] };
+        run(&p, &mut s, &cmd, Vector3::zeros(), 5.0);
+        // Rotor 1 at y = −d pushing +x turns the nose to −y... i.e. positive yaw rate.
+        let r = s.omega.z;
+        assert!(r > 0.05 && r < 1.0, "yaw rate after 5 s {r}");
+    }
+
+    /// In a steady 1 m/s gust, an unpowered blimp drifts: after 10 s it moves at 0.7–1.0 m/s
+    /// and has drifted 3–8 m.
+    #[test]
+    fn drift_in_a_one_metre_per_second_gust() {
+        let p = BlimpParams::default();
+        let mut s = BlimpState::at_rest(Vector3::new(0.0, 0.0, 5.0), 0.0);
+        run(&p, &mut s, &Actuation::default(), Vector3::new(0.0, 1.0, 0.0), 10.0);
+        assert!((0.7..1.0).contains(&s.vel.y), "drift speed {}", s.vel.y);
+        assert!((3.0..8.0).contains(&s.pos.y), "drift {}", s.pos.y);
+    }
+
+    /// The buoyancy restoring torque rights a tilted blimp (natural roll/pitch stability).
+    #[test]
+    fn restoring_torque_rights_a_tilted_blimp() {
+        let p = BlimpParams::default();
+        let mut s = BlimpState::at_rest(Vector3::new(0.0, 0.0, 5.0), 0.0);
+        s.att = UnitQuaternion::from_euler_angles(0.3, 0.0, 0.0);
+        // Swings back: within a quarter period roll crosses zero (period ≈ 2π√(J/(f_b l))).
+        let period = 2.0 * core::f64::consts::PI * (p.inertia.x / (p.buoyancy * p.cob_height)).sqrt();
+        assert!((2.0..8.0).contains(&period), "pendulum period {period}");
+        let mut crossed = false;
+        for _ in 0..((period / DT) as usize) {
+            step(&p, &mut s, &Actuation::default(), &Vector3::zeros(), &Vector3::zeros(), DT);
+            if s.euler().0 < 0.0 {
+                crossed = true;
+                break;
+            }
+        }
+        assert!(crossed);
+    }
+
+    /// Energy is not pumped: an unforced tilted blimp's swing amplitude never grows.
+    #[test]
+    fn free_swing_does_not_grow() {
+        let p = BlimpParams::default();
+        let mut s = BlimpState::at_rest(Vector3::new(0.0, 0.0, 5.0), 0.0);
+        s.att = UnitQuaternion::from_euler_angles(0.0, 0.2, 0.0);
+        let mut max_late: f64 = 0.0;
+        for k in 0..(60.0 / DT) as usize {
+            step(&p, &mut s, &Actuation::default(), &Vector3::zeros(), &Vector3::zeros(), DT);
+            if k as f64 * DT > 50.0 {
+                max_late = max_late.max(s.euler().1.abs());
+            }
+        }
+        assert!(max_late <= 0.2, "amplitude grew to {max_late}");
+    }
+}

@@ -1,0 +1,809 @@
+//! The arena: a 20 m × 15 m highbay with walls, obstacles, tethered target balloons, three
+//! goal hoops near the ceiling, the blimps' bodies, collisions and task events.
+//!
+//! Frame {W}: origin at a floor corner, x along the 20 m side, y along the 15 m side, z up.
+
+use crate::physics::{self, Actuation, BlimpParams, BlimpState};
+use crate::rng::{Rng, RngExt, stream};
+use crate::wind::{Wind, WindConfig};
+use nalgebra::{UnitQuaternion, Vector3};
+use std::collections::BTreeSet;
+
+/// Restitution of blimp collisions (soft foil envelopes bounce little).
+const RESTITUTION: f64 = 0.3;
+
+/// An axis-aligned box obstacle (a column, an AC unit, a cable tray).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Obstacle {
+    /// Name, for events and logs.
+    pub name: String,
+    /// Minimum corner, m.
+    pub min: Vector3<f64>,
+    /// Maximum corner, m.
+    pub max: Vector3<f64>,
+}
+
+/// Shape of a goal hoop.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum HoopShape {
+    /// A circle of this radius, m.
+    Circle {
+        /// Radius, m.
+        radius: f64,
+    },
+    /// A rectangle of these half extents (horizontal, vertical), m.
+    Rectangle {
+        /// Half width, m.
+        half_w: f64,
+        /// Half height, m.
+        half_h: f64,
+    },
+    /// An equilateral triangle (apex up) of this side, m.
+    Triangle {
+        /// Side length, m.
+        side: f64,
+    },
+}
+
+impl HoopShape {
+    /// Radius of the circle that encloses the shape, m.
+    pub fn outer_radius(&self) -> f64 {
+        match *self {
+            HoopShape::Circle { radius } => radius,
+            HoopShape::Rectangle { half_w, half_h } => (half_w * half_w + half_h * half_h).sqrt(),
+            HoopShape::Triangle { side } => side / 3f64.sqrt(),
+        }
+    }
+
+    /// Outline in the hoop's plane (u horizontal, v up), relative to the centre, m.
+    pub fn outline(&self) -> Vec<(f64, f64)> {
+        match *self {
+            HoopShape::Circle { radius } => (0..16)
+                .map(|k| {
+                    let a = core::f64::consts::TAU * k as f64 / 16.0;
+                    (radius * a.cos(), radius * a.sin())
+                })
+                .collect(),
+            HoopShape::Rectangle { half_w, half_h } => {
+                vec![(-half_w, -half_h), (half_w, -half_h), (half_w, half_h), (-half_w, half_h)]
+            }
+            HoopShape::Triangle { side } => {
+                let r = side / 3f64.sqrt();
+                (0..3)
+                    .map(|k| {
+                        let a = core::f64::consts::FRAC_PI_2 + core::f64::consts::TAU * k as f64 / 3.0;
+                        (r * a.cos(), r * a.sin())
+                    })
+                    .collect()
+            }
+        }
+    }
+}
+
+/// Colour of a hoop's retro-reflective tape (the camera's goal modes 0x80 / 0x81).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum HoopColour {
+    /// Yellow tape (camera mode 0x80).
+    Yellow,
+    /// Orange tape (camera mode 0x81).
+    Orange,
+}
+
+/// A goal hoop hanging from the ceiling.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Hoop {
+    /// Shape and size.
+    pub shape: HoopShape,
+    /// Tape colour.
+    pub colour: HoopColour,
+    /// Centre, m.
+    pub centre: Vector3<f64>,
+    /// Direction the hoop's opening faces (yaw of its normal), rad.
+    pub facing: f64,
+}
+
+impl Hoop {
+    /// Unit normal of the hoop's plane.
+    pub fn normal(&self) -> Vector3<f64> {
+        Vector3::new(self.facing.cos(), self.facing.sin(), 0.0)
+    }
+    /// Unit horizontal in-plane axis.
+    pub fn u_axis(&self) -> Vector3<f64> {
+        Vector3::new(-self.facing.sin(), self.facing.cos(), 0.0)
+    }
+    /// Outline points in {W}.
+    pub fn outline_world(&self) -> Vec<Vector3<f64>> {
+        let u = self.u_axis();
+        let v = Vector3::z();
+        self.shape.outline().into_iter().map(|(a, b)| self.centre + u * a + v * b).collect()
+    }
+}
+
+/// A target balloon tied to a weight on the floor.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Balloon {
+    /// Anchor (the weight) on the floor, m.
+    pub anchor: Vector3<f64>,
+    /// Tether length, m: the balloon floats about this high.
+    pub tether: f64,
+    /// Radius, m.
+    pub radius: f64,
+    /// Current centre, m.
+    pub pos: Vector3<f64>,
+    /// Blimp carrying it, if captured.
+    pub captured_by: Option<usize>,
+    /// Seconds until it reappears at its anchor after a delivery (None: in play).
+    pub respawn_in: Option<f64>,
+}
+
+impl Balloon {
+    /// In the arena and not carried or delivered.
+    pub fn in_play(&self) -> bool {
+        self.captured_by.is_none() && self.respawn_in.is_none()
+    }
+}
+
+/// Which wall (or floor, ceiling) of the arena.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord)]
+pub enum Wall {
+    /// x = 0.
+    West,
+    /// x = size_x.
+    East,
+    /// y = 0.
+    South,
+    /// y = size_y.
+    North,
+    /// z = 0.
+    Floor,
+    /// z = ceiling.
+    Ceiling,
+}
+
+/// Something that happened in the arena.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Event {
+    /// A balloon entered a blimp's net.
+    Capture {
+        /// Time, s.
+        t: f64,
+        /// Blimp index.
+        blimp: usize,
+        /// Balloon index.
+        balloon: usize,
+    },
+    /// A blimp carrying a balloon touched or passed through a hoop.
+    Delivery {
+        /// Time, s.
+        t: f64,
+        /// Blimp index.
+        blimp: usize,
+        /// Balloon index.
+        balloon: usize,
+        /// Hoop index.
+        hoop: usize,
+    },
+    /// A delivered balloon is back at its anchor.
+    BalloonRespawn {
+        /// Time, s.
+        t: f64,
+        /// Balloon index.
+        balloon: usize,
+    },
+    /// Two blimps touched (start of contact).
+    BlimpCollision {
+        /// Time, s.
+        t: f64,
+        /// Lower blimp index.
+        a: usize,
+        /// Higher blimp index.
+        b: usize,
+        /// Closing speed, m/s.
+        speed: f64,
+    },
+    /// A blimp touched a wall, the floor or the ceiling (start of contact).
+    WallCollision {
+        /// Time, s.
+        t: f64,
+        /// Blimp index.
+        blimp: usize,
+        /// Which wall.
+        wall: Wall,
+    },
+    /// A blimp touched an obstacle (start of contact).
+    ObstacleCollision {
+        /// Time, s.
+        t: f64,
+        /// Blimp index.
+        blimp: usize,
+        /// Obstacle index.
+        obstacle: usize,
+    },
+}
+
+/// Arena configuration.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ArenaConfig {
+    /// Length along x, m.
+    pub size_x: f64,
+    /// Width along y, m.
+    pub size_y: f64,
+    /// Ceiling height, m.
+    pub ceiling: f64,
+    /// Box obstacles.
+    pub obstacles: Vec<Obstacle>,
+    /// Goal hoops.
+    pub hoops: Vec<Hoop>,
+    /// Number of target balloons, placed in the central `balloon_area` square.
+    pub balloons: usize,
+    /// Side of the central square holding the balloons, m.
+    pub balloon_area: f64,
+    /// Range of balloon heights (tether lengths), m.
+    pub balloon_heights: (f64, f64),
+    /// Balloon radius, m.
+    pub balloon_radius: f64,
+    /// Side of the central square the blimps start in, m.
+    pub start_area: f64,
+    /// Range of start heights, m.
+    pub start_heights: (f64, f64),
+    /// Seconds before a delivered balloon reappears at its anchor (the paper's human reset).
+    pub respawn_after: f64,
+    /// Capture net: centre in the body frame, m, and radius, m.
+    pub net: (Vector3<f64>, f64),
+    /// Wind.
+    pub wind: WindConfig,
+}
+
+impl Default for ArenaConfig {
+    fn default() -> Self {
+        let ceiling = 12.0;
+        let hz = ceiling - 3.0;
+        Self {
+            size_x: 20.0,
+            size_y: 15.0,
+            ceiling,
+            obstacles: vec![
+                Obstacle {
+                    name: "column-west".into(),
+                    min: Vector3::new(4.0, 3.0, 0.0),
+                    max: Vector3::new(4.4, 3.4, ceiling),
+                },
+                Obstacle {
+                    name: "column-east".into(),
+                    min: Vector3::new(15.6, 11.6, 0.0),
+                    max: Vector3::new(16.0, 12.0, ceiling),
+                },
+                Obstacle {
+                    name: "ac-unit".into(),
+                    min: Vector3::new(1.0, 12.5, ceiling - 1.2),
+                    max: Vector3::new(3.0, 15.0, ceiling),
+                },
+            ],
+            hoops: vec![
+                Hoop {
+                    shape: HoopShape::Circle { radius: 0.75 },
+                    colour: HoopColour::Yellow,
+                    centre: Vector3::new(18.0, 4.0, hz),
+                    facing: core::f64::consts::PI,
+                },
+                Hoop {
+                    shape: HoopShape::Rectangle { half_w: 0.75, half_h: 0.6 },
+                    colour: HoopColour::Yellow,
+                    centre: Vector3::new(18.0, 7.5, hz),
+                    facing: core::f64::consts::PI,
+                },
+                Hoop {
+                    shape: HoopShape::Triangle { side: 1.7 },
+                    colour: HoopColour::Orange,
+                    centre: Vector3::new(18.0, 11.0, hz),
+                    facing: core::f64::consts::PI,
+                },
+            ],
+            balloons: 8,
+            balloon_area: 5.0,
+            balloon_heights: (1.5, 4.0),
+            balloon_radius: 0.15,
+            start_area: 10.0,
+            start_heights: (1.5, 3.0),
+            respawn_after: 5.0,
+            net: (Vector3::new(0.55, 0.0, -0.62), 0.3),
+            wind: WindConfig::default(),
+        }
+    }
+}
+
+/// One blimp's body in the arena.
+#[derive(Clone, Debug)]
+pub struct Body {
+    /// Model constants.
+    pub params: BlimpParams,
+    /// Dynamic state.
+    pub state: BlimpState,
+    /// Actuation applied over the next steps.
+    pub cmd: Actuation,
+    /// Balloon carried, if any.
+    pub carrying: Option<usize>,
+}
+
+/// The arena and everything in it.
+#[derive(Clone, Debug)]
+pub struct World {
+    /// Configuration.
+    pub cfg: ArenaConfig,
+    /// Simulated time, s.
+    pub t: f64,
+    /// Blimp bodies.
+    pub bodies: Vec<Body>,
+    /// Target balloons.
+    pub balloons: Vec<Balloon>,
+    /// The wind field.
+    pub wind: Wind,
+    events: Vec<Event>,
+    contacts: BTreeSet<(u8, usize, usize)>,
+    rng: Rng,
+}
+
+/// A ray hit.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Hit {
+    /// A wall of the arena.
+    Wall(Wall),
+    /// An obstacle.
+    Obstacle(usize),
+    /// Another blimp's envelope.
+    Blimp(usize),
+}
+
+impl World {
+    /// A new arena; balloons and the wind field are drawn from `seed`.
+    pub fn new(cfg: ArenaConfig, seed: u64) -> Self {
+        let mut rng = stream(seed, 1);
+        let cx = cfg.size_x / 2.0;
+        let cy = cfg.size_y / 2.0;
+        let mut balloons = Vec::new();
+        for _ in 0..cfg.balloons {
+            let h = cfg.balloon_area / 2.0;
+            let anchor = Vector3::new(cx + rng.range(-h, h), cy + rng.range(-h, h), 0.0);
+            let tether = rng.range(cfg.balloon_heights.0, cfg.balloon_heights.1);
+            balloons.push(Balloon {
+                anchor,
+                tether,
+                radius: cfg.balloon_radius,
+                pos: anchor + Vector3::new(0.0, 0.0, tether),
+                captured_by: None,
+                respawn_in: None,
+            });
+        }
+        let wind = Wind::new(cfg.wind.clone(), stream(seed, 2));
+        Self {
+            cfg,
+            t: 0.0,
+            bodies: Vec::new(),
+            balloons,
+            wind,
+            events: Vec::new(),
+            contacts: BTreeSet::new(),
+            rng,
+        }
+    }
+
+    /// Adds a blimp at a random free spot of the central start square; returns its index.
+    pub fn spawn_blimp(&mut self, params: BlimpParams) -> usize {
+        let h = self.cfg.start_area / 2.0;
+        let (cx, cy) = (self.cfg.size_x / 2.0, self.cfg.size_y / 2.0);
+        let mut best = None;
+        for _ in 0..200 {
+            let p = Vector3::new(
+                cx + self.rng.range(-h, h),
+                cy + self.rng.range(-h, h),
+                self.rng.range(self.cfg.start_heights.0, self.cfg.start_heights.1),
+            );
+            let free = self.bodies.iter().all(|b| (b.state.pos - p).norm() > 2.0 * b.params.radius + 0.1);
+            best = Some(p);
+            if free {
+                break;
+            }
+        }
+        let pos = best.unwrap_or(Vector3::new(cx, cy, 2.0));
+        let yaw = self.rng.range(-core::f64::consts::PI, core::f64::consts::PI);
+        self.add_blimp(params, BlimpState::at_rest(pos, yaw))
+    }
+
+    /// Adds a blimp in a given state; returns its index.
+    pub fn add_blimp(&mut self, params: BlimpParams, state: BlimpState) -> usize {
+        self.bodies.push(Body { params, state, cmd: Actuation::default(), carrying: None });
+        self.bodies.len() - 1
+    }
+
+    /// Takes the events since the last call.
+    pub fn drain_events(&mut self) -> Vec<Event> {
+        std::mem::take(&mut self.events)
+    }
+
+    /// Net centre of blimp `i` in {W}.
+    pub fn net_centre(&self, i: usize) -> Vector3<f64> {
+        let b = &self.bodies[i];
+        b.state.pos + b.state.att * self.cfg.net.0
+    }
+
+    /// Advances the whole arena by `dt` seconds.
+    pub fn step(&mut self, dt: f64) {
+        self.wind.advance(dt);
+        for b in &mut self.bodies {
+            let w = self.wind.at(&b.state.balloon_centre(&b.params));
+            physics::step(&b.params, &mut b.state, &b.cmd, &w, &Vector3::zeros(), dt);
+        }
+        self.t += dt;
+        self.collide();
+        self.move_balloons(dt);
+        self.task_events();
+    }
+
+    fn contact_edge(&mut self, key: (u8, usize, usize), touching: bool) -> bool {
+        if touching { self.contacts.insert(key) } else {
+            self.contacts.remove(&key);
+            false
+        }
+    }
+
+    fn collide(&mut self) {
+        let t = self.t;
+        let n = self.bodies.len();
+        // Blimp–blimp.
+        for i in 0..n {
+            for j in (i + 1)..n {
+                let ci = self.bodies[i].state.balloon_centre(&self.bodies[i].params);
+                let cj = self.bodies[j].state.balloon_centre(&self.bodies[j].params);
+                let rsum = self.bodies[i].params.radius + self.bodies[j].params.radius;
+                let d = cj - ci;
+                let dist = d.norm();
+                let touching = dist < rsum;
+                let mut speed = 0.0;
+                if touching {
+                    let nrm = if dist > 1e-9 { d / dist } else { Vector3::x() };
+                    let pen = rsum - dist;
+                    self.bodies[i].state.pos -= nrm * (pen / 2.0);
+                    self.bodies[j].state.pos += nrm * (pen / 2.0);
+                    let vrel = (self.bodies[j].state.vel - self.bodies[i].state.vel).dot(&nrm);
+                    if vrel < 0.0 {
+                        speed = -vrel;
+                        let jimp = -(1.0 + RESTITUTION) * vrel / 2.0;
+                        self.bodies[i].state.vel -= nrm * jimp;
+                        self.bodies[j].state.vel += nrm * jimp;
+                    }
+                }
+                if self.contact_edge((0, i, j), touching) {
+                    self.events.push(Event::BlimpCollision { t, a: i, b: j, speed });
+                }
+            }
+        }
+        // Walls, floor, ceiling, obstacles.
+        for i in 0..n {
+            let (sx, sy, ceil) = (self.cfg.size_x, self.cfg.size_y, self.cfg.ceiling);
+            let b = &mut self.bodies[i];
+            let r = b.params.radius;
+            let c = b.state.balloon_centre(&b.params);
+            let bottom = b.state.pos.z - b.params.arm_drop - 0.05;
+            let checks = [
+                (Wall::West, r - c.x, Vector3::x()),
+                (Wall::East, c.x + r - sx, -Vector3::x()),
+                (Wall::South, r - c.y, Vector3::y()),
+                (Wall::North, c.y + r - sy, -Vector3::y()),
+                (Wall::Floor, -bottom, Vector3::z()),
+                (Wall::Ceiling, c.z + r - ceil, -Vector3::z()),
+            ];
+            let mut touched = Vec::new();
+            for (wall, pen, nrm) in checks {
+                let touching = pen > 0.0;
+                if touching {
+                    b.state.pos += nrm * pen;
+                    let vn = b.state.vel.dot(&nrm);
+                    if vn < 0.0 {
+                        b.state.vel -= nrm * ((1.0 + RESTITUTION) * vn);
+                    }
+                }
+                touched.push((wall, touching));
+            }
+            let mut obs_touch = Vec::new();
+            for (k, o) in self.cfg.obstacles.iter().enumerate() {
+                let b = &mut self.bodies[i];
+                let c = b.state.balloon_centre(&b.params);
+                let q = Vector3::new(c.x.clamp(o.min.x, o.max.x), c.y.clamp(o.min.y, o.max.y), c.z.clamp(o.min.z, o.max.z));
+                let d = c - q;
+                let dist = d.norm();
+                let touching = dist < r;
+                if touching {
+                    let nrm = if dist > 1e-9 { d / dist } else { Vector3::z() };
+                    b.state.pos += nrm * (r - dist);
+                    let vn = b.state.vel.dot(&nrm);
+                    if vn < 0.0 {
+                        b.state.vel -= nrm * ((1.0 + RESTITUTION) * vn);
+                    }
+                }
+                obs_touch.push((k, touching));
+            }
+            for (wall, touching) in touched {
+                if self.contact_edge((1, i, wall as usize), touching) {
+                    self.events.push(Event::WallCollision { t, blimp: i, wall });
+                }
+            }
+            for (k, touching) in obs_touch {
+                if self.contact_edge((2, i, k), touching) {
+                    self.events.push(Event::ObstacleCollision { t, blimp: i, obstacle: k });
+                }
+            }
+        }
+    }
+
+    fn move_balloons(&mut self, dt: f64) {
+        let t = self.t;
+        let nets: Vec<Vector3<f64>> = (0..self.bodies.len()).map(|i| self.net_centre(i)).collect();
+        for (k, bl) in self.balloons.iter_mut().enumerate() {
+            if let Some(left) = bl.respawn_in.as_mut() {
+                *left -= dt;
+                if *left <= 0.0 {
+                    bl.respawn_in = None;
+                    bl.pos = bl.anchor + Vector3::new(0.0, 0.0, bl.tether);
+                    self.events.push(Event::BalloonRespawn { t, balloon: k });
+                }
+                continue;
+            }
+            if let Some(i) = bl.captured_by {
+                bl.pos = nets[i];
+                continue;
+            }
+            // Tethered: the balloon leans with the wind (drag against net lift, ~1:10) and
+            // follows that equilibrium with a 1 s lag.
+            let w = self.wind.at(&bl.pos);
+            let lean = Vector3::new(w.x * w.x.abs() * 0.6, w.y * w.y.abs() * 0.6, 1.0).normalize();
+            let target = bl.anchor + lean * bl.tether;
+            bl.pos += (target - bl.pos) * (1.0 - (-dt).exp());
+            // Pushed aside by envelopes.
+            for b in &self.bodies {
+                let c = b.state.balloon_centre(&b.params);
+                let d = bl.pos - c;
+                let min = b.params.radius + bl.radius;
+                let dist = d.norm();
+                if dist < min && dist > 1e-9 {
+                    bl.pos = c + d / dist * min;
+                }
+            }
+        }
+    }
+
+    fn task_events(&mut self) {
+        let t = self.t;
+        // Captures.
+        for i in 0..self.bodies.len() {
+            if self.bodies[i].carrying.is_some() {
+                continue;
+            }
+            let net = self.net_centre(i);
+            let r_net = self.cfg.net.1;
+            let found = self.balloons.iter().position(|bl| bl.in_play() && (bl.pos - net).norm() < r_net);
+            if let Some(k) = found {
+                self.balloons[k].captured_by = Some(i);
+                self.bodies[i].carrying = Some(k);
+                self.events.push(Event::Capture { t, blimp: i, balloon: k });
+            }
+        }
+        // Deliveries: the envelope sphere of a carrying blimp reaches the hoop's plane within
+        // the hoop's outline grown by a quarter radius (touching the ring or passing through).
+        for i in 0..self.bodies.len() {
+            let Some(k) = self.bodies[i].carrying else { continue };
+            let c = self.bodies[i].state.balloon_centre(&self.bodies[i].params);
+            let r = self.bodies[i].params.radius;
+            let hoop = self.cfg.hoops.iter().position(|h| {
+                let d = c - h.centre;
+                let along = d.dot(&h.normal());
+                let in_plane = (d - h.normal() * along).norm();
+                along.abs() < r && in_plane < h.shape.outer_radius() + 0.25 * r
+            });
+            if let Some(h) = hoop {
+                self.bodies[i].carrying = None;
+                let bl = &mut self.balloons[k];
+                bl.captured_by = None;
+                bl.respawn_in = Some(self.cfg.respawn_after.max(1e-3));
+                self.events.push(Event::Delivery { t, blimp: i, balloon: k, hoop: h });
+            }
+        }
+    }
+
+    /// First thing a ray from `origin` along unit `dir` hits within `max` m, ignoring blimp
+    /// `skip`'s own envelope.
+    pub fn raycast(&self, origin: &Vector3<f64>, dir: &Vector3<f64>, max: f64, skip: Option<usize>) -> Option<(f64, Hit)> {
+        let mut best: Option<(f64, Hit)> = None;
+        let mut consider = |d: f64, h: Hit| {
+            if d >= 0.0 && d <= max && best.is_none_or(|(bd, _)| d < bd) {
+                best = Some((d, h));
+            }
+        };
+        let planes = [
+            (Wall::West, 0, 0.0),
+            (Wall::East, 0, self.cfg.size_x),
+            (Wall::South, 1, 0.0),
+            (Wall::North, 1, self.cfg.size_y),
+            (Wall::Floor, 2, 0.0),
+            (Wall::Ceiling, 2, self.cfg.ceiling),
+        ];
+        for (w, ax, v) in planes {
+            if dir[ax].abs() > 1e-12 {
+                let d = (v - origin[ax]) / dir[ax];
+                if d > 0.0 {
+                    consider(d, Hit::Wall(w));
+                }
+            }
+        }
+        for (k, o) in self.cfg.obstacles.iter().enumerate() {
+            if let Some(d) = ray_box(origin, dir, &o.min, &o.max) {
+                consider(d, Hit::Obstacle(k));
+            }
+        }
+        for (i, b) in self.bodies.iter().enumerate() {
+            if Some(i) == skip {
+                continue;
+            }
+            if let Some(d) = ray_sphere(origin, dir, &b.state.balloon_centre(&b.params), b.params.radius) {
+                consider(d, Hit::Blimp(i));
+            }
+        }
+        best
+    }
+
+    /// Attitude of blimp `i`.
+    pub fn attitude(&self, i: usize) -> UnitQuaternion<f64> {
+        self.bodies[i].state.att
+    }
+}
+
+/// Distance along a ray to a sphere, if hit (from outside).
+pub fn ray_sphere(o: &Vector3<f64>, d: &Vector3<f64>, c: &Vector3<f64>, r: f64) -> Option<f64> {
+    let oc = o - c;
+    let b = oc.dot(d);
+    let cc = oc.norm_squared() - r * r;
+    let disc = b * b - cc;
+    if disc < 0.0 {
+        return None;
+    }
+    let s = disc.sqrt();
+    let t0 = -b - s;
+    let t1 = -b + s;
+    if t0 >= 0.0 {
+        Some(t0)
+    } else if t1 >= 0.0 && cc > 0.0 {
+        Some(t1)
+    } else {
+        None
+    }
+}
+
+/// Distance along a ray to an axis-aligned box (slab method), if hit.
+pub fn ray_box(o: &Vector3<f64>, d: &Vector3<f64>, min: &Vector3<f64>, max: &Vector3<f64>) -> Option<f64> {
+    let mut t0 = 0.0f64;
+    let mut t1 = f64::INFINITY;
+    for ax in 0..3 {
+        if d[ax].abs() < 1e-12 {
+            if o[ax] < min[ax] || o[ax] > max[ax] {
+                return None;
+            }
+        } else {
+            let a = (min[ax] - o[ax]) / d[ax];
+            let b = (max[ax] - o[ax]) / d[ax];
+            t0 = t0.max(a.min(b));
+            t1 = t1.min(a.max(b));
+            if t0 > t1 {
+                return None;
+            }
+        }
+    }
+    Some(t0)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn calm_world() -> World {
+        let cfg = ArenaConfig { wind: WindConfig::calm(), ..ArenaConfig::default() };
+        World::new(cfg, 3)
+    }
+
+    fn run(w: &mut World, secs: f64) -> Vec<Event> {
+        let mut ev = vec![];
+        for _ in 0..(secs * 200.0) as usize {
+            w.step(0.005);
+            ev.extend(w.drain_events());
+        }
+        ev
+    }
+
+    #[test]
+    fn balloons_sit_in_the_central_square_and_hoops_near_the_ceiling() {
+        let w = World::new(ArenaConfig { balloons: 30, ..ArenaConfig::default() }, 9);
+        for b in &w.balloons {
+            assert!((7.5..=12.5).contains(&b.anchor.x) && (5.0..=10.0).contains(&b.anchor.y));
+            assert!((1.5..=4.0).contains(&b.pos.z));
+        }
+        let shapes: Vec<_> = w.cfg.hoops.iter().map(|h| std::mem::discriminant(&h.shape)).collect();
+        assert_eq!(shapes.len(), 3);
+        assert!(shapes[0] != shapes[1] && shapes[1] != shapes[2] && shapes[0] != shapes[2]);
+        for h in &w.cfg.hoops {
+            assert!(h.centre.z > w.cfg.ceiling - 4.0);
+        }
+    }
+
+    #[test]
+    fn blimps_collide_and_bounce() {
+        let mut w = calm_world();
+        let p = BlimpParams::default();
+        let a = w.add_blimp(p.clone(), BlimpState::at_rest(Vector3::new(8.0, 2.0, 5.0), 0.0));
+        let b = w.add_blimp(p, BlimpState::at_rest(Vector3::new(10.0, 2.0, 5.0), 0.0));
+        w.bodies[a].state.vel.x = 0.5;
+        w.bodies[b].state.vel.x = -0.5;
+        let ev = run(&mut w, 3.0);
+        let hits: Vec<_> = ev.iter().filter(|e| matches!(e, Event::BlimpCollision { .. })).collect();
+        assert_eq!(hits.len(), 1, "{ev:?}");
+        // Separated and moving apart afterwards.
+        assert!(w.bodies[a].state.vel.x < 0.0 && w.bodies[b].state.vel.x > 0.0);
+        let d = (w.bodies[a].state.pos - w.bodies[b].state.pos).norm();
+        assert!(d >= 1.27 - 1e-6);
+    }
+
+    #[test]
+    fn walls_floor_and_obstacles_stop_a_blimp() {
+        let mut w = calm_world();
+        let p = BlimpParams::default();
+        let i = w.add_blimp(p.clone(), BlimpState::at_rest(Vector3::new(1.5, 7.0, 5.0), 0.0));
+        w.bodies[i].state.vel.x = -0.8;
+        let j = w.add_blimp(p.clone(), BlimpState::at_rest(Vector3::new(10.0, 7.0, 1.2), 0.0));
+        w.bodies[j].state.vel.z = -0.5;
+        let k = w.add_blimp(p, BlimpState::at_rest(Vector3::new(4.2, 5.0, 5.0), 0.0));
+        w.bodies[k].state.vel.y = -0.8;
+        let ev = run(&mut w, 4.0);
+        assert!(ev.iter().any(|e| matches!(e, Event::WallCollision { blimp: 0, wall: Wall::West, .. })), "{ev:?}");
+        assert!(ev.iter().any(|e| matches!(e, Event::WallCollision { blimp: 1, wall: Wall::Floor, .. })));
+        assert!(ev.iter().any(|e| matches!(e, Event::ObstacleCollision { blimp: 2, obstacle: 0, .. })));
+        let c = w.bodies[i].state.balloon_centre(&w.bodies[i].params);
+        assert!(c.x >= 0.635 - 1e-6);
+    }
+
+    #[test]
+    fn capture_then_delivery_then_respawn() {
+        let mut cfg = ArenaConfig { wind: WindConfig::calm(), balloons: 1, respawn_after: 1.0, ..ArenaConfig::default() };
+        cfg.balloon_heights = (3.0, 3.0);
+        let mut w = World::new(cfg, 4);
+        let target = w.balloons[0].pos;
+        let p = BlimpParams::default();
+        // Place the blimp so its net is 1 m behind the balloon, nose toward it.
+        let net = w.cfg.net.0;
+        let start = target - Vector3::new(1.0 + net.x, 0.0, net.z);
+        let i = w.add_blimp(p, BlimpState::at_rest(start, 0.0));
+        w.bodies[i].state.vel.x = 0.5;
+        let ev = run(&mut w, 4.0);
+        assert!(ev.iter().any(|e| matches!(e, Event::Capture { blimp: 0, balloon: 0, .. })), "{ev:?}");
+        assert_eq!(w.bodies[i].carrying, Some(0));
+        // Carry it to the rectangle hoop.
+        let h = w.cfg.hoops[1].centre;
+        let st = &mut w.bodies[i].state;
+        st.pos = h - Vector3::new(2.0, 0.0, 0.0);
+        st.vel = Vector3::new(0.6, 0.0, 0.0);
+        let ev = run(&mut w, 5.0);
+        assert!(ev.iter().any(|e| matches!(e, Event::Delivery { blimp: 0, balloon: 0, hoop: 1, .. })), "{ev:?}");
+        assert!(ev.iter().any(|e| matches!(e, Event::BalloonRespawn { balloon: 0, .. })));
+        assert!(w.balloons[0].in_play());
+    }
+
+    #[test]
+    fn raycast_finds_walls_obstacles_and_blimps() {
+        let mut w = calm_world();
+        let o = Vector3::new(10.0, 7.0, 5.0);
+        let r = w.raycast(&o, &Vector3::x(), 50.0, None);
+        assert_eq!(r.map(|x| x.1), Some(Hit::Wall(Wall::East)));
+        assert!((r.map(|x| x.0).unwrap_or(0.0) - 10.0).abs() < 1e-9);
+        let r = w.raycast(&Vector3::new(4.2, 8.0, 5.0), &-Vector3::y(), 50.0, None);
+        assert_eq!(r.map(|x| x.1), Some(Hit::Obstacle(0)));
+        w.add_blimp(BlimpParams::default(), BlimpState::at_rest(Vector3::new(13.0, 7.0, 5.0 - 0.064), 0.0));
+        let r = w.raycast(&o, &Vector3::x(), 50.0, None);
+        assert_eq!(r.map(|x| x.1), Some(Hit::Blimp(0)));
+    }
+}

@@ -1,0 +1,14 @@
+//! # mochi-station — the ground station daemon, as a library
+//!
+//! Actors with bounded channels (DESIGN.md decision 8): one task owns each link driver
+//! ([`link::Link`], e.g. [`native::NativeLink`] over a serial port, a pty or an in-memory
+//! duplex), one owns the swarm state ([`swarm::SwarmState`], sans-IO: `handle(input, now)`),
+//! and one serves each API client of the Unix socket ([`server`]). [`Station`] wires them.
+//!
+//! May depend on mochi-proto, mochi-params, mochi-link, mochi-api, tokio, serde, toml,
+//! tracing, thiserror. Never on the twin (mochi-sim), the console or the cli.
+
+pub mod config;
+pub mod link;
+pub mod native;
+pub mod swarm;

@@ -1,0 +1,184 @@
+//! The message-level link: what a driver (native dongle, replay, legacy) delivers to the
+//! swarm state and takes from it.
+//!
+//! A driver is a [`Link`]: it declares its [`Capabilities`] and runs as one task that owns
+//! its I/O, reading [`Outbound`] messages and writing [`Inbound`] ones over bounded channels
+//! ([`LinkIo`]). Frames reaching the swarm state are already authenticated and decoded; the
+//! driver counts what it rejected.
+
+use std::future::Future;
+use std::pin::Pin;
+
+use mochi_proto::ids::{Mac, RadioId, SwarmId};
+use mochi_proto::radio::{Body, Header};
+use mochi_proto::serial::{Dest, DongleStats, Hello, LogLevel, Priority, SendStatusCode};
+use std::sync::Arc;
+use std::sync::atomic::AtomicU64;
+
+use tokio::sync::mpsc;
+
+pub use mochi_api::Capabilities;
+
+/// A boxed future, for object-safe drivers.
+pub type BoxFuture<'a, T> = Pin<Box<dyn Future<Output = T> + Send + 'a>>;
+
+/// A link driver.
+pub trait Link: Send + 'static {
+    /// Short description, e.g. `native:/dev/ttyACM0`.
+    fn name(&self) -> String;
+    /// What this driver can do.
+    fn capabilities(&self) -> Capabilities;
+    /// Run until `io.outbound` closes (the station shut down). Reconnecting, pacing and
+    /// version checks are the driver's business; it reports them as [`Inbound`] events.
+    fn run(self: Box<Self>, io: LinkIo) -> BoxFuture<'static, ()>;
+}
+
+/// The channels between a driver and the swarm state.
+pub struct LinkIo {
+    /// Index of this link in the station (several dongles later).
+    pub link: usize,
+    /// Messages to transmit.
+    pub outbound: mpsc::Receiver<Outbound>,
+    /// Messages received.
+    pub inbound: mpsc::Sender<Inbound>,
+    /// Where the driver counts what it had to drop.
+    pub drops: Arc<LinkDrops>,
+}
+
+/// Drop counters of a driver's channels.
+#[derive(Debug, Default)]
+pub struct LinkDrops {
+    /// Received messages dropped because the swarm state did not keep up.
+    pub rx: AtomicU64,
+    /// Outbound messages dropped (link down, or the driver did not keep up).
+    pub tx: AtomicU64,
+}
+
+/// A radio frame to transmit: the driver fills epoch and counter, seals and sends it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RadioTx {
+    /// Unicast to a MAC or broadcast.
+    pub dest: Dest,
+    /// Radio id of the receiver (255 for broadcast).
+    pub dst_id: RadioId,
+    /// Swarm id.
+    pub swarm: SwarmId,
+    /// Queue class on the dongle.
+    pub priority: Priority,
+    /// Message sequence number (kept by retransmissions).
+    pub seq: u16,
+    /// Highest sequence received from the receiver.
+    pub ack: u16,
+    /// Acknowledgement bitmap (bit i ⇔ `ack − i` received).
+    pub ack_bits: u32,
+    /// Tag echoed in the dongle's send status.
+    pub tag: u16,
+    /// The body.
+    pub body: Body,
+}
+
+/// From the swarm state to a driver.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Outbound {
+    /// Transmit a radio frame.
+    Radio(RadioTx),
+    /// Keep this peer in the dongle's unicast cache (a blimp in Manual); the driver re-pins
+    /// after a dongle reboot.
+    Pin(Mac),
+    /// Release a pin.
+    Unpin(Mac),
+}
+
+/// An authenticated radio frame from a blimp.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RadioRx {
+    /// Sender MAC.
+    pub mac: Mac,
+    /// RSSI, dBm.
+    pub rssi: i8,
+    /// Header (authentic).
+    pub header: Header,
+    /// Body.
+    pub body: Body,
+}
+
+/// Why a driver dropped a received frame.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Reject {
+    /// Bad authentication tag (wrong key or damaged).
+    BadTag,
+    /// A replayed or duplicated counter.
+    Replay,
+    /// Another protocol major version.
+    Version,
+    /// Another swarm id.
+    OtherSwarm,
+    /// Truncated or undecodable.
+    Malformed,
+}
+
+/// From a driver to the swarm state.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Inbound {
+    /// The dongle answered Hello with a compatible version (also after a reconnect or a
+    /// dongle reboot).
+    Up {
+        /// Link index.
+        link: usize,
+        /// The dongle's Hello.
+        hello: Hello,
+        /// Driver name.
+        name: String,
+    },
+    /// The link is gone (unplugged); the driver is reconnecting.
+    Down {
+        /// Link index.
+        link: usize,
+        /// Why.
+        reason: String,
+    },
+    /// The dongle speaks another protocol major version: nothing is decoded.
+    Incompatible {
+        /// Link index.
+        link: usize,
+        /// The error shown to the operator.
+        error: String,
+    },
+    /// A radio frame.
+    Radio(RadioRx),
+    /// The dongle's outcome of a send.
+    SendStatus {
+        /// The [`RadioTx::tag`].
+        tag: u16,
+        /// Outcome.
+        status: SendStatusCode,
+    },
+    /// Dongle counters.
+    Stats {
+        /// Link index.
+        link: usize,
+        /// Counters.
+        stats: DongleStats,
+    },
+    /// A dongle log line.
+    Log {
+        /// Link index.
+        link: usize,
+        /// Level.
+        level: LogLevel,
+        /// Text.
+        text: String,
+    },
+    /// A frame the driver dropped.
+    Rejected {
+        /// Sender MAC.
+        mac: Mac,
+        /// Why.
+        why: Reject,
+    },
+    /// Serial frames that failed to decode since the last report.
+    BadFrames {
+        /// Count.
+        count: u32,
+    },
+}

@@ -1,0 +1,334 @@
+//! The native link driver: a mochi dongle through mochi-link, over any byte stream.
+//!
+//! It seals every outgoing radio frame with the swarm key (one station `epoch ‖ counter`
+//! stream), opens every received one (a replay window per blimp MAC), asks `HelloRequest`
+//! and checks the protocol major version on every (re)connection, reconnects with capped
+//! exponential backoff when the port vanishes, re-pins peers after a reconnect or a dongle
+//! reboot, and polls `Stats`.
+
+use std::collections::{BTreeSet, HashMap};
+use std::path::PathBuf;
+use std::time::Duration;
+
+use mochi_link::{DongleLink, Incoming, LinkError};
+use mochi_proto::auth::{Key, OpenError, TxCounter, open_checked, peek_header, seal};
+use mochi_proto::ids::{Mac, STATION_ID, SwarmId};
+use mochi_proto::radio::{Header, MAX_RADIO_FRAME};
+use mochi_proto::serial::{DongleToHost, HostToDongle, Payload, SendRequest};
+use std::sync::atomic::Ordering;
+use tokio::time::{Instant, MissedTickBehavior};
+
+use crate::link::{BoxFuture, Capabilities, Inbound, Link, LinkIo, Outbound, RadioRx, RadioTx, Reject};
+
+/// Opens (or re-opens) the byte stream to a dongle.
+pub type ConnectFn = Box<dyn FnMut() -> BoxFuture<'static, Result<DongleLink, LinkError>> + Send>;
+
+/// Settings of the native driver.
+#[derive(Debug, Clone)]
+pub struct NativeOptions {
+    /// First reconnect delay.
+    pub backoff_min: Duration,
+    /// Reconnect delay cap.
+    pub backoff_max: Duration,
+    /// Wait for Hello.
+    pub hello_timeout: Duration,
+    /// Stats poll period.
+    pub stats_every: Duration,
+}
+
+impl Default for NativeOptions {
+    fn default() -> Self {
+        Self {
+            backoff_min: Duration::from_millis(50),
+            backoff_max: Duration::from_millis(2000),
+            hello_timeout: Duration::from_millis(1000),
+            stats_every: Duration::from_millis(1000),
+        }
+    }
+}
+
+/// The native driver (see the module docs).
+pub struct NativeLink {
+    name: String,
+    connect: ConnectFn,
+    key: Key,
+    swarm: SwarmId,
+    counter: TxCounter,
+    windows: HashMap<Mac, mochi_proto::auth::ReplayWindow>,
+    pinned: BTreeSet<Mac>,
+    opts: NativeOptions,
+}
+
+impl NativeLink {
+    /// A driver that opens `connect` (and again after every loss of the stream).
+    pub fn new(name: String, connect: ConnectFn, key: Key, swarm: SwarmId, epoch: u32, opts: NativeOptions) -> Self {
+        NativeLink {
+            name,
+            connect,
+            key,
+            swarm,
+            counter: TxCounter::new(epoch),
+            windows: HashMap::new(),
+            pinned: BTreeSet::new(),
+            opts,
+        }
+    }
+
+    /// A driver on a serial port or pty path (re-opened after an unplug, e.g. when a new pty
+    /// appears behind the same symlink).
+    pub fn serial(path: PathBuf, baud: u32, key: Key, swarm: SwarmId, epoch: u32, opts: NativeOptions) -> Self {
+        let name = format!("native:{}", path.display());
+        let connect: ConnectFn = Box::new(move || {
+            let p = path.clone();
+            Box::pin(async move { DongleLink::open_serial(&p, baud) })
+        });
+        Self::new(name, connect, key, swarm, epoch, opts)
+    }
+
+    /// A driver on streams produced by `make` (e.g. an in-memory duplex to the twin's dongle;
+    /// `make` is called again after every loss).
+    pub fn from_streams<F, S>(name: String, mut make: F, key: Key, swarm: SwarmId, epoch: u32, opts: NativeOptions) -> Self
+    where
+        F: FnMut() -> Option<S> + Send + 'static,
+        S: tokio::io::AsyncRead + tokio::io::AsyncWrite + Unpin + Send + 'static,
+    {
+        let connect: ConnectFn = Box::new(move || {
+            let s = make();
+            Box::pin(async move {
+                match s {
+                    Some(s) => Ok(DongleLink::from_stream(s)),
+                    None => Err(LinkError::Closed),
+                }
+            })
+        });
+        Self::new(name, connect, key, swarm, epoch, opts)
+    }
+
+    fn seal_tx(&mut self, tx: &RadioTx) -> Option<SendRequest> {
+        let (epoch, counter) = self.counter.take().ok()?;
+        let header = Header {
+            proto: mochi_proto::version::PROTO_BYTE,
+            kind: 0,
+            swarm: tx.swarm,
+            src: STATION_ID,
+            dst: tx.dst_id,
+            epoch,
+            counter,
+            seq: tx.seq,
+            ack: tx.ack,
+            ack_bits: tx.ack_bits,
+        };
+        let mut buf = [0u8; MAX_RADIO_FRAME];
+        let n = seal(&self.key, &header, &tx.body, &mut buf).ok()?;
+        let payload = Payload::from_slice(&buf[..n]).ok()?;
+        Some(SendRequest { dst: tx.dest, priority: tx.priority, seq: tx.tag, payload })
+    }
+
+    fn open_rx(&mut self, src: Mac, rssi: i8, payload: &[u8]) -> Result<RadioRx, Reject> {
+        let h = peek_header(payload).map_err(|e| match e {
+            OpenError::Version(_) => Reject::Version,
+            _ => Reject::Malformed,
+        })?;
+        if h.swarm != self.swarm {
+            return Err(Reject::OtherSwarm);
+        }
+        let w = self.windows.entry(src).or_default();
+        match open_checked(&self.key, payload, w) {
+            Ok((header, body)) => Ok(RadioRx { mac: src, rssi, header, body }),
+            Err(OpenError::BadTag) => Err(Reject::BadTag),
+            Err(OpenError::Replayed(_)) => Err(Reject::Replay),
+            Err(OpenError::Version(_)) => Err(Reject::Version),
+            Err(_) => Err(Reject::Malformed),
+        }
+    }
+
+    async fn run_loop(mut self: Box<Self>, mut io: LinkIo) {
+        let mut backoff = self.opts.backoff_min;
+        let mut reported_down = false;
+        loop {
+            let attempt = (self.connect)().await;
+            let mut link = match attempt {
+                Ok(l) => l,
+                Err(e) => {
+                    if !reported_down {
+                        reported_down = true;
+                        let _ = io.inbound.send(Inbound::Down { link: io.link, reason: e.to_string() }).await;
+                    }
+                    if !idle(&mut io, &mut self.pinned, backoff).await {
+                        return;
+                    }
+                    backoff = (backoff * 2).min(self.opts.backoff_max);
+                    continue;
+                }
+            };
+            let hello = match link.hello(self.opts.hello_timeout).await {
+                Ok(h) => h,
+                Err(e) => {
+                    if !reported_down {
+                        reported_down = true;
+                        let _ = io.inbound.send(Inbound::Down { link: io.link, reason: format!("no Hello from the dongle: {e}") }).await;
+                    }
+                    drop(link);
+                    if !idle(&mut io, &mut self.pinned, backoff).await {
+                        return;
+                    }
+                    backoff = (backoff * 2).min(self.opts.backoff_max);
+                    continue;
+                }
+            };
+            if let Err(e) = hello.check_version() {
+                let error = format!("dongle {} speaks an incompatible protocol: {e}; update its firmware", hello.mac);
+                tracing::error!("{error}");
+                let _ = io.inbound.send(Inbound::Incompatible { link: io.link, error }).await;
+                reported_down = true;
+                drop(link);
+                if !idle(&mut io, &mut self.pinned, self.opts.backoff_max).await {
+                    return;
+                }
+                continue;
+            }
+            backoff = self.opts.backoff_min;
+            tracing::info!(dongle = %hello.mac, channel = hello.channel, "dongle link up");
+            let _ = io.inbound.send(Inbound::Up { link: io.link, hello, name: self.name.clone() }).await;
+            match self.session(&mut link, &mut io).await {
+                SessionEnd::Shutdown => return,
+                SessionEnd::Lost(reason) => {
+                    tracing::warn!("dongle link lost: {reason}");
+                    reported_down = true;
+                    let _ = io.inbound.send(Inbound::Down { link: io.link, reason }).await;
+                }
+            }
+        }
+    }
+
+    async fn session(&mut self, link: &mut DongleLink, io: &mut LinkIo) -> SessionEnd {
+        for mac in self.pinned.clone() {
+            if let Err(e) = link.send(&HostToDongle::PinPeer { mac }).await {
+                return SessionEnd::Lost(e.to_string());
+            }
+        }
+        let mut stats = tokio::time::interval_at(Instant::now() + self.opts.stats_every, self.opts.stats_every);
+        stats.set_missed_tick_behavior(MissedTickBehavior::Delay);
+        let mut last_uptime: Option<u32> = None;
+        loop {
+            tokio::select! {
+                biased;
+                o = io.outbound.recv() => {
+                    let Some(o) = o else { return SessionEnd::Shutdown };
+                    let msg = match o {
+                        Outbound::Radio(tx) => match self.seal_tx(&tx) {
+                            Some(r) => HostToDongle::Send(r),
+                            None => continue,
+                        },
+                        Outbound::Pin(mac) => {
+                            self.pinned.insert(mac);
+                            HostToDongle::PinPeer { mac }
+                        }
+                        Outbound::Unpin(mac) => {
+                            self.pinned.remove(&mac);
+                            HostToDongle::UnpinPeer { mac }
+                        }
+                    };
+                    if let Err(e) = link.send(&msg).await {
+                        return SessionEnd::Lost(e.to_string());
+                    }
+                }
+                m = link.recv() => {
+                    let ev = match m {
+                        Err(e) => return SessionEnd::Lost(e.to_string()),
+                        Ok(Incoming::Bad(_)) => Inbound::BadFrames { count: 1 },
+                        Ok(Incoming::Frame(f)) => match f {
+                            DongleToHost::Received { src, rssi, payload } => match self.open_rx(src, rssi, &payload) {
+                                Ok(rx) => Inbound::Radio(rx),
+                                Err(why) => Inbound::Rejected { mac: src, why },
+                            },
+                            DongleToHost::SendStatus { seq, status } => Inbound::SendStatus { tag: seq, status },
+                            DongleToHost::Stats(s) => {
+                                // An uptime that went backwards means the dongle rebooted:
+                                // its peer cache is empty again.
+                                if last_uptime.is_some_and(|u| s.uptime_ms < u) {
+                                    for mac in self.pinned.clone() {
+                                        if let Err(e) = link.send(&HostToDongle::PinPeer { mac }).await {
+                                            return SessionEnd::Lost(e.to_string());
+                                        }
+                                    }
+                                }
+                                last_uptime = Some(s.uptime_ms);
+                                Inbound::Stats { link: io.link, stats: s }
+                            }
+                            DongleToHost::Hello(h) => {
+                                // Unsolicited Hello: the dongle rebooted. Check and re-pin.
+                                if let Err(e) = h.check_version() {
+                                    let error = format!("dongle {} speaks an incompatible protocol: {e}", h.mac);
+                                    let _ = io.inbound.send(Inbound::Incompatible { link: io.link, error }).await;
+                                    return SessionEnd::Lost("incompatible dongle".into());
+                                }
+                                for mac in self.pinned.clone() {
+                                    if let Err(e) = link.send(&HostToDongle::PinPeer { mac }).await {
+                                        return SessionEnd::Lost(e.to_string());
+                                    }
+                                }
+                                Inbound::Up { link: io.link, hello: h, name: self.name.clone() }
+                            }
+                            DongleToHost::Log { level, text } => Inbound::Log { link: io.link, level, text: text.as_str().into() },
+                            DongleToHost::Pong { .. } => continue,
+                        },
+                    };
+                    // Never block the link on a slow state task: count and drop instead.
+                    if io.inbound.try_send(ev).is_err() {
+                        io.drops.rx.fetch_add(1, Ordering::Relaxed);
+                    }
+                }
+                _ = stats.tick() => {
+                    if let Err(e) = link.send(&HostToDongle::StatsRequest).await {
+                        return SessionEnd::Lost(e.to_string());
+                    }
+                }
+            }
+        }
+    }
+}
+
+enum SessionEnd {
+    Shutdown,
+    Lost(String),
+}
+
+/// Wait `d` while the link is down, dropping outbound traffic (it cannot be sent); false when
+/// the station shut down.
+async fn idle(io: &mut LinkIo, pinned: &mut BTreeSet<Mac>, d: Duration) -> bool {
+    let until = Instant::now() + d;
+    loop {
+        tokio::select! {
+            _ = tokio::time::sleep_until(until) => return true,
+            o = io.outbound.recv() => match o {
+                None => return false,
+                Some(Outbound::Pin(mac)) => { pinned.insert(mac); }
+                Some(Outbound::Unpin(mac)) => { pinned.remove(&mac); }
+                Some(Outbound::Radio(_)) => { io.drops.tx.fetch_add(1, Ordering::Relaxed); }
+            },
+        }
+    }
+}
+
+impl Link for NativeLink {
+    fn name(&self) -> String {
+        self.name.clone()
+    }
+
+    fn capabilities(&self) -> Capabilities {
+        Capabilities {
+            transmit: true,
+            leases: true,
+            confirmations: true,
+            read_back: true,
+            commit: true,
+            seek: false,
+            authenticated: true,
+        }
+    }
+
+    fn run(self: Box<Self>, io: LinkIo) -> BoxFuture<'static, ()> {
+        Box::pin(self.run_loop(io))
+    }
+}
