@@ -81,12 +81,19 @@ fn main() {
         write!(src, "{v},").ok();
     }
     writeln!(src, "];").ok();
+    writeln!(src, "/// CIE f(t) sampled at t = i/16384 for i in 0..=16384, Q16 saturated at 65535.").ok();
+    write!(src, "pub(crate) const LAB_F_FINE_Q16: [u16; 16385] = [").ok();
+    for i in 0..16385u32 {
+        let v = (lab_f(f64::from(i) / 16384.0) * 65536.0).round().min(65535.0) as u32;
+        write!(src, "{v},").ok();
+    }
+    writeln!(src, "];").ok();
     writeln!(src, "/// sRGB->XYZ matrix rows divided by the D65 white point, Q15.").ok();
-    write!(src, "pub(crate) const XYZN_Q15: [[i32; 3]; 3] = [").ok();
+    write!(src, "pub(crate) const XYZN_Q15: [[u32; 3]; 3] = [").ok();
     for i in 0..3 {
         write!(src, "[").ok();
         for j in 0..3 {
-            let v = (M[i][j] / WHITE[i] * 32768.0).round() as i32;
+            let v = (M[i][j] / WHITE[i] * 32768.0).round() as u32;
             write!(src, "{v},").ok();
         }
         write!(src, "],").ok();

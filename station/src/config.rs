@@ -42,7 +42,11 @@ fn toml_error(path: &str, text: &str, e: &toml::de::Error) -> ConfigError {
         .span()
         .map(|s| text[..s.start.min(text.len())].matches('\n').count() + 1)
         .unwrap_or(1);
-    ConfigError::Parse { path: path.into(), line, message: e.message().to_string() }
+    ConfigError::Parse {
+        path: path.into(),
+        line,
+        message: e.message().to_string(),
+    }
 }
 
 /// Timing and sizing of the station core (all in milliseconds unless said otherwise).
@@ -130,8 +134,10 @@ impl StationConfig {
     /// Read a settings file.
     pub fn load(path: &Path) -> Result<Self, ConfigError> {
         let p = path.display().to_string();
-        let text = std::fs::read_to_string(path)
-            .map_err(|source| ConfigError::Io { path: p.clone(), source })?;
+        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Io {
+            path: p.clone(),
+            source,
+        })?;
         Self::parse(&p, &text)
     }
 
@@ -198,14 +204,19 @@ pub struct Roster {
 impl Roster {
     /// An empty roster of swarm `swarm`.
     pub fn empty(swarm: SwarmId) -> Self {
-        Self { swarm, members: Vec::new() }
+        Self {
+            swarm,
+            members: Vec::new(),
+        }
     }
 
     /// Read a roster file.
     pub fn load(path: &Path) -> Result<Self, ConfigError> {
         let p = path.display().to_string();
-        let text = std::fs::read_to_string(path)
-            .map_err(|source| ConfigError::Io { path: p.clone(), source })?;
+        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Io {
+            path: p.clone(),
+            source,
+        })?;
         Self::parse(&p, &text)
     }
 
@@ -218,8 +229,16 @@ impl Roster {
                 path: path.into(),
                 message: format!("blimp {:?}: MAC {:?}: {e}", b.name, b.mac),
             })?;
-            r.add(Member { name: b.name, id: b.id, mac, channel: b.channel })
-                .map_err(|message| ConfigError::Roster { path: path.into(), message })?;
+            r.add(Member {
+                name: b.name,
+                id: b.id,
+                mac,
+                channel: b.channel,
+            })
+            .map_err(|message| ConfigError::Roster {
+                path: path.into(),
+                message,
+            })?;
         }
         Ok(r)
     }
@@ -240,7 +259,10 @@ impl Roster {
                 return Err(format!("id {} used by {:?} and {:?}", m.id, o.name, m.name));
             }
             if o.mac == m.mac {
-                return Err(format!("MAC {} used by {:?} and {:?}", m.mac, o.name, m.name));
+                return Err(format!(
+                    "MAC {} used by {:?} and {:?}",
+                    m.mac, o.name, m.name
+                ));
             }
         }
         self.members.push(m);
@@ -300,7 +322,9 @@ pub fn default_state_dir() -> PathBuf {
     if let Some(h) = std::env::var_os("HOME").filter(|d| !d.is_empty()) {
         return PathBuf::from(h).join(".local").join("state").join("mochi");
     }
-    std::env::temp_dir().join(format!("mochi-{}", mochi_api::user_name())).join("state")
+    std::env::temp_dir()
+        .join(format!("mochi-{}", mochi_api::user_name()))
+        .join("state")
 }
 
 /// Read, bump and persist the station's epoch (`<dir>/station.epoch`), before any frame is
@@ -308,7 +332,10 @@ pub fn default_state_dir() -> PathBuf {
 pub fn next_epoch(dir: &Path) -> Result<u32, ConfigError> {
     let path = dir.join("station.epoch");
     let p = path.display().to_string();
-    std::fs::create_dir_all(dir).map_err(|source| ConfigError::Io { path: p.clone(), source })?;
+    std::fs::create_dir_all(dir).map_err(|source| ConfigError::Io {
+        path: p.clone(),
+        source,
+    })?;
     let old = match std::fs::read_to_string(&path) {
         Ok(t) => t.trim().parse::<u32>().map_err(|_| ConfigError::Parse {
             path: p.clone(),
@@ -371,7 +398,12 @@ mac = "02:00:00:00:00:02"
             e => panic!("{e}"),
         }
         let bad = ROSTER.replace("02:00:00:00:00:02", "02:00:00:00:02");
-        assert!(Roster::parse("s", &bad).unwrap_err().to_string().contains("beta"));
+        assert!(
+            Roster::parse("s", &bad)
+                .unwrap_err()
+                .to_string()
+                .contains("beta")
+        );
     }
 
     #[test]
@@ -384,8 +416,24 @@ mac = "02:00:00:00:00:02"
     }
 
     #[test]
+    fn the_example_settings_and_the_roster_in_config_are_valid_and_documented() {
+        let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../config");
+        let c = StationConfig::load(&dir.join("station.example.toml")).unwrap();
+        // The example shows the defaults.
+        assert_eq!(c.timing, Timing::default());
+        let text = std::fs::read_to_string(dir.join("station.example.toml")).unwrap();
+        for key in ["port", "baud", "socket", "roster", "key_file", "state_dir", "log_file", "log_filter", "reconnect_max_ms"] {
+            assert!(text.contains(&format!("# {key} = ")), "{key} undocumented");
+        }
+        let r = Roster::load(&dir.join("swarm.toml")).unwrap();
+        assert_eq!(r.members.len(), 8);
+        assert_eq!(r.members[0].mac, crate::fake::fake_mac(1));
+    }
+
+    #[test]
     fn settings_reject_unknown_keys_with_line() {
-        let ok = StationConfig::parse("s.toml", "baud = 115200\n[timing]\noffline_ms = 5\n").unwrap();
+        let ok =
+            StationConfig::parse("s.toml", "baud = 115200\n[timing]\noffline_ms = 5\n").unwrap();
         assert_eq!(ok.timing.offline_ms, 5);
         assert_eq!(ok.timing.lease_ms, 500);
         match StationConfig::parse("s.toml", "baud = 1\nbogus = 2\n").unwrap_err() {

@@ -8,7 +8,14 @@
 //! May depend on mochi-proto, mochi-params, mochi-link, mochi-api, tokio, serde, toml,
 //! tracing, thiserror. Never on the twin (mochi-sim), the console or the cli.
 
+pub mod app;
 pub mod config;
+pub mod fake;
 pub mod link;
 pub mod native;
+pub mod server;
+pub mod station;
 pub mod swarm;
+
+pub use link::{Capabilities, Link};
+pub use station::{Station, StationHandle, StationOptions};

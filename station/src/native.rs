@@ -18,7 +18,9 @@ use mochi_proto::serial::{DongleToHost, HostToDongle, Payload, SendRequest};
 use std::sync::atomic::Ordering;
 use tokio::time::{Instant, MissedTickBehavior};
 
-use crate::link::{BoxFuture, Capabilities, Inbound, Link, LinkIo, Outbound, RadioRx, RadioTx, Reject};
+use crate::link::{
+    BoxFuture, Capabilities, Inbound, Link, LinkIo, Outbound, RadioRx, RadioTx, Reject,
+};
 
 /// Opens (or re-opens) the byte stream to a dongle.
 pub type ConnectFn = Box<dyn FnMut() -> BoxFuture<'static, Result<DongleLink, LinkError>> + Send>;
@@ -61,7 +63,14 @@ pub struct NativeLink {
 
 impl NativeLink {
     /// A driver that opens `connect` (and again after every loss of the stream).
-    pub fn new(name: String, connect: ConnectFn, key: Key, swarm: SwarmId, epoch: u32, opts: NativeOptions) -> Self {
+    pub fn new(
+        name: String,
+        connect: ConnectFn,
+        key: Key,
+        swarm: SwarmId,
+        epoch: u32,
+        opts: NativeOptions,
+    ) -> Self {
         NativeLink {
             name,
             connect,
@@ -76,7 +85,14 @@ impl NativeLink {
 
     /// A driver on a serial port or pty path (re-opened after an unplug, e.g. when a new pty
     /// appears behind the same symlink).
-    pub fn serial(path: PathBuf, baud: u32, key: Key, swarm: SwarmId, epoch: u32, opts: NativeOptions) -> Self {
+    pub fn serial(
+        path: PathBuf,
+        baud: u32,
+        key: Key,
+        swarm: SwarmId,
+        epoch: u32,
+        opts: NativeOptions,
+    ) -> Self {
         let name = format!("native:{}", path.display());
         let connect: ConnectFn = Box::new(move || {
             let p = path.clone();
@@ -87,7 +103,14 @@ impl NativeLink {
 
     /// A driver on streams produced by `make` (e.g. an in-memory duplex to the twin's dongle;
     /// `make` is called again after every loss).
-    pub fn from_streams<F, S>(name: String, mut make: F, key: Key, swarm: SwarmId, epoch: u32, opts: NativeOptions) -> Self
+    pub fn from_streams<F, S>(
+        name: String,
+        mut make: F,
+        key: Key,
+        swarm: SwarmId,
+        epoch: u32,
+        opts: NativeOptions,
+    ) -> Self
     where
         F: FnMut() -> Option<S> + Send + 'static,
         S: tokio::io::AsyncRead + tokio::io::AsyncWrite + Unpin + Send + 'static,
@@ -121,7 +144,12 @@ impl NativeLink {
         let mut buf = [0u8; MAX_RADIO_FRAME];
         let n = seal(&self.key, &header, &tx.body, &mut buf).ok()?;
         let payload = Payload::from_slice(&buf[..n]).ok()?;
-        Some(SendRequest { dst: tx.dest, priority: tx.priority, seq: tx.tag, payload })
+        Some(SendRequest {
+            dst: tx.dest,
+            priority: tx.priority,
+            seq: tx.tag,
+            payload,
+        })
     }
 
     fn open_rx(&mut self, src: Mac, rssi: i8, payload: &[u8]) -> Result<RadioRx, Reject> {
@@ -134,7 +162,12 @@ impl NativeLink {
         }
         let w = self.windows.entry(src).or_default();
         match open_checked(&self.key, payload, w) {
-            Ok((header, body)) => Ok(RadioRx { mac: src, rssi, header, body }),
+            Ok((header, body)) => Ok(RadioRx {
+                mac: src,
+                rssi,
+                header,
+                body,
+            }),
             Err(OpenError::BadTag) => Err(Reject::BadTag),
             Err(OpenError::Replayed(_)) => Err(Reject::Replay),
             Err(OpenError::Version(_)) => Err(Reject::Version),
@@ -152,7 +185,13 @@ impl NativeLink {
                 Err(e) => {
                     if !reported_down {
                         reported_down = true;
-                        let _ = io.inbound.send(Inbound::Down { link: io.link, reason: e.to_string() }).await;
+                        let _ = io
+                            .inbound
+                            .send(Inbound::Down {
+                                link: io.link,
+                                reason: e.to_string(),
+                            })
+                            .await;
                     }
                     if !idle(&mut io, &mut self.pinned, backoff).await {
                         return;
@@ -166,7 +205,13 @@ impl NativeLink {
                 Err(e) => {
                     if !reported_down {
                         reported_down = true;
-                        let _ = io.inbound.send(Inbound::Down { link: io.link, reason: format!("no Hello from the dongle: {e}") }).await;
+                        let _ = io
+                            .inbound
+                            .send(Inbound::Down {
+                                link: io.link,
+                                reason: format!("no Hello from the dongle: {e}"),
+                            })
+                            .await;
                     }
                     drop(link);
                     if !idle(&mut io, &mut self.pinned, backoff).await {
@@ -177,9 +222,18 @@ impl NativeLink {
                 }
             };
             if let Err(e) = hello.check_version() {
-                let error = format!("dongle {} speaks an incompatible protocol: {e}; update its firmware", hello.mac);
+                let error = format!(
+                    "dongle {} speaks an incompatible protocol: {e}; update its firmware",
+                    hello.mac
+                );
                 tracing::error!("{error}");
-                let _ = io.inbound.send(Inbound::Incompatible { link: io.link, error }).await;
+                let _ = io
+                    .inbound
+                    .send(Inbound::Incompatible {
+                        link: io.link,
+                        error,
+                    })
+                    .await;
                 reported_down = true;
                 drop(link);
                 if !idle(&mut io, &mut self.pinned, self.opts.backoff_max).await {
@@ -189,13 +243,26 @@ impl NativeLink {
             }
             backoff = self.opts.backoff_min;
             tracing::info!(dongle = %hello.mac, channel = hello.channel, "dongle link up");
-            let _ = io.inbound.send(Inbound::Up { link: io.link, hello, name: self.name.clone() }).await;
+            let _ = io
+                .inbound
+                .send(Inbound::Up {
+                    link: io.link,
+                    hello,
+                    name: self.name.clone(),
+                })
+                .await;
             match self.session(&mut link, &mut io).await {
                 SessionEnd::Shutdown => return,
                 SessionEnd::Lost(reason) => {
                     tracing::warn!("dongle link lost: {reason}");
                     reported_down = true;
-                    let _ = io.inbound.send(Inbound::Down { link: io.link, reason }).await;
+                    let _ = io
+                        .inbound
+                        .send(Inbound::Down {
+                            link: io.link,
+                            reason,
+                        })
+                        .await;
                 }
             }
         }
@@ -207,7 +274,10 @@ impl NativeLink {
                 return SessionEnd::Lost(e.to_string());
             }
         }
-        let mut stats = tokio::time::interval_at(Instant::now() + self.opts.stats_every, self.opts.stats_every);
+        let mut stats = tokio::time::interval_at(
+            Instant::now() + self.opts.stats_every,
+            self.opts.stats_every,
+        );
         stats.set_missed_tick_behavior(MissedTickBehavior::Delay);
         let mut last_uptime: Option<u32> = None;
         loop {

@@ -225,7 +225,11 @@ impl RxSeq {
 
     fn loss(&self) -> f32 {
         let total = self.received + self.lost;
-        if total == 0 { 0.0 } else { self.lost as f32 / total as f32 }
+        if total == 0 {
+            0.0
+        } else {
+            self.lost as f32 / total as f32
+        }
     }
 }
 
@@ -291,7 +295,12 @@ struct Lease {
 #[derive(Debug, Clone, PartialEq)]
 enum EstopMark {
     None,
-    Pending { seq: u16, attempts: u32, delay: Millis, next_at: Millis },
+    Pending {
+        seq: u16,
+        attempts: u32,
+        delay: Millis,
+        next_at: Millis,
+    },
     Confirmed,
     Unreachable,
 }
@@ -303,7 +312,11 @@ enum Step {
     Commit,
     Revert,
     /// Wait for a heartbeat newer than the frame `counter` with stored == active hash.
-    Confirm { epoch: u32, counter: u32, until: Millis },
+    Confirm {
+        epoch: u32,
+        counter: u32,
+        until: Millis,
+    },
 }
 
 impl Step {
@@ -529,7 +542,12 @@ pub fn value_json(v: Value) -> serde_json::Value {
     match v {
         Value::Bool(b) => json!(b),
         Value::I32(i) => json!(i),
-        Value::F32(f) => json!(f),
+        // The shortest decimal that reads back as the same f32 (1.1, not 1.100000023841858).
+        Value::F32(f) => f
+            .to_string()
+            .parse::<f64>()
+            .map(|x| json!(x))
+            .unwrap_or(json!(f)),
     }
 }
 
@@ -586,7 +604,11 @@ impl SwarmState {
     /// Declare a link (before its driver runs).
     pub fn add_link(&mut self, name: String, caps: Capabilities) -> usize {
         self.caps = caps;
-        self.links.push(LinkView { name, state: "connecting", ..Default::default() });
+        self.links.push(LinkView {
+            name,
+            state: "connecting",
+            ..Default::default()
+        });
         self.links.len() - 1
     }
 
@@ -626,7 +648,13 @@ impl SwarmState {
         message: String,
         out: &mut Vec<Output>,
     ) {
-        let e = api::Event { t_ms: now, level: level.into(), blimp, kind: kind.into(), message };
+        let e = api::Event {
+            t_ms: now,
+            level: level.into(),
+            blimp,
+            kind: kind.into(),
+            message,
+        };
         if self.events.len() >= self.timing.events_len.max(1) {
             self.events.pop_front();
         }
@@ -650,12 +678,11 @@ impl SwarmState {
         match ev {
             Inbound::Radio(rx) => self.on_radio(rx, now, out),
             Inbound::SendStatus { tag, status } => {
-                if let Some(Some(mac)) = self.tags.get(tag as usize % TAG_RING) {
-                    if let Some(&i) = self.index.get(mac) {
-                        if matches!(status, SendStatusCode::NoAck | SendStatusCode::RadioError) {
-                            self.blimps[i].mac_fail += 1;
-                        }
-                    }
+                if let Some(Some(mac)) = self.tags.get(tag as usize % TAG_RING)
+                    && let Some(&i) = self.index.get(mac)
+                    && matches!(status, SendStatusCode::NoAck | SendStatusCode::RadioError)
+                {
+                    self.blimps[i].mac_fail += 1;
                 }
             }
             Inbound::Up { link, hello, name } => {
@@ -694,7 +721,14 @@ impl SwarmState {
                     l.state = "down";
                     l.error = Some(reason.clone());
                 }
-                self.event(now, "warn", None, "link_down", format!("dongle link lost: {reason}"), out);
+                self.event(
+                    now,
+                    "warn",
+                    None,
+                    "link_down",
+                    format!("dongle link lost: {reason}"),
+                    out,
+                );
             }
             Inbound::Incompatible { link, error } => {
                 if let Some(l) = self.links.get_mut(link) {
@@ -732,7 +766,12 @@ impl SwarmState {
     }
 
     fn on_radio(&mut self, rx: RadioRx, now: Millis, out: &mut Vec<Output>) {
-        let RadioRx { mac, rssi, header, body } = rx;
+        let RadioRx {
+            mac,
+            rssi,
+            header,
+            body,
+        } = rx;
         let i = match self.index.get(&mac) {
             Some(&i) => i,
             None => {
@@ -782,7 +821,10 @@ impl SwarmState {
                     yaw: t.yaw,
                     yaw_sp: t.yaw_sp,
                     forward: t.fx_sp,
-                    battery_v: b.hb.map(|h| f32::from(h.battery_mv) / 1000.0).unwrap_or(0.0),
+                    battery_v: b
+                        .hb
+                        .map(|h| f32::from(h.battery_mv) / 1000.0)
+                        .unwrap_or(0.0),
                     actuators: [t.motors[0], t.motors[1], t.servos[0], t.servos[1]],
                 };
                 if b.series.len() >= self.timing.series_len.max(1) {
@@ -803,7 +845,12 @@ impl SwarmState {
                     self.finish_cmd(i, p, ok, Some(detail), now, out);
                 }
             }
-            Body::ParamValue { id, bank, value, result } => {
+            Body::ParamValue {
+                id,
+                bank,
+                value,
+                result,
+            } => {
                 if result == ParamResult::Ok {
                     match bank {
                         Bank::Active => {
@@ -817,14 +864,22 @@ impl SwarmState {
                 }
                 self.on_param_value(i, id, bank, value, result, now, out);
             }
-            Body::ParamCommitResult { result, stored_hash } => {
-                self.on_commit_result(i, result, stored_hash, &header, now, out)
-            }
+            Body::ParamCommitResult {
+                result,
+                stored_hash,
+            } => self.on_commit_result(i, result, stored_hash, &header, now, out),
             _ => {}
         }
     }
 
-    fn on_heartbeat(&mut self, i: usize, hb: Heartbeat, h: &Header, now: Millis, out: &mut Vec<Output>) {
+    fn on_heartbeat(
+        &mut self,
+        i: usize,
+        hb: Heartbeat,
+        h: &Header,
+        now: Millis,
+        out: &mut Vec<Output>,
+    ) {
         let prev = self.blimps[i].hb;
         self.blimps[i].hb = Some(hb);
         self.blimps[i].hb_mark = (h.epoch, h.counter);
@@ -843,7 +898,14 @@ impl SwarmState {
             && self.blimps[i].lease.is_some()
         {
             let l = self.blimps[i].label();
-            self.event(now, "warn", Some(l.clone()), "lease_lapsed", format!("{l}: manual lease lapsed"), out);
+            self.event(
+                now,
+                "warn",
+                Some(l.clone()),
+                "lease_lapsed",
+                format!("{l}: manual lease lapsed"),
+                out,
+            );
         }
         // Confirmation by evidence.
         let mut k = 0;
@@ -861,19 +923,20 @@ impl SwarmState {
                 k += 1;
             }
         }
-        if hb.state == FlightState::EStopped {
-            if let EstopMark::Pending { .. } = self.blimps[i].estop {
-                self.blimps[i].estop = EstopMark::Confirmed;
-                self.estop_progress(now, out);
-            }
+        if hb.state == FlightState::EStopped
+            && let EstopMark::Pending { .. } = self.blimps[i].estop
+        {
+            self.blimps[i].estop = EstopMark::Confirmed;
+            self.estop_progress(now, out);
         }
-        if let Some(l) = self.blimps[i].lease.as_mut() {
-            if !l.confirmed && hb.mode == Mode::Manual {
-                l.confirmed = true;
-                let req = l.take_req.take();
-                let started = l.started;
-                self.reply_take(i, req, true, now - started, out);
-            }
+        if let Some(l) = self.blimps[i].lease.as_mut()
+            && !l.confirmed
+            && hb.mode == Mode::Manual
+        {
+            l.confirmed = true;
+            let req = l.take_req.take();
+            let started = l.started;
+            self.reply_take(i, req, true, now - started, out);
         }
         self.on_param_heartbeat(i, &hb, h, now, out);
     }
@@ -891,36 +954,48 @@ impl SwarmState {
                 k += 1;
             }
         }
-        if let EstopMark::Pending { seq, .. } = self.blimps[i].estop {
-            if acked(h, seq) {
-                self.blimps[i].estop = EstopMark::Confirmed;
-                self.estop_progress(now, out);
-            }
+        if let EstopMark::Pending { seq, .. } = self.blimps[i].estop
+            && acked(h, seq)
+        {
+            self.blimps[i].estop = EstopMark::Confirmed;
+            self.estop_progress(now, out);
         }
         let lease_acked = self.blimps[i]
             .lease
             .as_ref()
             .is_some_and(|l| !l.confirmed && l.recent.iter().any(|&s| acked(h, s)));
-        if lease_acked {
-            if let Some(l) = self.blimps[i].lease.as_mut() {
-                l.confirmed = true;
-                let req = l.take_req.take();
-                let started = l.started;
-                self.reply_take(i, req, true, now - started, out);
-            }
+        if lease_acked && let Some(l) = self.blimps[i].lease.as_mut() {
+            l.confirmed = true;
+            let req = l.take_req.take();
+            let started = l.started;
+            self.reply_take(i, req, true, now - started, out);
         }
     }
 
-    fn reply_take(&mut self, i: usize, req: Option<ReqId>, confirmed: bool, elapsed: Millis, out: &mut Vec<Output>) {
+    fn reply_take(
+        &mut self,
+        i: usize,
+        req: Option<ReqId>,
+        confirmed: bool,
+        elapsed: Millis,
+        out: &mut Vec<Output>,
+    ) {
         if let Some(req) = req {
             let r = api::CommandResult {
                 blimp: self.blimps[i].label(),
                 confirmed,
                 attempts: 1,
                 elapsed_ms: elapsed,
-                detail: if confirmed { None } else { Some("the blimp did not confirm Manual in time".into()) },
+                detail: if confirmed {
+                    None
+                } else {
+                    Some("the blimp did not confirm Manual in time".into())
+                },
             };
-            out.push(Output::Reply { req, result: to_json(&r) });
+            out.push(Output::Reply {
+                req,
+                result: to_json(&r),
+            });
         }
     }
 
@@ -947,12 +1022,20 @@ impl SwarmState {
         let tag = self.next_tag(Some(mac));
         let b = &mut self.blimps[i];
         b.tx_frames += 1;
-        if b.sent.len() >= 64 {
-            if let Some(old) = b.sent.pop_front() {
-                if old.acked { b.tx_acked += 1 } else { b.tx_lost += 1 }
+        if b.sent.len() >= 64
+            && let Some(old) = b.sent.pop_front()
+        {
+            if old.acked {
+                b.tx_acked += 1
+            } else {
+                b.tx_lost += 1
             }
         }
-        b.sent.push_back(SentSeq { seq, at: now, acked: false });
+        b.sent.push_back(SentSeq {
+            seq,
+            at: now,
+            acked: false,
+        });
         let tx = RadioTx {
             dest: Dest::Unicast(mac),
             dst_id: b.radio_id(),
@@ -988,20 +1071,20 @@ impl SwarmState {
 
     fn resolve(&self, sel: &str) -> Result<usize, RpcError> {
         let s = sel.trim();
-        if let Some(m) = self.roster.members.iter().find(|m| m.name == s) {
-            if let Some(&i) = self.index.get(&m.mac) {
-                return Ok(i);
-            }
+        if let Some(m) = self.roster.members.iter().find(|m| m.name == s)
+            && let Some(&i) = self.index.get(&m.mac)
+        {
+            return Ok(i);
         }
-        if let Ok(id) = s.parse::<u8>() {
-            if let Some(i) = self.blimps.iter().position(|b| b.id == Some(id)) {
-                return Ok(i);
-            }
+        if let Ok(id) = s.parse::<u8>()
+            && let Some(i) = self.blimps.iter().position(|b| b.id == Some(id))
+        {
+            return Ok(i);
         }
-        if let Ok(mac) = s.parse::<Mac>() {
-            if let Some(&i) = self.index.get(&mac) {
-                return Ok(i);
-            }
+        if let Ok(mac) = s.parse::<Mac>()
+            && let Some(&i) = self.index.get(&mac)
+        {
+            return Ok(i);
         }
         Err(RpcError::with_data(
             codes::UNKNOWN_BLIMP,
@@ -1031,7 +1114,10 @@ impl SwarmState {
 
     fn can_transmit(&self) -> Result<(), RpcError> {
         if !self.caps.transmit {
-            return Err(RpcError::new(codes::UNSUPPORTED, "this link cannot transmit (replay)"));
+            return Err(RpcError::new(
+                codes::UNSUPPORTED,
+                "this link cannot transmit (replay)",
+            ));
         }
         if !self.links.iter().any(|l| l.state == "up") {
             return Err(RpcError::new(codes::LINK_DOWN, "no dongle link is up"));
@@ -1039,17 +1125,30 @@ impl SwarmState {
         Ok(())
     }
 
-    fn on_request(&mut self, client: ClientId, req: ReqId, cmd: Command, now: Millis, out: &mut Vec<Output>) {
+    fn on_request(
+        &mut self,
+        client: ClientId,
+        req: ReqId,
+        cmd: Command,
+        now: Millis,
+        out: &mut Vec<Output>,
+    ) {
         let r = self.request(client, req, cmd, now, out);
         match r {
             Ok(Some(v)) => out.push(Output::Reply { req, result: Ok(v) }),
             Ok(None) => {} // answered later
-            Err(e) => out.push(Output::Reply { req, result: Err(e) }),
+            Err(e) => out.push(Output::Reply {
+                req,
+                result: Err(e),
+            }),
         }
     }
 
     fn client_name(&self, c: ClientId) -> String {
-        self.clients.get(&c).cloned().unwrap_or_else(|| format!("client-{c}"))
+        self.clients
+            .get(&c)
+            .cloned()
+            .unwrap_or_else(|| format!("client-{c}"))
     }
 
     fn request(
@@ -1062,30 +1161,50 @@ impl SwarmState {
     ) -> Result<Option<serde_json::Value>, RpcError> {
         match cmd {
             Command::Hello { name } => {
-                let n = if name.trim().is_empty() { format!("client-{client}") } else { name };
+                let n = if name.trim().is_empty() {
+                    format!("client-{client}")
+                } else {
+                    name
+                };
                 self.clients.insert(client, n.clone());
                 Ok(Some(json!({ "client": n })))
             }
             Command::Snapshot => Ok(Some(to_json(&self.snapshot(now))?)),
             Command::Series { blimp, since_ms } => {
                 let i = self.resolve(&blimp)?;
-                let pts: Vec<_> = self.blimps[i].series.iter().filter(|p| p.t_ms > since_ms).copied().collect();
+                let pts: Vec<_> = self.blimps[i]
+                    .series
+                    .iter()
+                    .filter(|p| p.t_ms > since_ms)
+                    .copied()
+                    .collect();
                 Ok(Some(to_json(&pts)?))
             }
             Command::Events { since_ms } => {
-                let ev: Vec<_> = self.events.iter().filter(|e| e.t_ms > since_ms).cloned().collect();
+                let ev: Vec<_> = self
+                    .events
+                    .iter()
+                    .filter(|e| e.t_ms > since_ms)
+                    .cloned()
+                    .collect();
                 Ok(Some(to_json(&ev)?))
             }
             Command::RosterList => Ok(Some(to_json(&self.roster_entries())?)),
             Command::RosterAdd { mac, name } => {
                 let Some(&i) = self.index.get(&mac) else {
-                    return Err(RpcError::new(codes::UNKNOWN_BLIMP, format!("blimp {mac} has not been heard")));
+                    return Err(RpcError::new(
+                        codes::UNKNOWN_BLIMP,
+                        format!("blimp {mac} has not been heard"),
+                    ));
                 };
                 if self.roster.by_mac(&mac).is_some() {
-                    return Err(RpcError::invalid_params(format!("{mac} is already in the roster")));
+                    return Err(RpcError::invalid_params(format!(
+                        "{mac} is already in the roster"
+                    )));
                 }
                 let id = match self.blimps[i].heard_id.filter(|id| {
-                    mochi_proto::ids::is_blimp_id(*id) && self.roster.members.iter().all(|m| m.id != *id)
+                    mochi_proto::ids::is_blimp_id(*id)
+                        && self.roster.members.iter().all(|m| m.id != *id)
                 }) {
                     Some(id) => id,
                     None => self
@@ -1094,16 +1213,39 @@ impl SwarmState {
                         .ok_or_else(|| RpcError::new(codes::INTERNAL_ERROR, "no free radio id"))?,
                 };
                 let name = name.unwrap_or_else(|| format!("blimp-{id:02}"));
-                let channel = self.links.iter().find_map(|l| l.hello.map(|h| h.channel)).unwrap_or(1);
-                let m = Member { name: name.clone(), id, mac, channel };
-                self.roster.add(m.clone()).map_err(RpcError::invalid_params)?;
+                let channel = self
+                    .links
+                    .iter()
+                    .find_map(|l| l.hello.map(|h| h.channel))
+                    .unwrap_or(1);
+                let m = Member {
+                    name: name.clone(),
+                    id,
+                    mac,
+                    channel,
+                };
+                self.roster
+                    .add(m.clone())
+                    .map_err(RpcError::invalid_params)?;
                 let b = &mut self.blimps[i];
                 b.name = Some(name.clone());
                 b.id = Some(id);
                 b.channel = Some(channel);
                 out.push(Output::RosterChanged);
-                self.event(now, "info", Some(name.clone()), "adopted", format!("{mac} adopted as {name} (id {id})"), out);
-                Ok(Some(to_json(&api::RosterEntry { name, id, mac: mac.to_string(), channel })?))
+                self.event(
+                    now,
+                    "info",
+                    Some(name.clone()),
+                    "adopted",
+                    format!("{mac} adopted as {name} (id {id})"),
+                    out,
+                );
+                Ok(Some(to_json(&api::RosterEntry {
+                    name,
+                    id,
+                    mac: mac.to_string(),
+                    channel,
+                })?))
             }
             Command::SetMode { blimp, mode } => {
                 if mode == Mode::Manual {
@@ -1130,7 +1272,11 @@ impl SwarmState {
             Command::Land { blimp } => {
                 self.can_transmit()?;
                 let all = blimp.trim() == "all";
-                let targets = if all { (0..self.blimps.len()).collect() } else { vec![self.resolve(&blimp)?] };
+                let targets = if all {
+                    (0..self.blimps.len()).collect()
+                } else {
+                    vec![self.resolve(&blimp)?]
+                };
                 if all {
                     self.send_broadcast(Body::Land(LandScope::All), out);
                 }
@@ -1142,7 +1288,14 @@ impl SwarmState {
                     if let Some(l) = self.blimps[i].lease.take() {
                         self.lease_ended(i, &l, "landing", now, out);
                     }
-                    self.start_cmd(i, g, Body::Land(LandScope::One), Expect::Mode(Mode::Land), now, out);
+                    self.start_cmd(
+                        i,
+                        g,
+                        Body::Land(LandScope::One),
+                        Expect::Mode(Mode::Land),
+                        now,
+                        out,
+                    );
                 }
                 Ok(None)
             }
@@ -1158,7 +1311,10 @@ impl SwarmState {
             Command::ManualTake { blimp } => {
                 self.can_transmit()?;
                 if !self.caps.leases {
-                    return Err(RpcError::new(codes::UNSUPPORTED, "this link has no Manual leases"));
+                    return Err(RpcError::new(
+                        codes::UNSUPPORTED,
+                        "this link has no Manual leases",
+                    ));
                 }
                 self.refuse_if_latched()?;
                 let i = self.resolve(&blimp)?;
@@ -1167,7 +1323,11 @@ impl SwarmState {
                     if l.client != client {
                         return Err(RpcError::with_data(
                             codes::LEASE_HELD,
-                            format!("{} is held in Manual by {}", self.blimps[i].label(), l.holder),
+                            format!(
+                                "{} is held in Manual by {}",
+                                self.blimps[i].label(),
+                                l.holder
+                            ),
                             json!({ "holder": l.holder }),
                         ));
                     }
@@ -1183,7 +1343,12 @@ impl SwarmState {
                 }
                 // Start from where the blimp is: hold height and yaw, no thrust.
                 let inputs = match self.blimps[i].telemetry {
-                    Some((t, _)) => ManualInputs { height_sp: t.height, yaw_sp: t.yaw, fx: 0.0, aux: 0.0 },
+                    Some((t, _)) => ManualInputs {
+                        height_sp: t.height,
+                        yaw_sp: t.yaw,
+                        fx: 0.0,
+                        aux: 0.0,
+                    },
                     None => ManualInputs::default(),
                 };
                 self.blimps[i].lease = Some(Lease {
@@ -1200,7 +1365,14 @@ impl SwarmState {
                 out.push(Output::Link(Outbound::Pin(self.blimps[i].mac)));
                 self.renew_lease(i, now, out);
                 let l = self.blimps[i].label();
-                self.event(now, "info", Some(l.clone()), "manual_take", format!("{holder} takes {l} into Manual"), out);
+                self.event(
+                    now,
+                    "info",
+                    Some(l.clone()),
+                    "manual_take",
+                    format!("{holder} takes {l} into Manual"),
+                    out,
+                );
                 Ok(None)
             }
             Command::ManualInput { blimp, inputs } => {
@@ -1208,8 +1380,14 @@ impl SwarmState {
                 let label = self.blimps[i].label();
                 match self.blimps[i].lease.as_mut() {
                     Some(l) if l.client == client => {
-                        if !(inputs.height_sp.is_finite() && inputs.yaw_sp.is_finite() && inputs.fx.is_finite() && inputs.aux.is_finite()) {
-                            return Err(RpcError::invalid_params("setpoints must be finite numbers"));
+                        if !(inputs.height_sp.is_finite()
+                            && inputs.yaw_sp.is_finite()
+                            && inputs.fx.is_finite()
+                            && inputs.aux.is_finite())
+                        {
+                            return Err(RpcError::invalid_params(
+                                "setpoints must be finite numbers",
+                            ));
                         }
                         l.inputs = ManualInputs {
                             fx: inputs.fx.clamp(-1.0, 1.0),
@@ -1224,7 +1402,10 @@ impl SwarmState {
                         format!("{label} is held in Manual by {}", l.holder),
                         json!({ "holder": l.holder }),
                     )),
-                    None => Err(RpcError::new(codes::NOT_HOLDER, format!("{label} is not in Manual; manual.take first"))),
+                    None => Err(RpcError::new(
+                        codes::NOT_HOLDER,
+                        format!("{label} is not in Manual; manual.take first"),
+                    )),
                 }
             }
             Command::ManualRelease { blimp, mode } => {
@@ -1239,13 +1420,22 @@ impl SwarmState {
                             json!({ "holder": l.holder }),
                         ));
                     }
-                    None => return Err(RpcError::new(codes::NOT_HOLDER, format!("{label} is not held by this client"))),
+                    None => {
+                        return Err(RpcError::new(
+                            codes::NOT_HOLDER,
+                            format!("{label} is not held by this client"),
+                        ));
+                    }
                 }
                 if let Some(l) = self.blimps[i].lease.take() {
                     self.lease_ended(i, &l, "released", now, out);
                 }
                 self.can_transmit()?;
-                let mode = if mode == Mode::Manual { Mode::Auto } else { mode };
+                let mode = if mode == Mode::Manual {
+                    Mode::Auto
+                } else {
+                    mode
+                };
                 let g = self.new_group(Some(req), true, 1);
                 self.start_cmd(i, g, Body::SetMode(mode), Expect::Mode(mode), now, out);
                 Ok(None)
@@ -1257,10 +1447,16 @@ impl SwarmState {
             }
             Command::EstopRelease => {
                 self.can_transmit()?;
-                if let Some(op) = self.estop.take() {
-                    if let Some(r) = op.req {
-                        out.push(Output::Reply { req: r, result: Err(RpcError::new(codes::BUSY, "e-stop released before every blimp confirmed")) });
-                    }
+                if let Some(op) = self.estop.take()
+                    && let Some(r) = op.req
+                {
+                    out.push(Output::Reply {
+                        req: r,
+                        result: Err(RpcError::new(
+                            codes::BUSY,
+                            "e-stop released before every blimp confirmed",
+                        )),
+                    });
                 }
                 self.estop_latched = false;
                 let n = self.blimps.len();
@@ -1268,13 +1464,27 @@ impl SwarmState {
                     b.estop = EstopMark::None;
                 }
                 self.send_broadcast(Body::EStop(EStopAction::Release), out);
-                self.event(now, "warn", None, "estop_release", "e-stop released".into(), out);
+                self.event(
+                    now,
+                    "warn",
+                    None,
+                    "estop_release",
+                    "e-stop released".into(),
+                    out,
+                );
                 if n == 0 {
                     return Ok(Some(json!([])));
                 }
                 let g = self.new_group(Some(req), false, n);
                 for i in 0..n {
-                    self.start_cmd(i, g, Body::EStop(EStopAction::Release), Expect::Released, now, out);
+                    self.start_cmd(
+                        i,
+                        g,
+                        Body::EStop(EStopAction::Release),
+                        Expect::Released,
+                        now,
+                        out,
+                    );
                 }
                 Ok(None)
             }
@@ -1283,7 +1493,10 @@ impl SwarmState {
                 if !matches!(plan, ParamPlan::Get { .. }) {
                     self.can_transmit()?;
                 } else if !self.caps.transmit {
-                    return Err(RpcError::new(codes::UNSUPPORTED, "this link cannot transmit (replay)"));
+                    return Err(RpcError::new(
+                        codes::UNSUPPORTED,
+                        "this link cannot transmit (replay)",
+                    ));
                 }
                 self.start_params(client, req, targets, plan, now, out);
                 Ok(None)
@@ -1293,7 +1506,10 @@ impl SwarmState {
 
     fn refuse_if_latched(&self) -> Result<(), RpcError> {
         if self.estop_latched {
-            Err(RpcError::new(codes::BUSY, "e-stop is latched; release it first"))
+            Err(RpcError::new(
+                codes::BUSY,
+                "e-stop is latched; release it first",
+            ))
         } else {
             Ok(())
         }
@@ -1303,7 +1519,11 @@ impl SwarmState {
         match &self.blimps[i].lease {
             Some(l) if l.client != client => Err(RpcError::with_data(
                 codes::LEASE_HELD,
-                format!("{} is held in Manual by {}", self.blimps[i].label(), l.holder),
+                format!(
+                    "{} is held in Manual by {}",
+                    self.blimps[i].label(),
+                    l.holder
+                ),
                 json!({ "holder": l.holder }),
             )),
             _ => Ok(()),
@@ -1314,7 +1534,12 @@ impl SwarmState {
         self.roster
             .members
             .iter()
-            .map(|m| api::RosterEntry { name: m.name.clone(), id: m.id, mac: m.mac.to_string(), channel: m.channel })
+            .map(|m| api::RosterEntry {
+                name: m.name.clone(),
+                id: m.id,
+                mac: m.mac.to_string(),
+                channel: m.channel,
+            })
             .collect()
     }
 
@@ -1323,15 +1548,42 @@ impl SwarmState {
     fn new_group(&mut self, req: Option<ReqId>, single: bool, waiting: usize) -> u64 {
         let g = self.next_group;
         self.next_group += 1;
-        self.groups.insert(g, Group { req, single, waiting, results: Vec::new() });
+        self.groups.insert(
+            g,
+            Group {
+                req,
+                single,
+                waiting,
+                results: Vec::new(),
+            },
+        );
         g
     }
 
-    fn start_cmd(&mut self, i: usize, group: u64, body: Body, expect: Expect, now: Millis, out: &mut Vec<Output>) {
+    fn start_cmd(
+        &mut self,
+        i: usize,
+        group: u64,
+        body: Body,
+        expect: Expect,
+        now: Millis,
+        out: &mut Vec<Output>,
+    ) {
         // A newer command of the same kind replaces an older one still pending.
         let kind = body.kind();
-        if let Some(p) = self.blimps[i].cmds.iter().position(|c| c.body.kind() == kind) {
-            self.finish_cmd(i, p, false, Some("superseded by a newer command".into()), now, out);
+        if let Some(p) = self.blimps[i]
+            .cmds
+            .iter()
+            .position(|c| c.body.kind() == kind)
+        {
+            self.finish_cmd(
+                i,
+                p,
+                false,
+                Some("superseded by a newer command".into()),
+                now,
+                out,
+            );
         }
         let seq = self.send_new(i, body.clone(), now, out);
         let delay = self.timing.retry_ms.max(1);
@@ -1348,7 +1600,15 @@ impl SwarmState {
         });
     }
 
-    fn finish_cmd(&mut self, i: usize, k: usize, confirmed: bool, detail: Option<String>, now: Millis, out: &mut Vec<Output>) {
+    fn finish_cmd(
+        &mut self,
+        i: usize,
+        k: usize,
+        confirmed: bool,
+        detail: Option<String>,
+        now: Millis,
+        out: &mut Vec<Output>,
+    ) {
         let c = self.blimps[i].cmds.remove(k);
         let r = api::CommandResult {
             blimp: self.blimps[i].label(),
@@ -1359,22 +1619,28 @@ impl SwarmState {
         };
         if !confirmed {
             let l = self.blimps[i].label();
-            self.event(now, "warn", Some(l.clone()), "unconfirmed", format!("{l}: {:?} not confirmed", c.body.kind()), out);
+            self.event(
+                now,
+                "warn",
+                Some(l.clone()),
+                "unconfirmed",
+                format!("{l}: {:?} not confirmed", c.body.kind()),
+                out,
+            );
         }
         if let Some(g) = self.groups.get_mut(&c.group) {
             g.results.push(r);
             g.waiting = g.waiting.saturating_sub(1);
-            if g.waiting == 0 {
-                if let Some(g) = self.groups.remove(&c.group) {
-                    if let Some(req) = g.req {
-                        let v = if g.single {
-                            g.results.first().map(to_json).unwrap_or(Ok(json!(null)))
-                        } else {
-                            to_json(&g.results)
-                        };
-                        out.push(Output::Reply { req, result: v });
-                    }
-                }
+            if g.waiting == 0
+                && let Some(g) = self.groups.remove(&c.group)
+                && let Some(req) = g.req
+            {
+                let v = if g.single {
+                    g.results.first().map(to_json).unwrap_or(Ok(json!(null)))
+                } else {
+                    to_json(&g.results)
+                };
+                out.push(Output::Reply { req, result: v });
             }
         }
     }
@@ -1382,8 +1648,14 @@ impl SwarmState {
     // ---- leases ------------------------------------------------------------------------
 
     fn renew_lease(&mut self, i: usize, now: Millis, out: &mut Vec<Output>) {
-        let Some(l) = &self.blimps[i].lease else { return };
-        let body = Body::Control(Control { mode: Some(Mode::Manual), manual: l.inputs, lease_ms: self.timing.lease_ms });
+        let Some(l) = &self.blimps[i].lease else {
+            return;
+        };
+        let body = Body::Control(Control {
+            mode: Some(Mode::Manual),
+            manual: l.inputs,
+            lease_ms: self.timing.lease_ms,
+        });
         let seq = self.send_new(i, body, now, out);
         if let Some(l) = self.blimps[i].lease.as_mut() {
             l.last_sent = Some(now);
@@ -1397,20 +1669,39 @@ impl SwarmState {
     fn lease_ended(&mut self, i: usize, l: &Lease, why: &str, now: Millis, out: &mut Vec<Output>) {
         out.push(Output::Link(Outbound::Unpin(self.blimps[i].mac)));
         if let Some(req) = l.take_req {
-            out.push(Output::Reply { req, result: Err(RpcError::new(codes::TIMEOUT, format!("lease ended ({why}) before the blimp confirmed"))) });
+            out.push(Output::Reply {
+                req,
+                result: Err(RpcError::new(
+                    codes::TIMEOUT,
+                    format!("lease ended ({why}) before the blimp confirmed"),
+                )),
+            });
         }
         let label = self.blimps[i].label();
-        self.event(now, "info", Some(label.clone()), "manual_end", format!("{label}: Manual lease of {} ended ({why})", l.holder), out);
+        self.event(
+            now,
+            "info",
+            Some(label.clone()),
+            "manual_end",
+            format!("{label}: Manual lease of {} ended ({why})", l.holder),
+            out,
+        );
     }
 
     fn on_client_gone(&mut self, c: ClientId, now: Millis, out: &mut Vec<Output>) {
         self.clients.remove(&c);
         for i in 0..self.blimps.len() {
-            if self.blimps[i].lease.as_ref().is_some_and(|l| l.client == c) {
-                if let Some(mut l) = self.blimps[i].lease.take() {
-                    l.take_req = None;
-                    self.lease_ended(i, &l, "client disconnected; the blimp holds height when its lease lapses", now, out);
-                }
+            if self.blimps[i].lease.as_ref().is_some_and(|l| l.client == c)
+                && let Some(mut l) = self.blimps[i].lease.take()
+            {
+                l.take_req = None;
+                self.lease_ended(
+                    i,
+                    &l,
+                    "client disconnected; the blimp holds height when its lease lapses",
+                    now,
+                    out,
+                );
             }
         }
     }
@@ -1418,10 +1709,13 @@ impl SwarmState {
     // ---- e-stop ------------------------------------------------------------------------
 
     fn start_estop(&mut self, req: Option<ReqId>, now: Millis, out: &mut Vec<Output>) {
-        if let Some(op) = self.estop.take() {
-            if let Some(r) = op.req {
-                out.push(Output::Reply { req: r, result: Err(RpcError::new(codes::BUSY, "superseded by a new e-stop")) });
-            }
+        if let Some(op) = self.estop.take()
+            && let Some(r) = op.req
+        {
+            out.push(Output::Reply {
+                req: r,
+                result: Err(RpcError::new(codes::BUSY, "superseded by a new e-stop")),
+            });
         }
         self.estop_latched = true;
         let burst = self.timing.estop_burst.max(1);
@@ -1438,10 +1732,29 @@ impl SwarmState {
             }
             let seq = self.send_new(i, Body::EStop(EStopAction::Latch), now, out);
             let delay = self.timing.retry_ms.max(1);
-            self.blimps[i].estop = EstopMark::Pending { seq, attempts: 1, delay, next_at: now + delay };
+            self.blimps[i].estop = EstopMark::Pending {
+                seq,
+                attempts: 1,
+                delay,
+                next_at: now + delay,
+            };
         }
-        self.estop = Some(EstopOp { req, deadline: now + self.timing.estop_deadline_ms, burst });
-        self.event(now, "error", None, "estop", format!("E-STOP ALL: {burst} broadcast frames, confirming {} blimps", self.blimps.len()), out);
+        self.estop = Some(EstopOp {
+            req,
+            deadline: now + self.timing.estop_deadline_ms,
+            burst,
+        });
+        self.event(
+            now,
+            "error",
+            None,
+            "estop",
+            format!(
+                "E-STOP ALL: {burst} broadcast frames, confirming {} blimps",
+                self.blimps.len()
+            ),
+            out,
+        );
         self.estop_progress(now, out);
     }
 
@@ -1455,11 +1768,18 @@ impl SwarmState {
                 }
             }
         }
-        if self.blimps.iter().any(|b| matches!(b.estop, EstopMark::Pending { .. })) {
+        if self
+            .blimps
+            .iter()
+            .any(|b| matches!(b.estop, EstopMark::Pending { .. }))
+        {
             return;
         }
         let Some(op) = self.estop.take() else { return };
-        let mut rep = api::EstopReport { burst: op.burst, ..Default::default() };
+        let mut rep = api::EstopReport {
+            burst: op.burst,
+            ..Default::default()
+        };
         for b in &self.blimps {
             match b.estop {
                 EstopMark::Confirmed => rep.confirmed.push(b.label()),
@@ -1467,22 +1787,54 @@ impl SwarmState {
                 _ => {}
             }
         }
-        let msg = format!("e-stop: {} confirmed, {} unreachable{}", rep.confirmed.len(), rep.unreachable.len(),
-            if rep.unreachable.is_empty() { String::new() } else { format!(" ({})", rep.unreachable.join(", ")) });
-        let lvl = if rep.unreachable.is_empty() { "warn" } else { "error" };
+        let msg = format!(
+            "e-stop: {} confirmed, {} unreachable{}",
+            rep.confirmed.len(),
+            rep.unreachable.len(),
+            if rep.unreachable.is_empty() {
+                String::new()
+            } else {
+                format!(" ({})", rep.unreachable.join(", "))
+            }
+        );
+        let lvl = if rep.unreachable.is_empty() {
+            "warn"
+        } else {
+            "error"
+        };
         self.event(now, lvl, None, "estop_report", msg, out);
         if let Some(req) = op.req {
-            out.push(Output::Reply { req, result: to_json(&rep) });
+            out.push(Output::Reply {
+                req,
+                result: to_json(&rep),
+            });
         }
     }
 
     // ---- parameters --------------------------------------------------------------------
 
-    fn start_params(&mut self, client: ClientId, req: ReqId, targets: Vec<usize>, plan: ParamPlan, now: Millis, out: &mut Vec<Output>) {
+    fn start_params(
+        &mut self,
+        client: ClientId,
+        req: ReqId,
+        targets: Vec<usize>,
+        plan: ParamPlan,
+        now: Millis,
+        out: &mut Vec<Output>,
+    ) {
         let op = self.next_op;
         self.next_op += 1;
         let macs: Vec<Mac> = targets.iter().map(|&i| self.blimps[i].mac).collect();
-        self.ops.insert(op, ParamOp { req, client, macs, plan, results: BTreeMap::new() });
+        self.ops.insert(
+            op,
+            ParamOp {
+                req,
+                client,
+                macs,
+                plan,
+                results: BTreeMap::new(),
+            },
+        );
         if targets.is_empty() {
             self.finish_op_if_done(op, out);
             return;
@@ -1521,7 +1873,14 @@ impl SwarmState {
                 }
                 ParamPlan::RevertStored => steps.push_back(Step::Revert),
             }
-            self.blimps[i].job = Some(ParamJob { op, steps, inflight: None, attempts: 0, started: now, reading });
+            self.blimps[i].job = Some(ParamJob {
+                op,
+                steps,
+                inflight: None,
+                attempts: 0,
+                started: now,
+                reading,
+            });
             self.progress(i, op, "set", out);
             self.advance_job(i, now, out);
             return;
@@ -1545,14 +1904,18 @@ impl SwarmState {
 
     /// Send the job's current step (if none in flight), or finish the job.
     fn advance_job(&mut self, i: usize, now: Millis, out: &mut Vec<Output>) {
-        let Some(job) = &self.blimps[i].job else { return };
+        let Some(job) = &self.blimps[i].job else {
+            return;
+        };
         if job.inflight.is_some() {
             return;
         }
         let Some(step) = job.steps.front().cloned() else {
             let op = job.op;
             let outcome = match self.ops.get(&op).map(|o| &o.plan) {
-                Some(ParamPlan::Set { commit: true, .. }) | Some(ParamPlan::RevertStored) => api::Outcome::Committed,
+                Some(ParamPlan::Set { commit: true, .. }) | Some(ParamPlan::RevertStored) => {
+                    api::Outcome::Committed
+                }
                 _ => api::Outcome::Applied,
             };
             self.end_job(i, outcome, "done", None, now, out);
@@ -1565,7 +1928,14 @@ impl SwarmState {
             Step::Revert => Body::ParamRevert,
             Step::Confirm { until, .. } => {
                 if now >= until {
-                    self.end_job(i, api::Outcome::Failed, "confirm", Some("no heartbeat confirmed the stored values".into()), now, out);
+                    self.end_job(
+                        i,
+                        api::Outcome::Failed,
+                        "confirm",
+                        Some("no heartbeat confirmed the stored values".into()),
+                        now,
+                        out,
+                    );
                 }
                 return;
             }
@@ -1574,7 +1944,11 @@ impl SwarmState {
         let t = self.timing.param_timeout_ms.max(1);
         if let Some(job) = self.blimps[i].job.as_mut() {
             job.attempts += 1;
-            job.inflight = Some(Inflight { seq, attempts: 1, next_at: now + t });
+            job.inflight = Some(Inflight {
+                seq,
+                attempts: 1,
+                next_at: now + t,
+            });
         }
     }
 
@@ -1583,10 +1957,10 @@ impl SwarmState {
         if let Some(job) = self.blimps[i].job.as_mut() {
             let old = job.steps.pop_front();
             job.inflight = None;
-            if let (Some(o), Some(n)) = (old, job.steps.front()) {
-                if o.stage() != n.stage() {
-                    stage_change = Some((job.op, n.stage()));
-                }
+            if let (Some(o), Some(n)) = (old, job.steps.front())
+                && o.stage() != n.stage()
+            {
+                stage_change = Some((job.op, n.stage()));
             }
         }
         if let Some((op, st)) = stage_change {
@@ -1595,8 +1969,18 @@ impl SwarmState {
         self.advance_job(i, now, out);
     }
 
-    fn end_job(&mut self, i: usize, outcome: api::Outcome, stage: &str, reason: Option<String>, now: Millis, out: &mut Vec<Output>) {
-        let Some(job) = self.blimps[i].job.take() else { return };
+    fn end_job(
+        &mut self,
+        i: usize,
+        outcome: api::Outcome,
+        stage: &str,
+        reason: Option<String>,
+        now: Millis,
+        out: &mut Vec<Output>,
+    ) {
+        let Some(job) = self.blimps[i].job.take() else {
+            return;
+        };
         let b = &self.blimps[i];
         let stored_hash = b.hb.map(|h| format!("{:08x}", h.stored_hash));
         if outcome == api::Outcome::Committed {
@@ -1620,7 +2004,17 @@ impl SwarmState {
             o.results.insert(mac, r);
         }
         if outcome == api::Outcome::Failed || outcome == api::Outcome::NotCommitted {
-            self.event(now, "warn", Some(label.clone()), "param_failed", format!("{label}: parameters {stage}: {}", reason.unwrap_or_default()), out);
+            self.event(
+                now,
+                "warn",
+                Some(label.clone()),
+                "param_failed",
+                format!(
+                    "{label}: parameters {stage}: {}",
+                    reason.unwrap_or_default()
+                ),
+                out,
+            );
         }
         self.progress(i, job.op, stage, out);
         self.finish_op_if_done(job.op, out);
@@ -1628,16 +2022,23 @@ impl SwarmState {
     }
 
     fn finish_op_if_done(&mut self, op: u64, out: &mut Vec<Output>) {
-        let done = self.ops.get(&op).is_some_and(|o| o.results.len() >= o.macs.len());
+        let done = self
+            .ops
+            .get(&op)
+            .is_some_and(|o| o.results.len() >= o.macs.len());
         if !done {
             return;
         }
-        let Some(o) = self.ops.remove(&op) else { return };
+        let Some(o) = self.ops.remove(&op) else {
+            return;
+        };
         let result = match &o.plan {
             ParamPlan::Get { ids } => {
                 let mut v = Vec::new();
                 for mac in &o.macs {
-                    let Some(&i) = self.index.get(mac) else { continue };
+                    let Some(&i) = self.index.get(mac) else {
+                        continue;
+                    };
                     let b = &self.blimps[i];
                     let r = o.results.get(mac);
                     let failed = r.is_some_and(|r| r.outcome == api::Outcome::Failed);
@@ -1654,7 +2055,11 @@ impl SwarmState {
                     v.push(api::BlimpParams {
                         blimp: b.label(),
                         entries,
-                        error: if failed { r.and_then(|r| r.reason.clone()) } else { None },
+                        error: if failed {
+                            r.and_then(|r| r.reason.clone())
+                        } else {
+                            None
+                        },
                     });
                 }
                 to_json(&v)
@@ -1673,8 +2078,19 @@ impl SwarmState {
     }
 
     #[allow(clippy::too_many_arguments)]
-    fn on_param_value(&mut self, i: usize, id: u16, bank: Bank, value: Value, result: ParamResult, now: Millis, out: &mut Vec<Output>) {
-        let Some(job) = &self.blimps[i].job else { return };
+    fn on_param_value(
+        &mut self,
+        i: usize,
+        id: u16,
+        bank: Bank,
+        value: Value,
+        result: ParamResult,
+        now: Millis,
+        out: &mut Vec<Output>,
+    ) {
+        let Some(job) = &self.blimps[i].job else {
+            return;
+        };
         if job.inflight.is_none() {
             return;
         }
@@ -1686,13 +2102,22 @@ impl SwarmState {
                     ParamResult::Ok | ParamResult::Busy => {} // stale echo or busy: the retry timer resends
                     r => {
                         let name = mochi_params::def(id).map(|d| d.name).unwrap_or("?");
-                        self.end_job(i, api::Outcome::Failed, "set", Some(format!("{name}: {}", param_result_text(r))), now, out);
+                        self.end_job(
+                            i,
+                            api::Outcome::Failed,
+                            "set",
+                            Some(format!("{name}: {}", param_result_text(r))),
+                            now,
+                            out,
+                        );
                     }
                 }
             }
             Some(Step::Get(gid, gbank)) if *gid == id && *gbank == bank => {
                 let want = match self.ops.get(&job.op).map(|o| &o.plan) {
-                    Some(ParamPlan::Set { values, .. }) => values.iter().find(|(x, _)| *x == id).map(|(_, v)| *v),
+                    Some(ParamPlan::Set { values, .. }) => {
+                        values.iter().find(|(x, _)| *x == id).map(|(_, v)| *v)
+                    }
                     _ => None,
                 };
                 match (result, want) {
@@ -1711,7 +2136,14 @@ impl SwarmState {
                     (ParamResult::Busy, _) => {}
                     (r, _) => {
                         let name = mochi_params::def(id).map(|d| d.name).unwrap_or("?");
-                        self.end_job(i, api::Outcome::Failed, "verify", Some(format!("{name}: {}", param_result_text(r))), now, out);
+                        self.end_job(
+                            i,
+                            api::Outcome::Failed,
+                            "verify",
+                            Some(format!("{name}: {}", param_result_text(r))),
+                            now,
+                            out,
+                        );
                     }
                 }
             }
@@ -1719,9 +2151,21 @@ impl SwarmState {
         }
     }
 
-    fn on_commit_result(&mut self, i: usize, result: ParamResult, _stored_hash: u32, h: &Header, now: Millis, out: &mut Vec<Output>) {
-        let Some(job) = &self.blimps[i].job else { return };
-        if job.inflight.is_none() || !matches!(job.steps.front(), Some(Step::Commit) | Some(Step::Revert)) {
+    fn on_commit_result(
+        &mut self,
+        i: usize,
+        result: ParamResult,
+        _stored_hash: u32,
+        h: &Header,
+        now: Millis,
+        out: &mut Vec<Output>,
+    ) {
+        let Some(job) = &self.blimps[i].job else {
+            return;
+        };
+        if job.inflight.is_none()
+            || !matches!(job.steps.front(), Some(Step::Commit) | Some(Step::Revert))
+        {
             return;
         }
         let stage = job.steps.front().map(Step::stage).unwrap_or("commit");
@@ -1731,7 +2175,11 @@ impl SwarmState {
                 if let Some(job) = self.blimps[i].job.as_mut() {
                     job.steps.pop_front();
                     job.inflight = None;
-                    job.steps.push_front(Step::Confirm { epoch: h.epoch, counter: h.counter, until });
+                    job.steps.push_front(Step::Confirm {
+                        epoch: h.epoch,
+                        counter: h.counter,
+                        until,
+                    });
                     let op = job.op;
                     self.progress(i, op, "confirm", out);
                 }
@@ -1739,15 +2187,34 @@ impl SwarmState {
             }
             ParamResult::Busy => {}
             ParamResult::NotSafe => {
-                let st = self.blimps[i].hb.map(|h| state_name(h.state)).unwrap_or("unknown");
+                let st = self.blimps[i]
+                    .hb
+                    .map(|h| state_name(h.state))
+                    .unwrap_or("unknown");
                 self.end_job(i, api::Outcome::NotCommitted, stage, Some(format!("not in a safe state ({st}): values are active but not stored; land it and push again")), now, out);
             }
-            r => self.end_job(i, api::Outcome::Failed, stage, Some(param_result_text(r).into()), now, out),
+            r => self.end_job(
+                i,
+                api::Outcome::Failed,
+                stage,
+                Some(param_result_text(r).into()),
+                now,
+                out,
+            ),
         }
     }
 
-    fn on_param_heartbeat(&mut self, i: usize, hb: &Heartbeat, h: &Header, now: Millis, out: &mut Vec<Output>) {
-        let Some(job) = &self.blimps[i].job else { return };
+    fn on_param_heartbeat(
+        &mut self,
+        i: usize,
+        hb: &Heartbeat,
+        h: &Header,
+        now: Millis,
+        out: &mut Vec<Output>,
+    ) {
+        let Some(job) = &self.blimps[i].job else {
+            return;
+        };
         if let Some(Step::Confirm { epoch, counter, .. }) = job.steps.front() {
             let newer = (h.epoch, h.counter) > (*epoch, *counter);
             if newer {
@@ -1755,8 +2222,17 @@ impl SwarmState {
                     self.blimps[i].expected_hash = Some(hb.stored_hash);
                     self.step_done(i, now, out);
                 } else {
-                    self.end_job(i, api::Outcome::Failed, "confirm", Some(format!(
-                        "stored hash {:08x} differs from active hash {:08x} after the commit", hb.stored_hash, hb.active_hash)), now, out);
+                    self.end_job(
+                        i,
+                        api::Outcome::Failed,
+                        "confirm",
+                        Some(format!(
+                            "stored hash {:08x} differs from active hash {:08x} after the commit",
+                            hb.stored_hash, hb.active_hash
+                        )),
+                        now,
+                        out,
+                    );
                 }
             }
         }
@@ -1773,29 +2249,47 @@ impl SwarmState {
             if self.blimps[i].online && !online {
                 self.blimps[i].online = false;
                 let l = self.blimps[i].label();
-                self.event(now, "warn", Some(l.clone()), "left", format!("{l} not heard for {} ms", t.offline_ms), out);
+                self.event(
+                    now,
+                    "warn",
+                    Some(l.clone()),
+                    "left",
+                    format!("{l} not heard for {} ms", t.offline_ms),
+                    out,
+                );
             }
             // Resolve tx ack accounting of old frames.
             {
                 let b = &mut self.blimps[i];
-                while b.sent.front().is_some_and(|s| now.saturating_sub(s.at) > 1000) {
+                while b
+                    .sent
+                    .front()
+                    .is_some_and(|s| now.saturating_sub(s.at) > 1000)
+                {
                     if let Some(s) = b.sent.pop_front() {
-                        if s.acked { b.tx_acked += 1 } else { b.tx_lost += 1 }
+                        if s.acked {
+                            b.tx_acked += 1
+                        } else {
+                            b.tx_lost += 1
+                        }
                     }
                 }
             }
             // Lease renewal.
-            let renew = self.blimps[i].lease.as_ref().map(|l| l.last_sent.is_none_or(|s| now.saturating_sub(s) >= t.lease_renew_ms));
+            let renew = self.blimps[i].lease.as_ref().map(|l| {
+                l.last_sent
+                    .is_none_or(|s| now.saturating_sub(s) >= t.lease_renew_ms)
+            });
             if renew == Some(true) {
                 self.renew_lease(i, now, out);
             }
-            let take_timeout = self.blimps[i].lease.as_ref().is_some_and(|l| l.take_req.is_some() && now.saturating_sub(l.started) >= t.command_deadline_ms);
-            if take_timeout {
-                if let Some(l) = self.blimps[i].lease.as_mut() {
-                    let req = l.take_req.take();
-                    let started = l.started;
-                    self.reply_take(i, req, false, now - started, out);
-                }
+            let take_timeout = self.blimps[i].lease.as_ref().is_some_and(|l| {
+                l.take_req.is_some() && now.saturating_sub(l.started) >= t.command_deadline_ms
+            });
+            if take_timeout && let Some(l) = self.blimps[i].lease.as_mut() {
+                let req = l.take_req.take();
+                let started = l.started;
+                self.reply_take(i, req, false, now - started, out);
             }
             // Command retries.
             let mut k = 0;
@@ -1817,29 +2311,66 @@ impl SwarmState {
                 k += 1;
             }
             // E-stop confirmations with per-blimp backoff.
-            if let EstopMark::Pending { seq, attempts, delay, next_at } = self.blimps[i].estop.clone() {
-                if now >= next_at && self.estop.is_some() {
-                    self.send_seq(i, Body::EStop(EStopAction::Latch), seq, now, out);
-                    let d = (delay * 2).min(t.retry_max_ms.max(1));
-                    self.blimps[i].estop = EstopMark::Pending { seq, attempts: attempts + 1, delay: d, next_at: now + d };
-                }
+            if let EstopMark::Pending {
+                seq,
+                attempts,
+                delay,
+                next_at,
+            } = self.blimps[i].estop.clone()
+                && now >= next_at
+                && self.estop.is_some()
+            {
+                self.send_seq(i, Body::EStop(EStopAction::Latch), seq, now, out);
+                let d = (delay * 2).min(t.retry_max_ms.max(1));
+                self.blimps[i].estop = EstopMark::Pending {
+                    seq,
+                    attempts: attempts + 1,
+                    delay: d,
+                    next_at: now + d,
+                };
             }
             // Parameter retries.
             let retry = self.blimps[i].job.as_ref().and_then(|j| {
                 if let Some(Step::Confirm { until, .. }) = j.steps.front() {
                     return if now >= *until { Some(None) } else { None };
                 }
-                j.inflight.as_ref().filter(|f| now >= f.next_at).map(|f| Some((f.seq, f.attempts)))
+                j.inflight
+                    .as_ref()
+                    .filter(|f| now >= f.next_at)
+                    .map(|f| Some((f.seq, f.attempts)))
             });
             match retry {
                 Some(None) => {
-                    self.end_job(i, api::Outcome::Failed, "confirm", Some("no heartbeat confirmed the stored hash".into()), now, out);
+                    self.end_job(
+                        i,
+                        api::Outcome::Failed,
+                        "confirm",
+                        Some("no heartbeat confirmed the stored hash".into()),
+                        now,
+                        out,
+                    );
                 }
                 Some(Some((seq, attempts))) => {
                     if attempts >= t.param_attempts {
-                        let stage = self.blimps[i].job.as_ref().and_then(|j| j.steps.front()).map(Step::stage).unwrap_or("set");
-                        self.end_job(i, api::Outcome::Failed, stage, Some(format!("no answer after {attempts} attempts")), now, out);
-                    } else if let Some(step) = self.blimps[i].job.as_ref().and_then(|j| j.steps.front().cloned()) {
+                        let stage = self.blimps[i]
+                            .job
+                            .as_ref()
+                            .and_then(|j| j.steps.front())
+                            .map(Step::stage)
+                            .unwrap_or("set");
+                        self.end_job(
+                            i,
+                            api::Outcome::Failed,
+                            stage,
+                            Some(format!("no answer after {attempts} attempts")),
+                            now,
+                            out,
+                        );
+                    } else if let Some(step) = self.blimps[i]
+                        .job
+                        .as_ref()
+                        .and_then(|j| j.steps.front().cloned())
+                    {
                         let body = match step {
                             Step::Set(id, value) => Body::ParamSet { id, value },
                             Step::Get(id, bank) => Body::ParamGet { id, bank },
@@ -1848,7 +2379,8 @@ impl SwarmState {
                             Step::Confirm { .. } => Body::Ack,
                         };
                         self.send_seq(i, body, seq, now, out);
-                        let back = (t.param_timeout_ms.max(1) << attempts.min(3)).min(t.retry_max_ms.max(t.param_timeout_ms));
+                        let back = (t.param_timeout_ms.max(1) << attempts.min(3))
+                            .min(t.retry_max_ms.max(t.param_timeout_ms));
                         if let Some(job) = self.blimps[i].job.as_mut() {
                             job.attempts += 1;
                             if let Some(f) = job.inflight.as_mut() {
@@ -1886,7 +2418,9 @@ impl SwarmState {
                     error: l.error.clone(),
                     dongle_mac: l.hello.map(|h| h.mac.to_string()),
                     channel: l.hello.map(|h| h.channel),
-                    firmware: l.hello.map(|h| format!("{}.{}.{}", h.fw_version.0, h.fw_version.1, h.fw_version.2)),
+                    firmware: l.hello.map(|h| {
+                        format!("{}.{}.{}", h.fw_version.0, h.fw_version.1, h.fw_version.2)
+                    }),
                     connects: l.connects,
                     capabilities: self.caps,
                 })
@@ -1961,7 +2495,11 @@ impl SwarmState {
             }),
             link: api::LinkHealth {
                 rx_loss: b.rx.loss(),
-                tx_loss: if b.acks_seen && tx_total > 0 { b.tx_lost as f32 / tx_total as f32 } else { 0.0 },
+                tx_loss: if b.acks_seen && tx_total > 0 {
+                    b.tx_lost as f32 / tx_total as f32
+                } else {
+                    0.0
+                },
                 rssi: b.rssi,
                 mac_fail: b.mac_fail,
                 rx_frames: b.rx.received,
@@ -1998,7 +2536,11 @@ impl SwarmState {
 
     /// The MAC of every blimp with a lease held by `client`.
     pub fn leases_of(&self, client: ClientId) -> Vec<Mac> {
-        self.blimps.iter().filter(|b| b.lease.as_ref().is_some_and(|l| l.client == client)).map(|b| b.mac).collect()
+        self.blimps
+            .iter()
+            .filter(|b| b.lease.as_ref().is_some_and(|l| l.client == client))
+            .map(|b| b.mac)
+            .collect()
     }
 }
 

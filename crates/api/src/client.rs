@@ -69,10 +69,12 @@ impl Notifications {
 impl Client {
     /// Connect to the socket at `path`.
     pub async fn connect(path: &Path) -> Result<(Client, Notifications), ClientError> {
-        let stream = UnixStream::connect(path).await.map_err(|source| ClientError::Connect {
-            path: path.display().to_string(),
-            source,
-        })?;
+        let stream = UnixStream::connect(path)
+            .await
+            .map_err(|source| ClientError::Connect {
+                path: path.display().to_string(),
+                source,
+            })?;
         Ok(Self::from_stream(stream))
     }
 
@@ -178,7 +180,11 @@ impl Client {
 
     /// `client.hello`: name this client.
     pub async fn hello(&self, name: &str) -> Result<Value, ClientError> {
-        self.call(name::CLIENT_HELLO, &methods::HelloParams { name: name.into() }).await
+        self.call(
+            name::CLIENT_HELLO,
+            &methods::HelloParams { name: name.into() },
+        )
+        .await
     }
     /// `station.info`.
     pub async fn info(&self) -> Result<StationInfo, ClientError> {
@@ -190,33 +196,75 @@ impl Client {
     }
     /// `swarm.subscribe`.
     pub async fn subscribe(&self, rate_hz: f32, events: bool) -> Result<u64, ClientError> {
-        let s: methods::Subscription =
-            self.call(name::SUBSCRIBE, &methods::SubscribeParams { rate_hz, events }).await?;
+        let s: methods::Subscription = self
+            .call(
+                name::SUBSCRIBE,
+                &methods::SubscribeParams { rate_hz, events },
+            )
+            .await?;
         Ok(s.subscription)
     }
     /// `swarm.series`.
-    pub async fn series(&self, blimp: &str, since_ms: u64) -> Result<Vec<SeriesPoint>, ClientError> {
-        self.call(name::SERIES, &methods::SeriesParams { blimp: blimp.into(), since_ms }).await
+    pub async fn series(
+        &self,
+        blimp: &str,
+        since_ms: u64,
+    ) -> Result<Vec<SeriesPoint>, ClientError> {
+        self.call(
+            name::SERIES,
+            &methods::SeriesParams {
+                blimp: blimp.into(),
+                since_ms,
+            },
+        )
+        .await
     }
     /// `blimp.set_mode`.
     pub async fn set_mode(&self, blimp: &str, mode: &str) -> Result<CommandResult, ClientError> {
-        self.call(name::SET_MODE, &methods::SetModeParams { blimp: blimp.into(), mode: mode.into() })
-            .await
+        self.call(
+            name::SET_MODE,
+            &methods::SetModeParams {
+                blimp: blimp.into(),
+                mode: mode.into(),
+            },
+        )
+        .await
     }
     /// `blimp.stop`.
     pub async fn stop(&self, blimp: &str) -> Result<CommandResult, ClientError> {
-        self.call(name::STOP, &methods::BlimpParam { blimp: blimp.into() }).await
+        self.call(
+            name::STOP,
+            &methods::BlimpParam {
+                blimp: blimp.into(),
+            },
+        )
+        .await
     }
     /// `blimp.land` (`"all"` lands every blimp).
     pub async fn land(&self, blimp: &str) -> Result<Vec<CommandResult>, ClientError> {
-        self.call(name::LAND, &methods::BlimpParam { blimp: blimp.into() }).await
+        self.call(
+            name::LAND,
+            &methods::BlimpParam {
+                blimp: blimp.into(),
+            },
+        )
+        .await
     }
     /// `manual.take`.
     pub async fn take_manual(&self, blimp: &str) -> Result<CommandResult, ClientError> {
-        self.call(name::MANUAL_TAKE, &methods::BlimpParam { blimp: blimp.into() }).await
+        self.call(
+            name::MANUAL_TAKE,
+            &methods::BlimpParam {
+                blimp: blimp.into(),
+            },
+        )
+        .await
     }
     /// `manual.input` (absolute setpoints).
-    pub async fn manual_input(&self, input: &methods::ManualInputParams) -> Result<(), ClientError> {
+    pub async fn manual_input(
+        &self,
+        input: &methods::ManualInputParams,
+    ) -> Result<(), ClientError> {
         let _: Value = self.call(name::MANUAL_INPUT, input).await?;
         Ok(())
     }
@@ -228,7 +276,10 @@ impl Client {
     ) -> Result<CommandResult, ClientError> {
         self.call(
             name::MANUAL_RELEASE,
-            &methods::ReleaseParams { blimp: blimp.into(), mode: mode.map(Into::into) },
+            &methods::ReleaseParams {
+                blimp: blimp.into(),
+                mode: mode.map(Into::into),
+            },
         )
         .await
     }
@@ -238,10 +289,17 @@ impl Client {
     }
     /// `estop.release`.
     pub async fn estop_release(&self) -> Result<Vec<CommandResult>, ClientError> {
-        self.call(name::ESTOP_RELEASE, &methods::ConfirmParams { confirm: true }).await
+        self.call(
+            name::ESTOP_RELEASE,
+            &methods::ConfirmParams { confirm: true },
+        )
+        .await
     }
     /// `param.push`.
-    pub async fn param_push(&self, p: &methods::ParamPushParams) -> Result<PushReport, ClientError> {
+    pub async fn param_push(
+        &self,
+        p: &methods::ParamPushParams,
+    ) -> Result<PushReport, ClientError> {
         self.call(name::PARAM_PUSH, p).await
     }
     /// `param.set`.
@@ -249,11 +307,17 @@ impl Client {
         self.call(name::PARAM_SET, p).await
     }
     /// `param.get`.
-    pub async fn param_get(&self, p: &methods::ParamGetParams) -> Result<Vec<BlimpParams>, ClientError> {
+    pub async fn param_get(
+        &self,
+        p: &methods::ParamGetParams,
+    ) -> Result<Vec<BlimpParams>, ClientError> {
         self.call(name::PARAM_GET, p).await
     }
     /// `param.diff`.
-    pub async fn param_diff(&self, p: &methods::ParamDiffParams) -> Result<Vec<ParamDiff>, ClientError> {
+    pub async fn param_diff(
+        &self,
+        p: &methods::ParamDiffParams,
+    ) -> Result<Vec<ParamDiff>, ClientError> {
         self.call(name::PARAM_DIFF, p).await
     }
     /// `param.revert`.
@@ -272,10 +336,17 @@ impl Client {
         self.call(name::ROSTER_LIST, &serde_json::json!({})).await
     }
     /// `roster.add`.
-    pub async fn roster_add(&self, mac: &str, name: Option<&str>) -> Result<RosterEntry, ClientError> {
+    pub async fn roster_add(
+        &self,
+        mac: &str,
+        name: Option<&str>,
+    ) -> Result<RosterEntry, ClientError> {
         self.call(
             name::ROSTER_ADD,
-            &methods::RosterAddParams { mac: mac.into(), name: name.map(Into::into) },
+            &methods::RosterAddParams {
+                mac: mac.into(),
+                name: name.map(Into::into),
+            },
         )
         .await
     }

@@ -74,10 +74,16 @@ mod tests {
             serde_json::from_str(r#"{"blimps":["all"],"profile":"kpz = 1.0"}"#).unwrap();
         assert!(p.commit);
         let mut rep = PushReport {
-            results: vec![BlimpResult { outcome: Outcome::Committed, ..Default::default() }],
+            results: vec![BlimpResult {
+                outcome: Outcome::Committed,
+                ..Default::default()
+            }],
         };
         assert!(rep.all_ok());
-        rep.results.push(BlimpResult { outcome: Outcome::NotCommitted, ..Default::default() });
+        rep.results.push(BlimpResult {
+            outcome: Outcome::NotCommitted,
+            ..Default::default()
+        });
         assert!(!rep.all_ok());
     }
 

@@ -73,11 +73,19 @@ pub struct RpcError {
 impl RpcError {
     /// An error without data.
     pub fn new(code: i64, message: impl Into<String>) -> Self {
-        Self { code, message: message.into(), data: None }
+        Self {
+            code,
+            message: message.into(),
+            data: None,
+        }
     }
     /// An error with structured data.
     pub fn with_data(code: i64, message: impl Into<String>, data: Value) -> Self {
-        Self { code, message: message.into(), data: Some(data) }
+        Self {
+            code,
+            message: message.into(),
+            data: Some(data),
+        }
     }
     /// `-32602` invalid params.
     pub fn invalid_params(message: impl Into<String>) -> Self {
@@ -103,11 +111,21 @@ pub struct Response {
 impl Response {
     /// A success.
     pub fn ok(id: Value, result: Value) -> Self {
-        Self { jsonrpc: JSONRPC.into(), id, result: Some(result), error: None }
+        Self {
+            jsonrpc: JSONRPC.into(),
+            id,
+            result: Some(result),
+            error: None,
+        }
     }
     /// A failure.
     pub fn err(id: Value, error: RpcError) -> Self {
-        Self { jsonrpc: JSONRPC.into(), id, result: None, error: Some(error) }
+        Self {
+            jsonrpc: JSONRPC.into(),
+            id,
+            result: None,
+            error: Some(error),
+        }
     }
 }
 
@@ -125,7 +143,11 @@ pub struct Notification {
 impl Notification {
     /// A notification with a payload.
     pub fn new(method: &str, params: Value) -> Self {
-        Self { jsonrpc: JSONRPC.into(), method: method.into(), params }
+        Self {
+            jsonrpc: JSONRPC.into(),
+            method: method.into(),
+            params,
+        }
     }
 }
 

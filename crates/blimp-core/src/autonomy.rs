@@ -47,7 +47,7 @@ impl Rng {
         if hi <= lo {
             return lo;
         }
-        lo + self.next_u64() % (hi - lo + 1)
+        lo + self.next_u64() % (hi - lo).saturating_add(1)
     }
 }
 
@@ -213,6 +213,8 @@ pub struct AutoParams {
     pub rise_frac: f32,
     /// Goal: rise by this much, m.
     pub rise_m: f32,
+    /// Alternating autonomy starts with the goal instead of balloons.
+    pub start_goal: bool,
 }
 
 impl Default for AutoParams {
@@ -232,6 +234,7 @@ impl Default for AutoParams {
             balloon_center_frac: 0.6,
             rise_frac: 0.8,
             rise_m: 2.0,
+            start_goal: false,
         }
     }
 }
@@ -307,7 +310,12 @@ impl Mission {
             AutoMode::GoalOnly => Target::Goal,
             _ => Target::Balloon,
         };
-        Self { mode, target, captures: 0, since_ms: now_ms }
+        Self {
+            mode,
+            target,
+            captures: 0,
+            since_ms: now_ms,
+        }
     }
 
     /// Toggles the target (only when alternating) and restarts the counters.
@@ -419,7 +427,9 @@ impl RandomWalk {
         let t = p.target(self.target);
         let wall = x.range_cm.is_some_and(|r| r < t.wall_thresh_cm);
         if wall && !matches!(self.phase, WalkPhase::WallTurn { .. }) {
-            self.phase = WalkPhase::WallTurn { target: wrap_pi(x.yaw + p.wall_turn) };
+            self.phase = WalkPhase::WallTurn {
+                target: wrap_pi(x.yaw + p.wall_turn),
+            };
         }
         let mut forward = t.fx_levy;
         match &mut self.phase {
@@ -433,7 +443,11 @@ impl RandomWalk {
                     };
                 }
             }
-            WalkPhase::Spiral { total, done, last_yaw } => {
+            WalkPhase::Spiral {
+                total,
+                done,
+                last_yaw,
+            } => {
                 *done += libm::fabsf(wrap_pi(x.yaw - *last_yaw));
                 *last_yaw = x.yaw;
                 if *done >= *total {
@@ -453,7 +467,7 @@ impl RandomWalk {
                 forward = 0.0;
                 if libm::fabsf(wrap_pi(*target - x.yaw)) < p.wall_tol {
                     self.phase = WalkPhase::Explore {
-                        until_ms: x.now_ms + u64::from(p.explore_ms),
+                        until_ms: x.now_ms.saturating_add(u64::from(p.explore_ms)),
                     };
                 }
             }
@@ -465,11 +479,21 @@ impl RandomWalk {
             }
         }
         self.height = t.band(self.height);
-        Command { height: self.height, yaw: self.yaw, forward }
+        Command {
+            height: self.height,
+            yaw: self.yaw,
+            forward,
+        }
     }
 
     /// Transition: a fresh detection → approach; target timeout → toggle and restart.
-    pub fn next(&self, p: &AutoParams, m: &mut Mission, rng: &mut Rng, x: &Percept) -> Option<AutoState> {
+    pub fn next(
+        &self,
+        p: &AutoParams,
+        m: &mut Mission,
+        rng: &mut Rng,
+        x: &Percept,
+    ) -> Option<AutoState> {
         if m.timed_out(p, x.now_ms) {
             m.toggle(x.now_ms);
             return Some(AutoState::RandomWalk(RandomWalk::enter(p, m, rng, x)));
@@ -486,7 +510,9 @@ impl RandomWalk {
 
 fn straight(p: &AutoParams, rng: &mut Rng, now: u64) -> WalkPhase {
     let ms = rng.range_u64(u64::from(p.straight_min_ms), u64::from(p.straight_max_ms));
-    WalkPhase::Straight { until_ms: now + ms }
+    WalkPhase::Straight {
+        until_ms: now.saturating_add(ms),
+    }
 }
 
 impl MoveToGoal {
@@ -517,11 +543,21 @@ impl MoveToGoal {
             }
         }
         self.height = t.band(self.height);
-        Command { height: self.height, yaw: self.yaw, forward: self.forward }
+        Command {
+            height: self.height,
+            yaw: self.yaw,
+            forward: self.forward,
+        }
     }
 
     /// Transition: lost → walk; close (and, for balloons, centred) → charge.
-    pub fn next(&self, p: &AutoParams, m: &mut Mission, rng: &mut Rng, x: &Percept) -> Option<AutoState> {
+    pub fn next(
+        &self,
+        p: &AutoParams,
+        m: &mut Mission,
+        rng: &mut Rng,
+        x: &Percept,
+    ) -> Option<AutoState> {
         let t = p.target(self.target);
         let Some(s) = x.seen else {
             return Some(AutoState::RandomWalk(RandomWalk::enter(p, m, rng, x)));
@@ -536,7 +572,9 @@ impl MoveToGoal {
             }
         };
         if t.close(&s) && centred {
-            return Some(AutoState::PassThroughGoal(PassThroughGoal::enter(m, x, self.yaw)));
+            return Some(AutoState::PassThroughGoal(PassThroughGoal::enter(
+                m, x, self.yaw,
+            )));
         }
         None
     }
@@ -571,12 +609,22 @@ impl PassThroughGoal {
                 }
             }
         }
-        Command { height: self.height, yaw: self.yaw, forward: t.fx_charge }
+        Command {
+            height: self.height,
+            yaw: self.yaw,
+            forward: t.fx_charge,
+        }
     }
 
     /// Transition: after the charge time count a capture, toggle when enough or too long,
     /// then walk.
-    pub fn next(&self, p: &AutoParams, m: &mut Mission, rng: &mut Rng, x: &Percept) -> Option<AutoState> {
+    pub fn next(
+        &self,
+        p: &AutoParams,
+        m: &mut Mission,
+        rng: &mut Rng,
+        x: &Percept,
+    ) -> Option<AutoState> {
         let t = p.target(self.target);
         if x.now_ms.saturating_sub(self.start_ms) < u64::from(t.charge_ms) {
             return None;
@@ -609,6 +657,7 @@ impl AutoState {
 }
 
 #[cfg(test)]
+#[allow(clippy::unwrap_used)]
 mod tests {
     use super::*;
 
@@ -625,7 +674,10 @@ mod tests {
             let p = AutoParams::default();
             let m = Mission::new(mode, 0);
             let mut rng = Rng::new(7);
-            let x = Percept { height: 2.0, ..Default::default() };
+            let x = Percept {
+                height: 2.0,
+                ..Default::default()
+            };
             let s = AutoState::RandomWalk(RandomWalk::enter(&p, &m, &mut rng, &x));
             Self { p, m, rng, s, x }
         }
@@ -646,7 +698,13 @@ mod tests {
     }
 
     fn seen(x: f32, y: f32, size: f32, new: bool) -> Option<Seen> {
-        Some(Seen { x, y, w: size, h: size, new })
+        Some(Seen {
+            x,
+            y,
+            w: size,
+            h: size,
+            new,
+        })
     }
 
     #[test]
@@ -667,7 +725,11 @@ mod tests {
     #[test]
     fn walk_alternates_straight_legs_and_spirals() {
         let mut w = World::new(AutoMode::BalloonOnly);
-        let AutoState::RandomWalk(RandomWalk { phase: WalkPhase::Straight { until_ms }, .. }) = w.s else {
+        let AutoState::RandomWalk(RandomWalk {
+            phase: WalkPhase::Straight { until_ms },
+            ..
+        }) = w.s
+        else {
             panic!("starts straight: {:?}", w.s)
         };
         assert!((5000..=10000).contains(&until_ms));
@@ -675,23 +737,53 @@ mod tests {
         assert!((c.forward - TargetParams::BALLOON.fx_levy).abs() < 1e-6);
         assert!((c.yaw - 0.0).abs() < 1e-6, "straight legs hold yaw");
         w.run(10);
-        let AutoState::RandomWalk(RandomWalk { phase: WalkPhase::Spiral { total, .. }, .. }) = w.s else {
+        let AutoState::RandomWalk(RandomWalk {
+            phase: WalkPhase::Spiral { total, .. },
+            ..
+        }) = w.s
+        else {
             panic!("spiral after the leg: {:?}", w.s)
         };
         assert!((2.0 * PI..6.0 * PI).contains(&total));
         // Simulate the blimp following the lead: yaw advances 0.01 rad per step.
         let mut steps = 0;
-        while matches!(w.s, AutoState::RandomWalk(RandomWalk { phase: WalkPhase::Spiral { .. }, .. })) {
+        while matches!(
+            w.s,
+            AutoState::RandomWalk(RandomWalk {
+                phase: WalkPhase::Spiral { .. },
+                ..
+            })
+        ) {
             w.x.yaw = wrap_pi(w.x.yaw + 0.01);
             let c = w.run(5);
             let lead = wrap_pi(c.yaw - w.x.yaw);
-            assert!(lead <= 0.4 + 1e-5 && (lead >= 0.2 - 1e-5 || !matches!(w.s, AutoState::RandomWalk(RandomWalk { phase: WalkPhase::Spiral { .. }, .. }))), "lead {lead}");
+            assert!(
+                lead <= 0.4 + 1e-5
+                    && (lead >= 0.2 - 1e-5
+                        || !matches!(
+                            w.s,
+                            AutoState::RandomWalk(RandomWalk {
+                                phase: WalkPhase::Spiral { .. },
+                                ..
+                            })
+                        )),
+                "lead {lead}"
+            );
             steps += 1;
             assert!(steps < 10_000);
         }
         // The spiral lasted its total: about total / 0.01 steps.
-        assert!((steps as f32 - total / 0.01).abs() < 3.0, "{steps} vs {total}");
-        assert!(matches!(w.s, AutoState::RandomWalk(RandomWalk { phase: WalkPhase::Straight { .. }, .. })));
+        assert!(
+            (steps as f32 - total / 0.01).abs() < 3.0,
+            "{steps} vs {total}"
+        );
+        assert!(matches!(
+            w.s,
+            AutoState::RandomWalk(RandomWalk {
+                phase: WalkPhase::Straight { .. },
+                ..
+            })
+        ));
     }
 
     #[test]
@@ -709,12 +801,22 @@ mod tests {
         w.x.yaw = 0.3 + PI / 2.0 - 0.4;
         w.x.range_cm = Some(600.0);
         w.run(5);
-        let AutoState::RandomWalk(RandomWalk { phase: WalkPhase::Explore { until_ms }, .. }) = w.s else {
+        let AutoState::RandomWalk(RandomWalk {
+            phase: WalkPhase::Explore { until_ms },
+            ..
+        }) = w.s
+        else {
             panic!("explore: {:?}", w.s)
         };
         assert_eq!(until_ms, w.x.now_ms + 5000);
         w.run(5000);
-        assert!(matches!(w.s, AutoState::RandomWalk(RandomWalk { phase: WalkPhase::Straight { .. }, .. })));
+        assert!(matches!(
+            w.s,
+            AutoState::RandomWalk(RandomWalk {
+                phase: WalkPhase::Straight { .. },
+                ..
+            })
+        ));
     }
 
     #[test]
@@ -727,7 +829,9 @@ mod tests {
         assert!(w.is_walk());
         w.x.seen = seen(180.0, 60.0, 20.0, true);
         let c = w.run(5);
-        let AutoState::MoveToGoal(_) = w.s else { panic!("{:?}", w.s) };
+        let AutoState::MoveToGoal(_) = w.s else {
+            panic!("{:?}", w.s)
+        };
         // x offset 60 px right → yaw −60·1.3/240 = −0.325 rad.
         assert!((c.yaw + 0.325).abs() < 1e-4, "{}", c.yaw);
         assert_eq!(c.forward, 0.0, "off-centre: turn first");
@@ -735,7 +839,11 @@ mod tests {
         w.x.seen = seen(125.0, 50.0, 20.0, true);
         let c = w.run(5);
         assert!((c.forward - 0.21).abs() < 1e-6);
-        assert!((c.height - (2.0 + 1.4 * 28.4 / 160.0)).abs() < 1e-4, "{}", c.height);
+        assert!(
+            (c.height - (2.0 + 1.4 * 28.4 / 160.0)).abs() < 1e-4,
+            "{}",
+            c.height
+        );
     }
 
     #[test]
@@ -770,7 +878,10 @@ mod tests {
             assert!((c.forward - 0.5).abs() < 1e-6);
             w.x.seen = None;
             w.run(5995);
-            assert!(matches!(w.s, AutoState::PassThroughGoal(_)), "charge lasts 6 s");
+            assert!(
+                matches!(w.s, AutoState::PassThroughGoal(_)),
+                "charge lasts 6 s"
+            );
             w.run(10);
             assert!(w.is_walk());
             if capture < 3 {
@@ -790,11 +901,21 @@ mod tests {
         w.run(5);
         w.x.seen = seen(120.0, 88.0, 140.0, true); // 140 ≥ 0.85·160
         w.run(5);
-        let AutoState::PassThroughGoal(pt) = w.s else { panic!("{:?}", w.s) };
+        let AutoState::PassThroughGoal(pt) = w.s else {
+            panic!("{:?}", w.s)
+        };
         let c = w.run(11_990);
-        assert!((c.height - 9.0).abs() < 1e-4, "no rise before 80 %: {}", c.height);
+        assert!(
+            (c.height - 9.0).abs() < 1e-4,
+            "no rise before 80 %: {}",
+            c.height
+        );
         let c = w.run(20);
-        assert!((c.height - 11.0).abs() < 1e-4, "rise 2 m at 80 %: {}", c.height);
+        assert!(
+            (c.height - 11.0).abs() < 1e-4,
+            "rise 2 m at 80 %: {}",
+            c.height
+        );
         assert_eq!(pt.start_height, 9.0);
         w.x.seen = None;
         w.run(3000);
@@ -811,7 +932,9 @@ mod tests {
         w.run(10);
         assert_eq!(w.m.target, Target::Goal);
         assert!(w.is_walk());
-        let AutoState::RandomWalk(rw) = w.s else { unreachable!() };
+        let AutoState::RandomWalk(rw) = w.s else {
+            unreachable!()
+        };
         assert_eq!(rw.target, Target::Goal);
     }
 
@@ -827,6 +950,10 @@ mod tests {
         w.x.seen = seen(120.0, 0.0, 10.0, true);
         w.run(5);
         let c = w.run(5);
-        assert!(c.height <= 5.0 + 1e-6 || (c.height - 2.0).abs() < 1e-6, "{}", c.height);
+        assert!(
+            c.height <= 5.0 + 1e-6 || (c.height - 2.0).abs() < 1e-6,
+            "{}",
+            c.height
+        );
     }
 }

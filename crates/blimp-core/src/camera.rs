@@ -77,7 +77,13 @@ impl CameraLink {
 
     /// Feeds this step's UART bytes and returns the bytes to send to the camera (the mode
     /// byte when unconfirmed and `resend_ms` has passed since the last one).
-    pub fn step(&mut self, now_ms: u64, bytes: &[u8], resend_ms: u32, out: &mut heapless::Vec<u8, 8>) {
+    pub fn step(
+        &mut self,
+        now_ms: u64,
+        bytes: &[u8],
+        resend_ms: u32,
+        out: &mut heapless::Vec<u8, 8>,
+    ) {
         self.new_this_step = false;
         let mut reports: heapless::Vec<NiclaReport, 8> = heapless::Vec::new();
         let mut parser = core::mem::take(&mut self.parser);
@@ -147,12 +153,21 @@ impl CameraLink {
 }
 
 #[cfg(test)]
+#[allow(clippy::unwrap_used)]
 mod tests {
     use super::*;
     use mochi_proto::ibus::{FLAG_BALLOON_MODE, FLAG_GOAL_MODE};
 
     fn frame(flag: u16, x: u16) -> [u8; 32] {
-        NiclaReport { flag, x_value: x, y_value: 80, w_value: 30, h_value: 30, ..Default::default() }.encode()
+        NiclaReport {
+            flag,
+            x_value: x,
+            y_value: 80,
+            w_value: 30,
+            h_value: 30,
+            ..Default::default()
+        }
+        .encode()
     }
 
     #[test]
@@ -169,7 +184,10 @@ mod tests {
         out.clear();
         c.step(50, &frame(FLAG_BALLOON_MODE | 1, 100), 50, &mut out);
         assert_eq!(out.as_slice(), &[0x80], "camera still in balloon mode");
-        assert!(c.seen(50, 1000).is_none(), "wrong mode: detections untrusted");
+        assert!(
+            c.seen(50, 1000).is_none(),
+            "wrong mode: detections untrusted"
+        );
         out.clear();
         c.step(60, &frame(FLAG_GOAL_MODE, 0), 50, &mut out);
         assert!(c.confirmed());

@@ -107,6 +107,8 @@ pub struct OutputConfig {
     pub reel_speed: f32,
     /// Differential: EMA on the tilt.
     pub tilt_gamma: f32,
+    /// Differential: low-speed yaw gain boost (`diff_yaw_boost`).
+    pub yaw_boost: f32,
     /// Bicopter: pitch compensation factor (applied when pitch control is on).
     pub pitch_invert: f32,
     /// Bicopter: servo offset, degrees.
@@ -309,6 +311,7 @@ impl Tuning {
             balloon_center_frac: p.f32(ids::CHARGE_CENTER),
             rise_frac: p.f32(ids::CHARGE_RISE_AT),
             rise_m: p.f32(ids::CHARGE_RISE_M),
+            start_goal: p.i32(ids::START_TARGET) == 1,
         };
         let safety = SafetyParams {
             lease_ms: ms(p.i32(ids::LEASE_MS)),
@@ -324,6 +327,8 @@ impl Tuning {
             landed_ms: 1000,
             land_timeout_ms: 120_000,
             low_batt_v: p.f32(ids::BATT_LOW_V),
+            crit_batt_v: p.f32(ids::BATT_CRIT_V),
+            crit_low_height: 0.5,
             low_batt_ms: ms(p.i32(ids::BATT_HOLD_MS)),
             arm_ms: ms(p.i32(ids::ARM_MS)),
             esc_high_ms: ms(p.i32(ids::ESC_CAL_HIGH_MS)),
@@ -339,7 +344,11 @@ impl Tuning {
             yaw_en: p.bool(ids::YAW_EN),
             output: OutputConfig {
                 mixer,
-                geometry: Geometry { d, lb: a.arm_below, f_max },
+                geometry: Geometry {
+                    d,
+                    lb: a.arm_below,
+                    f_max,
+                },
                 limits,
                 thrust,
                 servo: ServoMap {
@@ -351,6 +360,7 @@ impl Tuning {
                 motor_min: p.f32(ids::DMOTOR_MIN),
                 reel_speed: p.f32(ids::REEL_SPEED),
                 tilt_gamma: p.f32(ids::DTILT_GAMMA),
+                yaw_boost: p.f32(ids::DIFF_YAW_BOOST),
                 pitch_invert: p.f32(ids::PITCH_INVERT),
                 pitch_offset_deg: p.f32(ids::PITCH_OFFSET),
             },
@@ -375,6 +385,7 @@ impl Tuning {
 }
 
 #[cfg(test)]
+#[allow(clippy::unwrap_used)]
 mod tests {
     use super::*;
 
@@ -401,7 +412,13 @@ mod tests {
         assert_eq!(t.control.height.kp, 2.0);
         assert_eq!(t.output.mixer, MixerKind::Bicopter);
         // The construction config wins over the parameter.
-        let cfg = BlimpConfig { mixer: Some(MixerKind::Differential), ..cfg };
-        assert_eq!(Tuning::from_params(&p, &cfg).output.mixer, MixerKind::Differential);
+        let cfg = BlimpConfig {
+            mixer: Some(MixerKind::Differential),
+            ..cfg
+        };
+        assert_eq!(
+            Tuning::from_params(&p, &cfg).output.mixer,
+            MixerKind::Differential
+        );
     }
 }

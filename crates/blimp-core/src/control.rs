@@ -15,7 +15,9 @@
 //! `f_max`). The returned [`WrenchReq`] is in newtons and newton-metres.
 
 use crate::estimate::{Estimate, G};
-use crate::math::{clamp, clamp_abs, cross, finite_or, mat_t_vec, mat_vec, rot_from_euler, wrap_pi};
+use crate::math::{
+    clamp, clamp_abs, cross, finite_or, mat_t_vec, mat_vec, rot_from_euler, wrap_pi,
+};
 use crate::mix::WrenchReq;
 use core::f32::consts::PI;
 
@@ -36,7 +38,13 @@ pub struct HeightGains {
 
 impl Default for HeightGains {
     fn default() -> Self {
-        Self { kp: 0.9, kd: 1.2, ki: 0.0, i_lo: 0.0, i_hi: 0.15 }
+        Self {
+            kp: 0.9,
+            kd: 1.2,
+            ki: 0.0,
+            i_lo: 0.0,
+            i_hi: 0.15,
+        }
     }
 }
 
@@ -132,6 +140,24 @@ impl YawCascade {
     }
 }
 
+impl YawGains {
+    /// The differential module's low-speed boost (original: up to +0.04 on `kpyaw` and
+    /// `kdyaw` as `|fx| → 0`): adds `boost · (1 − |forward| / forward_max)` to both.
+    pub fn boosted(&self, boost: f32, forward: f32, forward_max: f32) -> Self {
+        let frac = if forward_max > 0.0 {
+            clamp(libm::fabsf(forward) / forward_max, 0.0, 1.0)
+        } else {
+            1.0
+        };
+        let k = finite_or(boost * (1.0 - frac), 0.0);
+        Self {
+            kp: self.kp + k,
+            kd: self.kd + k,
+            ..*self
+        }
+    }
+}
+
 /// Visual-servo conversion matrix `K = diag(k_yaw, k_h)` (eq. detection-controller).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct ServoGains {
@@ -154,7 +180,11 @@ pub fn visual_servo(k: &ServoGains, c_f: [f32; 2], c_d: [f32; 2]) -> (f32, f32) 
 /// The forward feed-forward ("charge"): `ff` when the detection `size` passes `threshold`,
 /// otherwise 0.
 pub fn charge_feed_forward(size: f32, threshold: f32, ff: f32) -> f32 {
-    if size.is_finite() && size >= threshold { ff } else { 0.0 }
+    if size.is_finite() && size >= threshold {
+        ff
+    } else {
+        0.0
+    }
 }
 
 /// Physical model used by the fusion.
@@ -240,7 +270,13 @@ pub fn fuse(
         gyro[1] - tau_e_b[1],
         j[2] * wz_dot_d + gyro[2] - tau_e_b[2],
     ];
-    let fin = |v: [f32; 3]| [finite_or(v[0], 0.0), finite_or(v[1], 0.0), finite_or(v[2], 0.0)];
+    let fin = |v: [f32; 3]| {
+        [
+            finite_or(v[0], 0.0),
+            finite_or(v[1], 0.0),
+            finite_or(v[2], 0.0),
+        ]
+    };
     (fin(f), fin(tau))
 }
 
@@ -299,7 +335,8 @@ impl Controller {
     pub fn step(&mut self, g: &ControlGains, est: &Estimate, sp: &Setpoint, dt: f32) -> WrenchReq {
         let dt = clamp(finite_or(dt, 0.0), 0.0, 0.1);
         let az = if sp.height_enabled {
-            self.height.update(&g.height, sp.height, est.height, est.vz, dt)
+            self.height
+                .update(&g.height, sp.height, est.height, est.vz, dt)
         } else {
             self.height.reset();
             0.0
@@ -315,7 +352,11 @@ impl Controller {
         let az_d = az * f_max / ph.mass.max(1e-3);
         let wz_d = wz * f_max / ph.inertia[2].max(1e-6);
         let forward_n = clamp_abs(sp.forward, 1.0) * f_max;
-        let (roll, pitch) = if g.rotate_enabled { (est.roll, est.pitch) } else { (0.0, 0.0) };
+        let (roll, pitch) = if g.rotate_enabled {
+            (est.roll, est.pitch)
+        } else {
+            (0.0, 0.0)
+        };
         let (f, t) = fuse(ph, (roll, pitch, est.yaw), est.rates, az_d, wz_d, forward_n);
         let a = &g.attitude;
         let mut fx = f[0];
@@ -328,7 +369,12 @@ impl Controller {
         } else {
             0.0
         };
-        WrenchReq { fx, fz: f[2], tx, tz: t[2] }
+        WrenchReq {
+            fx,
+            fz: f[2],
+            tx,
+            tz: t[2],
+        }
     }
 
     /// Clears the integrators (on disarm, mode change).
@@ -338,6 +384,7 @@ impl Controller {
 }
 
 #[cfg(test)]
+#[allow(clippy::unwrap_used)]
 mod tests {
     use super::*;
 
@@ -347,7 +394,13 @@ mod tests {
 
     #[test]
     fn height_pid_hand_values_and_integrator_limits() {
-        let g = HeightGains { kp: 0.9, kd: 1.2, ki: 1.0, i_lo: -0.1, i_hi: 0.15 };
+        let g = HeightGains {
+            kp: 0.9,
+            kd: 1.2,
+            ki: 1.0,
+            i_lo: -0.1,
+            i_hi: 0.15,
+        };
         let mut pid = HeightPid::default();
         // e = 1 m, vz = 0.5: 0.9 − 0.6 + I(=0.004).
         let a = pid.update(&g, 3.0, 2.0, 0.5, 0.004);
@@ -364,7 +417,11 @@ mod tests {
 
     #[test]
     fn yaw_cascade_wraps_and_clamps() {
-        let g = YawGains { kd: 0.0, kdd: 0.0, ..YawGains::default() };
+        let g = YawGains {
+            kd: 0.0,
+            kdd: 0.0,
+            ..YawGains::default()
+        };
         let mut y = YawCascade::default();
         // From 3.0 rad to −3.0 rad is +0.283 rad the short way, not −6 rad.
         let out = y.update(&g, -3.0, 3.0, 0.0, 0.004);
@@ -381,8 +438,23 @@ mod tests {
     }
 
     #[test]
+    fn differential_yaw_boost_fades_with_forward_force() {
+        let g = YawGains::default();
+        let b = g.boosted(0.04, 0.0, 0.6);
+        assert!(close(b.kp, 1.74) && close(b.kd, 0.085) && close(b.kpp, g.kpp));
+        let b = g.boosted(0.04, -0.3, 0.6);
+        assert!(close(b.kp, 1.72) && close(b.kd, 0.065));
+        assert_eq!(g.boosted(0.04, 0.9, 0.6), g);
+    }
+
+    #[test]
     fn yaw_integrators_are_clamped() {
-        let g = YawGains { ki: 10.0, ki_rate: 10.0, rate_i_max: 0.05, ..YawGains::default() };
+        let g = YawGains {
+            ki: 10.0,
+            ki_rate: 10.0,
+            rate_i_max: 0.05,
+            ..YawGains::default()
+        };
         let mut y = YawCascade::default();
         for _ in 0..10000 {
             y.update(&g, 1.0, 0.0, 0.0, 0.004);
@@ -393,7 +465,10 @@ mod tests {
 
     #[test]
     fn visual_servo_signs() {
-        let k = ServoGains { k_yaw: 0.01, k_h: 0.02 };
+        let k = ServoGains {
+            k_yaw: 0.01,
+            k_h: 0.02,
+        };
         let (ep, eh) = visual_servo(&k, [120.0, 80.0], [170.0, 60.0]);
         assert!(close(ep, -0.5)); // target to the right → turn right (yaw down)
         assert!(close(eh, 0.4)); // target above → climb
@@ -407,19 +482,34 @@ mod tests {
         // Neutrally buoyant, level, at rest: force is m·a, no torque.
         let p = Physical::default();
         let (f, t) = fuse(&p, (0.0, 0.0, 0.7), [0.0; 3], 0.5, 2.0, 0.1);
-        assert!(close(f[0], 0.1) && close(f[1], 0.0) && close(f[2], 0.1), "{f:?}");
+        assert!(
+            close(f[0], 0.1) && close(f[1], 0.0) && close(f[2], 0.1),
+            "{f:?}"
+        );
         assert!(close(t[0], 0.0) && close(t[2], 0.02 * 2.0), "{t:?}");
         // 10 g heavy: the controller adds the missing 0.098 N of lift.
-        let heavy = Physical { buoyancy: 0.19 * G, ..p };
+        let heavy = Physical {
+            buoyancy: 0.19 * G,
+            ..p
+        };
         let (f, _) = fuse(&heavy, (0.0, 0.0, 0.0), [0.0; 3], 0.0, 0.0, 0.0);
         assert!(close(f[2], 0.01 * G), "{f:?}");
         // Rolled by 0.2 rad: the restoring torque −l f_b sin φ is compensated by +l f_b sin φ.
         let (_, t) = fuse(&p, (0.2, 0.0, 0.0), [0.0; 3], 0.0, 0.0, 0.0);
-        assert!(close(t[0], p.l_buoy * p.buoyancy * libm::sinf(0.2)), "{t:?}");
+        assert!(
+            close(t[0], p.l_buoy * p.buoyancy * libm::sinf(0.2)),
+            "{t:?}"
+        );
         // Gyroscopic term: ω = [1, 0, 1] with J = diag(0.02, 0.03, 0.05) → ω×Jω = [0, −0.03, 0].
-        let pj = Physical { inertia: [0.02, 0.03, 0.05], ..p };
+        let pj = Physical {
+            inertia: [0.02, 0.03, 0.05],
+            ..p
+        };
         let (_, t) = fuse(&pj, (0.0, 0.0, 0.0), [1.0, 0.0, 1.0], 0.0, 0.0, 0.0);
-        assert!(close(t[1], 0.02 - 0.05) && close(t[0], 0.0) && close(t[2], 0.0), "{t:?}");
+        assert!(
+            close(t[1], 0.02 - 0.05) && close(t[0], 0.0) && close(t[2], 0.0),
+            "{t:?}"
+        );
         // Pitched nose-down: the vertical request shows up partly as forward force.
         let (f, _) = fuse(&p, (0.0, 0.3, 0.0), [0.0; 3], 1.0, 0.0, 0.0);
         assert!(close(f[0], -0.2 * libm::sinf(0.3)) && close(f[2], 0.2 * libm::cosf(0.3)));
@@ -427,16 +517,35 @@ mod tests {
 
     #[test]
     fn controller_disabled_loops_reset() {
-        let g = ControlGains { height: HeightGains { ki: 1.0, ..Default::default() }, ..Default::default() };
+        let g = ControlGains {
+            height: HeightGains {
+                ki: 1.0,
+                ..Default::default()
+            },
+            ..Default::default()
+        };
         let mut c = Controller::default();
         let est = Estimate::default();
-        let sp = Setpoint { height: 1.0, height_enabled: true, yaw_enabled: true, ..Default::default() };
+        let sp = Setpoint {
+            height: 1.0,
+            height_enabled: true,
+            yaw_enabled: true,
+            ..Default::default()
+        };
         let r = c.step(&g, &est, &sp, 0.004);
         // 1 m below the setpoint, at rest: kpz·1 = 0.9 of one rotor's thrust.
-        assert!((r.fz - (0.9 + 0.004) * g.physical.f_max).abs() < 1e-5, "{}", r.fz);
+        assert!(
+            (r.fz - (0.9 + 0.004) * g.physical.f_max).abs() < 1e-5,
+            "{}",
+            r.fz
+        );
         assert_eq!(r.tx, 0.0, "roll channel off by default");
         assert!(c.height.i > 0.0);
-        let off = Setpoint { height_enabled: false, yaw_enabled: false, ..sp };
+        let off = Setpoint {
+            height_enabled: false,
+            yaw_enabled: false,
+            ..sp
+        };
         let r = c.step(&g, &est, &off, 0.004);
         assert!(close(r.fz, 0.0) && c.height.i == 0.0);
     }

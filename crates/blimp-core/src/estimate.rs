@@ -197,28 +197,27 @@ impl Estimator {
             self.have_attitude = true;
             self.last_imu_ms = Some(now_ms);
         }
-        if let Some(g) = s.gyro {
-            if g.iter().all(|c| c.is_finite()) {
-                for (i, gi) in g.iter().enumerate() {
-                    let gamma = clamp(self.cfg.rate_gamma[i], 0.0, 0.999);
-                    self.est.rates[i] = gamma * self.est.rates[i] + (1.0 - gamma) * gi;
-                }
-                self.last_imu_ms = Some(now_ms);
+        if let Some(g) = s.gyro.filter(|g| g.iter().all(|c| c.is_finite())) {
+            for (i, gi) in g.iter().enumerate() {
+                let gamma = clamp(self.cfg.rate_gamma[i], 0.0, 0.999);
+                self.est.rates[i] = gamma * self.est.rates[i] + (1.0 - gamma) * gi;
             }
+            self.last_imu_ms = Some(now_ms);
         }
 
         // Height: predict with the accelerometer.
         let mut a = -self.est.accel_bias;
-        if let Some(acc) = s.accel.filter(|_| self.cfg.use_accel) {
-            if acc.iter().all(|c| c.is_finite()) {
-                let r = rot_from_euler(self.est.roll, self.est.pitch, self.est.yaw);
-                let world = if self.have_attitude {
-                    mat_vec(&r, acc)
-                } else {
-                    acc
-                };
-                a = world[2] - G - self.est.accel_bias;
-            }
+        let accel = s
+            .accel
+            .filter(|acc| self.cfg.use_accel && acc.iter().all(|c| c.is_finite()));
+        if let Some(acc) = accel {
+            let r = rot_from_euler(self.est.roll, self.est.pitch, self.est.yaw);
+            let world = if self.have_attitude {
+                mat_vec(&r, acc)
+            } else {
+                acc
+            };
+            a = world[2] - G - self.est.accel_bias;
         }
         if self.est.calibrated {
             self.est.height += self.est.vz * dt + 0.5 * a * dt * dt;
@@ -227,9 +226,9 @@ impl Estimator {
 
         // Height: correct with the barometer (or calibrate).
         if let Some(z) = s.baro_alt_m.filter(|z| z.is_finite()) {
-            let spaced = self.last_calib_ms.is_none_or(|t| {
-                now_ms.saturating_sub(t) >= u64::from(self.cfg.calib_spacing_ms)
-            });
+            let spaced = self
+                .last_calib_ms
+                .is_none_or(|t| now_ms.saturating_sub(t) >= u64::from(self.cfg.calib_spacing_ms));
             if !self.est.calibrated && spaced {
                 self.last_calib_ms = Some(now_ms);
                 self.baro_seen = self.baro_seen.saturating_add(1);
@@ -262,11 +261,10 @@ impl Estimator {
         self.est.accel_bias = finite_or(self.est.accel_bias, 0.0);
 
         // Range.
-        if let Some(r) = s.range_cm {
-            if r.is_finite() && r > 0.0 && r < self.cfg.range_invalid_cm {
-                self.est.range_cm = Some(r);
-                self.last_range_ms = Some(now_ms);
-            }
+        let valid = |r: &f32| r.is_finite() && *r > 0.0 && *r < self.cfg.range_invalid_cm;
+        if let Some(r) = s.range_cm.filter(valid) {
+            self.est.range_cm = Some(r);
+            self.last_range_ms = Some(now_ms);
         }
         let range_old = now_ms.saturating_sub(self.last_range_ms.unwrap_or(start))
             > u64::from(self.cfg.range_timeout_ms);
@@ -309,6 +307,7 @@ impl Estimator {
 }
 
 #[cfg(test)]
+#[allow(clippy::unwrap_used)]
 mod tests {
     use super::*;
 
@@ -350,7 +349,10 @@ mod tests {
                     ..Default::default()
                 },
             );
-            let junk = Sensors { baro_alt_m: Some(-1e3), ..Default::default() };
+            let junk = Sensors {
+                baro_alt_m: Some(-1e3),
+                ..Default::default()
+            };
             e.update(i as u64 * 100 + 150, &junk);
         }
         assert!(e.estimate().calibrated);
@@ -374,7 +376,11 @@ mod tests {
                 },
             );
         }
-        assert!((e.estimate().height - 2.0).abs() < 0.02, "{:?}", e.estimate());
+        assert!(
+            (e.estimate().height - 2.0).abs() < 0.02,
+            "{:?}",
+            e.estimate()
+        );
         assert!(e.estimate().vz.abs() < 0.02);
     }
 
@@ -399,7 +405,11 @@ mod tests {
                 },
             );
         }
-        assert!((e.estimate().vz - v_true).abs() < 0.05, "{} vs {v_true}", e.estimate().vz);
+        assert!(
+            (e.estimate().vz - v_true).abs() < 0.05,
+            "{} vs {v_true}",
+            e.estimate().vz
+        );
         assert!((e.estimate().height - h_true).abs() < 0.05);
     }
 
@@ -425,8 +435,10 @@ mod tests {
 
     #[test]
     fn yaw_is_wrapped_and_rates_smoothed() {
-        let mut cfg = EstimatorConfig::default();
-        cfg.rate_gamma = [0.0, 0.0, 0.5];
+        let cfg = EstimatorConfig {
+            rate_gamma: [0.0, 0.0, 0.5],
+            ..Default::default()
+        };
         let mut e = Estimator::new(cfg);
         e.update(
             0,
@@ -476,17 +488,35 @@ mod tests {
     #[test]
     fn battery_is_low_passed_and_garbage_ignored() {
         let mut e = Estimator::new(EstimatorConfig::default());
-        e.update(0, &Sensors { battery_v: Some(4.0), ..Default::default() });
+        e.update(
+            0,
+            &Sensors {
+                battery_v: Some(4.0),
+                ..Default::default()
+            },
+        );
         assert_eq!(e.estimate().battery_v, 4.0);
         let mut t = 0;
         for _ in 0..100 {
             t += 5;
-            e.update(t, &Sensors { battery_v: Some(3.0), ..Default::default() });
+            e.update(
+                t,
+                &Sensors {
+                    battery_v: Some(3.0),
+                    ..Default::default()
+                },
+            );
         }
         // 0.5 s against a 4 s time constant: about 12 % of the way.
         let v = e.estimate().battery_v;
         assert!(v < 3.95 && v > 3.8, "{v}");
-        e.update(t + 5, &Sensors { battery_v: Some(f32::NAN), ..Default::default() });
+        e.update(
+            t + 5,
+            &Sensors {
+                battery_v: Some(f32::NAN),
+                ..Default::default()
+            },
+        );
         assert!(e.estimate().battery_v.is_finite());
     }
 }

@@ -95,6 +95,7 @@ pub fn finite_or(x: f32, fallback: f32) -> f32 {
 }
 
 #[cfg(test)]
+#[allow(clippy::unwrap_used)]
 mod tests {
     use super::*;
 

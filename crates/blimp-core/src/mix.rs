@@ -86,7 +86,11 @@ pub struct Geometry {
 
 impl Geometry {
     fn arm(&self) -> f32 {
-        if self.d.is_finite() && self.d > 1e-4 { self.d } else { 1e-4 }
+        if self.d.is_finite() && self.d > 1e-4 {
+            self.d
+        } else {
+            1e-4
+        }
     }
 }
 
@@ -106,20 +110,23 @@ pub fn wrench_of(cmd: &RotorCmd, g: &Geometry) -> ([f32; 3], [f32; 3]) {
     let mut f = [0.0; 3];
     let mut t = [0.0; 3];
     let ys = [-g.d, g.d];
-    for i in 0..2 {
-        let u = [libm::cosf(cmd.alpha[i]), 0.0, libm::sinf(cmd.alpha[i])];
-        let p = [0.0, ys[i], g.lb];
-        let c = crate::math::cross(p, u);
+    for ((fi, ai), y) in cmd.f.iter().zip(cmd.alpha).zip(ys) {
+        let u = [libm::cosf(ai), 0.0, libm::sinf(ai)];
+        let c = crate::math::cross([0.0, y, g.lb], u);
         for k in 0..3 {
-            f[k] += cmd.f[i] * u[k];
-            t[k] += cmd.f[i] * c[k];
+            f[k] += fi * u[k];
+            t[k] += fi * c[k];
         }
     }
     (f, t)
 }
 
 fn saturate(mut f: [f32; 2], f_max: f32) -> ([f32; 2], bool) {
-    let f_max = if f_max.is_finite() && f_max > 0.0 { f_max } else { 0.0 };
+    let f_max = if f_max.is_finite() && f_max > 0.0 {
+        f_max
+    } else {
+        0.0
+    };
     for x in &mut f {
         *x = finite_or(*x, 0.0).max(0.0);
     }
@@ -265,13 +272,18 @@ impl ServoMap {
 
     /// Tilt angle (rad) a servo command corresponds to (inverse, for the twin).
     pub fn alpha_from_command(&self, cmd_deg: f32, mirrored: bool) -> f32 {
-        let range = if self.range_deg > 1.0 { self.range_deg } else { 180.0 };
+        let range = if self.range_deg > 1.0 {
+            self.range_deg
+        } else {
+            180.0
+        };
         let s = if mirrored { 180.0 - cmd_deg } else { cmd_deg };
         (s * range / 180.0 - self.beta_deg) * PI / 180.0
     }
 }
 
 #[cfg(test)]
+#[allow(clippy::unwrap_used)]
 mod tests {
     use super::*;
     use proptest::prelude::*;
@@ -300,29 +312,67 @@ mod tests {
     #[test]
     fn bicopter_hand_computed_cases() {
         // Pure forward force: both rotors level, half each.
-        let c = bicopter(WrenchReq { fx: 0.2, ..Default::default() }, &G);
+        let c = bicopter(
+            WrenchReq {
+                fx: 0.2,
+                ..Default::default()
+            },
+            &G,
+        );
         assert!(close(c.f[0], 0.1, 1e-6) && close(c.f[1], 0.1, 1e-6));
         assert!(close(c.alpha[0], 0.0, 1e-6) && close(c.alpha[1], 0.0, 1e-6));
         // Pure lift: both rotors point up.
-        let c = bicopter(WrenchReq { fz: 0.3, ..Default::default() }, &G);
+        let c = bicopter(
+            WrenchReq {
+                fz: 0.3,
+                ..Default::default()
+            },
+            &G,
+        );
         assert!(close(c.f[0], 0.15, 1e-6) && close(c.alpha[0], PI / 2.0, 1e-6));
         assert!(close(c.alpha[1], PI / 2.0, 1e-6));
         // Pure yaw torque 0.01 N·m at d = 0.1: f1x = +0.05, f2x = −0.05 (rotor 2 backwards).
-        let c = bicopter(WrenchReq { tz: 0.01, ..Default::default() }, &G);
+        let c = bicopter(
+            WrenchReq {
+                tz: 0.01,
+                ..Default::default()
+            },
+            &G,
+        );
         assert!(close(c.f[0], 0.05, 1e-6) && close(c.f[1], 0.05, 1e-6));
         assert!(close(c.alpha[0], 0.0, 1e-6) && close(c.alpha[1], PI, 1e-6));
         // Forward + lift 45°: f = √2·0.1 each at π/4.
-        let c = bicopter(WrenchReq { fx: 0.2, fz: 0.2, ..Default::default() }, &G);
+        let c = bicopter(
+            WrenchReq {
+                fx: 0.2,
+                fz: 0.2,
+                ..Default::default()
+            },
+            &G,
+        );
         assert!(close(c.f[0], 0.141_421_36, 1e-6) && close(c.alpha[0], PI / 4.0, 1e-6));
         // Roll torque: tx = 0.01 → f1z = ½(0.2 − 0.1) = 0.05, f2z = 0.15.
-        let c = bicopter(WrenchReq { fz: 0.2, tx: 0.01, ..Default::default() }, &G);
+        let c = bicopter(
+            WrenchReq {
+                fz: 0.2,
+                tx: 0.01,
+                ..Default::default()
+            },
+            &G,
+        );
         assert!(close(c.f[0], 0.05, 1e-6) && close(c.f[1], 0.15, 1e-6));
         // Zero request: zero thrust, no NaN.
         let c = bicopter(WrenchReq::default(), &G);
         assert_eq!(c.f, [0.0, 0.0]);
         assert!(c.alpha.iter().all(|a| a.is_finite()));
         // Saturation: 2 N of lift is far beyond 2·0.35; both at f_max, still straight up.
-        let c = bicopter(WrenchReq { fz: 2.0, ..Default::default() }, &G);
+        let c = bicopter(
+            WrenchReq {
+                fz: 2.0,
+                ..Default::default()
+            },
+            &G,
+        );
         assert!(c.saturated && close(c.f[0], 0.35, 1e-6) && close(c.f[1], 0.35, 1e-6));
         assert!(close(c.alpha[0], PI / 2.0, 1e-6));
     }
@@ -330,14 +380,33 @@ mod tests {
     #[test]
     fn differential_hand_computed_cases() {
         // Forward + yaw: α = 0, f1 − f2 = τz/d = 0.1.
-        let c = differential(WrenchReq { fx: 0.2, tz: 0.01, ..Default::default() }, &G);
+        let c = differential(
+            WrenchReq {
+                fx: 0.2,
+                tz: 0.01,
+                ..Default::default()
+            },
+            &G,
+        );
         assert!(close(c.f[0], 0.15, 1e-6) && close(c.f[1], 0.05, 1e-6));
         assert_eq!(c.alpha[0], c.alpha[1]);
         // Pure lift: shared servo up, equal thrust.
-        let c = differential(WrenchReq { fz: 0.2, ..Default::default() }, &G);
+        let c = differential(
+            WrenchReq {
+                fz: 0.2,
+                ..Default::default()
+            },
+            &G,
+        );
         assert!(close(c.alpha[0], PI / 2.0, 1e-6) && close(c.f[0], 0.1, 1e-6));
         // Yaw with no forward force: fx is raised to |τz|/d = 0.1, all on rotor 1.
-        let c = differential(WrenchReq { tz: 0.01, ..Default::default() }, &G);
+        let c = differential(
+            WrenchReq {
+                tz: 0.01,
+                ..Default::default()
+            },
+            &G,
+        );
         assert!(close(c.f[0], 0.1, 1e-6) && close(c.f[1], 0.0, 1e-6));
         let (f, t) = wrench_of(&c, &G);
         assert!(close(f[0], 0.1, 1e-6) && close(t[2], 0.01, 1e-6));
@@ -346,15 +415,25 @@ mod tests {
     #[test]
     fn servo_mapping_matches_original() {
         // GS settings: beta 180, range 360 → α = 0 at mid travel.
-        let m = ServoMap { beta_deg: 180.0, range_deg: 360.0 };
+        let m = ServoMap {
+            beta_deg: 180.0,
+            range_deg: 360.0,
+        };
         assert!(close(m.command_deg(0.0, false), 90.0, 1e-4));
         assert!(close(m.command_deg(0.0, true), 90.0, 1e-4));
         assert!(close(m.command_deg(PI / 2.0, false), 135.0, 1e-4));
         assert!(close(m.command_deg(PI / 2.0, true), 45.0, 1e-4));
         // FW defaults: beta 90, range 260; α = −π/2 → 0°, α = 170° → 180°, beyond clamps.
-        let m = ServoMap { beta_deg: 90.0, range_deg: 260.0 };
+        let m = ServoMap {
+            beta_deg: 90.0,
+            range_deg: 260.0,
+        };
         assert!(close(m.command_deg(-PI / 2.0, false), 0.0, 1e-4));
-        assert!(close(m.command_deg(170f32.to_radians(), false), 180.0, 1e-3));
+        assert!(close(
+            m.command_deg(170f32.to_radians(), false),
+            180.0,
+            1e-3
+        ));
         assert!(close(m.command_deg(PI, false), 180.0, 1e-4));
         assert!(m.command_deg(f32::NAN, false).is_finite());
         // Inverse.

@@ -76,7 +76,10 @@ const CRC: Crc<u32> = Crc::<u32>::new(&CRC_32_ISCSI);
 /// Records are written and read in chunks of this many bytes (stack buffer).
 const CHUNK: usize = 16 * RECORD_LEN;
 
-const _: () = assert!(COUNT <= MAX_RECORDS, "parameter table too large for one flash sector");
+const _: () = assert!(
+    COUNT <= MAX_RECORDS,
+    "parameter table too large for one flash sector"
+);
 
 /// Why a flash operation failed.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -194,9 +197,9 @@ pub struct Store {
     generation: u32,
     boot_epoch: u32,
     /// Persisted station floor.
+    saved_station_epoch: u32,
+    /// Station floor in RAM (persisted at the next commit).
     station_epoch: u32,
-    /// Station floor to persist at the next commit.
-    pending_station_epoch: u32,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -437,8 +440,8 @@ impl Store {
             current: None,
             generation: 0,
             boot_epoch: 0,
+            saved_station_epoch: 0,
             station_epoch: 0,
-            pending_station_epoch: 0,
         };
         let mut report = BootReport {
             epoch: 0,
@@ -488,7 +491,7 @@ impl Store {
             store.current = Some(slot);
             store.generation = h.generation;
             store.stored = loaded.params;
-            store.station_epoch = h.station_epoch;
+            store.saved_station_epoch = h.station_epoch;
             prev_epoch = h.boot_epoch;
             report.source = BootSource::Slot {
                 index: slot,
@@ -500,10 +503,10 @@ impl Store {
             report.defaulted = loaded.defaulted;
             break;
         }
-        store.pending_station_epoch = store.station_epoch;
+        store.station_epoch = store.saved_station_epoch;
         store.stored_hash = store.stored.hash();
         report.params = store.stored.clone();
-        report.station_epoch = store.station_epoch;
+        report.station_epoch = store.saved_station_epoch;
 
         match prev_epoch.checked_add(1) {
             Some(e) if e != u32::MAX => {
@@ -535,7 +538,7 @@ impl Store {
             None => 0,
         };
         let generation = self.generation.wrapping_add(1);
-        let station = self.pending_station_epoch;
+        let station = self.station_epoch;
         write_slot(
             flash,
             target,
@@ -555,7 +558,7 @@ impl Store {
         self.generation = generation;
         self.stored = params.clone();
         self.stored_hash = self.stored.hash();
-        self.station_epoch = station;
+        self.saved_station_epoch = station;
         Ok(())
     }
 
@@ -568,14 +571,14 @@ impl Store {
     /// Raises the station epoch floor in RAM (never lowers it); persisted by the next
     /// [`Store::commit`] or [`Store::save_epochs`].
     pub fn note_station_epoch(&mut self, epoch: u32) {
-        if epoch > self.pending_station_epoch {
-            self.pending_station_epoch = epoch;
+        if epoch > self.station_epoch {
+            self.station_epoch = epoch;
         }
     }
 
     /// True if a station epoch floor is waiting to be persisted.
     pub fn station_epoch_dirty(&self) -> bool {
-        self.pending_station_epoch != self.station_epoch
+        self.station_epoch != self.saved_station_epoch
     }
 
     /// The stored bank (what the next boot will read).
@@ -595,7 +598,7 @@ impl Store {
 
     /// The station epoch floor: the persisted one, raised by [`Store::note_station_epoch`].
     pub fn station_epoch(&self) -> u32 {
-        self.pending_station_epoch
+        self.station_epoch
     }
 
     /// Generation of the newest stored set (0 if none yet).

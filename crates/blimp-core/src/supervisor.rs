@@ -22,7 +22,9 @@
 //!   ≤ `service_max_ms`.
 //! - The height setpoint never exceeds `ceiling_m` in any state.
 
-use crate::autonomy::{AutoMode, AutoParams, AutoState, Command, Mission, Percept, RandomWalk, Rng};
+use crate::autonomy::{
+    AutoMode, AutoParams, AutoState, Command, Mission, Percept, RandomWalk, Rng,
+};
 use crate::math::{clamp, finite_or};
 use mochi_proto::radio::{
     Control, EStopAction, FlightState, ManualInputs, Mode, ServiceRequest, ServiceStatus,
@@ -56,8 +58,13 @@ pub struct SafetyParams {
     pub landed_ms: u32,
     /// Give up descending and disarm after this long, ms.
     pub land_timeout_ms: u32,
-    /// Low-battery threshold, V (0 = off).
+    /// Low-battery threshold, V (0 = off): descend and land.
     pub low_batt_v: f32,
+    /// Critical battery, V (0 = off): motors off at once when below `crit_low_height`,
+    /// otherwise land at once.
+    pub crit_batt_v: f32,
+    /// See `crit_batt_v`, m.
+    pub crit_low_height: f32,
     /// Low battery must persist this long, ms.
     pub low_batt_ms: u32,
     /// Arming (minimum throttle) at boot, ms.
@@ -83,8 +90,10 @@ impl Default for SafetyParams {
             landed_height: 0.3,
             landed_ms: 1000,
             land_timeout_ms: 60_000,
-            low_batt_v: 3.3,
-            low_batt_ms: 3000,
+            low_batt_v: 3.5,
+            crit_batt_v: 3.3,
+            crit_low_height: 0.5,
+            low_batt_ms: 2000,
             arm_ms: 3700,
             esc_high_ms: 8000,
             esc_low_ms: 8000,
@@ -227,6 +236,10 @@ pub struct Supervisor {
     low_batt_since: Option<u64>,
     lease_lapses: u32,
     last_cmd: Command,
+    /// Run the ESC calibration instead of arming at boot (parameter `esc_calibrate`).
+    pub esc_cal_at_boot: bool,
+    /// The last service request started (for its `Done` result).
+    pub last_service: Option<ServiceRequest>,
 }
 
 fn auto_mode(m: Mode) -> Option<AutoMode> {
@@ -255,6 +268,8 @@ impl Supervisor {
             low_batt_since: None,
             lease_lapses: 0,
             last_cmd: Command::default(),
+            esc_cal_at_boot: false,
+            last_service: None,
         }
     }
 
@@ -269,7 +284,9 @@ impl Supervisor {
             Phase::Auto(AutoState::RandomWalk(_)) => FlightState::RandomWalk,
             Phase::Auto(AutoState::MoveToGoal(_)) => FlightState::MoveToGoal,
             Phase::Auto(AutoState::PassThroughGoal(_)) => FlightState::PassThroughGoal,
-            Phase::Landing { low_battery: true, .. } => FlightState::LowBattery,
+            Phase::Landing {
+                low_battery: true, ..
+            } => FlightState::LowBattery,
             Phase::Landing { .. } => FlightState::Landing,
             Phase::Landed => FlightState::Landed,
             Phase::EStopped => FlightState::EStopped,
@@ -280,7 +297,10 @@ impl Supervisor {
 
     /// Disarmed, landed or e-stopped: flash may be written.
     pub fn is_safe(&self) -> bool {
-        matches!(self.phase, Phase::Disarmed | Phase::Landed | Phase::EStopped)
+        matches!(
+            self.phase,
+            Phase::Disarmed | Phase::Landed | Phase::EStopped
+        )
     }
 
     /// True while actuators may spin under closed-loop control.
@@ -314,16 +334,34 @@ impl Supervisor {
     fn enter_auto(&mut self, m: AutoMode, p: &AutoParams, rng: &mut Rng, x: &Percept) {
         if self.mission.mode != m || !matches!(self.phase, Phase::Auto(_)) {
             self.mission = Mission::new(m, x.now_ms);
+            if m == AutoMode::Alternate && p.start_goal {
+                self.mission.target = crate::autonomy::Target::Goal;
+            }
         }
         self.last_auto = m;
-        self.phase = Phase::Auto(AutoState::RandomWalk(RandomWalk::enter(p, &self.mission, rng, x)));
+        self.phase = Phase::Auto(AutoState::RandomWalk(RandomWalk::enter(
+            p,
+            &self.mission,
+            rng,
+            x,
+        )));
     }
 
     fn can_arm(&self) -> bool {
         matches!(
             self.phase,
-            Phase::Disarmed | Phase::Landed | Phase::Manual { .. } | Phase::LeaseHold { .. } | Phase::Auto(_)
-        ) || matches!(self.phase, Phase::Landing { low_battery: false, .. })
+            Phase::Disarmed
+                | Phase::Landed
+                | Phase::Manual { .. }
+                | Phase::LeaseHold { .. }
+                | Phase::Auto(_)
+        ) || matches!(
+            self.phase,
+            Phase::Landing {
+                low_battery: false,
+                ..
+            }
+        )
     }
 
     /// Applies a station command. Returns a service outcome when the request was a service
@@ -369,11 +407,9 @@ impl Supervisor {
             }
             Request::SetMode(Mode::Manual) => self.manual(now, None, s, x),
             Request::SetMode(m) => {
-                if let Some(am) = auto_mode(m) {
-                    if self.can_arm() {
-                        self.mode = m;
-                        self.enter_auto(am, p, rng, x);
-                    }
+                if let Some(am) = auto_mode(m).filter(|_| self.can_arm()) {
+                    self.mode = m;
+                    self.enter_auto(am, p, rng, x);
                 }
             }
             Request::Control(c) => match c.mode {
@@ -393,25 +429,30 @@ impl Supervisor {
                 }
                 match req {
                     ServiceRequest::CalibrateEsc => {
-                        let high_until = now + u64::from(s.esc_high_ms);
+                        let high_until = now.saturating_add(u64::from(s.esc_high_ms));
                         self.phase = Phase::Service(ServiceJob::EscCal {
                             high_until,
-                            low_until: high_until + u64::from(s.esc_low_ms),
+                            low_until: high_until.saturating_add(u64::from(s.esc_low_ms)),
                         });
                     }
                     ServiceRequest::TestActuator { index, level, ms } => {
                         if index > 3 || !level.is_finite() || !(0.0..=1.0).contains(&level) {
                             return Some(ServiceStatus::Invalid);
                         }
-                        let level = if index < 2 { level.min(s.service_max_level) } else { level };
+                        let level = if index < 2 {
+                            level.min(s.service_max_level)
+                        } else {
+                            level
+                        };
                         let ms = u32::from(ms).min(s.service_max_ms);
                         self.phase = Phase::Service(ServiceJob::Test {
                             index,
                             level,
-                            until: now + u64::from(ms),
+                            until: now.saturating_add(u64::from(ms)),
                         });
                     }
                 }
+                self.last_service = Some(req);
                 return Some(ServiceStatus::Started);
             }
         }
@@ -429,10 +470,18 @@ impl Supervisor {
         let inputs = match (c, self.phase) {
             (Some(c), _) => c.manual,
             (None, Phase::Manual { inputs, .. }) => inputs,
-            (None, _) => ManualInputs { height_sp: x.height, yaw_sp: x.yaw, fx: 0.0, aux: 0.0 },
+            (None, _) => ManualInputs {
+                height_sp: x.height,
+                yaw_sp: x.yaw,
+                fx: 0.0,
+                aux: 0.0,
+            },
         };
         self.mode = Mode::Manual;
-        self.phase = Phase::Manual { lease_until: now + u64::from(lease), inputs };
+        self.phase = Phase::Manual {
+            lease_until: now.saturating_add(u64::from(lease)),
+            inputs,
+        };
     }
 
     /// One step: time-driven transitions and the drive for the actuators. `done` receives a
@@ -448,11 +497,22 @@ impl Supervisor {
     ) -> Drive {
         let now = x.now_ms;
         // Low battery while flying.
-        let low = s.low_batt_v > 0.0 && v.battery_v > 0.0 && v.battery_v < s.low_batt_v;
+        let known = v.battery_v > 0.0;
+        let low = s.low_batt_v > 0.0 && known && v.battery_v < s.low_batt_v;
+        let crit = s.crit_batt_v > 0.0 && known && v.battery_v < s.crit_batt_v;
         if low && self.is_flying() {
             let since = *self.low_batt_since.get_or_insert(now);
-            let already = matches!(self.phase, Phase::Landing { low_battery: true, .. });
-            if !already && now.saturating_sub(since) >= u64::from(s.low_batt_ms) {
+            let held = now.saturating_sub(since) >= u64::from(s.low_batt_ms);
+            let already = matches!(
+                self.phase,
+                Phase::Landing {
+                    low_battery: true,
+                    ..
+                }
+            );
+            if held && crit && x.height < s.crit_low_height {
+                self.phase = Phase::Landed;
+            } else if held && !already {
                 self.land(now, x, true);
             }
         } else if !low {
@@ -461,8 +521,17 @@ impl Supervisor {
 
         let drive = match self.phase {
             Phase::Booting => {
-                if v.calibrated {
-                    self.phase = Phase::Arming { until: now + u64::from(s.arm_ms) };
+                if v.calibrated && core::mem::take(&mut self.esc_cal_at_boot) {
+                    let high_until = now.saturating_add(u64::from(s.esc_high_ms));
+                    self.last_service = Some(ServiceRequest::CalibrateEsc);
+                    self.phase = Phase::Service(ServiceJob::EscCal {
+                        high_until,
+                        low_until: high_until.saturating_add(u64::from(s.esc_low_ms)),
+                    });
+                } else if v.calibrated {
+                    self.phase = Phase::Arming {
+                        until: now.saturating_add(u64::from(s.arm_ms)),
+                    };
                 }
                 Drive::Off
             }
@@ -470,15 +539,29 @@ impl Supervisor {
                 if now >= until {
                     self.phase = Phase::Disarmed;
                 }
-                Drive::Raw { motors: [0.0; 2], servos_deg: None }
+                Drive::Raw {
+                    motors: [0.0; 2],
+                    servos_deg: None,
+                }
             }
             Phase::Disarmed | Phase::Landed | Phase::EStopped => Drive::Off,
-            Phase::Manual { lease_until, inputs } => {
+            Phase::Manual {
+                lease_until,
+                inputs,
+            } => {
                 if now >= lease_until {
                     self.lease_lapses = self.lease_lapses.saturating_add(1);
-                    self.phase = Phase::LeaseHold { since: now, height: x.height, yaw: x.yaw };
+                    self.phase = Phase::LeaseHold {
+                        since: now,
+                        height: x.height,
+                        yaw: x.yaw,
+                    };
                     Drive::Fly {
-                        cmd: Command { height: x.height, yaw: x.yaw, forward: 0.0 },
+                        cmd: Command {
+                            height: x.height,
+                            yaw: x.yaw,
+                            forward: 0.0,
+                        },
                         aux: 0.0,
                     }
                 } else {
@@ -510,14 +593,27 @@ impl Supervisor {
                         }
                     }
                 }
-                Drive::Fly { cmd: Command { height, yaw, forward: 0.0 }, aux: 0.0 }
+                Drive::Fly {
+                    cmd: Command {
+                        height,
+                        yaw,
+                        forward: 0.0,
+                    },
+                    aux: 0.0,
+                }
             }
             Phase::Auto(mut a) => {
                 let cmd = a.step(p, &mut self.mission, rng, x);
                 self.phase = Phase::Auto(a);
                 Drive::Fly { cmd, aux: 0.0 }
             }
-            Phase::Landing { since, from, yaw, low_since, low_battery } => {
+            Phase::Landing {
+                since,
+                from,
+                yaw,
+                low_since,
+                low_battery,
+            } => {
                 let t = now.saturating_sub(since) as f32 * 1e-3;
                 let sp = (from - s.land_rate * t).max(0.0);
                 let low_since = if x.height < s.landed_height {
@@ -525,26 +621,50 @@ impl Supervisor {
                 } else {
                     None
                 };
-                let on_ground = low_since.is_some_and(|t0| now.saturating_sub(t0) >= u64::from(s.landed_ms));
+                let on_ground =
+                    low_since.is_some_and(|t0| now.saturating_sub(t0) >= u64::from(s.landed_ms));
                 if on_ground || now.saturating_sub(since) >= u64::from(s.land_timeout_ms) {
                     self.phase = Phase::Landed;
                     Drive::Off
                 } else {
-                    self.phase = Phase::Landing { since, from, yaw, low_since, low_battery };
-                    Drive::Fly { cmd: Command { height: sp, yaw, forward: 0.0 }, aux: 0.0 }
+                    self.phase = Phase::Landing {
+                        since,
+                        from,
+                        yaw,
+                        low_since,
+                        low_battery,
+                    };
+                    Drive::Fly {
+                        cmd: Command {
+                            height: sp,
+                            yaw,
+                            forward: 0.0,
+                        },
+                        aux: 0.0,
+                    }
                 }
             }
-            Phase::Service(ServiceJob::EscCal { high_until, low_until }) => {
+            Phase::Service(ServiceJob::EscCal {
+                high_until,
+                low_until,
+            }) => {
                 if now >= low_until {
                     self.phase = Phase::Disarmed;
                     *done = Some(ServiceStatus::Done);
                     Drive::Off
                 } else {
                     let m = if now < high_until { 1.0 } else { 0.0 };
-                    Drive::Raw { motors: [m; 2], servos_deg: None }
+                    Drive::Raw {
+                        motors: [m; 2],
+                        servos_deg: None,
+                    }
                 }
             }
-            Phase::Service(ServiceJob::Test { index, level, until }) => {
+            Phase::Service(ServiceJob::Test {
+                index,
+                level,
+                until,
+            }) => {
                 if now >= until {
                     self.phase = Phase::Disarmed;
                     *done = Some(ServiceStatus::Done);
@@ -560,7 +680,10 @@ impl Supervisor {
                             servos = Some(sv);
                         }
                     }
-                    Drive::Raw { motors, servos_deg: servos }
+                    Drive::Raw {
+                        motors,
+                        servos_deg: servos,
+                    }
                 }
             }
         };
@@ -576,6 +699,7 @@ impl Supervisor {
 }
 
 #[cfg(test)]
+#[allow(clippy::unwrap_used)]
 mod tests {
     use super::*;
     use crate::autonomy::Seen;
@@ -597,8 +721,14 @@ mod tests {
                 s: SafetyParams::default(),
                 p: AutoParams::default(),
                 rng: Rng::new(3),
-                x: Percept { height: 2.0, ..Default::default() },
-                v: Vitals { calibrated: false, battery_v: 4.0 },
+                x: Percept {
+                    height: 2.0,
+                    ..Default::default()
+                },
+                v: Vitals {
+                    calibrated: false,
+                    battery_v: 4.0,
+                },
                 done: None,
             }
         }
@@ -610,7 +740,14 @@ mod tests {
             r
         }
         fn step(&mut self) -> Drive {
-            self.sup.step(&self.s, &self.p, &mut self.rng, &self.x, &self.v, &mut self.done)
+            self.sup.step(
+                &self.s,
+                &self.p,
+                &mut self.rng,
+                &self.x,
+                &self.v,
+                &mut self.done,
+            )
         }
         fn run(&mut self, ms: u64) -> Drive {
             let mut d = Drive::Off;
@@ -621,12 +758,18 @@ mod tests {
             d
         }
         fn req(&mut self, r: Request) -> Option<ServiceStatus> {
-            self.sup.request(r, &self.s, &self.p, &mut self.rng, &self.x)
+            self.sup
+                .request(r, &self.s, &self.p, &mut self.rng, &self.x)
         }
         fn control(&mut self, mode: Option<Mode>, h: f32, fx: f32, lease: u16) {
             self.req(Request::Control(Control {
                 mode,
-                manual: ManualInputs { height_sp: h, yaw_sp: 0.5, fx, aux: 0.0 },
+                manual: ManualInputs {
+                    height_sp: h,
+                    yaw_sp: 0.5,
+                    fx,
+                    aux: 0.0,
+                },
                 lease_ms: lease,
             }));
         }
@@ -646,7 +789,13 @@ mod tests {
         r.run(5);
         assert_eq!(r.state(), FlightState::Arming);
         let d = r.run(3690);
-        assert_eq!(d, Drive::Raw { motors: [0.0; 2], servos_deg: None });
+        assert_eq!(
+            d,
+            Drive::Raw {
+                motors: [0.0; 2],
+                servos_deg: None
+            }
+        );
         assert_eq!(r.state(), FlightState::Arming);
         r.run(10);
         assert_eq!(r.state(), FlightState::Disarmed);
@@ -666,7 +815,9 @@ mod tests {
         r.control(Some(Mode::Manual), 3.0, 0.5, 0);
         let d = r.run(5);
         assert_eq!(r.state(), FlightState::Manual);
-        let Drive::Fly { cmd, .. } = d else { panic!("{d:?}") };
+        let Drive::Fly { cmd, .. } = d else {
+            panic!("{d:?}")
+        };
         assert_eq!((cmd.height, cmd.yaw, cmd.forward), (3.0, 0.5, 0.5));
         // Renewed within the lease: stays Manual for 2 s of 100 ms refreshes.
         for _ in 0..20 {
@@ -681,7 +832,17 @@ mod tests {
         assert_eq!(r.state(), FlightState::Manual);
         let d = r.run(10);
         assert_eq!(r.state(), FlightState::LeaseHold);
-        assert_eq!(d, Drive::Fly { cmd: Command { height: 2.7, yaw: 0.4, forward: 0.0 }, aux: 0.0 });
+        assert_eq!(
+            d,
+            Drive::Fly {
+                cmd: Command {
+                    height: 2.7,
+                    yaw: 0.4,
+                    forward: 0.0
+                },
+                aux: 0.0
+            }
+        );
         assert_eq!(r.sup.lease_lapses(), 1);
         r.run(2990);
         assert_eq!(r.state(), FlightState::LeaseHold);
@@ -706,6 +867,16 @@ mod tests {
         assert_eq!(r.state(), FlightState::Manual);
         r.run(505 + 3000);
         assert_eq!(r.state(), FlightState::Landing);
+    }
+
+    #[test]
+    fn start_target_parameter() {
+        let mut r = Rig::armed();
+        r.p.start_goal = true;
+        r.req(Request::SetMode(Mode::Auto));
+        assert_eq!(r.sup.mission.target, crate::autonomy::Target::Goal);
+        r.req(Request::SetMode(Mode::AutoBalloon));
+        assert_eq!(r.sup.mission.target, crate::autonomy::Target::Balloon);
     }
 
     #[test]
@@ -761,7 +932,9 @@ mod tests {
         r.run(100);
         r.x.height = 3.0;
         r.req(Request::Land);
-        let Drive::Fly { cmd, .. } = r.run(1000) else { panic!() };
+        let Drive::Fly { cmd, .. } = r.run(1000) else {
+            panic!()
+        };
         assert!((cmd.height - 2.7).abs() < 0.01, "{}", cmd.height);
         assert_eq!(cmd.forward, 0.0);
         assert!(!r.sup.is_safe());
@@ -778,8 +951,8 @@ mod tests {
         let mut r = Rig::armed();
         r.req(Request::SetMode(Mode::Auto));
         r.run(100);
-        r.v.battery_v = 3.2;
-        r.run(2995);
+        r.v.battery_v = 3.4;
+        r.run(1995);
         assert_eq!(r.state(), FlightState::RandomWalk);
         r.run(10);
         assert_eq!(r.state(), FlightState::LowBattery);
@@ -787,6 +960,11 @@ mod tests {
         r.control(Some(Mode::Manual), 5.0, 1.0, 0);
         r.run(5);
         assert_eq!(r.state(), FlightState::LowBattery, "refuses flying modes");
+        // Critical and low: motors off at once.
+        r.v.battery_v = 3.1;
+        r.x.height = 0.4;
+        assert_eq!(r.run(5), Drive::Off);
+        assert_eq!(r.state(), FlightState::Landed);
         // Disarmed on the ground with a low battery: no descent needed.
         let mut q = Rig::armed();
         q.v.battery_v = 3.0;
@@ -799,17 +977,31 @@ mod tests {
         let mut r = Rig::armed();
         r.s.ceiling_m = 4.0;
         r.control(Some(Mode::Manual), 9.0, 0.0, 0);
-        let Drive::Fly { cmd, .. } = r.run(5) else { panic!() };
+        let Drive::Fly { cmd, .. } = r.run(5) else {
+            panic!()
+        };
         assert_eq!(cmd.height, 4.0);
         r.x.height = 9.0; // goal band is 9 ± 3: autonomy would ask for 9 m
         r.req(Request::SetMode(Mode::AutoGoal));
-        let Drive::Fly { cmd, .. } = r.run(5) else { panic!() };
+        let Drive::Fly { cmd, .. } = r.run(5) else {
+            panic!()
+        };
         assert_eq!(cmd.height, 4.0);
-        r.x.seen = Some(Seen { x: 120.0, y: 0.0, w: 10.0, h: 10.0, new: true });
-        let Drive::Fly { cmd, .. } = r.run(5) else { panic!() };
+        r.x.seen = Some(Seen {
+            x: 120.0,
+            y: 0.0,
+            w: 10.0,
+            h: 10.0,
+            new: true,
+        });
+        let Drive::Fly { cmd, .. } = r.run(5) else {
+            panic!()
+        };
         assert_eq!(cmd.height, 4.0);
         r.req(Request::Land);
-        let Drive::Fly { cmd, .. } = r.run(5) else { panic!() };
+        let Drive::Fly { cmd, .. } = r.run(5) else {
+            panic!()
+        };
         assert!(cmd.height <= 4.0);
     }
 
@@ -824,16 +1016,30 @@ mod tests {
         );
         r.req(Request::Stop);
         assert_eq!(
-            r.req(Request::Service(ServiceRequest::TestActuator { index: 9, level: 0.1, ms: 100 })),
+            r.req(Request::Service(ServiceRequest::TestActuator {
+                index: 9,
+                level: 0.1,
+                ms: 100
+            })),
             Some(ServiceStatus::Invalid)
         );
         // Motor test is capped to the low-power level and the time limit.
         assert_eq!(
-            r.req(Request::Service(ServiceRequest::TestActuator { index: 1, level: 0.9, ms: 60000 })),
+            r.req(Request::Service(ServiceRequest::TestActuator {
+                index: 1,
+                level: 0.9,
+                ms: 60000
+            })),
             Some(ServiceStatus::Started)
         );
         assert_eq!(r.state(), FlightState::Service);
-        assert_eq!(r.run(5), Drive::Raw { motors: [0.0, 0.2], servos_deg: None });
+        assert_eq!(
+            r.run(5),
+            Drive::Raw {
+                motors: [0.0, 0.2],
+                servos_deg: None
+            }
+        );
         r.run(4990);
         assert_eq!(r.done, None);
         assert_eq!(r.run(10), Drive::Off);
@@ -843,16 +1049,38 @@ mod tests {
         r.done = None;
         r.req(Request::Service(ServiceRequest::CalibrateEsc));
         assert_eq!(r.state(), FlightState::CalibratingEsc);
-        assert_eq!(r.run(7995), Drive::Raw { motors: [1.0; 2], servos_deg: None });
-        assert_eq!(r.run(10), Drive::Raw { motors: [0.0; 2], servos_deg: None });
+        assert_eq!(
+            r.run(7995),
+            Drive::Raw {
+                motors: [1.0; 2],
+                servos_deg: None
+            }
+        );
+        assert_eq!(
+            r.run(10),
+            Drive::Raw {
+                motors: [0.0; 2],
+                servos_deg: None
+            }
+        );
         r.run(7990);
         assert_eq!(r.state(), FlightState::CalibratingEsc);
         r.run(10);
         assert_eq!(r.state(), FlightState::Disarmed);
         assert_eq!(r.done, Some(ServiceStatus::Done));
         // Stop aborts a running test.
-        r.req(Request::Service(ServiceRequest::TestActuator { index: 2, level: 1.0, ms: 1000 }));
-        assert_eq!(r.run(5), Drive::Raw { motors: [0.0; 2], servos_deg: Some([180.0, 90.0]) });
+        r.req(Request::Service(ServiceRequest::TestActuator {
+            index: 2,
+            level: 1.0,
+            ms: 1000,
+        }));
+        assert_eq!(
+            r.run(5),
+            Drive::Raw {
+                motors: [0.0; 2],
+                servos_deg: Some([180.0, 90.0])
+            }
+        );
         r.req(Request::Stop);
         assert_eq!(r.run(5), Drive::Off);
     }

@@ -9,7 +9,7 @@
 //! * a cache of 19 unicast peers (esp-radio keeps the 20th slot for broadcast) with pins;
 //!   a frame to a blimp outside the cache, when no slot can be freed, goes out by broadcast
 //!   (its sealed header already carries the destination id, so only that blimp keeps it);
-//! * five priority queues toward the radio ([`Priority`]), strict priority, with per-class
+//! * five priority queues toward the radio ([`mochi_proto::serial::Priority`]), strict priority, with per-class
 //!   drop counters;
 //! * radio send results mapped to [`SendStatusCode`]; [`DongleStats`]; `Hello` at boot and
 //!   on request; reboot (cache and queues cleared, `Hello` again).
@@ -27,7 +27,7 @@ use heapless::Deque;
 use mochi_proto::frame::{self, FrameDecoder, MAX_FRAME};
 use mochi_proto::ids::Mac;
 use mochi_proto::serial::{
-    DONGLE_PEER_SLOTS, Dest, DongleStats, DongleToHost, Hello, HostToDongle, LogLevel, Payload, Priority,
+    DONGLE_PEER_SLOTS, Dest, DongleStats, DongleToHost, Hello, HostToDongle, LogLevel, Payload,
     SendRequest, SendStatusCode, log_text,
 };
 
@@ -56,12 +56,18 @@ pub struct DongleConfig {
 impl DongleConfig {
     /// Defaults for a dongle with this MAC.
     pub const fn new(mac: Mac) -> Self {
-        Self { mac, channel: 1, fw_version: (0, 1, 0), evict_idle_ms: 500 }
+        Self {
+            mac,
+            channel: 1,
+            fw_version: (0, 1, 0),
+            evict_idle_ms: 500,
+        }
     }
 }
 
 /// What the radio driver must do next.
 #[derive(Clone, Debug, PartialEq, Eq)]
+#[allow(clippy::large_enum_variant)] // no_std, no alloc: the frame travels by value
 pub enum RadioOp {
     /// Move to this channel.
     SetChannel(u8),
@@ -180,7 +186,9 @@ impl Dongle {
         self.out.clear();
         self.stats = DongleStats::default();
         let _ = self.pending_ops.push_back(RadioOp::ClearPeers);
-        let _ = self.pending_ops.push_back(RadioOp::SetChannel(self.channel));
+        let _ = self
+            .pending_ops
+            .push_back(RadioOp::SetChannel(self.channel));
         self.emit(DongleToHost::Hello(self.hello()));
     }
 
@@ -188,7 +196,10 @@ impl Dongle {
     pub fn reboot(&mut self, now_ms: u64) {
         let extra = self.extra;
         self.boot(now_ms);
-        self.extra = ExtraStats { reboots: extra.reboots.wrapping_add(1), ..extra };
+        self.extra = ExtraStats {
+            reboots: extra.reboots.wrapping_add(1),
+            ..extra
+        };
     }
 
     /// The `Hello` this dongle says.
@@ -243,7 +254,10 @@ impl Dongle {
     }
 
     fn log(&mut self, level: LogLevel, text: &str) {
-        self.emit(DongleToHost::Log { level, text: log_text(text) });
+        self.emit(DongleToHost::Log {
+            level,
+            text: log_text(text),
+        });
     }
 
     /// Bytes from the host's serial line (any chunking; garbage is counted and skipped).
@@ -288,7 +302,11 @@ impl Dongle {
             return;
         }
         // Free slot, else evict the least recently used unpinned peer (pins win over age).
-        let idx = self.slots.iter().position(|s| s.is_none()).or_else(|| self.lru_unpinned(None));
+        let idx = self
+            .slots
+            .iter()
+            .position(|s| s.is_none())
+            .or_else(|| self.lru_unpinned(None));
         match idx {
             Some(i) => {
                 if let Some(old) = self.slots[i] {
@@ -298,7 +316,12 @@ impl Dongle {
                     }
                 }
                 // The driver learns about the new peer at its first transmission.
-                self.slots[i] = Some(Slot { mac, pinned: true, in_driver: false, last_used_ms: now_ms });
+                self.slots[i] = Some(Slot {
+                    mac,
+                    pinned: true,
+                    in_driver: false,
+                    last_used_ms: now_ms,
+                });
             }
             None => self.log(LogLevel::Warn, "PinPeer: all 19 peer slots are pinned"),
         }
@@ -311,10 +334,10 @@ impl Dongle {
                 if s.pinned {
                     continue;
                 }
-                if let Some((now, idle)) = older_than {
-                    if now.saturating_sub(s.last_used_ms) < idle {
-                        continue;
-                    }
+                if let Some((now, idle)) = older_than
+                    && now.saturating_sub(s.last_used_ms) < idle
+                {
+                    continue;
                 }
                 if best.is_none_or(|(_, t)| s.last_used_ms < t) {
                     best = Some((i, s.last_used_ms));
@@ -327,10 +350,17 @@ impl Dongle {
     fn enqueue(&mut self, req: SendRequest) {
         // A payload over 250 bytes cannot decode (heapless capacity): it is a serial error.
         let class = req.priority.index();
-        let q = Queued { seq: req.seq, dst: req.dst, payload: req.payload };
+        let q = Queued {
+            seq: req.seq,
+            dst: req.dst,
+            payload: req.payload,
+        };
         if self.queues[class].push_back(q).is_err() {
             self.stats.queue_drops[class] = self.stats.queue_drops[class].wrapping_add(1);
-            self.emit(DongleToHost::SendStatus { seq: req.seq, status: SendStatusCode::QueueFull });
+            self.emit(DongleToHost::SendStatus {
+                seq: req.seq,
+                status: SendStatusCode::QueueFull,
+            });
         }
     }
 
@@ -342,7 +372,11 @@ impl Dongle {
             self.log(LogLevel::Warn, "radio frame longer than 250 bytes dropped");
             return;
         }
-        self.emit(DongleToHost::Received { src, rssi, payload: p });
+        self.emit(DongleToHost::Received {
+            src,
+            rssi,
+            payload: p,
+        });
     }
 
     /// Is a transmission outstanding?
@@ -366,7 +400,12 @@ impl Dongle {
         };
         let broadcast = dst == Mac::BROADCAST;
         self.in_flight = Some((q.seq, broadcast));
-        Some(RadioOp::Transmit(Transmit { remove_peer, add_peer, dst, payload: q.payload }))
+        Some(RadioOp::Transmit(Transmit {
+            remove_peer,
+            add_peer,
+            dst,
+            payload: q.payload,
+        }))
     }
 
     /// Chooses unicast (with any peer-table change) or the broadcast fallback for `mac`.
@@ -382,12 +421,22 @@ impl Dongle {
             return (mac, None, add);
         }
         if let Some(i) = self.slots.iter().position(|s| s.is_none()) {
-            self.slots[i] = Some(Slot { mac, pinned: false, in_driver: true, last_used_ms: now_ms });
+            self.slots[i] = Some(Slot {
+                mac,
+                pinned: false,
+                in_driver: true,
+                last_used_ms: now_ms,
+            });
             return (mac, None, Some(mac));
         }
         if let Some(i) = self.lru_unpinned(Some((now_ms, self.cfg.evict_idle_ms))) {
             let old = self.slots[i].filter(|s| s.in_driver).map(|s| s.mac);
-            self.slots[i] = Some(Slot { mac, pinned: false, in_driver: true, last_used_ms: now_ms });
+            self.slots[i] = Some(Slot {
+                mac,
+                pinned: false,
+                in_driver: true,
+                last_used_ms: now_ms,
+            });
             self.extra.evictions = self.extra.evictions.wrapping_add(1);
             return (mac, old, Some(mac));
         }
@@ -397,7 +446,9 @@ impl Dongle {
 
     /// The radio finished the outstanding transmission.
     pub fn on_radio_done(&mut self, result: RadioResult) {
-        let Some((seq, broadcast)) = self.in_flight.take() else { return };
+        let Some((seq, broadcast)) = self.in_flight.take() else {
+            return;
+        };
         let status = match (result, broadcast) {
             (RadioResult::Ok, _) => SendStatusCode::Acked,
             (RadioResult::NoAck, false) => SendStatusCode::NoAck,

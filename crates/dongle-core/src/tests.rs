@@ -5,6 +5,7 @@ extern crate std;
 
 use super::*;
 use mochi_proto::frame::{FrameDecoder, encode_to_array};
+use mochi_proto::serial::Priority;
 use std::collections::BTreeSet;
 use std::vec::Vec;
 
@@ -19,7 +20,12 @@ fn payload(b: &[u8]) -> Payload {
 }
 
 fn send(dst: Dest, priority: Priority, seq: u16) -> HostToDongle {
-    HostToDongle::Send(SendRequest { dst, priority, seq, payload: payload(&[seq as u8; 20]) })
+    HostToDongle::Send(SendRequest {
+        dst,
+        priority,
+        seq,
+        payload: payload(&[seq as u8; 20]),
+    })
 }
 
 /// The host's side of the serial line.
@@ -29,7 +35,9 @@ struct Host {
 
 impl Host {
     fn new() -> Self {
-        Self { dec: FrameDecoder::new() }
+        Self {
+            dec: FrameDecoder::new(),
+        }
     }
     fn write(&self, d: &mut Dongle, m: &HostToDongle, now: u64) {
         let (buf, n) = encode_to_array(m).unwrap();
@@ -56,7 +64,12 @@ struct FakeRadio {
 
 impl FakeRadio {
     fn new() -> Self {
-        Self { peers: BTreeSet::new(), sent: Vec::new(), channel: 0, present: BTreeSet::new() }
+        Self {
+            peers: BTreeSet::new(),
+            sent: Vec::new(),
+            channel: 0,
+            present: BTreeSet::new(),
+        }
     }
     /// Runs the radio until the dongle has nothing more to send.
     fn drain(&mut self, d: &mut Dongle, now: u64) {
@@ -65,7 +78,10 @@ impl FakeRadio {
                 RadioOp::SetChannel(c) => self.channel = c,
                 RadioOp::ClearPeers => self.peers.clear(),
                 RadioOp::RemovePeer(m) => {
-                    assert!(self.peers.remove(&m), "removed a peer the driver does not have");
+                    assert!(
+                        self.peers.remove(&m),
+                        "removed a peer the driver does not have"
+                    );
                 }
                 RadioOp::Transmit(t) => {
                     if let Some(m) = t.remove_peer {
@@ -78,8 +94,15 @@ impl FakeRadio {
                     let result = if t.is_broadcast() {
                         RadioResult::Ok
                     } else {
-                        assert!(self.peers.contains(&t.dst), "unicast to a peer not in the driver table");
-                        if self.present.contains(&t.dst) { RadioResult::Ok } else { RadioResult::NoAck }
+                        assert!(
+                            self.peers.contains(&t.dst),
+                            "unicast to a peer not in the driver table"
+                        );
+                        if self.present.contains(&t.dst) {
+                            RadioResult::Ok
+                        } else {
+                            RadioResult::NoAck
+                        }
                     };
                     self.sent.push(t);
                     d.on_radio_done(result);
@@ -98,7 +121,9 @@ fn says_hello_at_boot_and_on_request_and_answers_ping_and_stats() {
     let mut d = dongle();
     let mut h = Host::new();
     let m = h.read(&mut d);
-    assert!(matches!(m.as_slice(), [DongleToHost::Hello(hello)] if hello.peer_slots == 19 && hello.channel == 1));
+    assert!(
+        matches!(m.as_slice(), [DongleToHost::Hello(hello)] if hello.peer_slots == 19 && hello.channel == 1)
+    );
     h.write(&mut d, &HostToDongle::HelloRequest, 5);
     h.write(&mut d, &HostToDongle::Ping { nonce: 77 }, 5);
     h.write(&mut d, &HostToDongle::StatsRequest, 1234);
@@ -121,7 +146,10 @@ fn full_queue_drops_and_counts_per_class() {
     let full: Vec<u16> = m
         .iter()
         .filter_map(|x| match x {
-            DongleToHost::SendStatus { seq, status: SendStatusCode::QueueFull } => Some(*seq),
+            DongleToHost::SendStatus {
+                seq,
+                status: SendStatusCode::QueueFull,
+            } => Some(*seq),
             _ => None,
         })
         .collect();
@@ -156,8 +184,16 @@ fn radio_results_map_to_send_status() {
     r.present.insert(mac(1));
     r.drain(&mut d, 0);
     h.read(&mut d);
-    h.write(&mut d, &send(Dest::Unicast(mac(1)), Priority::Command, 1), 0);
-    h.write(&mut d, &send(Dest::Unicast(mac(2)), Priority::Command, 2), 0);
+    h.write(
+        &mut d,
+        &send(Dest::Unicast(mac(1)), Priority::Command, 1),
+        0,
+    );
+    h.write(
+        &mut d,
+        &send(Dest::Unicast(mac(2)), Priority::Command, 2),
+        0,
+    );
     h.write(&mut d, &send(Dest::Broadcast, Priority::Command, 3), 0);
     r.drain(&mut d, 0);
     // A driver error.
@@ -175,7 +211,12 @@ fn radio_results_map_to_send_status() {
         .collect();
     assert_eq!(
         st,
-        [(1, SendStatusCode::Acked), (2, SendStatusCode::NoAck), (3, SendStatusCode::Acked), (4, SendStatusCode::RadioError)]
+        [
+            (1, SendStatusCode::Acked),
+            (2, SendStatusCode::NoAck),
+            (3, SendStatusCode::Acked),
+            (4, SendStatusCode::RadioError)
+        ]
     );
     let s = d.stats(0);
     assert_eq!((s.tx, s.tx_fail), (2, 2));
@@ -195,6 +236,7 @@ fn peer_cache_under_forty_blimps() {
     for i in 0..40 {
         r.present.insert(mac(i));
     }
+    r.present.insert(mac(200));
     r.drain(&mut d, 0);
     h.read(&mut d);
     // Pin blimp 39 (a blimp in Manual).
@@ -202,16 +244,39 @@ fn peer_cache_under_forty_blimps() {
     // Ten rounds of one frame to each of 40 blimps, 40 frames every 100 ms.
     let mut now = 0;
     let mut seq = 0u16;
+    let mut acked = 0;
+    let mut count_acked = |m: Vec<DongleToHost>| {
+        acked += m
+            .iter()
+            .filter(|m| {
+                matches!(
+                    m,
+                    DongleToHost::SendStatus {
+                        status: SendStatusCode::Acked,
+                        ..
+                    }
+                )
+            })
+            .count();
+    };
     for _round in 0..10 {
         for i in 0..40u8 {
-            h.write(&mut d, &send(Dest::Unicast(mac(i)), Priority::Bulk, seq), now);
+            h.write(
+                &mut d,
+                &send(Dest::Unicast(mac(i)), Priority::Bulk, seq),
+                now,
+            );
             seq = seq.wrapping_add(1);
             r.drain(&mut d, now);
+            count_acked(h.read(&mut d));
             now += 2;
         }
         now += 20;
         assert!(d.peers().count() <= PEER_SLOTS);
-        assert!(d.peers().any(|(m, pinned)| m == mac(39) && pinned), "pinned peer kept");
+        assert!(
+            d.peers().any(|(m, pinned)| m == mac(39) && pinned),
+            "pinned peer kept"
+        );
     }
     // Everything was sent, each frame either by unicast to a cached peer or by broadcast.
     assert_eq!(r.sent.len(), 400);
@@ -221,21 +286,21 @@ fn peer_cache_under_forty_blimps() {
     assert!(unicast >= 19 * 10 / 2, "the cache is used: {unicast}");
     assert!(fallback > 0, "the rest goes by broadcast");
     // Pinned 39 always went by unicast.
-    assert!(r.sent.iter().filter(|t| t.payload[0] as u16 % 40 == 39 % 40 && t.dst == mac(39)).count() >= 1);
     assert_eq!(r.sent.iter().filter(|t| t.dst == mac(39)).count(), 10);
     // Eviction: an idle cached peer gives its slot to a newcomer.
     let before = d.extra_stats().evictions;
     now += 10_000;
-    h.write(&mut d, &send(Dest::Unicast(mac(200)), Priority::Bulk, 9999), now);
+    h.write(
+        &mut d,
+        &send(Dest::Unicast(mac(200)), Priority::Bulk, 9999),
+        now,
+    );
     r.drain(&mut d, now);
     assert_eq!(d.extra_stats().evictions, before + 1);
     assert_eq!(r.sent.last().map(|t| t.dst), Some(mac(200)));
-    let statuses: Vec<_> = h
-        .read(&mut d)
-        .into_iter()
-        .filter(|m| matches!(m, DongleToHost::SendStatus { status: SendStatusCode::Acked, .. }))
-        .collect();
-    assert_eq!(statuses.len(), 401);
+    count_acked(h.read(&mut d));
+    assert_eq!(acked, 401);
+    assert_eq!(d.extra_stats().serial_out_drops, 0);
 }
 
 #[test]
@@ -248,11 +313,21 @@ fn pins_fill_the_cache_and_then_refuse() {
     }
     assert_eq!(d.peers().filter(|p| p.1).count(), PEER_SLOTS);
     let m = h.read(&mut d);
-    assert!(matches!(m.as_slice(), [DongleToHost::Log { level: LogLevel::Warn, .. }]));
+    assert!(matches!(
+        m.as_slice(),
+        [DongleToHost::Log {
+            level: LogLevel::Warn,
+            ..
+        }]
+    ));
     // Unpin one: a newcomer can take its slot once it is idle.
     h.write(&mut d, &HostToDongle::UnpinPeer { mac: mac(3) }, 0);
     let mut r = FakeRadio::new();
-    h.write(&mut d, &send(Dest::Unicast(mac(100)), Priority::Command, 1), 10_000);
+    h.write(
+        &mut d,
+        &send(Dest::Unicast(mac(100)), Priority::Command, 1),
+        10_000,
+    );
     r.drain(&mut d, 10_000);
     assert_eq!(r.sent[0].dst, mac(100));
     assert!(!d.peers().any(|p| p.0 == mac(3)));
@@ -286,8 +361,21 @@ fn received_frames_are_forwarded_unchanged() {
     d.on_radio_rx(mac(5), -40, &[1, 2, 3]);
     d.on_radio_rx(mac(5), -40, &[0u8; 251]);
     let m = h.read(&mut d);
-    assert_eq!(m[0], DongleToHost::Received { src: mac(5), rssi: -40, payload: payload(&[1, 2, 3]) });
-    assert!(matches!(m[1], DongleToHost::Log { level: LogLevel::Warn, .. }));
+    assert_eq!(
+        m[0],
+        DongleToHost::Received {
+            src: mac(5),
+            rssi: -40,
+            payload: payload(&[1, 2, 3])
+        }
+    );
+    assert!(matches!(
+        m[1],
+        DongleToHost::Log {
+            level: LogLevel::Warn,
+            ..
+        }
+    ));
     assert_eq!(d.stats(0).rx, 2);
 }
 
@@ -325,7 +413,10 @@ fn bad_channel_is_refused() {
     h.read(&mut d);
     h.write(&mut d, &HostToDongle::SetChannel { channel: 14 }, 0);
     assert_eq!(d.channel(), 1);
-    assert!(matches!(h.read(&mut d).as_slice(), [DongleToHost::Log { .. }]));
+    assert!(matches!(
+        h.read(&mut d).as_slice(),
+        [DongleToHost::Log { .. }]
+    ));
 }
 
 proptest::proptest! {

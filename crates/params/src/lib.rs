@@ -7,6 +7,19 @@
 //! `docs/parameters.md`, the default profile `config/params/default.toml`, and the
 //! station's profile parser and validator.
 //!
+//! ```
+//! use mochi_params::{ids, Params, ParamResult, Value};
+//!
+//! let mut p = Params::defaults();
+//! let kpz: f32 = p.f32(ids::KPZ); // typed, no lookup: an array read
+//! assert_eq!(kpz, 0.9);
+//! // From the radio: by wire id, type and range checked.
+//! assert_eq!(p.set(ids::KPZ.id(), Value::F32(1.2)), Ok(()));
+//! assert_eq!(p.set(ids::KPZ.id(), Value::I32(1)), Err(ParamResult::WrongType));
+//! assert_eq!(p.set(ids::KPZ.id(), Value::F32(99.0)), Err(ParamResult::OutOfRange));
+//! assert_ne!(p.hash(), Params::defaults().hash());
+//! ```
+//!
 //! `no_std`, no allocation. May depend on mochi-proto and heapless; with feature `std` also
 //! on toml and thiserror (the [`profile`] module).
 //!
@@ -352,7 +365,23 @@ pub const fn check_table(t: &[ParamDef]) {
     }
 }
 
+/// Fails (at compile time) if a table id is in the retired list.
+pub const fn check_retired(t: &[ParamDef], retired: &[u16]) {
+    let mut i = 0;
+    while i < t.len() {
+        let mut j = 0;
+        while j < retired.len() {
+            if t[i].id == retired[j] {
+                panic!("parameter id is retired and must not be reused");
+            }
+            j += 1;
+        }
+        i += 1;
+    }
+}
+
 const _: () = check_table(&table::TABLE_CONST);
+const _: () = check_retired(&table::TABLE_CONST, table::RETIRED);
 
 // ---- hashes -----------------------------------------------------------------------------
 
@@ -527,7 +556,7 @@ impl Params {
     }
 
     /// Every parameter with its value, in id order.
-    pub fn iter(&self) -> impl Iterator<Item = (&'static ParamDef, Value)> + '_ {
+    pub fn iter(&self) -> impl Iterator<Item = (&'static ParamDef, Value)> + Clone + '_ {
         TABLE
             .iter()
             .zip(self.raw.iter())

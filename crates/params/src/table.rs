@@ -16,12 +16,22 @@
 //! 5xx balloon set, 6xx random walk and charge, 7xx safety, 8xx link and rates,
 //! 9xx detection.
 //!
+//! Adding a parameter: take the next free id in its block, add its line here, read it in
+//! the brain through `ids::NAME`, then regenerate the docs and default profile with
+//! `MOCHI_BLESS=1 cargo test -p mochi-params --test generated`. Never give an existing id
+//! another meaning. Retiring one: delete its line and add its id to [`RETIRED`] (checked at
+//! compile time, so it is never reused); stored sets that still hold it drop it when the
+//! blimp migrates them.
+//!
 //! Defaults: where the original ground station's "common" profile (`Preferences.py`,
 //! key `FF:FF:FF:FF:FF:FF`) pushed a value, that is the value the swarm flew with and it is
 //! mochi's default; otherwise the original firmware's default is used. Each doc says which.
 
 use crate::param_flags::{REBOOT, SAFE_ONLY};
 use crate::{Key, Kind, ParamDef, Value};
+
+/// Ids that were used once and must never be used again.
+pub const RETIRED: &[u16] = &[];
 
 macro_rules! ty_of {
     (Bool) => {

@@ -197,3 +197,49 @@ fn radio_entries_describe_every_parameter() {
     assert_ne!(ids::ESC_CALIBRATE.def().flags & param_flags::REBOOT, 0);
     assert_eq!(ids::KPZ.def().flags, 0);
 }
+
+#[test]
+fn hashes_follow_the_documented_byte_stream() {
+    // An independent FNV-1a over the byte stream the crate docs specify.
+    fn fnv1a(bytes: &[u8]) -> u32 {
+        let mut h: u32 = 0x811C_9DC5;
+        for b in bytes {
+            h ^= u32::from(*b);
+            h = h.wrapping_mul(0x0100_0193);
+        }
+        h
+    }
+    let mut schema = Vec::new();
+    let mut values = Vec::new();
+    for d in TABLE.iter() {
+        let code = match d.kind {
+            Kind::Bool => 0u8,
+            Kind::I32 => 1,
+            Kind::F32 => 2,
+        };
+        schema.extend_from_slice(&d.id.to_le_bytes());
+        schema.push(d.name.len() as u8);
+        schema.extend_from_slice(d.name.as_bytes());
+        schema.push(code);
+        for v in [d.default, d.min, d.max] {
+            let bits: u32 = match v {
+                Value::Bool(b) => u32::from(b),
+                Value::I32(i) => i as u32,
+                Value::F32(f) => f.to_bits(),
+            };
+            schema.extend_from_slice(&bits.to_le_bytes());
+        }
+        schema.push(d.flags);
+        values.extend_from_slice(&d.id.to_le_bytes());
+        values.push(code);
+        values.extend_from_slice(&value_bits(d.default).to_le_bytes());
+    }
+    assert_eq!(schema_hash(), fnv1a(&schema));
+    assert_eq!(values_hash(&Params::defaults()), fnv1a(&values));
+}
+
+#[test]
+#[should_panic(expected = "retired")]
+fn retired_ids_cannot_come_back() {
+    check_retired(&table::TABLE_CONST, &[ids::LEASE_MS.id()]);
+}

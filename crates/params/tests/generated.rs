@@ -17,7 +17,7 @@ fn repo_root() -> PathBuf {
 
 fn check_or_bless(rel: &str, rendered: &str) {
     let path = repo_root().join(rel);
-    if std::env::var_os(BLESS_ENV).is_some() {
+    if std::env::var(BLESS_ENV).is_ok_and(|v| v == "1") {
         if let Some(dir) = path.parent() {
             std::fs::create_dir_all(dir).unwrap();
         }

@@ -61,20 +61,20 @@ pub struct ColorSet {
 #[derive(Debug, thiserror::Error)]
 pub enum ConfigError {
     /// File could not be read or written.
-    #[error("{path}: {source}")]
+    #[error("{path}: {cause}")]
     Io {
         /// The file.
         path: PathBuf,
         /// The cause.
-        source: std::io::Error,
+        cause: std::io::Error,
     },
     /// Not valid TOML for a colour set.
-    #[error("{path}: {source}")]
+    #[error("{path}: {cause}")]
     Parse {
         /// The file.
         path: PathBuf,
         /// The cause.
-        source: toml::de::Error,
+        cause: toml::de::Error,
     },
     /// Could not serialise.
     #[error("cannot write colour set: {0}")]
@@ -90,32 +90,35 @@ pub enum ConfigError {
 impl ColorSet {
     /// Parses TOML text.
     pub fn parse(text: &str, path: &Path) -> Result<Self, ConfigError> {
-        toml::from_str(text).map_err(|source| ConfigError::Parse {
+        toml::from_str(text).map_err(|cause| ConfigError::Parse {
             path: path.to_path_buf(),
-            source,
+            cause,
         })
     }
 
     /// Reads a colour file.
     pub fn load(path: &Path) -> Result<Self, ConfigError> {
-        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Io {
+        let text = std::fs::read_to_string(path).map_err(|cause| ConfigError::Io {
             path: path.to_path_buf(),
-            source,
+            cause,
         })?;
         Self::parse(&text, path)
     }
 
     /// TOML text of the set.
     pub fn to_toml(&self) -> Result<String, ConfigError> {
-        Ok(toml::to_string_pretty(self)?)
+        Ok(format!(
+            "# Colour families for mochi-perception (format: docs/perception.md).\n{}",
+            toml::to_string(self)?
+        ))
     }
 
     /// Writes the set to `path`.
     pub fn save(&self, path: &Path) -> Result<(), ConfigError> {
         let text = self.to_toml()?;
-        std::fs::write(path, text).map_err(|source| ConfigError::Io {
+        std::fs::write(path, text).map_err(|cause| ConfigError::Io {
             path: path.to_path_buf(),
-            source,
+            cause,
         })
     }
 

@@ -151,6 +151,8 @@ pub struct GoalOutput {
     pub blobs: u32,
     /// Blobs the shape filter examined and rejected.
     pub rejected: u8,
+    /// The largest rejected blob, why, and its measurements (for tuning).
+    pub largest_rejected: Option<(Blob, ShapeVerdict, ShapeMetrics)>,
 }
 
 #[derive(Clone, Copy, Debug, Default)]
@@ -175,6 +177,8 @@ pub struct GoalDetector {
     nruns: usize,
     line: [u8; MAX_WIDTH],
     line2: [u8; MAX_WIDTH],
+    tmp: [u8; MAX_WIDTH],
+    vmax: [u8; MAX_WIDTH],
     ring: [[u8; MAX_WIDTH]; 2 * MAX_MOTION_TOLERANCE as usize + 1],
 }
 
@@ -201,6 +205,8 @@ impl GoalDetector {
             nruns: 0,
             line: [0; MAX_WIDTH],
             line2: [0; MAX_WIDTH],
+            tmp: [0; MAX_WIDTH],
+            vmax: [0; MAX_WIDTH],
             ring: [[0; MAX_WIDTH]; 2 * MAX_MOTION_TOLERANCE as usize + 1],
         }
     }
@@ -275,24 +281,26 @@ impl GoalDetector {
         for y in 0..h {
             let need = (y + r + 1).min(h);
             while ready < need {
-                led_off.luma_row(ready, &mut self.line2[..w]);
-                let slot = &mut self.ring[ready % nring];
-                for x in 0..w {
-                    let lo = x.saturating_sub(r);
-                    let hi = (x + r + 1).min(w);
-                    slot[x] = self.line2[lo..hi].iter().copied().max().unwrap_or(0);
+                let slot = &mut self.ring[ready % nring][..w];
+                led_off.luma_row(ready, slot);
+                for _ in 0..r {
+                    max3(slot, &mut self.tmp[..w]);
+                    slot.copy_from_slice(&self.tmp[..w]);
                 }
                 ready += 1;
             }
-            led_on.luma_row(y, &mut self.line2[..w]);
             let y_lo = y.saturating_sub(r);
             let y_hi = (y + r + 1).min(h);
-            for x in 0..w {
-                let mut m = 0u8;
-                for k in y_lo..y_hi {
-                    m = m.max(self.ring[k % nring][x]);
+            let vm = &mut self.vmax[..w];
+            vm.copy_from_slice(&self.ring[y_lo % nring][..w]);
+            for k in y_lo + 1..y_hi {
+                for (v, &o) in vm.iter_mut().zip(&self.ring[k % nring][..w]) {
+                    *v = (*v).max(o);
                 }
-                self.line[x] = u8::from(self.line2[x].saturating_sub(m) >= thr);
+            }
+            led_on.luma_row(y, &mut self.line2[..w]);
+            for ((o, &a), &m) in self.line[..w].iter_mut().zip(&self.line2[..w]).zip(vm.iter()) {
+                *o = u8::from(a.saturating_sub(m) >= thr);
             }
             self.encode_row(y, w)?;
         }
@@ -430,6 +438,9 @@ impl GoalDetector {
                 out.hoop = Some((b, s, metrics));
                 break;
             }
+            if out.rejected == 0 {
+                out.largest_rejected = Some((b, verdict, metrics));
+            }
             out.rejected += 1;
         }
         out
@@ -450,6 +461,23 @@ impl GoalDetector {
             g.set_span(gx0, gx1, gy);
         }
         g
+    }
+}
+
+/// `out[x] = max(a[x-1], a[x], a[x+1])` (edges use what exists).
+fn max3(a: &[u8], out: &mut [u8]) {
+    let n = a.len().min(out.len());
+    if n == 0 {
+        return;
+    }
+    if n == 1 {
+        out[0] = a[0];
+        return;
+    }
+    out[0] = a[0].max(a[1]);
+    out[n - 1] = a[n - 2].max(a[n - 1]);
+    for (o, win) in out[1..n - 1].iter_mut().zip(a.windows(3)) {
+        *o = win[0].max(win[1]).max(win[2]);
     }
 }
 

@@ -155,10 +155,19 @@ pub fn rgb565_to_lab8(px: u16) -> (i32, i32, i32) {
     (l as i32, a as i32 - 1024, b as i32 - 1024)
 }
 
+/// f(t) by nearest sample of the fine table (t Q16, 4 steps per sample).
+#[inline]
+fn f_fine(t: i32) -> i32 {
+    let i = ((t.max(0) as usize) + 2) >> 2;
+    i32::from(tables::LAB_F_FINE_Q16[i.min(16384)])
+}
+
+/// f(t) by linear interpolation of the coarse table (kept for reference and tests).
+#[allow(dead_code)]
 #[inline]
 fn f_q16(t: i32) -> i32 {
     // t is Q16 in [0, ~65536]; the table is sampled every 64 steps, linear interpolation.
-    let t = t.clamp(0, 65536) as usize;
+    let t = t.clamp(0, 65535) as usize;
     let i = t >> 6;
     let frac = (t & 63) as i32;
     let lo = tables::LAB_F_Q16[i] as i32;
@@ -167,20 +176,23 @@ fn f_q16(t: i32) -> i32 {
 }
 
 /// Fast fixed-point sRGB (8 bits per channel) → L\*a\*b\* in units of 1/8:
-/// `(L*8, a*8, b*8)`. Integer arithmetic and two small tables only (no floating point), so it
-/// suits an FPU-less core as well as the M7.
+/// `(L*8, a*8, b*8)`. Integer arithmetic and two tables only (sRGB → linear, 256 entries;
+/// CIE f(t), 16385 entries of `u16`), no floating point.
 #[inline]
 pub fn srgb_to_lab8(r: u8, g: u8, b: u8) -> (i32, i32, i32) {
     let lin = [
-        i32::from(tables::SRGB_TO_LINEAR_Q16[usize::from(r)]),
-        i32::from(tables::SRGB_TO_LINEAR_Q16[usize::from(g)]),
-        i32::from(tables::SRGB_TO_LINEAR_Q16[usize::from(b)]),
+        u32::from(tables::SRGB_TO_LINEAR_Q16[usize::from(r)]),
+        u32::from(tables::SRGB_TO_LINEAR_Q16[usize::from(g)]),
+        u32::from(tables::SRGB_TO_LINEAR_Q16[usize::from(b)]),
     ];
     let m = &tables::XYZN_Q15;
-    let t = |row: &[i32; 3]| (row[0] * lin[0] + row[1] * lin[1] + row[2] * lin[2] + 16384) >> 15;
-    let fx = f_q16(t(&m[0]));
-    let fy = f_q16(t(&m[1]));
-    let fz = f_q16(t(&m[2]));
+    // Coefficients are < 2^15 and sum to about 2^15 per row: the sum stays below 2^32.
+    let t = |row: &[u32; 3]| {
+        ((row[0] * lin[0] + row[1] * lin[1] + row[2] * lin[2] + 16384) >> 15) as i32
+    };
+    let fx = f_fine(t(&m[0]));
+    let fy = f_fine(t(&m[1]));
+    let fz = f_fine(t(&m[2]));
     let l8 = ((928 * fy + 32768) >> 16) - 128;
     let a8 = (4000 * (fx - fy) + 32768) >> 16;
     let b8 = (1600 * (fy - fz) + 32768) >> 16;
@@ -227,6 +239,7 @@ mod tests {
             let fast = lab8_to_lab(rgb565_to_lab8(px));
             worst = worst.max(exact.delta_e(fast));
         }
+        eprintln!("worst ΔE {worst}");
         assert!(worst < 1.0, "worst ΔE {worst}");
     }
 
@@ -254,6 +267,7 @@ mod tests {
             }
         }
         assert!(n > 100_000);
+        eprintln!("worst ΔE {worst}");
         assert!(worst < 1.0, "worst ΔE {worst}");
     }
 

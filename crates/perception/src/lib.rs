@@ -30,6 +30,7 @@ pub mod filter;
 pub mod frame;
 pub mod goal;
 pub mod lab;
+pub mod output;
 pub mod shape;
 
 #[cfg(feature = "std")]
@@ -46,4 +47,5 @@ pub use filter::{LogOddsFilter, LogOddsParams};
 pub use frame::{Frame, FrameError, Pixels};
 pub use goal::{Blob, GoalColour, GoalDetector, GoalOutput, GoalParams, LabBox};
 pub use lab::Lab;
+pub use output::Emitter;
 pub use shape::{HoopShape, ShapeParams, ShapeVerdict};

@@ -10,9 +10,11 @@
 //!    blob is rejected as [`ShapeVerdict::Irregular`];
 //! 3. the corners of the outer contour are counted: the hull, in bounding-box-normalised
 //!    coordinates (so an ellipse seen obliquely counts as a circle), is simplified by
-//!    Douglas–Peucker with a tolerance relative to the size. 3 corners → triangle, 4 →
-//!    rectangle; more, with a near-constant distance from the centre (coefficient of variation
-//!    below `max_circle_cv`) → circle; anything else is irregular.
+//!    Douglas–Peucker with a tolerance relative to the size, and vertices where the contour
+//!    turns by less than 30° are dropped. A contour at a near-constant distance from its
+//!    centre (coefficient of variation below `max_circle_cv`; a square has 0.11, a triangle
+//!    about 0.2) is a circle; otherwise 3 corners → triangle, 4 → rectangle, and anything
+//!    else is irregular.
 
 /// Side of the normalised grid.
 pub const SHAPE_GRID: usize = 32;
@@ -62,9 +64,9 @@ impl Default for ShapeParams {
             min_area: 30,
             min_side: 8,
             min_hole_fraction: 0.2,
-            min_convexity: 0.88,
+            min_convexity: 0.93,
             max_circle_cv: 0.08,
-            corner_epsilon: 0.07,
+            corner_epsilon: 0.1,
         }
     }
 }
@@ -278,12 +280,15 @@ pub fn classify(grid: &ShapeGrid, p: &ShapeParams) -> (ShapeVerdict, ShapeMetric
         return (ShapeVerdict::Irregular, m);
     }
     let hull_area = polygon_area(&npts[..nh]);
-    let fits = hull_area > 0.0 && poly_area / hull_area > 0.8;
-    let verdict = match corners {
-        3 if fits => ShapeVerdict::Hoop(HoopShape::Triangle),
-        4 if fits => ShapeVerdict::Hoop(HoopShape::Rectangle),
-        c if c >= 5 && m.radius_cv <= p.max_circle_cv => ShapeVerdict::Hoop(HoopShape::Circle),
-        _ => ShapeVerdict::Irregular,
+    let fits = hull_area > 0.0 && poly_area / hull_area > 0.7;
+    let verdict = if m.radius_cv <= p.max_circle_cv && corners >= 4 {
+        ShapeVerdict::Hoop(HoopShape::Circle)
+    } else {
+        match corners {
+            3 if fits => ShapeVerdict::Hoop(HoopShape::Triangle),
+            4 if fits => ShapeVerdict::Hoop(HoopShape::Rectangle),
+            _ => ShapeVerdict::Irregular,
+        }
     };
     (verdict, m)
 }
@@ -326,6 +331,17 @@ fn convex_hull(pts: &[(i32, i32)], out: &mut [(i32, i32)]) -> usize {
         k += 1;
     }
     k.saturating_sub(1)
+}
+
+/// A vertex is a corner only if the contour turns by at least this (radians, 30°).
+const MIN_CORNER_TURN: f32 = 0.5236;
+
+fn turning_angle(a: (f32, f32), b: (f32, f32), c: (f32, f32)) -> f32 {
+    let (ux, uy) = (b.0 - a.0, b.1 - a.1);
+    let (vx, vy) = (c.0 - b.0, c.1 - b.1);
+    let cross = ux * vy - uy * vx;
+    let dot = ux * vx + uy * vy;
+    libm::atan2f(cross, dot).abs()
 }
 
 fn polygon_area(p: &[(f32, f32)]) -> f32 {
@@ -406,6 +422,23 @@ fn simplify_closed(p: &[(f32, f32)], eps: f32) -> (u8, f32) {
             poly[m] = p[i];
             m += 1;
         }
+    }
+    // Drop vertices where the contour barely turns (split points on a straight edge), the
+    // flattest first, so a corner means a real change of direction.
+    while m > 3 {
+        let mut flat = (f32::MAX, 0usize);
+        for i in 0..m {
+            let (a, b, c) = (poly[(i + m - 1) % m], poly[i], poly[(i + 1) % m]);
+            let t = turning_angle(a, b, c);
+            if t < flat.0 {
+                flat = (t, i);
+            }
+        }
+        if flat.0 >= MIN_CORNER_TURN {
+            break;
+        }
+        poly.copy_within(flat.1 + 1..m, flat.1);
+        m -= 1;
     }
     (m as u8, polygon_area(&poly[..m]))
 }

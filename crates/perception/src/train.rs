@@ -20,7 +20,8 @@
 //!                        # background
 //!
 //! [[image]]              # or by cell lists: [row, col] per family; the reserved name
-//! file = "img001.png"    # "ignore" marks ambiguous cells; every other cell is background
+//! file = "img001.png"    # "ignore" marks ambiguous cells (a family label wins over it);
+//!                        # every other cell is background (lists refine a mask if both)
 //! cells.red = [[3, 4], [3, 5], [4, 4]]
 //! cells.ignore = [[2, 4]]
 //! ```
@@ -68,28 +69,28 @@ impl Default for TrainOptions {
 #[derive(Debug, thiserror::Error)]
 pub enum TrainError {
     /// The label file could not be read.
-    #[error("cannot read label file {path}: {source}")]
+    #[error("cannot read label file {path}: {cause}")]
     LabelsRead {
         /// The file.
         path: PathBuf,
         /// The cause.
-        source: std::io::Error,
+        cause: std::io::Error,
     },
     /// The label file is not valid.
-    #[error("invalid label file {path}: {source}")]
+    #[error("invalid label file {path}: {cause}")]
     LabelsParse {
         /// The file.
         path: PathBuf,
         /// The cause.
-        source: toml::de::Error,
+        cause: toml::de::Error,
     },
     /// An image or mask could not be read or decoded.
-    #[error("cannot read image {path}: {source}")]
+    #[error("cannot read image {path}: {cause}")]
     ImageRead {
         /// The file.
         path: PathBuf,
         /// The cause.
-        source: image::ImageError,
+        cause: image::ImageError,
     },
     /// A mask's size differs from its image's.
     #[error("mask {path} is {got:?} but its image is {expected:?}")]
@@ -279,21 +280,21 @@ impl std::fmt::Display for TrainReport {
 fn read_rgb(path: &Path) -> Result<image::RgbImage, TrainError> {
     image::open(path)
         .map(|i| i.to_rgb8())
-        .map_err(|source| TrainError::ImageRead {
+        .map_err(|cause| TrainError::ImageRead {
             path: path.to_path_buf(),
-            source,
+            cause,
         })
 }
 
 /// Reads a label file and all its images; returns the family names and every labelled cell.
 pub fn load_cells(labels: &Path) -> Result<(Vec<String>, Vec<LabelledCell>, usize, usize), TrainError> {
-    let text = std::fs::read_to_string(labels).map_err(|source| TrainError::LabelsRead {
+    let text = std::fs::read_to_string(labels).map_err(|cause| TrainError::LabelsRead {
         path: labels.to_path_buf(),
-        source,
+        cause,
     })?;
-    let lf: LabelFile = toml::from_str(&text).map_err(|source| TrainError::LabelsParse {
+    let lf: LabelFile = toml::from_str(&text).map_err(|cause| TrainError::LabelsParse {
         path: labels.to_path_buf(),
-        source,
+        cause,
     })?;
     if lf.families.is_empty() || lf.images.is_empty() {
         return Err(TrainError::Empty);
@@ -402,7 +403,13 @@ pub fn load_cells(labels: &Path) -> Result<(Vec<String>, Vec<LabelledCell>, usiz
                 };
             }
         }
-        for (fam, list) in &entry.cells {
+        // "ignore" first, so a cell listed under a family as well keeps the family label.
+        let ordered = entry
+            .cells
+            .iter()
+            .filter(|(k, _)| k.as_str() == "ignore")
+            .chain(entry.cells.iter().filter(|(k, _)| k.as_str() != "ignore"));
+        for (fam, list) in ordered {
             let value = if fam == "ignore" {
                 None
             } else {
@@ -550,9 +557,9 @@ pub fn train_to_dir(
     opts: &TrainOptions,
 ) -> Result<(PathBuf, ColorSet, TrainReport), TrainError> {
     let (set, report) = train(labels, name, opts)?;
-    std::fs::create_dir_all(out_dir).map_err(|source| ConfigError::Io {
+    std::fs::create_dir_all(out_dir).map_err(|cause| ConfigError::Io {
         path: out_dir.to_path_buf(),
-        source,
+        cause,
     })?;
     let path = out_dir.join(format!("{name}.toml"));
     set.save(&path)?;

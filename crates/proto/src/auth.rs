@@ -12,7 +12,7 @@ use hmac::{Hmac, Mac as _};
 use sha2::Sha256;
 
 use crate::radio::{
-    BodyDecodeError, BodyEncodeError, Body, HEADER_LEN, Header, MAX_RADIO_FRAME, TAG_LEN,
+    Body, BodyDecodeError, BodyEncodeError, HEADER_LEN, Header, MAX_RADIO_FRAME, TAG_LEN,
 };
 use crate::version::{PROTO_MAJOR, VersionError, split_proto_byte};
 
@@ -213,6 +213,12 @@ impl TxCounter {
         Self { epoch, next: 0 }
     }
 
+    /// Resume a stream at a given counter (e.g. a simulation restoring state). Never
+    /// resume below a counter already used in this epoch: receivers would refuse it.
+    pub const fn resume(epoch: u32, next: u32) -> Self {
+        Self { epoch, next }
+    }
+
     /// The epoch.
     pub const fn epoch(&self) -> u32 {
         self.epoch
@@ -221,6 +227,17 @@ impl TxCounter {
     /// The counter the next frame will get.
     pub const fn peek(&self) -> u32 {
         self.next
+    }
+
+    /// Start a new epoch (after persisting it); the counter restarts at 0. Refuses to go
+    /// backwards (returns false and changes nothing).
+    pub fn bump_epoch(&mut self, epoch: u32) -> bool {
+        if epoch <= self.epoch {
+            return false;
+        }
+        self.epoch = epoch;
+        self.next = 0;
+        true
     }
 
     /// Take the next (epoch, counter).
@@ -258,6 +275,9 @@ impl fmt::Display for ReplayError {
     }
 }
 
+#[cfg(feature = "std")]
+impl std::error::Error for ReplayError {}
+
 /// Per-stream anti-replay state: the newest (epoch, counter) accepted and a 64-bit bitmap
 /// of the counters just below it.
 ///
@@ -267,15 +287,20 @@ impl fmt::Display for ReplayError {
 ///
 /// Across the receiver's own reboot, persist [`floor_epoch`](Self::floor_epoch) and start
 /// again with [`with_floor`](Self::with_floor): frames of older epochs stay refused, frames
-/// of the floor epoch and newer are accepted. Residual risk (documented in
-/// docs/protocol.md): frames of the peer's *current* epoch recorded before the receiver's
-/// reboot can be replayed once each after it, until the peer starts a new epoch.
+/// of the floor epoch and newer are accepted, and once the first frame of the floor epoch
+/// has been accepted every lower counter of that epoch counts as already seen.
+///
+/// Residual risk (docs/protocol.md, "Replay protection"): between the receiver's reboot and
+/// the first fresh frame of the peer's current epoch, an attacker who recorded frames of
+/// that epoch can replay them (in increasing counter order). The station closes this
+/// window by starting a new epoch as soon as it sees that a blimp's epoch increased.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct ReplayWindow {
     epoch: u32,
     top: u32,
     bits: u64,
     seen: bool,
+    restored: bool,
 }
 
 impl Default for ReplayWindow {
@@ -285,18 +310,26 @@ impl Default for ReplayWindow {
 }
 
 impl ReplayWindow {
-    /// A window that accepts any first frame (floor epoch 0).
+    /// A window for a peer never heard from: accepts any first frame.
     pub const fn new() -> Self {
-        Self::with_floor(0)
+        Self {
+            epoch: 0,
+            top: 0,
+            bits: 0,
+            seen: false,
+            restored: false,
+        }
     }
 
-    /// A window that refuses epochs below `epoch` (restored from the receiver's flash).
+    /// A window restored after the receiver's reboot from the persisted
+    /// [`floor_epoch`](Self::floor_epoch): refuses epochs below `epoch`.
     pub const fn with_floor(epoch: u32) -> Self {
         Self {
             epoch,
             top: 0,
             bits: 0,
             seen: false,
+            restored: true,
         }
     }
 
@@ -337,9 +370,12 @@ impl ReplayWindow {
     pub fn accept(&mut self, epoch: u32, counter: u32) -> Result<(), ReplayError> {
         self.check(epoch, counter)?;
         if epoch > self.epoch || !self.seen {
+            // First frame of the floor epoch after a reboot: everything before it in this
+            // epoch may have been accepted before the reboot, so treat it as seen.
+            let restored_epoch = self.restored && !self.seen && epoch == self.epoch;
             self.epoch = epoch;
             self.top = counter;
-            self.bits = 1;
+            self.bits = if restored_epoch { u64::MAX } else { 1 };
             self.seen = true;
         } else if counter > self.top {
             let shift = counter - self.top;

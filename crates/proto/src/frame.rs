@@ -127,7 +127,8 @@ pub fn encode_raw(body: &[u8], out: &mut [u8]) -> Result<usize, EncodeError> {
     let n = body.len();
     raw[..n].copy_from_slice(body);
     raw[n..n + CRC_LEN].copy_from_slice(&CRC32C.checksum(body).to_le_bytes());
-    let enc = cobs::try_encode(&raw[..n + CRC_LEN], out).map_err(|_| EncodeError::BufferTooSmall)?;
+    let enc =
+        cobs::try_encode(&raw[..n + CRC_LEN], out).map_err(|_| EncodeError::BufferTooSmall)?;
     let slot = out.get_mut(enc).ok_or(EncodeError::BufferTooSmall)?;
     *slot = 0;
     Ok(enc + 1)

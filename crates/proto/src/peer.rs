@@ -126,6 +126,7 @@ pub struct PeerLink {
     rx_top: u16,
     rx_bits: u32,
     rx_any: bool,
+    rx_epoch: u32,
     outstanding: heapless::Vec<Outstanding, MAX_OUTSTANDING>,
     backoff: Backoff,
     stats: LinkStats,
@@ -145,6 +146,15 @@ pub enum TrackError {
     Full,
 }
 
+impl core::fmt::Display for TrackError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.write_str("too many reliable frames in flight")
+    }
+}
+
+#[cfg(feature = "std")]
+impl std::error::Error for TrackError {}
+
 impl PeerLink {
     /// A fresh link with [`Backoff::DEFAULT`].
     pub const fn new() -> Self {
@@ -158,6 +168,7 @@ impl PeerLink {
             rx_top: 0,
             rx_bits: 0,
             rx_any: false,
+            rx_epoch: 0,
             outstanding: heapless::Vec::new(),
             backoff,
             stats: LinkStats {
@@ -308,8 +319,21 @@ impl PeerLink {
         self.loss_ewma += A * (0.0 - self.loss_ewma);
     }
 
-    /// Process a received, authenticated header: its acks and its seq.
+    /// Forget the receive-side state (the peer restarted its seq numbering).
+    pub fn reset_rx(&mut self) {
+        self.rx_any = false;
+        self.rx_top = 0;
+        self.rx_bits = 0;
+    }
+
+    /// Process a received, authenticated (and replay-checked) header: its acks and its seq.
+    /// A newer epoch than the last one seen means the peer rebooted or restarted and began
+    /// numbering again, so the receive-side state is reset first.
     pub fn receive(&mut self, header: &Header) -> RxOutcome {
+        if header.epoch > self.rx_epoch {
+            self.reset_rx();
+            self.rx_epoch = header.epoch;
+        }
         let acked = self.on_acks(header.ack, header.ack_bits);
         let verdict = self.on_seq(header.seq);
         RxOutcome { verdict, acked }

@@ -337,7 +337,9 @@ impl CameraGrid {
             return false;
         }
         let i = r as usize * self.cols as usize + c as usize;
-        self.bits.get(i / 8).is_some_and(|b| b & (1 << (i % 8)) != 0)
+        self.bits
+            .get(i / 8)
+            .is_some_and(|b| b & (1 << (i % 8)) != 0)
     }
 
     /// Set cell (r, c); ignored when out of range.
@@ -648,6 +650,18 @@ impl fmt::Display for BodyDecodeError {
     }
 }
 
+#[cfg(feature = "std")]
+impl std::error::Error for BodyDecodeError {}
+
+impl fmt::Display for BodyEncodeError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str("message body does not fit the buffer")
+    }
+}
+
+#[cfg(feature = "std")]
+impl std::error::Error for BodyEncodeError {}
+
 fn put<T: Serialize>(v: &T, out: &mut [u8]) -> Result<usize, BodyEncodeError> {
     postcard::to_slice(v, out)
         .map(|s| s.len())
@@ -766,6 +780,30 @@ impl Body {
         })
     }
 
+    /// Should the sender track this message for retransmission until acknowledged?
+    /// Parameter, mode, land, service and E-stop-release traffic: yes. `Control` (the next
+    /// one supersedes it), `Stop`/`EStop` latch (sent as bursts), telemetry-type messages
+    /// and `Ack`: no.
+    pub const fn reliable(&self) -> bool {
+        matches!(
+            self,
+            Body::SetMode(_)
+                | Body::Land(_)
+                | Body::Service(_)
+                | Body::ServiceResult(_)
+                | Body::EStop(EStopAction::Release)
+                | Body::ParamGet { .. }
+                | Body::ParamSet { .. }
+                | Body::ParamValue { .. }
+                | Body::ParamCommit
+                | Body::ParamRevert
+                | Body::ParamCommitResult { .. }
+                | Body::ParamTable { .. }
+                | Body::ParamEntry(_)
+                | Body::TelemetryRate { .. }
+        )
+    }
+
     /// Priority class the station should give this body on the dongle.
     pub const fn priority(&self) -> crate::serial::Priority {
         use crate::serial::Priority;
@@ -820,7 +858,9 @@ mod fixed_bytes {
         }
     }
 
-    pub fn deserialize<'de, D: Deserializer<'de>, const N: usize>(d: D) -> Result<[u8; N], D::Error> {
+    pub fn deserialize<'de, D: Deserializer<'de>, const N: usize>(
+        d: D,
+    ) -> Result<[u8; N], D::Error> {
         d.deserialize_tuple(N, V::<N>(PhantomData))
     }
 }

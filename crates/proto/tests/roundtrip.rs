@@ -1,5 +1,7 @@
 //! Every message survives encode → decode unchanged (proptest).
 
+#![allow(clippy::unwrap_used)] // tests may unwrap
+
 mod common;
 
 use common::*;

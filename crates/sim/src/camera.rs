@@ -150,12 +150,18 @@ impl Camera {
     }
 
     fn apply_mode_byte(&mut self) {
-        let Some(b) = self.last_byte.take() else { return };
+        let Some(b) = self.last_byte.take() else {
+            return;
+        };
         let new = match (CameraMode::from_byte(b), self.mode) {
             // 0x40 → balloon only from goal mode.
-            (Some(CameraMode::Balloon), CameraMode::GoalYellow | CameraMode::GoalOrange) => Some(CameraMode::Balloon),
+            (Some(CameraMode::Balloon), CameraMode::GoalYellow | CameraMode::GoalOrange) => {
+                Some(CameraMode::Balloon)
+            }
             // 0x80 → yellow goal from anywhere.
-            (Some(CameraMode::GoalYellow), m) if m != CameraMode::GoalYellow => Some(CameraMode::GoalYellow),
+            (Some(CameraMode::GoalYellow), m) if m != CameraMode::GoalYellow => {
+                Some(CameraMode::GoalYellow)
+            }
             // 0x81 → orange goal only from balloon mode.
             (Some(CameraMode::GoalOrange), CameraMode::Balloon) => Some(CameraMode::GoalOrange),
             _ => None,
@@ -175,7 +181,12 @@ impl Camera {
     }
 
     /// Pinhole projection of a world point: (u, v, depth) if in front of the camera.
-    fn project_point(&self, pos: &Vector3<f64>, att: &UnitQuaternion<f64>, p: &Vector3<f64>) -> Option<(f64, f64, f64)> {
+    fn project_point(
+        &self,
+        pos: &Vector3<f64>,
+        att: &UnitQuaternion<f64>,
+        p: &Vector3<f64>,
+    ) -> Option<(f64, f64, f64)> {
         let c = att.inverse() * (p - pos);
         if c.x <= 0.05 {
             return None;
@@ -186,7 +197,14 @@ impl Camera {
         Some((u, v, c.x))
     }
 
-    fn occluded(&self, world: &World, i: usize, from: &Vector3<f64>, to: &Vector3<f64>, slack: f64) -> bool {
+    fn occluded(
+        &self,
+        world: &World,
+        i: usize,
+        from: &Vector3<f64>,
+        to: &Vector3<f64>,
+        slack: f64,
+    ) -> bool {
         let d = to - from;
         let dist = d.norm();
         if dist < 1e-9 {
@@ -210,16 +228,31 @@ impl Camera {
             if !(b.in_play() || carried_by_other) {
                 continue;
             }
-            let Some((u, v, depth)) = self.project_point(&pos, &att, &b.pos) else { continue };
+            let Some((u, v, depth)) = self.project_point(&pos, &att, &b.pos) else {
+                continue;
+            };
             if !in_frame(u, v) || self.occluded(world, i, &pos, &b.pos, b.radius) {
                 continue;
             }
             let d = 2.0 * f * b.radius / depth;
-            out.push(Projection { object: ObjectRef::Balloon(k), cx: u, cy: v, w: d, h: d, distance: (b.pos - pos).norm() });
+            out.push(Projection {
+                object: ObjectRef::Balloon(k),
+                cx: u,
+                cy: v,
+                w: d,
+                h: d,
+                distance: (b.pos - pos).norm(),
+            });
         }
         for (k, h) in world.cfg.hoops.iter().enumerate() {
-            let Some((u, v, _)) = self.project_point(&pos, &att, &h.centre) else { continue };
-            let pts: Vec<_> = h.outline_world().iter().filter_map(|p| self.project_point(&pos, &att, p)).collect();
+            let Some((u, v, _)) = self.project_point(&pos, &att, &h.centre) else {
+                continue;
+            };
+            let pts: Vec<_> = h
+                .outline_world()
+                .iter()
+                .filter_map(|p| self.project_point(&pos, &att, p))
+                .collect();
             if pts.len() < 3 || self.occluded(world, i, &pos, &h.centre, 0.05) {
                 continue;
             }
@@ -258,7 +291,8 @@ impl Camera {
             let report = self.track(det);
             self.report = report;
             self.frames += 1;
-            self.outbox.push_back((t + self.cfg.latency, report.encode()));
+            self.outbox
+                .push_back((t + self.cfg.latency, report.encode()));
         }
         let mut bytes = Vec::new();
         while let Some((due, _)) = self.outbox.front() {
@@ -280,24 +314,41 @@ impl Camera {
             .into_iter()
             .filter(|p| match (p.object, want) {
                 (ObjectRef::Balloon(_), CameraMode::Balloon) => true,
-                (ObjectRef::Hoop(h), CameraMode::GoalYellow) => world.cfg.hoops[h].colour == HoopColour::Yellow,
-                (ObjectRef::Hoop(h), CameraMode::GoalOrange) => world.cfg.hoops[h].colour == HoopColour::Orange,
+                (ObjectRef::Hoop(h), CameraMode::GoalYellow) => {
+                    world.cfg.hoops[h].colour == HoopColour::Yellow
+                }
+                (ObjectRef::Hoop(h), CameraMode::GoalOrange) => {
+                    world.cfg.hoops[h].colour == HoopColour::Orange
+                }
                 _ => false,
             })
             .filter(|p| p.w.min(p.h) >= self.cfg.min_size_px)
             .collect();
         // The detector reports the largest blob.
-        let best = candidates.iter().max_by(|a, b| (a.w * a.h).total_cmp(&(b.w * b.h))).copied();
+        let best = candidates
+            .iter()
+            .max_by(|a, b| (a.w * a.h).total_cmp(&(b.w * b.h)))
+            .copied();
         let hit = match best {
             Some(p) if !self.rng.chance(self.cfg.miss) => {
                 let n = self.cfg.pixel_noise * (1.0 + p.w / 60.0);
-                Some((p.cx + n * normal(&mut self.rng), p.cy + n * normal(&mut self.rng), p.w, p.h))
+                Some((
+                    p.cx + n * normal(&mut self.rng),
+                    p.cy + n * normal(&mut self.rng),
+                    p.w,
+                    p.h,
+                ))
             }
             _ => None,
         };
         if hit.is_none() && self.rng.chance(self.cfg.false_positive) {
             let s = self.rng.range(8.0, 20.0);
-            return Some((self.rng.range(0.0, self.cfg.width as f64), self.rng.range(0.0, self.cfg.height as f64), s, s));
+            return Some((
+                self.rng.range(0.0, self.cfg.width as f64),
+                self.rng.range(0.0, self.cfg.height as f64),
+                s,
+                s,
+            ));
         }
         hit
     }
@@ -325,8 +376,19 @@ impl Camera {
                 self.smooth = Some((sx, sy, sw, sh));
                 self.toggle = if self.toggle == 1 { 2 } else { 1 };
                 self.lost = 0;
-                let kind = if balloon { DetectionKind::Balloon } else { self.mode.target() };
-                let d = Detection { kind, cx: sx as f32, cy: sy as f32, w: sw as f32, h: sh as f32, confidence: 1.0 };
+                let kind = if balloon {
+                    DetectionKind::Balloon
+                } else {
+                    self.mode.target()
+                };
+                let d = Detection {
+                    kind,
+                    cx: sx as f32,
+                    cy: sy as f32,
+                    w: sw as f32,
+                    h: sh as f32,
+                    confidence: 1.0,
+                };
                 NiclaReport::from_detection(self.mode, &d, self.toggle)
             }
             None => {
@@ -355,16 +417,29 @@ mod tests {
     use mochi_proto::ibus::IbusParser;
 
     fn quiet() -> CameraConfig {
-        CameraConfig { miss: 0.0, false_positive: 0.0, pixel_noise: 0.0, ..CameraConfig::default() }
+        CameraConfig {
+            miss: 0.0,
+            false_positive: 0.0,
+            pixel_noise: 0.0,
+            ..CameraConfig::default()
+        }
     }
 
     /// One balloon 3 m straight ahead of the camera.
     fn scene() -> World {
-        let cfg = ArenaConfig { wind: WindConfig::calm(), balloons: 1, balloon_heights: (3.0, 3.0), ..ArenaConfig::default() };
+        let cfg = ArenaConfig {
+            wind: WindConfig::calm(),
+            balloons: 1,
+            balloon_heights: (3.0, 3.0),
+            ..ArenaConfig::default()
+        };
         let mut w = World::new(cfg, 2);
         let b = w.balloons[0].pos;
         let cam = CameraConfig::default().mount;
-        w.add_blimp(BlimpParams::default(), BlimpState::at_rest(b - Vector3::new(3.0 + cam.x, 0.0, cam.z), 0.0));
+        w.add_blimp(
+            BlimpParams::default(),
+            BlimpState::at_rest(b - Vector3::new(3.0 + cam.x, 0.0, cam.z), 0.0),
+        );
         w
     }
 
@@ -384,9 +459,15 @@ mod tests {
         let w = scene();
         let cam = Camera::new(quiet(), stream(1, 1));
         let v = cam.visible(&w, 0);
-        let p = v.iter().find(|p| p.object == ObjectRef::Balloon(0)).copied();
+        let p = v
+            .iter()
+            .find(|p| p.object == ObjectRef::Balloon(0))
+            .copied();
         let p = p.unwrap_or_else(|| panic!("not visible: {v:?}"));
-        assert!((p.cx - 120.0).abs() < 0.5 && (p.cy - 80.0).abs() < 0.5, "{p:?}");
+        assert!(
+            (p.cx - 120.0).abs() < 0.5 && (p.cy - 80.0).abs() < 0.5,
+            "{p:?}"
+        );
         let expect = 2.0 * cam.cfg.focal_px() * 0.15 / 3.0;
         assert!((p.w - expect).abs() < 0.1);
     }
@@ -395,9 +476,16 @@ mod tests {
     fn another_envelope_occludes_the_balloon() {
         let mut w = scene();
         let b = w.balloons[0].pos;
-        w.add_blimp(BlimpParams::default(), BlimpState::at_rest(b - Vector3::new(1.5, 0.0, 0.064), 0.0));
+        w.add_blimp(
+            BlimpParams::default(),
+            BlimpState::at_rest(b - Vector3::new(1.5, 0.0, 0.064), 0.0),
+        );
         let cam = Camera::new(quiet(), stream(1, 1));
-        assert!(cam.visible(&w, 0).iter().all(|p| p.object != ObjectRef::Balloon(0)));
+        assert!(
+            cam.visible(&w, 0)
+                .iter()
+                .all(|p| p.object != ObjectRef::Balloon(0))
+        );
     }
 
     #[test]
@@ -428,7 +516,8 @@ mod tests {
         // Put the blimp before the yellow circle hoop, 4 m away, facing it.
         let h = w.cfg.hoops[0].centre;
         let cam_m = CameraConfig::default().mount;
-        w.bodies[0].state = BlimpState::at_rest(h + Vector3::new(-4.0 - cam_m.x, 0.0, -cam_m.z), 0.0);
+        w.bodies[0].state =
+            BlimpState::at_rest(h + Vector3::new(-4.0 - cam_m.x, 0.0, -cam_m.z), 0.0);
         let mut cam = Camera::new(quiet(), stream(1, 1));
         // 0x40 in balloon mode is ignored; 0x81 from balloon mode → orange goal.
         cam.receive(&[0x40]);
@@ -456,7 +545,11 @@ mod tests {
         assert_eq!(last.dis, 8);
         assert!((last.x_value as i32 - 120).abs() <= 2 && (last.y_value as i32 - 80).abs() <= 2);
         let expect = 2.0 * cam.cfg.focal_px() * 0.75 / 4.0;
-        assert!((last.w_value as f64 - expect).abs() < 3.0, "{} vs {expect}", last.w_value);
+        assert!(
+            (last.w_value as f64 - expect).abs() < 3.0,
+            "{} vs {expect}",
+            last.w_value
+        );
         // 0x81 from goal mode is refused.
         cam.receive(&[0x81]);
         run(&mut cam, &mut w);
@@ -465,9 +558,22 @@ mod tests {
 
     #[test]
     fn misses_and_false_positives_happen_at_their_rates() {
-        let mut w = World::new(ArenaConfig { wind: WindConfig::calm(), balloons: 0, ..ArenaConfig::default() }, 2);
-        w.add_blimp(BlimpParams::default(), BlimpState::at_rest(Vector3::new(10.0, 7.0, 3.0), 0.0));
-        let cfg = CameraConfig { false_positive: 0.2, ..quiet() };
+        let mut w = World::new(
+            ArenaConfig {
+                wind: WindConfig::calm(),
+                balloons: 0,
+                ..ArenaConfig::default()
+            },
+            2,
+        );
+        w.add_blimp(
+            BlimpParams::default(),
+            BlimpState::at_rest(Vector3::new(10.0, 7.0, 3.0), 0.0),
+        );
+        let cfg = CameraConfig {
+            false_positive: 0.2,
+            ..quiet()
+        };
         let mut cam = Camera::new(cfg, stream(1, 2));
         let mut hits = 0;
         for _ in 0..500 {
@@ -475,7 +581,13 @@ mod tests {
         }
         assert!((60..140).contains(&hits), "false positives {hits}/500");
         let w2 = scene();
-        let mut cam = Camera::new(CameraConfig { miss: 0.3, ..quiet() }, stream(1, 3));
+        let mut cam = Camera::new(
+            CameraConfig {
+                miss: 0.3,
+                ..quiet()
+            },
+            stream(1, 3),
+        );
         let mut seen = 0;
         for _ in 0..500 {
             seen += cam.detect(&w2, 0).is_some() as u32;

@@ -12,9 +12,15 @@
 //! May depend on: mochi-proto, mochi-params, mochi-blimp, mochi-dongle, mochi-perception,
 //! nalgebra, rand/rand_chacha, tokio, nix. Nothing in the station or the CLI.
 
+pub mod air;
 pub mod camera;
 pub mod physics;
+pub mod pty;
 pub mod rng;
 pub mod sensors;
+pub mod stream;
+pub mod twin;
 pub mod wind;
 pub mod world;
+
+pub use twin::{Twin, TwinConfig, TwinEvent};

@@ -240,7 +240,11 @@ impl BlimpState {
 }
 
 /// Net body-frame force and torque of the rotors (eqs. forceB, torqueB).
-pub fn rotor_wrench(p: &BlimpParams, thrust: [f64; 2], tilt: [f64; 2]) -> (Vector3<f64>, Vector3<f64>) {
+pub fn rotor_wrench(
+    p: &BlimpParams,
+    thrust: [f64; 2],
+    tilt: [f64; 2],
+) -> (Vector3<f64>, Vector3<f64>) {
     let mut f = Vector3::zeros();
     let mut tau = Vector3::zeros();
     for i in 0..2 {
@@ -260,21 +264,31 @@ struct Deriv {
     domega: Vector3<f64>,
 }
 
+/// Inputs held constant over one step.
+struct Held<'a> {
+    f_b: Vector3<f64>,
+    tau_b: Vector3<f64>,
+    wind: &'a Vector3<f64>,
+    f_ext: &'a Vector3<f64>,
+}
+
 fn derivative(
     p: &BlimpParams,
-    pos_vel: (&Vector3<f64>, &Vector3<f64>),
+    vel: &Vector3<f64>,
     att: &UnitQuaternion<f64>,
     omega: &Vector3<f64>,
-    f_b: &Vector3<f64>,
-    tau_b: &Vector3<f64>,
-    wind: &Vector3<f64>,
-    f_ext: &Vector3<f64>,
+    u: &Held,
 ) -> Deriv {
-    let (_, vel) = pos_vel;
+    let Held {
+        f_b,
+        tau_b,
+        wind,
+        f_ext,
+    } = u;
     let f_e = Vector3::new(0.0, 0.0, p.buoyancy - p.mass * p.g);
-    let rel = vel - wind;
+    let rel = vel - *wind;
     let drag = -p.drag_lin.component_mul(&rel);
-    let dvel = (att * f_b + f_e + drag + f_ext) / p.translational_mass();
+    let dvel = (att * f_b + f_e + drag + *f_ext) / p.translational_mass();
     let cob_w = att * Vector3::new(0.0, 0.0, p.cob_height);
     let tau_e_w = cob_w.cross(&Vector3::new(0.0, 0.0, p.buoyancy));
     let tau_e = att.inverse() * tau_e_w;
@@ -284,7 +298,12 @@ fn derivative(
     let domega = rhs.component_div(&p.inertia);
     let wq = nalgebra::Quaternion::new(0.0, omega.x, omega.y, omega.z);
     let datt = att.quaternion() * wq * 0.5;
-    Deriv { dpos: *vel, dvel, datt, domega }
+    Deriv {
+        dpos: *vel,
+        dvel,
+        datt,
+        domega,
+    }
 }
 
 /// Advances `s` by `dt` seconds under actuation `cmd`, local wind `wind` (m/s, {W}) and an
@@ -307,9 +326,20 @@ pub fn step(
         s.tilt[i] += e.clamp(-dmax, dmax);
     }
     let (f_b, tau_b) = rotor_wrench(p, s.thrust, s.tilt);
-    let eval = |pos: &Vector3<f64>, vel: &Vector3<f64>, q: &nalgebra::Quaternion<f64>, w: &Vector3<f64>| {
+    let held = Held {
+        f_b,
+        tau_b,
+        wind,
+        f_ext,
+    };
+    let eval = |_pos: &Vector3<f64>,
+                vel: &Vector3<f64>,
+                q: &nalgebra::Quaternion<f64>,
+                w: &Vector3<f64>| {
         let uq = UnitQuaternion::new_normalize(*q);
-        derivative(p, (pos, vel), &uq, w, &f_b, &tau_b, wind, f_ext)
+        let mut d = derivative(p, vel, &uq, w, &held);
+        d.dpos = *vel;
+        d
     };
     let q0 = *s.att.quaternion();
     let k1 = eval(&s.pos, &s.vel, &q0, &s.omega);
@@ -370,7 +400,10 @@ mod tests {
     fn terminal_speed_at_full_thrust_is_in_band() {
         let p = BlimpParams::default();
         let mut s = BlimpState::at_rest(Vector3::new(0.0, 0.0, 5.0), 0.0);
-        let cmd = Actuation { thrust: [1.0, 1.0], tilt: [0.0, 0.0] };
+        let cmd = Actuation {
+            thrust: [1.0, 1.0],
+            tilt: [0.0, 0.0],
+        };
         run(&p, &mut s, &cmd, Vector3::zeros(), 40.0);
         let v = s.vel.x;
         assert!((1.0..2.5).contains(&v), "terminal speed {v}");
@@ -384,7 +417,10 @@ mod tests {
         let p = BlimpParams::default();
         let mut s = BlimpState::at_rest(Vector3::new(0.0, 0.0, 5.0), 0.0);
         let half_pi = core::f64::consts::FRAC_PI_2;
-        let cmd = Actuation { thrust: [0.3, 0.3], tilt: [half_pi, half_pi] };
+        let cmd = Actuation {
+            thrust: [0.3, 0.3],
+            tilt: [half_pi, half_pi],
+        };
         let mut t63 = None;
         let mut speeds = vec![];
         for k in 0..(60.0 / DT) as usize {
@@ -411,7 +447,10 @@ mod tests {
         let tau = p.inertia.z / p.drag_rot.z;
         assert!((20.0..200.0).contains(&tau), "yaw time constant {tau}");
         let mut s = BlimpState::at_rest(Vector3::new(0.0, 0.0, 5.0), 0.0);
-        let cmd = Actuation { thrust: [0.2, 0.0], tilt: [0.0, 0.0] };
+        let cmd = Actuation {
+            thrust: [0.2, 0.0],
+            tilt: [0.0, 0.0],
+        };
         run(&p, &mut s, &cmd, Vector3::zeros(), 5.0);
         // Rotor 1 at y = −d pushing +x turns the nose to −y... i.e. positive yaw rate.
         let r = s.omega.z;
@@ -424,7 +463,13 @@ mod tests {
     fn drift_in_a_one_metre_per_second_gust() {
         let p = BlimpParams::default();
         let mut s = BlimpState::at_rest(Vector3::new(0.0, 0.0, 5.0), 0.0);
-        run(&p, &mut s, &Actuation::default(), Vector3::new(0.0, 1.0, 0.0), 10.0);
+        run(
+            &p,
+            &mut s,
+            &Actuation::default(),
+            Vector3::new(0.0, 1.0, 0.0),
+            10.0,
+        );
         assert!((0.7..1.0).contains(&s.vel.y), "drift speed {}", s.vel.y);
         assert!((3.0..8.0).contains(&s.pos.y), "drift {}", s.pos.y);
     }
@@ -436,11 +481,19 @@ mod tests {
         let mut s = BlimpState::at_rest(Vector3::new(0.0, 0.0, 5.0), 0.0);
         s.att = UnitQuaternion::from_euler_angles(0.3, 0.0, 0.0);
         // Swings back: within a quarter period roll crosses zero (period ≈ 2π√(J/(f_b l))).
-        let period = 2.0 * core::f64::consts::PI * (p.inertia.x / (p.buoyancy * p.cob_height)).sqrt();
+        let period =
+            2.0 * core::f64::consts::PI * (p.inertia.x / (p.buoyancy * p.cob_height)).sqrt();
         assert!((2.0..8.0).contains(&period), "pendulum period {period}");
         let mut crossed = false;
         for _ in 0..((period / DT) as usize) {
-            step(&p, &mut s, &Actuation::default(), &Vector3::zeros(), &Vector3::zeros(), DT);
+            step(
+                &p,
+                &mut s,
+                &Actuation::default(),
+                &Vector3::zeros(),
+                &Vector3::zeros(),
+                DT,
+            );
             if s.euler().0 < 0.0 {
                 crossed = true;
                 break;
@@ -457,7 +510,14 @@ mod tests {
         s.att = UnitQuaternion::from_euler_angles(0.0, 0.2, 0.0);
         let mut max_late: f64 = 0.0;
         for k in 0..(60.0 / DT) as usize {
-            step(&p, &mut s, &Actuation::default(), &Vector3::zeros(), &Vector3::zeros(), DT);
+            step(
+                &p,
+                &mut s,
+                &Actuation::default(),
+                &Vector3::zeros(),
+                &Vector3::zeros(),
+                DT,
+            );
             if k as f64 * DT > 50.0 {
                 max_late = max_late.max(s.euler().1.abs());
             }

@@ -141,7 +141,15 @@ pub fn wrap_pi(a: f64) -> f64 {
 
 /// Open-circuit voltage of a 1-cell LiPo at state of charge `soc`.
 pub fn lipo_ocv(soc: f64) -> f64 {
-    const CURVE: [(f64, f64); 7] = [(0.0, 3.3), (0.05, 3.5), (0.1, 3.6), (0.2, 3.7), (0.5, 3.8), (0.9, 4.08), (1.0, 4.2)];
+    const CURVE: [(f64, f64); 7] = [
+        (0.0, 3.3),
+        (0.05, 3.5),
+        (0.1, 3.6),
+        (0.2, 3.7),
+        (0.5, 3.8),
+        (0.9, 4.08),
+        (1.0, 4.2),
+    ];
     let s = soc.clamp(0.0, 1.0);
     for w in CURVE.windows(2) {
         let ((s0, v0), (s1, v1)) = (w[0], w[1]);
@@ -193,7 +201,10 @@ impl SensorSuite {
         if t + 1e-9 >= self.next_baro {
             self.next_baro = t + self.cfg.baro_period;
             if !self.faults.baro_stuck {
-                let h = self.cfg.site_altitude + st.pos.z + self.baro_bias + self.cfg.baro_noise * normal(&mut self.rng);
+                let h = self.cfg.site_altitude
+                    + st.pos.z
+                    + self.baro_bias
+                    + self.cfg.baro_noise * normal(&mut self.rng);
                 out.baro_altitude = h;
                 out.pressure = 101_325.0 * (1.0 - 2.255_77e-5 * h).powf(5.255_88);
                 out.temperature = 21.0 + 0.05 * normal(&mut self.rng);
@@ -211,15 +222,22 @@ impl SensorSuite {
                     wrap_pi(y + self.yaw_bias + self.cfg.yaw_noise * normal(&mut self.rng)),
                 ];
                 for k in 0..3 {
-                    out.rates[k] = st.omega[k] + self.gyro_bias[k] + self.cfg.gyro_noise * normal(&mut self.rng);
+                    out.rates[k] = st.omega[k]
+                        + self.gyro_bias[k]
+                        + self.cfg.gyro_noise * normal(&mut self.rng);
                 }
                 out.imu_fresh = true;
             }
         }
         // Battery: coulomb counting under the rotors' load.
-        let frac: f64 = st.thrust.iter().map(|f| (f / body.params.max_thrust).clamp(0.0, 1.0).powf(1.5)).sum();
+        let frac: f64 = st
+            .thrust
+            .iter()
+            .map(|f| (f / body.params.max_thrust).clamp(0.0, 1.0).powf(1.5))
+            .sum();
         let current = self.cfg.base_current + self.cfg.motor_current * frac;
-        self.soc = (self.soc - current * dt / 3600.0 / self.cfg.battery_capacity.max(1e-6)).max(0.0);
+        self.soc =
+            (self.soc - current * dt / 3600.0 / self.cfg.battery_capacity.max(1e-6)).max(0.0);
         out.battery_soc = self.soc;
         out.battery_voltage = lipo_ocv(self.soc) - current * self.cfg.internal_resistance;
         // Range: along the body x axis from the gondola, to walls and obstacles.
@@ -254,7 +272,13 @@ mod tests {
     use crate::world::ArenaConfig;
 
     fn world_with_blimp(pos: Vector3<f64>, yaw: f64) -> World {
-        let mut w = World::new(ArenaConfig { wind: WindConfig::calm(), ..ArenaConfig::default() }, 1);
+        let mut w = World::new(
+            ArenaConfig {
+                wind: WindConfig::calm(),
+                ..ArenaConfig::default()
+            },
+            1,
+        );
         w.add_blimp(BlimpParams::default(), BlimpState::at_rest(pos, yaw));
         w
     }

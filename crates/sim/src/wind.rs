@@ -27,14 +27,23 @@ pub struct WindConfig {
 
 impl Default for WindConfig {
     fn default() -> Self {
-        Self { rms: 0.3, max_speed: 1.0, tau: 8.0, modes: 8, steady: Vector3::zeros() }
+        Self {
+            rms: 0.3,
+            max_speed: 1.0,
+            tau: 8.0,
+            modes: 8,
+            steady: Vector3::zeros(),
+        }
     }
 }
 
 impl WindConfig {
     /// No wind at all.
     pub fn calm() -> Self {
-        Self { rms: 0.0, ..Self::default() }
+        Self {
+            rms: 0.0,
+            ..Self::default()
+        }
     }
 }
 
@@ -71,7 +80,12 @@ impl Wind {
             let k = Vector3::new(theta.cos() * kn, theta.sin() * kn, kz * kn);
             let phase = core::f64::consts::TAU * rng.unit();
             let ou = Vector3::new(normal(&mut rng), normal(&mut rng), normal(&mut rng) / 3.0);
-            modes.push(Mode { k, phase, ou, amp: ou });
+            modes.push(Mode {
+                k,
+                phase,
+                ou,
+                amp: ou,
+            });
         }
         Self { cfg, modes, rng }
     }
@@ -129,7 +143,10 @@ mod tests {
 
     #[test]
     fn wind_is_bounded_and_correlated() {
-        let cfg = WindConfig { rms: 0.6, ..WindConfig::default() };
+        let cfg = WindConfig {
+            rms: 0.6,
+            ..WindConfig::default()
+        };
         let mut w = Wind::new(cfg, stream(1, 7));
         let p = Vector3::new(10.0, 7.0, 4.0);
         let mut max: f64 = 0.0;
@@ -158,7 +175,11 @@ mod tests {
 
     #[test]
     fn steady_gust_passes_through() {
-        let cfg = WindConfig { steady: Vector3::new(0.0, 1.0, 0.0), max_speed: 5.0, ..WindConfig::calm() };
+        let cfg = WindConfig {
+            steady: Vector3::new(0.0, 1.0, 0.0),
+            max_speed: 5.0,
+            ..WindConfig::calm()
+        };
         let w = Wind::new(cfg, stream(1, 7));
         let v = w.at(&Vector3::zeros());
         assert!((v.y - 1.0).abs() < 1e-12);

@@ -65,13 +65,19 @@ impl HoopShape {
                 })
                 .collect(),
             HoopShape::Rectangle { half_w, half_h } => {
-                vec![(-half_w, -half_h), (half_w, -half_h), (half_w, half_h), (-half_w, half_h)]
+                vec![
+                    (-half_w, -half_h),
+                    (half_w, -half_h),
+                    (half_w, half_h),
+                    (-half_w, half_h),
+                ]
             }
             HoopShape::Triangle { side } => {
                 let r = side / 3f64.sqrt();
                 (0..3)
                     .map(|k| {
-                        let a = core::f64::consts::FRAC_PI_2 + core::f64::consts::TAU * k as f64 / 3.0;
+                        let a =
+                            core::f64::consts::FRAC_PI_2 + core::f64::consts::TAU * k as f64 / 3.0;
                         (r * a.cos(), r * a.sin())
                     })
                     .collect()
@@ -115,7 +121,11 @@ impl Hoop {
     pub fn outline_world(&self) -> Vec<Vector3<f64>> {
         let u = self.u_axis();
         let v = Vector3::z();
-        self.shape.outline().into_iter().map(|(a, b)| self.centre + u * a + v * b).collect()
+        self.shape
+            .outline()
+            .into_iter()
+            .map(|(a, b)| self.centre + u * a + v * b)
+            .collect()
     }
 }
 
@@ -287,7 +297,10 @@ impl Default for ArenaConfig {
                     facing: core::f64::consts::PI,
                 },
                 Hoop {
-                    shape: HoopShape::Rectangle { half_w: 0.75, half_h: 0.6 },
+                    shape: HoopShape::Rectangle {
+                        half_w: 0.75,
+                        half_h: 0.6,
+                    },
                     colour: HoopColour::Yellow,
                     centre: Vector3::new(18.0, 7.5, hz),
                     facing: core::f64::consts::PI,
@@ -396,22 +409,33 @@ impl World {
             let p = Vector3::new(
                 cx + self.rng.range(-h, h),
                 cy + self.rng.range(-h, h),
-                self.rng.range(self.cfg.start_heights.0, self.cfg.start_heights.1),
+                self.rng
+                    .range(self.cfg.start_heights.0, self.cfg.start_heights.1),
             );
-            let free = self.bodies.iter().all(|b| (b.state.pos - p).norm() > 2.0 * b.params.radius + 0.1);
+            let free = self
+                .bodies
+                .iter()
+                .all(|b| (b.state.pos - p).norm() > 2.0 * b.params.radius + 0.1);
             best = Some(p);
             if free {
                 break;
             }
         }
         let pos = best.unwrap_or(Vector3::new(cx, cy, 2.0));
-        let yaw = self.rng.range(-core::f64::consts::PI, core::f64::consts::PI);
+        let yaw = self
+            .rng
+            .range(-core::f64::consts::PI, core::f64::consts::PI);
         self.add_blimp(params, BlimpState::at_rest(pos, yaw))
     }
 
     /// Adds a blimp in a given state; returns its index.
     pub fn add_blimp(&mut self, params: BlimpParams, state: BlimpState) -> usize {
-        self.bodies.push(Body { params, state, cmd: Actuation::default(), carrying: None });
+        self.bodies.push(Body {
+            params,
+            state,
+            cmd: Actuation::default(),
+            carrying: None,
+        });
         self.bodies.len() - 1
     }
 
@@ -440,7 +464,9 @@ impl World {
     }
 
     fn contact_edge(&mut self, key: (u8, usize, usize), touching: bool) -> bool {
-        if touching { self.contacts.insert(key) } else {
+        if touching {
+            self.contacts.insert(key)
+        } else {
             self.contacts.remove(&key);
             false
         }
@@ -473,7 +499,12 @@ impl World {
                     }
                 }
                 if self.contact_edge((0, i, j), touching) {
-                    self.events.push(Event::BlimpCollision { t, a: i, b: j, speed });
+                    self.events.push(Event::BlimpCollision {
+                        t,
+                        a: i,
+                        b: j,
+                        speed,
+                    });
                 }
             }
         }
@@ -508,7 +539,11 @@ impl World {
             for (k, o) in self.cfg.obstacles.iter().enumerate() {
                 let b = &mut self.bodies[i];
                 let c = b.state.balloon_centre(&b.params);
-                let q = Vector3::new(c.x.clamp(o.min.x, o.max.x), c.y.clamp(o.min.y, o.max.y), c.z.clamp(o.min.z, o.max.z));
+                let q = Vector3::new(
+                    c.x.clamp(o.min.x, o.max.x),
+                    c.y.clamp(o.min.y, o.max.y),
+                    c.z.clamp(o.min.z, o.max.z),
+                );
                 let d = c - q;
                 let dist = d.norm();
                 let touching = dist < r;
@@ -529,7 +564,11 @@ impl World {
             }
             for (k, touching) in obs_touch {
                 if self.contact_edge((2, i, k), touching) {
-                    self.events.push(Event::ObstacleCollision { t, blimp: i, obstacle: k });
+                    self.events.push(Event::ObstacleCollision {
+                        t,
+                        blimp: i,
+                        obstacle: k,
+                    });
                 }
             }
         }
@@ -580,17 +619,26 @@ impl World {
             }
             let net = self.net_centre(i);
             let r_net = self.cfg.net.1;
-            let found = self.balloons.iter().position(|bl| bl.in_play() && (bl.pos - net).norm() < r_net);
+            let found = self
+                .balloons
+                .iter()
+                .position(|bl| bl.in_play() && (bl.pos - net).norm() < r_net);
             if let Some(k) = found {
                 self.balloons[k].captured_by = Some(i);
                 self.bodies[i].carrying = Some(k);
-                self.events.push(Event::Capture { t, blimp: i, balloon: k });
+                self.events.push(Event::Capture {
+                    t,
+                    blimp: i,
+                    balloon: k,
+                });
             }
         }
         // Deliveries: the envelope sphere of a carrying blimp reaches the hoop's plane within
         // the hoop's outline grown by a quarter radius (touching the ring or passing through).
         for i in 0..self.bodies.len() {
-            let Some(k) = self.bodies[i].carrying else { continue };
+            let Some(k) = self.bodies[i].carrying else {
+                continue;
+            };
             let c = self.bodies[i].state.balloon_centre(&self.bodies[i].params);
             let r = self.bodies[i].params.radius;
             let hoop = self.cfg.hoops.iter().position(|h| {
@@ -604,14 +652,25 @@ impl World {
                 let bl = &mut self.balloons[k];
                 bl.captured_by = None;
                 bl.respawn_in = Some(self.cfg.respawn_after.max(1e-3));
-                self.events.push(Event::Delivery { t, blimp: i, balloon: k, hoop: h });
+                self.events.push(Event::Delivery {
+                    t,
+                    blimp: i,
+                    balloon: k,
+                    hoop: h,
+                });
             }
         }
     }
 
     /// First thing a ray from `origin` along unit `dir` hits within `max` m, ignoring blimp
     /// `skip`'s own envelope.
-    pub fn raycast(&self, origin: &Vector3<f64>, dir: &Vector3<f64>, max: f64, skip: Option<usize>) -> Option<(f64, Hit)> {
+    pub fn raycast(
+        &self,
+        origin: &Vector3<f64>,
+        dir: &Vector3<f64>,
+        max: f64,
+        skip: Option<usize>,
+    ) -> Option<(f64, Hit)> {
         let mut best: Option<(f64, Hit)> = None;
         let mut consider = |d: f64, h: Hit| {
             if d >= 0.0 && d <= max && best.is_none_or(|(bd, _)| d < bd) {
@@ -643,7 +702,12 @@ impl World {
             if Some(i) == skip {
                 continue;
             }
-            if let Some(d) = ray_sphere(origin, dir, &b.state.balloon_centre(&b.params), b.params.radius) {
+            if let Some(d) = ray_sphere(
+                origin,
+                dir,
+                &b.state.balloon_centre(&b.params),
+                b.params.radius,
+            ) {
                 consider(d, Hit::Blimp(i));
             }
         }
@@ -678,7 +742,12 @@ pub fn ray_sphere(o: &Vector3<f64>, d: &Vector3<f64>, c: &Vector3<f64>, r: f64) 
 }
 
 /// Distance along a ray to an axis-aligned box (slab method), if hit.
-pub fn ray_box(o: &Vector3<f64>, d: &Vector3<f64>, min: &Vector3<f64>, max: &Vector3<f64>) -> Option<f64> {
+pub fn ray_box(
+    o: &Vector3<f64>,
+    d: &Vector3<f64>,
+    min: &Vector3<f64>,
+    max: &Vector3<f64>,
+) -> Option<f64> {
     let mut t0 = 0.0f64;
     let mut t1 = f64::INFINITY;
     for ax in 0..3 {
@@ -704,7 +773,10 @@ mod tests {
     use super::*;
 
     fn calm_world() -> World {
-        let cfg = ArenaConfig { wind: WindConfig::calm(), ..ArenaConfig::default() };
+        let cfg = ArenaConfig {
+            wind: WindConfig::calm(),
+            ..ArenaConfig::default()
+        };
         World::new(cfg, 3)
     }
 
@@ -719,12 +791,23 @@ mod tests {
 
     #[test]
     fn balloons_sit_in_the_central_square_and_hoops_near_the_ceiling() {
-        let w = World::new(ArenaConfig { balloons: 30, ..ArenaConfig::default() }, 9);
+        let w = World::new(
+            ArenaConfig {
+                balloons: 30,
+                ..ArenaConfig::default()
+            },
+            9,
+        );
         for b in &w.balloons {
             assert!((7.5..=12.5).contains(&b.anchor.x) && (5.0..=10.0).contains(&b.anchor.y));
             assert!((1.5..=4.0).contains(&b.pos.z));
         }
-        let shapes: Vec<_> = w.cfg.hoops.iter().map(|h| std::mem::discriminant(&h.shape)).collect();
+        let shapes: Vec<_> = w
+            .cfg
+            .hoops
+            .iter()
+            .map(|h| std::mem::discriminant(&h.shape))
+            .collect();
         assert_eq!(shapes.len(), 3);
         assert!(shapes[0] != shapes[1] && shapes[1] != shapes[2] && shapes[0] != shapes[2]);
         for h in &w.cfg.hoops {
@@ -736,12 +819,18 @@ mod tests {
     fn blimps_collide_and_bounce() {
         let mut w = calm_world();
         let p = BlimpParams::default();
-        let a = w.add_blimp(p.clone(), BlimpState::at_rest(Vector3::new(8.0, 2.0, 5.0), 0.0));
+        let a = w.add_blimp(
+            p.clone(),
+            BlimpState::at_rest(Vector3::new(8.0, 2.0, 5.0), 0.0),
+        );
         let b = w.add_blimp(p, BlimpState::at_rest(Vector3::new(10.0, 2.0, 5.0), 0.0));
         w.bodies[a].state.vel.x = 0.5;
         w.bodies[b].state.vel.x = -0.5;
         let ev = run(&mut w, 3.0);
-        let hits: Vec<_> = ev.iter().filter(|e| matches!(e, Event::BlimpCollision { .. })).collect();
+        let hits: Vec<_> = ev
+            .iter()
+            .filter(|e| matches!(e, Event::BlimpCollision { .. }))
+            .collect();
         assert_eq!(hits.len(), 1, "{ev:?}");
         // Separated and moving apart afterwards.
         assert!(w.bodies[a].state.vel.x < 0.0 && w.bodies[b].state.vel.x > 0.0);
@@ -753,23 +842,58 @@ mod tests {
     fn walls_floor_and_obstacles_stop_a_blimp() {
         let mut w = calm_world();
         let p = BlimpParams::default();
-        let i = w.add_blimp(p.clone(), BlimpState::at_rest(Vector3::new(1.5, 7.0, 5.0), 0.0));
+        let i = w.add_blimp(
+            p.clone(),
+            BlimpState::at_rest(Vector3::new(1.5, 7.0, 5.0), 0.0),
+        );
         w.bodies[i].state.vel.x = -0.8;
-        let j = w.add_blimp(p.clone(), BlimpState::at_rest(Vector3::new(10.0, 7.0, 1.2), 0.0));
+        let j = w.add_blimp(
+            p.clone(),
+            BlimpState::at_rest(Vector3::new(10.0, 7.0, 1.2), 0.0),
+        );
         w.bodies[j].state.vel.z = -0.5;
         let k = w.add_blimp(p, BlimpState::at_rest(Vector3::new(4.2, 5.0, 5.0), 0.0));
         w.bodies[k].state.vel.y = -0.8;
         let ev = run(&mut w, 4.0);
-        assert!(ev.iter().any(|e| matches!(e, Event::WallCollision { blimp: 0, wall: Wall::West, .. })), "{ev:?}");
-        assert!(ev.iter().any(|e| matches!(e, Event::WallCollision { blimp: 1, wall: Wall::Floor, .. })));
-        assert!(ev.iter().any(|e| matches!(e, Event::ObstacleCollision { blimp: 2, obstacle: 0, .. })));
+        assert!(
+            ev.iter().any(|e| matches!(
+                e,
+                Event::WallCollision {
+                    blimp: 0,
+                    wall: Wall::West,
+                    ..
+                }
+            )),
+            "{ev:?}"
+        );
+        assert!(ev.iter().any(|e| matches!(
+            e,
+            Event::WallCollision {
+                blimp: 1,
+                wall: Wall::Floor,
+                ..
+            }
+        )));
+        assert!(ev.iter().any(|e| matches!(
+            e,
+            Event::ObstacleCollision {
+                blimp: 2,
+                obstacle: 0,
+                ..
+            }
+        )));
         let c = w.bodies[i].state.balloon_centre(&w.bodies[i].params);
         assert!(c.x >= 0.635 - 1e-6);
     }
 
     #[test]
     fn capture_then_delivery_then_respawn() {
-        let mut cfg = ArenaConfig { wind: WindConfig::calm(), balloons: 1, respawn_after: 1.0, ..ArenaConfig::default() };
+        let mut cfg = ArenaConfig {
+            wind: WindConfig::calm(),
+            balloons: 1,
+            respawn_after: 1.0,
+            ..ArenaConfig::default()
+        };
         cfg.balloon_heights = (3.0, 3.0);
         let mut w = World::new(cfg, 4);
         let target = w.balloons[0].pos;
@@ -780,7 +904,17 @@ mod tests {
         let i = w.add_blimp(p, BlimpState::at_rest(start, 0.0));
         w.bodies[i].state.vel.x = 0.5;
         let ev = run(&mut w, 4.0);
-        assert!(ev.iter().any(|e| matches!(e, Event::Capture { blimp: 0, balloon: 0, .. })), "{ev:?}");
+        assert!(
+            ev.iter().any(|e| matches!(
+                e,
+                Event::Capture {
+                    blimp: 0,
+                    balloon: 0,
+                    ..
+                }
+            )),
+            "{ev:?}"
+        );
         assert_eq!(w.bodies[i].carrying, Some(0));
         // Carry it to the rectangle hoop.
         let h = w.cfg.hoops[1].centre;
@@ -788,8 +922,22 @@ mod tests {
         st.pos = h - Vector3::new(2.0, 0.0, 0.0);
         st.vel = Vector3::new(0.6, 0.0, 0.0);
         let ev = run(&mut w, 5.0);
-        assert!(ev.iter().any(|e| matches!(e, Event::Delivery { blimp: 0, balloon: 0, hoop: 1, .. })), "{ev:?}");
-        assert!(ev.iter().any(|e| matches!(e, Event::BalloonRespawn { balloon: 0, .. })));
+        assert!(
+            ev.iter().any(|e| matches!(
+                e,
+                Event::Delivery {
+                    blimp: 0,
+                    balloon: 0,
+                    hoop: 1,
+                    ..
+                }
+            )),
+            "{ev:?}"
+        );
+        assert!(
+            ev.iter()
+                .any(|e| matches!(e, Event::BalloonRespawn { balloon: 0, .. }))
+        );
         assert!(w.balloons[0].in_play());
     }
 
@@ -802,7 +950,10 @@ mod tests {
         assert!((r.map(|x| x.0).unwrap_or(0.0) - 10.0).abs() < 1e-9);
         let r = w.raycast(&Vector3::new(4.2, 8.0, 5.0), &-Vector3::y(), 50.0, None);
         assert_eq!(r.map(|x| x.1), Some(Hit::Obstacle(0)));
-        w.add_blimp(BlimpParams::default(), BlimpState::at_rest(Vector3::new(13.0, 7.0, 5.0 - 0.064), 0.0));
+        w.add_blimp(
+            BlimpParams::default(),
+            BlimpState::at_rest(Vector3::new(13.0, 7.0, 5.0 - 0.064), 0.0),
+        );
         let r = w.raycast(&o, &Vector3::x(), 50.0, None);
         assert_eq!(r.map(|x| x.1), Some(Hit::Blimp(0)));
     }

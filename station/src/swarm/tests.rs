@@ -1,170 +1,10 @@
+#![allow(clippy::unwrap_used)]
 //! Tests of the sans-IO swarm state against fake blimps; time is driven by hand.
 
 use super::*;
+use crate::fake::FakeBlimp;
 use mochi_params::Params;
-use mochi_proto::peer::{PeerLink, RxVerdict};
 use mochi_proto::serial::Hello;
-
-/// A fake blimp with the protocol semantics of a real one (seq/ack via PeerLink, modes,
-/// e-stop latch, parameter banks, commit refused while flying).
-struct FakeBlimp {
-    mac: Mac,
-    id: RadioId,
-    peer: PeerLink,
-    bcast: PeerLink,
-    counter: u32,
-    mode: Mode,
-    state: FlightState,
-    active: Params,
-    stored: Params,
-    flying: bool,
-    dead: bool,
-    controls: u32,
-    last_control: Option<Control>,
-}
-
-impl FakeBlimp {
-    fn new(n: u8) -> Self {
-        FakeBlimp {
-            mac: Mac([2, 0, 0, 0, 0, n]),
-            id: n,
-            peer: PeerLink::new(),
-            bcast: PeerLink::new(),
-            counter: 0,
-            mode: Mode::Auto,
-            state: FlightState::RandomWalk,
-            active: Params::defaults(),
-            stored: Params::defaults(),
-            flying: false,
-            dead: false,
-            controls: 0,
-            last_control: None,
-        }
-    }
-
-    fn frame(&mut self, body: Body) -> RadioRx {
-        self.counter += 1;
-        let (ack, ack_bits) = self.peer.ack_fields();
-        let header = Header {
-            proto: mochi_proto::version::PROTO_BYTE,
-            kind: body.kind() as u8,
-            swarm: 1,
-            src: self.id,
-            dst: 0,
-            epoch: 1,
-            counter: self.counter,
-            seq: self.peer.next_seq(),
-            ack,
-            ack_bits,
-        };
-        RadioRx { mac: self.mac, rssi: -40, header, body }
-    }
-
-    fn heartbeat(&mut self) -> RadioRx {
-        let hb = Heartbeat {
-            mode: self.mode,
-            state: self.state,
-            battery_mv: 3900,
-            schema_hash: mochi_params::schema_hash(),
-            active_hash: self.active.hash(),
-            stored_hash: self.stored.hash(),
-            rx: 0,
-            tx: 0,
-            drops: 0,
-            uptime_ms: self.counter * 100,
-            faults: 0,
-        };
-        self.frame(Body::Heartbeat(hb))
-    }
-
-    fn telemetry(&mut self, height: f32) -> RadioRx {
-        let t = Telemetry {
-            t_ms: self.counter,
-            height,
-            vz: 0.0,
-            roll: 0.0,
-            pitch: 0.0,
-            yaw: 0.5,
-            yaw_rate: 0.0,
-            height_sp: height,
-            yaw_sp: 0.5,
-            fx_sp: 0.0,
-            motors: [0.1, 0.1],
-            servos: [0.0, 0.0],
-            balloon: Default::default(),
-            goal: Default::default(),
-            overruns: 0,
-        };
-        self.frame(Body::Telemetry(t))
-    }
-
-    /// What the blimp answers to a frame it received.
-    fn receive(&mut self, tx: &RadioTx) -> Vec<RadioRx> {
-        if self.dead {
-            return vec![];
-        }
-        let for_me = match tx.dest {
-            Dest::Unicast(m) => m == self.mac,
-            Dest::Broadcast => true,
-        };
-        if !for_me {
-            return vec![];
-        }
-        let h = Header { seq: tx.seq, ack: tx.ack, ack_bits: tx.ack_bits, ..Header::default() };
-        let verdict = if tx.dest == Dest::Broadcast { self.bcast.receive(&h).verdict } else { self.peer.receive(&h).verdict };
-        let fresh = verdict == RxVerdict::New;
-        let mut out = Vec::new();
-        match &tx.body {
-            Body::SetMode(m) if fresh => self.mode = *m,
-            Body::Control(c) => {
-                self.controls += 1;
-                self.last_control = Some(*c);
-                if let Some(m) = c.mode {
-                    if self.state != FlightState::EStopped {
-                        self.mode = m;
-                    }
-                }
-            }
-            Body::Stop => self.mode = Mode::Stop,
-            Body::Land(_) => self.mode = Mode::Land,
-            Body::EStop(EStopAction::Latch) => self.state = FlightState::EStopped,
-            Body::EStop(EStopAction::Release) => self.state = FlightState::Disarmed,
-            Body::ParamSet { id, value } => {
-                let result = match self.active.set(*id, *value) {
-                    Ok(()) => ParamResult::Ok,
-                    Err(e) => e,
-                };
-                let value = self.active.get(*id).unwrap_or(*value);
-                out.push(self.frame(Body::ParamValue { id: *id, bank: Bank::Active, value, result }));
-                return out;
-            }
-            Body::ParamGet { id, bank } => {
-                let src = if *bank == Bank::Stored { &self.stored } else { &self.active };
-                let (value, result) = match src.get(*id) {
-                    Some(v) => (v, ParamResult::Ok),
-                    None => (Value::Bool(false), ParamResult::UnknownId),
-                };
-                out.push(self.frame(Body::ParamValue { id: *id, bank: *bank, value, result }));
-                return out;
-            }
-            Body::ParamCommit => {
-                let result = if self.flying { ParamResult::NotSafe } else { ParamResult::Ok };
-                if result == ParamResult::Ok {
-                    self.stored = self.active.clone();
-                }
-                let stored_hash = self.stored.hash();
-                out.push(self.frame(Body::ParamCommitResult { result, stored_hash }));
-                out.push(self.heartbeat());
-                return out;
-            }
-            _ => {}
-        }
-        if tx.dest != Dest::Broadcast {
-            out.push(self.frame(Body::Ack));
-        }
-        out
-    }
-}
 
 /// Deterministic loss/duplication from a seed (xorshift).
 struct Chaos {
@@ -196,20 +36,52 @@ struct Harness {
     held_back: Vec<RadioRx>,
 }
 
+fn header_of(tx: &RadioTx) -> Header {
+    Header {
+        dst: tx.dst_id,
+        seq: tx.seq,
+        ack: tx.ack,
+        ack_bits: tx.ack_bits,
+        swarm: tx.swarm,
+        ..Header::default()
+    }
+}
+
 fn roster(n: u8) -> Roster {
     let mut r = Roster::empty(1);
     for k in 1..=n {
-        r.add(Member { name: format!("b{k}"), id: k, mac: Mac([2, 0, 0, 0, 0, k]), channel: 1 }).unwrap();
+        r.add(Member {
+            name: format!("b{k}"),
+            id: k,
+            mac: crate::fake::fake_mac(k),
+            channel: 1,
+        })
+        .unwrap();
     }
     r
 }
 
 fn hello() -> Hello {
-    Hello { proto_major: PROTO_MAJOR, proto_minor: 0, fw_version: (0, 1, 0), mac: Mac([9; 6]), channel: 1, peer_slots: 19 }
+    Hello {
+        proto_major: PROTO_MAJOR,
+        proto_minor: 0,
+        fw_version: (0, 1, 0),
+        mac: Mac([9; 6]),
+        channel: 1,
+        peer_slots: 19,
+    }
 }
 
 fn caps() -> Capabilities {
-    Capabilities { transmit: true, leases: true, confirmations: true, read_back: true, commit: true, seek: false, authenticated: true }
+    Capabilities {
+        transmit: true,
+        leases: true,
+        confirmations: true,
+        read_back: true,
+        commit: true,
+        seek: false,
+        authenticated: true,
+    }
 }
 
 impl Harness {
@@ -229,7 +101,11 @@ impl Harness {
             roster_changed: false,
             held_back: Vec::new(),
         };
-        h.input(Input::Link(Inbound::Up { link: 0, hello: hello(), name: "fake".into() }));
+        h.input(Input::Link(Inbound::Up {
+            link: 0,
+            hello: hello(),
+            name: "fake".into(),
+        }));
         h
     }
 
@@ -247,14 +123,20 @@ impl Harness {
                     self.sent.push(tx.clone());
                     let copies = match &mut self.chaos {
                         Some(c) => {
-                            if c.roll() < c.loss { 0 } else if c.roll() < c.dup { 2 } else { 1 }
+                            if c.roll() < c.loss {
+                                0
+                            } else if c.roll() < c.dup {
+                                2
+                            } else {
+                                1
+                            }
                         }
                         None => 1,
                     };
                     for _ in 0..copies {
                         let mut answers = Vec::new();
                         for f in self.fakes.iter_mut() {
-                            answers.extend(f.receive(&tx));
+                            answers.extend(f.receive(tx.dest, &header_of(&tx), &tx.body));
                         }
                         for a in answers {
                             self.deliver(a, &mut queue);
@@ -291,7 +173,8 @@ impl Harness {
         }
         for f in frames {
             let mut out = Vec::new();
-            self.st.handle(Input::Link(Inbound::Radio(f)), self.now, &mut out);
+            self.st
+                .handle(Input::Link(Inbound::Radio(f)), self.now, &mut out);
             queue.extend(out);
         }
     }
@@ -314,12 +197,16 @@ impl Harness {
     fn run(&mut self, ms: u64) {
         for _ in 0..ms / 10 {
             self.now += 10;
-            if self.now % 100 == 0 {
+            if self.now.is_multiple_of(100) {
                 for k in 0..self.fakes.len() {
                     if self.fakes[k].dead {
                         continue;
                     }
-                    let f = if self.now % 500 == 0 { self.fakes[k].heartbeat() } else { self.fakes[k].telemetry(2.0) };
+                    let f = if self.now.is_multiple_of(500) {
+                        self.fakes[k].heartbeat()
+                    } else {
+                        self.fakes[k].telemetry()
+                    };
                     self.hear(f);
                 }
             }
@@ -333,11 +220,18 @@ impl Harness {
             self.run(10);
             t += 10;
         }
-        self.replies.remove(&req).unwrap_or_else(|| panic!("no reply to {req} within {max_ms} ms"))
+        self.replies
+            .remove(&req)
+            .unwrap_or_else(|| panic!("no reply to {req} within {max_ms} ms"))
     }
 
     fn view(&self, name: &str) -> api::BlimpView {
-        self.st.snapshot(self.now).blimps.into_iter().find(|b| b.name.as_deref() == Some(name) || b.mac == name).unwrap()
+        self.st
+            .snapshot(self.now)
+            .blimps
+            .into_iter()
+            .find(|b| b.name.as_deref() == Some(name) || b.mac == name)
+            .unwrap()
     }
 }
 
@@ -352,13 +246,21 @@ fn roster_blimps_come_online_with_telemetry_and_go_offline() {
     assert_eq!(v.telemetry.as_ref().unwrap().height, 2.0);
     assert!(v.battery_v.unwrap() > 3.8);
     assert!(!v.params.schema_drift);
-    assert!(h.events.iter().any(|e| e.kind == "joined" && e.blimp.as_deref() == Some("b2")));
+    assert!(
+        h.events
+            .iter()
+            .any(|e| e.kind == "joined" && e.blimp.as_deref() == Some("b2"))
+    );
     // b3 dies: after the offline timeout it is shown offline and an event says so.
     h.fakes[2].dead = true;
     h.run(2500);
     assert!(!h.view("b3").online);
     assert!(h.view("b1").online);
-    assert!(h.events.iter().any(|e| e.kind == "left" && e.blimp.as_deref() == Some("b3")));
+    assert!(
+        h.events
+            .iter()
+            .any(|e| e.kind == "left" && e.blimp.as_deref() == Some("b3"))
+    );
     let series = h.st.blimps[0].series.len();
     assert!(series > 20, "time series has {series} points");
 }
@@ -369,16 +271,23 @@ fn unknown_blimp_is_flagged_then_adopted_with_a_free_id() {
     let mut stranger = FakeBlimp::new(9);
     stranger.id = 77;
     // Telemetry alone does not make it appear; a heartbeat does.
-    let t = stranger.telemetry(1.0);
+    let t = stranger.telemetry();
     h.hear(t);
     assert_eq!(h.st.len(), 2);
     let hb = stranger.heartbeat();
     h.hear(hb);
-    let v = h.view("02:00:00:00:00:09");
+    let v = h.view("02:4d:42:00:00:08");
     assert!(!v.known);
     assert!(h.events.iter().any(|e| e.kind == "unknown_blimp"));
-    let req = h.request(1, Command::RosterAdd { mac: stranger.mac, name: None });
-    let r: api::RosterEntry = serde_json::from_value(h.replies.remove(&req).unwrap().unwrap()).unwrap();
+    let req = h.request(
+        1,
+        Command::RosterAdd {
+            mac: stranger.mac,
+            name: None,
+        },
+    );
+    let r: api::RosterEntry =
+        serde_json::from_value(h.replies.remove(&req).unwrap().unwrap()).unwrap();
     // It keeps the id it already uses when that id is free.
     assert_eq!(r.id, 77);
     assert_eq!(r.name, "blimp-77");
@@ -386,15 +295,24 @@ fn unknown_blimp_is_flagged_then_adopted_with_a_free_id() {
     assert!(h.view("blimp-77").known);
     assert_eq!(h.st.roster().members.len(), 3);
     // Adopting twice is refused.
-    let req = h.request(1, Command::RosterAdd { mac: stranger.mac, name: None });
-    assert_eq!(h.replies.remove(&req).unwrap().unwrap_err().code, codes::INVALID_PARAMS);
+    let req = h.request(
+        1,
+        Command::RosterAdd {
+            mac: stranger.mac,
+            name: None,
+        },
+    );
+    assert_eq!(
+        h.replies.remove(&req).unwrap().unwrap_err().code,
+        codes::INVALID_PARAMS
+    );
 }
 
 #[test]
 fn rx_loss_is_measured_from_sequence_gaps() {
     let mut h = Harness::new(1, 1);
     for k in 0..100 {
-        let f = h.fakes[0].telemetry(1.0);
+        let f = h.fakes[0].telemetry();
         if k % 4 != 3 {
             h.hear(f);
         }
@@ -407,7 +325,12 @@ fn rx_loss_is_measured_from_sequence_gaps() {
 fn manual_is_one_holder_renewed_at_20hz_and_stops_with_the_client() {
     let mut h = Harness::new(2, 2);
     h.run(600);
-    h.request(1, Command::Hello { name: "console-A".into() });
+    h.request(
+        1,
+        Command::Hello {
+            name: "console-A".into(),
+        },
+    );
     let take = h.request(1, Command::ManualTake { blimp: "b1".into() });
     let r: api::CommandResult = serde_json::from_value(h.run_until(take, 1000).unwrap()).unwrap();
     assert!(r.confirmed);
@@ -416,16 +339,41 @@ fn manual_is_one_holder_renewed_at_20hz_and_stops_with_the_client() {
     // It starts from where the blimp is (telemetry height 2.0), not from zero.
     assert_eq!(h.fakes[0].last_control.unwrap().manual.height_sp, 2.0);
     // A second client is refused and told who holds it.
-    h.request(2, Command::Hello { name: "script-B".into() });
+    h.request(
+        2,
+        Command::Hello {
+            name: "script-B".into(),
+        },
+    );
     let other = h.request(2, Command::ManualTake { blimp: "b1".into() });
     let e = h.replies.remove(&other).unwrap().unwrap_err();
     assert_eq!(e.code, codes::LEASE_HELD);
     assert!(e.message.contains("console-A"), "{}", e.message);
-    let drive = h.request(2, Command::ManualInput { blimp: "b1".into(), inputs: ManualInputs::default() });
-    assert_eq!(h.replies.remove(&drive).unwrap().unwrap_err().code, codes::LEASE_HELD);
+    let drive = h.request(
+        2,
+        Command::ManualInput {
+            blimp: "b1".into(),
+            inputs: ManualInputs::default(),
+        },
+    );
+    assert_eq!(
+        h.replies.remove(&drive).unwrap().unwrap_err().code,
+        codes::LEASE_HELD
+    );
     // Inputs of the holder reach the blimp; renewals run at >= 20 Hz.
-    let inp = ManualInputs { height_sp: 3.5, yaw_sp: 1.0, fx: 2.0, aux: 0.0 };
-    let ok = h.request(1, Command::ManualInput { blimp: "b1".into(), inputs: inp });
+    let inp = ManualInputs {
+        height_sp: 3.5,
+        yaw_sp: 1.0,
+        fx: 2.0,
+        aux: 0.0,
+    };
+    let ok = h.request(
+        1,
+        Command::ManualInput {
+            blimp: "b1".into(),
+            inputs: inp,
+        },
+    );
     assert!(h.replies.remove(&ok).unwrap().is_ok());
     let before = h.fakes[0].controls;
     h.run(1000);
@@ -434,7 +382,10 @@ fn manual_is_one_holder_renewed_at_20hz_and_stops_with_the_client() {
     let c = h.fakes[0].last_control.unwrap();
     assert_eq!(c.manual.height_sp, 3.5);
     assert_eq!(c.manual.fx, 1.0, "forward is clamped to 1");
-    assert_eq!(h.fakes[1].controls, 0, "only the held blimp gets Control frames");
+    assert_eq!(
+        h.fakes[1].controls, 0,
+        "only the held blimp gets Control frames"
+    );
     // The holder disconnects: the stream stops, the pin is released.
     h.input(Input::ClientGone(1));
     let at = h.fakes[0].controls;
@@ -454,7 +405,13 @@ fn release_hands_back_and_confirms_the_mode() {
     h.run(600);
     let t = h.request(1, Command::ManualTake { blimp: "1".into() });
     h.run_until(t, 1000).unwrap();
-    let r = h.request(1, Command::ManualRelease { blimp: "b1".into(), mode: Mode::AutoGoal });
+    let r = h.request(
+        1,
+        Command::ManualRelease {
+            blimp: "b1".into(),
+            mode: Mode::AutoGoal,
+        },
+    );
     let res: api::CommandResult = serde_json::from_value(h.run_until(r, 1000).unwrap()).unwrap();
     assert!(res.confirmed);
     assert_eq!(h.fakes[0].mode, Mode::AutoGoal);
@@ -467,7 +424,13 @@ fn release_hands_back_and_confirms_the_mode() {
 fn commands_retry_then_report_unconfirmed_and_refuse_without_link() {
     let mut h = Harness::new(2, 2);
     h.run(600);
-    let ok = h.request(1, Command::SetMode { blimp: "b2".into(), mode: Mode::AutoBalloon });
+    let ok = h.request(
+        1,
+        Command::SetMode {
+            blimp: "b2".into(),
+            mode: Mode::AutoBalloon,
+        },
+    );
     let r: api::CommandResult = serde_json::from_value(h.run_until(ok, 500).unwrap()).unwrap();
     assert!(r.confirmed);
     assert_eq!(r.attempts, 1);
@@ -478,21 +441,58 @@ fn commands_retry_then_report_unconfirmed_and_refuse_without_link() {
     let bad = h.request(1, Command::Stop { blimp: "b1".into() });
     let r: api::CommandResult = serde_json::from_value(h.run_until(bad, 5000).unwrap()).unwrap();
     assert!(!r.confirmed);
-    let tries = h.sent[sent_before..].iter().filter(|t| t.body == Body::Stop).count();
+    let tries = h.sent[sent_before..]
+        .iter()
+        .filter(|t| t.body == Body::Stop)
+        .count();
     assert!((3..=10).contains(&tries), "{tries} attempts in 3 s");
     // Retransmissions keep the seq (the blimp acts once).
-    let seqs: std::collections::BTreeSet<u16> =
-        h.sent[sent_before..].iter().filter(|t| t.body == Body::Stop).map(|t| t.seq).collect();
+    let seqs: std::collections::BTreeSet<u16> = h.sent[sent_before..]
+        .iter()
+        .filter(|t| t.body == Body::Stop)
+        .map(|t| t.seq)
+        .collect();
     assert_eq!(seqs.len(), 1);
     // Without a link, commands are refused at once with a typed error.
-    h.input(Input::Link(Inbound::Down { link: 0, reason: "unplugged".into() }));
-    let r = h.request(1, Command::SetMode { blimp: "b2".into(), mode: Mode::Auto });
-    assert_eq!(h.replies.remove(&r).unwrap().unwrap_err().code, codes::LINK_DOWN);
-    let r = h.request(1, Command::SetMode { blimp: "nobody".into(), mode: Mode::Auto });
-    h.input(Input::Link(Inbound::Up { link: 0, hello: hello(), name: "fake".into() }));
-    let r2 = h.request(1, Command::SetMode { blimp: "nobody".into(), mode: Mode::Auto });
+    h.input(Input::Link(Inbound::Down {
+        link: 0,
+        reason: "unplugged".into(),
+    }));
+    let r = h.request(
+        1,
+        Command::SetMode {
+            blimp: "b2".into(),
+            mode: Mode::Auto,
+        },
+    );
+    assert_eq!(
+        h.replies.remove(&r).unwrap().unwrap_err().code,
+        codes::LINK_DOWN
+    );
+    let r = h.request(
+        1,
+        Command::SetMode {
+            blimp: "nobody".into(),
+            mode: Mode::Auto,
+        },
+    );
+    h.input(Input::Link(Inbound::Up {
+        link: 0,
+        hello: hello(),
+        name: "fake".into(),
+    }));
+    let r2 = h.request(
+        1,
+        Command::SetMode {
+            blimp: "nobody".into(),
+            mode: Mode::Auto,
+        },
+    );
     assert!(h.replies.remove(&r).unwrap().is_err());
-    assert_eq!(h.replies.remove(&r2).unwrap().unwrap_err().code, codes::UNKNOWN_BLIMP);
+    assert_eq!(
+        h.replies.remove(&r2).unwrap().unwrap_err().code,
+        codes::UNKNOWN_BLIMP
+    );
 }
 
 #[test]
@@ -509,7 +509,11 @@ fn estop_bursts_then_confirms_each_blimp_and_backs_off_from_the_unreachable() {
         .filter(|t| t.dest == Dest::Broadcast && t.body == Body::EStop(EStopAction::Latch))
         .count();
     assert_eq!(burst, 15);
-    assert!(h.sent[before..].iter().all(|t| t.priority == mochi_proto::serial::Priority::EStop));
+    assert!(
+        h.sent[before..]
+            .iter()
+            .all(|t| t.priority == mochi_proto::serial::Priority::EStop)
+    );
     let rep: api::EstopReport = serde_json::from_value(h.run_until(req, 8000).unwrap()).unwrap();
     assert_eq!(rep.confirmed, vec!["b1", "b2", "b3"]);
     assert_eq!(rep.unreachable, vec!["b4"]);
@@ -518,17 +522,29 @@ fn estop_bursts_then_confirms_each_blimp_and_backs_off_from_the_unreachable() {
         .iter()
         .filter(|t| t.dest == Dest::Unicast(h.fakes[3].mac))
         .count();
-    assert!((3..=15).contains(&to_dead), "{to_dead} frames to the unreachable blimp");
-    assert!(h.fakes[..3].iter().all(|f| f.state == FlightState::EStopped));
+    assert!(
+        (3..=15).contains(&to_dead),
+        "{to_dead} frames to the unreachable blimp"
+    );
+    assert!(
+        h.fakes[..3]
+            .iter()
+            .all(|f| f.state == FlightState::EStopped)
+    );
     assert!(h.view("b1").lease.is_none(), "e-stop ends leases");
     assert_eq!(h.view("b4").estop, "unreachable");
     // Latched: Manual is refused until release.
     let t = h.request(1, Command::ManualTake { blimp: "b2".into() });
     assert_eq!(h.replies.remove(&t).unwrap().unwrap_err().code, codes::BUSY);
     let rel = h.request(1, Command::EstopRelease);
-    let res: Vec<api::CommandResult> = serde_json::from_value(h.run_until(rel, 5000).unwrap()).unwrap();
+    let res: Vec<api::CommandResult> =
+        serde_json::from_value(h.run_until(rel, 5000).unwrap()).unwrap();
     assert_eq!(res.iter().filter(|r| r.confirmed).count(), 3);
-    assert!(h.fakes[..3].iter().all(|f| f.state != FlightState::EStopped));
+    assert!(
+        h.fakes[..3]
+            .iter()
+            .all(|f| f.state != FlightState::EStopped)
+    );
     assert!(!h.st.snapshot(h.now).estop_latched);
 }
 
@@ -545,7 +561,16 @@ fn push_sets_verifies_commits_and_confirms_on_every_blimp() {
     let mut h = Harness::new(5, 5);
     h.run(600);
     h.fakes[2].flying = true;
-    let req = h.request(1, Command::Params { blimps: vec!["all".into()], plan: ParamPlan::Set { values: push_values(), commit: true } });
+    let req = h.request(
+        1,
+        Command::Params {
+            blimps: vec!["all".into()],
+            plan: ParamPlan::Set {
+                values: push_values(),
+                commit: true,
+            },
+        },
+    );
     let rep: api::PushReport = serde_json::from_value(h.run_until(req, 10_000).unwrap()).unwrap();
     assert_eq!(rep.results.len(), 5);
     for (k, r) in rep.results.iter().enumerate() {
@@ -561,7 +586,10 @@ fn push_sets_verifies_commits_and_confirms_on_every_blimp() {
     assert!(!rep.all_ok());
     // The flying blimp has the values active but not stored.
     assert_eq!(h.fakes[2].active.f32(mochi_params::ids::KDZ), 0.75);
-    assert_eq!(h.fakes[2].stored.f32(mochi_params::ids::KDZ), Params::defaults().f32(mochi_params::ids::KDZ));
+    assert_eq!(
+        h.fakes[2].stored.f32(mochi_params::ids::KDZ),
+        Params::defaults().f32(mochi_params::ids::KDZ)
+    );
     h.run(600);
     let v = h.view("b1");
     assert!(!v.params.drift && !v.params.uncommitted);
@@ -574,9 +602,23 @@ fn push_under_loss_duplication_and_reordering_never_commits_a_wrong_value() {
     for seed in [1u64, 7, 42] {
         let mut h = Harness::new(6, 6);
         h.run(600);
-        h.chaos = Some(Chaos { s: seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1, loss: 0.3, dup: 0.15 });
-        let req = h.request(1, Command::Params { blimps: vec!["all".into()], plan: ParamPlan::Set { values: push_values(), commit: true } });
-        let rep: api::PushReport = serde_json::from_value(h.run_until(req, 60_000).unwrap()).unwrap();
+        h.chaos = Some(Chaos {
+            s: seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1,
+            loss: 0.3,
+            dup: 0.15,
+        });
+        let req = h.request(
+            1,
+            Command::Params {
+                blimps: vec!["all".into()],
+                plan: ParamPlan::Set {
+                    values: push_values(),
+                    commit: true,
+                },
+            },
+        );
+        let rep: api::PushReport =
+            serde_json::from_value(h.run_until(req, 60_000).unwrap()).unwrap();
         assert_eq!(rep.results.len(), 6);
         let mut committed = 0;
         for (k, r) in rep.results.iter().enumerate() {
@@ -592,7 +634,10 @@ fn push_under_loss_duplication_and_reordering_never_commits_a_wrong_value() {
                 o => panic!("unexpected {o:?}"),
             }
         }
-        assert!(committed >= 4, "seed {seed}: only {committed} of 6 committed: {rep:?}");
+        assert!(
+            committed >= 4,
+            "seed {seed}: only {committed} of 6 committed: {rep:?}"
+        );
     }
 }
 
@@ -600,13 +645,27 @@ fn push_under_loss_duplication_and_reordering_never_commits_a_wrong_value() {
 fn param_get_reads_both_banks_and_a_dead_blimp_is_named_failed() {
     let mut h = Harness::new(2, 2);
     h.run(600);
-    h.fakes[0].active.set(mochi_params::ids::KPZ.id(), Value::F32(2.0)).unwrap();
+    h.fakes[0]
+        .active
+        .set(mochi_params::ids::KPZ.id(), Value::F32(2.0))
+        .unwrap();
     h.fakes[1].dead = true;
     let ids = vec![mochi_params::ids::KPZ.id()];
-    let req = h.request(1, Command::Params { blimps: vec!["b1,b2".into()], plan: ParamPlan::Get { ids } });
-    let got: Vec<api::BlimpParams> = serde_json::from_value(h.run_until(req, 30_000).unwrap()).unwrap();
+    let req = h.request(
+        1,
+        Command::Params {
+            blimps: vec!["b1,b2".into()],
+            plan: ParamPlan::Get { ids },
+        },
+    );
+    let got: Vec<api::BlimpParams> =
+        serde_json::from_value(h.run_until(req, 30_000).unwrap()).unwrap();
     assert_eq!(got[0].entries[0].active, Some(json!(2.0)));
-    assert_eq!(got[0].entries[0].stored, Some(json!(0.9f32)));
+    assert_eq!(got[0].entries[0].stored, Some(json!(0.9)));
     assert!(got[0].error.is_none());
-    assert!(got[1].error.as_ref().unwrap().contains("no answer"), "{:?}", got[1]);
+    assert!(
+        got[1].error.as_ref().unwrap().contains("no answer"),
+        "{:?}",
+        got[1]
+    );
 }

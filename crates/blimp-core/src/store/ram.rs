@@ -160,11 +160,17 @@ impl Flash for RamFlash {
         if self.dead {
             return Err(FlashError::PowerCut);
         }
-        if offset as usize % WRITE_ALIGN != 0 || data.len() % WRITE_ALIGN != 0 {
+        if !(offset as usize).is_multiple_of(WRITE_ALIGN) || !data.len().is_multiple_of(WRITE_ALIGN)
+        {
             return Err(FlashError::Unaligned);
         }
         let r = self.range(offset, data.len())?;
-        if self.strict && self.data[r.clone()].iter().zip(data).any(|(o, n)| n & !o != 0) {
+        if self.strict
+            && self.data[r.clone()]
+                .iter()
+                .zip(data)
+                .any(|(o, n)| n & !o != 0)
+        {
             return Err(FlashError::NotErased);
         }
         for (i, &new) in r.zip(data) {
@@ -185,7 +191,7 @@ impl Flash for RamFlash {
         if self.dead {
             return Err(FlashError::PowerCut);
         }
-        if offset as usize % SECTOR_SIZE != 0 {
+        if !(offset as usize).is_multiple_of(SECTOR_SIZE) {
             return Err(FlashError::Unaligned);
         }
         let r = self.range(offset, SECTOR_SIZE)?;

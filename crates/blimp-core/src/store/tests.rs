@@ -66,7 +66,13 @@ fn commit_survives_reboot_and_alternates_slots() {
     assert_eq!(r.params, set_b());
     assert_eq!(s2.stored(), &set_b());
     assert_eq!(s2.stored_hash(), set_b().hash());
-    assert_eq!(r.source, BootSource::Slot { index: 1, generation: g + 1 });
+    assert_eq!(
+        r.source,
+        BootSource::Slot {
+            index: 0,
+            generation: g + 1
+        }
+    );
     assert_eq!(r.epoch, 2);
 }
 
@@ -151,7 +157,10 @@ fn power_cut_in_the_middle_of_an_erase_leaves_the_old_set() {
         f.seed(seed * 0x1234_5677 + 3);
         f.arm(Cut::InErase(0));
         let mut s = store.clone();
-        assert_eq!(s.commit(&mut f, &set_b()), Err(StoreError::Flash(FlashError::PowerCut)));
+        assert_eq!(
+            s.commit(&mut f, &set_b()),
+            Err(StoreError::Flash(FlashError::PowerCut))
+        );
         f.power_on();
         let (_, r) = Store::boot(&mut f);
         assert_eq!(r.params, set_a(), "seed {seed}");
@@ -169,7 +178,7 @@ fn power_cut_during_the_boot_epoch_write_never_reuses_a_saved_epoch() {
     });
     for k in (0..=total).chain([usize::MAX]) {
         let mut f = base.clone();
-        f.seed(k as u64 + 99);
+        f.seed((k as u64).wrapping_add(99));
         if k == usize::MAX {
             f.arm(Cut::InErase(0));
         } else {
@@ -275,17 +284,23 @@ fn garbage_flash_boots_defaults_without_panic() {
 fn another_schema_is_migrated_by_id() {
     let mut f = RamFlash::strict();
     let foreign: Vec<(u16, Value)> = std::vec![
-        (ids::KDZ.id(), Value::F32(2.0)),          // kept
-        (ids::KPZ.id(), Value::F32(50.0)),         // out of range -> default
-        (ids::LEASE_MS.id(), Value::F32(1.0)),     // wrong type -> default
-        (9999, Value::I32(1)),                     // no longer in the table -> dropped
-        (ids::Z_EN.id(), Value::I32(0)),           // wrong type -> default
-        (ids::HB_HZ.id(), Value::I32(5)),          // kept
+        (ids::KDZ.id(), Value::F32(2.0)),      // kept
+        (ids::KPZ.id(), Value::F32(50.0)),     // out of range -> default
+        (ids::LEASE_MS.id(), Value::F32(1.0)), // wrong type -> default
+        (9999, Value::I32(1)),                 // no longer in the table -> dropped
+        (ids::Z_EN.id(), Value::I32(0)),       // wrong type -> default
+        (ids::HB_HZ.id(), Value::I32(5)),      // kept
     ];
     write_slot(&mut f, 0, 7, 0xDEAD_BEEF, 33, 12, foreign.iter().copied()).unwrap();
     let (s, r) = Store::boot(&mut f);
     assert!(r.migrated);
-    assert_eq!(r.source, BootSource::Slot { index: 0, generation: 7 });
+    assert_eq!(
+        r.source,
+        BootSource::Slot {
+            index: 0,
+            generation: 7
+        }
+    );
     assert_eq!(r.epoch, 34);
     assert_eq!(r.station_epoch, 12);
     assert_eq!(r.dropped, 1);
@@ -293,9 +308,18 @@ fn another_schema_is_migrated_by_id() {
     assert_eq!(
         r.fallbacks.as_slice(),
         &[
-            Fallback { id: ids::KPZ.id(), reason: FallbackReason::OutOfRange },
-            Fallback { id: ids::LEASE_MS.id(), reason: FallbackReason::WrongType },
-            Fallback { id: ids::Z_EN.id(), reason: FallbackReason::WrongType },
+            Fallback {
+                id: ids::KPZ.id(),
+                reason: FallbackReason::OutOfRange
+            },
+            Fallback {
+                id: ids::LEASE_MS.id(),
+                reason: FallbackReason::WrongType
+            },
+            Fallback {
+                id: ids::Z_EN.id(),
+                reason: FallbackReason::WrongType
+            },
         ]
     );
     let d = Params::defaults();
@@ -318,14 +342,23 @@ fn same_schema_with_invalid_values_still_falls_back() {
     let mut f = RamFlash::strict();
     let recs = Params::defaults()
         .iter()
-        .map(|(d, v)| if d.id == ids::LX.id() { (d.id, Value::F32(f32::NAN)) } else { (d.id, v) })
+        .map(|(d, v)| {
+            if d.id == ids::LX.id() {
+                (d.id, Value::F32(f32::NAN))
+            } else {
+                (d.id, v)
+            }
+        })
         .collect::<Vec<_>>();
     write_slot(&mut f, 1, 3, SCHEMA_HASH, 1, 0, recs.into_iter()).unwrap();
     let (_, r) = Store::boot(&mut f);
     assert!(!r.migrated);
     assert_eq!(
         r.fallbacks.as_slice(),
-        &[Fallback { id: ids::LX.id(), reason: FallbackReason::OutOfRange }]
+        &[Fallback {
+            id: ids::LX.id(),
+            reason: FallbackReason::OutOfRange
+        }]
     );
     assert_eq!(r.params, Params::defaults());
 }
@@ -335,8 +368,26 @@ fn generation_order_wraps() {
     let mut f = RamFlash::strict();
     let a = set_a();
     let b = set_b();
-    write_slot(&mut f, 0, u32::MAX, SCHEMA_HASH, 5, 0, a.iter().map(|(d, v)| (d.id, v))).unwrap();
-    write_slot(&mut f, 1, 0, SCHEMA_HASH, 6, 0, b.iter().map(|(d, v)| (d.id, v))).unwrap();
+    write_slot(
+        &mut f,
+        0,
+        u32::MAX,
+        SCHEMA_HASH,
+        5,
+        0,
+        a.iter().map(|(d, v)| (d.id, v)),
+    )
+    .unwrap();
+    write_slot(
+        &mut f,
+        1,
+        0,
+        SCHEMA_HASH,
+        6,
+        0,
+        b.iter().map(|(d, v)| (d.id, v)),
+    )
+    .unwrap();
     let (mut s, r) = Store::boot(&mut f);
     assert_eq!(r.params, b, "generation 0 follows u32::MAX");
     assert_eq!(r.epoch, 7);
@@ -350,8 +401,16 @@ fn generation_order_wraps() {
 fn exhausted_epoch_is_reported_not_wrapped() {
     let mut f = RamFlash::strict();
     let d = Params::defaults();
-    write_slot(&mut f, 0, 1, SCHEMA_HASH, u32::MAX - 1, 0, d.iter().map(|(x, v)| (x.id, v)))
-        .unwrap();
+    write_slot(
+        &mut f,
+        0,
+        1,
+        SCHEMA_HASH,
+        u32::MAX - 1,
+        0,
+        d.iter().map(|(x, v)| (x.id, v)),
+    )
+    .unwrap();
     let (_, r) = Store::boot(&mut f);
     assert_eq!(r.epoch_saved, Err(StoreError::EpochExhausted));
     assert_eq!(r.params, d);
@@ -393,7 +452,10 @@ fn ram_flash_behaves_like_nor() {
     assert_eq!(f.write(1, &[0; 4]), Err(FlashError::Unaligned));
     assert_eq!(f.write(0, &[0; 3]), Err(FlashError::Unaligned));
     assert_eq!(f.erase(100), Err(FlashError::Unaligned));
-    assert_eq!(f.write(STORE_SIZE as u32 - 4, &[0; 8]), Err(FlashError::OutOfBounds));
+    assert_eq!(
+        f.write(STORE_SIZE as u32 - 4, &[0; 8]),
+        Err(FlashError::OutOfBounds)
+    );
     assert_eq!(f.read(u32::MAX, &mut b), Err(FlashError::OutOfBounds));
     f.erase(0).unwrap();
     f.read(0, &mut b).unwrap();
@@ -412,4 +474,119 @@ fn ram_flash_behaves_like_nor() {
     c.read(0, &mut all).unwrap();
     assert_eq!(&all[..5], &[0; 5]);
     assert_eq!(&all[6..], &[0xFF; 6]);
+}
+
+#[derive(Debug, Clone, Copy)]
+enum Op {
+    /// Commit set `0..3`, optionally cut after that many bytes (or in the erase if `None`).
+    Commit(u8, Option<Option<u16>>),
+    /// Reboot, optionally cut during the boot's epoch write.
+    Boot(Option<Option<u16>>),
+    /// The station was heard with this epoch.
+    Station(u8),
+}
+
+fn sets() -> [Params; 3] {
+    [Params::defaults(), set_a(), set_b()]
+}
+
+fn arb_cut() -> impl proptest::strategy::Strategy<Value = Option<Option<u16>>> {
+    use proptest::prelude::*;
+    prop_oneof![
+        3 => Just(None),
+        1 => Just(Some(None)),
+        3 => (0u16..1200).prop_map(|k| Some(Some(k))),
+    ]
+}
+
+fn arb_op() -> impl proptest::strategy::Strategy<Value = Op> {
+    use proptest::prelude::*;
+    prop_oneof![
+        (0u8..3, arb_cut()).prop_map(|(s, c)| Op::Commit(s, c)),
+        arb_cut().prop_map(Op::Boot),
+        any::<u8>().prop_map(Op::Station),
+    ]
+}
+
+fn arm(f: &mut RamFlash, cut: Option<Option<u16>>) {
+    match cut {
+        None => {}
+        Some(None) => f.arm(Cut::InErase(0)),
+        Some(Some(k)) => f.arm(Cut::AfterBytes(usize::from(k))),
+    }
+}
+
+proptest::proptest! {
+    #![proptest_config(proptest::prelude::ProptestConfig::with_cases(48))]
+    /// Any sequence of commits, boots and power cuts: every boot reads the last set whose
+    /// commit succeeded or the one whose commit was cut, saved epochs strictly increase,
+    /// and the station floor never goes back.
+    #[test]
+    fn random_histories_never_mix_or_reuse_epochs(
+        seed in proptest::prelude::any::<u64>(),
+        ops in proptest::collection::vec(arb_op(), 1..14),
+    ) {
+        let sets = sets();
+        let mut f = RamFlash::strict();
+        f.seed(seed);
+        let (mut store, r) = Store::boot(&mut f);
+        proptest::prop_assert_eq!(r.epoch_saved, Ok(()));
+        let mut confirmed = Params::defaults();
+        let mut max_saved_epoch = r.epoch;
+        let mut floor = 0u32;
+        for op in ops {
+            let mut inflight = None;
+            let mut booted = None;
+            match op {
+                Op::Station(e) => {
+                    store.note_station_epoch(u32::from(e));
+                    continue;
+                }
+                Op::Commit(i, cut) => {
+                    let p = &sets[usize::from(i)];
+                    arm(&mut f, cut);
+                    match store.commit(&mut f, p) {
+                        Ok(()) => {
+                            confirmed = p.clone();
+                            floor = floor.max(store.station_epoch());
+                        }
+                        Err(_) => inflight = Some(p.clone()),
+                    }
+                    if !f.is_dead() {
+                        f.power_on();
+                        continue;
+                    }
+                }
+                Op::Boot(cut) => {
+                    f.power_on();
+                    arm(&mut f, cut);
+                    let (s, r) = Store::boot(&mut f);
+                    proptest::prop_assert_eq!(&r.params, &confirmed);
+                    proptest::prop_assert!(r.station_epoch >= floor);
+                    if r.epoch_saved.is_ok() {
+                        proptest::prop_assert!(r.epoch > max_saved_epoch);
+                        max_saved_epoch = r.epoch;
+                        booted = Some(s);
+                    }
+                    if !f.is_dead() {
+                        if let Some(s) = booted {
+                            store = s;
+                        }
+                        continue;
+                    }
+                }
+            }
+            // power was cut: reboot
+            f.power_on();
+            let (s, r) = Store::boot(&mut f);
+            let ok = r.params == confirmed || inflight.as_ref() == Some(&r.params);
+            proptest::prop_assert!(ok, "boot after a cut read a set that was never committed");
+            proptest::prop_assert_eq!(r.epoch_saved, Ok(()));
+            proptest::prop_assert!(r.epoch > max_saved_epoch);
+            proptest::prop_assert!(r.station_epoch >= floor);
+            max_saved_epoch = r.epoch;
+            confirmed = r.params.clone();
+            store = s;
+        }
+    }
 }

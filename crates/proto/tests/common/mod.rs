@@ -1,5 +1,5 @@
 //! Proptest strategies for every message type (shared by the integration tests).
-#![allow(dead_code)]
+#![allow(dead_code, clippy::unwrap_used)]
 
 use mochi_proto::detection::{Detection, DetectionKind};
 use mochi_proto::ibus::{CameraMode, NiclaReport, PerceptionFrame};
@@ -104,30 +104,42 @@ pub fn log_level() -> impl Strategy<Value = LogLevel> {
 }
 
 pub fn hello() -> impl Strategy<Value = Hello> {
-    (any::<(u8, u8)>(), any::<(u8, u8, u8)>(), mac(), any::<(u8, u8)>()).prop_map(
-        |((proto_major, proto_minor), fw_version, mac, (channel, peer_slots))| Hello {
-            proto_major,
-            proto_minor,
-            fw_version,
-            mac,
-            channel,
-            peer_slots,
-        },
+    (
+        any::<(u8, u8)>(),
+        any::<(u8, u8, u8)>(),
+        mac(),
+        any::<(u8, u8)>(),
     )
+        .prop_map(
+            |((proto_major, proto_minor), fw_version, mac, (channel, peer_slots))| Hello {
+                proto_major,
+                proto_minor,
+                fw_version,
+                mac,
+                channel,
+                peer_slots,
+            },
+        )
 }
 
 pub fn dongle_stats() -> impl Strategy<Value = DongleStats> {
-    (any::<[u32; 5]>(), any::<(u32, u32, u32, u32)>(), any::<u8>(), any::<u32>()).prop_map(
-        |(queue_drops, (tx, rx, tx_fail, serial_errors), peers, uptime_ms)| DongleStats {
-            queue_drops,
-            tx,
-            rx,
-            tx_fail,
-            serial_errors,
-            peers,
-            uptime_ms,
-        },
+    (
+        any::<[u32; 5]>(),
+        any::<(u32, u32, u32, u32)>(),
+        any::<u8>(),
+        any::<u32>(),
     )
+        .prop_map(
+            |(queue_drops, (tx, rx, tx_fail, serial_errors), peers, uptime_ms)| DongleStats {
+                queue_drops,
+                tx,
+                rx,
+                tx_fail,
+                serial_errors,
+                peers,
+                uptime_ms,
+            },
+        )
 }
 
 pub fn dongle_to_host() -> impl Strategy<Value = DongleToHost> {
@@ -149,14 +161,20 @@ pub fn dongle_to_host() -> impl Strategy<Value = DongleToHost> {
 pub fn host_to_blimp_usb() -> impl Strategy<Value = HostToBlimpUsb> {
     prop_oneof![
         Just(HostToBlimpUsb::HelloRequest),
-        (any::<[u8; 32]>(), any::<u16>(), any::<u8>(), hstring::<15>()).prop_map(
-            |(swarm_key, swarm, blimp_id, name)| HostToBlimpUsb::Provision(Provision {
-                swarm_key,
-                swarm,
-                blimp_id,
-                name
-            })
-        ),
+        (
+            any::<[u8; 32]>(),
+            any::<u16>(),
+            any::<u8>(),
+            hstring::<15>()
+        )
+            .prop_map(
+                |(swarm_key, swarm, blimp_id, name)| HostToBlimpUsb::Provision(Provision {
+                    swarm_key,
+                    swarm,
+                    blimp_id,
+                    name
+                })
+            ),
     ]
 }
 
@@ -183,7 +201,16 @@ pub fn blimp_usb_to_host() -> impl Strategy<Value = BlimpUsbToHost> {
             any::<u32>()
         )
             .prop_map(
-                |(mac, (proto_major, proto_minor), fw_version, provisioned, swarm, blimp_id, name, schema_hash)| {
+                |(
+                    mac,
+                    (proto_major, proto_minor),
+                    fw_version,
+                    provisioned,
+                    swarm,
+                    blimp_id,
+                    name,
+                    schema_hash,
+                )| {
                     BlimpUsbToHost::Hello(BlimpHello {
                         mac,
                         proto_major,
@@ -199,7 +226,8 @@ pub fn blimp_usb_to_host() -> impl Strategy<Value = BlimpUsbToHost> {
             ),
         (any::<bool>(), provision_code())
             .prop_map(|(ok, code)| BlimpUsbToHost::ProvisionResult { ok, code }),
-        (log_level(), hstring::<96>()).prop_map(|(level, text)| BlimpUsbToHost::Log { level, text }),
+        (log_level(), hstring::<96>())
+            .prop_map(|(level, text)| BlimpUsbToHost::Log { level, text }),
     ]
 }
 
@@ -245,7 +273,14 @@ pub fn heartbeat() -> impl Strategy<Value = Heartbeat> {
         any::<u8>(),
     )
         .prop_map(
-            |(mode, state, battery_mv, (schema_hash, active_hash, stored_hash), (rx, tx, drops, uptime_ms), faults)| {
+            |(
+                mode,
+                state,
+                battery_mv,
+                (schema_hash, active_hash, stored_hash),
+                (rx, tx, drops, uptime_ms),
+                faults,
+            )| {
                 Heartbeat {
                     mode,
                     state,
@@ -364,7 +399,11 @@ pub fn service_status() -> impl Strategy<Value = ServiceStatus> {
 }
 
 pub fn value_type() -> impl Strategy<Value = ValueType> {
-    prop_oneof![Just(ValueType::Bool), Just(ValueType::I32), Just(ValueType::F32)]
+    prop_oneof![
+        Just(ValueType::Bool),
+        Just(ValueType::I32),
+        Just(ValueType::F32)
+    ]
 }
 
 pub fn param_entry() -> impl Strategy<Value = ParamEntry> {
@@ -376,8 +415,8 @@ pub fn param_entry() -> impl Strategy<Value = ParamEntry> {
         hstring::<7>(),
         any::<u8>(),
     )
-        .prop_map(|((index, count, id), name, ty, (default, min, max), unit, flags)| {
-            ParamEntry {
+        .prop_map(
+            |((index, count, id), name, ty, (default, min, max), unit, flags)| ParamEntry {
                 index,
                 count,
                 id,
@@ -388,8 +427,8 @@ pub fn param_entry() -> impl Strategy<Value = ParamEntry> {
                 max,
                 unit,
                 flags,
-            }
-        })
+            },
+        )
 }
 
 pub fn body() -> impl Strategy<Value = Body> {
@@ -440,13 +479,15 @@ pub fn header() -> impl Strategy<Value = Header> {
         any::<(u32, u32)>(),
         any::<(u16, u16, u32)>(),
     )
-        .prop_map(|((swarm, src, dst), (epoch, counter), (seq, ack, ack_bits))| {
-            let mut h = Header::new(swarm, src, dst, epoch, counter);
-            h.seq = seq;
-            h.ack = ack;
-            h.ack_bits = ack_bits;
-            h
-        })
+        .prop_map(
+            |((swarm, src, dst), (epoch, counter), (seq, ack, ack_bits))| {
+                let mut h = Header::new(swarm, src, dst, epoch, counter);
+                h.seq = seq;
+                h.ack = ack;
+                h.ack_bits = ack_bits;
+                h
+            },
+        )
 }
 
 pub fn camera_mode() -> impl Strategy<Value = CameraMode> {
@@ -458,14 +499,14 @@ pub fn camera_mode() -> impl Strategy<Value = CameraMode> {
 }
 
 pub fn perception_frame() -> impl Strategy<Value = PerceptionFrame> {
-    (any::<u16>(), camera_mode(), detection(), detection()).prop_map(|(seq, mode, balloon, goal)| {
-        PerceptionFrame {
+    (any::<u16>(), camera_mode(), detection(), detection()).prop_map(
+        |(seq, mode, balloon, goal)| PerceptionFrame {
             seq,
             mode,
             balloon,
             goal,
-        }
-    })
+        },
+    )
 }
 
 pub fn nicla_report() -> impl Strategy<Value = NiclaReport> {

@@ -1,0 +1,707 @@
+use super::*;
+use crate::store::RamFlash;
+use mochi_proto::auth::{open, seal};
+use mochi_proto::ibus::{FLAG_BALLOON_MODE, NiclaReport};
+use mochi_proto::radio::{
+    Control, EStopAction, FlightState, Header, ManualInputs, Mode, ServiceRequest, ServiceStatus,
+};
+
+const KEY: [u8; 32] = [7; 32];
+const ID: RadioId = 5;
+const SWARM: SwarmId = 42;
+const DONGLE: Mac = Mac([0xd0, 0, 0, 0, 0, 1]);
+
+struct Station {
+    key: Key,
+    tx: TxCounter,
+    peer: PeerLink,
+}
+
+impl Station {
+    fn new(epoch: u32) -> Self {
+        Self {
+            key: Key::new(KEY),
+            tx: TxCounter::new(epoch),
+            peer: PeerLink::new(),
+        }
+    }
+    fn frame(&mut self, dst: RadioId, body: &Body) -> RadioRx {
+        let mut buf = [0u8; MAX_RADIO_FRAME];
+        let (n, _) = self
+            .peer
+            .seal_new(
+                &self.key,
+                &mut self.tx,
+                SWARM,
+                STATION_ID,
+                dst,
+                body,
+                &mut buf,
+            )
+            .unwrap();
+        RadioRx {
+            src_mac: DONGLE,
+            data: heapless::Vec::from_slice(&buf[..n]).unwrap(),
+            rssi: -40,
+        }
+    }
+    fn unicast(&mut self, body: Body) -> RadioRx {
+        self.frame(ID, &body)
+    }
+    fn read(&mut self, out: &StepOutput) -> heapless::Vec<Body, MAX_TX_PER_STEP> {
+        let mut v = heapless::Vec::new();
+        for f in &out.radio_out {
+            let (h, b) = open(&self.key, &f.data).unwrap();
+            assert_eq!((h.src, h.dst, h.swarm), (ID, STATION_ID, SWARM));
+            self.peer.receive(&h);
+            v.push(b).unwrap();
+        }
+        v
+    }
+}
+
+fn config() -> BlimpConfig {
+    let mut c = BlimpConfig::new(Mac([2, 0, 0, 0, 0, 5]), ID, SWARM);
+    c.key = Some(Key::new(KEY));
+    c.seed = 11;
+    c
+}
+
+fn level() -> Sensors {
+    Sensors {
+        baro_alt_m: Some(100.0),
+        accel: Some([0.0, 0.0, crate::estimate::G]),
+        gyro: Some([0.0; 3]),
+        quat: Some([1.0, 0.0, 0.0, 0.0]),
+        range_cm: Some(600.0),
+        battery_v: Some(4.0),
+    }
+}
+
+struct Rig {
+    b: Blimp<RamFlash>,
+    st: Station,
+    now: u64,
+}
+
+impl Rig {
+    fn new() -> Self {
+        Self::on(RamFlash::new(), 1)
+    }
+    fn on(flash: RamFlash, station_epoch: u32) -> Self {
+        Self {
+            b: Blimp::new(config(), flash),
+            st: Station::new(station_epoch),
+            now: 0,
+        }
+    }
+    fn step(&mut self, rx: &[RadioRx]) -> StepOutput {
+        self.now += 5;
+        self.b.step(self.now, &level(), &[], rx)
+    }
+    fn run(&mut self, ms: u64) -> heapless::Vec<Body, 64> {
+        let mut bodies = heapless::Vec::new();
+        for _ in 0..ms / 5 {
+            let out = self.step(&[]);
+            for b in self.st.read(&out) {
+                let _ = bodies.push(b);
+            }
+        }
+        bodies
+    }
+    fn send(&mut self, body: Body) -> heapless::Vec<Body, MAX_TX_PER_STEP> {
+        let f = self.st.unicast(body);
+        let out = self.step(&[f]);
+        self.st.read(&out)
+    }
+    fn armed() -> Self {
+        let mut r = Self::new();
+        r.run(6000);
+        assert_eq!(r.b.flight_state(), FlightState::Disarmed);
+        r
+    }
+}
+
+#[test]
+fn boots_calibrates_arms_and_sends_heartbeats() {
+    let mut r = Rig::new();
+    let bodies = r.run(995);
+    assert_eq!(
+        r.b.flight_state(),
+        FlightState::Booting,
+        "waiting for the barometer"
+    );
+    let hb: heapless::Vec<_, 8> = bodies
+        .iter()
+        .filter_map(|b| {
+            if let Body::Heartbeat(h) = b {
+                Some(*h)
+            } else {
+                None
+            }
+        })
+        .collect();
+    assert_eq!(hb.len(), 2, "2 Hz heartbeat");
+    assert_eq!(hb[0].schema_hash, mochi_params::schema_hash());
+    assert_eq!(hb[0].active_hash, Params::defaults().hash());
+    assert_eq!(hb[0].state, FlightState::Booting);
+    assert_ne!(hb[0].faults & faults::BARO, 0);
+    let telem = bodies
+        .iter()
+        .filter(|b| matches!(b, Body::Telemetry(_)))
+        .count();
+    assert_eq!(telem, 10, "10 Hz telemetry");
+    r.run(5000);
+    assert_eq!(r.b.flight_state(), FlightState::Disarmed);
+    assert_eq!(r.b.boot_epoch(), 1);
+}
+
+#[test]
+fn forged_replayed_and_foreign_frames_are_counted_not_obeyed() {
+    let mut r = Rig::armed();
+    // Wrong key.
+    let mut other = Station::new(1);
+    other.key = Key::new([9; 32]);
+    let f = other.unicast(Body::SetMode(Mode::Auto));
+    r.step(&[f]);
+    assert_eq!(r.b.drops().bad_tag, 1);
+    assert_eq!(r.b.flight_state(), FlightState::Disarmed);
+    // Another blimp's frame: ignored.
+    let f = r.st.frame(9, &Body::SetMode(Mode::Auto));
+    r.step(&[f]);
+    assert_eq!(r.b.drops().not_for_us, 1);
+    // Genuine, then replayed.
+    let f = r.st.unicast(Body::SetMode(Mode::AutoBalloon));
+    r.step(core::slice::from_ref(&f));
+    assert_eq!(r.b.flight_state(), FlightState::RandomWalk);
+    r.send(Body::Stop);
+    r.step(&[f]);
+    assert_eq!(r.b.drops().replayed, 1);
+    assert_eq!(
+        r.b.flight_state(),
+        FlightState::Disarmed,
+        "a replayed SetMode does nothing"
+    );
+    // Garbage.
+    let pb = mochi_proto::version::PROTO_BYTE;
+    let junk = RadioRx {
+        src_mac: DONGLE,
+        data: heapless::Vec::from_slice(&[pb, 2, 3]).unwrap(),
+        rssi: 0,
+    };
+    r.step(&[junk]);
+    assert_eq!(r.b.drops().malformed, 1);
+    let alien = RadioRx {
+        src_mac: DONGLE,
+        data: heapless::Vec::from_slice(&[0xf0; 40]).unwrap(),
+        rssi: 0,
+    };
+    r.step(&[alien]);
+    assert_eq!(r.b.drops().version, 1);
+    let hb = r.run(1000).into_iter().find_map(|b| {
+        if let Body::Heartbeat(h) = b {
+            Some(h)
+        } else {
+            None
+        }
+    });
+    assert_eq!(hb.unwrap().drops, 5);
+}
+
+#[test]
+fn duplicate_seq_is_acked_not_acted_on() {
+    let mut r = Rig::armed();
+    let mut buf = [0u8; MAX_RADIO_FRAME];
+    // Same seq twice with fresh counters: a retransmission whose ack was lost.
+    let (e, c) = r.st.tx.take().unwrap();
+    let mut h = Header::new(SWARM, STATION_ID, ID, e, c);
+    h.seq = 7;
+    let n = seal(&r.st.key, &h, &Body::SetMode(Mode::Auto), &mut buf).unwrap();
+    let f1 = RadioRx {
+        src_mac: DONGLE,
+        data: heapless::Vec::from_slice(&buf[..n]).unwrap(),
+        rssi: 0,
+    };
+    let out = r.step(&[f1]);
+    assert!(matches!(r.st.read(&out).as_slice(), [Body::Ack]));
+    assert_eq!(r.b.flight_state(), FlightState::RandomWalk);
+    r.send(Body::Stop);
+    h.counter = r.st.tx.take().unwrap().1;
+    let n = seal(&r.st.key, &h, &Body::SetMode(Mode::Auto), &mut buf).unwrap();
+    let f2 = RadioRx {
+        src_mac: DONGLE,
+        data: heapless::Vec::from_slice(&buf[..n]).unwrap(),
+        rssi: 0,
+    };
+    let out = r.step(&[f2]);
+    assert!(matches!(r.st.read(&out).as_slice(), [Body::Ack]));
+    assert_eq!(r.b.flight_state(), FlightState::Disarmed);
+    assert_eq!(r.b.drops().duplicates, 1);
+    assert_eq!(
+        out.radio_out[0].dst, DONGLE,
+        "replies go to the dongle that spoke"
+    );
+}
+
+#[test]
+fn manual_lease_over_the_radio() {
+    let mut r = Rig::armed();
+    let ctl = |mode| {
+        Body::Control(Control {
+            mode,
+            manual: ManualInputs {
+                height_sp: 1.5,
+                yaw_sp: 0.0,
+                fx: 0.5,
+                aux: 0.0,
+            },
+            lease_ms: 0,
+        })
+    };
+    r.send(ctl(Some(Mode::Manual)));
+    assert_eq!(r.b.flight_state(), FlightState::Manual);
+    let out = r.step(&[]);
+    assert!(
+        out.actuators.motors.iter().any(|m| *m > 0.02),
+        "{:?}",
+        out.actuators
+    );
+    for _ in 0..10 {
+        r.run(100);
+        r.send(ctl(None));
+    }
+    assert_eq!(r.b.flight_state(), FlightState::Manual);
+    r.run(505);
+    assert_eq!(r.b.flight_state(), FlightState::LeaseHold);
+    let hb = r.run(1000).into_iter().find_map(|b| {
+        if let Body::Heartbeat(h) = b {
+            Some(h)
+        } else {
+            None
+        }
+    });
+    assert_ne!(hb.unwrap().faults & faults::LEASE_LAPSED, 0);
+}
+
+#[test]
+fn estop_broadcast_latches_motors_off() {
+    let mut r = Rig::armed();
+    r.send(Body::SetMode(Mode::Auto));
+    r.run(100);
+    let f = r.st.frame(BROADCAST_ID, &Body::EStop(EStopAction::Latch));
+    let out = r.step(&[f]);
+    assert_eq!(out.actuators.motors_us, [1100, 1100]);
+    assert_eq!(out.actuators.servos_deg, [90.0, 90.0]);
+    r.send(Body::SetMode(Mode::Auto));
+    let out = r.step(&[]);
+    assert_eq!(out.actuators.motors_us, [1100, 1100]);
+    assert_eq!(r.b.flight_state(), FlightState::EStopped);
+    let f = r.st.frame(BROADCAST_ID, &Body::EStop(EStopAction::Release));
+    r.step(&[f]);
+    assert_eq!(r.b.flight_state(), FlightState::Disarmed);
+}
+
+#[test]
+fn params_set_get_commit_only_when_safe_and_survive_reboot() {
+    let mut r = Rig::armed();
+    let kpz = mochi_params::ids::KPZ.id();
+    let got = r.send(Body::ParamSet {
+        id: kpz,
+        value: Value::F32(1.5),
+    });
+    assert_eq!(
+        got.as_slice(),
+        &[Body::ParamValue {
+            id: kpz,
+            bank: Bank::Active,
+            value: Value::F32(1.5),
+            result: ParamResult::Ok
+        }]
+    );
+    assert_eq!(r.b.tuning().control.height.kp, 1.5, "acts in RAM at once");
+    let got = r.send(Body::ParamGet {
+        id: kpz,
+        bank: Bank::Stored,
+    });
+    assert!(matches!(got.as_slice(), [Body::ParamValue { value: Value::F32(v), .. }] if *v == 0.9));
+    let got = r.send(Body::ParamSet {
+        id: kpz,
+        value: Value::F32(1e6),
+    });
+    assert!(matches!(
+        got.as_slice(),
+        [Body::ParamValue {
+            result: ParamResult::OutOfRange,
+            ..
+        }]
+    ));
+    let got = r.send(Body::ParamGet {
+        id: 9999,
+        bank: Bank::Active,
+    });
+    assert!(matches!(
+        got.as_slice(),
+        [Body::ParamValue {
+            result: ParamResult::UnknownId,
+            ..
+        }]
+    ));
+    // SAFE_ONLY parameter and commit refused while flying.
+    r.send(Body::SetMode(Mode::Auto));
+    let mixer = mochi_params::ids::MIXER.id();
+    let got = r.send(Body::ParamSet {
+        id: mixer,
+        value: Value::I32(0),
+    });
+    assert!(matches!(
+        got.as_slice(),
+        [Body::ParamValue {
+            result: ParamResult::NotSafe,
+            ..
+        }]
+    ));
+    let got = r.send(Body::ParamCommit);
+    assert!(matches!(
+        got.as_slice(),
+        [Body::ParamCommitResult {
+            result: ParamResult::NotSafe,
+            ..
+        }]
+    ));
+    r.send(Body::Stop);
+    let active = r.b.params().hash();
+    let got = r.send(Body::ParamCommit);
+    assert_eq!(
+        got.as_slice(),
+        &[Body::ParamCommitResult {
+            result: ParamResult::Ok,
+            stored_hash: active
+        }]
+    );
+    // Reboot on the same flash: the stored value is active, the epoch moved on.
+    let flash = core::mem::replace(&mut r.b, Blimp::new(config(), RamFlash::new())).into_flash();
+    let b2 = Blimp::new(config(), flash);
+    assert_eq!(b2.params().f32(mochi_params::ids::KPZ), 1.5);
+    assert_eq!(b2.boot_epoch(), 2);
+}
+
+#[test]
+fn revert_and_table_pages() {
+    let mut r = Rig::armed();
+    let kpz = mochi_params::ids::KPZ.id();
+    r.send(Body::ParamSet {
+        id: kpz,
+        value: Value::F32(2.0),
+    });
+    let got = r.send(Body::ParamRevert);
+    assert!(matches!(
+        got.as_slice(),
+        [Body::ParamCommitResult {
+            result: ParamResult::Ok,
+            ..
+        }]
+    ));
+    assert_eq!(r.b.params().f32(mochi_params::ids::KPZ), 0.9);
+    let got = r.send(Body::ParamTable { page: 0 });
+    assert_eq!(got.len(), 8);
+    assert!(
+        matches!(&got[0], Body::ParamEntry(e) if e.index == 0 && usize::from(e.count) == COUNT)
+    );
+    let last_page = ((COUNT - 1) / 8) as u8;
+    let got = r.send(Body::ParamTable { page: last_page });
+    assert_eq!(got.len(), COUNT - usize::from(last_page) * 8);
+    let got = r.send(Body::ParamTable { page: 200 });
+    assert!(matches!(got.as_slice(), [Body::Ack]));
+}
+
+#[test]
+fn service_only_when_disarmed_and_reports_done() {
+    let mut r = Rig::armed();
+    let req = ServiceRequest::TestActuator {
+        index: 0,
+        level: 0.1,
+        ms: 200,
+    };
+    let got = r.send(Body::Service(req));
+    assert_eq!(
+        got.as_slice(),
+        &[Body::ServiceResult(ServiceResult {
+            request: req,
+            status: ServiceStatus::Started
+        })]
+    );
+    let out = r.step(&[]);
+    assert!(out.actuators.motors_us[0] > 1100 && out.actuators.motors_us[1] == 1100);
+    let bodies = r.run(300);
+    assert!(bodies.iter().any(|b| matches!(
+        b,
+        Body::ServiceResult(ServiceResult {
+            status: ServiceStatus::Done,
+            ..
+        })
+    )));
+    r.send(Body::SetMode(Mode::Auto));
+    let got = r.send(Body::Service(ServiceRequest::CalibrateEsc));
+    assert!(matches!(
+        got.as_slice(),
+        [Body::ServiceResult(ServiceResult {
+            status: ServiceStatus::NotSafe,
+            ..
+        })]
+    ));
+}
+
+#[test]
+fn late_steps_count_as_overruns() {
+    let mut r = Rig::armed();
+    assert_eq!(r.b.overruns(), 0);
+    r.now += 25;
+    r.step(&[]);
+    assert_eq!(r.b.overruns(), 1);
+    let bodies = r.run(1000);
+    let t = bodies.iter().find_map(|b| {
+        if let Body::Telemetry(t) = b {
+            Some(t.overruns)
+        } else {
+            None
+        }
+    });
+    assert_eq!(t, Some(1));
+    let hb = bodies.iter().find_map(|b| {
+        if let Body::Heartbeat(h) = b {
+            Some(h.faults)
+        } else {
+            None
+        }
+    });
+    assert_ne!(hb.unwrap() & faults::OVERRUN, 0);
+}
+
+#[test]
+fn telemetry_rate_is_settable() {
+    let mut r = Rig::armed();
+    r.send(Body::TelemetryRate { hz: 0 });
+    assert!(!r.run(1000).iter().any(|b| matches!(b, Body::Telemetry(_))));
+    r.send(Body::TelemetryRate { hz: 20 });
+    let n = r
+        .run(1000)
+        .iter()
+        .filter(|b| matches!(b, Body::Telemetry(_)))
+        .count();
+    assert!((19..=21).contains(&n), "{n}");
+}
+
+#[test]
+fn provisioning_only_over_usb() {
+    let mut c = config();
+    c.key = None;
+    let mut b = Blimp::new(c, RamFlash::new());
+    let p = Provision {
+        swarm_key: KEY,
+        swarm: SWARM,
+        blimp_id: ID,
+        name: heapless::String::try_from("mochi-5").unwrap(),
+    };
+    // The same thing by radio (a USB frame, or its raw postcard) is refused and counted.
+    let (frame, n) =
+        mochi_proto::frame::encode_to_array(&HostToBlimpUsb::Provision(p.clone())).unwrap();
+    let data = heapless::Vec::from_slice(&frame[..n.min(MAX_RADIO_FRAME)]).unwrap();
+    b.step(
+        0,
+        &level(),
+        &[],
+        &[RadioRx {
+            src_mac: DONGLE,
+            data,
+            rssi: 0,
+        }],
+    );
+    assert_eq!(b.drops().provision_by_radio, 1);
+    let mut st = Station::new(1);
+    let f = st.unicast(Body::SetMode(Mode::Auto));
+    b.step(5, &level(), &[], &[f]);
+    assert_eq!(b.drops().no_key, 1);
+    let bad = Provision {
+        blimp_id: BROADCAST_ID,
+        ..p.clone()
+    };
+    assert_eq!(b.provision_usb(bad), ProvisionCode::InvalidId);
+    assert_eq!(b.provision_usb(p), ProvisionCode::Ok);
+    let f = st.unicast(Body::ParamGet {
+        id: mochi_params::ids::KPZ.id(),
+        bank: Bank::Active,
+    });
+    let out = b.step(10, &level(), &[], &[f]);
+    assert!(
+        st.read(&out)
+            .iter()
+            .any(|x| matches!(x, Body::ParamValue { .. }))
+    );
+}
+
+#[test]
+fn camera_mode_byte_until_confirmed() {
+    let mut r = Rig::new();
+    let out = r.step(&[]);
+    assert_eq!(out.camera_out.as_slice(), &[0x40]);
+    let mut sent = 0;
+    for _ in 0..40 {
+        sent += r.step(&[]).camera_out.len();
+    }
+    assert_eq!(sent, 4, "every 50 ms over 200 ms");
+    let frame = NiclaReport {
+        flag: FLAG_BALLOON_MODE,
+        ..Default::default()
+    }
+    .encode();
+    r.now += 5;
+    let out = r.b.step(r.now, &level(), &frame, &[]);
+    assert!(out.camera_out.is_empty());
+    for _ in 0..40 {
+        assert!(r.step(&[]).camera_out.is_empty());
+    }
+}
+
+#[test]
+fn station_epoch_floor_survives_reboot() {
+    let mut r = Rig::on(RamFlash::new(), 5);
+    r.run(6000);
+    r.send(Body::ParamGet {
+        id: mochi_params::ids::KPZ.id(),
+        bank: Bank::Active,
+    });
+    r.run(10_100); // safe state: the raised floor is persisted
+    let flash = core::mem::replace(&mut r.b, Blimp::new(config(), RamFlash::new())).into_flash();
+    let mut b2 = Blimp::new(config(), flash);
+    let mut old = Station::new(4);
+    let f = old.unicast(Body::SetMode(Mode::Auto));
+    b2.step(0, &level(), &[], &[f]);
+    assert_eq!(
+        b2.drops().replayed,
+        1,
+        "an older station epoch is refused after reboot"
+    );
+}
+
+/// A toy rigid-body model (vertical + yaw) closing the loop through the real mixer outputs:
+/// checks the signs from the controller through the mixer to the actuators end to end.
+fn fly_closed_loop(mixer: MixerKind) -> (f32, f32) {
+    let mut c = config();
+    c.mixer = Some(mixer);
+    let mut b = Blimp::new(c, RamFlash::new());
+    let mut st = Station::new(1);
+    let f_max = 0.035 * crate::estimate::G;
+    let d = 0.1; // lx default
+    let (m, jz, drag_v, drag_r) = (0.2f32, 0.02f32, 0.3f32, 0.02f32);
+    let (mut h, mut vz, mut yaw, mut r) = (0.0f32, 0.0f32, 0.0f32, 0.0f32);
+    let mut now = 0;
+    for i in 0..24_000u32 {
+        now += 5;
+        let q = [libm::cosf(yaw / 2.0), 0.0, 0.0, libm::sinf(yaw / 2.0)];
+        let s = Sensors {
+            baro_alt_m: (i % 4 == 0).then_some(50.0 + h),
+            accel: Some([0.0, 0.0, crate::estimate::G]),
+            gyro: Some([0.0, 0.0, r]),
+            quat: Some(q),
+            range_cm: None,
+            battery_v: Some(4.0),
+        };
+        let rx: heapless::Vec<RadioRx, 1> = if now >= 6000 && now % 100 == 0 {
+            let ctl = Body::Control(Control {
+                mode: Some(Mode::Manual),
+                manual: ManualInputs {
+                    height_sp: 2.0,
+                    yaw_sp: 1.0,
+                    fx: 0.0,
+                    aux: 0.0,
+                },
+                lease_ms: 0,
+            });
+            heapless::Vec::from_slice(&[st.unicast(ctl)]).unwrap()
+        } else {
+            heapless::Vec::new()
+        };
+        let out = b.step(now, &s, &[], &rx);
+        let a = out.actuators;
+        let f = [a.motors[0] * f_max, a.motors[1] * f_max];
+        let fz = f[0] * libm::sinf(a.tilt[0]) + f[1] * libm::sinf(a.tilt[1]);
+        let tz = d * (f[0] * libm::cosf(a.tilt[0]) - f[1] * libm::cosf(a.tilt[1]));
+        let dt = 0.005;
+        vz += (fz - drag_v * vz) / m * dt;
+        h = (h + vz * dt).max(0.0);
+        r += (tz - drag_r * r) / jz * dt;
+        yaw = crate::math::wrap_pi(yaw + r * dt);
+    }
+    assert_eq!(b.flight_state(), FlightState::Manual);
+    (h, yaw)
+}
+
+#[test]
+fn closed_loop_reaches_height_and_yaw_setpoints_bicopter() {
+    let (h, yaw) = fly_closed_loop(MixerKind::Bicopter);
+    assert!((h - 2.0).abs() < 0.15, "height {h}");
+    assert!((yaw - 1.0).abs() < 0.15, "yaw {yaw}");
+}
+
+#[test]
+fn closed_loop_reaches_height_and_yaw_setpoints_differential() {
+    let (h, yaw) = fly_closed_loop(MixerKind::Differential);
+    assert!((h - 2.0).abs() < 0.15, "height {h}");
+    assert!((yaw - 1.0).abs() < 0.2, "yaw {yaw}");
+}
+
+mod fuzz {
+    use super::*;
+    use proptest::prelude::*;
+
+    fn any_sensors() -> impl Strategy<Value = Sensors> {
+        let f = prop_oneof![any::<f32>(), -200.0f32..200.0];
+        (
+            proptest::option::of(f.clone()),
+            proptest::option::of([f.clone(), f.clone(), f.clone()]),
+            proptest::option::of([f.clone(), f.clone(), f.clone(), f.clone()]),
+            proptest::option::of(f.clone()),
+            proptest::option::of(f),
+        )
+            .prop_map(|(baro, acc, q, range, batt)| Sensors {
+                baro_alt_m: baro,
+                accel: acc,
+                gyro: acc,
+                quat: q,
+                range_cm: range,
+                battery_v: batt,
+            })
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(64))]
+        #[test]
+        fn any_input_never_panics_and_outputs_stay_in_range(
+            steps in proptest::collection::vec(
+                (any_sensors(), proptest::collection::vec(any::<u8>(), 0..40),
+                 proptest::collection::vec(any::<u8>(), 0..250), 0u64..50),
+                1..60),
+            mode in prop_oneof![Just(Mode::Auto), Just(Mode::Manual), Just(Mode::AutoGoal)],
+        ) {
+            let mut b = Blimp::new(config(), RamFlash::new());
+            let mut st = Station::new(1);
+            let mut now = 0u64;
+            for _ in 0..1300 {
+                now += 5;
+                b.step(now, &level(), &[], &[]);
+            }
+            let f = st.unicast(Body::SetMode(mode));
+            b.step(now + 5, &level(), &[], &[f]);
+            for (s, cam, radio, dt) in steps {
+                now += dt;
+                let rx = RadioRx { src_mac: DONGLE, data: heapless::Vec::from_slice(&radio).unwrap(), rssi: 0 };
+                let out = b.step(now, &s, &cam, &[rx]);
+                let a = out.actuators;
+                prop_assert!(a.motors_us.iter().all(|u| (1100..=2000).contains(u)));
+                prop_assert!(a.servos_deg.iter().all(|d| d.is_finite() && (0.0..=180.0).contains(d)));
+                prop_assert!(a.motors.iter().chain(a.tilt.iter()).all(|x| x.is_finite()));
+                prop_assert!(out.radio_out.iter().all(|t| t.data.len() <= MAX_RADIO_FRAME));
+            }
+        }
+    }
+}

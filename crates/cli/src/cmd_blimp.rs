@@ -1,0 +1,210 @@
+//! `mochi blimp status|mode|stop|land|manual|estop|service`: commands to the swarm through
+//! the station, each confirmed by the blimps.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::time::Duration;
+
+use mochi_api::CommandResult;
+use mochi_api::methods::ManualInputParams;
+
+use crate::cmd_station::{connect, print_json, runtime};
+
+/// Drive the swarm: status, modes, stop, land, Manual, e-stop, service.
+#[derive(clap::Args, Debug)]
+pub struct BlimpArgs {
+    /// API socket of the station.
+    #[arg(long, global = true, value_name = "PATH")]
+    pub socket: Option<PathBuf>,
+    /// Print JSON.
+    #[arg(long, global = true)]
+    pub json: bool,
+    #[command(subcommand)]
+    pub cmd: BlimpCmd,
+}
+
+/// A blimp subcommand.
+#[derive(clap::Subcommand, Debug)]
+pub enum BlimpCmd {
+    /// One line per blimp: mode, state, height, battery, link, lease, drift.
+    Status,
+    /// Ask a blimp for a mode: stop, auto, auto_balloon, auto_goal, land.
+    Mode {
+        /// Blimp (name, id or MAC).
+        blimp: String,
+        /// Mode.
+        mode: String,
+    },
+    /// Stop one blimp's actuators.
+    Stop {
+        /// Blimp.
+        blimp: String,
+    },
+    /// Land one blimp, or `all`.
+    Land {
+        /// Blimp or `all`.
+        blimp: String,
+    },
+    /// Take a blimp into Manual, hold the given setpoints for a while, hand it back.
+    Manual {
+        /// Blimp.
+        blimp: String,
+        /// Height setpoint, m (default: where it is).
+        #[arg(long)]
+        height: Option<f32>,
+        /// Yaw setpoint, rad (default: where it is).
+        #[arg(long)]
+        yaw: Option<f32>,
+        /// Forward thrust, -1..1.
+        #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
+        forward: f32,
+        /// How long to hold it, s.
+        #[arg(long, default_value_t = 5.0)]
+        seconds: f32,
+        /// Mode to hand back to.
+        #[arg(long, default_value = "auto")]
+        then: String,
+    },
+    /// E-stop every blimp (broadcast burst, then per-blimp confirmation).
+    Estop {
+        /// Release the e-stop instead (needs --yes).
+        #[arg(long)]
+        release: bool,
+        /// Confirm the release.
+        #[arg(long)]
+        yes: bool,
+    },
+    /// Maintenance: `esc_calibrate` or `actuator_test` (spins motors: needs --yes).
+    Service {
+        /// Blimp.
+        blimp: String,
+        /// Service.
+        service: String,
+        /// Confirm.
+        #[arg(long)]
+        yes: bool,
+    },
+}
+
+fn print_results(rs: &[CommandResult]) -> bool {
+    for r in rs {
+        println!(
+            "{:<12} {:<12} attempts {:>2}  {:>5} ms  {}",
+            r.blimp,
+            if r.confirmed { "confirmed" } else { "UNCONFIRMED" },
+            r.attempts,
+            r.elapsed_ms,
+            r.detail.as_deref().unwrap_or("")
+        );
+    }
+    rs.iter().all(|r| r.confirmed)
+}
+
+fn code(ok: bool) -> ExitCode {
+    if ok { ExitCode::SUCCESS } else { ExitCode::FAILURE }
+}
+
+/// `mochi blimp …`.
+pub fn run(args: BlimpArgs) -> anyhow::Result<ExitCode> {
+    runtime()?.block_on(async move {
+        let (c, _n) = connect(args.socket.as_deref(), "mochi-blimp").await?;
+        let json = args.json;
+        let results = |rs: Vec<CommandResult>| -> anyhow::Result<ExitCode> {
+            if json {
+                print_json(&rs)?;
+                Ok(code(rs.iter().all(|r| r.confirmed)))
+            } else {
+                Ok(code(print_results(&rs)))
+            }
+        };
+        match args.cmd {
+            BlimpCmd::Status => {
+                let s = c.snapshot().await?;
+                if json {
+                    print_json(&s)?;
+                    return Ok(ExitCode::SUCCESS);
+                }
+                for l in &s.links {
+                    println!("link {} {}{}", l.name, l.state, l.error.as_ref().map(|e| format!(" ({e})")).unwrap_or_default());
+                }
+                println!(
+                    "{:<12} {:<8} {:<14} {:>6} {:>6} {:>5} {:>6} {:>6} {:<10} {}",
+                    "blimp", "mode", "state", "height", "yaw", "batt", "rxloss", "rssi", "lease", "flags"
+                );
+                for b in &s.blimps {
+                    let t = b.telemetry.as_ref();
+                    let mut flags = Vec::new();
+                    if !b.known {
+                        flags.push("unknown");
+                    }
+                    if !b.online {
+                        flags.push("offline");
+                    }
+                    if b.params.drift {
+                        flags.push("drift");
+                    }
+                    if b.params.uncommitted {
+                        flags.push("uncommitted");
+                    }
+                    if b.proto_mismatch {
+                        flags.push("proto-mismatch");
+                    }
+                    println!(
+                        "{:<12} {:<8} {:<14} {:>6} {:>6} {:>5} {:>5.0}% {:>6} {:<10} {}",
+                        b.label(),
+                        b.mode.as_deref().unwrap_or("-"),
+                        b.state.as_deref().unwrap_or("-"),
+                        t.map(|t| format!("{:.2}", t.height)).unwrap_or_else(|| "-".into()),
+                        t.map(|t| format!("{:.2}", t.yaw)).unwrap_or_else(|| "-".into()),
+                        b.battery_v.map(|v| format!("{v:.2}")).unwrap_or_else(|| "-".into()),
+                        b.link.rx_loss * 100.0,
+                        b.link.rssi.map(|r| r.to_string()).unwrap_or_else(|| "-".into()),
+                        b.lease.as_ref().map(|l| l.holder.as_str()).unwrap_or("-"),
+                        flags.join(",")
+                    );
+                }
+                Ok(ExitCode::SUCCESS)
+            }
+            BlimpCmd::Mode { blimp, mode } => results(vec![c.set_mode(&blimp, &mode).await?]),
+            BlimpCmd::Stop { blimp } => results(vec![c.stop(&blimp).await?]),
+            BlimpCmd::Land { blimp } => results(c.land(&blimp).await?),
+            BlimpCmd::Manual { blimp, height, yaw, forward, seconds, then } => {
+                let take = c.take_manual(&blimp).await?;
+                let snap = c.snapshot().await?;
+                let here = snap.blimps.iter().find(|b| b.name.as_deref() == Some(&blimp) || b.mac == blimp || b.id.map(|i| i.to_string()) == Some(blimp.clone()));
+                let t = here.and_then(|b| b.telemetry.clone()).unwrap_or_default();
+                let input = ManualInputParams { blimp: blimp.clone(), height: height.unwrap_or(t.height), yaw: yaw.unwrap_or(t.yaw), forward, aux: 0.0 };
+                let until = tokio::time::Instant::now() + Duration::from_secs_f32(seconds.max(0.0));
+                while tokio::time::Instant::now() < until {
+                    c.manual_input(&input).await?;
+                    tokio::time::sleep(Duration::from_millis(100)).await;
+                }
+                let rel = c.release_manual(&blimp, Some(&then)).await?;
+                results(vec![take, rel])
+            }
+            BlimpCmd::Estop { release, yes } => {
+                if release {
+                    if !yes {
+                        anyhow::bail!("releasing the e-stop lets blimps fly again: add --yes");
+                    }
+                    return results(c.estop_release().await?);
+                }
+                let rep = c.estop_all().await?;
+                if json {
+                    print_json(&rep)?;
+                } else {
+                    println!("e-stop: burst of {} broadcasts", rep.burst);
+                    println!("confirmed:   {}", rep.confirmed.join(", "));
+                    println!("UNREACHABLE: {}", if rep.unreachable.is_empty() { "none".into() } else { rep.unreachable.join(", ") });
+                }
+                Ok(code(rep.unreachable.is_empty()))
+            }
+            BlimpCmd::Service { blimp, service, yes } => {
+                let r: CommandResult = c
+                    .call(mochi_api::methods::name::SERVICE, &serde_json::json!({ "blimp": blimp, "service": service, "confirm": yes }))
+                    .await?;
+                results(vec![r])
+            }
+        }
+    })
+}

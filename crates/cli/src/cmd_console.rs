@@ -1,0 +1,180 @@
+//! `mochi console`: the operator console (mochi-tui) on a running station's socket, or on an
+//! embedded station with simulated blimps (`--sim N`). Logs go to a file, never the screen.
+
+use std::path::{Path, PathBuf};
+use std::sync::Mutex;
+
+use anyhow::Context;
+
+/// Arguments of `mochi console`.
+#[derive(clap::Args, Debug, Clone)]
+pub struct ConsoleArgs {
+    /// The station's socket (default: $XDG_RUNTIME_DIR/mochi/station.sock). With --sim, where
+    /// the embedded station serves (default: a fresh temporary folder).
+    #[arg(long, env = "MOCHI_SOCKET", value_name = "PATH")]
+    pub socket: Option<PathBuf>,
+    /// Start an embedded station on N simulated blimps (1-254) and open the console on it.
+    #[arg(long, value_name = "N", value_parser = clap::value_parser!(u8).range(1..=254))]
+    pub sim: Option<u8>,
+    /// Log file (default: mochi-console.log in the temporary folder).
+    #[arg(long, value_name = "FILE")]
+    pub log: Option<PathBuf>,
+    /// The name other clients see as the holder of a Manual lease (default console@HOST#PID).
+    #[arg(long, value_name = "NAME")]
+    pub name: Option<String>,
+    /// Read a gamepad (needs mochi-tui built with its `gamepad` feature).
+    #[arg(long)]
+    pub gamepad: bool,
+    /// Measure the redraw rate and CPU use on this terminal with a fake swarm of N blimps.
+    #[arg(long, hide = true, value_name = "N")]
+    pub bench_frames: Option<usize>,
+    /// Length of the measurement, seconds.
+    #[arg(long, hide = true, default_value_t = 10.0)]
+    pub bench_seconds: f64,
+}
+
+/// Run the console until the operator quits.
+pub fn run(args: ConsoleArgs) -> anyhow::Result<()> {
+    let log = args
+        .log
+        .clone()
+        .unwrap_or_else(|| std::env::temp_dir().join("mochi-console.log"));
+    init_file_log(&log)?;
+    let rt = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()
+        .context("starting the async runtime")?;
+    rt.block_on(async move {
+        if let Some(n) = args.bench_frames {
+            let r = mochi_tui::bench(n, args.bench_seconds).await?;
+            println!(
+                "console bench: {} blimps, {:.1} s, {} frames, {:.1} frames/s, CPU {:.2} s = {:.1} % of one core",
+                r.blimps, r.seconds, r.frames, r.fps, r.cpu_seconds, r.cpu_percent
+            );
+            return Ok(());
+        }
+        let name = args.name.clone().unwrap_or_else(default_name);
+        let mut sim = None;
+        let socket = match args.sim {
+            Some(n) => {
+                let s = embedded::start(n, args.socket.as_deref()).await?;
+                let path = s.socket.clone();
+                sim = Some(s);
+                path
+            }
+            None => args.socket.clone().unwrap_or_else(mochi_api::default_socket_path),
+        };
+        tracing::info!(socket = %socket.display(), %name, "console starting");
+        let opts = mochi_tui::ConsoleOptions { socket, client_name: name, gamepad: args.gamepad };
+        let r = mochi_tui::run(opts).await;
+        if let Some(s) = sim {
+            s.stop();
+        }
+        r.map_err(anyhow::Error::from)
+    })
+}
+
+fn default_name() -> String {
+    let host = std::fs::read_to_string("/proc/sys/kernel/hostname")
+        .map(|h| h.trim().to_string())
+        .unwrap_or_else(|_| "host".into());
+    format!("console@{host}#{}", std::process::id())
+}
+
+fn init_file_log(path: &Path) -> anyhow::Result<()> {
+    let file = std::fs::OpenOptions::new()
+        .create(true)
+        .append(true)
+        .open(path)
+        .with_context(|| format!("opening the log file {}", path.display()))?;
+    let filter = tracing_subscriber::EnvFilter::try_from_env("MOCHI_LOG")
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info"));
+    // Ignore "already set": whoever set it must not write to the terminal the console owns.
+    let _ = tracing_subscriber::fmt()
+        .with_writer(Mutex::new(file))
+        .with_ansi(false)
+        .with_env_filter(filter)
+        .try_init();
+    Ok(())
+}
+
+/// An embedded station on simulated blimps, serving the API on a socket.
+mod embedded {
+    use std::path::{Path, PathBuf};
+
+    use anyhow::Context;
+    use mochi_proto::auth::Key;
+    use mochi_station::config::{Member, Roster};
+    use mochi_station::fake::{FakeOptions, fake_dongle_factory, fake_mac};
+    use mochi_station::native::{NativeLink, NativeOptions};
+    use mochi_station::{Station, StationOptions, server};
+
+    /// A running embedded station.
+    pub struct Embedded {
+        /// Its socket.
+        pub socket: PathBuf,
+        station: Station,
+        server: tokio::task::JoinHandle<()>,
+        _swarm: mochi_station::fake::FakeSwarm,
+        dir: Option<PathBuf>,
+    }
+
+    impl Embedded {
+        /// Stop it and remove its socket.
+        pub fn stop(self) {
+            self.server.abort();
+            self.station.shutdown();
+            let _ = std::fs::remove_file(&self.socket);
+            if let Some(d) = self.dir {
+                let _ = std::fs::remove_dir(d);
+            }
+        }
+    }
+
+    fn session_key() -> Key {
+        // A key for this run only: the simulated blimps live in this process.
+        use std::io::Read;
+        let mut k = [0u8; 32];
+        if let Ok(mut f) = std::fs::File::open("/dev/urandom") {
+            let _ = f.read_exact(&mut k);
+        }
+        Key::new(k)
+    }
+
+    /// Start a station on `n` simulated blimps (the simulated dongle speaks the real serial
+    /// protocol to the station's native driver over an in-memory stream).
+    // TODO(lead): swap the fake dongle for the twin's in-process dongle once mochi-sim offers it.
+    pub async fn start(n: u8, socket: Option<&Path>) -> anyhow::Result<Embedded> {
+        let key = session_key();
+        let mut roster = Roster::empty(1);
+        for i in 1..=n {
+            roster
+                .add(Member { name: format!("blimp-{i:02}"), id: i, mac: fake_mac(i), channel: 1 })
+                .map_err(|e| anyhow::anyhow!(e))?;
+        }
+        let (factory, swarm) = fake_dongle_factory(n, key.clone(), FakeOptions::default());
+        let link = NativeLink::from_streams(
+            "sim:in-process".into(),
+            factory,
+            key,
+            roster.swarm,
+            1,
+            NativeOptions::default(),
+        );
+        let station = Station::spawn(StationOptions::new(roster, 1), Box::new(link));
+        let (socket, dir) = match socket {
+            Some(p) => (p.to_path_buf(), None),
+            None => {
+                let d = std::env::temp_dir().join(format!("mochi-console-{}", std::process::id()));
+                (d.join("station.sock"), Some(d))
+            }
+        };
+        let listener = server::bind(&socket)
+            .await
+            .with_context(|| format!("serving the embedded station on {}", socket.display()))?;
+        let server = server::serve(station.handle.clone(), listener, socket.clone());
+        tracing::info!(socket = %socket.display(), blimps = n, "embedded station serving");
+        Ok(Embedded { socket, station, server, _swarm: swarm, dir })
+    }
+}

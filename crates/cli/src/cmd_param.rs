@@ -1,0 +1,258 @@
+//! `mochi param push|get|set|diff|list|revert`: parameter transactions through the station.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::time::Duration;
+
+use anyhow::Context;
+use mochi_api::methods::{ParamDiffParams, ParamGetParams, ParamPushParams, ParamRevertParams, ParamSetParams};
+use mochi_api::{ClientError, Outcome, PushReport};
+
+use crate::cmd_station::{connect, print_json, runtime};
+
+/// Parameters of the blimps: push a profile, read, set, compare, list, revert.
+#[derive(clap::Args, Debug)]
+pub struct ParamArgs {
+    /// API socket of the station.
+    #[arg(long, global = true, value_name = "PATH")]
+    pub socket: Option<PathBuf>,
+    /// Print JSON instead of tables.
+    #[arg(long, global = true)]
+    pub json: bool,
+    #[command(subcommand)]
+    pub cmd: ParamCmd,
+}
+
+/// A parameter subcommand.
+#[derive(clap::Subcommand, Debug)]
+pub enum ParamCmd {
+    /// Validate a profile, set it active, verify, commit to flash, confirm (per blimp).
+    Push {
+        /// Profile file (TOML, see config/params/).
+        profile: PathBuf,
+        /// Blimps: `all` or a comma list of names, ids or MACs.
+        #[arg(long, default_value = "all")]
+        blimps: String,
+        /// Set and verify only; do not write flash.
+        #[arg(long)]
+        no_commit: bool,
+    },
+    /// Read parameters (active and stored banks).
+    Get {
+        /// Blimps.
+        #[arg(long, default_value = "all")]
+        blimps: String,
+        /// Only these parameters.
+        names: Vec<String>,
+    },
+    /// Set values (`name=value`), verify, and commit unless --no-commit.
+    Set {
+        /// Blimps.
+        #[arg(long, default_value = "all")]
+        blimps: String,
+        /// Assignments `name=value`.
+        #[arg(required = true)]
+        values: Vec<String>,
+        /// Do not write flash.
+        #[arg(long)]
+        no_commit: bool,
+    },
+    /// Compare blimps with a profile (or the defaults).
+    Diff {
+        /// Blimps.
+        #[arg(long, default_value = "all")]
+        blimps: String,
+        /// Reference profile (default: the table's defaults).
+        profile: Option<PathBuf>,
+    },
+    /// List the parameter table.
+    List,
+    /// Drop uncommitted changes (`stored`) or go back to factory values (`default`).
+    Revert {
+        /// Blimps.
+        #[arg(long, default_value = "all")]
+        blimps: String,
+        /// `stored` or `default`.
+        #[arg(long, default_value = "stored")]
+        to: String,
+        /// With `--to default`: also commit.
+        #[arg(long)]
+        commit: bool,
+    },
+}
+
+fn blimp_list(s: &str) -> Vec<String> {
+    s.split(',').map(|x| x.trim().to_string()).filter(|x| !x.is_empty()).collect()
+}
+
+fn parse_assignment(s: &str) -> anyhow::Result<(String, serde_json::Value)> {
+    let (k, v) = s.split_once('=').with_context(|| format!("{s:?}: expected name=value"))?;
+    let v = v.trim();
+    let val = match v {
+        "true" => serde_json::Value::Bool(true),
+        "false" => serde_json::Value::Bool(false),
+        _ => serde_json::from_str::<serde_json::Value>(v).with_context(|| format!("{s:?}: value is not a number or boolean"))?,
+    };
+    Ok((k.trim().to_string(), val))
+}
+
+/// Print a per-blimp result table; true when every blimp succeeded.
+pub(crate) fn print_report(rep: &PushReport) -> bool {
+    println!("{:<12} {:<14} {:<8} {:>8} {:>7}  reason", "blimp", "outcome", "stage", "attempts", "ms");
+    for r in &rep.results {
+        let o = match r.outcome {
+            Outcome::Committed => "committed",
+            Outcome::Applied => "applied",
+            Outcome::NotCommitted => "NOT COMMITTED",
+            Outcome::Failed => "FAILED",
+        };
+        println!(
+            "{:<12} {:<14} {:<8} {:>8} {:>7}  {}",
+            r.blimp,
+            o,
+            r.stage,
+            r.attempts,
+            r.elapsed_ms,
+            r.reason.as_deref().unwrap_or("")
+        );
+    }
+    let ok = rep.all_ok();
+    let good = rep.results.iter().filter(|r| matches!(r.outcome, Outcome::Committed | Outcome::Applied)).count();
+    println!("{good} of {} blimps ok", rep.results.len());
+    ok
+}
+
+fn rpc_exit(e: ClientError) -> anyhow::Error {
+    anyhow::Error::new(e)
+}
+
+/// `mochi param …`.
+pub fn run(args: ParamArgs) -> anyhow::Result<ExitCode> {
+    let rt = runtime()?;
+    rt.block_on(async move {
+        let (c, mut notes) = connect(args.socket.as_deref(), "mochi-param").await?;
+        match args.cmd {
+            ParamCmd::Push { profile, blimps, no_commit } => {
+                let text = std::fs::read_to_string(&profile).with_context(|| format!("cannot read {}", profile.display()))?;
+                let p = ParamPushParams {
+                    blimps: blimp_list(&blimps),
+                    profile: text,
+                    path: Some(profile.display().to_string()),
+                    commit: !no_commit,
+                };
+                let bar = if args.json {
+                    indicatif::ProgressBar::hidden()
+                } else {
+                    let b = indicatif::ProgressBar::new(0);
+                    if let Ok(st) = indicatif::ProgressStyle::with_template("{bar:30} {pos}/{len} blimps {msg}") {
+                        b.set_style(st);
+                    }
+                    b
+                };
+                let call = c.param_push(&p);
+                tokio::pin!(call);
+                let rep = loop {
+                    tokio::select! {
+                        r = &mut call => break r,
+                        n = notes.recv() => {
+                            if let Some(n) = n {
+                                if n.method == mochi_api::methods::notify::PARAM_PROGRESS {
+                                    if let Ok(pp) = serde_json::from_value::<mochi_api::PushProgress>(n.params) {
+                                        bar.set_length(pp.total as u64);
+                                        bar.set_position(pp.done as u64);
+                                        bar.set_message(format!("{}: {}", pp.blimp, pp.stage));
+                                    }
+                                }
+                            }
+                        }
+                        _ = tokio::time::sleep(Duration::from_millis(100)) => bar.tick(),
+                    }
+                };
+                bar.finish_and_clear();
+                let rep = match rep {
+                    Ok(r) => r,
+                    Err(ClientError::Rpc(e)) if e.code == mochi_api::codes::BAD_PROFILE => {
+                        eprintln!("{}", e.message);
+                        return Ok(ExitCode::from(2));
+                    }
+                    Err(e) => return Err(rpc_exit(e)),
+                };
+                let ok = if args.json { print_json(&rep)?; rep.all_ok() } else { print_report(&rep) };
+                Ok(if ok { ExitCode::SUCCESS } else { ExitCode::FAILURE })
+            }
+            ParamCmd::Set { blimps, values, no_commit } => {
+                let mut map = serde_json::Map::new();
+                for v in &values {
+                    let (k, val) = parse_assignment(v)?;
+                    map.insert(k, val);
+                }
+                let p = ParamSetParams { blimps: blimp_list(&blimps), values: map, commit: !no_commit };
+                let rep = match c.param_set(&p).await {
+                    Ok(r) => r,
+                    Err(ClientError::Rpc(e)) if e.code == mochi_api::codes::BAD_PROFILE => {
+                        eprintln!("{}", e.message);
+                        return Ok(ExitCode::from(2));
+                    }
+                    Err(e) => return Err(rpc_exit(e)),
+                };
+                let ok = if args.json { print_json(&rep)?; rep.all_ok() } else { print_report(&rep) };
+                Ok(if ok { ExitCode::SUCCESS } else { ExitCode::FAILURE })
+            }
+            ParamCmd::Get { blimps, names } => {
+                let p = ParamGetParams { blimps: blimp_list(&blimps), names: if names.is_empty() { None } else { Some(names) } };
+                let got = c.param_get(&p).await?;
+                if args.json {
+                    print_json(&got)?;
+                } else {
+                    for b in &got {
+                        println!("== {}{}", b.blimp, b.error.as_ref().map(|e| format!("  (error: {e})")).unwrap_or_default());
+                        println!("   {:<16} {:>12} {:>12} {:>12}", "name", "active", "stored", "default");
+                        for e in &b.entries {
+                            let s = |v: &Option<serde_json::Value>| v.as_ref().map(|x| x.to_string()).unwrap_or_else(|| "?".into());
+                            println!("   {:<16} {:>12} {:>12} {:>12}", e.name, s(&e.active), s(&e.stored), e.default);
+                        }
+                    }
+                }
+                let failed = got.iter().any(|b| b.error.is_some());
+                Ok(if failed { ExitCode::FAILURE } else { ExitCode::SUCCESS })
+            }
+            ParamCmd::Diff { blimps, profile } => {
+                let (profile, path) = match &profile {
+                    Some(p) => (Some(std::fs::read_to_string(p).with_context(|| format!("cannot read {}", p.display()))?), Some(p.display().to_string())),
+                    None => (None, None),
+                };
+                let d = c.param_diff(&ParamDiffParams { blimps: blimp_list(&blimps), profile, path }).await?;
+                if args.json {
+                    print_json(&d)?;
+                } else if d.is_empty() {
+                    println!("no differences");
+                } else {
+                    println!("{:<12} {:<16} {:>12} {:>12} {:>12}", "blimp", "name", "expected", "active", "stored");
+                    for x in &d {
+                        let s = |v: &Option<serde_json::Value>| v.as_ref().map(|x| x.to_string()).unwrap_or_else(|| "?".into());
+                        println!("{:<12} {:<16} {:>12} {:>12} {:>12}", x.blimp, x.name, x.expected, s(&x.active), s(&x.stored));
+                    }
+                }
+                Ok(if d.is_empty() { ExitCode::SUCCESS } else { ExitCode::from(1) })
+            }
+            ParamCmd::List => {
+                let l = c.param_list().await?;
+                if args.json {
+                    print_json(&l)?;
+                } else {
+                    println!("{:>4} {:<16} {:<5} {:>10} {:>10} {:>10} {:<8} doc", "id", "name", "type", "default", "min", "max", "unit");
+                    for p in &l {
+                        let s = |v: &Option<serde_json::Value>| v.as_ref().map(|x| x.to_string()).unwrap_or_default();
+                        println!("{:>4} {:<16} {:<5} {:>10} {:>10} {:>10} {:<8} {}", p.id, p.name, p.ty, p.default, s(&p.min), s(&p.max), p.unit, p.doc);
+                    }
+                }
+                Ok(ExitCode::SUCCESS)
+            }
+            ParamCmd::Revert { blimps, to, commit } => {
+                let rep = c.param_revert(&ParamRevertParams { blimps: blimp_list(&blimps), to, commit }).await?;
+                let ok = if args.json { print_json(&rep)?; rep.all_ok() } else { print_report(&rep) };
+                Ok(if ok { ExitCode::SUCCESS } else { ExitCode::FAILURE })
+            }
+        }
+    })
+}

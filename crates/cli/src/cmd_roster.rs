@@ -1,0 +1,68 @@
+//! `mochi roster list|add`: the station's roster; `add` adopts a heard unknown blimp.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use crate::cmd_station::{connect, print_json, runtime};
+
+/// The swarm roster (who is who).
+#[derive(clap::Args, Debug)]
+pub struct RosterArgs {
+    /// API socket of the station.
+    #[arg(long, global = true, value_name = "PATH")]
+    pub socket: Option<PathBuf>,
+    /// Print JSON.
+    #[arg(long, global = true)]
+    pub json: bool,
+    #[command(subcommand)]
+    pub cmd: RosterCmd,
+}
+
+/// A roster subcommand.
+#[derive(clap::Subcommand, Debug)]
+pub enum RosterCmd {
+    /// List the roster, and blimps heard that are not in it.
+    List,
+    /// Adopt a heard blimp: give it a free radio id and a name; the station saves the roster.
+    Add {
+        /// Its MAC (as `mochi roster list` shows it).
+        mac: String,
+        /// Name (default blimp-<id>).
+        #[arg(long)]
+        name: Option<String>,
+    },
+}
+
+/// `mochi roster …`.
+pub fn run(args: RosterArgs) -> anyhow::Result<ExitCode> {
+    runtime()?.block_on(async move {
+        let (c, _n) = connect(args.socket.as_deref(), "mochi-roster").await?;
+        match args.cmd {
+            RosterCmd::List => {
+                let r = c.roster().await?;
+                let snap = c.snapshot().await?;
+                let unknown: Vec<_> = snap.blimps.iter().filter(|b| !b.known).collect();
+                if args.json {
+                    print_json(&serde_json::json!({ "roster": r, "unknown": unknown.iter().map(|b| &b.mac).collect::<Vec<_>>() }))?;
+                } else {
+                    println!("{:<14} {:>4} {:<18} {:>7}", "name", "id", "mac", "channel");
+                    for m in &r {
+                        println!("{:<14} {:>4} {:<18} {:>7}", m.name, m.id, m.mac, m.channel);
+                    }
+                    for b in unknown {
+                        println!("{:<14} {:>4} {:<18} {:>7}   (unknown: `mochi roster add {}`)", "?", "?", b.mac, "?", b.mac);
+                    }
+                }
+            }
+            RosterCmd::Add { mac, name } => {
+                let e = c.roster_add(&mac, name.as_deref()).await?;
+                if args.json {
+                    print_json(&e)?;
+                } else {
+                    println!("adopted {} as {} (radio id {}, channel {})", e.mac, e.name, e.id, e.channel);
+                }
+            }
+        }
+        Ok(ExitCode::SUCCESS)
+    })
+}

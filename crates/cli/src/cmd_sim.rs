@@ -1,0 +1,155 @@
+//! `mochi sim`: the digital twin on pseudo-terminals, one simulated dongle per pty.
+
+use anyhow::{Context, bail};
+use mochi_sim::air::AirConfig;
+use mochi_sim::pty::{PtyControl, PtyDevice, PtyServer};
+use mochi_sim::{Twin, TwinConfig};
+use std::path::PathBuf;
+
+/// Run the digital twin and serve its simulated dongles on pseudo-terminals.
+#[derive(Debug, clap::Args)]
+pub struct SimArgs {
+    /// Serve each simulated dongle on a pseudo-terminal (the only mode for now).
+    #[arg(long)]
+    pub pty: bool,
+    /// Stable symlink to a dongle's pty (repeat: one per dongle, in order).
+    #[arg(long = "link", value_name = "PATH")]
+    pub links: Vec<PathBuf>,
+    /// Number of simulated blimps.
+    #[arg(long, default_value_t = 8)]
+    pub blimps: usize,
+    /// Number of simulated dongles (each on its own Wi-Fi channel).
+    #[arg(long, default_value_t = 1)]
+    pub dongles: usize,
+    /// Probability that a receiver misses a radio frame.
+    #[arg(long, default_value_t = 0.0)]
+    pub loss: f64,
+    /// Probability that a radio frame is delivered twice.
+    #[arg(long, default_value_t = 0.0)]
+    pub dup: f64,
+    /// Probability that a radio frame is delayed past later ones.
+    #[arg(long, default_value_t = 0.0)]
+    pub reorder: f64,
+    /// Seed: the same seed gives the same run.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Swarm key file (default `$XDG_CONFIG_HOME/mochi/swarm.key`; created 0600 if missing).
+    #[arg(long, value_name = "FILE")]
+    pub key: Option<PathBuf>,
+    /// Simulated seconds per real second.
+    #[arg(long, default_value_t = 1.0)]
+    pub speed: f64,
+}
+
+fn print_devices(devs: &[PtyDevice]) {
+    for d in devs {
+        match &d.link {
+            Some(l) => println!(
+                "dongle {}: {} (link {})",
+                d.dongle,
+                d.path.display(),
+                l.display()
+            ),
+            None => println!("dongle {}: {}", d.dongle, d.path.display()),
+        }
+    }
+}
+
+fn check_probability(name: &str, p: f64) -> anyhow::Result<()> {
+    if !(0.0..=1.0).contains(&p) {
+        bail!("--{name} must be between 0 and 1, got {p}");
+    }
+    Ok(())
+}
+
+/// Runs `mochi sim`.
+pub fn run(args: SimArgs) -> anyhow::Result<()> {
+    if !args.pty {
+        bail!(
+            "mochi sim needs --pty (the in-process twin is reached through `--sim` of other commands)"
+        );
+    }
+    check_probability("loss", args.loss)?;
+    check_probability("dup", args.dup)?;
+    check_probability("reorder", args.reorder)?;
+    if args.blimps == 0 || args.blimps > 254 {
+        bail!("--blimps must be 1..=254");
+    }
+    if args.dongles == 0 || args.dongles > 13 {
+        bail!("--dongles must be 1..=13 (one Wi-Fi channel each)");
+    }
+    if args.links.len() > args.dongles {
+        bail!(
+            "{} --link paths for {} dongles",
+            args.links.len(),
+            args.dongles
+        );
+    }
+    if !(args.speed > 0.0 && args.speed.is_finite()) {
+        bail!("--speed must be a positive number");
+    }
+    let key_path = match args.key.clone() {
+        Some(p) => p,
+        None => mochi_link::keyfile::default_path().context("finding the swarm key file")?,
+    };
+    let (key, created) =
+        mochi_link::keyfile::load_or_create(&key_path).context("loading the swarm key")?;
+    if created {
+        println!(
+            "created a new swarm key at {} (mode 0600)",
+            key_path.display()
+        );
+    }
+    let cfg = TwinConfig {
+        seed: args.seed,
+        blimps: args.blimps,
+        dongles: args.dongles,
+        key: Some(key.0),
+        air: AirConfig {
+            loss: args.loss,
+            dup: args.dup,
+            reorder: args.reorder,
+            ..AirConfig::default()
+        },
+        ..TwinConfig::default()
+    };
+    let rt = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()?;
+    rt.block_on(async move {
+        let mut server = PtyServer::new(Twin::new(cfg), &args.links)?;
+        server.speed = args.speed;
+        println!(
+            "mochi sim: {} blimps, {} dongle(s), seed {}; SIGUSR1 unplugs, Ctrl-C ends",
+            args.blimps, args.dongles, args.seed
+        );
+        print_devices(&server.devices());
+        let (ctl, rx) = tokio::sync::mpsc::channel(8);
+        let c1 = ctl.clone();
+        let mut usr1 =
+            tokio::signal::unix::signal(tokio::signal::unix::SignalKind::user_defined1())?;
+        let mut term = tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate())?;
+        tokio::spawn(async move {
+            while usr1.recv().await.is_some() {
+                println!("unplug");
+                if c1.send(PtyControl::Unplug(None)).await.is_err() {
+                    break;
+                }
+            }
+        });
+        tokio::spawn(async move {
+            tokio::select! {
+                _ = tokio::signal::ctrl_c() => {}
+                _ = term.recv() => {}
+            }
+            let _ = ctl.send(PtyControl::Stop).await;
+        });
+        let twin = server.serve(rx, print_devices).await?;
+        println!(
+            "mochi sim: stopped after {:.1} s simulated",
+            twin.now_us() as f64 * 1e-6
+        );
+        Ok::<_, anyhow::Error>(())
+    })
+}

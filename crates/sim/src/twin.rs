@@ -1,0 +1,630 @@
+//! The twin: the world, N blimps each running the real brain (mochi-blimp) at 200 Hz with
+//! simulated sensors and camera, D dongles each running the real bridge logic
+//! (mochi-dongle), and the air between them. Hosts reach each dongle through its serial byte
+//! stream ([`Twin::write_serial`] / [`Twin::take_serial`]), the same bytes a USB dongle
+//! carries; [`crate::stream`] wraps that as tokio duplex streams and [`crate::pty`] as
+//! pseudo-terminals.
+
+use crate::air::{Air, AirConfig, AirEvent, Frame, Listener, Node};
+use crate::camera::{Camera, CameraConfig};
+use crate::physics::{Actuation, BlimpParams, PhysicalSpec};
+use crate::rng::stream;
+use crate::sensors::{Faults, SensorConfig, SensorReadings, SensorSuite};
+use crate::world::{ArenaConfig, Balloon, Event, Hoop, World};
+use mochi_blimp::store::RamFlash;
+use mochi_blimp::{Airframe, Blimp, BlimpConfig, RadioRx, Sensors};
+use mochi_dongle::{Dongle, DongleConfig, RadioOp, RadioResult};
+use mochi_proto::auth::Key;
+use mochi_proto::frame::MAX_FRAME;
+use mochi_proto::ids::{Mac, RadioId, SwarmId};
+use nalgebra::{UnitQuaternion, Vector3};
+use std::collections::VecDeque;
+
+/// Control period of the brains and physics step, µs (200 Hz).
+pub const STEP_US: u64 = 5_000;
+
+/// Everything a twin is built from.
+#[derive(Clone, Debug)]
+pub struct TwinConfig {
+    /// Seed of every random stream: the same seed gives the same run bit for bit.
+    pub seed: u64,
+    /// Number of blimps.
+    pub blimps: usize,
+    /// Number of dongles; blimp i is on the channel of dongle i mod D.
+    pub dongles: usize,
+    /// Wi-Fi channel of each dongle (cycled: 1, 6, 11, 2, 7, 12, …).
+    pub channels: Vec<u8>,
+    /// Swarm key the blimps are provisioned with (None: unprovisioned blimps).
+    pub key: Option<[u8; 32]>,
+    /// Swarm id.
+    pub swarm: SwarmId,
+    /// Arena.
+    pub arena: ArenaConfig,
+    /// Air.
+    pub air: AirConfig,
+    /// Sensors.
+    pub sensors: SensorConfig,
+    /// Camera.
+    pub camera: CameraConfig,
+    /// Physical constants of the blimps.
+    pub physical: PhysicalSpec,
+}
+
+impl Default for TwinConfig {
+    fn default() -> Self {
+        Self {
+            seed: 1,
+            blimps: 8,
+            dongles: 1,
+            channels: vec![1, 6, 11, 2, 7, 12, 3, 8, 13, 4, 9, 5, 10],
+            key: None,
+            swarm: 1,
+            arena: ArenaConfig::default(),
+            air: AirConfig::default(),
+            sensors: SensorConfig::default(),
+            camera: CameraConfig::default(),
+            physical: PhysicalSpec::default(),
+        }
+    }
+}
+
+/// MAC of simulated blimp `i` (locally administered).
+pub fn blimp_mac(i: usize) -> Mac {
+    Mac([0x02, 0x4d, 0x42, 0x00, (i >> 8) as u8, i as u8])
+}
+
+/// MAC of simulated dongle `d`.
+pub fn dongle_mac(d: usize) -> Mac {
+    Mac([0x02, 0x4d, 0x44, 0x00, (d >> 8) as u8, d as u8])
+}
+
+/// Something that happened in the twin.
+#[derive(Clone, Debug, PartialEq)]
+pub enum TwinEvent {
+    /// An arena event (capture, delivery, collisions, respawn).
+    World(Event),
+    /// A dongle was unplugged and rebooted.
+    DongleReboot {
+        /// Time, s.
+        t: f64,
+        /// Dongle index.
+        dongle: usize,
+    },
+}
+
+/// One simulated blimp.
+pub struct SimBlimp {
+    /// Hardware identity.
+    pub mac: Mac,
+    /// Radio id (1-based index).
+    pub radio_id: RadioId,
+    /// Channel it listens on.
+    pub channel: u8,
+    /// The brain.
+    pub brain: Blimp<RamFlash>,
+    /// Its sensors (faults can be injected through `sensors.faults`).
+    pub sensors: SensorSuite,
+    /// Its camera.
+    pub camera: Camera,
+    rx: Vec<RadioRx>,
+    prev_vel: Vector3<f64>,
+    last: SensorReadings,
+}
+
+/// One simulated dongle.
+pub struct SimDongle {
+    /// The bridge logic.
+    pub core: Dongle,
+    /// Its MAC.
+    pub mac: Mac,
+    host_in: VecDeque<u8>,
+    host_out: Vec<u8>,
+}
+
+/// Ground truth of one blimp.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct BlimpTruth {
+    /// MAC.
+    pub mac: Mac,
+    /// Radio id.
+    pub radio_id: RadioId,
+    /// Position of the centre of mass, m.
+    pub pos: Vector3<f64>,
+    /// Velocity, m/s.
+    pub vel: Vector3<f64>,
+    /// Roll, pitch, yaw, rad.
+    pub rpy: (f64, f64, f64),
+    /// Balloon carried.
+    pub carrying: Option<usize>,
+    /// Battery state of charge.
+    pub soc: f64,
+}
+
+/// The digital twin.
+pub struct Twin {
+    cfg: TwinConfig,
+    t_us: u64,
+    world: World,
+    blimps: Vec<SimBlimp>,
+    dongles: Vec<SimDongle>,
+    air: Air,
+    events: Vec<TwinEvent>,
+}
+
+fn airframe(p: &BlimpParams) -> Airframe {
+    Airframe {
+        mass: p.mass as f32,
+        buoyancy: p.buoyancy as f32,
+        inertia: [p.inertia.x as f32, p.inertia.y as f32, p.inertia.z as f32],
+        l_buoy: p.cob_height as f32,
+        arm_below: p.arm_drop as f32,
+    }
+}
+
+impl Twin {
+    /// Builds a twin: arena, blimps at random spots of the start square, dongles booted.
+    pub fn new(cfg: TwinConfig) -> Self {
+        let mut world = World::new(cfg.arena.clone(), cfg.seed);
+        let params = BlimpParams::derive(&cfg.physical);
+        let ndongles = cfg.dongles.max(1);
+        let chan = |d: usize| {
+            cfg.channels
+                .get(d % cfg.channels.len().max(1))
+                .copied()
+                .unwrap_or(1)
+        };
+        let mut blimps = Vec::new();
+        for i in 0..cfg.blimps.min(254) {
+            world.spawn_blimp(params.clone());
+            let mac = blimp_mac(i);
+            let radio_id = (i + 1) as RadioId;
+            let mut bc = BlimpConfig::new(mac, radio_id, cfg.swarm);
+            bc.key = cfg.key.map(Key::new);
+            bc.seed = cfg.seed.wrapping_mul(1000).wrapping_add(i as u64);
+            bc.airframe = airframe(&params);
+            let brain = Blimp::new(bc, RamFlash::new());
+            let id = 100 + 10 * i as u64;
+            blimps.push(SimBlimp {
+                mac,
+                radio_id,
+                channel: chan(i % ndongles),
+                brain,
+                sensors: SensorSuite::new(cfg.sensors.clone(), stream(cfg.seed, id)),
+                camera: Camera::new(cfg.camera.clone(), stream(cfg.seed, id + 1)),
+                rx: Vec::new(),
+                prev_vel: Vector3::zeros(),
+                last: SensorReadings::default(),
+            });
+        }
+        let dongles = (0..ndongles)
+            .map(|d| {
+                let mac = dongle_mac(d);
+                let mut dc = DongleConfig::new(mac);
+                dc.channel = chan(d);
+                SimDongle {
+                    core: Dongle::new(dc, 0),
+                    mac,
+                    host_in: VecDeque::new(),
+                    host_out: Vec::new(),
+                }
+            })
+            .collect();
+        let air = Air::new(cfg.air.clone(), stream(cfg.seed, 3));
+        Self {
+            cfg,
+            t_us: 0,
+            world,
+            blimps,
+            dongles,
+            air,
+            events: Vec::new(),
+        }
+    }
+
+    /// Configuration.
+    pub fn config(&self) -> &TwinConfig {
+        &self.cfg
+    }
+
+    /// Simulated time, µs.
+    pub fn now_us(&self) -> u64 {
+        self.t_us
+    }
+
+    /// Number of dongles.
+    pub fn dongle_count(&self) -> usize {
+        self.dongles.len()
+    }
+
+    /// The world (ground truth: blimp bodies, balloons, hoops, wind).
+    pub fn world(&self) -> &World {
+        &self.world
+    }
+
+    /// The simulated blimps.
+    pub fn blimps(&self) -> &[SimBlimp] {
+        &self.blimps
+    }
+
+    /// The simulated dongles.
+    pub fn dongles(&self) -> &[SimDongle] {
+        &self.dongles
+    }
+
+    /// Injects sensor faults into blimp `i`.
+    pub fn set_faults(&mut self, i: usize, faults: Faults) {
+        if let Some(b) = self.blimps.get_mut(i) {
+            b.sensors.faults = faults;
+        }
+    }
+
+    /// Ground truth of every blimp.
+    pub fn blimp_truth(&self) -> Vec<BlimpTruth> {
+        self.blimps
+            .iter()
+            .zip(&self.world.bodies)
+            .map(|(b, body)| BlimpTruth {
+                mac: b.mac,
+                radio_id: b.radio_id,
+                pos: body.state.pos,
+                vel: body.state.vel,
+                rpy: body.state.euler(),
+                carrying: body.carrying,
+                soc: b.sensors.soc(),
+            })
+            .collect()
+    }
+
+    /// Target balloons (ground truth).
+    pub fn balloons(&self) -> &[Balloon] {
+        &self.world.balloons
+    }
+
+    /// Goal hoops.
+    pub fn hoops(&self) -> &[Hoop] {
+        &self.world.cfg.hoops
+    }
+
+    /// Takes the events since the last call.
+    pub fn drain_events(&mut self) -> Vec<TwinEvent> {
+        std::mem::take(&mut self.events)
+    }
+
+    /// Bytes from the host to dongle `d`'s serial port.
+    pub fn write_serial(&mut self, d: usize, bytes: &[u8]) {
+        if let Some(x) = self.dongles.get_mut(d) {
+            x.host_in.extend(bytes.iter().copied());
+        }
+    }
+
+    /// Bytes dongle `d` has written to its serial port since the last call.
+    pub fn take_serial(&mut self, d: usize) -> Vec<u8> {
+        self.dongles
+            .get_mut(d)
+            .map(|x| std::mem::take(&mut x.host_out))
+            .unwrap_or_default()
+    }
+
+    /// Unplug dongle `d`: its serial buffers are lost and it reboots (says `Hello` again).
+    pub fn unplug(&mut self, d: usize) {
+        let now_ms = self.t_us / 1000;
+        if let Some(x) = self.dongles.get_mut(d) {
+            x.host_in.clear();
+            x.host_out.clear();
+            x.core.reboot(now_ms);
+        }
+        self.events.push(TwinEvent::DongleReboot {
+            t: self.world.t,
+            dongle: d,
+        });
+    }
+
+    /// Runs until simulated time `t_us` (in whole 5 ms steps).
+    pub fn step_until(&mut self, t_us: u64) {
+        while self.t_us + STEP_US <= t_us {
+            self.step();
+        }
+    }
+
+    fn listeners(&self, channel: u8, include_blimps: bool) -> Vec<Listener> {
+        let mut l: Vec<Listener> = self
+            .dongles
+            .iter()
+            .enumerate()
+            .filter(|(_, d)| d.core.channel() == channel)
+            .map(|(k, d)| Listener {
+                node: Node::Dongle(k),
+                mac: d.mac,
+            })
+            .collect();
+        if include_blimps {
+            for (i, b) in self.blimps.iter().enumerate() {
+                if b.channel == channel {
+                    l.push(Listener {
+                        node: Node::Blimp(i),
+                        mac: b.mac,
+                    });
+                }
+            }
+        }
+        l
+    }
+
+    /// One 5 ms step of everything.
+    pub fn step(&mut self) {
+        let dt = STEP_US as f64 * 1e-6;
+        self.t_us += STEP_US;
+        let now = self.t_us;
+        let now_ms = now / 1000;
+        // Air events due.
+        while let Some(e) = self.air.pop_due(now) {
+            match e {
+                AirEvent::Deliver {
+                    to: Node::Blimp(i),
+                    src,
+                    rssi,
+                    payload,
+                } => {
+                    if let Some(b) = self.blimps.get_mut(i) {
+                        let mut data = heapless::Vec::new();
+                        if data.extend_from_slice(&payload).is_ok() {
+                            b.rx.push(RadioRx {
+                                src_mac: src,
+                                data,
+                                rssi,
+                            });
+                        }
+                    }
+                }
+                AirEvent::Deliver {
+                    to: Node::Dongle(d),
+                    src,
+                    rssi,
+                    payload,
+                } => {
+                    if let Some(x) = self.dongles.get_mut(d) {
+                        x.core.on_radio_rx(src, rssi, &payload);
+                    }
+                }
+                AirEvent::TxDone {
+                    node: Node::Dongle(d),
+                    acked,
+                } => {
+                    if let Some(x) = self.dongles.get_mut(d) {
+                        x.core.on_radio_done(if acked {
+                            RadioResult::Ok
+                        } else {
+                            RadioResult::NoAck
+                        });
+                    }
+                }
+                AirEvent::TxDone {
+                    node: Node::Blimp(_),
+                    ..
+                } => {}
+            }
+        }
+        // Dongles: serial in, radio out, serial out.
+        for d in 0..self.dongles.len() {
+            let bytes: Vec<u8> = self.dongles[d].host_in.drain(..).collect();
+            self.dongles[d].core.on_serial(&bytes, now_ms);
+            while let Some(op) = self.dongles[d].core.poll_radio(now_ms) {
+                if let RadioOp::Transmit(tx) = op {
+                    let ch = self.dongles[d].core.channel();
+                    let l = self.listeners(ch, true);
+                    let src = self.dongles[d].mac;
+                    let f = Frame {
+                        from: Node::Dongle(d),
+                        src,
+                        dst: tx.dst,
+                        payload: &tx.payload,
+                    };
+                    self.air.transmit(now, ch, &f, &l);
+                }
+            }
+            let mut buf = [0u8; MAX_FRAME];
+            while let Some(n) = self.dongles[d].core.poll_serial(&mut buf) {
+                self.dongles[d].host_out.extend_from_slice(&buf[..n]);
+            }
+        }
+        // Blimps: sense, think, act.
+        let g = self.world.bodies.first().map_or(9.81, |b| b.params.g);
+        for i in 0..self.blimps.len() {
+            let r = self.blimps[i].sensors.sample(&self.world, i, dt);
+            let cam_bytes = self.blimps[i].camera.step(&self.world, i);
+            let body = &self.world.bodies[i];
+            let acc_w = (body.state.vel - self.blimps[i].prev_vel) / dt + Vector3::new(0.0, 0.0, g);
+            let acc_b = body.state.att.inverse() * acc_w;
+            self.blimps[i].prev_vel = body.state.vel;
+            let s = to_brain_sensors(&r, &self.blimps[i].last, acc_b);
+            self.blimps[i].last = r;
+            let rx = std::mem::take(&mut self.blimps[i].rx);
+            let out = self.blimps[i].brain.step(now_ms, &s, &cam_bytes, &rx);
+            self.blimps[i].camera.receive(&out.camera_out);
+            let a = out.actuators;
+            self.world.bodies[i].cmd = Actuation {
+                thrust: [f64::from(a.motors[0]), f64::from(a.motors[1])],
+                tilt: [f64::from(a.tilt[0]), f64::from(a.tilt[1])],
+            };
+            let ch = self.blimps[i].channel;
+            for tx in out.radio_out {
+                // Blimp frames matter only to dongles (blimps drop each other's frames).
+                let l = self.listeners(ch, false);
+                let f = Frame {
+                    from: Node::Blimp(i),
+                    src: self.blimps[i].mac,
+                    dst: tx.dst,
+                    payload: &tx.data,
+                };
+                self.air.transmit(now, ch, &f, &l);
+            }
+        }
+        self.world.step(dt);
+        for e in self.world.drain_events() {
+            self.events.push(TwinEvent::World(e));
+        }
+    }
+}
+
+fn to_brain_sensors(r: &SensorReadings, _prev: &SensorReadings, acc_b: Vector3<f64>) -> Sensors {
+    let q = UnitQuaternion::from_euler_angles(r.attitude[0], r.attitude[1], r.attitude[2]);
+    let imu = r.imu_fresh;
+    Sensors {
+        baro_alt_m: r.baro_fresh.then_some(r.baro_altitude as f32),
+        accel: imu.then_some([acc_b.x as f32, acc_b.y as f32, acc_b.z as f32]),
+        gyro: imu.then_some([r.rates[0] as f32, r.rates[1] as f32, r.rates[2] as f32]),
+        quat: imu.then_some([q.w as f32, q.i as f32, q.j as f32, q.k as f32]),
+        range_cm: Some(r.range.map_or(999.0, |d| (d * 100.0) as f32)),
+        battery_v: Some(r.battery_voltage as f32),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use mochi_proto::frame::FrameDecoder;
+    use mochi_proto::radio::Body;
+    use mochi_proto::serial::DongleToHost;
+    use std::collections::BTreeSet;
+
+    const KEY: [u8; 32] = [7; 32];
+
+    fn host_messages(
+        t: &mut Twin,
+        d: usize,
+        dec: &mut FrameDecoder<DongleToHost>,
+    ) -> Vec<DongleToHost> {
+        let mut out = vec![];
+        dec.feed_slice(&t.take_serial(d), |r| {
+            if let Ok(m) = r {
+                out.push(m);
+            }
+        });
+        out
+    }
+
+    #[test]
+    fn blimps_heartbeat_through_the_dongle_sealed_with_the_key() {
+        let mut t = Twin::new(TwinConfig {
+            blimps: 4,
+            key: Some(KEY),
+            ..TwinConfig::default()
+        });
+        let mut dec = FrameDecoder::new();
+        t.step_until(3_000_000);
+        let msgs = host_messages(&mut t, 0, &mut dec);
+        assert!(
+            matches!(msgs.first(), Some(DongleToHost::Hello(_))),
+            "{:?}",
+            msgs.first()
+        );
+        let key = Key::new(KEY);
+        let mut seen = BTreeSet::new();
+        for m in &msgs {
+            if let DongleToHost::Received { payload, .. } = m
+                && let Ok((h, Body::Heartbeat(_))) = mochi_proto::auth::open(&key, payload)
+            {
+                seen.insert(h.src);
+            }
+        }
+        assert_eq!(seen, (1..=4).collect::<BTreeSet<u8>>());
+    }
+
+    #[test]
+    fn same_seed_same_run_bit_for_bit() {
+        let run = |seed: u64| {
+            let cfg = TwinConfig {
+                seed,
+                blimps: 3,
+                key: Some(KEY),
+                ..TwinConfig::default()
+            };
+            let mut t = Twin::new(cfg);
+            let mut bytes = vec![];
+            for k in 1..=20 {
+                t.step_until(k * 200_000);
+                bytes.extend(t.take_serial(0));
+            }
+            let truth: Vec<u64> = t
+                .blimp_truth()
+                .iter()
+                .flat_map(|b| {
+                    [
+                        b.pos.x.to_bits(),
+                        b.pos.y.to_bits(),
+                        b.pos.z.to_bits(),
+                        b.rpy.2.to_bits(),
+                    ]
+                })
+                .collect();
+            (bytes, truth)
+        };
+        let a = run(5);
+        let b = run(5);
+        assert_eq!(a, b);
+        let c = run(6);
+        assert_ne!(a.1, c.1);
+    }
+}
+
+#[cfg(test)]
+mod more_tests {
+    use super::*;
+
+    #[test]
+    fn unplug_reboots_the_dongle_and_is_an_event() {
+        let mut t = Twin::new(TwinConfig {
+            blimps: 1,
+            ..TwinConfig::default()
+        });
+        t.step_until(100_000);
+        t.take_serial(0);
+        t.unplug(0);
+        let ev = t.drain_events();
+        assert!(
+            matches!(ev.as_slice(), [TwinEvent::DongleReboot { dongle: 0, .. }]),
+            "{ev:?}"
+        );
+        t.step_until(200_000);
+        let mut dec = mochi_proto::frame::FrameDecoder::<mochi_proto::serial::DongleToHost>::new();
+        let mut hello = false;
+        dec.feed_slice(&t.take_serial(0), |m| {
+            hello |= matches!(m, Ok(mochi_proto::serial::DongleToHost::Hello(_)))
+        });
+        assert!(hello);
+        assert_eq!(t.dongles()[0].core.extra_stats().reboots, 1);
+    }
+
+    #[test]
+    fn world_events_reach_the_embedder_and_faults_reach_the_sensors() {
+        let mut t = Twin::new(TwinConfig {
+            blimps: 2,
+            ..TwinConfig::default()
+        });
+        // Throw blimp 1 at blimp 0.
+        let p0 = t.world.bodies[0].state.pos;
+        t.world.bodies[1].state.pos = p0 + Vector3::new(2.0, 0.0, 0.0);
+        t.world.bodies[1].state.vel = Vector3::new(-1.0, 0.0, 0.0);
+        t.set_faults(
+            0,
+            Faults {
+                imu_stalled: true,
+                ..Faults::default()
+            },
+        );
+        t.step_until(2_000_000);
+        let ev = t.drain_events();
+        assert!(
+            ev.iter().any(|e| matches!(
+                e,
+                TwinEvent::World(Event::BlimpCollision { a: 0, b: 1, .. })
+            )),
+            "{ev:?}"
+        );
+        // The brain notices the stalled IMU; the healthy blimp does not.
+        let f0 = t.blimps()[0].brain.estimate().faults;
+        let f1 = t.blimps()[1].brain.estimate().faults;
+        assert_ne!(f0 & mochi_blimp::estimate::FAULT_IMU_STALLED, 0);
+        assert_eq!(f1 & mochi_blimp::estimate::FAULT_IMU_STALLED, 0);
+    }
+}

@@ -1,0 +1,63 @@
+//! Closed loop: a station (this test) tells the blimps to fly autonomously through the
+//! simulated dongle; the real brain then flies the simulated airframe.
+
+use mochi_proto::auth::{Key, open, seal};
+use mochi_proto::frame::{FrameDecoder, encode_to_array};
+use mochi_proto::ids::{BROADCAST_ID, STATION_ID};
+use mochi_proto::radio::{Body, Header, Mode};
+use mochi_proto::serial::{Dest, DongleToHost, HostToDongle, Payload, Priority, SendRequest};
+use mochi_sim::{Twin, TwinConfig};
+
+const KEY: [u8; 32] = [3; 32];
+
+fn set_mode(t: &mut Twin, mode: Mode, counter: u32) {
+    let key = Key::new(KEY);
+    let h = Header::new(1, STATION_ID, BROADCAST_ID, 1, counter);
+    let mut buf = [0u8; 250];
+    let n = seal(&key, &h, &Body::SetMode(mode), &mut buf).unwrap();
+    let mut payload = Payload::new();
+    payload.extend_from_slice(&buf[..n]).unwrap();
+    let req = HostToDongle::Send(SendRequest { dst: Dest::Broadcast, priority: Priority::Command, seq: counter as u16, payload });
+    let (f, len) = encode_to_array(&req).unwrap();
+    t.write_serial(0, &f[..len]);
+}
+
+#[test]
+fn autonomous_blimps_climb_and_wander_and_report_true_heights() {
+    let mut t = Twin::new(TwinConfig { blimps: 3, key: Some(KEY), seed: 11, ..TwinConfig::default() });
+    // Boot: barometer calibration (≈ 1.5 s: the ground level is the height then) and arming.
+    t.step_until(1_500_000);
+    let ground: Vec<f64> = t.blimp_truth().iter().map(|b| b.pos.z).collect();
+    t.step_until(6_000_000);
+    let start: Vec<_> = t.blimp_truth();
+    for k in 0..5 {
+        set_mode(&mut t, Mode::AutoBalloon, 10 + k);
+        t.step_until(6_000_000 + (k as u64 + 1) * 200_000);
+    }
+    t.take_serial(0);
+    t.step_until(60_000_000);
+    let end = t.blimp_truth();
+    let mut dec = FrameDecoder::<DongleToHost>::new();
+    let mut telem = vec![];
+    dec.feed_slice(&t.take_serial(0), |m| {
+        if let Ok(DongleToHost::Received { payload, .. }) = m
+            && let Ok((h, Body::Telemetry(tm))) = open(&Key::new(KEY), &payload)
+        {
+            telem.push((h.src, tm));
+        }
+    });
+    for (i, (a, b)) in start.iter().zip(&end).enumerate() {
+        let moved = ((b.pos - a.pos).xy()).norm();
+        eprintln!("blimp {i}: start {:?} end {:?} moved {moved:.2} state {:?}", a.pos, b.pos, t.blimps()[i].brain.flight_state());
+        assert!(moved > 1.0, "blimp {i} did not wander: {moved}");
+        assert!(b.pos.z > 0.8 && b.pos.z < 11.0, "blimp {i} height {}", b.pos.z);
+    }
+    // The brain's height estimate (relative to its boot ground) tracks the truth.
+    for i in 0..3 {
+        let last = telem.iter().rev().find(|(s, _)| *s == i as u8 + 1).map(|x| x.1);
+        let last = last.unwrap_or_else(|| panic!("no telemetry from blimp {i}"));
+        let truth_rel = end[i].pos.z - ground[i];
+        eprintln!("blimp {i}: telemetry height {} truth rel {truth_rel:.2} sp {}", last.height, last.height_sp);
+        assert!((f64::from(last.height) - truth_rel).abs() < 0.6, "estimate {} vs truth {truth_rel}", last.height);
+    }
+}

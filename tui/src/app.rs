@@ -1,0 +1,1316 @@
+//! The console's State (what the station said), View (selection, pane, modal) and the manual
+//! session, with the sans-IO logic that turns actions and station messages into requests.
+//! Time is a parameter (`now_ms`, the console's own monotonic milliseconds).
+
+use std::collections::{BTreeMap, BTreeSet, VecDeque};
+
+use mochi_api::methods::ManualInputParams;
+use mochi_api::types::*;
+use mochi_api::{codes, rpc::Notification};
+use serde_json::Value;
+
+use crate::action::Action;
+use crate::conn::ConnState;
+use crate::request::{CallError, Request};
+
+/// Events kept for the log.
+pub const EVENTS_KEPT: usize = 500;
+/// Status messages fade after this long.
+pub const STATUS_MS: u64 = 8_000;
+/// While holding a blimp the console repeats its latest input this often.
+pub const INPUT_REPEAT_MS: u64 = 250;
+
+/// What the station sent (or what happened to the connection).
+#[derive(Debug, Clone, PartialEq)]
+pub enum StationMsg {
+    /// The connection changed state.
+    Conn(ConnState),
+    /// `station.info` after connecting.
+    Info(StationInfo),
+    /// A new snapshot.
+    Snapshot(Box<SwarmSnapshot>),
+    /// An event.
+    Event(Event),
+    /// Progress of a parameter transaction.
+    Progress(PushProgress),
+    /// The answer to a request.
+    Reply {
+        /// What was asked.
+        req: Request,
+        /// The answer.
+        result: Result<Value, CallError>,
+    },
+}
+
+impl StationMsg {
+    /// Decode a notification; `None` for one the console does not use.
+    pub fn from_notification(n: &Notification) -> Option<StationMsg> {
+        use mochi_api::methods::notify;
+        match n.method.as_str() {
+            notify::SNAPSHOT => serde_json::from_value(n.params.get("snapshot")?.clone())
+                .ok()
+                .map(|s| StationMsg::Snapshot(Box::new(s))),
+            notify::EVENT => {
+                serde_json::from_value(n.params.get("event")?.clone()).ok().map(StationMsg::Event)
+            }
+            notify::PARAM_PROGRESS => {
+                serde_json::from_value(n.params.clone()).ok().map(StationMsg::Progress)
+            }
+            _ => None,
+        }
+    }
+}
+
+/// Which pane the lower part of the screen shows.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Pane {
+    /// The focus pane (charts, camera, events) of the selected blimp.
+    #[default]
+    Swarm,
+    /// The parameters of the selected blimp.
+    Params,
+}
+
+/// A popup over the screen.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Modal {
+    /// The key list.
+    Help,
+    /// Quit while holding a blimp?
+    ConfirmQuit {
+        /// The held blimp.
+        label: String,
+    },
+    /// Release the e-stop?
+    ConfirmEstopRelease,
+    /// Each blimp's e-stop confirmation.
+    EstopGrid,
+    /// Commit the staged parameter values?
+    ConfirmCommit,
+    /// Edit one parameter value.
+    EditParam {
+        /// Parameter name.
+        name: String,
+        /// Text typed so far.
+        buffer: String,
+        /// Why the last submission was refused.
+        error: Option<String>,
+    },
+    /// Type the profile file to push.
+    PushPath {
+        /// Text typed so far.
+        buffer: String,
+        /// Why the last submission was refused.
+        error: Option<String>,
+    },
+    /// Progress and per-blimp results of a push or commit.
+    PushResults,
+}
+
+impl Modal {
+    /// A text field has the keyboard.
+    pub fn takes_text(&self) -> bool {
+        matches!(self, Modal::EditParam { .. } | Modal::PushPath { .. })
+    }
+    /// A yes/no question.
+    pub fn is_confirm(&self) -> bool {
+        matches!(self, Modal::ConfirmQuit { .. } | Modal::ConfirmEstopRelease | Modal::ConfirmCommit)
+    }
+}
+
+/// How important a status line is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Level {
+    /// Went as asked.
+    Ok,
+    /// Informational.
+    Info,
+    /// Refused or not possible now.
+    Warn,
+    /// Failed.
+    Error,
+}
+
+/// The one-line status under the screen.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Status {
+    /// Text.
+    pub text: String,
+    /// Level.
+    pub level: Level,
+    /// When it was set.
+    pub at_ms: u64,
+}
+
+/// Keyboard driving steps (each key press moves a setpoint by one step).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Steps {
+    /// Height step, m.
+    pub height: f32,
+    /// Yaw step, rad.
+    pub yaw: f32,
+    /// Thrust step (of -1…1).
+    pub thrust: f32,
+}
+
+impl Default for Steps {
+    fn default() -> Self {
+        Steps { height: 0.1, yaw: 10f32.to_radians(), thrust: 0.1 }
+    }
+}
+
+/// This console's Manual session on one blimp.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Manual {
+    /// Blimp MAC.
+    pub mac: String,
+    /// Blimp label.
+    pub label: String,
+    /// Height setpoint, m.
+    pub height: f32,
+    /// Yaw setpoint, rad.
+    pub yaw: f32,
+    /// Forward thrust, -1…1.
+    pub forward: f32,
+    /// Auxiliary (reel), -1…1.
+    pub aux: f32,
+    /// `manual.take` answered (true: the blimp confirmed).
+    pub granted: bool,
+    /// Last input sent, console ms.
+    pub sent_ms: u64,
+}
+
+impl Manual {
+    /// The input to send.
+    pub fn input(&self) -> ManualInputParams {
+        ManualInputParams {
+            blimp: self.mac.clone(),
+            height: self.height,
+            yaw: self.yaw,
+            forward: self.forward,
+            aux: self.aux,
+        }
+    }
+}
+
+/// What a push or commit is doing.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct PushJob {
+    /// `commit` or the profile path.
+    pub what: String,
+    /// Blimp labels.
+    pub targets: Vec<String>,
+    /// Latest stage by blimp.
+    pub stages: BTreeMap<String, String>,
+    /// Blimps finished.
+    pub done: usize,
+    /// The final report.
+    pub report: Option<PushReport>,
+    /// The request failed as a whole.
+    pub error: Option<String>,
+}
+
+/// The replay controls as this console last asked them.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ReplayControl {
+    /// Paused.
+    pub paused: bool,
+    /// Speed factor.
+    pub speed: f32,
+}
+
+impl Default for ReplayControl {
+    fn default() -> Self {
+        ReplayControl { paused: false, speed: 1.0 }
+    }
+}
+
+/// Replay speeds `[`/`]` step through.
+pub const SPEEDS: &[f32] = &[0.1, 0.25, 0.5, 1.0, 2.0, 4.0, 8.0, 16.0];
+
+/// The whole console: state, view, manual session.
+#[derive(Debug, Clone)]
+pub struct App {
+    /// Connection to the station.
+    pub conn: ConnState,
+    /// `station.info`.
+    pub info: Option<StationInfo>,
+    /// Latest snapshot.
+    pub snapshot: SwarmSnapshot,
+    /// Event log, oldest first.
+    pub events: VecDeque<Event>,
+    /// Series of the selected blimp, oldest first.
+    pub series: VecDeque<SeriesPoint>,
+    /// Whose series it is.
+    pub series_mac: Option<String>,
+    /// Chart window, ms.
+    pub window_ms: u64,
+    /// Parameter table.
+    pub param_info: Vec<ParamInfo>,
+    /// Parameter values of the selected blimp (MAC, values).
+    pub params: Option<(String, BlimpParams)>,
+    /// Staged edits (name → value), for the selected blimp.
+    pub staged: BTreeMap<String, Value>,
+    /// Parameter under the cursor.
+    pub param_cursor: usize,
+    /// Blimps marked for a push (MACs).
+    pub marked: BTreeSet<String>,
+    /// Current or last push.
+    pub push: Option<PushJob>,
+    /// Last e-stop report.
+    pub estop_report: Option<EstopReport>,
+    /// E-stop requested and not answered yet.
+    pub estop_pending: bool,
+    /// This console's Manual session.
+    pub manual: Option<Manual>,
+    /// Selected row.
+    pub selected: usize,
+    /// Selected blimp's MAC (keeps the selection when rows move).
+    pub selected_mac: Option<String>,
+    /// Lower pane.
+    pub pane: Pane,
+    /// Popup.
+    pub modal: Option<Modal>,
+    /// Blimp number being typed.
+    pub digits: String,
+    /// Status line.
+    pub status: Option<Status>,
+    /// Driving steps.
+    pub steps: Steps,
+    /// Replay controls.
+    pub replay: ReplayControl,
+    /// Set when the console should exit.
+    pub quit: bool,
+    /// Folder offered for profile files.
+    pub profile_dir: String,
+    /// Console time of the last update, ms.
+    pub now_ms: u64,
+}
+
+impl Default for App {
+    fn default() -> Self {
+        App::new()
+    }
+}
+
+impl App {
+    /// An empty console, not yet connected.
+    pub fn new() -> App {
+        App {
+            conn: ConnState::Connecting { attempt: 1 },
+            info: None,
+            snapshot: SwarmSnapshot::default(),
+            events: VecDeque::new(),
+            series: VecDeque::new(),
+            series_mac: None,
+            window_ms: 60_000,
+            param_info: Vec::new(),
+            params: None,
+            staged: BTreeMap::new(),
+            param_cursor: 0,
+            marked: BTreeSet::new(),
+            push: None,
+            estop_report: None,
+            estop_pending: false,
+            manual: None,
+            selected: 0,
+            selected_mac: None,
+            pane: Pane::Swarm,
+            modal: None,
+            digits: String::new(),
+            status: None,
+            steps: Steps::default(),
+            replay: ReplayControl::default(),
+            quit: false,
+            profile_dir: "config/params/".into(),
+            now_ms: 0,
+        }
+    }
+
+    // ---- queries -----------------------------------------------------------------------
+
+    /// The selected blimp, if any.
+    pub fn selected_blimp(&self) -> Option<&BlimpView> {
+        self.snapshot.blimps.get(self.selected)
+    }
+
+    /// This console's name as the station knows it.
+    pub fn me(&self) -> Option<&str> {
+        self.info.as_ref().map(|i| i.client.as_str()).filter(|c| !c.is_empty())
+    }
+
+    /// The lease on `b` is this console's.
+    pub fn lease_is_mine(&self, b: &BlimpView) -> bool {
+        match (&b.lease, self.me()) {
+            (Some(l), Some(me)) => l.holder == me,
+            (Some(_), None) => self.manual.as_ref().is_some_and(|m| m.mac == b.mac),
+            _ => false,
+        }
+    }
+
+    /// The station's link can transmit (false for a replay).
+    pub fn can_transmit(&self) -> bool {
+        self.snapshot.links.is_empty() || self.snapshot.links.iter().any(|l| l.capabilities.transmit)
+    }
+
+    /// The station serves a replay.
+    pub fn is_replay(&self) -> bool {
+        !self.snapshot.links.is_empty()
+            && self.snapshot.links.iter().all(|l| !l.capabilities.transmit)
+            && self.snapshot.links.iter().any(|l| l.capabilities.seek)
+    }
+
+    fn set_status(&mut self, level: Level, text: impl Into<String>) {
+        self.status = Some(Status { text: text.into(), level, at_ms: self.now_ms });
+    }
+
+    /// The status line, if still fresh.
+    pub fn current_status(&self) -> Option<&Status> {
+        self.status.as_ref().filter(|s| self.now_ms.saturating_sub(s.at_ms) < STATUS_MS)
+    }
+
+    fn unavailable(&mut self, what: &str) -> Vec<Request> {
+        self.set_status(
+            Level::Warn,
+            format!("{what}: unavailable, this link cannot transmit (replay)"),
+        );
+        Vec::new()
+    }
+
+    // ---- actions -----------------------------------------------------------------------
+
+    /// Apply an operator action; returns the requests to send.
+    pub fn on_action(&mut self, action: Action, now_ms: u64) -> Vec<Request> {
+        self.now_ms = now_ms;
+        if let Some(m) = self.modal.clone() {
+            return self.modal_action(m, action);
+        }
+        match action {
+            Action::Quit => {
+                if let Some(m) = &self.manual {
+                    self.modal = Some(Modal::ConfirmQuit { label: m.label.clone() });
+                } else {
+                    self.quit = true;
+                }
+                Vec::new()
+            }
+            Action::Help => {
+                self.modal = Some(Modal::Help);
+                Vec::new()
+            }
+            Action::Cancel => {
+                self.digits.clear();
+                Vec::new()
+            }
+            Action::Confirm | Action::Input(_) | Action::InputBackspace => Vec::new(),
+            Action::SwitchPane => {
+                self.pane = match self.pane {
+                    Pane::Swarm => Pane::Params,
+                    Pane::Params => Pane::Swarm,
+                };
+                if self.pane == Pane::Params { self.params_needed() } else { Vec::new() }
+            }
+            Action::SelectNext => {
+                let n = self.snapshot.blimps.len();
+                let to = if n == 0 { 0 } else { (self.selected + 1).min(n - 1) };
+                self.select(to)
+            }
+            Action::SelectPrev => self.select(self.selected.saturating_sub(1)),
+            Action::Digit(d) => {
+                if self.digits.len() < 4 {
+                    self.digits.push(char::from(b'0' + d));
+                }
+                Vec::new()
+            }
+            Action::SelectTyped => {
+                let n: usize = self.digits.parse().unwrap_or(0);
+                self.digits.clear();
+                if n >= 1 && n <= self.snapshot.blimps.len() {
+                    self.select(n - 1)
+                } else {
+                    self.set_status(Level::Warn, format!("no blimp number {n}"));
+                    Vec::new()
+                }
+            }
+            Action::TakeManual => self.take_manual(),
+            Action::Autonomy => self.autonomy(),
+            Action::Stop => {
+                if !self.can_transmit() {
+                    return self.unavailable("stop");
+                }
+                let Some(b) = self.selected_blimp() else { return Vec::new() };
+                let (mac, label) = (b.mac.clone(), b.label().to_string());
+                if self.manual.as_ref().is_some_and(|m| m.mac == mac) {
+                    self.manual = None;
+                }
+                self.set_status(Level::Info, format!("stopping {label}…"));
+                vec![Request::Stop { blimp: mac }]
+            }
+            Action::LandAll => {
+                if !self.can_transmit() {
+                    return self.unavailable("land all");
+                }
+                self.set_status(Level::Info, "landing all…");
+                vec![Request::LandAll]
+            }
+            Action::EstopAll => self.estop(),
+            Action::EstopRelease => {
+                if !self.can_transmit() {
+                    return self.unavailable("e-stop release");
+                }
+                self.modal = Some(Modal::ConfirmEstopRelease);
+                Vec::new()
+            }
+            Action::Height(k) => self.drive(|m, s| m.height += f32::from(k) * s.height),
+            Action::Yaw(k) => self.drive(|m, s| m.yaw = wrap_pi(m.yaw + f32::from(k) * s.yaw)),
+            Action::Thrust(k) => self.drive(|m, s| {
+                m.forward = round2((m.forward + f32::from(k) * s.thrust).clamp(-1.0, 1.0))
+            }),
+            Action::ZeroThrust => self.drive(|m, _| m.forward = 0.0),
+            Action::Mark => {
+                if let Some(b) = self.selected_blimp() {
+                    let mac = b.mac.clone();
+                    if !self.marked.remove(&mac) {
+                        self.marked.insert(mac);
+                    }
+                }
+                Vec::new()
+            }
+            Action::ParamNext => {
+                let n = self.param_rows().len();
+                if n > 0 {
+                    self.param_cursor = (self.param_cursor + 1).min(n - 1);
+                }
+                Vec::new()
+            }
+            Action::ParamPrev => {
+                self.param_cursor = self.param_cursor.saturating_sub(1);
+                Vec::new()
+            }
+            Action::ParamEdit => {
+                if let Some(row) = self.param_rows().get(self.param_cursor) {
+                    let buffer = row.shown().map(value_text).unwrap_or_default();
+                    self.modal = Some(Modal::EditParam { name: row.name.clone(), buffer, error: None });
+                }
+                Vec::new()
+            }
+            Action::ParamUnstage => {
+                if let Some(row) = self.param_rows().get(self.param_cursor) {
+                    let name = row.name.clone();
+                    self.staged.remove(&name);
+                }
+                Vec::new()
+            }
+            Action::ParamCommit => {
+                if !self.can_transmit() {
+                    return self.unavailable("commit");
+                }
+                if self.staged.is_empty() {
+                    self.set_status(Level::Warn, "nothing staged: Enter edits a value first");
+                } else {
+                    self.modal = Some(Modal::ConfirmCommit);
+                }
+                Vec::new()
+            }
+            Action::ParamRefresh => {
+                self.params = None;
+                self.params_needed()
+            }
+            Action::Push => {
+                if !self.can_transmit() {
+                    return self.unavailable("push");
+                }
+                self.modal = Some(Modal::PushPath { buffer: self.profile_dir.clone(), error: None });
+                Vec::new()
+            }
+            Action::ReplayPause => {
+                if !self.is_replay() {
+                    self.set_status(Level::Warn, "p pauses a replay; this is a live link");
+                    return Vec::new();
+                }
+                self.replay.paused = !self.replay.paused;
+                vec![Request::ReplayPause { paused: self.replay.paused }]
+            }
+            Action::ReplaySpeed(d) => {
+                if !self.is_replay() {
+                    return Vec::new();
+                }
+                let i = SPEEDS.iter().position(|s| *s >= self.replay.speed).unwrap_or(3);
+                let j = (i as isize + isize::from(d)).clamp(0, SPEEDS.len() as isize - 1) as usize;
+                self.replay.speed = SPEEDS[j];
+                vec![Request::ReplaySpeed { speed: self.replay.speed }]
+            }
+            Action::ReplaySeek(d) => {
+                if !self.is_replay() {
+                    return Vec::new();
+                }
+                let t = self.snapshot.t_ms as i64 + i64::from(d) * 10_000;
+                vec![Request::ReplaySeek { t_ms: t.max(0) as u64 }]
+            }
+        }
+    }
+
+    fn modal_action(&mut self, modal: Modal, action: Action) -> Vec<Request> {
+        match (modal, action) {
+            (_, Action::Quit) if self.manual.is_none() => {
+                self.quit = true;
+                Vec::new()
+            }
+            (Modal::EstopGrid | Modal::Help | Modal::PushResults, Action::EstopAll) => self.estop(),
+            (Modal::EstopGrid, Action::EstopRelease) => {
+                self.modal = Some(Modal::ConfirmEstopRelease);
+                Vec::new()
+            }
+            (_, Action::Cancel) => {
+                self.modal = None;
+                Vec::new()
+            }
+            (Modal::ConfirmQuit { .. }, Action::Confirm) => {
+                self.modal = None;
+                self.quit = true;
+                match self.manual.take() {
+                    Some(m) => vec![Request::Release { blimp: m.mac, mode: "auto".into() }],
+                    None => Vec::new(),
+                }
+            }
+            (Modal::ConfirmEstopRelease, Action::Confirm) => {
+                self.modal = None;
+                self.set_status(Level::Info, "releasing the e-stop…");
+                vec![Request::EstopRelease]
+            }
+            (Modal::ConfirmCommit, Action::Confirm) => {
+                self.modal = Some(Modal::PushResults);
+                let Some(b) = self.selected_blimp() else { return Vec::new() };
+                let (mac, label) = (b.mac.clone(), b.label().to_string());
+                let values: serde_json::Map<String, Value> =
+                    std::mem::take(&mut self.staged).into_iter().collect();
+                self.push = Some(PushJob {
+                    what: format!("commit {} value(s)", values.len()),
+                    targets: vec![label],
+                    ..Default::default()
+                });
+                vec![Request::ParamSet { blimp: mac, values, commit: true }]
+            }
+            (Modal::EditParam { name, mut buffer, .. }, Action::Input(c)) => {
+                buffer.push(c);
+                self.modal = Some(Modal::EditParam { name, buffer, error: None });
+                Vec::new()
+            }
+            (Modal::EditParam { name, mut buffer, .. }, Action::InputBackspace) => {
+                buffer.pop();
+                self.modal = Some(Modal::EditParam { name, buffer, error: None });
+                Vec::new()
+            }
+            (Modal::EditParam { name, buffer, .. }, Action::Confirm) => {
+                let info = self.param_info.iter().find(|p| p.name == name);
+                match info.map(|i| validate(i, &buffer)) {
+                    Some(Ok(v)) => {
+                        self.set_status(Level::Info, format!("{name} = {} staged; c commits", value_text(&v)));
+                        self.staged.insert(name, v);
+                        self.modal = None;
+                    }
+                    Some(Err(e)) => self.modal = Some(Modal::EditParam { name, buffer, error: Some(e) }),
+                    None => {
+                        self.modal = Some(Modal::EditParam {
+                            name,
+                            buffer,
+                            error: Some("unknown parameter (table not loaded)".into()),
+                        })
+                    }
+                }
+                Vec::new()
+            }
+            (Modal::PushPath { mut buffer, .. }, Action::Input(c)) => {
+                buffer.push(c);
+                self.modal = Some(Modal::PushPath { buffer, error: None });
+                Vec::new()
+            }
+            (Modal::PushPath { mut buffer, .. }, Action::InputBackspace) => {
+                buffer.pop();
+                self.modal = Some(Modal::PushPath { buffer, error: None });
+                Vec::new()
+            }
+            (Modal::PushPath { buffer, .. }, Action::Confirm) => match std::fs::read_to_string(&buffer) {
+                Ok(profile) => {
+                    let targets = self.push_targets();
+                    if targets.is_empty() {
+                        self.modal = Some(Modal::PushPath { buffer, error: Some("no blimp selected".into()) });
+                        return Vec::new();
+                    }
+                    self.modal = Some(Modal::PushResults);
+                    self.push = Some(PushJob {
+                        what: buffer.clone(),
+                        targets: targets.iter().map(|(_, l)| l.clone()).collect(),
+                        ..Default::default()
+                    });
+                    vec![Request::ParamPush {
+                        blimps: targets.into_iter().map(|(m, _)| m).collect(),
+                        profile,
+                        path: buffer,
+                    }]
+                }
+                Err(e) => {
+                    self.modal = Some(Modal::PushPath { buffer, error: Some(format!("cannot read: {e}")) });
+                    Vec::new()
+                }
+            },
+            (m, _) => {
+                self.modal = Some(m);
+                Vec::new()
+            }
+        }
+    }
+
+    /// The blimps a push goes to: the marked ones, else the selected one (MAC, label).
+    pub fn push_targets(&self) -> Vec<(String, String)> {
+        let list: Vec<(String, String)> = self
+            .snapshot
+            .blimps
+            .iter()
+            .filter(|b| self.marked.contains(&b.mac))
+            .map(|b| (b.mac.clone(), b.label().to_string()))
+            .collect();
+        if !list.is_empty() {
+            return list;
+        }
+        self.selected_blimp().map(|b| vec![(b.mac.clone(), b.label().to_string())]).unwrap_or_default()
+    }
+
+    fn select(&mut self, i: usize) -> Vec<Request> {
+        let Some(b) = self.snapshot.blimps.get(i) else { return Vec::new() };
+        let mac = b.mac.clone();
+        let changed = self.selected_mac.as_deref() != Some(mac.as_str());
+        self.selected = i;
+        self.selected_mac = Some(mac);
+        if !changed {
+            return Vec::new();
+        }
+        self.staged.clear();
+        self.params = None;
+        self.param_cursor = self.param_cursor.min(self.param_info.len().saturating_sub(1));
+        let mut out = self.series_needed();
+        if self.pane == Pane::Params {
+            out.extend(self.params_needed());
+        }
+        out
+    }
+
+    fn series_needed(&mut self) -> Vec<Request> {
+        let Some(mac) = self.selected_mac.clone() else { return Vec::new() };
+        if self.series_mac.as_deref() == Some(mac.as_str()) {
+            return Vec::new();
+        }
+        self.series.clear();
+        self.series_mac = Some(mac.clone());
+        let since = self.snapshot.t_ms.saturating_sub(self.window_ms);
+        vec![Request::Series { blimp: mac, since_ms: since }]
+    }
+
+    fn params_needed(&mut self) -> Vec<Request> {
+        let mut out = Vec::new();
+        if self.param_info.is_empty() {
+            out.push(Request::ParamList);
+        }
+        if let Some(b) = self.selected_blimp() {
+            if self.params.as_ref().is_none_or(|(m, _)| *m != b.mac) {
+                out.push(Request::ParamGet { blimp: b.mac.clone() });
+            }
+        }
+        out
+    }
+
+    fn take_manual(&mut self) -> Vec<Request> {
+        if !self.can_transmit() {
+            return self.unavailable("Manual");
+        }
+        let Some(b) = self.selected_blimp() else { return Vec::new() };
+        let (mac, label) = (b.mac.clone(), b.label().to_string());
+        let other = b.lease.as_ref().filter(|_| !self.lease_is_mine(b)).map(|l| l.holder.clone());
+        let (height, yaw) = b.telemetry.as_ref().map(|t| (t.height, t.yaw)).unwrap_or((0.0, 0.0));
+        if let Some(h) = other {
+            // Ask anyway: the station decides, and names the holder in its refusal.
+            self.set_status(Level::Warn, format!("{label} is held in Manual by {h}"));
+        }
+        let mut out = Vec::new();
+        if let Some(old) = self.manual.take() {
+            if old.mac == mac {
+                self.manual = Some(old);
+                self.set_status(Level::Info, format!("{label}: already in Manual"));
+                return Vec::new();
+            }
+            out.push(Request::Release { blimp: old.mac, mode: "auto".into() });
+        }
+        self.manual = Some(Manual {
+            mac: mac.clone(),
+            label: label.clone(),
+            height: round2(height),
+            yaw,
+            forward: 0.0,
+            aux: 0.0,
+            granted: false,
+            sent_ms: self.now_ms,
+        });
+        self.set_status(Level::Info, format!("taking {label} into Manual…"));
+        out.push(Request::TakeManual { blimp: mac });
+        out
+    }
+
+    fn autonomy(&mut self) -> Vec<Request> {
+        if !self.can_transmit() {
+            return self.unavailable("autonomy");
+        }
+        let Some(b) = self.selected_blimp() else { return Vec::new() };
+        let (mac, label) = (b.mac.clone(), b.label().to_string());
+        self.set_status(Level::Info, format!("handing {label} back to autonomy…"));
+        if self.manual.as_ref().is_some_and(|m| m.mac == mac) {
+            self.manual = None;
+            vec![Request::Release { blimp: mac, mode: "auto".into() }]
+        } else {
+            vec![Request::SetMode { blimp: mac, mode: "auto".into() }]
+        }
+    }
+
+    fn estop(&mut self) -> Vec<Request> {
+        if !self.can_transmit() {
+            return self.unavailable("e-stop");
+        }
+        self.modal = Some(Modal::EstopGrid);
+        self.manual = None;
+        self.estop_pending = true;
+        self.estop_report = None;
+        self.set_status(Level::Error, "E-STOP ALL sent");
+        vec![Request::EstopAll]
+    }
+
+    fn drive(&mut self, f: impl FnOnce(&mut Manual, &Steps)) -> Vec<Request> {
+        let steps = self.steps;
+        let now = self.now_ms;
+        match self.manual.as_mut() {
+            Some(m) => {
+                f(m, &steps);
+                m.height = round2(m.height);
+                m.sent_ms = now;
+                vec![Request::ManualInput(m.input())]
+            }
+            None => {
+                let msg = if self.can_transmit() {
+                    "not driving: m takes the selected blimp into Manual first"
+                } else {
+                    "driving: unavailable, this link cannot transmit (replay)"
+                };
+                self.set_status(Level::Warn, msg);
+                Vec::new()
+            }
+        }
+    }
+
+    // ---- station messages --------------------------------------------------------------
+
+    /// Apply what the station sent; returns follow-up requests.
+    pub fn on_station(&mut self, msg: StationMsg, now_ms: u64) -> Vec<Request> {
+        self.now_ms = now_ms;
+        match msg {
+            StationMsg::Conn(c) => {
+                let up = matches!(c, ConnState::Connected);
+                self.conn = c;
+                if up {
+                    // Fresh connection: reload what depends on it. A lease does not survive a
+                    // disconnection (the station ends it), so the session is over.
+                    if let Some(m) = self.manual.take() {
+                        self.set_status(Level::Warn, format!("{}: Manual ended by the disconnection", m.label));
+                    }
+                    self.series_mac = None;
+                    self.param_info.clear();
+                    let mut out = vec![Request::Events { since_ms: 0 }];
+                    out.extend(self.series_needed());
+                    if self.pane == Pane::Params {
+                        self.params = None;
+                        out.extend(self.params_needed());
+                    }
+                    return out;
+                }
+                Vec::new()
+            }
+            StationMsg::Info(i) => {
+                self.info = Some(i);
+                Vec::new()
+            }
+            StationMsg::Snapshot(s) => self.on_snapshot(*s),
+            StationMsg::Event(e) => {
+                self.push_event(e);
+                Vec::new()
+            }
+            StationMsg::Progress(p) => {
+                if let Some(job) = self.push.as_mut() {
+                    job.stages.insert(p.blimp.clone(), p.stage.clone());
+                    job.done = p.done;
+                }
+                Vec::new()
+            }
+            StationMsg::Reply { req, result } => self.on_reply(req, result),
+        }
+    }
+
+    fn push_event(&mut self, e: Event) {
+        if self.events.back().is_some_and(|l| *l == e) {
+            return;
+        }
+        self.events.push_back(e);
+        while self.events.len() > EVENTS_KEPT {
+            self.events.pop_front();
+        }
+    }
+
+    fn on_snapshot(&mut self, s: SwarmSnapshot) -> Vec<Request> {
+        self.snapshot = s;
+        let n = self.snapshot.blimps.len();
+        // Keep the selection on the same blimp.
+        if let Some(mac) = &self.selected_mac {
+            if let Some(i) = self.snapshot.blimps.iter().position(|b| &b.mac == mac) {
+                self.selected = i;
+            }
+        }
+        if n > 0 && self.selected >= n {
+            self.selected = n - 1;
+        }
+        let mut out = Vec::new();
+        if self.selected_mac.is_none() && n > 0 {
+            out.extend(self.select(self.selected));
+        } else if self.selected_mac.is_some() {
+            self.selected_mac = self.selected_blimp().map(|b| b.mac.clone());
+            out.extend(self.series_needed());
+        }
+        // Append the selected blimp's telemetry to its series.
+        if let Some(b) = self.selected_blimp() {
+            if let Some(t) = &b.telemetry {
+                let newer = self.series.back().is_none_or(|p| t.rx_ms > p.t_ms);
+                if newer && self.series_mac.as_deref() == Some(b.mac.as_str()) {
+                    let mut act = [0.0; 4];
+                    for (a, v) in act.iter_mut().zip(&t.actuators) {
+                        *a = *v;
+                    }
+                    let p = SeriesPoint {
+                        t_ms: t.rx_ms,
+                        height: t.height,
+                        height_sp: t.height_sp,
+                        yaw: t.yaw,
+                        yaw_sp: t.yaw_sp,
+                        forward: t.forward,
+                        battery_v: b.battery_v.unwrap_or(0.0),
+                        actuators: act,
+                    };
+                    self.series.push_back(p);
+                }
+            }
+        }
+        self.trim_series();
+        // Did our lease end under us (stop, e-stop, land, lapse)?
+        if let Some(m) = &self.manual {
+            if m.granted {
+                let gone = match self.snapshot.blimps.iter().find(|b| b.mac == m.mac) {
+                    Some(b) => b.lease.is_none() || !self.lease_is_mine(b),
+                    None => true,
+                };
+                if gone {
+                    let label = m.label.clone();
+                    self.manual = None;
+                    self.set_status(Level::Warn, format!("{label}: the station ended this console's Manual lease"));
+                }
+            }
+        }
+        out
+    }
+
+    fn trim_series(&mut self) {
+        let t = self.snapshot.t_ms.max(self.series.back().map(|p| p.t_ms).unwrap_or(0));
+        let from = t.saturating_sub(self.window_ms);
+        while self.series.front().is_some_and(|p| p.t_ms < from) {
+            self.series.pop_front();
+        }
+    }
+
+    fn on_reply(&mut self, req: Request, result: Result<Value, CallError>) -> Vec<Request> {
+        match (req, result) {
+            (Request::TakeManual { blimp }, Ok(v)) => {
+                let r: CommandResult = serde_json::from_value(v).unwrap_or_default();
+                if let Some(m) = self.manual.as_mut().filter(|m| m.mac == blimp) {
+                    m.granted = true;
+                    let label = m.label.clone();
+                    let input = m.input();
+                    if r.confirmed {
+                        self.set_status(Level::Ok, format!("{label} in Manual, confirmed by the blimp in {} ms", r.elapsed_ms));
+                    } else {
+                        self.set_status(Level::Info, format!("{label}: Manual granted, waiting for the blimp to confirm"));
+                    }
+                    return vec![Request::ManualInput(input)];
+                }
+                Vec::new()
+            }
+            (Request::TakeManual { blimp }, Err(e)) => {
+                if self.manual.as_ref().is_some_and(|m| m.mac == blimp) {
+                    self.manual = None;
+                }
+                let label = self.label_of(&blimp);
+                let text = match (&e.holder, e.code) {
+                    (Some(h), _) => format!("{label} is held in Manual by {h}: not taken"),
+                    (None, Some(codes::UNSUPPORTED)) => format!("Manual: unavailable ({})", e.message),
+                    _ => format!("{label}: Manual refused: {}", e.message),
+                };
+                self.set_status(Level::Warn, text);
+                Vec::new()
+            }
+            (Request::ManualInput(p), Err(e)) => {
+                if self.manual.as_ref().is_some_and(|m| m.mac == p.blimp) {
+                    if matches!(e.code, Some(codes::NOT_HOLDER) | Some(codes::LEASE_HELD)) {
+                        self.manual = None;
+                    }
+                    self.set_status(Level::Warn, format!("input refused: {}", e.message));
+                }
+                Vec::new()
+            }
+            (Request::ManualInput(_), Ok(_)) => Vec::new(),
+            (Request::Release { blimp, mode } | Request::SetMode { blimp, mode }, r) => {
+                let label = self.label_of(&blimp);
+                self.command_status(&label, &format!("mode {mode}"), r);
+                Vec::new()
+            }
+            (Request::Stop { blimp }, r) => {
+                let label = self.label_of(&blimp);
+                self.command_status(&label, "stop", r);
+                Vec::new()
+            }
+            (Request::LandAll, Ok(v)) => {
+                let rs: Vec<CommandResult> = serde_json::from_value(v).unwrap_or_default();
+                let ok = rs.iter().filter(|r| r.confirmed).count();
+                self.set_status(
+                    if ok == rs.len() { Level::Ok } else { Level::Warn },
+                    format!("land all: {ok}/{} confirmed", rs.len()),
+                );
+                Vec::new()
+            }
+            (Request::EstopAll, Ok(v)) => {
+                self.estop_pending = false;
+                let r: EstopReport = serde_json::from_value(v).unwrap_or_default();
+                self.set_status(
+                    if r.unreachable.is_empty() { Level::Ok } else { Level::Error },
+                    format!("e-stop: {} confirmed, {} unreachable", r.confirmed.len(), r.unreachable.len()),
+                );
+                self.estop_report = Some(r);
+                Vec::new()
+            }
+            (Request::EstopAll, Err(e)) => {
+                self.estop_pending = false;
+                self.set_status(Level::Error, format!("E-STOP FAILED: {}", e.message));
+                Vec::new()
+            }
+            (Request::EstopRelease, r) => {
+                match r {
+                    Ok(v) => {
+                        let rs: Vec<CommandResult> = serde_json::from_value(v).unwrap_or_default();
+                        let ok = rs.iter().filter(|r| r.confirmed).count();
+                        self.set_status(Level::Ok, format!("e-stop released: {ok}/{} confirmed", rs.len()));
+                        self.estop_report = None;
+                    }
+                    Err(e) => self.set_status(Level::Error, format!("e-stop release: {}", e.message)),
+                }
+                Vec::new()
+            }
+            (Request::ParamList, Ok(v)) => {
+                self.param_info = serde_json::from_value(v).unwrap_or_default();
+                Vec::new()
+            }
+            (Request::ParamGet { blimp }, Ok(v)) => {
+                let mut list: Vec<BlimpParams> = serde_json::from_value(v).unwrap_or_default();
+                if self.selected_mac.as_deref() == Some(blimp.as_str()) && !list.is_empty() {
+                    self.params = Some((blimp, list.remove(0)));
+                }
+                Vec::new()
+            }
+            (Request::ParamSet { blimp, .. }, r) => {
+                self.push_finished(r);
+                self.params = None;
+                if self.selected_mac.as_deref() == Some(blimp.as_str()) {
+                    return self.params_needed();
+                }
+                Vec::new()
+            }
+            (Request::ParamPush { .. }, r) => {
+                self.push_finished(r);
+                self.params = None;
+                if self.pane == Pane::Params { self.params_needed() } else { Vec::new() }
+            }
+            (Request::Series { blimp, .. }, Ok(v)) => {
+                if self.series_mac.as_deref() == Some(blimp.as_str()) {
+                    let pts: Vec<SeriesPoint> = serde_json::from_value(v).unwrap_or_default();
+                    let mut merged: Vec<SeriesPoint> = pts;
+                    let last = merged.last().map(|p| p.t_ms).unwrap_or(0);
+                    merged.extend(self.series.iter().filter(|p| p.t_ms > last).copied());
+                    self.series = merged.into();
+                    self.trim_series();
+                }
+                Vec::new()
+            }
+            (Request::Events { .. }, Ok(v)) => {
+                let evs: Vec<Event> = serde_json::from_value(v).unwrap_or_default();
+                for e in evs {
+                    if !self.events.contains(&e) {
+                        self.push_event(e);
+                    }
+                }
+                Vec::new()
+            }
+            (Request::ReplayPause { .. } | Request::ReplaySpeed { .. } | Request::ReplaySeek { .. }, Err(e)) => {
+                let text = if e.code == Some(codes::METHOD_NOT_FOUND) {
+                    "replay control is not offered by this station".to_string()
+                } else {
+                    format!("replay: {}", e.message)
+                };
+                self.set_status(Level::Warn, text);
+                Vec::new()
+            }
+            (req, Err(e)) => {
+                let what = req.method();
+                let text = if e.code == Some(codes::UNSUPPORTED) {
+                    format!("{what}: unavailable ({})", e.message)
+                } else {
+                    format!("{what}: {}", e.message)
+                };
+                self.set_status(Level::Warn, text);
+                Vec::new()
+            }
+            (_, Ok(_)) => Vec::new(),
+        }
+    }
+
+    fn push_finished(&mut self, r: Result<Value, CallError>) {
+        let job = self.push.get_or_insert_with(PushJob::default);
+        match r {
+            Ok(v) => {
+                let rep: PushReport = serde_json::from_value(v).unwrap_or_default();
+                job.done = rep.results.len();
+                let ok = rep.all_ok();
+                let text = format!(
+                    "{}: {}/{} ok",
+                    job.what,
+                    rep.results.iter().filter(|r| matches!(r.outcome, Outcome::Committed | Outcome::Applied)).count(),
+                    rep.results.len()
+                );
+                job.report = Some(rep);
+                self.set_status(if ok { Level::Ok } else { Level::Warn }, text);
+            }
+            Err(e) => {
+                let text = format!("{}: {}", job.what, e.message);
+                job.error = Some(e.message);
+                self.set_status(Level::Error, text);
+            }
+        }
+    }
+
+    fn command_status(&mut self, label: &str, what: &str, r: Result<Value, CallError>) {
+        match r {
+            Ok(v) => {
+                let c: CommandResult = serde_json::from_value(v).unwrap_or_default();
+                if c.confirmed {
+                    self.set_status(Level::Ok, format!("{label}: {what} confirmed by the blimp in {} ms", c.elapsed_ms));
+                } else {
+                    self.set_status(
+                        Level::Warn,
+                        format!("{label}: {what} NOT confirmed{}", c.detail.map(|d| format!(" ({d})")).unwrap_or_default()),
+                    );
+                }
+            }
+            Err(e) => {
+                let text = match &e.holder {
+                    Some(h) => format!("{label}: {what} refused: held in Manual by {h}"),
+                    None => format!("{label}: {what} failed: {}", e.message),
+                };
+                self.set_status(Level::Warn, text);
+            }
+        }
+    }
+
+    fn label_of(&self, mac: &str) -> String {
+        self.snapshot
+            .blimps
+            .iter()
+            .find(|b| b.mac == mac)
+            .map(|b| b.label().to_string())
+            .unwrap_or_else(|| mac.to_string())
+    }
+
+    // ---- time --------------------------------------------------------------------------
+
+    /// Time passed: repeats the Manual input so its age stays low while this console lives.
+    pub fn on_tick(&mut self, now_ms: u64) -> Vec<Request> {
+        self.now_ms = now_ms;
+        match self.manual.as_mut() {
+            Some(m) if m.granted && now_ms.saturating_sub(m.sent_ms) >= INPUT_REPEAT_MS => {
+                m.sent_ms = now_ms;
+                vec![Request::ManualInput(m.input())]
+            }
+            _ => Vec::new(),
+        }
+    }
+
+    /// Apply a continuous gamepad drive (setpoint deltas and thrust), when holding a blimp.
+    pub fn on_drive(&mut self, d: crate::gamepad::Drive, now_ms: u64) -> Vec<Request> {
+        self.now_ms = now_ms;
+        let Some(m) = self.manual.as_mut() else { return Vec::new() };
+        let before = (m.height, m.yaw, m.forward, m.aux);
+        m.height += d.d_height;
+        m.yaw = wrap_pi(m.yaw + d.d_yaw);
+        m.forward = d.forward.clamp(-1.0, 1.0);
+        m.aux = d.aux.clamp(-1.0, 1.0);
+        if (m.height, m.yaw, m.forward, m.aux) == before {
+            return Vec::new();
+        }
+        m.sent_ms = now_ms;
+        vec![Request::ManualInput(m.input())]
+    }
+
+    // ---- parameters --------------------------------------------------------------------
+
+    /// Rows of the parameters pane for the selected blimp.
+    pub fn param_rows(&self) -> Vec<ParamRow> {
+        let values = self.params.as_ref().filter(|(m, _)| Some(m) == self.selected_mac.as_ref());
+        self.param_info
+            .iter()
+            .map(|info| {
+                let e = values.and_then(|(_, v)| v.entries.iter().find(|e| e.name == info.name));
+                ParamRow {
+                    name: info.name.clone(),
+                    unit: info.unit.clone(),
+                    default: info.default.clone(),
+                    active: e.and_then(|e| e.active.clone()),
+                    stored: e.and_then(|e| e.stored.clone()),
+                    staged: self.staged.get(&info.name).cloned(),
+                    min: info.min.clone(),
+                    max: info.max.clone(),
+                }
+            })
+            .collect()
+    }
+}
+
+/// One row of the parameters pane.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ParamRow {
+    /// Name.
+    pub name: String,
+    /// Unit.
+    pub unit: String,
+    /// Table default.
+    pub default: Value,
+    /// Value in RAM.
+    pub active: Option<Value>,
+    /// Value in flash.
+    pub stored: Option<Value>,
+    /// Staged edit.
+    pub staged: Option<Value>,
+    /// Minimum.
+    pub min: Option<Value>,
+    /// Maximum.
+    pub max: Option<Value>,
+}
+
+impl ParamRow {
+    /// The value shown for editing: staged, else active.
+    pub fn shown(&self) -> Option<&Value> {
+        self.staged.as_ref().or(self.active.as_ref())
+    }
+    /// Drift marks: `≠flash` (uncommitted) and `≠default`.
+    pub fn drift(&self) -> &'static str {
+        let uncommitted = self.active.is_some() && self.stored.is_some() && !same(&self.active, &self.stored);
+        let off_default = self.active.as_ref().is_some_and(|a| !same_v(a, &self.default));
+        match (uncommitted, off_default) {
+            (true, _) => "≠flash",
+            (false, true) => "≠def",
+            _ => "",
+        }
+    }
+}
+
+fn same(a: &Option<Value>, b: &Option<Value>) -> bool {
+    match (a, b) {
+        (Some(a), Some(b)) => same_v(a, b),
+        _ => a == b,
+    }
+}
+
+fn same_v(a: &Value, b: &Value) -> bool {
+    match (a.as_f64(), b.as_f64()) {
+        (Some(x), Some(y)) => (x - y).abs() <= 1e-6 * x.abs().max(y.abs()).max(1.0),
+        _ => a == b,
+    }
+}
+
+/// A parameter value as short text.
+pub fn value_text(v: &Value) -> String {
+    match v {
+        Value::Number(n) => match n.as_f64() {
+            Some(f) if n.is_f64() => {
+                let s = format!("{f:.4}");
+                let s = s.trim_end_matches('0');
+                if s.ends_with('.') { format!("{s}0") } else { s.to_string() }
+            }
+            _ => n.to_string(),
+        },
+        Value::String(s) => s.clone(),
+        other => other.to_string(),
+    }
+}
+
+/// Check a typed value against the parameter's type and bounds.
+pub fn validate(info: &ParamInfo, text: &str) -> Result<Value, String> {
+    let t = text.trim();
+    let v: Value = match info.ty.as_str() {
+        "bool" => match t {
+            "true" | "1" | "on" | "yes" => Value::Bool(true),
+            "false" | "0" | "off" | "no" => Value::Bool(false),
+            _ => return Err(format!("{}: expected true or false", info.name)),
+        },
+        "i32" | "u32" | "i16" | "u16" | "i8" | "u8" => {
+            let i: i64 = t.parse().map_err(|_| format!("{}: expected a whole number", info.name))?;
+            if info.ty.starts_with('u') && i < 0 {
+                return Err(format!("{}: must not be negative", info.name));
+            }
+            Value::from(i)
+        }
+        _ => {
+            let f: f64 = t.parse().map_err(|_| format!("{}: expected a number", info.name))?;
+            if !f.is_finite() {
+                return Err(format!("{}: expected a finite number", info.name));
+            }
+            Value::from(f)
+        }
+    };
+    if let Some(x) = v.as_f64() {
+        if let Some(min) = info.min.as_ref().and_then(Value::as_f64) {
+            if x < min {
+                return Err(format!("{}: {} is below the minimum {}", info.name, value_text(&v), min));
+            }
+        }
+        if let Some(max) = info.max.as_ref().and_then(Value::as_f64) {
+            if x > max {
+                return Err(format!("{}: {} is above the maximum {}", info.name, value_text(&v), max));
+            }
+        }
+    }
+    Ok(v)
+}
+
+/// Wrap an angle to (-π, π].
+pub fn wrap_pi(a: f32) -> f32 {
+    let tau = std::f32::consts::TAU;
+    let mut x = a % tau;
+    if x > std::f32::consts::PI {
+        x -= tau;
+    } else if x <= -std::f32::consts::PI {
+        x += tau;
+    }
+    x
+}
+
+fn round2(x: f32) -> f32 {
+    (x * 100.0).round() / 100.0
+}

@@ -1,0 +1,30 @@
+//! # mochi-tui — the operator console
+//!
+//! A ratatui console that is a client of the station's local API (`mochi-api`) only, never of
+//! the station's internals; generic over the ratatui backend, so tests draw on `TestBackend`.
+//! Structure after tokio-console and gitui:
+//! - [`app`]: the State fed by the API (snapshots, events, series, parameters), the View
+//!   (selection, pane, modals) and the Manual session; sans-IO (`on_action`, `on_station`,
+//!   `on_tick` take the time and return [`request::Request`]s);
+//! - [`action`]: keys → [`action::Action`]; [`gamepad`]: pad → drive and actions;
+//! - [`conn`]: the Connection (connect, subscribe, reconnect with capped backoff);
+//! - [`ui`]: drawing; [`runner`]: the `select! { biased; input, station, tick }` loop and the
+//!   terminal set-up that restores it on exit and on panic;
+//! - [`fake`]: a deterministic fake station for snapshot tests and the frame-rate bench.
+//!
+//! It may depend on mochi-api, ratatui, crossterm, tokio, serde_json, thiserror and tracing
+//! (and gilrs behind the `gamepad` feature, off by default: it needs libudev).
+
+pub mod action;
+pub mod app;
+pub mod conn;
+pub mod fake;
+pub mod gamepad;
+pub mod request;
+pub mod runner;
+pub mod ui;
+
+pub use action::{Action, map_key};
+pub use app::{App, StationMsg};
+pub use request::Request;
+pub use runner::{BenchReport, ConsoleError, ConsoleOptions, bench, run, run_loop};

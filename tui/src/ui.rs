@@ -1,0 +1,863 @@
+//! Drawing: one function of the [`App`] onto a ratatui frame, for any backend. Readable at
+//! 80×24; more columns, charts and events appear when the terminal is larger.
+
+use mochi_api::types::*;
+use ratatui::Frame;
+use ratatui::layout::{Constraint, Layout, Rect};
+use ratatui::style::{Color, Modifier, Style};
+use ratatui::symbols::Marker;
+use ratatui::text::{Line, Span};
+use ratatui::widgets::{
+    Axis, Block, Borders, Cell, Chart, Clear, Dataset, Gauge, GraphType, Paragraph, Row, Table,
+};
+
+use crate::action::HELP;
+use crate::app::{App, Level, Modal, Pane, value_text};
+use crate::conn::ConnState;
+
+const DIM: Style = Style::new().fg(Color::DarkGray);
+const OK: Style = Style::new().fg(Color::Green);
+const WARN: Style = Style::new().fg(Color::Yellow);
+const BAD: Style = Style::new().fg(Color::Red);
+const SEL: Style = Style::new().bg(Color::Blue).fg(Color::White);
+
+/// Draw the whole console.
+pub fn draw(f: &mut Frame, app: &App) {
+    let area = f.area();
+    let mut rows = vec![Constraint::Length(1)];
+    let replay = app.is_replay();
+    let latched = app.snapshot.estop_latched;
+    if replay {
+        rows.push(Constraint::Length(1));
+    }
+    if latched {
+        rows.push(Constraint::Length(1));
+    }
+    let rest = area.height.saturating_sub(rows.len() as u16 + 1);
+    let events_h = (rest / 6).max(3);
+    let focus_h = (rest * 2 / 5).max(9);
+    rows.push(Constraint::Min(4));
+    rows.push(Constraint::Length(focus_h));
+    rows.push(Constraint::Length(events_h));
+    rows.push(Constraint::Length(1));
+    let parts = Layout::vertical(rows).split(area);
+    let mut k = 0;
+    header(f, parts[k], app);
+    k += 1;
+    if replay {
+        replay_bar(f, parts[k], app);
+        k += 1;
+    }
+    if latched {
+        let t = " E-STOP LATCHED: every blimp holds stopped · R releases (asks first) ";
+        f.render_widget(Paragraph::new(t).style(Style::new().bg(Color::Red).fg(Color::White).bold()), parts[k]);
+        k += 1;
+    }
+    swarm_table(f, parts[k], app);
+    match app.pane {
+        Pane::Swarm => focus(f, parts[k + 1], app),
+        Pane::Params => params(f, parts[k + 1], app),
+    }
+    event_log(f, parts[k + 2], app);
+    footer(f, parts[k + 3], app);
+    if let Some(m) = &app.modal {
+        modal(f, area, app, m);
+    }
+}
+
+fn conn_span(app: &App) -> Span<'static> {
+    match &app.conn {
+        ConnState::Connected => Span::styled("● connected", OK),
+        ConnState::Connecting { attempt } => {
+            Span::styled(format!("◌ connecting (attempt {attempt})"), WARN)
+        }
+        ConnState::Reconnecting { attempt, retry_ms, .. } => Span::styled(
+            format!("○ reconnecting in {:.1} s (attempt {attempt})", *retry_ms as f64 / 1000.0),
+            BAD,
+        ),
+    }
+}
+
+fn header(f: &mut Frame, area: Rect, app: &App) {
+    let wide = area.width >= 120;
+    let mut spans = vec![Span::styled("mochi ", Style::new().bold()), conn_span(app)];
+    if wide {
+        if let Some(me) = app.me() {
+            spans.push(Span::styled(format!(" as {me}"), DIM));
+        }
+    }
+    for l in &app.snapshot.links {
+        spans.push(Span::styled(" │ ", DIM));
+        let st = match l.state.as_str() {
+            "up" => OK,
+            "connecting" => WARN,
+            _ => BAD,
+        };
+        let name = if wide { l.name.clone() } else { short(&l.name, 22) };
+        spans.push(Span::raw(format!("{name} ")));
+        spans.push(Span::styled(l.state.clone(), st));
+        if let Some(ch) = l.channel {
+            spans.push(Span::raw(format!(" ch{ch}")));
+        }
+        if wide {
+            if let Some(m) = &l.dongle_mac {
+                spans.push(Span::styled(format!(" dongle {m}"), DIM));
+            }
+            if let Some(fw) = &l.firmware {
+                spans.push(Span::styled(format!(" fw {fw}"), DIM));
+            }
+        }
+        if let Some(e) = &l.error {
+            spans.push(Span::styled(format!(" {e}"), BAD));
+        }
+    }
+    // Recording: the API reports none yet.
+    spans.push(Span::styled(" │ rec —", DIM));
+    let d = &app.snapshot.drops;
+    let total = d.link_rx + d.link_tx + d.api + d.auth_failed + d.bad_frames + d.dongle_queue;
+    spans.push(Span::styled(" │ ", DIM));
+    if wide {
+        spans.push(Span::styled(
+            format!(
+                "drops rx {} tx {} api {} auth {} bad {} dongle {}",
+                d.link_rx, d.link_tx, d.api, d.auth_failed, d.bad_frames, d.dongle_queue
+            ),
+            if total == 0 { DIM } else { WARN },
+        ));
+    } else {
+        spans.push(Span::styled(format!("drops {total}"), if total == 0 { DIM } else { WARN }));
+    }
+    let clock = if app.is_replay() {
+        format!("▶ {}", station_time(app.snapshot.t_ms))
+    } else if app.snapshot.wall_ms > 0 {
+        format!("{} UTC", wall_clock(app.snapshot.wall_ms))
+    } else {
+        String::new()
+    };
+    let [left, right] =
+        Layout::horizontal([Constraint::Min(0), Constraint::Length(clock.chars().count() as u16 + 1)]).areas(area);
+    f.render_widget(Paragraph::new(Line::from(spans)), left);
+    f.render_widget(Paragraph::new(clock).right_aligned(), right);
+}
+
+fn replay_bar(f: &mut Frame, area: Rect, app: &App) {
+    let r = app.replay;
+    let state = if r.paused { "⏸ paused" } else { "▶ playing" };
+    let line = Line::from(vec![
+        Span::styled(" REPLAY ", Style::new().bg(Color::Magenta).fg(Color::White).bold()),
+        Span::raw(format!(" {state} {:>5}×  t {} ", fmt_speed(r.speed), station_time(app.snapshot.t_ms))),
+        Span::styled("p pause  [ ] speed  { } seek ±10 s", DIM),
+        Span::styled("  │ commands unavailable (no radio)", WARN),
+    ]);
+    f.render_widget(Paragraph::new(line), area);
+}
+
+fn fmt_speed(s: f32) -> String {
+    if s >= 1.0 { format!("{s:.0}") } else { format!("{s:.2}") }
+}
+
+/// Wall clock `HH:MM:SS` (UTC) of a Unix time in ms.
+pub fn wall_clock(ms: u64) -> String {
+    let s = ms / 1000;
+    format!("{:02}:{:02}:{:02}", (s / 3600) % 24, (s / 60) % 60, s % 60)
+}
+
+/// Station time `MM:SS.s` (or `H:MM:SS`).
+pub fn station_time(ms: u64) -> String {
+    let s = ms / 1000;
+    if s >= 3600 {
+        format!("{}:{:02}:{:02}", s / 3600, (s / 60) % 60, s % 60)
+    } else {
+        format!("{:02}:{:02}.{}", s / 60, s % 60, (ms % 1000) / 100)
+    }
+}
+
+fn short(s: &str, n: usize) -> String {
+    if s.chars().count() <= n {
+        s.to_string()
+    } else {
+        let mut t: String = s.chars().take(n.saturating_sub(1)).collect();
+        t.push('…');
+        t
+    }
+}
+
+fn state_short(s: &str) -> &str {
+    match s {
+        "random_walk" => "walk",
+        "move_to_goal" => "to-goal",
+        "pass_through_goal" => "thru-goal",
+        "lease_hold" => "hold",
+        "low_battery" => "low-bat",
+        "calibrating_esc" => "esc-cal",
+        "estopped" => "ESTOP",
+        other => other,
+    }
+}
+
+fn mode_cell(app: &App, b: &BlimpView, wide: bool) -> Cell<'static> {
+    let mode = b.mode.clone().unwrap_or_else(|| "?".into());
+    let state = b.state.as_deref().unwrap_or("");
+    let requested = app.manual.as_ref().is_some_and(|m| m.mac == b.mac);
+    let confirmed = b.lease.as_ref().is_some_and(|l| l.confirmed) && mode == "manual";
+    if requested && !confirmed {
+        // Asked, not yet confirmed by the blimp.
+        return Cell::from(Span::styled(format!("{mode}→manual…"), WARN));
+    }
+    let text = if wide { mode.clone() } else { format!("{mode}·{}", state_short(state)) };
+    let style = match mode.as_str() {
+        "manual" => Style::new().fg(Color::Cyan).bold(),
+        "estop" => BAD.bold(),
+        "stop" | "land" => WARN,
+        _ => Style::new(),
+    };
+    let style = if b.estop == "confirmed" || state == "estopped" { BAD.bold() } else { style };
+    Cell::from(Span::styled(text, style))
+}
+
+fn lease_cell(app: &App, b: &BlimpView, n: usize) -> Cell<'static> {
+    match &b.lease {
+        None => Cell::from(Span::styled("—", DIM)),
+        Some(l) if app.lease_is_mine(b) => {
+            if l.confirmed {
+                Cell::from(Span::styled("you ✓", OK.bold()))
+            } else {
+                Cell::from(Span::styled("you …", WARN))
+            }
+        }
+        Some(l) => Cell::from(Span::styled(short(&l.holder, n), Style::new().fg(Color::Magenta))),
+    }
+}
+
+fn link_cell(b: &BlimpView) -> Cell<'static> {
+    if !b.online {
+        return Cell::from(Span::styled("lost", BAD.bold()));
+    }
+    let loss = b.link.rx_loss.max(b.link.tx_loss);
+    let st = if loss >= 0.2 { BAD } else if loss >= 0.05 { WARN } else { OK };
+    Cell::from(Span::styled(format!("{:.0}%", loss * 100.0), st))
+}
+
+fn param_cell(b: &BlimpView) -> Cell<'static> {
+    let p = &b.params;
+    if p.schema_drift {
+        Cell::from(Span::styled("schema", BAD))
+    } else if p.drift {
+        Cell::from(Span::styled("drift", WARN))
+    } else if p.uncommitted {
+        Cell::from(Span::styled("uncmt", WARN))
+    } else if p.active_hash.is_some() {
+        Cell::from(Span::styled("ok", OK))
+    } else {
+        Cell::from(Span::styled("?", DIM))
+    }
+}
+
+fn det_cell(b: &BlimpView) -> Cell<'static> {
+    match b.camera.as_ref().and_then(|c| c.detection.as_deref()) {
+        Some(d) => Cell::from(Span::styled(short(d, 7), Style::new().fg(Color::LightYellow))),
+        None => Cell::from(Span::styled("—", DIM)),
+    }
+}
+
+fn swarm_table(f: &mut Frame, area: Rect, app: &App) {
+    let wide = area.width >= 120;
+    let n = app.snapshot.blimps.len();
+    let online = app.snapshot.blimps.iter().filter(|b| b.online).count();
+    let mut title = format!(" swarm {online}/{n} online ");
+    if !app.marked.is_empty() {
+        title.push_str(&format!("· {} marked ", app.marked.len()));
+    }
+    let block = Block::new().borders(Borders::TOP).title(title).border_style(DIM);
+    let inner_h = area.height.saturating_sub(2) as usize;
+    let offset = if app.selected < inner_h { 0 } else { app.selected + 1 - inner_h };
+    let (hdr, widths): (Vec<&str>, Vec<Constraint>) = if wide {
+        let cols = [
+            ("#", 3), ("name", 12), ("mac", 8), ("mode", 8), ("state", 12), ("h m", 5), ("h sp", 5),
+            ("yaw°", 5), ("bat V", 5), ("loss", 5), ("rssi", 5), ("age", 6), ("lease", 16),
+            ("params", 7), ("estop", 7), ("detect", 8),
+        ];
+        (cols.iter().map(|c| c.0).collect(), cols.iter().map(|c| Constraint::Length(c.1)).collect())
+    } else {
+        let cols = [
+            ("#", 2), ("name", 8), ("mac", 5), ("mode·state", 13), ("h m", 4), ("yaw°", 4),
+            ("bat", 4), ("loss", 4), ("rssi", 4), ("lease", 7), ("par", 5), ("det", 5),
+        ];
+        (cols.iter().map(|c| c.0).collect(), cols.iter().map(|c| Constraint::Length(c.1)).collect())
+    };
+    let rows: Vec<Row> = app
+        .snapshot
+        .blimps
+        .iter()
+        .enumerate()
+        .skip(offset)
+        .take(inner_h)
+        .map(|(i, b)| {
+            let t = b.telemetry.as_ref();
+            let h = t.map(|t| format!("{:.2}", t.height)).unwrap_or_else(|| "—".into());
+            let hs = t.map(|t| format!("{:.2}", t.height_sp)).unwrap_or_else(|| "—".into());
+            let yaw = t.map(|t| format!("{:.0}", t.yaw.to_degrees())).unwrap_or_else(|| "—".into());
+            let bat = b.battery_v.map(|v| format!("{v:.2}")).unwrap_or_else(|| "—".into());
+            let bat_st = match b.battery_v {
+                Some(v) if v < 3.5 => BAD,
+                Some(v) if v < 3.7 => WARN,
+                _ => Style::new(),
+            };
+            let rssi = b.link.rssi.map(|r| r.to_string()).unwrap_or_else(|| "—".into());
+            let mac = &b.mac;
+            let mark = if app.marked.contains(&b.mac) { "*" } else { "" };
+            let num = format!("{mark}{}", i + 1);
+            let name_st = if b.proto_mismatch { BAD } else if !b.known { WARN } else { Style::new() };
+            let mut cells: Vec<Cell> = vec![
+                Cell::from(num),
+                Cell::from(Span::styled(short(b.label(), if wide { 12 } else { 8 }), name_st)),
+            ];
+            if wide {
+                cells.push(Cell::from(mac_suffix(mac, 8)));
+                let mut c = mode_cell(app, b, true);
+                if b.mode.as_deref() == Some("manual") || app.manual.as_ref().is_some_and(|m| m.mac == b.mac) {
+                    c = mode_cell(app, b, true);
+                }
+                cells.push(c);
+                cells.push(Cell::from(short(b.state.as_deref().unwrap_or("—"), 12)));
+                cells.push(Cell::from(h));
+                cells.push(Cell::from(hs));
+                cells.push(Cell::from(yaw));
+                cells.push(Cell::from(Span::styled(bat, bat_st)));
+                cells.push(link_cell(b));
+                cells.push(Cell::from(rssi));
+                cells.push(Cell::from(
+                    b.link.age_ms.map(|a| format!("{a}ms")).unwrap_or_else(|| "never".into()),
+                ));
+                cells.push(lease_cell(app, b, 16));
+                cells.push(param_cell(b));
+                let es = match b.estop.as_str() {
+                    "confirmed" => Span::styled("✓ stop", BAD),
+                    "pending" => Span::styled("…", WARN),
+                    "unreachable" => Span::styled("✗ unrch", BAD.bold()),
+                    _ => Span::styled("—", DIM),
+                };
+                cells.push(Cell::from(es));
+                cells.push(det_cell(b));
+            } else {
+                cells.push(Cell::from(mac_suffix(mac, 5)));
+                cells.push(mode_cell(app, b, false));
+                cells.push(Cell::from(h));
+                cells.push(Cell::from(yaw));
+                cells.push(Cell::from(Span::styled(bat, bat_st)));
+                cells.push(link_cell(b));
+                cells.push(Cell::from(rssi));
+                cells.push(lease_cell(app, b, 7));
+                cells.push(param_cell(b));
+                cells.push(det_cell(b));
+            }
+            let row = Row::new(cells);
+            if i == app.selected { row.style(SEL) } else { row }
+        })
+        .collect();
+    let table = Table::new(rows, widths)
+        .header(Row::new(hdr).style(Style::new().add_modifier(Modifier::BOLD | Modifier::UNDERLINED)))
+        .column_spacing(1)
+        .block(block);
+    f.render_widget(table, area);
+}
+
+fn mac_suffix(mac: &str, n: usize) -> String {
+    let c: Vec<char> = mac.chars().collect();
+    c[c.len().saturating_sub(n)..].iter().collect()
+}
+
+fn focus(f: &mut Frame, area: Rect, app: &App) {
+    let Some(b) = app.selected_blimp() else {
+        let block = Block::new().borders(Borders::TOP).title(" no blimp yet ").border_style(DIM);
+        f.render_widget(Paragraph::new("waiting for the station's first snapshot…").block(block), area);
+        return;
+    };
+    let mut title = vec![Span::styled(format!(" {} ", b.label()), Style::new().bold())];
+    title.push(Span::styled(format!("{} ", b.mac), DIM));
+    let held_by_me = app.manual.as_ref().filter(|m| m.mac == b.mac);
+    if let Some(m) = held_by_me {
+        let st = if b.lease.as_ref().is_some_and(|l| l.confirmed) { OK } else { WARN };
+        let s = app.steps;
+        title.push(Span::styled(
+            format!(
+                "MANUAL h_sp {:.2} m (±{:.2}) yaw_sp {:.0}° (±{:.0}°) thrust {:+.2} (±{:.2}) ",
+                m.height,
+                s.height,
+                m.yaw.to_degrees(),
+                s.yaw.to_degrees(),
+                m.forward,
+                s.thrust
+            ),
+            st.bold(),
+        ));
+    } else if let Some(l) = &b.lease {
+        title.push(Span::styled(format!("held in Manual by {} ", l.holder), Style::new().fg(Color::Magenta)));
+    }
+    let block = Block::new().borders(Borders::TOP).title(Line::from(title)).border_style(DIM);
+    let inner = block.inner(area);
+    f.render_widget(block, area);
+    let cam_w = if inner.width >= 60 { 23 } else { 0 };
+    let [left, cam] = Layout::horizontal([Constraint::Min(10), Constraint::Length(cam_w)]).areas(inner);
+    if cam_w > 0 {
+        camera(f, cam, b);
+    }
+    let ev_h = if left.height >= 14 { 4 } else { 0 };
+    let [text, charts, evs] =
+        Layout::vertical([Constraint::Length(1), Constraint::Min(2), Constraint::Length(ev_h)]).areas(left);
+    let t = b.telemetry.as_ref();
+    let line = match t {
+        Some(t) => {
+            let act: Vec<String> = t
+                .actuators
+                .iter()
+                .enumerate()
+                .map(|(i, a)| if i < 2 { format!("{a:.2}") } else { format!("{a:.0}°") })
+                .collect();
+            format!(
+                "h {:.2}→{:.2} m  yaw {:.0}°→{:.0}°  fwd {:+.2}  act {}",
+                t.height,
+                t.height_sp,
+                t.yaw.to_degrees(),
+                t.yaw_sp.to_degrees(),
+                t.forward,
+                act.join(" ")
+            )
+        }
+        None => "no telemetry yet".into(),
+    };
+    f.render_widget(Paragraph::new(line), text);
+    let n_charts = if charts.height >= 9 { 3 } else { 2 };
+    let cs = Layout::vertical(vec![Constraint::Ratio(1, n_charts); n_charts as usize]).split(charts);
+    let pts = &app.series;
+    let t1 = pts.back().map(|p| p.t_ms).unwrap_or(0) as f64 / 1000.0;
+    let t0 = t1 - app.window_ms as f64 / 1000.0;
+    let get = |g: fn(&SeriesPoint) -> f64| -> Vec<(f64, f64)> {
+        pts.iter().map(|p| (p.t_ms as f64 / 1000.0, g(p))).collect()
+    };
+    let h = get(|p| f64::from(p.height));
+    let hsp = get(|p| f64::from(p.height_sp));
+    chart(f, cs[0], "height m", &[(&h, Color::Cyan), (&hsp, Color::DarkGray)], t0, t1);
+    let y = get(|p| f64::from(p.yaw.to_degrees()));
+    let ysp = get(|p| f64::from(p.yaw_sp.to_degrees()));
+    chart(f, cs[1], "yaw °", &[(&y, Color::Yellow), (&ysp, Color::DarkGray)], t0, t1);
+    if n_charts == 3 {
+        let m1 = get(|p| f64::from(p.actuators[0]));
+        let m2 = get(|p| f64::from(p.actuators[1]));
+        let fw = get(|p| f64::from(p.forward));
+        chart(f, cs[2], "motors, fwd", &[(&m1, Color::Green), (&m2, Color::LightGreen), (&fw, Color::Magenta)], t0, t1);
+    }
+    if ev_h > 0 {
+        let label = b.label();
+        let lines: Vec<Line> = app
+            .events
+            .iter()
+            .rev()
+            .filter(|e| e.blimp.as_deref() == Some(label))
+            .take(ev_h as usize)
+            .map(event_line)
+            .collect();
+        f.render_widget(Paragraph::new(lines).block(Block::new().borders(Borders::TOP).title(" its events ").border_style(DIM)), evs);
+    }
+}
+
+fn chart(f: &mut Frame, area: Rect, name: &str, series: &[(&Vec<(f64, f64)>, Color)], t0: f64, t1: f64) {
+    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+    for (s, _) in series {
+        for &(_, v) in s.iter() {
+            lo = lo.min(v);
+            hi = hi.max(v);
+        }
+    }
+    if !lo.is_finite() {
+        lo = 0.0;
+        hi = 1.0;
+    }
+    if hi - lo < 1e-3 {
+        hi = lo + 1.0;
+    }
+    let datasets: Vec<Dataset> = series
+        .iter()
+        .map(|(s, c)| {
+            Dataset::default()
+                .marker(Marker::Braille)
+                .graph_type(GraphType::Line)
+                .style(Style::new().fg(*c))
+                .data(s)
+        })
+        .collect();
+    let [label, plot] = Layout::horizontal([Constraint::Length(12), Constraint::Min(4)]).areas(area);
+    let lines = vec![
+        Line::from(Span::styled(name.to_string(), Style::new().bold())),
+        Line::from(Span::styled(format!("{hi:.1}…{lo:.1}"), DIM)),
+    ];
+    f.render_widget(Paragraph::new(lines), label);
+    let c = Chart::new(datasets)
+        .x_axis(Axis::default().bounds([t0, t1]))
+        .y_axis(Axis::default().bounds([lo, hi]))
+        .legend_position(None);
+    f.render_widget(c, plot);
+}
+
+fn camera(f: &mut Frame, area: Rect, b: &BlimpView) {
+    let Some(c) = &b.camera else {
+        f.render_widget(Paragraph::new("no camera").style(DIM), area);
+        return;
+    };
+    let title = match &c.detection {
+        Some(d) => format!(" {} {}×{} ", short(d, 9), c.rows, c.cols),
+        None => format!(" camera {}×{} ", c.rows, c.cols),
+    };
+    let block = Block::bordered().title(title).border_style(DIM);
+    let inner = block.inner(area);
+    f.render_widget(block, area);
+    let (rows, cols) = (usize::from(c.rows), usize::from(c.cols));
+    let mut grid = vec![vec![false; cols]; rows];
+    for [r, col] in &c.cells {
+        if let Some(x) = grid.get_mut(usize::from(*r)).and_then(|row| row.get_mut(usize::from(*col))) {
+            *x = true;
+        }
+    }
+    let centre = c.centre.map(|[r, col]| (r.max(0.0) as usize, col.max(0.0) as usize));
+    let mut lines = Vec::new();
+    for pair in 0..rows.div_ceil(2).min(usize::from(inner.height)) {
+        let mut spans = Vec::new();
+        for col in 0..cols.min(usize::from(inner.width)) {
+            let top = grid[pair * 2][col];
+            let bot = grid.get(pair * 2 + 1).is_some_and(|r| r[col]);
+            let is_centre = centre.is_some_and(|(r, cc)| cc == col && r / 2 == pair);
+            if is_centre {
+                spans.push(Span::styled("+", Style::new().fg(Color::Red).bold()));
+                continue;
+            }
+            let ch = match (top, bot) {
+                (true, true) => "█",
+                (true, false) => "▀",
+                (false, true) => "▄",
+                (false, false) => "·",
+            };
+            spans.push(Span::styled(ch, if top || bot { Style::new().fg(Color::LightYellow) } else { DIM }));
+        }
+        lines.push(Line::from(spans));
+    }
+    f.render_widget(Paragraph::new(lines), inner);
+}
+
+fn params(f: &mut Frame, area: Rect, app: &App) {
+    let label = app.selected_blimp().map(|b| b.label().to_string()).unwrap_or_default();
+    let mut title = format!(" parameters · {label} ");
+    if !app.staged.is_empty() {
+        title.push_str(&format!("· {} staged (c commits) ", app.staged.len()));
+    }
+    let block = Block::new().borders(Borders::TOP).title(title).border_style(DIM);
+    let rows = app.param_rows();
+    if rows.is_empty() {
+        f.render_widget(Paragraph::new("reading the parameter table…").style(DIM).block(block), area);
+        return;
+    }
+    let loaded = app.params.is_some();
+    let inner_h = area.height.saturating_sub(2) as usize;
+    let offset = if app.param_cursor < inner_h { 0 } else { app.param_cursor + 1 - inner_h };
+    let show = |v: &Option<serde_json::Value>| v.as_ref().map(value_text).unwrap_or_else(|| if loaded { "—".into() } else { "…".into() });
+    let body: Vec<Row> = rows
+        .iter()
+        .enumerate()
+        .skip(offset)
+        .take(inner_h)
+        .map(|(i, r)| {
+            let range = match (&r.min, &r.max) {
+                (Some(a), Some(b)) => format!("{}…{}", value_text(a), value_text(b)),
+                _ => String::new(),
+            };
+            let staged = r.staged.as_ref().map(value_text).unwrap_or_default();
+            let drift = r.drift();
+            let row = Row::new(vec![
+                Cell::from(r.name.clone()),
+                Cell::from(show(&r.active)),
+                Cell::from(Span::styled(staged, WARN.bold())),
+                Cell::from(value_text(&r.default)),
+                Cell::from(show(&r.stored)),
+                Cell::from(Span::styled(drift, if drift.is_empty() { Style::new() } else { WARN })),
+                Cell::from(Span::styled(range, DIM)),
+                Cell::from(Span::styled(r.unit.clone(), DIM)),
+            ]);
+            if i == app.param_cursor { row.style(SEL) } else { row }
+        })
+        .collect();
+    let widths = [
+        Constraint::Length(15),
+        Constraint::Length(8),
+        Constraint::Length(8),
+        Constraint::Length(8),
+        Constraint::Length(8),
+        Constraint::Length(6),
+        Constraint::Length(12),
+        Constraint::Length(4),
+    ];
+    let table = Table::new(body, widths)
+        .header(
+            Row::new(["name", "value", "staged", "default", "stored", "drift", "range", "unit"])
+                .style(Style::new().add_modifier(Modifier::BOLD | Modifier::UNDERLINED)),
+        )
+        .block(block);
+    f.render_widget(table, area);
+}
+
+fn event_line(e: &Event) -> Line<'static> {
+    let st = match e.level.as_str() {
+        "error" => BAD,
+        "warn" => WARN,
+        _ => Style::new(),
+    };
+    Line::from(vec![
+        Span::styled(format!("{} ", station_time(e.t_ms)), DIM),
+        Span::styled(format!("{:<5} ", e.level), st),
+        Span::raw(e.message.clone()),
+    ])
+}
+
+fn event_log(f: &mut Frame, area: Rect, app: &App) {
+    let block = Block::new().borders(Borders::TOP).title(" events ").border_style(DIM);
+    let n = area.height.saturating_sub(1) as usize;
+    let sel = app.selected_blimp().map(|b| b.label().to_string());
+    let mut lines: Vec<Line> = app
+        .events
+        .iter()
+        .rev()
+        .take(n)
+        .map(|e| {
+            let l = event_line(e);
+            if e.blimp.is_some() && e.blimp == sel { l.patch_style(Modifier::BOLD) } else { l }
+        })
+        .collect();
+    lines.reverse();
+    f.render_widget(Paragraph::new(lines).block(block), area);
+}
+
+fn footer(f: &mut Frame, area: Rect, app: &App) {
+    if !app.digits.is_empty() {
+        let t = format!(" select blimp #{}_  (Enter selects, Esc cancels)", app.digits);
+        f.render_widget(Paragraph::new(t).style(Style::new().bold()), area);
+        return;
+    }
+    if let Some(s) = app.current_status() {
+        let st = match s.level {
+            Level::Ok => OK,
+            Level::Info => Style::new(),
+            Level::Warn => WARN,
+            Level::Error => BAD.bold(),
+        };
+        f.render_widget(Paragraph::new(format!(" {}", s.text)).style(st), area);
+        return;
+    }
+    let line = if !app.can_transmit() {
+        Line::from(vec![
+            Span::raw(" ?:help Tab:params q:quit  "),
+            Span::styled("m a s L E R P: unavailable (replay)", DIM.add_modifier(Modifier::CROSSED_OUT)),
+        ])
+    } else if app.manual.is_some() {
+        Line::from(" +/-:height ←/→:yaw f/b:thrust Space:zero a:auto s:stop E:E-STOP ?:help")
+    } else if app.pane == Pane::Params {
+        Line::from(" ↑↓:param Enter:edit ⌫:unstage c:commit r:re-read t:mark P:push Tab:swarm ?")
+    } else {
+        Line::from(" ?:help m:manual a:auto s:stop L:land all E:E-STOP Tab:params t:mark q:quit")
+    };
+    f.render_widget(Paragraph::new(line), area);
+}
+
+fn popup(f: &mut Frame, area: Rect, w: u16, h: u16, title: &str, style: Style) -> Rect {
+    let r = area.centered(Constraint::Length(w.min(area.width)), Constraint::Length(h.min(area.height)));
+    f.render_widget(Clear, r);
+    let block = Block::bordered().title(format!(" {title} ")).border_style(style);
+    let inner = block.inner(r);
+    f.render_widget(block, r);
+    inner
+}
+
+fn modal(f: &mut Frame, area: Rect, app: &App, m: &Modal) {
+    match m {
+        Modal::Help => {
+            let inner = popup(f, area, 62, HELP.len() as u16 + 3, "keys (any key closes)", Style::new().fg(Color::Cyan));
+            let mut lines: Vec<Line> = HELP
+                .iter()
+                .map(|(k, d)| Line::from(vec![Span::styled(format!("{k:>12}  "), Style::new().bold()), Span::raw(*d)]))
+                .collect();
+            let s = app.steps;
+            lines.push(Line::from(Span::styled(
+                format!("steps: height {:.2} m, yaw {:.0}°, thrust {:.2}", s.height, s.yaw.to_degrees(), s.thrust),
+                DIM,
+            )));
+            f.render_widget(Paragraph::new(lines), inner);
+        }
+        Modal::ConfirmQuit { label } => {
+            let inner = popup(f, area, 56, 5, "quit?", WARN);
+            let t = vec![
+                Line::from(format!("This console holds {label} in Manual.")),
+                Line::from("Hand it back to autonomy and quit?"),
+                Line::from(Span::styled("y / Enter: yes    n / Esc: stay", Style::new().bold())),
+            ];
+            f.render_widget(Paragraph::new(t), inner);
+        }
+        Modal::ConfirmEstopRelease => {
+            let inner = popup(f, area, 58, 5, "release the e-stop?", BAD);
+            let t = vec![
+                Line::from("Release the e-stop on every blimp?"),
+                Line::from("They stay disarmed until commanded again."),
+                Line::from(Span::styled("y / Enter: release    n / Esc: keep stopped", Style::new().bold())),
+            ];
+            f.render_widget(Paragraph::new(t), inner);
+        }
+        Modal::EstopGrid => estop_grid(f, area, app),
+        Modal::ConfirmCommit => {
+            let rows = app.param_rows();
+            let label = app.selected_blimp().map(|b| b.label().to_string()).unwrap_or_default();
+            let mut t: Vec<Line> = app
+                .staged
+                .iter()
+                .map(|(k, v)| {
+                    let old = rows.iter().find(|r| &r.name == k).and_then(|r| r.active.as_ref()).map(value_text).unwrap_or_else(|| "?".into());
+                    Line::from(format!("  {k:<15} {old} → {}", value_text(v)))
+                })
+                .collect();
+            t.push(Line::from(""));
+            t.push(Line::from(Span::styled(
+                format!("Set, verify and commit to flash on {label}?  y / n"),
+                Style::new().bold(),
+            )));
+            let inner = popup(f, area, 60, t.len() as u16 + 2, "commit parameters", WARN);
+            f.render_widget(Paragraph::new(t), inner);
+        }
+        Modal::EditParam { name, buffer, error } => {
+            let info = app.param_info.iter().find(|p| &p.name == name);
+            let desc = info
+                .map(|i| {
+                    let range = match (&i.min, &i.max) {
+                        (Some(a), Some(b)) => format!(", {}…{}", value_text(a), value_text(b)),
+                        _ => String::new(),
+                    };
+                    format!("{} ({}{range}, default {}) {}", i.name, i.ty, value_text(&i.default), i.doc)
+                })
+                .unwrap_or_else(|| name.clone());
+            let mut t = vec![Line::from(desc), Line::from(vec![Span::raw("> "), Span::styled(format!("{buffer}▏"), Style::new().bold())])];
+            match error {
+                Some(e) => t.push(Line::from(Span::styled(e.clone(), BAD))),
+                None => t.push(Line::from(Span::styled("Enter stages (acts in RAM after commit), Esc cancels", DIM))),
+            }
+            let inner = popup(f, area, 64, 5, "edit parameter", Style::new().fg(Color::Cyan));
+            f.render_widget(Paragraph::new(t), inner);
+        }
+        Modal::PushPath { buffer, error } => {
+            let targets = app.push_targets();
+            let names: Vec<&str> = targets.iter().map(|(_, l)| l.as_str()).collect();
+            let mut t = vec![
+                Line::from(format!("Push a profile to {} blimp(s): {}", names.len(), short(&names.join(", "), 40))),
+                Line::from(vec![Span::raw("file> "), Span::styled(format!("{buffer}▏"), Style::new().bold())]),
+            ];
+            match error {
+                Some(e) => t.push(Line::from(Span::styled(e.clone(), BAD))),
+                None => t.push(Line::from(Span::styled("set, verify, commit, confirm per blimp · Enter pushes", DIM))),
+            }
+            let inner = popup(f, area, 70, 5, "push profile", Style::new().fg(Color::Cyan));
+            f.render_widget(Paragraph::new(t), inner);
+        }
+        Modal::PushResults => push_results(f, area, app),
+    }
+}
+
+fn push_results(f: &mut Frame, area: Rect, app: &App) {
+    let Some(job) = &app.push else { return };
+    let total = job.targets.len().max(1);
+    let h = (job.targets.len() as u16 + 5).min(area.height);
+    let inner = popup(f, area, 76, h, &format!("{} (any key closes)", short(&job.what, 40)), Style::new().fg(Color::Cyan));
+    let [g, list] = Layout::vertical([Constraint::Length(1), Constraint::Min(1)]).areas(inner);
+    let done = if job.report.is_some() { total } else { job.done.min(total) };
+    let label = match (&job.report, &job.error) {
+        (Some(r), _) if r.all_ok() => format!("{done}/{total} done · all ok"),
+        (Some(_), _) => format!("{done}/{total} done · some failed"),
+        (None, Some(e)) => format!("failed: {}", short(e, 50)),
+        (None, None) => format!("{done}/{total} in progress"),
+    };
+    let style = match (&job.report, &job.error) {
+        (Some(r), _) if r.all_ok() => OK,
+        (None, None) => Style::new().fg(Color::Cyan),
+        _ => BAD,
+    };
+    f.render_widget(Gauge::default().ratio(done as f64 / total as f64).label(label).gauge_style(style), g);
+    let mut lines = Vec::new();
+    for t in &job.targets {
+        let r = job.report.as_ref().and_then(|r| r.results.iter().find(|x| &x.blimp == t));
+        let line = match r {
+            Some(r) => {
+                let (txt, st) = match r.outcome {
+                    Outcome::Committed => ("committed", OK),
+                    Outcome::Applied => ("applied", OK),
+                    Outcome::NotCommitted => ("not committed", WARN),
+                    Outcome::Failed => ("FAILED", BAD),
+                };
+                Line::from(vec![
+                    Span::raw(format!("{:<10} ", short(t, 10))),
+                    Span::styled(format!("{txt:<13} "), st.bold()),
+                    Span::styled(
+                        format!(
+                            "at {} · {} tries · {} ms {}",
+                            r.stage,
+                            r.attempts,
+                            r.elapsed_ms,
+                            r.reason.clone().unwrap_or_default()
+                        ),
+                        DIM,
+                    ),
+                ])
+            }
+            None => {
+                let stage = job.stages.get(t).cloned().unwrap_or_else(|| "queued".into());
+                Line::from(vec![Span::raw(format!("{:<10} ", short(t, 10))), Span::styled(stage, WARN)])
+            }
+        };
+        lines.push(line);
+    }
+    f.render_widget(Paragraph::new(lines), list);
+}
+
+fn estop_grid(f: &mut Frame, area: Rect, app: &App) {
+    let blimps = &app.snapshot.blimps;
+    let cell_w = 14u16;
+    let w = area.width.saturating_sub(4).min(cell_w * 8 + 2);
+    let per_row = ((w.saturating_sub(2)) / cell_w).max(1) as usize;
+    let grid_rows = blimps.len().div_ceil(per_row) as u16;
+    let h = (grid_rows + 4).min(area.height);
+    let inner = popup(f, area, w, h, "E-STOP ALL", BAD.bold());
+    let confirmed = blimps.iter().filter(|b| b.estop == "confirmed").count();
+    let unreachable = blimps.iter().filter(|b| b.estop == "unreachable").count();
+    let pending = blimps.len() - confirmed - unreachable;
+    let mut head = format!("{confirmed} confirmed · {pending} waiting · {unreachable} unreachable");
+    if let Some(r) = &app.estop_report {
+        head.push_str(&format!(" · burst {} frames", r.burst));
+    } else if app.estop_pending {
+        head.push_str(" · sending…");
+    }
+    let mut lines = vec![Line::from(Span::styled(head, Style::new().bold()))];
+    for chunk in blimps.chunks(per_row) {
+        let spans: Vec<Span> = chunk
+            .iter()
+            .map(|b| {
+                let reported = app.estop_report.as_ref();
+                let unreach = b.estop == "unreachable"
+                    || reported.is_some_and(|r| r.unreachable.iter().any(|u| u == b.label()));
+                let ok = b.estop == "confirmed" || reported.is_some_and(|r| r.confirmed.iter().any(|u| u == b.label()));
+                let (mark, st) = if ok {
+                    ("✓", Style::new().bg(Color::Green).fg(Color::Black))
+                } else if unreach {
+                    ("✗", Style::new().bg(Color::Red).fg(Color::White).bold())
+                } else {
+                    ("…", Style::new().bg(Color::Yellow).fg(Color::Black))
+                };
+                Span::styled(format!("{:<11}{mark} ", short(b.label(), 11)), st)
+            })
+            .flat_map(|s| [s, Span::raw(" ")])
+            .collect();
+        lines.push(Line::from(spans));
+    }
+    lines.push(Line::from(Span::styled("R: release (asks) · any other key hides this grid", DIM)));
+    f.render_widget(Paragraph::new(lines), inner);
+}
