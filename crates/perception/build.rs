@@ -29,6 +29,7 @@ const M: [[f64; 3]; 3] = [
 ];
 const WHITE: [f64; 3] = [0.95047, 1.0, 1.08883];
 
+#[allow(clippy::needless_range_loop)]
 fn lab(r: u8, g: u8, b: u8) -> [f64; 3] {
     let lin = [
         srgb_to_linear(f64::from(r) / 255.0),
@@ -40,9 +41,14 @@ fn lab(r: u8, g: u8, b: u8) -> [f64; 3] {
         let v = M[i][0] * lin[0] + M[i][1] * lin[1] + M[i][2] * lin[2];
         f[i] = lab_f(v / WHITE[i]);
     }
-    [116.0 * f[1] - 16.0, 500.0 * (f[0] - f[1]), 200.0 * (f[1] - f[2])]
+    [
+        116.0 * f[1] - 16.0,
+        500.0 * (f[0] - f[1]),
+        200.0 * (f[1] - f[2]),
+    ]
 }
 
+#[allow(clippy::needless_range_loop)]
 fn main() {
     println!("cargo:rerun-if-changed=build.rs");
     let out = PathBuf::from(std::env::var("OUT_DIR").expect("OUT_DIR set by cargo"));
@@ -67,28 +73,46 @@ fn main() {
 
     // Rust source for the small fixed-point tables.
     let mut src = Vec::new();
-    writeln!(src, "/// sRGB 8-bit code value -> linear light, Q16 (65535 = 1.0).").ok();
+    writeln!(
+        src,
+        "/// sRGB 8-bit code value -> linear light, Q16 (65535 = 1.0)."
+    )
+    .ok();
     write!(src, "pub(crate) const SRGB_TO_LINEAR_Q16: [u16; 256] = [").ok();
     for c in 0..256u32 {
         let v = (srgb_to_linear(f64::from(c) / 255.0) * 65535.0).round() as u32;
         write!(src, "{v},").ok();
     }
     writeln!(src, "];").ok();
-    writeln!(src, "/// CIE f(t) sampled at t = i/1024 for i in 0..=1024 (+1 guard), Q16.").ok();
+    writeln!(
+        src,
+        "/// CIE f(t) sampled at t = i/1024 for i in 0..=1024 (+1 guard), Q16."
+    )
+    .ok();
     write!(src, "pub(crate) const LAB_F_Q16: [u32; 1026] = [").ok();
     for i in 0..1026u32 {
         let v = (lab_f(f64::from(i) / 1024.0) * 65536.0).round() as u32;
         write!(src, "{v},").ok();
     }
     writeln!(src, "];").ok();
-    writeln!(src, "/// CIE f(t) sampled at t = i/16384 for i in 0..=16384, Q16 saturated at 65535.").ok();
-    write!(src, "pub(crate) const LAB_F_FINE_Q16: [u16; 16385] = [").ok();
+    writeln!(
+        src,
+        "/// CIE f(t) sampled at t = i/16384 for i in 0..=16384, Q16 saturated at 65535."
+    )
+    .ok();
+    write!(src, "pub(crate) static LAB_F_FINE_Q16: [u16; 16385] = [").ok();
     for i in 0..16385u32 {
-        let v = (lab_f(f64::from(i) / 16384.0) * 65536.0).round().min(65535.0) as u32;
+        let v = (lab_f(f64::from(i) / 16384.0) * 65536.0)
+            .round()
+            .min(65535.0) as u32;
         write!(src, "{v},").ok();
     }
     writeln!(src, "];").ok();
-    writeln!(src, "/// sRGB->XYZ matrix rows divided by the D65 white point, Q15.").ok();
+    writeln!(
+        src,
+        "/// sRGB->XYZ matrix rows divided by the D65 white point, Q15."
+    )
+    .ok();
     write!(src, "pub(crate) const XYZN_Q15: [[u32; 3]; 3] = [").ok();
     for i in 0..3 {
         write!(src, "[").ok();

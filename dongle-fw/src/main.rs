@@ -1,4 +1,5 @@
-//! mochi-dongle-fw — the ESP-NOW ↔ USB bridge firmware (ESP32-C3).
+//! mochi-dongle-fw — the ESP-NOW ↔ USB bridge firmware (ESP32-C3; ESP32-S3 with feature
+//! `esp32s3`).
 //!
 //! Thin by design: every decision the bridge makes (framing, peer cache, priority queues,
 //! send status, stats, `Hello`, reboot) lives in the host-tested `mochi-dongle` core. This
@@ -176,7 +177,10 @@ async fn main(spawner: Spawner) -> ! {
     esp_rtos::start(timg0.timer0, peripherals.FROM_CPU_INTR0);
 
     let mut wdt = TimerGroup::new(peripherals.TIMG1).wdt;
-    wdt.set_timeout(MwdtStage::Stage0, esp_hal::time::Duration::from_millis(1000));
+    wdt.set_timeout(
+        MwdtStage::Stage0,
+        esp_hal::time::Duration::from_millis(1000),
+    );
     wdt.set_stage_action(MwdtStage::Stage0, MwdtStageAction::ResetSystem);
     wdt.enable();
 
@@ -201,13 +205,20 @@ async fn main(spawner: Spawner) -> ! {
         let Ok(uart) = esp_hal::uart::Uart::new(peripherals.UART0, cfg) else {
             panic!("UART0 config rejected")
         };
-        uart.with_tx(peripherals.GPIO21)
-            .with_rx(peripherals.GPIO20)
-            .into_async()
-            .split()
+        // UART0's default pins: GPIO21/GPIO20 on the C3, GPIO43/GPIO44 on the S3.
+        #[cfg(feature = "esp32c3")]
+        let uart = uart.with_tx(peripherals.GPIO21).with_rx(peripherals.GPIO20);
+        #[cfg(feature = "esp32s3")]
+        let uart = uart.with_tx(peripherals.GPIO43).with_rx(peripherals.GPIO44);
+        uart.into_async().split()
     };
 
-    match (host_rx(hrx), host_tx(htx), radio_rx(receiver), radio_tx(manager, sender)) {
+    match (
+        host_rx(hrx),
+        host_tx(htx),
+        radio_rx(receiver),
+        radio_tx(manager, sender),
+    ) {
         (Ok(a), Ok(b), Ok(c), Ok(d)) => {
             spawner.spawn(a);
             spawner.spawn(b);

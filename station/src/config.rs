@@ -422,7 +422,17 @@ mac = "02:00:00:00:00:02"
         // The example shows the defaults.
         assert_eq!(c.timing, Timing::default());
         let text = std::fs::read_to_string(dir.join("station.example.toml")).unwrap();
-        for key in ["port", "baud", "socket", "roster", "key_file", "state_dir", "log_file", "log_filter", "reconnect_max_ms"] {
+        for key in [
+            "port",
+            "baud",
+            "socket",
+            "roster",
+            "key_file",
+            "state_dir",
+            "log_file",
+            "log_filter",
+            "reconnect_max_ms",
+        ] {
             assert!(text.contains(&format!("# {key} = ")), "{key} undocumented");
         }
         let r = Roster::load(&dir.join("swarm.toml")).unwrap();

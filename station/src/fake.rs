@@ -279,6 +279,9 @@ pub struct FakeSwarm {
     pub blimps: Arc<Mutex<Vec<FakeBlimp>>>,
     /// Unicast frames dropped on the air, fraction (each way).
     pub loss: Arc<Mutex<f64>>,
+    /// When set, the dongle reports here each Control frame it receives (MAC, time) — for
+    /// latency measurements.
+    pub controls_seen: Arc<Mutex<Option<mpsc::UnboundedSender<(Mac, std::time::Instant)>>>>,
     unplug: mpsc::Sender<()>,
 }
 
@@ -332,21 +335,23 @@ pub fn fake_dongle_factory(
     let loss = Arc::new(Mutex::new(0.0));
     let (unplug_tx, unplug_rx) = mpsc::channel(4);
     let unplug_rx = Arc::new(tokio::sync::Mutex::new(unplug_rx));
+    let seen = Arc::new(Mutex::new(None));
     let swarm = FakeSwarm {
         blimps: blimps.clone(),
         loss: loss.clone(),
+        controls_seen: seen.clone(),
         unplug: unplug_tx,
     };
     let make = move || {
         let (station_side, dongle_side) = tokio::io::duplex(1 << 16);
-        tokio::spawn(run_dongle(
-            dongle_side,
-            blimps.clone(),
-            loss.clone(),
-            key.clone(),
-            opts.clone(),
-            unplug_rx.clone(),
-        ));
+        let ctx = Ctx {
+            blimps: blimps.clone(),
+            loss: loss.clone(),
+            seen: seen.clone(),
+            key: key.clone(),
+            opts: opts.clone(),
+        };
+        tokio::spawn(run_dongle(dongle_side, ctx, unplug_rx.clone()));
         Some(station_side)
     };
     (make, swarm)
@@ -373,14 +378,26 @@ fn sealed(key: &Key, rx: &RadioRx) -> Option<DongleToHost> {
     })
 }
 
-async fn run_dongle(
-    stream: DuplexStream,
+struct Ctx {
     blimps: Arc<Mutex<Vec<FakeBlimp>>>,
     loss: Arc<Mutex<f64>>,
+    seen: Arc<Mutex<Option<mpsc::UnboundedSender<(Mac, std::time::Instant)>>>>,
     key: Key,
     opts: FakeOptions,
+}
+
+async fn run_dongle(
+    stream: DuplexStream,
+    ctx: Ctx,
     unplug: Arc<tokio::sync::Mutex<mpsc::Receiver<()>>>,
 ) {
+    let Ctx {
+        blimps,
+        loss,
+        seen,
+        key,
+        opts,
+    } = ctx;
     let mut link: FramedLink<DongleToHost, HostToDongle> = FramedLink::from_stream(stream);
     let start = tokio::time::Instant::now();
     let hello = Hello {
@@ -422,6 +439,12 @@ async fn run_dongle(
                         outgoing.push(DongleToHost::SendStatus { seq: req.seq, status });
                         if delivered
                             && let Ok((h, body)) = open(&key, &req.payload) {
+                                if let (Body::Control(_), Dest::Unicast(m)) = (&body, req.dst)
+                                    && let Ok(g) = seen.lock()
+                                    && let Some(tx) = g.as_ref()
+                                {
+                                    let _ = tx.send((m, std::time::Instant::now()));
+                                }
                                 let answers: Vec<RadioRx> = match blimps.lock() {
                                     Ok(mut bs) => bs.iter_mut().flat_map(|b| b.receive(req.dst, &h, &body)).collect(),
                                     Err(_) => vec![],

@@ -11,7 +11,7 @@ use std::path::PathBuf;
 use std::time::Duration;
 
 use mochi_link::{DongleLink, Incoming, LinkError};
-use mochi_proto::auth::{Key, OpenError, TxCounter, open_checked, peek_header, seal};
+use mochi_proto::auth::{Key, OpenError, ReplayWindow, TxCounter, open_checked, peek_header, seal};
 use mochi_proto::ids::{Mac, STATION_ID, SwarmId};
 use mochi_proto::radio::{Header, MAX_RADIO_FRAME};
 use mochi_proto::serial::{DongleToHost, HostToDongle, Payload, SendRequest};
@@ -56,7 +56,7 @@ pub struct NativeLink {
     key: Key,
     swarm: SwarmId,
     counter: TxCounter,
-    windows: HashMap<Mac, mochi_proto::auth::ReplayWindow>,
+    windows: HashMap<Mac, ReplayWindow>,
     pinned: BTreeSet<Mac>,
     opts: NativeOptions,
 }
@@ -153,26 +153,7 @@ impl NativeLink {
     }
 
     fn open_rx(&mut self, src: Mac, rssi: i8, payload: &[u8]) -> Result<RadioRx, Reject> {
-        let h = peek_header(payload).map_err(|e| match e {
-            OpenError::Version(_) => Reject::Version,
-            _ => Reject::Malformed,
-        })?;
-        if h.swarm != self.swarm {
-            return Err(Reject::OtherSwarm);
-        }
-        let w = self.windows.entry(src).or_default();
-        match open_checked(&self.key, payload, w) {
-            Ok((header, body)) => Ok(RadioRx {
-                mac: src,
-                rssi,
-                header,
-                body,
-            }),
-            Err(OpenError::BadTag) => Err(Reject::BadTag),
-            Err(OpenError::Replayed(_)) => Err(Reject::Replay),
-            Err(OpenError::Version(_)) => Err(Reject::Version),
-            Err(_) => Err(Reject::Malformed),
-        }
+        open_frame(&self.key, self.swarm, &mut self.windows, src, rssi, payload)
     }
 
     async fn run_loop(mut self: Box<Self>, mut io: LinkIo) {
@@ -356,6 +337,38 @@ impl NativeLink {
                 }
             }
         }
+    }
+}
+
+/// Authenticate and decode one received radio frame as the driver does: version and swarm
+/// checks, tag, replay window of the sender, body.
+pub fn open_frame(
+    key: &Key,
+    swarm: SwarmId,
+    windows: &mut HashMap<Mac, ReplayWindow>,
+    src: Mac,
+    rssi: i8,
+    payload: &[u8],
+) -> Result<RadioRx, Reject> {
+    let h = peek_header(payload).map_err(|e| match e {
+        OpenError::Version(_) => Reject::Version,
+        _ => Reject::Malformed,
+    })?;
+    if h.swarm != swarm {
+        return Err(Reject::OtherSwarm);
+    }
+    let w = windows.entry(src).or_default();
+    match open_checked(key, payload, w) {
+        Ok((header, body)) => Ok(RadioRx {
+            mac: src,
+            rssi,
+            header,
+            body,
+        }),
+        Err(OpenError::BadTag) => Err(Reject::BadTag),
+        Err(OpenError::Replayed(_)) => Err(Reject::Replay),
+        Err(OpenError::Version(_)) => Err(Reject::Version),
+        Err(_) => Err(Reject::Malformed),
     }
 }
 

@@ -687,10 +687,13 @@ impl SwarmState {
             }
             Inbound::Up { link, hello, name } => {
                 if let Some(l) = self.links.get_mut(link) {
+                    // A Hello while up is the dongle rebooting behind the same stream.
+                    if l.state != "up" {
+                        l.connects += 1;
+                    }
                     l.state = "up";
                     l.error = None;
                     l.hello = Some(hello);
-                    l.connects += 1;
                     l.name = name;
                 }
                 self.event(

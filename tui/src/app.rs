@@ -50,12 +50,12 @@ impl StationMsg {
             notify::SNAPSHOT => serde_json::from_value(n.params.get("snapshot")?.clone())
                 .ok()
                 .map(|s| StationMsg::Snapshot(Box::new(s))),
-            notify::EVENT => {
-                serde_json::from_value(n.params.get("event")?.clone()).ok().map(StationMsg::Event)
-            }
-            notify::PARAM_PROGRESS => {
-                serde_json::from_value(n.params.clone()).ok().map(StationMsg::Progress)
-            }
+            notify::EVENT => serde_json::from_value(n.params.get("event")?.clone())
+                .ok()
+                .map(StationMsg::Event),
+            notify::PARAM_PROGRESS => serde_json::from_value(n.params.clone())
+                .ok()
+                .map(StationMsg::Progress),
             _ => None,
         }
     }
@@ -114,7 +114,10 @@ impl Modal {
     }
     /// A yes/no question.
     pub fn is_confirm(&self) -> bool {
-        matches!(self, Modal::ConfirmQuit { .. } | Modal::ConfirmEstopRelease | Modal::ConfirmCommit)
+        matches!(
+            self,
+            Modal::ConfirmQuit { .. } | Modal::ConfirmEstopRelease | Modal::ConfirmCommit
+        )
     }
 }
 
@@ -155,7 +158,11 @@ pub struct Steps {
 
 impl Default for Steps {
     fn default() -> Self {
-        Steps { height: 0.1, yaw: 10f32.to_radians(), thrust: 0.1 }
+        Steps {
+            height: 0.1,
+            yaw: 10f32.to_radians(),
+            thrust: 0.1,
+        }
     }
 }
 
@@ -176,6 +183,8 @@ pub struct Manual {
     pub aux: f32,
     /// `manual.take` answered (true: the blimp confirmed).
     pub granted: bool,
+    /// A snapshot has shown this console's lease on the blimp.
+    pub seen: bool,
     /// Last input sent, console ms.
     pub sent_ms: u64,
 }
@@ -221,7 +230,10 @@ pub struct ReplayControl {
 
 impl Default for ReplayControl {
     fn default() -> Self {
-        ReplayControl { paused: false, speed: 1.0 }
+        ReplayControl {
+            paused: false,
+            speed: 1.0,
+        }
     }
 }
 
@@ -336,7 +348,10 @@ impl App {
 
     /// This console's name as the station knows it.
     pub fn me(&self) -> Option<&str> {
-        self.info.as_ref().map(|i| i.client.as_str()).filter(|c| !c.is_empty())
+        self.info
+            .as_ref()
+            .map(|i| i.client.as_str())
+            .filter(|c| !c.is_empty())
     }
 
     /// The lease on `b` is this console's.
@@ -350,7 +365,8 @@ impl App {
 
     /// The station's link can transmit (false for a replay).
     pub fn can_transmit(&self) -> bool {
-        self.snapshot.links.is_empty() || self.snapshot.links.iter().any(|l| l.capabilities.transmit)
+        self.snapshot.links.is_empty()
+            || self.snapshot.links.iter().any(|l| l.capabilities.transmit)
     }
 
     /// The station serves a replay.
@@ -361,12 +377,18 @@ impl App {
     }
 
     fn set_status(&mut self, level: Level, text: impl Into<String>) {
-        self.status = Some(Status { text: text.into(), level, at_ms: self.now_ms });
+        self.status = Some(Status {
+            text: text.into(),
+            level,
+            at_ms: self.now_ms,
+        });
     }
 
     /// The status line, if still fresh.
     pub fn current_status(&self) -> Option<&Status> {
-        self.status.as_ref().filter(|s| self.now_ms.saturating_sub(s.at_ms) < STATUS_MS)
+        self.status
+            .as_ref()
+            .filter(|s| self.now_ms.saturating_sub(s.at_ms) < STATUS_MS)
     }
 
     fn unavailable(&mut self, what: &str) -> Vec<Request> {
@@ -388,7 +410,9 @@ impl App {
         match action {
             Action::Quit => {
                 if let Some(m) = &self.manual {
-                    self.modal = Some(Modal::ConfirmQuit { label: m.label.clone() });
+                    self.modal = Some(Modal::ConfirmQuit {
+                        label: m.label.clone(),
+                    });
                 } else {
                     self.quit = true;
                 }
@@ -408,11 +432,19 @@ impl App {
                     Pane::Swarm => Pane::Params,
                     Pane::Params => Pane::Swarm,
                 };
-                if self.pane == Pane::Params { self.params_needed() } else { Vec::new() }
+                if self.pane == Pane::Params {
+                    self.params_needed()
+                } else {
+                    Vec::new()
+                }
             }
             Action::SelectNext => {
                 let n = self.snapshot.blimps.len();
-                let to = if n == 0 { 0 } else { (self.selected + 1).min(n - 1) };
+                let to = if n == 0 {
+                    0
+                } else {
+                    (self.selected + 1).min(n - 1)
+                };
                 self.select(to)
             }
             Action::SelectPrev => self.select(self.selected.saturating_sub(1)),
@@ -438,7 +470,9 @@ impl App {
                 if !self.can_transmit() {
                     return self.unavailable("stop");
                 }
-                let Some(b) = self.selected_blimp() else { return Vec::new() };
+                let Some(b) = self.selected_blimp() else {
+                    return Vec::new();
+                };
                 let (mac, label) = (b.mac.clone(), b.label().to_string());
                 if self.manual.as_ref().is_some_and(|m| m.mac == mac) {
                     self.manual = None;
@@ -490,7 +524,11 @@ impl App {
             Action::ParamEdit => {
                 if let Some(row) = self.param_rows().get(self.param_cursor) {
                     let buffer = row.shown().map(value_text).unwrap_or_default();
-                    self.modal = Some(Modal::EditParam { name: row.name.clone(), buffer, error: None });
+                    self.modal = Some(Modal::EditParam {
+                        name: row.name.clone(),
+                        buffer,
+                        error: None,
+                    });
                 }
                 Vec::new()
             }
@@ -520,7 +558,10 @@ impl App {
                 if !self.can_transmit() {
                     return self.unavailable("push");
                 }
-                self.modal = Some(Modal::PushPath { buffer: self.profile_dir.clone(), error: None });
+                self.modal = Some(Modal::PushPath {
+                    buffer: self.profile_dir.clone(),
+                    error: None,
+                });
                 Vec::new()
             }
             Action::ReplayPause => {
@@ -529,23 +570,32 @@ impl App {
                     return Vec::new();
                 }
                 self.replay.paused = !self.replay.paused;
-                vec![Request::ReplayPause { paused: self.replay.paused }]
+                vec![Request::ReplayPause {
+                    paused: self.replay.paused,
+                }]
             }
             Action::ReplaySpeed(d) => {
                 if !self.is_replay() {
                     return Vec::new();
                 }
-                let i = SPEEDS.iter().position(|s| *s >= self.replay.speed).unwrap_or(3);
+                let i = SPEEDS
+                    .iter()
+                    .position(|s| *s >= self.replay.speed)
+                    .unwrap_or(3);
                 let j = (i as isize + isize::from(d)).clamp(0, SPEEDS.len() as isize - 1) as usize;
                 self.replay.speed = SPEEDS[j];
-                vec![Request::ReplaySpeed { speed: self.replay.speed }]
+                vec![Request::ReplaySpeed {
+                    speed: self.replay.speed,
+                }]
             }
             Action::ReplaySeek(d) => {
                 if !self.is_replay() {
                     return Vec::new();
                 }
                 let t = self.snapshot.t_ms as i64 + i64::from(d) * 10_000;
-                vec![Request::ReplaySeek { t_ms: t.max(0) as u64 }]
+                vec![Request::ReplaySeek {
+                    t_ms: t.max(0) as u64,
+                }]
             }
         }
     }
@@ -569,7 +619,10 @@ impl App {
                 self.modal = None;
                 self.quit = true;
                 match self.manual.take() {
-                    Some(m) => vec![Request::Release { blimp: m.mac, mode: "auto".into() }],
+                    Some(m) => vec![Request::Release {
+                        blimp: m.mac,
+                        mode: "auto".into(),
+                    }],
                     None => Vec::new(),
                 }
             }
@@ -580,7 +633,9 @@ impl App {
             }
             (Modal::ConfirmCommit, Action::Confirm) => {
                 self.modal = Some(Modal::PushResults);
-                let Some(b) = self.selected_blimp() else { return Vec::new() };
+                let Some(b) = self.selected_blimp() else {
+                    return Vec::new();
+                };
                 let (mac, label) = (b.mac.clone(), b.label().to_string());
                 let values: serde_json::Map<String, Value> =
                     std::mem::take(&mut self.staged).into_iter().collect();
@@ -589,27 +644,58 @@ impl App {
                     targets: vec![label],
                     ..Default::default()
                 });
-                vec![Request::ParamSet { blimp: mac, values, commit: true }]
+                vec![Request::ParamSet {
+                    blimp: mac,
+                    values,
+                    commit: true,
+                }]
             }
-            (Modal::EditParam { name, mut buffer, .. }, Action::Input(c)) => {
+            (
+                Modal::EditParam {
+                    name, mut buffer, ..
+                },
+                Action::Input(c),
+            ) => {
                 buffer.push(c);
-                self.modal = Some(Modal::EditParam { name, buffer, error: None });
+                self.modal = Some(Modal::EditParam {
+                    name,
+                    buffer,
+                    error: None,
+                });
                 Vec::new()
             }
-            (Modal::EditParam { name, mut buffer, .. }, Action::InputBackspace) => {
+            (
+                Modal::EditParam {
+                    name, mut buffer, ..
+                },
+                Action::InputBackspace,
+            ) => {
                 buffer.pop();
-                self.modal = Some(Modal::EditParam { name, buffer, error: None });
+                self.modal = Some(Modal::EditParam {
+                    name,
+                    buffer,
+                    error: None,
+                });
                 Vec::new()
             }
             (Modal::EditParam { name, buffer, .. }, Action::Confirm) => {
                 let info = self.param_info.iter().find(|p| p.name == name);
                 match info.map(|i| validate(i, &buffer)) {
                     Some(Ok(v)) => {
-                        self.set_status(Level::Info, format!("{name} = {} staged; c commits", value_text(&v)));
+                        self.set_status(
+                            Level::Info,
+                            format!("{name} = {} staged; c commits", value_text(&v)),
+                        );
                         self.staged.insert(name, v);
                         self.modal = None;
                     }
-                    Some(Err(e)) => self.modal = Some(Modal::EditParam { name, buffer, error: Some(e) }),
+                    Some(Err(e)) => {
+                        self.modal = Some(Modal::EditParam {
+                            name,
+                            buffer,
+                            error: Some(e),
+                        })
+                    }
                     None => {
                         self.modal = Some(Modal::EditParam {
                             name,
@@ -622,38 +708,55 @@ impl App {
             }
             (Modal::PushPath { mut buffer, .. }, Action::Input(c)) => {
                 buffer.push(c);
-                self.modal = Some(Modal::PushPath { buffer, error: None });
+                self.modal = Some(Modal::PushPath {
+                    buffer,
+                    error: None,
+                });
                 Vec::new()
             }
             (Modal::PushPath { mut buffer, .. }, Action::InputBackspace) => {
                 buffer.pop();
-                self.modal = Some(Modal::PushPath { buffer, error: None });
+                self.modal = Some(Modal::PushPath {
+                    buffer,
+                    error: None,
+                });
                 Vec::new()
             }
-            (Modal::PushPath { buffer, .. }, Action::Confirm) => match std::fs::read_to_string(&buffer) {
-                Ok(profile) => {
-                    let targets = self.push_targets();
-                    if targets.is_empty() {
-                        self.modal = Some(Modal::PushPath { buffer, error: Some("no blimp selected".into()) });
-                        return Vec::new();
+            (Modal::PushPath { buffer, .. }, Action::Confirm) => {
+                match std::fs::read_to_string(&buffer) {
+                    Ok(profile) => {
+                        let targets = self.push_targets();
+                        if targets.is_empty() {
+                            self.modal = Some(Modal::PushPath {
+                                buffer,
+                                error: Some("no blimp selected".into()),
+                            });
+                            return Vec::new();
+                        }
+                        self.modal = Some(Modal::PushResults);
+                        self.push = Some(PushJob {
+                            what: std::path::Path::new(&buffer)
+                                .file_name()
+                                .map(|f| f.to_string_lossy().into_owned())
+                                .unwrap_or_else(|| buffer.clone()),
+                            targets: targets.iter().map(|(_, l)| l.clone()).collect(),
+                            ..Default::default()
+                        });
+                        vec![Request::ParamPush {
+                            blimps: targets.into_iter().map(|(m, _)| m).collect(),
+                            profile,
+                            path: buffer,
+                        }]
                     }
-                    self.modal = Some(Modal::PushResults);
-                    self.push = Some(PushJob {
-                        what: buffer.clone(),
-                        targets: targets.iter().map(|(_, l)| l.clone()).collect(),
-                        ..Default::default()
-                    });
-                    vec![Request::ParamPush {
-                        blimps: targets.into_iter().map(|(m, _)| m).collect(),
-                        profile,
-                        path: buffer,
-                    }]
+                    Err(e) => {
+                        self.modal = Some(Modal::PushPath {
+                            buffer,
+                            error: Some(format!("cannot read: {e}")),
+                        });
+                        Vec::new()
+                    }
                 }
-                Err(e) => {
-                    self.modal = Some(Modal::PushPath { buffer, error: Some(format!("cannot read: {e}")) });
-                    Vec::new()
-                }
-            },
+            }
             (m, _) => {
                 self.modal = Some(m);
                 Vec::new()
@@ -673,11 +776,15 @@ impl App {
         if !list.is_empty() {
             return list;
         }
-        self.selected_blimp().map(|b| vec![(b.mac.clone(), b.label().to_string())]).unwrap_or_default()
+        self.selected_blimp()
+            .map(|b| vec![(b.mac.clone(), b.label().to_string())])
+            .unwrap_or_default()
     }
 
     fn select(&mut self, i: usize) -> Vec<Request> {
-        let Some(b) = self.snapshot.blimps.get(i) else { return Vec::new() };
+        let Some(b) = self.snapshot.blimps.get(i) else {
+            return Vec::new();
+        };
         let mac = b.mac.clone();
         let changed = self.selected_mac.as_deref() != Some(mac.as_str());
         self.selected = i;
@@ -687,7 +794,9 @@ impl App {
         }
         self.staged.clear();
         self.params = None;
-        self.param_cursor = self.param_cursor.min(self.param_info.len().saturating_sub(1));
+        self.param_cursor = self
+            .param_cursor
+            .min(self.param_info.len().saturating_sub(1));
         let mut out = self.series_needed();
         if self.pane == Pane::Params {
             out.extend(self.params_needed());
@@ -696,14 +805,19 @@ impl App {
     }
 
     fn series_needed(&mut self) -> Vec<Request> {
-        let Some(mac) = self.selected_mac.clone() else { return Vec::new() };
+        let Some(mac) = self.selected_mac.clone() else {
+            return Vec::new();
+        };
         if self.series_mac.as_deref() == Some(mac.as_str()) {
             return Vec::new();
         }
         self.series.clear();
         self.series_mac = Some(mac.clone());
         let since = self.snapshot.t_ms.saturating_sub(self.window_ms);
-        vec![Request::Series { blimp: mac, since_ms: since }]
+        vec![Request::Series {
+            blimp: mac,
+            since_ms: since,
+        }]
     }
 
     fn params_needed(&mut self) -> Vec<Request> {
@@ -711,10 +825,12 @@ impl App {
         if self.param_info.is_empty() {
             out.push(Request::ParamList);
         }
-        if let Some(b) = self.selected_blimp() {
-            if self.params.as_ref().is_none_or(|(m, _)| *m != b.mac) {
-                out.push(Request::ParamGet { blimp: b.mac.clone() });
-            }
+        if let Some(b) = self.selected_blimp()
+            && self.params.as_ref().is_none_or(|(m, _)| *m != b.mac)
+        {
+            out.push(Request::ParamGet {
+                blimp: b.mac.clone(),
+            });
         }
         out
     }
@@ -723,10 +839,20 @@ impl App {
         if !self.can_transmit() {
             return self.unavailable("Manual");
         }
-        let Some(b) = self.selected_blimp() else { return Vec::new() };
+        let Some(b) = self.selected_blimp() else {
+            return Vec::new();
+        };
         let (mac, label) = (b.mac.clone(), b.label().to_string());
-        let other = b.lease.as_ref().filter(|_| !self.lease_is_mine(b)).map(|l| l.holder.clone());
-        let (height, yaw) = b.telemetry.as_ref().map(|t| (t.height, t.yaw)).unwrap_or((0.0, 0.0));
+        let other = b
+            .lease
+            .as_ref()
+            .filter(|_| !self.lease_is_mine(b))
+            .map(|l| l.holder.clone());
+        let (height, yaw) = b
+            .telemetry
+            .as_ref()
+            .map(|t| (t.height, t.yaw))
+            .unwrap_or((0.0, 0.0));
         if let Some(h) = other {
             // Ask anyway: the station decides, and names the holder in its refusal.
             self.set_status(Level::Warn, format!("{label} is held in Manual by {h}"));
@@ -738,7 +864,10 @@ impl App {
                 self.set_status(Level::Info, format!("{label}: already in Manual"));
                 return Vec::new();
             }
-            out.push(Request::Release { blimp: old.mac, mode: "auto".into() });
+            out.push(Request::Release {
+                blimp: old.mac,
+                mode: "auto".into(),
+            });
         }
         self.manual = Some(Manual {
             mac: mac.clone(),
@@ -748,6 +877,7 @@ impl App {
             forward: 0.0,
             aux: 0.0,
             granted: false,
+            seen: false,
             sent_ms: self.now_ms,
         });
         self.set_status(Level::Info, format!("taking {label} into Manual…"));
@@ -759,14 +889,22 @@ impl App {
         if !self.can_transmit() {
             return self.unavailable("autonomy");
         }
-        let Some(b) = self.selected_blimp() else { return Vec::new() };
+        let Some(b) = self.selected_blimp() else {
+            return Vec::new();
+        };
         let (mac, label) = (b.mac.clone(), b.label().to_string());
         self.set_status(Level::Info, format!("handing {label} back to autonomy…"));
         if self.manual.as_ref().is_some_and(|m| m.mac == mac) {
             self.manual = None;
-            vec![Request::Release { blimp: mac, mode: "auto".into() }]
+            vec![Request::Release {
+                blimp: mac,
+                mode: "auto".into(),
+            }]
         } else {
-            vec![Request::SetMode { blimp: mac, mode: "auto".into() }]
+            vec![Request::SetMode {
+                blimp: mac,
+                mode: "auto".into(),
+            }]
         }
     }
 
@@ -817,7 +955,10 @@ impl App {
                     // Fresh connection: reload what depends on it. A lease does not survive a
                     // disconnection (the station ends it), so the session is over.
                     if let Some(m) = self.manual.take() {
-                        self.set_status(Level::Warn, format!("{}: Manual ended by the disconnection", m.label));
+                        self.set_status(
+                            Level::Warn,
+                            format!("{}: Manual ended by the disconnection", m.label),
+                        );
                     }
                     self.series_mac = None;
                     self.param_info.clear();
@@ -865,10 +1006,10 @@ impl App {
         self.snapshot = s;
         let n = self.snapshot.blimps.len();
         // Keep the selection on the same blimp.
-        if let Some(mac) = &self.selected_mac {
-            if let Some(i) = self.snapshot.blimps.iter().position(|b| &b.mac == mac) {
-                self.selected = i;
-            }
+        if let Some(mac) = &self.selected_mac
+            && let Some(i) = self.snapshot.blimps.iter().position(|b| &b.mac == mac)
+        {
+            self.selected = i;
         }
         if n > 0 && self.selected >= n {
             self.selected = n - 1;
@@ -881,48 +1022,59 @@ impl App {
             out.extend(self.series_needed());
         }
         // Append the selected blimp's telemetry to its series.
-        if let Some(b) = self.selected_blimp() {
-            if let Some(t) = &b.telemetry {
-                let newer = self.series.back().is_none_or(|p| t.rx_ms > p.t_ms);
-                if newer && self.series_mac.as_deref() == Some(b.mac.as_str()) {
-                    let mut act = [0.0; 4];
-                    for (a, v) in act.iter_mut().zip(&t.actuators) {
-                        *a = *v;
-                    }
-                    let p = SeriesPoint {
-                        t_ms: t.rx_ms,
-                        height: t.height,
-                        height_sp: t.height_sp,
-                        yaw: t.yaw,
-                        yaw_sp: t.yaw_sp,
-                        forward: t.forward,
-                        battery_v: b.battery_v.unwrap_or(0.0),
-                        actuators: act,
-                    };
-                    self.series.push_back(p);
+        if let Some(b) = self.selected_blimp()
+            && let Some(t) = &b.telemetry
+        {
+            let newer = self.series.back().is_none_or(|p| t.rx_ms > p.t_ms);
+            if newer && self.series_mac.as_deref() == Some(b.mac.as_str()) {
+                let mut act = [0.0; 4];
+                for (a, v) in act.iter_mut().zip(&t.actuators) {
+                    *a = *v;
                 }
+                let p = SeriesPoint {
+                    t_ms: t.rx_ms,
+                    height: t.height,
+                    height_sp: t.height_sp,
+                    yaw: t.yaw,
+                    yaw_sp: t.yaw_sp,
+                    forward: t.forward,
+                    battery_v: b.battery_v.unwrap_or(0.0),
+                    actuators: act,
+                };
+                self.series.push_back(p);
             }
         }
         self.trim_series();
-        // Did our lease end under us (stop, e-stop, land, lapse)?
-        if let Some(m) = &self.manual {
-            if m.granted {
-                let gone = match self.snapshot.blimps.iter().find(|b| b.mac == m.mac) {
-                    Some(b) => b.lease.is_none() || !self.lease_is_mine(b),
-                    None => true,
-                };
-                if gone {
-                    let label = m.label.clone();
-                    self.manual = None;
-                    self.set_status(Level::Warn, format!("{label}: the station ended this console's Manual lease"));
-                }
+        // Did our lease end under us (stop, e-stop, land, lapse)? Only once a snapshot has
+        // shown it: snapshots and answers travel separately, so one taken just before the
+        // lease began may arrive after the grant.
+        let mine = self.manual.as_ref().map(|m| {
+            self.snapshot
+                .blimps
+                .iter()
+                .find(|b| b.mac == m.mac)
+                .is_some_and(|b| b.lease.is_some() && self.lease_is_mine(b))
+        });
+        if let (Some(mine), Some(m)) = (mine, self.manual.as_mut()) {
+            if mine {
+                m.seen = true;
+            } else if m.seen {
+                let label = m.label.clone();
+                self.manual = None;
+                self.set_status(
+                    Level::Warn,
+                    format!("{label}: the station ended this console's Manual lease"),
+                );
             }
         }
         out
     }
 
     fn trim_series(&mut self) {
-        let t = self.snapshot.t_ms.max(self.series.back().map(|p| p.t_ms).unwrap_or(0));
+        let t = self
+            .snapshot
+            .t_ms
+            .max(self.series.back().map(|p| p.t_ms).unwrap_or(0));
         let from = t.saturating_sub(self.window_ms);
         while self.series.front().is_some_and(|p| p.t_ms < from) {
             self.series.pop_front();
@@ -938,9 +1090,18 @@ impl App {
                     let label = m.label.clone();
                     let input = m.input();
                     if r.confirmed {
-                        self.set_status(Level::Ok, format!("{label} in Manual, confirmed by the blimp in {} ms", r.elapsed_ms));
+                        self.set_status(
+                            Level::Ok,
+                            format!(
+                                "{label} in Manual, confirmed by the blimp in {} ms",
+                                r.elapsed_ms
+                            ),
+                        );
                     } else {
-                        self.set_status(Level::Info, format!("{label}: Manual granted, waiting for the blimp to confirm"));
+                        self.set_status(
+                            Level::Info,
+                            format!("{label}: Manual granted, waiting for the blimp to confirm"),
+                        );
                     }
                     return vec![Request::ManualInput(input)];
                 }
@@ -953,7 +1114,9 @@ impl App {
                 let label = self.label_of(&blimp);
                 let text = match (&e.holder, e.code) {
                     (Some(h), _) => format!("{label} is held in Manual by {h}: not taken"),
-                    (None, Some(codes::UNSUPPORTED)) => format!("Manual: unavailable ({})", e.message),
+                    (None, Some(codes::UNSUPPORTED)) => {
+                        format!("Manual: unavailable ({})", e.message)
+                    }
                     _ => format!("{label}: Manual refused: {}", e.message),
                 };
                 self.set_status(Level::Warn, text);
@@ -983,7 +1146,11 @@ impl App {
                 let rs: Vec<CommandResult> = serde_json::from_value(v).unwrap_or_default();
                 let ok = rs.iter().filter(|r| r.confirmed).count();
                 self.set_status(
-                    if ok == rs.len() { Level::Ok } else { Level::Warn },
+                    if ok == rs.len() {
+                        Level::Ok
+                    } else {
+                        Level::Warn
+                    },
                     format!("land all: {ok}/{} confirmed", rs.len()),
                 );
                 Vec::new()
@@ -992,8 +1159,16 @@ impl App {
                 self.estop_pending = false;
                 let r: EstopReport = serde_json::from_value(v).unwrap_or_default();
                 self.set_status(
-                    if r.unreachable.is_empty() { Level::Ok } else { Level::Error },
-                    format!("e-stop: {} confirmed, {} unreachable", r.confirmed.len(), r.unreachable.len()),
+                    if r.unreachable.is_empty() {
+                        Level::Ok
+                    } else {
+                        Level::Error
+                    },
+                    format!(
+                        "e-stop: {} confirmed, {} unreachable",
+                        r.confirmed.len(),
+                        r.unreachable.len()
+                    ),
                 );
                 self.estop_report = Some(r);
                 Vec::new()
@@ -1008,10 +1183,15 @@ impl App {
                     Ok(v) => {
                         let rs: Vec<CommandResult> = serde_json::from_value(v).unwrap_or_default();
                         let ok = rs.iter().filter(|r| r.confirmed).count();
-                        self.set_status(Level::Ok, format!("e-stop released: {ok}/{} confirmed", rs.len()));
+                        self.set_status(
+                            Level::Ok,
+                            format!("e-stop released: {ok}/{} confirmed", rs.len()),
+                        );
                         self.estop_report = None;
                     }
-                    Err(e) => self.set_status(Level::Error, format!("e-stop release: {}", e.message)),
+                    Err(e) => {
+                        self.set_status(Level::Error, format!("e-stop release: {}", e.message))
+                    }
                 }
                 Vec::new()
             }
@@ -1037,7 +1217,11 @@ impl App {
             (Request::ParamPush { .. }, r) => {
                 self.push_finished(r);
                 self.params = None;
-                if self.pane == Pane::Params { self.params_needed() } else { Vec::new() }
+                if self.pane == Pane::Params {
+                    self.params_needed()
+                } else {
+                    Vec::new()
+                }
             }
             (Request::Series { blimp, .. }, Ok(v)) => {
                 if self.series_mac.as_deref() == Some(blimp.as_str()) {
@@ -1059,7 +1243,12 @@ impl App {
                 }
                 Vec::new()
             }
-            (Request::ReplayPause { .. } | Request::ReplaySpeed { .. } | Request::ReplaySeek { .. }, Err(e)) => {
+            (
+                Request::ReplayPause { .. }
+                | Request::ReplaySpeed { .. }
+                | Request::ReplaySeek { .. },
+                Err(e),
+            ) => {
                 let text = if e.code == Some(codes::METHOD_NOT_FOUND) {
                     "replay control is not offered by this station".to_string()
                 } else {
@@ -1092,7 +1281,10 @@ impl App {
                 let text = format!(
                     "{}: {}/{} ok",
                     job.what,
-                    rep.results.iter().filter(|r| matches!(r.outcome, Outcome::Committed | Outcome::Applied)).count(),
+                    rep.results
+                        .iter()
+                        .filter(|r| matches!(r.outcome, Outcome::Committed | Outcome::Applied))
+                        .count(),
                     rep.results.len()
                 );
                 job.report = Some(rep);
@@ -1111,11 +1303,20 @@ impl App {
             Ok(v) => {
                 let c: CommandResult = serde_json::from_value(v).unwrap_or_default();
                 if c.confirmed {
-                    self.set_status(Level::Ok, format!("{label}: {what} confirmed by the blimp in {} ms", c.elapsed_ms));
+                    self.set_status(
+                        Level::Ok,
+                        format!(
+                            "{label}: {what} confirmed by the blimp in {} ms",
+                            c.elapsed_ms
+                        ),
+                    );
                 } else {
                     self.set_status(
                         Level::Warn,
-                        format!("{label}: {what} NOT confirmed{}", c.detail.map(|d| format!(" ({d})")).unwrap_or_default()),
+                        format!(
+                            "{label}: {what} NOT confirmed{}",
+                            c.detail.map(|d| format!(" ({d})")).unwrap_or_default()
+                        ),
                     );
                 }
             }
@@ -1155,7 +1356,9 @@ impl App {
     /// Apply a continuous gamepad drive (setpoint deltas and thrust), when holding a blimp.
     pub fn on_drive(&mut self, d: crate::gamepad::Drive, now_ms: u64) -> Vec<Request> {
         self.now_ms = now_ms;
-        let Some(m) = self.manual.as_mut() else { return Vec::new() };
+        let Some(m) = self.manual.as_mut() else {
+            return Vec::new();
+        };
         let before = (m.height, m.yaw, m.forward, m.aux);
         m.height += d.d_height;
         m.yaw = wrap_pi(m.yaw + d.d_yaw);
@@ -1172,7 +1375,10 @@ impl App {
 
     /// Rows of the parameters pane for the selected blimp.
     pub fn param_rows(&self) -> Vec<ParamRow> {
-        let values = self.params.as_ref().filter(|(m, _)| Some(m) == self.selected_mac.as_ref());
+        let values = self
+            .params
+            .as_ref()
+            .filter(|(m, _)| Some(m) == self.selected_mac.as_ref());
         self.param_info
             .iter()
             .map(|info| {
@@ -1220,8 +1426,12 @@ impl ParamRow {
     }
     /// Drift marks: `≠flash` (uncommitted) and `≠default`.
     pub fn drift(&self) -> &'static str {
-        let uncommitted = self.active.is_some() && self.stored.is_some() && !same(&self.active, &self.stored);
-        let off_default = self.active.as_ref().is_some_and(|a| !same_v(a, &self.default));
+        let uncommitted =
+            self.active.is_some() && self.stored.is_some() && !same(&self.active, &self.stored);
+        let off_default = self
+            .active
+            .as_ref()
+            .is_some_and(|a| !same_v(a, &self.default));
         match (uncommitted, off_default) {
             (true, _) => "≠flash",
             (false, true) => "≠def",
@@ -1251,7 +1461,11 @@ pub fn value_text(v: &Value) -> String {
             Some(f) if n.is_f64() => {
                 let s = format!("{f:.4}");
                 let s = s.trim_end_matches('0');
-                if s.ends_with('.') { format!("{s}0") } else { s.to_string() }
+                if s.ends_with('.') {
+                    format!("{s}0")
+                } else {
+                    s.to_string()
+                }
             }
             _ => n.to_string(),
         },
@@ -1270,14 +1484,18 @@ pub fn validate(info: &ParamInfo, text: &str) -> Result<Value, String> {
             _ => return Err(format!("{}: expected true or false", info.name)),
         },
         "i32" | "u32" | "i16" | "u16" | "i8" | "u8" => {
-            let i: i64 = t.parse().map_err(|_| format!("{}: expected a whole number", info.name))?;
+            let i: i64 = t
+                .parse()
+                .map_err(|_| format!("{}: expected a whole number", info.name))?;
             if info.ty.starts_with('u') && i < 0 {
                 return Err(format!("{}: must not be negative", info.name));
             }
             Value::from(i)
         }
         _ => {
-            let f: f64 = t.parse().map_err(|_| format!("{}: expected a number", info.name))?;
+            let f: f64 = t
+                .parse()
+                .map_err(|_| format!("{}: expected a number", info.name))?;
             if !f.is_finite() {
                 return Err(format!("{}: expected a finite number", info.name));
             }
@@ -1285,15 +1503,25 @@ pub fn validate(info: &ParamInfo, text: &str) -> Result<Value, String> {
         }
     };
     if let Some(x) = v.as_f64() {
-        if let Some(min) = info.min.as_ref().and_then(Value::as_f64) {
-            if x < min {
-                return Err(format!("{}: {} is below the minimum {}", info.name, value_text(&v), min));
-            }
+        if let Some(min) = info.min.as_ref().and_then(Value::as_f64)
+            && x < min
+        {
+            return Err(format!(
+                "{}: {} is below the minimum {}",
+                info.name,
+                value_text(&v),
+                min
+            ));
         }
-        if let Some(max) = info.max.as_ref().and_then(Value::as_f64) {
-            if x > max {
-                return Err(format!("{}: {} is above the maximum {}", info.name, value_text(&v), max));
-            }
+        if let Some(max) = info.max.as_ref().and_then(Value::as_f64)
+            && x > max
+        {
+            return Err(format!(
+                "{}: {} is above the maximum {}",
+                info.name,
+                value_text(&v),
+                max
+            ));
         }
     }
     Ok(v)

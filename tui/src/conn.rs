@@ -47,7 +47,12 @@ pub struct Backoff {
 impl Backoff {
     /// A backoff from `first` up to `cap`.
     pub fn new(first: Duration, cap: Duration) -> Self {
-        Backoff { first, cap, next: first, attempts: 0 }
+        Backoff {
+            first,
+            cap,
+            next: first,
+            attempts: 0,
+        }
     }
     /// The delay before the next attempt (and count a failure).
     pub fn fail(&mut self) -> Duration {
@@ -102,7 +107,10 @@ pub fn spawn(socket: PathBuf, client_name: String, to_app: mpsc::Sender<StationM
     let (req_tx, req_rx) = mpsc::channel(256);
     let (man_tx, man_rx) = watch::channel(None);
     tokio::spawn(run(socket, client_name, to_app, req_rx, man_rx));
-    ConnHandle { requests: req_tx, manual: man_tx }
+    ConnHandle {
+        requests: req_tx,
+        manual: man_tx,
+    }
 }
 
 async fn run(
@@ -115,13 +123,21 @@ async fn run(
     let mut backoff = Backoff::default();
     loop {
         let attempt = backoff.attempts() + 1;
-        if to_app.send(StationMsg::Conn(ConnState::Connecting { attempt })).await.is_err() {
+        if to_app
+            .send(StationMsg::Conn(ConnState::Connecting { attempt }))
+            .await
+            .is_err()
+        {
             return;
         }
         let error = match connect(&socket, &name, &to_app).await {
             Ok((client, mut notes)) => {
                 backoff.reset();
-                if to_app.send(StationMsg::Conn(ConnState::Connected)).await.is_err() {
+                if to_app
+                    .send(StationMsg::Conn(ConnState::Connected))
+                    .await
+                    .is_err()
+                {
                     return;
                 }
                 loop {
@@ -151,9 +167,8 @@ async fn run(
                         }
                         n = notes.recv() => {
                             let Some(n) = n else { break };
-                            if let Some(m) = StationMsg::from_notification(&n) {
-                                if to_app.send(m).await.is_err() { return; }
-                            }
+                            if let Some(m) = StationMsg::from_notification(&n)
+                                && to_app.send(m).await.is_err() { return; }
                         }
                     }
                 }
@@ -204,7 +219,10 @@ async fn connect(
         }
         Err(e) => tracing::warn!("swarm.snapshot failed: {e}"),
     }
-    client.subscribe(SNAPSHOT_HZ, true).await.map_err(|e| e.to_string())?;
+    client
+        .subscribe(SNAPSHOT_HZ, true)
+        .await
+        .map_err(|e| e.to_string())?;
     Ok((client, notes))
 }
 

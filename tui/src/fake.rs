@@ -27,9 +27,19 @@ fn wave(i: usize, t_ms: u64, period_ms: u64) -> f32 {
 
 /// One fake blimp at time `t_ms`.
 pub fn fake_blimp(i: usize, t_ms: u64) -> BlimpView {
-    let modes = ["auto", "auto", "auto", "manual", "stop", "auto", "land", "auto"];
-    let states =
-        ["random_walk", "move_to_goal", "random_walk", "manual", "disarmed", "pass_through_goal", "landing", "random_walk"];
+    let modes = [
+        "auto", "auto", "auto", "manual", "stop", "auto", "land", "auto",
+    ];
+    let states = [
+        "random_walk",
+        "move_to_goal",
+        "random_walk",
+        "manual",
+        "disarmed",
+        "pass_through_goal",
+        "landing",
+        "random_walk",
+    ];
     let k = i % modes.len();
     let height = 2.0 + 1.2 * wave(i, t_ms, 20_000);
     let yaw = 2.5 * wave(i, t_ms, 31_000);
@@ -42,11 +52,15 @@ pub fn fake_blimp(i: usize, t_ms: u64) -> BlimpView {
     let cells: Vec<[u8; 2]> = if detection.is_some() {
         let r0 = (3 + i % 6) as u8;
         let c0 = (5 + (i * 3) % 10) as u8;
-        (0..3u8).flat_map(|dr| (0..4u8).map(move |dc| [r0 + dr, c0 + dc])).collect()
+        (0..3u8)
+            .flat_map(|dr| (0..4u8).map(move |dc| [r0 + dr, c0 + dc]))
+            .collect()
     } else {
         Vec::new()
     };
-    let centre = detection.as_ref().map(|_| [(4 + i % 6) as f32, (6.5 + ((i * 3) % 10) as f32)]);
+    let centre = detection
+        .as_ref()
+        .map(|_| [(4 + i % 6) as f32, (6.5 + ((i * 3) % 10) as f32)]);
     BlimpView {
         mac: fake_mac(i),
         name: Some(format!("blimp-{:02}", i + 1)),
@@ -92,20 +106,32 @@ pub fn fake_blimp(i: usize, t_ms: u64) -> BlimpView {
             mac_fail: (i % 4) as u32,
             rx_frames: 1000 + i as u64 * 10,
             tx_frames: 400 + i as u64 * 3,
-            age_ms: Some(if online { 40 + (i as u64 * 17) % 90 } else { 4200 }),
+            age_ms: Some(if online {
+                40 + (i as u64 * 17) % 90
+            } else {
+                4200
+            }),
             duplicates: 0,
         },
         params: ParamState {
             schema_hash: Some("5ca1ab1e".into()),
             active_hash: Some("0a0b0c0d".into()),
-            stored_hash: Some(if i % 5 == 4 { "99999999".into() } else { "0a0b0c0d".into() }),
+            stored_hash: Some(if i % 5 == 4 {
+                "99999999".into()
+            } else {
+                "0a0b0c0d".into()
+            }),
             expected_hash: Some("0a0b0c0d".into()),
             schema_drift: i % 17 == 16,
             uncommitted: i % 5 == 4,
             drift: i % 6 == 5,
         },
         lease: if modes[k] == "manual" {
-            Some(LeaseView { holder: "console@lab-pc".into(), input_age_ms: 120, confirmed: true })
+            Some(LeaseView {
+                holder: "console@lab-pc".into(),
+                input_age_ms: 120,
+                confirmed: true,
+            })
         } else {
             None
         },
@@ -137,7 +163,14 @@ pub fn fake_snapshot(n: usize, t_ms: u64) -> SwarmSnapshot {
             },
         }],
         blimps: (0..n).map(|i| fake_blimp(i, t_ms)).collect(),
-        drops: Drops { link_rx: 0, link_tx: 0, api: 2, auth_failed: 1, bad_frames: 0, dongle_queue: 3 },
+        drops: Drops {
+            link_rx: 0,
+            link_tx: 0,
+            api: 2,
+            auth_failed: 1,
+            bad_frames: 0,
+            dongle_queue: 3,
+        },
         estop_latched: false,
     }
 }
@@ -147,7 +180,11 @@ pub fn fake_replay_snapshot(n: usize, t_ms: u64) -> SwarmSnapshot {
     let mut s = fake_snapshot(n, t_ms);
     for l in &mut s.links {
         l.name = "replay:flight-2026-01-01.mcap".into();
-        l.capabilities = Capabilities { seek: true, read_back: true, ..Default::default() };
+        l.capabilities = Capabilities {
+            seek: true,
+            read_back: true,
+            ..Default::default()
+        };
     }
     for b in &mut s.blimps {
         b.lease = None;
@@ -219,12 +256,66 @@ pub fn fake_param_info() -> Vec<ParamInfo> {
         doc: doc.into(),
     };
     vec![
-        p(1, "kpz", "f32", json!(0.6), Some(json!(0.0)), Some(json!(5.0)), "", "height P gain"),
-        p(2, "kdz", "f32", json!(0.8), Some(json!(0.0)), Some(json!(5.0)), "", "height D gain"),
-        p(3, "kpyaw", "f32", json!(0.4), Some(json!(0.0)), Some(json!(3.0)), "", "yaw P gain"),
-        p(4, "lease_ms", "u32", json!(500), Some(json!(100)), Some(json!(5000)), "ms", "lease"),
-        p(5, "land_on_lapse", "bool", json!(false), None, None, "", "land when the lease lapses"),
-        p(6, "z_max", "f32", json!(8.0), Some(json!(0.5)), Some(json!(15.0)), "m", "ceiling"),
+        p(
+            1,
+            "kpz",
+            "f32",
+            json!(0.6),
+            Some(json!(0.0)),
+            Some(json!(5.0)),
+            "",
+            "height P gain",
+        ),
+        p(
+            2,
+            "kdz",
+            "f32",
+            json!(0.8),
+            Some(json!(0.0)),
+            Some(json!(5.0)),
+            "",
+            "height D gain",
+        ),
+        p(
+            3,
+            "kpyaw",
+            "f32",
+            json!(0.4),
+            Some(json!(0.0)),
+            Some(json!(3.0)),
+            "",
+            "yaw P gain",
+        ),
+        p(
+            4,
+            "lease_ms",
+            "u32",
+            json!(500),
+            Some(json!(100)),
+            Some(json!(5000)),
+            "ms",
+            "lease",
+        ),
+        p(
+            5,
+            "land_on_lapse",
+            "bool",
+            json!(false),
+            None,
+            None,
+            "",
+            "land when the lease lapses",
+        ),
+        p(
+            6,
+            "z_max",
+            "f32",
+            json!(8.0),
+            Some(json!(0.5)),
+            Some(json!(15.0)),
+            "m",
+            "ceiling",
+        ),
     ]
 }
 

@@ -57,7 +57,11 @@ pub struct PadConfig {
 
 impl Default for PadConfig {
     fn default() -> Self {
-        PadConfig { deadzone: 0.15, height_rate: 0.5, yaw_rate: 1.0 }
+        PadConfig {
+            deadzone: 0.15,
+            height_rate: 0.5,
+            yaw_rate: 1.0,
+        }
     }
 }
 
@@ -122,7 +126,11 @@ impl Pad {
             actions.push(Action::SelectNext);
         }
         if down(Button::B) {
-            actions.push(if holding { Action::Stop } else { Action::TakeManual });
+            actions.push(if holding {
+                Action::Stop
+            } else {
+                Action::TakeManual
+            });
         }
         if down(Button::A) || down(Button::X) || down(Button::Y) {
             actions.push(Action::Autonomy);
@@ -180,31 +188,70 @@ mod tests {
         assert_eq!(deadzone(-0.15, 0.15), 0.0);
         assert!((deadzone(1.0, 0.15) - 1.0).abs() < 1e-6);
         assert!((deadzone(-0.575, 0.15) + 0.5).abs() < 1e-6);
-        assert!((deadzone(3.0, 0.15) - 1.0).abs() < 1e-6, "out-of-range input is clamped");
+        assert!(
+            (deadzone(3.0, 0.15) - 1.0).abs() < 1e-6,
+            "out-of-range input is clamped"
+        );
     }
 
     #[test]
     fn sticks_drive_height_and_yaw_rates_and_triggers_thrust() {
         let mut pad = Pad::new(PadConfig::default());
-        let s = PadState { left_y: 1.0, right_x: 1.0, lt: 0.2, rt: 0.7, buttons: Button::Rb as u16 };
+        let s = PadState {
+            left_y: 1.0,
+            right_x: 1.0,
+            lt: 0.2,
+            rt: 0.7,
+            buttons: Button::Rb as u16,
+        };
         let (d, _) = pad.update(&s, 0.1, true);
-        assert!((d.d_height - 0.05).abs() < 1e-6, "full stick up for 0.1 s = 0.5 m/s · 0.1 s");
-        assert!((d.d_yaw + 0.1).abs() < 1e-6, "right stick right turns clockwise (yaw decreases)");
+        assert!(
+            (d.d_height - 0.05).abs() < 1e-6,
+            "full stick up for 0.1 s = 0.5 m/s · 0.1 s"
+        );
+        assert!(
+            (d.d_yaw + 0.1).abs() < 1e-6,
+            "right stick right turns clockwise (yaw decreases)"
+        );
         assert!((d.forward - 0.5).abs() < 1e-6, "RT − LT");
         assert_eq!(d.aux, 1.0);
-        let (idle, _) = pad.update(&PadState { left_y: 0.1, right_x: -0.1, ..Default::default() }, 0.1, true);
+        let (idle, _) = pad.update(
+            &PadState {
+                left_y: 0.1,
+                right_x: -0.1,
+                ..Default::default()
+            },
+            0.1,
+            true,
+        );
         assert_eq!(idle, Drive::default(), "inside the deadzone nothing moves");
     }
 
     #[test]
     fn held_buttons_fire_once_on_the_press_edge() {
         let mut pad = Pad::new(PadConfig::default());
-        let b = PadState { buttons: Button::B as u16, ..Default::default() };
+        let b = PadState {
+            buttons: Button::B as u16,
+            ..Default::default()
+        };
         assert_eq!(pad.update(&b, 0.02, false).1, vec![Action::TakeManual]);
-        assert!(pad.update(&b, 0.02, false).1.is_empty(), "still held: no repeat");
+        assert!(
+            pad.update(&b, 0.02, false).1.is_empty(),
+            "still held: no repeat"
+        );
         assert!(pad.update(&PadState::default(), 0.02, false).1.is_empty());
-        assert_eq!(pad.update(&b, 0.02, true).1, vec![Action::Stop], "B while holding stops");
-        let estop = PadState { buttons: Button::Back as u16 | Button::A as u16, ..Default::default() };
-        assert_eq!(pad.update(&estop, 0.02, true).1, vec![Action::EstopAll, Action::Autonomy]);
+        assert_eq!(
+            pad.update(&b, 0.02, true).1,
+            vec![Action::Stop],
+            "B while holding stops"
+        );
+        let estop = PadState {
+            buttons: Button::Back as u16 | Button::A as u16,
+            ..Default::default()
+        };
+        assert_eq!(
+            pad.update(&estop, 0.02, true).1,
+            vec![Action::EstopAll, Action::Autonomy]
+        );
     }
 }

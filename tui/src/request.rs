@@ -139,10 +139,18 @@ impl Request {
             Request::EstopAll | Request::ParamList => json!({}),
             Request::EstopRelease => json!({ "confirm": true }),
             Request::ParamGet { blimp } => json!({ "blimps": [blimp] }),
-            Request::ParamSet { blimp, values, commit } => {
+            Request::ParamSet {
+                blimp,
+                values,
+                commit,
+            } => {
                 json!({ "blimps": [blimp], "values": values, "commit": commit })
             }
-            Request::ParamPush { blimps, profile, path } => {
+            Request::ParamPush {
+                blimps,
+                profile,
+                path,
+            } => {
                 json!({ "blimps": blimps, "profile": profile, "path": path, "commit": true })
             }
             Request::Series { blimp, since_ms } => json!({ "blimp": blimp, "since_ms": since_ms }),
@@ -182,7 +190,11 @@ pub struct CallError {
 impl CallError {
     /// An error that is not from the station (disconnected, decode).
     pub fn local(message: impl Into<String>) -> Self {
-        CallError { code: None, message: message.into(), holder: None }
+        CallError {
+            code: None,
+            message: message.into(),
+            holder: None,
+        }
     }
 }
 

@@ -174,24 +174,26 @@ pub fn setup_terminal() -> io::Result<Terminal<CrosstermBackend<io::Stdout>>> {
 
 /// Read terminal events in a thread (crossterm's reader blocks) until `stop`.
 pub fn spawn_input_thread(tx: mpsc::Sender<Input>, stop: Arc<AtomicBool>) {
-    let _ = std::thread::Builder::new().name("console-input".into()).spawn(move || {
-        while !stop.load(Ordering::Relaxed) {
-            match event::poll(Duration::from_millis(100)) {
-                Ok(true) => {}
-                Ok(false) => continue,
-                Err(_) => return,
+    let _ = std::thread::Builder::new()
+        .name("console-input".into())
+        .spawn(move || {
+            while !stop.load(Ordering::Relaxed) {
+                match event::poll(Duration::from_millis(100)) {
+                    Ok(true) => {}
+                    Ok(false) => continue,
+                    Err(_) => return,
+                }
+                let ev = match event::read() {
+                    Ok(CtEvent::Key(k)) => Input::Key(k),
+                    Ok(CtEvent::Resize(..)) => Input::Resize,
+                    Ok(_) => continue,
+                    Err(_) => return,
+                };
+                if tx.blocking_send(ev).is_err() {
+                    return;
+                }
             }
-            let ev = match event::read() {
-                Ok(CtEvent::Key(k)) => Input::Key(k),
-                Ok(CtEvent::Resize(..)) => Input::Resize,
-                Ok(_) => continue,
-                Err(_) => return,
-            };
-            if tx.blocking_send(ev).is_err() {
-                return;
-            }
-        }
-    });
+        });
 }
 
 struct Restore(Arc<AtomicBool>);
@@ -217,7 +219,15 @@ pub async fn run(opts: ConsoleOptions) -> Result<(), ConsoleError> {
     }
     let mut app = App::new();
     let c2 = conn.clone();
-    run_loop(&mut terminal, &mut app, &mut in_rx, &mut st_rx, move |r| c2.send(r), None).await?;
+    run_loop(
+        &mut terminal,
+        &mut app,
+        &mut in_rx,
+        &mut st_rx,
+        move |r| c2.send(r),
+        None,
+    )
+    .await?;
     // Let a last request (the release on quit) reach the station.
     tokio::time::sleep(Duration::from_millis(300)).await;
     Ok(())
@@ -282,13 +292,21 @@ pub async fn bench(blimps: usize, seconds: f64) -> Result<BenchReport, ConsoleEr
     let feeder = tokio::spawn(async move {
         let mut iv = tokio::time::interval(Duration::from_millis(50));
         let t0 = Instant::now();
-        let _ = st_tx.send(StationMsg::Conn(conn::ConnState::Connected)).await;
+        let _ = st_tx
+            .send(StationMsg::Conn(conn::ConnState::Connected))
+            .await;
         loop {
             iv.tick().await;
             let s = crate::fake::fake_snapshot(blimps, t0.elapsed().as_millis() as u64);
             let line = serde_json::to_string(&s).unwrap_or_default();
-            let Ok(parsed) = serde_json::from_str(&line) else { continue };
-            if st_tx.send(StationMsg::Snapshot(Box::new(parsed))).await.is_err() {
+            let Ok(parsed) = serde_json::from_str(&line) else {
+                continue;
+            };
+            if st_tx
+                .send(StationMsg::Snapshot(Box::new(parsed)))
+                .await
+                .is_err()
+            {
                 return;
             }
         }
@@ -300,7 +318,15 @@ pub async fn bench(blimps: usize, seconds: f64) -> Result<BenchReport, ConsoleEr
     let cpu0 = process_cpu_seconds().unwrap_or(0.0);
     let t0 = Instant::now();
     let until = t0 + Duration::from_secs_f64(seconds);
-    let stats = run_loop(&mut terminal, &mut app, &mut in_rx, &mut st_rx, |_| {}, Some(until)).await?;
+    let stats = run_loop(
+        &mut terminal,
+        &mut app,
+        &mut in_rx,
+        &mut st_rx,
+        |_| {},
+        Some(until),
+    )
+    .await?;
     let wall = t0.elapsed().as_secs_f64();
     let cpu = process_cpu_seconds().unwrap_or(0.0) - cpu0;
     feeder.abort();

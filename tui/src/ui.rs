@@ -50,7 +50,10 @@ pub fn draw(f: &mut Frame, app: &App) {
     }
     if latched {
         let t = " E-STOP LATCHED: every blimp holds stopped · R releases (asks first) ";
-        f.render_widget(Paragraph::new(t).style(Style::new().bg(Color::Red).fg(Color::White).bold()), parts[k]);
+        f.render_widget(
+            Paragraph::new(t).style(Style::new().bg(Color::Red).fg(Color::White).bold()),
+            parts[k],
+        );
         k += 1;
     }
     swarm_table(f, parts[k], app);
@@ -71,8 +74,13 @@ fn conn_span(app: &App) -> Span<'static> {
         ConnState::Connecting { attempt } => {
             Span::styled(format!("◌ connecting (attempt {attempt})"), WARN)
         }
-        ConnState::Reconnecting { attempt, retry_ms, .. } => Span::styled(
-            format!("○ reconnecting in {:.1} s (attempt {attempt})", *retry_ms as f64 / 1000.0),
+        ConnState::Reconnecting {
+            attempt, retry_ms, ..
+        } => Span::styled(
+            format!(
+                "○ reconnecting in {:.1} s (attempt {attempt})",
+                *retry_ms as f64 / 1000.0
+            ),
             BAD,
         ),
     }
@@ -81,10 +89,8 @@ fn conn_span(app: &App) -> Span<'static> {
 fn header(f: &mut Frame, area: Rect, app: &App) {
     let wide = area.width >= 120;
     let mut spans = vec![Span::styled("mochi ", Style::new().bold()), conn_span(app)];
-    if wide {
-        if let Some(me) = app.me() {
-            spans.push(Span::styled(format!(" as {me}"), DIM));
-        }
+    if wide && let Some(me) = app.me() {
+        spans.push(Span::styled(format!(" as {me}"), DIM));
     }
     for l in &app.snapshot.links {
         spans.push(Span::styled(" │ ", DIM));
@@ -93,7 +99,11 @@ fn header(f: &mut Frame, area: Rect, app: &App) {
             "connecting" => WARN,
             _ => BAD,
         };
-        let name = if wide { l.name.clone() } else { short(&l.name, 22) };
+        let name = if wide {
+            l.name.clone()
+        } else {
+            short(&l.name, 22)
+        };
         spans.push(Span::raw(format!("{name} ")));
         spans.push(Span::styled(l.state.clone(), st));
         if let Some(ch) = l.channel {
@@ -125,7 +135,10 @@ fn header(f: &mut Frame, area: Rect, app: &App) {
             if total == 0 { DIM } else { WARN },
         ));
     } else {
-        spans.push(Span::styled(format!("drops {total}"), if total == 0 { DIM } else { WARN }));
+        spans.push(Span::styled(
+            format!("drops {total}"),
+            if total == 0 { DIM } else { WARN },
+        ));
     }
     let clock = if app.is_replay() {
         format!("▶ {}", station_time(app.snapshot.t_ms))
@@ -134,18 +147,32 @@ fn header(f: &mut Frame, area: Rect, app: &App) {
     } else {
         String::new()
     };
-    let [left, right] =
-        Layout::horizontal([Constraint::Min(0), Constraint::Length(clock.chars().count() as u16 + 1)]).areas(area);
+    let [left, right] = Layout::horizontal([
+        Constraint::Min(0),
+        Constraint::Length(clock.chars().count() as u16 + 1),
+    ])
+    .areas(area);
     f.render_widget(Paragraph::new(Line::from(spans)), left);
     f.render_widget(Paragraph::new(clock).right_aligned(), right);
 }
 
 fn replay_bar(f: &mut Frame, area: Rect, app: &App) {
     let r = app.replay;
-    let state = if r.paused { "⏸ paused" } else { "▶ playing" };
+    let state = if r.paused {
+        "⏸ paused"
+    } else {
+        "▶ playing"
+    };
     let line = Line::from(vec![
-        Span::styled(" REPLAY ", Style::new().bg(Color::Magenta).fg(Color::White).bold()),
-        Span::raw(format!(" {state} {:>5}×  t {} ", fmt_speed(r.speed), station_time(app.snapshot.t_ms))),
+        Span::styled(
+            " REPLAY ",
+            Style::new().bg(Color::Magenta).fg(Color::White).bold(),
+        ),
+        Span::raw(format!(
+            " {state} {:>5}×  t {} ",
+            fmt_speed(r.speed),
+            station_time(app.snapshot.t_ms)
+        )),
         Span::styled("p pause  [ ] speed  { } seek ±10 s", DIM),
         Span::styled("  │ commands unavailable (no radio)", WARN),
     ]);
@@ -153,7 +180,11 @@ fn replay_bar(f: &mut Frame, area: Rect, app: &App) {
 }
 
 fn fmt_speed(s: f32) -> String {
-    if s >= 1.0 { format!("{s:.0}") } else { format!("{s:.2}") }
+    if s >= 1.0 {
+        format!("{s:.0}")
+    } else {
+        format!("{s:.2}")
+    }
 }
 
 /// Wall clock `HH:MM:SS` (UTC) of a Unix time in ms.
@@ -204,14 +235,22 @@ fn mode_cell(app: &App, b: &BlimpView, wide: bool) -> Cell<'static> {
         // Asked, not yet confirmed by the blimp.
         return Cell::from(Span::styled(format!("{mode}→manual…"), WARN));
     }
-    let text = if wide { mode.clone() } else { format!("{mode}·{}", state_short(state)) };
+    let text = if wide {
+        mode.clone()
+    } else {
+        format!("{mode}·{}", state_short(state))
+    };
     let style = match mode.as_str() {
         "manual" => Style::new().fg(Color::Cyan).bold(),
         "estop" => BAD.bold(),
         "stop" | "land" => WARN,
         _ => Style::new(),
     };
-    let style = if b.estop == "confirmed" || state == "estopped" { BAD.bold() } else { style };
+    let style = if b.estop == "confirmed" || state == "estopped" {
+        BAD.bold()
+    } else {
+        style
+    };
     Cell::from(Span::styled(text, style))
 }
 
@@ -225,7 +264,10 @@ fn lease_cell(app: &App, b: &BlimpView, n: usize) -> Cell<'static> {
                 Cell::from(Span::styled("you …", WARN))
             }
         }
-        Some(l) => Cell::from(Span::styled(short(&l.holder, n), Style::new().fg(Color::Magenta))),
+        Some(l) => Cell::from(Span::styled(
+            short(&l.holder, n),
+            Style::new().fg(Color::Magenta),
+        )),
     }
 }
 
@@ -234,7 +276,13 @@ fn link_cell(b: &BlimpView) -> Cell<'static> {
         return Cell::from(Span::styled("lost", BAD.bold()));
     }
     let loss = b.link.rx_loss.max(b.link.tx_loss);
-    let st = if loss >= 0.2 { BAD } else if loss >= 0.05 { WARN } else { OK };
+    let st = if loss >= 0.2 {
+        BAD
+    } else if loss >= 0.05 {
+        WARN
+    } else {
+        OK
+    };
     Cell::from(Span::styled(format!("{:.0}%", loss * 100.0), st))
 }
 
@@ -253,9 +301,12 @@ fn param_cell(b: &BlimpView) -> Cell<'static> {
     }
 }
 
-fn det_cell(b: &BlimpView) -> Cell<'static> {
+fn det_cell(b: &BlimpView, n: usize) -> Cell<'static> {
     match b.camera.as_ref().and_then(|c| c.detection.as_deref()) {
-        Some(d) => Cell::from(Span::styled(short(d, 7), Style::new().fg(Color::LightYellow))),
+        Some(d) => Cell::from(Span::styled(
+            short(d, n),
+            Style::new().fg(Color::LightYellow),
+        )),
         None => Cell::from(Span::styled("—", DIM)),
     }
 }
@@ -268,22 +319,58 @@ fn swarm_table(f: &mut Frame, area: Rect, app: &App) {
     if !app.marked.is_empty() {
         title.push_str(&format!("· {} marked ", app.marked.len()));
     }
-    let block = Block::new().borders(Borders::TOP).title(title).border_style(DIM);
+    let block = Block::new()
+        .borders(Borders::TOP)
+        .title(title)
+        .border_style(DIM);
     let inner_h = area.height.saturating_sub(2) as usize;
-    let offset = if app.selected < inner_h { 0 } else { app.selected + 1 - inner_h };
+    let offset = if app.selected < inner_h {
+        0
+    } else {
+        app.selected + 1 - inner_h
+    };
     let (hdr, widths): (Vec<&str>, Vec<Constraint>) = if wide {
         let cols = [
-            ("#", 3), ("name", 12), ("mac", 8), ("mode", 8), ("state", 12), ("h m", 5), ("h sp", 5),
-            ("yaw°", 5), ("bat V", 5), ("loss", 5), ("rssi", 5), ("age", 6), ("lease", 16),
-            ("params", 7), ("estop", 7), ("detect", 8),
+            ("#", 3),
+            ("name", 12),
+            ("mac", 8),
+            ("mode", 8),
+            ("state", 12),
+            ("h m", 5),
+            ("h sp", 5),
+            ("yaw°", 5),
+            ("bat V", 5),
+            ("loss", 5),
+            ("rssi", 5),
+            ("age", 6),
+            ("lease", 16),
+            ("params", 7),
+            ("estop", 7),
+            ("detect", 8),
         ];
-        (cols.iter().map(|c| c.0).collect(), cols.iter().map(|c| Constraint::Length(c.1)).collect())
+        (
+            cols.iter().map(|c| c.0).collect(),
+            cols.iter().map(|c| Constraint::Length(c.1)).collect(),
+        )
     } else {
         let cols = [
-            ("#", 2), ("name", 8), ("mac", 5), ("mode·state", 13), ("h m", 4), ("yaw°", 4),
-            ("bat", 4), ("loss", 4), ("rssi", 4), ("lease", 7), ("par", 5), ("det", 5),
+            ("#", 2),
+            ("name", 8),
+            ("mac", 5),
+            ("mode·state", 13),
+            ("h m", 4),
+            ("yaw°", 4),
+            ("bat", 4),
+            ("loss", 4),
+            ("rssi", 4),
+            ("lease", 7),
+            ("par", 5),
+            ("det", 5),
         ];
-        (cols.iter().map(|c| c.0).collect(), cols.iter().map(|c| Constraint::Length(c.1)).collect())
+        (
+            cols.iter().map(|c| c.0).collect(),
+            cols.iter().map(|c| Constraint::Length(c.1)).collect(),
+        )
     };
     let rows: Vec<Row> = app
         .snapshot
@@ -294,31 +381,49 @@ fn swarm_table(f: &mut Frame, area: Rect, app: &App) {
         .take(inner_h)
         .map(|(i, b)| {
             let t = b.telemetry.as_ref();
-            let h = t.map(|t| format!("{:.2}", t.height)).unwrap_or_else(|| "—".into());
-            let hs = t.map(|t| format!("{:.2}", t.height_sp)).unwrap_or_else(|| "—".into());
-            let yaw = t.map(|t| format!("{:.0}", t.yaw.to_degrees())).unwrap_or_else(|| "—".into());
-            let bat = b.battery_v.map(|v| format!("{v:.2}")).unwrap_or_else(|| "—".into());
+            let h = t
+                .map(|t| format!("{:.2}", t.height))
+                .unwrap_or_else(|| "—".into());
+            let hs = t
+                .map(|t| format!("{:.2}", t.height_sp))
+                .unwrap_or_else(|| "—".into());
+            let yaw = t
+                .map(|t| format!("{:.0}", t.yaw.to_degrees()))
+                .unwrap_or_else(|| "—".into());
+            let bat = b
+                .battery_v
+                .map(|v| format!("{v:.2}"))
+                .unwrap_or_else(|| "—".into());
             let bat_st = match b.battery_v {
                 Some(v) if v < 3.5 => BAD,
                 Some(v) if v < 3.7 => WARN,
                 _ => Style::new(),
             };
-            let rssi = b.link.rssi.map(|r| r.to_string()).unwrap_or_else(|| "—".into());
+            let rssi = b
+                .link
+                .rssi
+                .map(|r| r.to_string())
+                .unwrap_or_else(|| "—".into());
             let mac = &b.mac;
             let mark = if app.marked.contains(&b.mac) { "*" } else { "" };
             let num = format!("{mark}{}", i + 1);
-            let name_st = if b.proto_mismatch { BAD } else if !b.known { WARN } else { Style::new() };
+            let name_st = if b.proto_mismatch {
+                BAD
+            } else if !b.known {
+                WARN
+            } else {
+                Style::new()
+            };
             let mut cells: Vec<Cell> = vec![
                 Cell::from(num),
-                Cell::from(Span::styled(short(b.label(), if wide { 12 } else { 8 }), name_st)),
+                Cell::from(Span::styled(
+                    short(b.label(), if wide { 12 } else { 8 }),
+                    name_st,
+                )),
             ];
             if wide {
                 cells.push(Cell::from(mac_suffix(mac, 8)));
-                let mut c = mode_cell(app, b, true);
-                if b.mode.as_deref() == Some("manual") || app.manual.as_ref().is_some_and(|m| m.mac == b.mac) {
-                    c = mode_cell(app, b, true);
-                }
-                cells.push(c);
+                cells.push(mode_cell(app, b, true));
                 cells.push(Cell::from(short(b.state.as_deref().unwrap_or("—"), 12)));
                 cells.push(Cell::from(h));
                 cells.push(Cell::from(hs));
@@ -327,7 +432,10 @@ fn swarm_table(f: &mut Frame, area: Rect, app: &App) {
                 cells.push(link_cell(b));
                 cells.push(Cell::from(rssi));
                 cells.push(Cell::from(
-                    b.link.age_ms.map(|a| format!("{a}ms")).unwrap_or_else(|| "never".into()),
+                    b.link
+                        .age_ms
+                        .map(|a| format!("{a}ms"))
+                        .unwrap_or_else(|| "never".into()),
                 ));
                 cells.push(lease_cell(app, b, 16));
                 cells.push(param_cell(b));
@@ -338,7 +446,7 @@ fn swarm_table(f: &mut Frame, area: Rect, app: &App) {
                     _ => Span::styled("—", DIM),
                 };
                 cells.push(Cell::from(es));
-                cells.push(det_cell(b));
+                cells.push(det_cell(b, 8));
             } else {
                 cells.push(Cell::from(mac_suffix(mac, 5)));
                 cells.push(mode_cell(app, b, false));
@@ -349,14 +457,20 @@ fn swarm_table(f: &mut Frame, area: Rect, app: &App) {
                 cells.push(Cell::from(rssi));
                 cells.push(lease_cell(app, b, 7));
                 cells.push(param_cell(b));
-                cells.push(det_cell(b));
+                cells.push(det_cell(b, 5));
             }
             let row = Row::new(cells);
-            if i == app.selected { row.style(SEL) } else { row }
+            if i == app.selected {
+                row.style(SEL)
+            } else {
+                row
+            }
         })
         .collect();
     let table = Table::new(rows, widths)
-        .header(Row::new(hdr).style(Style::new().add_modifier(Modifier::BOLD | Modifier::UNDERLINED)))
+        .header(
+            Row::new(hdr).style(Style::new().add_modifier(Modifier::BOLD | Modifier::UNDERLINED)),
+        )
         .column_spacing(1)
         .block(block);
     f.render_widget(table, area);
@@ -369,15 +483,30 @@ fn mac_suffix(mac: &str, n: usize) -> String {
 
 fn focus(f: &mut Frame, area: Rect, app: &App) {
     let Some(b) = app.selected_blimp() else {
-        let block = Block::new().borders(Borders::TOP).title(" no blimp yet ").border_style(DIM);
-        f.render_widget(Paragraph::new("waiting for the station's first snapshot…").block(block), area);
+        let block = Block::new()
+            .borders(Borders::TOP)
+            .title(" no blimp yet ")
+            .border_style(DIM);
+        f.render_widget(
+            Paragraph::new("waiting for the station's first snapshot…").block(block),
+            area,
+        );
         return;
     };
-    let mut title = vec![Span::styled(format!(" {} ", b.label()), Style::new().bold())];
-    title.push(Span::styled(format!("{} ", b.mac), DIM));
+    let mut title = vec![Span::styled(
+        format!(" {} ", b.label()),
+        Style::new().bold(),
+    )];
     let held_by_me = app.manual.as_ref().filter(|m| m.mac == b.mac);
+    if held_by_me.is_none() || area.width >= 100 {
+        title.push(Span::styled(format!("{} ", b.mac), DIM));
+    }
     if let Some(m) = held_by_me {
-        let st = if b.lease.as_ref().is_some_and(|l| l.confirmed) { OK } else { WARN };
+        let st = if b.lease.as_ref().is_some_and(|l| l.confirmed) {
+            OK
+        } else {
+            WARN
+        };
         let s = app.steps;
         title.push(Span::styled(
             format!(
@@ -392,19 +521,32 @@ fn focus(f: &mut Frame, area: Rect, app: &App) {
             st.bold(),
         ));
     } else if let Some(l) = &b.lease {
-        title.push(Span::styled(format!("held in Manual by {} ", l.holder), Style::new().fg(Color::Magenta)));
+        title.push(Span::styled(
+            format!("held in Manual by {} ", l.holder),
+            Style::new().fg(Color::Magenta),
+        ));
     }
-    let block = Block::new().borders(Borders::TOP).title(Line::from(title)).border_style(DIM);
+    let block = Block::new()
+        .borders(Borders::TOP)
+        .title(Line::from(title))
+        .border_style(DIM);
     let inner = block.inner(area);
     f.render_widget(block, area);
     let cam_w = if inner.width >= 60 { 23 } else { 0 };
-    let [left, cam] = Layout::horizontal([Constraint::Min(10), Constraint::Length(cam_w)]).areas(inner);
+    let [left, cam] =
+        Layout::horizontal([Constraint::Min(10), Constraint::Length(cam_w)]).areas(inner);
     if cam_w > 0 {
+        // 14 grid rows in half-blocks plus the border.
+        let [cam, _] = Layout::vertical([Constraint::Max(9), Constraint::Min(0)]).areas(cam);
         camera(f, cam, b);
     }
     let ev_h = if left.height >= 14 { 4 } else { 0 };
-    let [text, charts, evs] =
-        Layout::vertical([Constraint::Length(1), Constraint::Min(2), Constraint::Length(ev_h)]).areas(left);
+    let [text, charts, evs] = Layout::vertical([
+        Constraint::Length(1),
+        Constraint::Min(2),
+        Constraint::Length(ev_h),
+    ])
+    .areas(left);
     let t = b.telemetry.as_ref();
     let line = match t {
         Some(t) => {
@@ -412,7 +554,13 @@ fn focus(f: &mut Frame, area: Rect, app: &App) {
                 .actuators
                 .iter()
                 .enumerate()
-                .map(|(i, a)| if i < 2 { format!("{a:.2}") } else { format!("{a:.0}°") })
+                .map(|(i, a)| {
+                    if i < 2 {
+                        format!("{a:.2}")
+                    } else {
+                        format!("{a:.0}°")
+                    }
+                })
                 .collect();
             format!(
                 "h {:.2}→{:.2} m  yaw {:.0}°→{:.0}°  fwd {:+.2}  act {}",
@@ -428,7 +576,8 @@ fn focus(f: &mut Frame, area: Rect, app: &App) {
     };
     f.render_widget(Paragraph::new(line), text);
     let n_charts = if charts.height >= 9 { 3 } else { 2 };
-    let cs = Layout::vertical(vec![Constraint::Ratio(1, n_charts); n_charts as usize]).split(charts);
+    let cs =
+        Layout::vertical(vec![Constraint::Ratio(1, n_charts); n_charts as usize]).split(charts);
     let pts = &app.series;
     let t1 = pts.back().map(|p| p.t_ms).unwrap_or(0) as f64 / 1000.0;
     let t0 = t1 - app.window_ms as f64 / 1000.0;
@@ -437,15 +586,40 @@ fn focus(f: &mut Frame, area: Rect, app: &App) {
     };
     let h = get(|p| f64::from(p.height));
     let hsp = get(|p| f64::from(p.height_sp));
-    chart(f, cs[0], "height m", &[(&h, Color::Cyan), (&hsp, Color::DarkGray)], t0, t1);
+    chart(
+        f,
+        cs[0],
+        "height m",
+        &[(&h, Color::Cyan), (&hsp, Color::DarkGray)],
+        t0,
+        t1,
+    );
     let y = get(|p| f64::from(p.yaw.to_degrees()));
     let ysp = get(|p| f64::from(p.yaw_sp.to_degrees()));
-    chart(f, cs[1], "yaw °", &[(&y, Color::Yellow), (&ysp, Color::DarkGray)], t0, t1);
+    chart(
+        f,
+        cs[1],
+        "yaw °",
+        &[(&y, Color::Yellow), (&ysp, Color::DarkGray)],
+        t0,
+        t1,
+    );
     if n_charts == 3 {
         let m1 = get(|p| f64::from(p.actuators[0]));
         let m2 = get(|p| f64::from(p.actuators[1]));
         let fw = get(|p| f64::from(p.forward));
-        chart(f, cs[2], "motors, fwd", &[(&m1, Color::Green), (&m2, Color::LightGreen), (&fw, Color::Magenta)], t0, t1);
+        chart(
+            f,
+            cs[2],
+            "motors, fwd",
+            &[
+                (&m1, Color::Green),
+                (&m2, Color::LightGreen),
+                (&fw, Color::Magenta),
+            ],
+            t0,
+            t1,
+        );
     }
     if ev_h > 0 {
         let label = b.label();
@@ -457,11 +631,26 @@ fn focus(f: &mut Frame, area: Rect, app: &App) {
             .take(ev_h as usize)
             .map(event_line)
             .collect();
-        f.render_widget(Paragraph::new(lines).block(Block::new().borders(Borders::TOP).title(" its events ").border_style(DIM)), evs);
+        f.render_widget(
+            Paragraph::new(lines).block(
+                Block::new()
+                    .borders(Borders::TOP)
+                    .title(" its events ")
+                    .border_style(DIM),
+            ),
+            evs,
+        );
     }
 }
 
-fn chart(f: &mut Frame, area: Rect, name: &str, series: &[(&Vec<(f64, f64)>, Color)], t0: f64, t1: f64) {
+fn chart(
+    f: &mut Frame,
+    area: Rect,
+    name: &str,
+    series: &[(&Vec<(f64, f64)>, Color)],
+    t0: f64,
+    t1: f64,
+) {
     let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
     for (s, _) in series {
         for &(_, v) in s.iter() {
@@ -486,7 +675,8 @@ fn chart(f: &mut Frame, area: Rect, name: &str, series: &[(&Vec<(f64, f64)>, Col
                 .data(s)
         })
         .collect();
-    let [label, plot] = Layout::horizontal([Constraint::Length(12), Constraint::Min(4)]).areas(area);
+    let [label, plot] =
+        Layout::horizontal([Constraint::Length(12), Constraint::Min(4)]).areas(area);
     let lines = vec![
         Line::from(Span::styled(name.to_string(), Style::new().bold())),
         Line::from(Span::styled(format!("{hi:.1}…{lo:.1}"), DIM)),
@@ -514,11 +704,16 @@ fn camera(f: &mut Frame, area: Rect, b: &BlimpView) {
     let (rows, cols) = (usize::from(c.rows), usize::from(c.cols));
     let mut grid = vec![vec![false; cols]; rows];
     for [r, col] in &c.cells {
-        if let Some(x) = grid.get_mut(usize::from(*r)).and_then(|row| row.get_mut(usize::from(*col))) {
+        if let Some(x) = grid
+            .get_mut(usize::from(*r))
+            .and_then(|row| row.get_mut(usize::from(*col)))
+        {
             *x = true;
         }
     }
-    let centre = c.centre.map(|[r, col]| (r.max(0.0) as usize, col.max(0.0) as usize));
+    let centre = c
+        .centre
+        .map(|[r, col]| (r.max(0.0) as usize, col.max(0.0) as usize));
     let mut lines = Vec::new();
     for pair in 0..rows.div_ceil(2).min(usize::from(inner.height)) {
         let mut spans = Vec::new();
@@ -536,7 +731,14 @@ fn camera(f: &mut Frame, area: Rect, b: &BlimpView) {
                 (false, true) => "▄",
                 (false, false) => "·",
             };
-            spans.push(Span::styled(ch, if top || bot { Style::new().fg(Color::LightYellow) } else { DIM }));
+            spans.push(Span::styled(
+                ch,
+                if top || bot {
+                    Style::new().fg(Color::LightYellow)
+                } else {
+                    DIM
+                },
+            ));
         }
         lines.push(Line::from(spans));
     }
@@ -544,21 +746,40 @@ fn camera(f: &mut Frame, area: Rect, b: &BlimpView) {
 }
 
 fn params(f: &mut Frame, area: Rect, app: &App) {
-    let label = app.selected_blimp().map(|b| b.label().to_string()).unwrap_or_default();
+    let label = app
+        .selected_blimp()
+        .map(|b| b.label().to_string())
+        .unwrap_or_default();
     let mut title = format!(" parameters · {label} ");
     if !app.staged.is_empty() {
         title.push_str(&format!("· {} staged (c commits) ", app.staged.len()));
     }
-    let block = Block::new().borders(Borders::TOP).title(title).border_style(DIM);
+    let block = Block::new()
+        .borders(Borders::TOP)
+        .title(title)
+        .border_style(DIM);
     let rows = app.param_rows();
     if rows.is_empty() {
-        f.render_widget(Paragraph::new("reading the parameter table…").style(DIM).block(block), area);
+        f.render_widget(
+            Paragraph::new("reading the parameter table…")
+                .style(DIM)
+                .block(block),
+            area,
+        );
         return;
     }
     let loaded = app.params.is_some();
     let inner_h = area.height.saturating_sub(2) as usize;
-    let offset = if app.param_cursor < inner_h { 0 } else { app.param_cursor + 1 - inner_h };
-    let show = |v: &Option<serde_json::Value>| v.as_ref().map(value_text).unwrap_or_else(|| if loaded { "—".into() } else { "…".into() });
+    let offset = if app.param_cursor < inner_h {
+        0
+    } else {
+        app.param_cursor + 1 - inner_h
+    };
+    let show = |v: &Option<serde_json::Value>| {
+        v.as_ref()
+            .map(value_text)
+            .unwrap_or_else(|| if loaded { "—".into() } else { "…".into() })
+    };
     let body: Vec<Row> = rows
         .iter()
         .enumerate()
@@ -566,7 +787,9 @@ fn params(f: &mut Frame, area: Rect, app: &App) {
         .take(inner_h)
         .map(|(i, r)| {
             let range = match (&r.min, &r.max) {
-                (Some(a), Some(b)) => format!("{}…{}", value_text(a), value_text(b)),
+                (Some(a), Some(b)) if !a.is_boolean() => {
+                    format!("{}…{}", value_text(a), value_text(b))
+                }
                 _ => String::new(),
             };
             let staged = r.staged.as_ref().map(value_text).unwrap_or_default();
@@ -577,11 +800,18 @@ fn params(f: &mut Frame, area: Rect, app: &App) {
                 Cell::from(Span::styled(staged, WARN.bold())),
                 Cell::from(value_text(&r.default)),
                 Cell::from(show(&r.stored)),
-                Cell::from(Span::styled(drift, if drift.is_empty() { Style::new() } else { WARN })),
+                Cell::from(Span::styled(
+                    drift,
+                    if drift.is_empty() { Style::new() } else { WARN },
+                )),
                 Cell::from(Span::styled(range, DIM)),
                 Cell::from(Span::styled(r.unit.clone(), DIM)),
             ]);
-            if i == app.param_cursor { row.style(SEL) } else { row }
+            if i == app.param_cursor {
+                row.style(SEL)
+            } else {
+                row
+            }
         })
         .collect();
     let widths = [
@@ -596,8 +826,10 @@ fn params(f: &mut Frame, area: Rect, app: &App) {
     ];
     let table = Table::new(body, widths)
         .header(
-            Row::new(["name", "value", "staged", "default", "stored", "drift", "range", "unit"])
-                .style(Style::new().add_modifier(Modifier::BOLD | Modifier::UNDERLINED)),
+            Row::new([
+                "name", "value", "staged", "default", "stored", "drift", "range", "unit",
+            ])
+            .style(Style::new().add_modifier(Modifier::BOLD | Modifier::UNDERLINED)),
         )
         .block(block);
     f.render_widget(table, area);
@@ -617,7 +849,10 @@ fn event_line(e: &Event) -> Line<'static> {
 }
 
 fn event_log(f: &mut Frame, area: Rect, app: &App) {
-    let block = Block::new().borders(Borders::TOP).title(" events ").border_style(DIM);
+    let block = Block::new()
+        .borders(Borders::TOP)
+        .title(" events ")
+        .border_style(DIM);
     let n = area.height.saturating_sub(1) as usize;
     let sel = app.selected_blimp().map(|b| b.label().to_string());
     let mut lines: Vec<Line> = app
@@ -627,7 +862,11 @@ fn event_log(f: &mut Frame, area: Rect, app: &App) {
         .take(n)
         .map(|e| {
             let l = event_line(e);
-            if e.blimp.is_some() && e.blimp == sel { l.patch_style(Modifier::BOLD) } else { l }
+            if e.blimp.is_some() && e.blimp == sel {
+                l.patch_style(Modifier::BOLD)
+            } else {
+                l
+            }
         })
         .collect();
     lines.reverse();
@@ -636,7 +875,10 @@ fn event_log(f: &mut Frame, area: Rect, app: &App) {
 
 fn footer(f: &mut Frame, area: Rect, app: &App) {
     if !app.digits.is_empty() {
-        let t = format!(" select blimp #{}_  (Enter selects, Esc cancels)", app.digits);
+        let t = format!(
+            " select blimp #{}_  (Enter selects, Esc cancels)",
+            app.digits
+        );
         f.render_widget(Paragraph::new(t).style(Style::new().bold()), area);
         return;
     }
@@ -653,7 +895,10 @@ fn footer(f: &mut Frame, area: Rect, app: &App) {
     let line = if !app.can_transmit() {
         Line::from(vec![
             Span::raw(" ?:help Tab:params q:quit  "),
-            Span::styled("m a s L E R P: unavailable (replay)", DIM.add_modifier(Modifier::CROSSED_OUT)),
+            Span::styled(
+                "m a s L E R P: unavailable (replay)",
+                DIM.add_modifier(Modifier::CROSSED_OUT),
+            ),
         ])
     } else if app.manual.is_some() {
         Line::from(" +/-:height ←/→:yaw f/b:thrust Space:zero a:auto s:stop E:E-STOP ?:help")
@@ -666,9 +911,14 @@ fn footer(f: &mut Frame, area: Rect, app: &App) {
 }
 
 fn popup(f: &mut Frame, area: Rect, w: u16, h: u16, title: &str, style: Style) -> Rect {
-    let r = area.centered(Constraint::Length(w.min(area.width)), Constraint::Length(h.min(area.height)));
+    let r = area.centered(
+        Constraint::Length(w.min(area.width)),
+        Constraint::Length(h.min(area.height)),
+    );
     f.render_widget(Clear, r);
-    let block = Block::bordered().title(format!(" {title} ")).border_style(style);
+    let block = Block::bordered()
+        .title(format!(" {title} "))
+        .border_style(style);
     let inner = block.inner(r);
     f.render_widget(block, r);
     inner
@@ -677,14 +927,31 @@ fn popup(f: &mut Frame, area: Rect, w: u16, h: u16, title: &str, style: Style) -
 fn modal(f: &mut Frame, area: Rect, app: &App, m: &Modal) {
     match m {
         Modal::Help => {
-            let inner = popup(f, area, 62, HELP.len() as u16 + 3, "keys (any key closes)", Style::new().fg(Color::Cyan));
+            let inner = popup(
+                f,
+                area,
+                62,
+                HELP.len() as u16 + 3,
+                "keys (any key closes)",
+                Style::new().fg(Color::Cyan),
+            );
             let mut lines: Vec<Line> = HELP
                 .iter()
-                .map(|(k, d)| Line::from(vec![Span::styled(format!("{k:>12}  "), Style::new().bold()), Span::raw(*d)]))
+                .map(|(k, d)| {
+                    Line::from(vec![
+                        Span::styled(format!("{k:>12}  "), Style::new().bold()),
+                        Span::raw(*d),
+                    ])
+                })
                 .collect();
             let s = app.steps;
             lines.push(Line::from(Span::styled(
-                format!("steps: height {:.2} m, yaw {:.0}°, thrust {:.2}", s.height, s.yaw.to_degrees(), s.thrust),
+                format!(
+                    "steps: height {:.2} m, yaw {:.0}°, thrust {:.2}",
+                    s.height,
+                    s.yaw.to_degrees(),
+                    s.thrust
+                ),
                 DIM,
             )));
             f.render_widget(Paragraph::new(lines), inner);
@@ -694,7 +961,10 @@ fn modal(f: &mut Frame, area: Rect, app: &App, m: &Modal) {
             let t = vec![
                 Line::from(format!("This console holds {label} in Manual.")),
                 Line::from("Hand it back to autonomy and quit?"),
-                Line::from(Span::styled("y / Enter: yes    n / Esc: stay", Style::new().bold())),
+                Line::from(Span::styled(
+                    "y / Enter: yes    n / Esc: stay",
+                    Style::new().bold(),
+                )),
             ];
             f.render_widget(Paragraph::new(t), inner);
         }
@@ -703,19 +973,30 @@ fn modal(f: &mut Frame, area: Rect, app: &App, m: &Modal) {
             let t = vec![
                 Line::from("Release the e-stop on every blimp?"),
                 Line::from("They stay disarmed until commanded again."),
-                Line::from(Span::styled("y / Enter: release    n / Esc: keep stopped", Style::new().bold())),
+                Line::from(Span::styled(
+                    "y / Enter: release    n / Esc: keep stopped",
+                    Style::new().bold(),
+                )),
             ];
             f.render_widget(Paragraph::new(t), inner);
         }
         Modal::EstopGrid => estop_grid(f, area, app),
         Modal::ConfirmCommit => {
             let rows = app.param_rows();
-            let label = app.selected_blimp().map(|b| b.label().to_string()).unwrap_or_default();
+            let label = app
+                .selected_blimp()
+                .map(|b| b.label().to_string())
+                .unwrap_or_default();
             let mut t: Vec<Line> = app
                 .staged
                 .iter()
                 .map(|(k, v)| {
-                    let old = rows.iter().find(|r| &r.name == k).and_then(|r| r.active.as_ref()).map(value_text).unwrap_or_else(|| "?".into());
+                    let old = rows
+                        .iter()
+                        .find(|r| &r.name == k)
+                        .and_then(|r| r.active.as_ref())
+                        .map(value_text)
+                        .unwrap_or_else(|| "?".into());
                     Line::from(format!("  {k:<15} {old} → {}", value_text(v)))
                 })
                 .collect();
@@ -727,35 +1008,73 @@ fn modal(f: &mut Frame, area: Rect, app: &App, m: &Modal) {
             let inner = popup(f, area, 60, t.len() as u16 + 2, "commit parameters", WARN);
             f.render_widget(Paragraph::new(t), inner);
         }
-        Modal::EditParam { name, buffer, error } => {
+        Modal::EditParam {
+            name,
+            buffer,
+            error,
+        } => {
             let info = app.param_info.iter().find(|p| &p.name == name);
             let desc = info
                 .map(|i| {
                     let range = match (&i.min, &i.max) {
-                        (Some(a), Some(b)) => format!(", {}…{}", value_text(a), value_text(b)),
+                        (Some(a), Some(b)) if !a.is_boolean() => {
+                            format!(", {}…{}", value_text(a), value_text(b))
+                        }
                         _ => String::new(),
                     };
-                    format!("{} ({}{range}, default {}) {}", i.name, i.ty, value_text(&i.default), i.doc)
+                    format!(
+                        "{} ({}{range}, default {}) {}",
+                        i.name,
+                        i.ty,
+                        value_text(&i.default),
+                        i.doc
+                    )
                 })
                 .unwrap_or_else(|| name.clone());
-            let mut t = vec![Line::from(desc), Line::from(vec![Span::raw("> "), Span::styled(format!("{buffer}▏"), Style::new().bold())])];
+            let mut t = vec![
+                Line::from(desc),
+                Line::from(vec![
+                    Span::raw("> "),
+                    Span::styled(format!("{buffer}▏"), Style::new().bold()),
+                ]),
+            ];
             match error {
                 Some(e) => t.push(Line::from(Span::styled(e.clone(), BAD))),
-                None => t.push(Line::from(Span::styled("Enter stages (acts in RAM after commit), Esc cancels", DIM))),
+                None => t.push(Line::from(Span::styled(
+                    "Enter stages (acts in RAM after commit), Esc cancels",
+                    DIM,
+                ))),
             }
-            let inner = popup(f, area, 64, 5, "edit parameter", Style::new().fg(Color::Cyan));
+            let inner = popup(
+                f,
+                area,
+                64,
+                5,
+                "edit parameter",
+                Style::new().fg(Color::Cyan),
+            );
             f.render_widget(Paragraph::new(t), inner);
         }
         Modal::PushPath { buffer, error } => {
             let targets = app.push_targets();
             let names: Vec<&str> = targets.iter().map(|(_, l)| l.as_str()).collect();
             let mut t = vec![
-                Line::from(format!("Push a profile to {} blimp(s): {}", names.len(), short(&names.join(", "), 40))),
-                Line::from(vec![Span::raw("file> "), Span::styled(format!("{buffer}▏"), Style::new().bold())]),
+                Line::from(format!(
+                    "Push a profile to {} blimp(s): {}",
+                    names.len(),
+                    short(&names.join(", "), 40)
+                )),
+                Line::from(vec![
+                    Span::raw("file> "),
+                    Span::styled(format!("{buffer}▏"), Style::new().bold()),
+                ]),
             ];
             match error {
                 Some(e) => t.push(Line::from(Span::styled(e.clone(), BAD))),
-                None => t.push(Line::from(Span::styled("set, verify, commit, confirm per blimp · Enter pushes", DIM))),
+                None => t.push(Line::from(Span::styled(
+                    "set, verify, commit, confirm per blimp · Enter pushes",
+                    DIM,
+                ))),
             }
             let inner = popup(f, area, 70, 5, "push profile", Style::new().fg(Color::Cyan));
             f.render_widget(Paragraph::new(t), inner);
@@ -768,9 +1087,20 @@ fn push_results(f: &mut Frame, area: Rect, app: &App) {
     let Some(job) = &app.push else { return };
     let total = job.targets.len().max(1);
     let h = (job.targets.len() as u16 + 5).min(area.height);
-    let inner = popup(f, area, 76, h, &format!("{} (any key closes)", short(&job.what, 40)), Style::new().fg(Color::Cyan));
+    let inner = popup(
+        f,
+        area,
+        76,
+        h,
+        &format!("{} (any key closes)", short(&job.what, 40)),
+        Style::new().fg(Color::Cyan),
+    );
     let [g, list] = Layout::vertical([Constraint::Length(1), Constraint::Min(1)]).areas(inner);
-    let done = if job.report.is_some() { total } else { job.done.min(total) };
+    let done = if job.report.is_some() {
+        total
+    } else {
+        job.done.min(total)
+    };
     let label = match (&job.report, &job.error) {
         (Some(r), _) if r.all_ok() => format!("{done}/{total} done · all ok"),
         (Some(_), _) => format!("{done}/{total} done · some failed"),
@@ -782,10 +1112,19 @@ fn push_results(f: &mut Frame, area: Rect, app: &App) {
         (None, None) => Style::new().fg(Color::Cyan),
         _ => BAD,
     };
-    f.render_widget(Gauge::default().ratio(done as f64 / total as f64).label(label).gauge_style(style), g);
+    f.render_widget(
+        Gauge::default()
+            .ratio(done as f64 / total as f64)
+            .label(label)
+            .gauge_style(style),
+        g,
+    );
     let mut lines = Vec::new();
     for t in &job.targets {
-        let r = job.report.as_ref().and_then(|r| r.results.iter().find(|x| &x.blimp == t));
+        let r = job
+            .report
+            .as_ref()
+            .and_then(|r| r.results.iter().find(|x| &x.blimp == t));
         let line = match r {
             Some(r) => {
                 let (txt, st) = match r.outcome {
@@ -810,8 +1149,15 @@ fn push_results(f: &mut Frame, area: Rect, app: &App) {
                 ])
             }
             None => {
-                let stage = job.stages.get(t).cloned().unwrap_or_else(|| "queued".into());
-                Line::from(vec![Span::raw(format!("{:<10} ", short(t, 10))), Span::styled(stage, WARN)])
+                let stage = job
+                    .stages
+                    .get(t)
+                    .cloned()
+                    .unwrap_or_else(|| "queued".into());
+                Line::from(vec![
+                    Span::raw(format!("{:<10} ", short(t, 10))),
+                    Span::styled(stage, WARN),
+                ])
             }
         };
         lines.push(line);
@@ -844,7 +1190,8 @@ fn estop_grid(f: &mut Frame, area: Rect, app: &App) {
                 let reported = app.estop_report.as_ref();
                 let unreach = b.estop == "unreachable"
                     || reported.is_some_and(|r| r.unreachable.iter().any(|u| u == b.label()));
-                let ok = b.estop == "confirmed" || reported.is_some_and(|r| r.confirmed.iter().any(|u| u == b.label()));
+                let ok = b.estop == "confirmed"
+                    || reported.is_some_and(|r| r.confirmed.iter().any(|u| u == b.label()));
                 let (mark, st) = if ok {
                     ("✓", Style::new().bg(Color::Green).fg(Color::Black))
                 } else if unreach {
@@ -858,6 +1205,9 @@ fn estop_grid(f: &mut Frame, area: Rect, app: &App) {
             .collect();
         lines.push(Line::from(spans));
     }
-    lines.push(Line::from(Span::styled("R: release (asks) · any other key hides this grid", DIM)));
+    lines.push(Line::from(Span::styled(
+        "R: release (asks) · any other key hides this grid",
+        DIM,
+    )));
     f.render_widget(Paragraph::new(lines), inner);
 }

@@ -1,6 +1,8 @@
 //! Key → Action → API request: what each key sends to the station, and what the station's
 //! answers do to the console's Manual session.
 
+#![allow(clippy::unwrap_used)]
+
 mod common;
 
 use common::*;
@@ -15,7 +17,13 @@ use serde_json::json;
 fn held(n: usize) -> mochi_tui::App {
     let mut a = app(n);
     key(&mut a, KeyCode::Char('m'));
-    reply(&mut a, Request::TakeManual { blimp: fake::fake_mac(1) }, json!({"blimp":"blimp-02","confirmed":true,"attempts":1,"elapsed_ms":30}));
+    reply(
+        &mut a,
+        Request::TakeManual {
+            blimp: fake::fake_mac(1),
+        },
+        json!({"blimp":"blimp-02","confirmed":true,"attempts":1,"elapsed_ms":30}),
+    );
     a
 }
 
@@ -34,7 +42,14 @@ fn selection_by_arrows_vim_keys_and_number() {
     let reqs = key(&mut a, KeyCode::Enter);
     assert_eq!(a.selected, 2);
     assert_eq!(a.selected_mac.as_deref(), Some(fake::fake_mac(2).as_str()));
-    assert_eq!(reqs, vec![Request::Series { blimp: fake::fake_mac(2), since_ms: 0 }], "its history is fetched");
+    assert_eq!(
+        reqs,
+        vec![Request::Series {
+            blimp: fake::fake_mac(2),
+            since_ms: 0
+        }],
+        "its history is fetched"
+    );
     key(&mut a, KeyCode::Char('9'));
     key(&mut a, KeyCode::Enter);
     assert_eq!(a.selected, 2, "no blimp 9: the selection stays");
@@ -51,13 +66,24 @@ fn selection_follows_the_blimp_when_rows_move() {
 fn m_takes_manual_from_the_current_height_and_yaw() {
     let mut a = app(8);
     let reqs = key(&mut a, KeyCode::Char('m'));
-    assert_eq!(reqs, vec![Request::TakeManual { blimp: fake::fake_mac(1) }]);
+    assert_eq!(
+        reqs,
+        vec![Request::TakeManual {
+            blimp: fake::fake_mac(1)
+        }]
+    );
     let t = a.selected_blimp().unwrap().telemetry.clone().unwrap();
     let m = a.manual.clone().unwrap();
     assert!((m.height - t.height).abs() < 0.01 && (m.yaw - t.yaw).abs() < 1e-6 && m.forward == 0.0);
     assert!(!m.granted);
     // Granted: the console sends its first input at once.
-    let reqs = reply(&mut a, Request::TakeManual { blimp: fake::fake_mac(1) }, json!({"blimp":"blimp-02","confirmed":true,"attempts":1,"elapsed_ms":30}));
+    let reqs = reply(
+        &mut a,
+        Request::TakeManual {
+            blimp: fake::fake_mac(1),
+        },
+        json!({"blimp":"blimp-02","confirmed":true,"attempts":1,"elapsed_ms":30}),
+    );
     assert!(matches!(&reqs[..], [Request::ManualInput(p)] if p.blimp == fake::fake_mac(1)));
     assert!(a.manual.as_ref().unwrap().granted);
 }
@@ -86,7 +112,11 @@ fn driving_keys_nudge_setpoints_by_one_step_each() {
     for _ in 0..30 {
         key(&mut a, KeyCode::Char('f'));
     }
-    assert_eq!(a.manual.as_ref().unwrap().forward, 1.0, "thrust is capped at 1");
+    assert_eq!(
+        a.manual.as_ref().unwrap().forward,
+        1.0,
+        "thrust is capped at 1"
+    );
     let p = input(key(&mut a, KeyCode::Char(' ')));
     assert_eq!(p.forward, 0.0, "Space zeroes thrust");
     // The params of a manual.input parse as the API's type.
@@ -114,15 +144,37 @@ fn held_input_repeats_on_the_tick() {
 #[test]
 fn a_hands_back_s_stops_l_lands_e_estops() {
     let mut a = held(8);
-    assert_eq!(key(&mut a, KeyCode::Char('a')), vec![Request::Release { blimp: fake::fake_mac(1), mode: "auto".into() }]);
+    assert_eq!(
+        key(&mut a, KeyCode::Char('a')),
+        vec![Request::Release {
+            blimp: fake::fake_mac(1),
+            mode: "auto".into()
+        }]
+    );
     assert!(a.manual.is_none());
-    assert_eq!(key(&mut a, KeyCode::Char('a')), vec![Request::SetMode { blimp: fake::fake_mac(1), mode: "auto".into() }], "not held: a plain mode switch");
-    assert_eq!(key(&mut a, KeyCode::Char('s')), vec![Request::Stop { blimp: fake::fake_mac(1) }]);
+    assert_eq!(
+        key(&mut a, KeyCode::Char('a')),
+        vec![Request::SetMode {
+            blimp: fake::fake_mac(1),
+            mode: "auto".into()
+        }],
+        "not held: a plain mode switch"
+    );
+    assert_eq!(
+        key(&mut a, KeyCode::Char('s')),
+        vec![Request::Stop {
+            blimp: fake::fake_mac(1)
+        }]
+    );
     assert_eq!(key(&mut a, KeyCode::Char('L')), vec![Request::LandAll]);
     assert_eq!(Request::LandAll.params(), json!({"blimp": "all"}));
     assert_eq!(key(&mut a, KeyCode::Char('E')), vec![Request::EstopAll]);
     assert!(matches!(a.modal, Some(mochi_tui::app::Modal::EstopGrid)));
-    assert_eq!(key(&mut a, KeyCode::Char('E')), vec![Request::EstopAll], "E works over the grid too");
+    assert_eq!(
+        key(&mut a, KeyCode::Char('E')),
+        vec![Request::EstopAll],
+        "E works over the grid too"
+    );
 }
 
 #[test]
@@ -133,8 +185,13 @@ fn taking_another_blimp_hands_the_first_back() {
     assert_eq!(
         reqs,
         vec![
-            Request::Release { blimp: fake::fake_mac(1), mode: "auto".into() },
-            Request::TakeManual { blimp: fake::fake_mac(2) },
+            Request::Release {
+                blimp: fake::fake_mac(1),
+                mode: "auto".into()
+            },
+            Request::TakeManual {
+                blimp: fake::fake_mac(2)
+            },
         ]
     );
 }
@@ -142,8 +199,17 @@ fn taking_another_blimp_hands_the_first_back() {
 #[test]
 fn the_station_ending_the_lease_ends_the_session() {
     let mut a = held(8);
+    snapshot(&mut a, 8, |_| {});
+    assert!(
+        a.manual.is_some(),
+        "a snapshot older than the lease does not end it"
+    );
     snapshot(&mut a, 8, |s| {
-        s.blimps[1].lease = Some(LeaseView { holder: ME.into(), input_age_ms: 10, confirmed: true })
+        s.blimps[1].lease = Some(LeaseView {
+            holder: ME.into(),
+            input_age_ms: 10,
+            confirmed: true,
+        })
     });
     assert!(a.manual.is_some());
     snapshot(&mut a, 8, |_| {});
@@ -155,11 +221,21 @@ fn the_station_ending_the_lease_ends_the_session() {
 fn a_reconnection_ends_the_manual_session_and_reloads() {
     let mut a = held(8);
     let now = a.now_ms;
-    a.on_station(StationMsg::Conn(ConnState::Reconnecting { attempt: 1, retry_ms: 200, error: "closed".into() }), now);
+    a.on_station(
+        StationMsg::Conn(ConnState::Reconnecting {
+            attempt: 1,
+            retry_ms: 200,
+            error: "closed".into(),
+        }),
+        now,
+    );
     let reqs = a.on_station(StationMsg::Conn(ConnState::Connected), now);
     assert!(a.manual.is_none());
     assert!(reqs.contains(&Request::Events { since_ms: 0 }));
-    assert!(reqs.contains(&Request::Series { blimp: fake::fake_mac(1), since_ms: 0 }));
+    assert!(reqs.contains(&Request::Series {
+        blimp: fake::fake_mac(1),
+        since_ms: 0
+    }));
 }
 
 #[test]
@@ -174,24 +250,45 @@ fn q_quits_at_once_when_not_holding_and_ctrl_c_too() {
     key(&mut a, KeyCode::Char('q'));
     assert!(!a.quit);
     key(&mut a, KeyCode::Esc);
-    assert!(!a.quit && a.modal.is_none() && a.manual.is_some(), "Esc stays, still holding");
+    assert!(
+        !a.quit && a.modal.is_none() && a.manual.is_some(),
+        "Esc stays, still holding"
+    );
 }
 
 #[test]
 fn every_request_names_an_api_method_with_params_it_accepts() {
     let mac = fake::fake_mac(0);
-    let r = Request::ParamPush { blimps: vec![mac.clone()], profile: "kpz = 1".into(), path: "p.toml".into() };
+    let r = Request::ParamPush {
+        blimps: vec![mac.clone()],
+        profile: "kpz = 1".into(),
+        path: "p.toml".into(),
+    };
     let p: methods::ParamPushParams = serde_json::from_value(r.params()).unwrap();
     assert!(p.commit && p.blimps == vec![mac.clone()] && r.method() == methods::name::PARAM_PUSH);
-    let r = Request::ParamSet { blimp: mac.clone(), values: serde_json::Map::new(), commit: true };
+    let r = Request::ParamSet {
+        blimp: mac.clone(),
+        values: serde_json::Map::new(),
+        commit: true,
+    };
     let p: methods::ParamSetParams = serde_json::from_value(r.params()).unwrap();
     assert!(p.commit);
-    let r = Request::Release { blimp: mac.clone(), mode: "auto".into() };
+    let r = Request::Release {
+        blimp: mac.clone(),
+        mode: "auto".into(),
+    };
     let p: methods::ReleaseParams = serde_json::from_value(r.params()).unwrap();
     assert_eq!(p.mode.as_deref(), Some("auto"));
     let p: methods::ConfirmParams = serde_json::from_value(Request::EstopRelease.params()).unwrap();
     assert!(p.confirm);
-    let p: methods::SeriesParams = serde_json::from_value(Request::Series { blimp: mac, since_ms: 5 }.params()).unwrap();
+    let p: methods::SeriesParams = serde_json::from_value(
+        Request::Series {
+            blimp: mac,
+            since_ms: 5,
+        }
+        .params(),
+    )
+    .unwrap();
     assert_eq!(p.since_ms, 5);
     assert!(!Request::ParamList.transmits() && Request::EstopAll.transmits());
 }
@@ -202,8 +299,16 @@ fn validation_against_type_and_bounds() {
     let info = fake::fake_param_info();
     let kpz = &info[0];
     assert_eq!(validate(kpz, " 1.25 ").unwrap(), json!(1.25));
-    assert!(validate(kpz, "-0.1").unwrap_err().contains("below the minimum"));
-    assert!(validate(kpz, "abc").unwrap_err().contains("expected a number"));
+    assert!(
+        validate(kpz, "-0.1")
+            .unwrap_err()
+            .contains("below the minimum")
+    );
+    assert!(
+        validate(kpz, "abc")
+            .unwrap_err()
+            .contains("expected a number")
+    );
     assert!(validate(kpz, "NaN").is_err());
     let lease = &info[3];
     assert_eq!(validate(lease, "250").unwrap(), json!(250));
@@ -219,12 +324,36 @@ fn notifications_decode_into_station_messages() {
     use mochi_api::rpc::Notification;
     let s = fake::fake_snapshot(2, 100);
     let n = Notification::new("swarm.snapshot", json!({"subscription": 1, "snapshot": s}));
-    assert_eq!(StationMsg::from_notification(&n), Some(StationMsg::Snapshot(Box::new(s))));
-    let e = Event { t_ms: 5, level: "info".into(), blimp: None, kind: "link_up".into(), message: "up".into() };
+    assert_eq!(
+        StationMsg::from_notification(&n),
+        Some(StationMsg::Snapshot(Box::new(s)))
+    );
+    let e = Event {
+        t_ms: 5,
+        level: "info".into(),
+        blimp: None,
+        kind: "link_up".into(),
+        message: "up".into(),
+    };
     let n = Notification::new("swarm.event", json!({"subscription": 1, "event": e}));
-    assert_eq!(StationMsg::from_notification(&n), Some(StationMsg::Event(e)));
-    let p = PushProgress { op: 1, blimp: "b".into(), stage: "set".into(), done: 0, total: 2 };
+    assert_eq!(
+        StationMsg::from_notification(&n),
+        Some(StationMsg::Event(e))
+    );
+    let p = PushProgress {
+        op: 1,
+        blimp: "b".into(),
+        stage: "set".into(),
+        done: 0,
+        total: 2,
+    };
     let n = Notification::new("param.progress", serde_json::to_value(&p).unwrap());
-    assert_eq!(StationMsg::from_notification(&n), Some(StationMsg::Progress(p)));
-    assert_eq!(StationMsg::from_notification(&Notification::new("other", json!({}))), None);
+    assert_eq!(
+        StationMsg::from_notification(&n),
+        Some(StationMsg::Progress(p))
+    );
+    assert_eq!(
+        StationMsg::from_notification(&Notification::new("other", json!({}))),
+        None
+    );
 }

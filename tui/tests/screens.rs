@@ -1,6 +1,8 @@
 //! Snapshot tests of every screen, drawn on ratatui's TestBackend from the deterministic fake
 //! station. A missing or changed snapshot fails (`cargo insta review` to accept a change).
 
+#![allow(clippy::unwrap_used)]
+
 mod common;
 
 use common::*;
@@ -39,18 +41,36 @@ fn help_overlay() {
 fn manual_requested_then_confirmed_by_the_blimp() {
     let mut a = app(8);
     let reqs = key(&mut a, KeyCode::Char('m'));
-    assert_eq!(reqs, vec![Request::TakeManual { blimp: fake::fake_mac(1) }]);
+    assert_eq!(
+        reqs,
+        vec![Request::TakeManual {
+            blimp: fake::fake_mac(1)
+        }]
+    );
     let requested = render(&a, 80, 24);
-    assert!(requested.contains("auto→manual…"), "the row shows the request, unconfirmed");
+    assert!(
+        requested.contains("auto→manual…"),
+        "the row shows the request, unconfirmed"
+    );
     insta::assert_snapshot!("manual_requested", requested);
 
     // The station grants it; the blimp's heartbeat confirms Manual.
-    reply(&mut a, Request::TakeManual { blimp: fake::fake_mac(1) }, json!({"blimp":"blimp-02","confirmed":true,"attempts":1,"elapsed_ms":38}));
+    reply(
+        &mut a,
+        Request::TakeManual {
+            blimp: fake::fake_mac(1),
+        },
+        json!({"blimp":"blimp-02","confirmed":true,"attempts":1,"elapsed_ms":38}),
+    );
     snapshot(&mut a, 8, |s| {
         let b = &mut s.blimps[1];
         b.mode = Some("manual".into());
         b.state = Some("manual".into());
-        b.lease = Some(LeaseView { holder: ME.into(), input_age_ms: 20, confirmed: true });
+        b.lease = Some(LeaseView {
+            holder: ME.into(),
+            input_age_ms: 20,
+            confirmed: true,
+        });
     });
     key(&mut a, KeyCode::Char('+'));
     key(&mut a, KeyCode::Char('+'));
@@ -68,11 +88,18 @@ fn second_console_is_told_who_holds_the_blimp() {
     key(&mut a, KeyCode::Char('4'));
     key(&mut a, KeyCode::Enter);
     let reqs = key(&mut a, KeyCode::Char('m'));
-    assert_eq!(reqs, vec![Request::TakeManual { blimp: fake::fake_mac(3) }]);
+    assert_eq!(
+        reqs,
+        vec![Request::TakeManual {
+            blimp: fake::fake_mac(3)
+        }]
+    );
     let now = a.now_ms;
     a.on_station(
         StationMsg::Reply {
-            req: Request::TakeManual { blimp: fake::fake_mac(3) },
+            req: Request::TakeManual {
+                blimp: fake::fake_mac(3),
+            },
             result: Err(mochi_tui::request::CallError {
                 code: Some(mochi_api::codes::LEASE_HELD),
                 message: "blimp-04 is held in Manual by console@lab-pc".into(),
@@ -90,9 +117,27 @@ fn second_console_is_told_who_holds_the_blimp() {
 fn params_app() -> App {
     let mut a = app(8);
     let reqs = key(&mut a, KeyCode::Tab);
-    assert_eq!(reqs, vec![Request::ParamList, Request::ParamGet { blimp: fake::fake_mac(1) }]);
-    reply(&mut a, Request::ParamList, serde_json::to_value(fake::fake_param_info()).unwrap());
-    reply(&mut a, Request::ParamGet { blimp: fake::fake_mac(1) }, serde_json::to_value(vec![fake::fake_params(1)]).unwrap());
+    assert_eq!(
+        reqs,
+        vec![
+            Request::ParamList,
+            Request::ParamGet {
+                blimp: fake::fake_mac(1)
+            }
+        ]
+    );
+    reply(
+        &mut a,
+        Request::ParamList,
+        serde_json::to_value(fake::fake_param_info()).unwrap(),
+    );
+    reply(
+        &mut a,
+        Request::ParamGet {
+            blimp: fake::fake_mac(1),
+        },
+        serde_json::to_value(vec![fake::fake_params(1)]).unwrap(),
+    );
     a
 }
 
@@ -135,12 +180,22 @@ fn commit_asks_then_shows_per_blimp_results() {
     }
     type_text(&mut a, "1.5");
     key(&mut a, KeyCode::Enter);
-    assert!(key(&mut a, KeyCode::Char('c')).is_empty(), "commit asks first");
+    assert!(
+        key(&mut a, KeyCode::Char('c')).is_empty(),
+        "commit asks first"
+    );
     insta::assert_snapshot!("commit_confirm", render(&a, 80, 24));
     let reqs = key(&mut a, KeyCode::Char('y'));
     let mut values = serde_json::Map::new();
     values.insert("kpz".into(), json!(1.5));
-    assert_eq!(reqs, vec![Request::ParamSet { blimp: fake::fake_mac(1), values: values.clone(), commit: true }]);
+    assert_eq!(
+        reqs,
+        vec![Request::ParamSet {
+            blimp: fake::fake_mac(1),
+            values: values.clone(),
+            commit: true
+        }]
+    );
     let report = PushReport {
         results: vec![BlimpResult {
             blimp: "blimp-02".into(),
@@ -153,7 +208,15 @@ fn commit_asks_then_shows_per_blimp_results() {
             elapsed_ms: 410,
         }],
     };
-    reply(&mut a, Request::ParamSet { blimp: fake::fake_mac(1), values, commit: true }, serde_json::to_value(report).unwrap());
+    reply(
+        &mut a,
+        Request::ParamSet {
+            blimp: fake::fake_mac(1),
+            values,
+            commit: true,
+        },
+        serde_json::to_value(report).unwrap(),
+    );
     insta::assert_snapshot!("commit_results", render(&a, 80, 24));
 }
 
@@ -185,8 +248,26 @@ fn push_profile_to_marked_blimps_with_progress_and_results() {
         }]
     );
     let now = a.now_ms;
-    a.on_station(StationMsg::Progress(PushProgress { op: 1, blimp: "blimp-01".into(), stage: "done".into(), done: 1, total: 3 }), now);
-    a.on_station(StationMsg::Progress(PushProgress { op: 1, blimp: "blimp-02".into(), stage: "verify".into(), done: 1, total: 3 }), now);
+    a.on_station(
+        StationMsg::Progress(PushProgress {
+            op: 1,
+            blimp: "blimp-01".into(),
+            stage: "done".into(),
+            done: 1,
+            total: 3,
+        }),
+        now,
+    );
+    a.on_station(
+        StationMsg::Progress(PushProgress {
+            op: 1,
+            blimp: "blimp-02".into(),
+            stage: "verify".into(),
+            done: 1,
+            total: 3,
+        }),
+        now,
+    );
     let mut progress = render(&a, 80, 24);
     progress = progress.replace(&p, "[profile]");
     insta::assert_snapshot!("push_progress", progress);
@@ -203,13 +284,29 @@ fn push_profile_to_marked_blimps_with_progress_and_results() {
     let report = PushReport {
         results: vec![
             r("blimp-01", 0, Outcome::Committed, "done", None),
-            r("blimp-02", 1, Outcome::NotCommitted, "commit", Some("flying: flash is written only when landed")),
-            r("blimp-03", 2, Outcome::Failed, "verify", Some("no answer after 4 tries")),
+            r(
+                "blimp-02",
+                1,
+                Outcome::NotCommitted,
+                "commit",
+                Some("flying: flash is written only when landed"),
+            ),
+            r(
+                "blimp-03",
+                2,
+                Outcome::Failed,
+                "verify",
+                Some("no answer after 4 tries"),
+            ),
         ],
     };
     reply(
         &mut a,
-        Request::ParamPush { blimps: vec![], profile: String::new(), path: p.clone() },
+        Request::ParamPush {
+            blimps: vec![],
+            profile: String::new(),
+            path: p.clone(),
+        },
         serde_json::to_value(report).unwrap(),
     );
     let results = render(&a, 80, 24).replace(&p, "[profile]");
@@ -240,7 +337,10 @@ fn estop_grid_shows_each_blimps_confirmation() {
 fn estop_release_asks_first() {
     let mut a = app(8);
     snapshot(&mut a, 8, |s| s.estop_latched = true);
-    assert!(key(&mut a, KeyCode::Char('R')).is_empty(), "release asks first");
+    assert!(
+        key(&mut a, KeyCode::Char('R')).is_empty(),
+        "release asks first"
+    );
     insta::assert_snapshot!(render(&a, 80, 24));
     assert_eq!(key(&mut a, KeyCode::Char('y')), vec![Request::EstopRelease]);
 }
@@ -249,35 +349,66 @@ fn estop_release_asks_first() {
 fn quit_while_holding_asks_first() {
     let mut a = app(8);
     key(&mut a, KeyCode::Char('m'));
-    reply(&mut a, Request::TakeManual { blimp: fake::fake_mac(1) }, json!({"blimp":"blimp-02","confirmed":true,"attempts":1,"elapsed_ms":38}));
+    reply(
+        &mut a,
+        Request::TakeManual {
+            blimp: fake::fake_mac(1),
+        },
+        json!({"blimp":"blimp-02","confirmed":true,"attempts":1,"elapsed_ms":38}),
+    );
     assert!(key(&mut a, KeyCode::Char('q')).is_empty());
     assert!(!a.quit);
     insta::assert_snapshot!(render(&a, 80, 24));
     let reqs = key(&mut a, KeyCode::Char('y'));
     assert!(a.quit);
-    assert_eq!(reqs, vec![Request::Release { blimp: fake::fake_mac(1), mode: "auto".into() }]);
+    assert_eq!(
+        reqs,
+        vec![Request::Release {
+            blimp: fake::fake_mac(1),
+            mode: "auto".into()
+        }]
+    );
 }
 
 #[test]
 fn replay_shows_the_timeline_and_commands_unavailable() {
     let mut a = App::new();
     a.on_station(StationMsg::Conn(ConnState::Connected), 0);
-    a.on_station(StationMsg::Snapshot(Box::new(fake::fake_replay_snapshot(8, 83_400))), 0);
+    a.on_station(
+        StationMsg::Snapshot(Box::new(fake::fake_replay_snapshot(8, 83_400))),
+        0,
+    );
     let idle = render(&a, 80, 24);
     assert!(idle.contains("REPLAY"));
     insta::assert_snapshot!("replay", idle);
-    assert!(key(&mut a, KeyCode::Char('m')).is_empty(), "nothing goes to a radio in replay");
+    assert!(
+        key(&mut a, KeyCode::Char('m')).is_empty(),
+        "nothing goes to a radio in replay"
+    );
     insta::assert_snapshot!("replay_manual_unavailable", render(&a, 80, 24));
-    assert_eq!(key(&mut a, KeyCode::Char('p')), vec![Request::ReplayPause { paused: true }]);
-    assert_eq!(key(&mut a, KeyCode::Char(']')), vec![Request::ReplaySpeed { speed: 2.0 }]);
-    assert_eq!(key(&mut a, KeyCode::Char('{')), vec![Request::ReplaySeek { t_ms: 73_400 }]);
+    assert_eq!(
+        key(&mut a, KeyCode::Char('p')),
+        vec![Request::ReplayPause { paused: true }]
+    );
+    assert_eq!(
+        key(&mut a, KeyCode::Char(']')),
+        vec![Request::ReplaySpeed { speed: 2.0 }]
+    );
+    assert_eq!(
+        key(&mut a, KeyCode::Char('{')),
+        vec![Request::ReplaySeek { t_ms: 73_400 }]
+    );
 }
 
 #[test]
 fn reconnecting_before_any_snapshot() {
     let mut a = App::new();
     a.on_station(
-        StationMsg::Conn(ConnState::Reconnecting { attempt: 3, retry_ms: 800, error: "no socket".into() }),
+        StationMsg::Conn(ConnState::Reconnecting {
+            attempt: 3,
+            retry_ms: 800,
+            error: "no socket".into(),
+        }),
         0,
     );
     let s = render(&a, 80, 24);

@@ -10,6 +10,11 @@
 //! Frames that fail are counted by reason ([`DropStats`]); the heartbeat carries the total.
 //! The blimp's own boot epoch comes from the flash store, which bumps and persists it at
 //! boot; if that failed the blimp seals nothing (and reports the `FLASH` fault).
+//!
+//! Identity: [`Blimp::provision_usb`] (USB only, safe state only) writes the swarm key, swarm
+//! id, radio id and name to the store's identity sectors; [`Blimp::new`] uses that stored
+//! identity unless the configuration brings its own key (the twin), in which case the
+//! configuration's key, swarm id and radio id win.
 
 use crate::autonomy::{Percept, Rng, Target};
 use crate::camera::CameraLink;
@@ -201,8 +206,19 @@ pub struct Blimp<F: Flash> {
 impl<F: Flash> Blimp<F> {
     /// Boots a blimp: reads the stored parameters and epochs from `flash` (bumping and
     /// persisting the boot epoch), and starts in `Booting`.
-    pub fn new(config: BlimpConfig, mut flash: F) -> Self {
+    ///
+    /// Identity: when `config.key` is `None`, the provisioned identity stored in `flash`
+    /// (if any) supplies key, swarm id and radio id; when `config.key` is `Some`, the
+    /// configuration's key, swarm id and radio id are used as given.
+    pub fn new(mut config: BlimpConfig, mut flash: F) -> Self {
         let (store, report) = Store::boot(&mut flash);
+        if config.key.is_none()
+            && let Some(p) = &report.identity
+        {
+            config.key = Some(Key::new(p.swarm_key));
+            config.swarm = p.swarm;
+            config.radio_id = p.blimp_id;
+        }
         let active = report.params.clone();
         let tuning = Tuning::from_params(&active, &config);
         let station_floor = report.station_epoch;
@@ -314,9 +330,34 @@ impl<F: Flash> Blimp<F> {
         &self.tuning
     }
 
+    /// The provisioned identity stored in flash (what the next boot uses), `None` if never
+    /// provisioned. It contains the swarm key: never log or send it.
+    pub fn stored_identity(&self) -> Option<&Provision> {
+        self.store.identity()
+    }
+
+    /// The provisioned name from flash (`None` if never provisioned).
+    pub fn name(&self) -> Option<&str> {
+        self.store.identity().map(|p| p.name.as_str())
+    }
+
+    /// True when a swarm key is in use (provisioned, or given by the configuration).
+    pub fn has_key(&self) -> bool {
+        self.key.is_some()
+    }
+
+    /// Swarm id in use.
+    pub fn swarm(&self) -> SwarmId {
+        self.swarm
+    }
+
     /// Provisioning from the blimp's own USB (never from the radio): swarm key, swarm id,
-    /// radio id. Only in a safe state. The key is kept in RAM; persisting it is the
-    /// firmware's job (the parameter store holds no secrets).
+    /// radio id and name, written to the store's identity sectors (power-cut safe, read
+    /// back) and then used at once. Only while the motors cannot run under control:
+    /// disarmed, landed, e-stopped, or still booting/arming on the bench; otherwise
+    /// [`ProvisionCode::NotSafe`]. [`ProvisionCode::FlashError`] when the write or the read
+    /// back failed (the blimp then keeps its previous identity in RAM; the next boot reads
+    /// the previous one too, unless the cut fell after the commit word).
     pub fn provision_usb(&mut self, p: Provision) -> ProvisionCode {
         if !is_blimp_id(p.blimp_id) {
             return ProvisionCode::InvalidId;
@@ -327,6 +368,9 @@ impl<F: Flash> Blimp<F> {
         if !(self.sup.is_safe() || matches!(self.sup.phase, Phase::Booting | Phase::Arming { .. }))
         {
             return ProvisionCode::NotSafe;
+        }
+        if self.store.provision(&mut self.flash, &p).is_err() {
+            return ProvisionCode::FlashError;
         }
         self.key = Some(Key::new(p.swarm_key));
         self.swarm = p.swarm;

@@ -1,16 +1,27 @@
-//! Flash parameter store: the stored bank, the boot epoch and the station's replay floor,
-//! kept in two flash sectors so that a power cut at any moment leaves the old or the new
-//! set, never a mix.
+//! Flash store: the stored parameter bank, the boot epoch and the station's replay floor
+//! in two flash sectors, and the provisioned identity (swarm key, swarm id, radio id, name)
+//! in two more, so that a power cut at any moment leaves the old or the new set (or
+//! identity), never a mix.
 //!
 //! # Flash model
 //! [`Flash`] is shaped like NOR flash: a write can only turn 1 bits into 0 (it ANDs into
 //! the old contents), an erase sets a whole 4096-byte sector to `0xFF`. The store only
 //! writes at offsets and lengths that are multiples of 4 and needs [`STORE_SIZE`] bytes
-//! (two sectors) starting at offset 0 of the flash it is given; a firmware adapter maps that
+//! (four sectors) starting at offset 0 of the flash it is given; a firmware adapter maps that
 //! onto its partition. [`RamFlash`] (tests and feature `std`) is a RAM model of it that can
 //! cut power at any byte of a write sequence and in the middle of an erase.
 //!
-//! # Layout of a slot (one sector), little-endian
+//! # Flash layout
+//! | sectors | bytes | content |
+//! |---|---|---|
+//! | 0, 1 | `0x0000..0x2000` | parameter slots 0 and 1 (the set, boot epoch, station floor) |
+//! | 2, 3 | `0x2000..0x4000` | identity slots 0 and 1 (written only by [`Store::provision`]) |
+//!
+//! A flash of at least [`PARAMS_SIZE`] (two sectors) but less than [`STORE_SIZE`] still
+//! keeps parameters and epochs; it has no identity ([`BootReport::identity_ok`] and
+//! [`Store::provision`] say [`StoreError::TooSmall`]).
+//!
+//! # Layout of a parameter slot (one sector), little-endian
 //! | offset | size | field |
 //! |---:|---:|---|
 //! | 0 | 4 | magic `b"MOCH"` |
@@ -31,6 +42,28 @@
 //! with the highest generation. Until the commit word is complete the old slot stays the
 //! newest valid one, so a power cut anywhere yields the old set; afterwards, the new one.
 //!
+//! # Layout of an identity slot (one sector; the first 72 bytes are used), little-endian
+//! | offset | size | field |
+//! |---:|---:|---|
+//! | 0 | 4 | magic `b"MOID"` |
+//! | 4 | 1 | format version (1) |
+//! | 5 | 1 | name length `n` (1–15) |
+//! | 6 | 2 | swarm id |
+//! | 8 | 1 | radio id (1–254) |
+//! | 9 | 3 | `0xFF` |
+//! | 12 | 4 | generation (higher = newer, wrapping) |
+//! | 16 | 32 | swarm key |
+//! | 48 | 16 | name, UTF-8, padded with `0xFF` |
+//! | 64 | 4 | CRC-32C over bytes 0..64 |
+//! | 68 | 4 | commit word `0x1DC0_FFEE`, written last |
+//!
+//! [`Store::provision`] reads both identity slots, erases the one not holding the newest
+//! valid record, writes bytes 0..68, then the commit word, and reads it back. Boot takes the
+//! valid record with the highest generation, so a power cut anywhere leaves the old identity
+//! (or none, on a blimp never provisioned) or the new one. The parameter commits and boot
+//! epoch writes never touch these sectors. (This is the format `mochi-drivers`' `identity`
+//! module wrote at the same place, so blimps provisioned by it keep their identity.)
+//!
 //! # Epochs
 //! [`Store::boot`] reads the newest set, bumps the boot epoch and persists it (a commit of
 //! the stored set) before returning: seal nothing with the new epoch unless
@@ -44,12 +77,14 @@
 //! or out of range fall back to defaults and are listed in [`BootReport::fallbacks`]. The
 //! boot's epoch commit then rewrites the set under the current schema.
 //!
-//! Commit policy (only in a safe state: disarmed, landed or e-stopped) is the brain's
-//! decision, not the store's.
+//! Commit and provisioning policy (only in a safe state: disarmed, landed or e-stopped) is
+//! the brain's decision, not the store's.
 
 use crc::{CRC_32_ISCSI, Crc, Digest};
 use mochi_params::{COUNT, Kind, Params, SCHEMA_HASH, TABLE, Value, index_of};
+use mochi_proto::usb::Provision;
 
+mod identity;
 #[cfg(any(test, feature = "std"))]
 mod ram;
 #[cfg(any(test, feature = "std"))]
@@ -60,8 +95,12 @@ mod tests;
 
 /// Erase unit of the flash, bytes.
 pub const SECTOR_SIZE: usize = 4096;
-/// Bytes the store uses: two sectors from offset 0.
-pub const STORE_SIZE: usize = 2 * SECTOR_SIZE;
+/// Bytes the store uses: four sectors from offset 0 (two parameter slots, two identity
+/// slots).
+pub const STORE_SIZE: usize = 4 * SECTOR_SIZE;
+/// Bytes the parameter slots use (sectors 0 and 1): the least flash the store boots on,
+/// without an identity.
+pub const PARAMS_SIZE: usize = 2 * SECTOR_SIZE;
 /// Alignment (and length granularity) of every write the store issues.
 pub const WRITE_ALIGN: usize = 4;
 
@@ -113,7 +152,7 @@ pub trait Flash {
 /// Why a store operation failed.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum StoreError {
-    /// The flash is smaller than [`STORE_SIZE`].
+    /// The flash is smaller than [`PARAMS_SIZE`] (parameters) or [`STORE_SIZE`] (identity).
     TooSmall,
     /// A flash operation failed.
     Flash(FlashError),
@@ -184,6 +223,16 @@ pub struct BootReport {
     pub invalid_slots: u8,
     /// The persisted station epoch floor.
     pub station_epoch: u32,
+    /// The provisioned identity (contains the swarm key: never log or send it), `None` if
+    /// the blimp was never provisioned or both identity slots are invalid.
+    pub identity: Option<Provision>,
+    /// Identity slot (0 or 1, within sectors 2–3) and generation it came from.
+    pub identity_source: BootSource,
+    /// Identity slots that held something but were not valid (torn write, corrupt).
+    pub identity_invalid_slots: u8,
+    /// `Err` when the identity region could not be read (flash smaller than
+    /// [`STORE_SIZE`], or a read error).
+    pub identity_ok: Result<(), StoreError>,
 }
 
 /// The store: a RAM copy of the stored bank plus the bookkeeping for the next commit.
@@ -200,6 +249,8 @@ pub struct Store {
     saved_station_epoch: u32,
     /// Station floor in RAM (persisted at the next commit).
     station_epoch: u32,
+    /// The stored identity.
+    identity: Option<Provision>,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -433,6 +484,8 @@ fn write_slot<F: Flash, I: Iterator<Item = (u16, Value)> + Clone>(
 impl Store {
     /// Boots the store: loads the newest valid set (migrating it if another schema wrote
     /// it), bumps the boot epoch and persists it. Never fails: problems are in the report.
+    ///
+    /// It also reads the provisioned identity (sectors 2–3) into the report.
     pub fn boot<F: Flash>(flash: &mut F) -> (Store, BootReport) {
         let mut store = Store {
             stored: Params::defaults(),
@@ -442,6 +495,7 @@ impl Store {
             boot_epoch: 0,
             saved_station_epoch: 0,
             station_epoch: 0,
+            identity: None,
         };
         let mut report = BootReport {
             epoch: 0,
@@ -454,11 +508,28 @@ impl Store {
             defaulted: 0,
             invalid_slots: 0,
             station_epoch: 0,
+            identity: None,
+            identity_source: BootSource::Empty,
+            identity_invalid_slots: 0,
+            identity_ok: Err(StoreError::TooSmall),
         };
-        if flash.capacity() < STORE_SIZE {
+        if flash.capacity() < PARAMS_SIZE {
             store.stored_hash = store.stored.hash();
             report.epoch_saved = Err(StoreError::TooSmall);
             return (store, report);
+        }
+        if flash.capacity() >= STORE_SIZE {
+            let found = identity::scan(flash);
+            report.identity_invalid_slots = found.invalid;
+            report.identity_ok = match found.error {
+                Some(e) => Err(StoreError::Flash(e)),
+                None => Ok(()),
+            };
+            if let Some((index, generation, p)) = found.newest {
+                report.identity_source = BootSource::Slot { index, generation };
+                store.identity = Some(p.clone());
+                report.identity = Some(p);
+            }
         }
 
         // Candidate slots, newest first.
@@ -530,7 +601,7 @@ impl Store {
     ///
     /// Erases a sector: call it only in a safe state (the CPU stalls for tens of ms).
     pub fn commit<F: Flash>(&mut self, flash: &mut F, params: &Params) -> Result<(), StoreError> {
-        if flash.capacity() < STORE_SIZE {
+        if flash.capacity() < PARAMS_SIZE {
             return Err(StoreError::TooSmall);
         }
         let target = match self.current {
@@ -560,6 +631,32 @@ impl Store {
         self.stored_hash = self.stored.hash();
         self.saved_station_epoch = station;
         Ok(())
+    }
+
+    /// Writes the identity `p` to the identity slot not holding the newest valid record and
+    /// reads it back (see the module docs). On success it is the stored identity; on failure
+    /// the previous one stays what the next boot reads (unless the cut fell after the
+    /// commit word, in which case the next boot reads `p`). The record is validated by the
+    /// caller (radio id 1–254, name 1–15 bytes): a record the boot would reject is refused
+    /// here with [`StoreError::Verify`].
+    ///
+    /// Erases a sector: call it only in a safe state.
+    pub fn provision<F: Flash>(&mut self, flash: &mut F, p: &Provision) -> Result<(), StoreError> {
+        if flash.capacity() < STORE_SIZE {
+            return Err(StoreError::TooSmall);
+        }
+        if identity::decode(&identity::encode(p, 0)).is_none() {
+            return Err(StoreError::Verify);
+        }
+        identity::write(flash, p)?;
+        self.identity = Some(p.clone());
+        Ok(())
+    }
+
+    /// The stored identity (what the next boot will read). It contains the swarm key:
+    /// never log or send it.
+    pub fn identity(&self) -> Option<&Provision> {
+        self.identity.as_ref()
     }
 
     /// Persists the pending station epoch floor (a commit of the unchanged stored set).

@@ -91,7 +91,11 @@ fn print_results(rs: &[CommandResult]) -> bool {
         println!(
             "{:<12} {:<12} attempts {:>2}  {:>5} ms  {}",
             r.blimp,
-            if r.confirmed { "confirmed" } else { "UNCONFIRMED" },
+            if r.confirmed {
+                "confirmed"
+            } else {
+                "UNCONFIRMED"
+            },
             r.attempts,
             r.elapsed_ms,
             r.detail.as_deref().unwrap_or("")
@@ -101,7 +105,11 @@ fn print_results(rs: &[CommandResult]) -> bool {
 }
 
 fn code(ok: bool) -> ExitCode {
-    if ok { ExitCode::SUCCESS } else { ExitCode::FAILURE }
+    if ok {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::FAILURE
+    }
 }
 
 /// `mochi blimp …`.
@@ -125,11 +133,28 @@ pub fn run(args: BlimpArgs) -> anyhow::Result<ExitCode> {
                     return Ok(ExitCode::SUCCESS);
                 }
                 for l in &s.links {
-                    println!("link {} {}{}", l.name, l.state, l.error.as_ref().map(|e| format!(" ({e})")).unwrap_or_default());
+                    println!(
+                        "link {} {}{}",
+                        l.name,
+                        l.state,
+                        l.error
+                            .as_ref()
+                            .map(|e| format!(" ({e})"))
+                            .unwrap_or_default()
+                    );
                 }
                 println!(
                     "{:<12} {:<8} {:<14} {:>6} {:>6} {:>5} {:>6} {:>6} {:<10} {}",
-                    "blimp", "mode", "state", "height", "yaw", "batt", "rxloss", "rssi", "lease", "flags"
+                    "blimp",
+                    "mode",
+                    "state",
+                    "height",
+                    "yaw",
+                    "batt",
+                    "rxloss",
+                    "rssi",
+                    "lease",
+                    "flags"
                 );
                 for b in &s.blimps {
                     let t = b.telemetry.as_ref();
@@ -154,11 +179,18 @@ pub fn run(args: BlimpArgs) -> anyhow::Result<ExitCode> {
                         b.label(),
                         b.mode.as_deref().unwrap_or("-"),
                         b.state.as_deref().unwrap_or("-"),
-                        t.map(|t| format!("{:.2}", t.height)).unwrap_or_else(|| "-".into()),
-                        t.map(|t| format!("{:.2}", t.yaw)).unwrap_or_else(|| "-".into()),
-                        b.battery_v.map(|v| format!("{v:.2}")).unwrap_or_else(|| "-".into()),
+                        t.map(|t| format!("{:.2}", t.height))
+                            .unwrap_or_else(|| "-".into()),
+                        t.map(|t| format!("{:.2}", t.yaw))
+                            .unwrap_or_else(|| "-".into()),
+                        b.battery_v
+                            .map(|v| format!("{v:.2}"))
+                            .unwrap_or_else(|| "-".into()),
                         b.link.rx_loss * 100.0,
-                        b.link.rssi.map(|r| r.to_string()).unwrap_or_else(|| "-".into()),
+                        b.link
+                            .rssi
+                            .map(|r| r.to_string())
+                            .unwrap_or_else(|| "-".into()),
                         b.lease.as_ref().map(|l| l.holder.as_str()).unwrap_or("-"),
                         flags.join(",")
                     );
@@ -168,12 +200,29 @@ pub fn run(args: BlimpArgs) -> anyhow::Result<ExitCode> {
             BlimpCmd::Mode { blimp, mode } => results(vec![c.set_mode(&blimp, &mode).await?]),
             BlimpCmd::Stop { blimp } => results(vec![c.stop(&blimp).await?]),
             BlimpCmd::Land { blimp } => results(c.land(&blimp).await?),
-            BlimpCmd::Manual { blimp, height, yaw, forward, seconds, then } => {
+            BlimpCmd::Manual {
+                blimp,
+                height,
+                yaw,
+                forward,
+                seconds,
+                then,
+            } => {
                 let take = c.take_manual(&blimp).await?;
                 let snap = c.snapshot().await?;
-                let here = snap.blimps.iter().find(|b| b.name.as_deref() == Some(&blimp) || b.mac == blimp || b.id.map(|i| i.to_string()) == Some(blimp.clone()));
+                let here = snap.blimps.iter().find(|b| {
+                    b.name.as_deref() == Some(&blimp)
+                        || b.mac == blimp
+                        || b.id.map(|i| i.to_string()) == Some(blimp.clone())
+                });
                 let t = here.and_then(|b| b.telemetry.clone()).unwrap_or_default();
-                let input = ManualInputParams { blimp: blimp.clone(), height: height.unwrap_or(t.height), yaw: yaw.unwrap_or(t.yaw), forward, aux: 0.0 };
+                let input = ManualInputParams {
+                    blimp: blimp.clone(),
+                    height: height.unwrap_or(t.height),
+                    yaw: yaw.unwrap_or(t.yaw),
+                    forward,
+                    aux: 0.0,
+                };
                 let until = tokio::time::Instant::now() + Duration::from_secs_f32(seconds.max(0.0));
                 while tokio::time::Instant::now() < until {
                     c.manual_input(&input).await?;
@@ -195,13 +244,27 @@ pub fn run(args: BlimpArgs) -> anyhow::Result<ExitCode> {
                 } else {
                     println!("e-stop: burst of {} broadcasts", rep.burst);
                     println!("confirmed:   {}", rep.confirmed.join(", "));
-                    println!("UNREACHABLE: {}", if rep.unreachable.is_empty() { "none".into() } else { rep.unreachable.join(", ") });
+                    println!(
+                        "UNREACHABLE: {}",
+                        if rep.unreachable.is_empty() {
+                            "none".into()
+                        } else {
+                            rep.unreachable.join(", ")
+                        }
+                    );
                 }
                 Ok(code(rep.unreachable.is_empty()))
             }
-            BlimpCmd::Service { blimp, service, yes } => {
+            BlimpCmd::Service {
+                blimp,
+                service,
+                yes,
+            } => {
                 let r: CommandResult = c
-                    .call(mochi_api::methods::name::SERVICE, &serde_json::json!({ "blimp": blimp, "service": service, "confirm": yes }))
+                    .call(
+                        mochi_api::methods::name::SERVICE,
+                        &serde_json::json!({ "blimp": blimp, "service": service, "confirm": yes }),
+                    )
                     .await?;
                 results(vec![r])
             }

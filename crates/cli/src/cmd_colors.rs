@@ -77,8 +77,9 @@ pub fn run(args: ColorsArgs) -> anyhow::Result<()> {
                 min_chroma: a.min_chroma,
                 ..TrainOptions::default()
             };
-            let (path, _set, report) = train::train_to_dir(&a.labels, &a.name, &a.out_dir, &opts)
-                .with_context(|| format!("training colour set {:?}", a.name))?;
+            let (path, _set, report) =
+                train::train_to_dir(&a.labels, &a.name, &a.out_dir, &opts)
+                    .with_context(|| format!("training colour set {:?}", a.name))?;
             if a.json {
                 let v = serde_json::json!({ "written": path, "report": report });
                 println!("{}", serde_json::to_string_pretty(&v)?);

@@ -150,7 +150,12 @@ mod embedded {
         let mut roster = Roster::empty(1);
         for i in 1..=n {
             roster
-                .add(Member { name: format!("blimp-{i:02}"), id: i, mac: fake_mac(i), channel: 1 })
+                .add(Member {
+                    name: format!("blimp-{i:02}"),
+                    id: i,
+                    mac: fake_mac(i),
+                    channel: 1,
+                })
                 .map_err(|e| anyhow::anyhow!(e))?;
         }
         let (factory, swarm) = fake_dongle_factory(n, key.clone(), FakeOptions::default());
@@ -175,6 +180,12 @@ mod embedded {
             .with_context(|| format!("serving the embedded station on {}", socket.display()))?;
         let server = server::serve(station.handle.clone(), listener, socket.clone());
         tracing::info!(socket = %socket.display(), blimps = n, "embedded station serving");
-        Ok(Embedded { socket, station, server, _swarm: swarm, dir })
+        Ok(Embedded {
+            socket,
+            station,
+            server,
+            _swarm: swarm,
+            dir,
+        })
     }
 }

@@ -5,7 +5,9 @@ use std::process::ExitCode;
 use std::time::Duration;
 
 use anyhow::Context;
-use mochi_api::methods::{ParamDiffParams, ParamGetParams, ParamPushParams, ParamRevertParams, ParamSetParams};
+use mochi_api::methods::{
+    ParamDiffParams, ParamGetParams, ParamPushParams, ParamRevertParams, ParamSetParams,
+};
 use mochi_api::{ClientError, Outcome, PushReport};
 
 use crate::cmd_station::{connect, print_json, runtime};
@@ -82,23 +84,32 @@ pub enum ParamCmd {
 }
 
 fn blimp_list(s: &str) -> Vec<String> {
-    s.split(',').map(|x| x.trim().to_string()).filter(|x| !x.is_empty()).collect()
+    s.split(',')
+        .map(|x| x.trim().to_string())
+        .filter(|x| !x.is_empty())
+        .collect()
 }
 
 fn parse_assignment(s: &str) -> anyhow::Result<(String, serde_json::Value)> {
-    let (k, v) = s.split_once('=').with_context(|| format!("{s:?}: expected name=value"))?;
+    let (k, v) = s
+        .split_once('=')
+        .with_context(|| format!("{s:?}: expected name=value"))?;
     let v = v.trim();
     let val = match v {
         "true" => serde_json::Value::Bool(true),
         "false" => serde_json::Value::Bool(false),
-        _ => serde_json::from_str::<serde_json::Value>(v).with_context(|| format!("{s:?}: value is not a number or boolean"))?,
+        _ => serde_json::from_str::<serde_json::Value>(v)
+            .with_context(|| format!("{s:?}: value is not a number or boolean"))?,
     };
     Ok((k.trim().to_string(), val))
 }
 
 /// Print a per-blimp result table; true when every blimp succeeded.
 pub(crate) fn print_report(rep: &PushReport) -> bool {
-    println!("{:<12} {:<14} {:<8} {:>8} {:>7}  reason", "blimp", "outcome", "stage", "attempts", "ms");
+    println!(
+        "{:<12} {:<14} {:<8} {:>8} {:>7}  reason",
+        "blimp", "outcome", "stage", "attempts", "ms"
+    );
     for r in &rep.results {
         let o = match r.outcome {
             Outcome::Committed => "committed",
@@ -117,7 +128,11 @@ pub(crate) fn print_report(rep: &PushReport) -> bool {
         );
     }
     let ok = rep.all_ok();
-    let good = rep.results.iter().filter(|r| matches!(r.outcome, Outcome::Committed | Outcome::Applied)).count();
+    let good = rep
+        .results
+        .iter()
+        .filter(|r| matches!(r.outcome, Outcome::Committed | Outcome::Applied))
+        .count();
     println!("{good} of {} blimps ok", rep.results.len());
     ok
 }

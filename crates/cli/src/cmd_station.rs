@@ -54,10 +54,16 @@ pub(crate) fn runtime() -> anyhow::Result<tokio::runtime::Runtime> {
 }
 
 /// Connect to the station's socket (default path unless given).
-pub(crate) async fn connect(socket: Option<&Path>, name: &str) -> anyhow::Result<(Client, mochi_api::Notifications)> {
-    let path = socket.map(Path::to_path_buf).unwrap_or_else(mochi_api::default_socket_path);
+pub(crate) async fn connect(
+    socket: Option<&Path>,
+    name: &str,
+) -> anyhow::Result<(Client, mochi_api::Notifications)> {
+    let path = socket
+        .map(Path::to_path_buf)
+        .unwrap_or_else(mochi_api::default_socket_path);
     let (c, n) = Client::connect(&path).await?;
-    c.hello(&format!("{name}@{}", mochi_api::user_name())).await?;
+    c.hello(&format!("{name}@{}", mochi_api::user_name()))
+        .await?;
     Ok((c, n))
 }
 
@@ -79,11 +85,16 @@ fn init_logs(filter: &str, file: &Path) -> anyhow::Result<()> {
         .open(file)
         .with_context(|| format!("cannot open the log file {}", file.display()))?;
     let env = std::env::var("MOCHI_LOG").unwrap_or_else(|_| filter.to_string());
-    let filter = tracing_subscriber::EnvFilter::try_new(&env).with_context(|| format!("bad log filter {env:?}"))?;
+    let filter = tracing_subscriber::EnvFilter::try_new(&env)
+        .with_context(|| format!("bad log filter {env:?}"))?;
     tracing_subscriber::registry()
         .with(filter)
         .with(tracing_subscriber::fmt::layer().with_writer(std::io::stderr))
-        .with(tracing_subscriber::fmt::layer().with_ansi(false).with_writer(std::sync::Mutex::new(f)))
+        .with(
+            tracing_subscriber::fmt::layer()
+                .with_ansi(false)
+                .with_writer(std::sync::Mutex::new(f)),
+        )
         .try_init()
         .ok();
     Ok(())
@@ -105,7 +116,12 @@ async fn shutdown_signal() {
 
 /// `mochi station`.
 pub fn run(args: StationArgs) -> anyhow::Result<ExitCode> {
-    let mut r = app::resolve(args.config.as_deref(), args.roster.as_deref(), args.socket.as_deref(), args.state_dir.as_deref())?;
+    let mut r = app::resolve(
+        args.config.as_deref(),
+        args.roster.as_deref(),
+        args.socket.as_deref(),
+        args.state_dir.as_deref(),
+    )?;
     if let Some(k) = &args.key {
         r.config.key_file = Some(k.clone());
     }
@@ -124,9 +140,17 @@ pub fn run(args: StationArgs) -> anyhow::Result<ExitCode> {
             if r2.roster.members.is_empty() {
                 r2.roster = fake_roster(n);
             }
-            let cfg = mochi_sim::TwinConfig { blimps: usize::from(n), key: Some(key), swarm: r2.roster.swarm, ..Default::default() };
+            let cfg = mochi_sim::TwinConfig {
+                blimps: usize::from(n),
+                key: Some(key),
+                swarm: r2.roster.swarm,
+                ..Default::default()
+            };
             let twin = mochi_sim::Twin::new(cfg);
-            let mut handle = mochi_sim::stream::TwinHandle::spawn(twin, mochi_sim::stream::Pace::RealTime(args.speed));
+            let mut handle = mochi_sim::stream::TwinHandle::spawn(
+                twin,
+                mochi_sim::stream::Pace::RealTime(args.speed),
+            );
             let mut stream = handle.take_stream(0);
             let link = mochi_station::native::NativeLink::from_streams(
                 format!("sim:{n}"),
@@ -136,7 +160,9 @@ pub fn run(args: StationArgs) -> anyhow::Result<ExitCode> {
                 r2.epoch,
                 Default::default(),
             );
-            let res = app::serve(r2, Box::new(link), shutdown_signal()).await.map_err(anyhow::Error::from);
+            let res = app::serve(r2, Box::new(link), shutdown_signal())
+                .await
+                .map_err(anyhow::Error::from);
             handle.stop().await;
             return res;
         }
@@ -144,8 +170,11 @@ pub fn run(args: StationArgs) -> anyhow::Result<ExitCode> {
             Some(n) => {
                 // In-process only: the key never leaves this process.
                 let key = mochi_proto::auth::Key::new([0x5a; 32]);
-                let (make, _swarm) =
-                    mochi_station::fake::fake_dongle_factory(n, key.clone(), mochi_station::fake::FakeOptions::default());
+                let (make, _swarm) = mochi_station::fake::fake_dongle_factory(
+                    n,
+                    key.clone(),
+                    mochi_station::fake::FakeOptions::default(),
+                );
                 let mut r2 = r.clone();
                 if r2.roster.members.is_empty() {
                     r2.roster = fake_roster(n);
@@ -158,14 +187,18 @@ pub fn run(args: StationArgs) -> anyhow::Result<ExitCode> {
                     r2.epoch,
                     Default::default(),
                 );
-                return app::serve(r2, Box::new(link), shutdown_signal()).await.map_err(anyhow::Error::from);
+                return app::serve(r2, Box::new(link), shutdown_signal())
+                    .await
+                    .map_err(anyhow::Error::from);
             }
             None => {
                 let key = app::load_key(&r.config)?;
                 Box::new(app::serial_link(&r, args.port.as_deref(), key)?)
             }
         };
-        app::serve(r, link, shutdown_signal()).await.map_err(anyhow::Error::from)
+        app::serve(r, link, shutdown_signal())
+            .await
+            .map_err(anyhow::Error::from)
     })?;
     Ok(ExitCode::SUCCESS)
 }

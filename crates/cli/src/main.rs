@@ -4,6 +4,7 @@
 //! This crate depends on every host crate; nothing depends on it. It holds no protocol or
 //! flight logic of its own: each subcommand parses its arguments and calls a library.
 
+mod cmd_colors;
 mod cmd_decode;
 mod cmd_keygen;
 
@@ -23,6 +24,8 @@ enum Command {
     Keygen(cmd_keygen::KeygenArgs),
     /// Decode a captured serial byte stream and print each frame (or each error), one per line.
     Decode(cmd_decode::DecodeArgs),
+    /// Colour families for the balloon detector: train from labelled images, show, sample.
+    Colors(cmd_colors::ColorsArgs),
 }
 
 fn main() -> std::process::ExitCode {
@@ -30,6 +33,7 @@ fn main() -> std::process::ExitCode {
     let result = match cli.command {
         Command::Keygen(a) => cmd_keygen::run(a),
         Command::Decode(a) => cmd_decode::run(a),
+        Command::Colors(a) => cmd_colors::run(a).map(|()| std::process::ExitCode::SUCCESS),
     };
     match result {
         Ok(code) => code,

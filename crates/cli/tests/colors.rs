@@ -1,4 +1,5 @@
 //! `mochi colors sample` → `mochi colors train` → `mochi colors show`, end to end.
+#![allow(clippy::unwrap_used)]
 use std::process::Command;
 
 fn mochi() -> Command {
@@ -36,7 +37,11 @@ fn colors_train_on_a_sample_set_writes_a_family_file_and_reports_rates() {
     let text = std::fs::read_to_string(&file).unwrap();
     assert!(text.contains("[[family]]") && text.contains("inv_cov"));
 
-    let o = mochi().args(["colors", "show"]).arg(&file).output().unwrap();
+    let o = mochi()
+        .args(["colors", "show"])
+        .arg(&file)
+        .output()
+        .unwrap();
     assert!(o.status.success());
     assert!(String::from_utf8_lossy(&o.stdout).contains("red"));
 }

@@ -21,15 +21,23 @@ fn repo() -> PathBuf {
 fn wait_socket(p: &Path) {
     let t = Instant::now();
     while std::os::unix::net::UnixStream::connect(p).is_err() {
-        assert!(t.elapsed() < Duration::from_secs(20), "station socket {} never answered", p.display());
+        assert!(
+            t.elapsed() < Duration::from_secs(20),
+            "station socket {} never answered",
+            p.display()
+        );
         std::thread::sleep(Duration::from_millis(50));
     }
 }
 
 fn python_example() -> String {
     let doc = std::fs::read_to_string(repo().join("docs/api.md")).expect("docs/api.md");
-    let start = doc.find("<!-- example:begin -->").expect("example start marker");
-    let end = doc.find("<!-- example:end -->").expect("example end marker");
+    let start = doc
+        .find("<!-- example:begin -->")
+        .expect("example start marker");
+    let end = doc
+        .find("<!-- example:end -->")
+        .expect("example end marker");
     let block = &doc[start..end];
     let code_start = block.find("```python\n").expect("python block") + "```python\n".len();
     let code_end = block[code_start..].find("```").expect("end of block") + code_start;
@@ -61,14 +69,31 @@ fn the_python_example_of_the_api_doc_pushes_and_prints_telemetry() {
     std::thread::sleep(Duration::from_secs(2));
     let script = dir.path().join("example.py");
     std::fs::write(&script, python_example()).expect("write example");
-    let out = Command::new("python3").arg(&script).arg(&socket).output().expect("run python3");
+    let out = Command::new("python3")
+        .arg(&script)
+        .arg(&socket)
+        .output()
+        .expect("run python3");
     let stdout = String::from_utf8_lossy(&out.stdout);
-    assert!(out.status.success(), "example failed: {stdout}\n{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "example failed: {stdout}\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     for k in 1..=4 {
         let name = format!("mochi-{k:02}");
-        assert!(stdout.contains(&format!("push {name} committed")), "{name} not committed:\n{stdout}");
-        assert!(stdout.contains(&format!("telemetry {name} ")), "no telemetry of {name}:\n{stdout}");
+        assert!(
+            stdout.contains(&format!("push {name} committed")),
+            "{name} not committed:\n{stdout}"
+        );
+        assert!(
+            stdout.contains(&format!("telemetry {name} ")),
+            "no telemetry of {name}:\n{stdout}"
+        );
     }
-    let telemetry_lines = stdout.lines().filter(|l| l.starts_with("telemetry ")).count();
+    let telemetry_lines = stdout
+        .lines()
+        .filter(|l| l.starts_with("telemetry "))
+        .count();
     assert!(telemetry_lines >= 8, "{stdout}");
 }

@@ -20,7 +20,9 @@ fn repo() -> PathBuf {
 
 fn guide_commands() -> Vec<String> {
     let doc = std::fs::read_to_string(repo().join("docs/operator.md")).expect("docs/operator.md");
-    let start = doc.find("<!-- guide:begin -->").expect("guide start marker");
+    let start = doc
+        .find("<!-- guide:begin -->")
+        .expect("guide start marker");
     let end = doc.find("<!-- guide:end -->").expect("guide end marker");
     doc[start..end]
         .lines()
@@ -49,20 +51,33 @@ fn the_operator_guide_runs_from_sim_to_push_and_manual_flight() {
     let socket = run.join("mochi").join("station.sock");
     let t = Instant::now();
     while std::os::unix::net::UnixStream::connect(&socket).is_err() {
-        assert!(t.elapsed() < Duration::from_secs(20), "the station never served {}", socket.display());
+        assert!(
+            t.elapsed() < Duration::from_secs(20),
+            "the station never served {}",
+            socket.display()
+        );
         std::thread::sleep(Duration::from_millis(50));
     }
     // Wait until the twin's blimps finished booting (the guide's reader would see that in
     // `mochi blimp status` too).
     let t = Instant::now();
     loop {
-        let out = Command::new(bin).args(["blimp", "status"]).env("XDG_RUNTIME_DIR", &run).output().expect("status");
+        let out = Command::new(bin)
+            .args(["blimp", "status"])
+            .env("XDG_RUNTIME_DIR", &run)
+            .output()
+            .expect("status");
         let text = String::from_utf8_lossy(&out.stdout).into_owned();
-        let ready = text.matches("mochi-0").count() == 8 && !text.contains("booting") && !text.contains("arming");
+        let ready = text.matches("mochi-0").count() == 8
+            && !text.contains("booting")
+            && !text.contains("arming");
         if ready {
             break;
         }
-        assert!(t.elapsed() < Duration::from_secs(60), "blimps never became ready:\n{text}");
+        assert!(
+            t.elapsed() < Duration::from_secs(60),
+            "blimps never became ready:\n{text}"
+        );
         std::thread::sleep(Duration::from_millis(250));
     }
     let cmds = guide_commands();
@@ -77,19 +92,32 @@ fn the_operator_guide_runs_from_sim_to_push_and_manual_flight() {
             .output()
             .expect("run guide command");
         let text = String::from_utf8_lossy(&out.stdout).into_owned();
-        log.push_str(&format!("$ {c}\n{text}{}\n", String::from_utf8_lossy(&out.stderr)));
+        log.push_str(&format!(
+            "$ {c}\n{text}{}\n",
+            String::from_utf8_lossy(&out.stderr)
+        ));
         // `param diff` exits 1 when there are differences; the guide's diff must show none.
         assert!(out.status.success(), "`{c}` failed:\n{log}");
         if c.starts_with("mochi param push") {
             assert!(text.contains("8 of 8 blimps ok"), "{log}");
         }
         if c.starts_with("mochi param get") {
-            assert!(text.contains("target_color") && text.contains("129"), "{log}");
+            assert!(
+                text.contains("target_color") && text.contains("129"),
+                "{log}"
+            );
         }
         if c.starts_with("mochi blimp manual") {
-            assert_eq!(text.matches("confirmed").count(), 2, "take and release confirmed:\n{log}");
+            assert_eq!(
+                text.matches("confirmed").count(),
+                2,
+                "take and release confirmed:\n{log}"
+            );
         }
     }
-    let last = log.rsplit("$ mochi blimp status").next().unwrap_or_default();
+    let last = log
+        .rsplit("$ mochi blimp status")
+        .next()
+        .unwrap_or_default();
     assert_eq!(last.matches("mochi-0").count(), 8, "{log}");
 }

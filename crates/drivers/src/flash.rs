@@ -144,57 +144,6 @@ impl<S: NorFlash> Flash for NorRegion<S> {
     }
 }
 
-/// One NOR device shared by several regions (the parameter store and the identity live on
-/// the same chip flash): each operation borrows the device for its duration only.
-#[derive(Debug)]
-pub struct SharedNor<'a, S>(pub &'a core::cell::RefCell<S>);
-
-/// Error of [`SharedNor`]: the device's own, or a re-entrant use.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum SharedNorError<E> {
-    /// The device failed.
-    Device(E),
-    /// The device was already borrowed (an operation inside another one).
-    Busy,
-}
-
-impl<E: NorFlashError> NorFlashError for SharedNorError<E> {
-    fn kind(&self) -> NorFlashErrorKind {
-        match self {
-            SharedNorError::Device(e) => e.kind(),
-            SharedNorError::Busy => NorFlashErrorKind::Other,
-        }
-    }
-}
-
-impl<S: NorFlash> embedded_storage::nor_flash::ErrorType for SharedNor<'_, S> {
-    type Error = SharedNorError<S::Error>;
-}
-
-impl<S: NorFlash> embedded_storage::nor_flash::ReadNorFlash for SharedNor<'_, S> {
-    const READ_SIZE: usize = S::READ_SIZE;
-    fn read(&mut self, offset: u32, bytes: &mut [u8]) -> Result<(), Self::Error> {
-        let mut d = self.0.try_borrow_mut().map_err(|_| SharedNorError::Busy)?;
-        d.read(offset, bytes).map_err(SharedNorError::Device)
-    }
-    fn capacity(&self) -> usize {
-        self.0.try_borrow().map_or(0, |d| d.capacity())
-    }
-}
-
-impl<S: NorFlash> NorFlash for SharedNor<'_, S> {
-    const WRITE_SIZE: usize = S::WRITE_SIZE;
-    const ERASE_SIZE: usize = S::ERASE_SIZE;
-    fn erase(&mut self, from: u32, to: u32) -> Result<(), Self::Error> {
-        let mut d = self.0.try_borrow_mut().map_err(|_| SharedNorError::Busy)?;
-        d.erase(from, to).map_err(SharedNorError::Device)
-    }
-    fn write(&mut self, offset: u32, bytes: &[u8]) -> Result<(), Self::Error> {
-        let mut d = self.0.try_borrow_mut().map_err(|_| SharedNorError::Busy)?;
-        d.write(offset, bytes).map_err(SharedNorError::Device)
-    }
-}
-
 /// A RAM NOR flash implementing the `embedded-storage` traits with real NOR rules (writes
 /// AND into the old contents, erase sets 0xFF, alignment enforced) — for host tests of
 /// anything that sits on a [`NorRegion`].
@@ -357,26 +306,6 @@ mod tests {
         assert_eq!(again.epoch, 2, "epoch persisted through the adapter");
         assert!(matches!(again.source, BootSource::Slot { .. }));
         assert!(flash.erases() >= 2);
-    }
-
-    #[test]
-    fn two_regions_share_one_device_without_overlap() {
-        let dev = core::cell::RefCell::new(RamNor::<DEV>::new());
-        let mut params = NorRegion::new(SharedNor(&dev), 0x0000, 8192).unwrap();
-        let mut ident = NorRegion::new(SharedNor(&dev), 0x2000, 8192).unwrap();
-        params.erase(0).unwrap();
-        ident.erase(0).unwrap();
-        params.write(0, &[1, 1, 1, 1]).unwrap();
-        ident.write(0, &[2, 2, 2, 2]).unwrap();
-        let mut b = [0u8; 4];
-        params.read(0, &mut b).unwrap();
-        assert_eq!(b, [1; 4]);
-        ident.read(0, &mut b).unwrap();
-        assert_eq!(b, [2; 4]);
-        assert_eq!(&dev.borrow().mem[0x2000..0x2004], &[2; 4]);
-        // A re-entrant use is an error, not a panic.
-        let _held = dev.borrow_mut();
-        assert_eq!(params.read(0, &mut b), Err(FlashError::Device));
     }
 
     #[test]

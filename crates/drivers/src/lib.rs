@@ -12,17 +12,15 @@
 //! - [`battery`]: battery ADC scaling and smoothing;
 //! - [`camera`]: the camera UART (iBus in, mode bytes out) as a non-blocking byte pump;
 //! - [`flash`]: an `embedded-storage` NOR flash region as mochi-blimp's [`mochi_blimp::store::Flash`];
-//! - [`identity`]: the provisioned identity (swarm key, ids, name) in its own flash sector;
 //! - [`pacer`]: fixed-rate loop bookkeeping with an overrun counter;
 //! - [`usb_link`]: the blimp's USB identity/provisioning session (`Provision` over USB only).
 //!
-//! Depends on mochi-proto, mochi-params, mochi-blimp (flash trait, brain), heapless, crc, libm and the
+//! Depends on mochi-proto, mochi-params, mochi-blimp (flash trait, brain), heapless, libm and the
 //! embedded-hal / embedded-io / embedded-storage traits. No allocation, no panics on any
 //! input, no `unsafe`.
 #![cfg_attr(not(feature = "std"), no_std)]
 
 #[cfg(any(test, feature = "std"))]
-#[macro_use]
 extern crate std;
 
 pub mod battery;
@@ -30,7 +28,6 @@ pub mod bmp390;
 pub mod bno08x;
 pub mod camera;
 pub mod flash;
-pub mod identity;
 pub mod pacer;
 pub mod pwm;
 pub mod us42;

@@ -2,16 +2,13 @@
 //!
 //! The host (`mochi provision`) sends [`HostToBlimpUsb`] frames; the blimp answers with
 //! [`BlimpUsbToHost`]. A `Provision` is the only way the swarm key reaches a blimp: it
-//! exists on this link and nowhere else (the brain refuses a radio-borne one). Handling:
+//! exists on this link and nowhere else (the brain refuses a radio-borne one and counts
+//! it). The brain checks it (valid id and name, safe state), writes it to its store's
+//! identity sectors, reads it back and starts using it ([`UsbBrain::provision_usb`]); the
+//! host gets `ProvisionResult { ok, code }`, `ok` only when all of that succeeded.
 //!
-//! 1. the brain checks and applies it in RAM ([`UsbBrain::provision_usb`]: valid id and
-//!    name, safe state);
-//! 2. only if it accepts, the identity is saved to its flash sectors ([`crate::identity`])
-//!    and read back;
-//! 3. the host gets `ProvisionResult { ok, code }`; `ok` only when both steps succeeded.
-//!
-//! `HelloRequest` returns the identity (never the key). Garbage on the line is skipped by
-//! the frame decoder and counted.
+//! `HelloRequest` returns the stored identity (never the key). Garbage on the line is
+//! skipped by the frame decoder and counted.
 
 use heapless::Deque;
 use mochi_blimp::store::Flash;
@@ -19,17 +16,20 @@ use mochi_proto::frame::{self, FrameDecoder, FrameStats, MAX_FRAME};
 use mochi_proto::ids::Mac;
 use mochi_proto::usb::{BlimpHello, BlimpUsbToHost, HostToBlimpUsb, Provision, ProvisionCode};
 
-use crate::identity;
-
 /// What the USB session needs from the brain.
 pub trait UsbBrain {
-    /// Applies a provisioning in RAM (or refuses it).
+    /// Checks, persists and applies a provisioning (or refuses it).
     fn provision_usb(&mut self, p: Provision) -> ProvisionCode;
+    /// The identity stored in flash, if any.
+    fn stored_identity(&self) -> Option<&Provision>;
 }
 
 impl<F: Flash> UsbBrain for mochi_blimp::Blimp<F> {
     fn provision_usb(&mut self, p: Provision) -> ProvisionCode {
         mochi_blimp::Blimp::provision_usb(self, p)
+    }
+    fn stored_identity(&self) -> Option<&Provision> {
+        mochi_blimp::Blimp::stored_identity(self)
     }
 }
 
@@ -42,32 +42,24 @@ pub struct UsbSession {
     out: Deque<BlimpUsbToHost, OUT_DEPTH>,
     mac: Mac,
     fw_version: (u8, u8, u8),
-    identity: Option<Provision>,
     dropped_replies: u32,
 }
 
 impl UsbSession {
-    /// A session for a blimp with this MAC and firmware version, and the identity read
-    /// from flash at boot (None = not provisioned).
-    pub fn new(mac: Mac, fw_version: (u8, u8, u8), identity: Option<Provision>) -> Self {
+    /// A session for a blimp with this MAC and firmware version.
+    pub fn new(mac: Mac, fw_version: (u8, u8, u8)) -> Self {
         Self {
             decoder: FrameDecoder::new(),
             out: Deque::new(),
             mac,
             fw_version,
-            identity,
             dropped_replies: 0,
         }
     }
 
-    /// The current identity.
-    pub fn identity(&self) -> Option<&Provision> {
-        self.identity.as_ref()
-    }
-
-    /// The `Hello` this blimp answers with.
-    pub fn hello(&self) -> BlimpHello {
-        let id = self.identity.as_ref();
+    /// The `Hello` this blimp answers with, from the brain's stored identity.
+    pub fn hello<B: UsbBrain>(&self, brain: &B) -> BlimpHello {
+        let id = brain.stored_identity();
         BlimpHello {
             mac: self.mac,
             proto_major: mochi_proto::PROTO_MAJOR,
@@ -98,39 +90,23 @@ impl UsbSession {
     }
 
     /// Bytes from the USB serial, any chunking.
-    pub fn on_bytes<B: UsbBrain, F: Flash>(
-        &mut self,
-        bytes: &[u8],
-        brain: &mut B,
-        id_flash: &mut F,
-    ) {
+    pub fn on_bytes<B: UsbBrain>(&mut self, bytes: &[u8], brain: &mut B) {
         for &b in bytes {
             if let Some(Ok(msg)) = self.decoder.feed(b) {
-                self.handle(msg, brain, id_flash);
+                self.handle(msg, brain);
             }
         }
     }
 
     /// Handles one decoded message.
-    pub fn handle<B: UsbBrain, F: Flash>(
-        &mut self,
-        msg: HostToBlimpUsb,
-        brain: &mut B,
-        id_flash: &mut F,
-    ) {
+    pub fn handle<B: UsbBrain>(&mut self, msg: HostToBlimpUsb, brain: &mut B) {
         match msg {
             HostToBlimpUsb::HelloRequest => {
-                let h = self.hello();
+                let h = self.hello(brain);
                 self.reply(BlimpUsbToHost::Hello(h));
             }
             HostToBlimpUsb::Provision(p) => {
-                let mut code = brain.provision_usb(p.clone());
-                if code == ProvisionCode::Ok {
-                    match identity::save(id_flash, &p) {
-                        Ok(()) => self.identity = Some(p),
-                        Err(_) => code = ProvisionCode::FlashError,
-                    }
-                }
+                let code = brain.provision_usb(p);
                 self.reply(BlimpUsbToHost::ProvisionResult {
                     ok: code == ProvisionCode::Ok,
                     code,
@@ -160,13 +136,28 @@ mod tests {
 
     struct FakeBrain {
         answer: ProvisionCode,
+        stored: Option<Provision>,
         seen: Vec<Provision>,
     }
 
     impl UsbBrain for FakeBrain {
         fn provision_usb(&mut self, p: Provision) -> ProvisionCode {
-            self.seen.push(p);
+            self.seen.push(p.clone());
+            if self.answer == ProvisionCode::Ok {
+                self.stored = Some(p);
+            }
             self.answer
+        }
+        fn stored_identity(&self) -> Option<&Provision> {
+            self.stored.as_ref()
+        }
+    }
+
+    fn fake(answer: ProvisionCode) -> FakeBrain {
+        FakeBrain {
+            answer,
+            stored: None,
+            seen: Vec::new(),
         }
     }
 
@@ -194,141 +185,81 @@ mod tests {
         v
     }
 
+    fn result(ok: bool, code: ProvisionCode) -> Vec<BlimpUsbToHost> {
+        vec![BlimpUsbToHost::ProvisionResult { ok, code }]
+    }
+
     const MAC: Mac = Mac([1, 2, 3, 4, 5, 6]);
 
     #[test]
-    fn provision_is_applied_saved_and_confirmed() {
-        let mut s = UsbSession::new(MAC, (0, 1, 0), None);
-        let mut brain = FakeBrain {
-            answer: ProvisionCode::Ok,
-            seen: Vec::new(),
-        };
-        let mut f = RamFlash::new();
-        // Garbage first, then the frame split in two chunks.
+    fn provision_split_across_chunks_after_garbage_reaches_the_brain() {
+        let mut s = UsbSession::new(MAC, (0, 1, 0));
+        let mut brain = fake(ProvisionCode::Ok);
         let mut bytes = vec![0x13, 0x37, 0x00];
         bytes.extend(wire(&HostToBlimpUsb::Provision(prov(7))));
         let (a, b) = bytes.split_at(9);
-        s.on_bytes(a, &mut brain, &mut f);
-        s.on_bytes(b, &mut brain, &mut f);
-        assert_eq!(
-            replies(&mut s),
-            vec![BlimpUsbToHost::ProvisionResult {
-                ok: true,
-                code: ProvisionCode::Ok
-            }]
-        );
+        s.on_bytes(a, &mut brain);
+        s.on_bytes(b, &mut brain);
+        assert_eq!(replies(&mut s), result(true, ProvisionCode::Ok));
         assert_eq!(brain.seen, vec![prov(7)]);
-        assert_eq!(identity::load(&mut f).unwrap(), Some(prov(7)), "persisted");
         assert!(s.rx_stats().dropped() >= 1, "garbage counted");
     }
 
     #[test]
-    fn refused_provision_leaves_flash_untouched() {
-        let mut s = UsbSession::new(MAC, (0, 1, 0), None);
-        let mut brain = FakeBrain {
-            answer: ProvisionCode::NotSafe,
-            seen: Vec::new(),
-        };
-        let mut f = RamFlash::new();
-        s.on_bytes(
-            &wire(&HostToBlimpUsb::Provision(prov(7))),
-            &mut brain,
-            &mut f,
-        );
-        assert_eq!(
-            replies(&mut s),
-            vec![BlimpUsbToHost::ProvisionResult {
-                ok: false,
-                code: ProvisionCode::NotSafe
-            }]
-        );
-        assert_eq!(f.bytes_written(), 0);
-        assert_eq!(f.erases(), 0);
-        assert!(s.identity().is_none());
-    }
-
-    #[test]
-    fn flash_failure_is_reported_as_flash_error() {
-        let mut s = UsbSession::new(MAC, (0, 1, 0), None);
-        let mut brain = FakeBrain {
-            answer: ProvisionCode::Ok,
-            seen: Vec::new(),
-        };
-        let mut f = RamFlash::new();
-        f.arm(mochi_blimp::store::Cut::InErase(0));
-        s.on_bytes(
-            &wire(&HostToBlimpUsb::Provision(prov(7))),
-            &mut brain,
-            &mut f,
-        );
-        assert_eq!(
-            replies(&mut s),
-            vec![BlimpUsbToHost::ProvisionResult {
-                ok: false,
-                code: ProvisionCode::FlashError
-            }]
-        );
+    fn refusals_are_reported_with_their_code() {
+        for code in [
+            ProvisionCode::NotSafe,
+            ProvisionCode::FlashError,
+            ProvisionCode::InvalidId,
+        ] {
+            let mut s = UsbSession::new(MAC, (0, 1, 0));
+            let mut brain = fake(code);
+            s.on_bytes(&wire(&HostToBlimpUsb::Provision(prov(7))), &mut brain);
+            assert_eq!(replies(&mut s), result(false, code));
+        }
     }
 
     #[test]
     fn hello_reports_identity_without_the_key() {
-        let mut s = UsbSession::new(MAC, (1, 2, 3), Some(prov(9)));
-        let mut brain = FakeBrain {
-            answer: ProvisionCode::Ok,
-            seen: Vec::new(),
-        };
-        let mut f = RamFlash::new();
-        s.on_bytes(&wire(&HostToBlimpUsb::HelloRequest), &mut brain, &mut f);
+        let mut s = UsbSession::new(MAC, (1, 2, 3));
+        let mut brain = fake(ProvisionCode::Ok);
+        s.on_bytes(&wire(&HostToBlimpUsb::HelloRequest), &mut brain);
         let r = replies(&mut s);
         let [BlimpUsbToHost::Hello(h)] = r.as_slice() else {
             core::panic!("{r:?}")
         };
-        assert!(h.provisioned);
-        assert_eq!((h.blimp_id, h.swarm, h.name.as_str()), (9, 3, "b07"));
-        assert_eq!(h.mac, MAC);
-        assert_eq!(h.fw_version, (1, 2, 3));
+        assert!(!h.provisioned);
+        assert_eq!((h.blimp_id, h.swarm, h.name.as_str()), (0, 0, ""));
+        brain.stored = Some(prov(9));
+        s.on_bytes(&wire(&HostToBlimpUsb::HelloRequest), &mut brain);
         let mut buf = [0u8; MAX_FRAME];
-        s.on_bytes(&wire(&HostToBlimpUsb::HelloRequest), &mut brain, &mut f);
         let n = s.poll_tx(&mut buf).unwrap();
         assert!(
             !buf[..n].windows(4).any(|w| w == [0x42; 4]),
             "key bytes never leave the blimp"
         );
+        let h = match frame::decode::<BlimpUsbToHost>(&mut buf[..n]).unwrap() {
+            BlimpUsbToHost::Hello(h) => h,
+            other => core::panic!("{other:?}"),
+        };
+        assert!(h.provisioned);
+        assert_eq!((h.blimp_id, h.swarm, h.name.as_str()), (9, 3, "b07"));
+        assert_eq!((h.mac, h.fw_version), (MAC, (1, 2, 3)));
     }
 
     #[test]
-    fn real_brain_takes_the_provisioned_radio_id() {
-        let cfg = BlimpConfig::new(MAC, 1, 0);
-        let mut brain = Blimp::new(cfg, RamFlash::new());
-        let mut s = UsbSession::new(MAC, (0, 1, 0), None);
-        let mut f = RamFlash::new();
-        s.on_bytes(
-            &wire(&HostToBlimpUsb::Provision(prov(42))),
-            &mut brain,
-            &mut f,
-        );
-        assert_eq!(
-            replies(&mut s),
-            vec![BlimpUsbToHost::ProvisionResult {
-                ok: true,
-                code: ProvisionCode::Ok
-            }]
-        );
+    fn real_brain_persists_the_identity_across_a_reboot() {
+        let mut brain = Blimp::new(BlimpConfig::new(MAC, 1, 0), RamFlash::new());
+        let mut s = UsbSession::new(MAC, (0, 1, 0));
+        s.on_bytes(&wire(&HostToBlimpUsb::Provision(prov(42))), &mut brain);
+        assert_eq!(replies(&mut s), result(true, ProvisionCode::Ok));
         assert_eq!(brain.radio_id(), 42);
-        // An invalid id is refused by the brain and never stored.
-        let mut f2 = RamFlash::new();
-        s.on_bytes(
-            &wire(&HostToBlimpUsb::Provision(prov(255))),
-            &mut brain,
-            &mut f2,
-        );
-        assert_eq!(
-            replies(&mut s),
-            vec![BlimpUsbToHost::ProvisionResult {
-                ok: false,
-                code: ProvisionCode::InvalidId
-            }]
-        );
-        assert_eq!(f2.bytes_written(), 0);
+        // An invalid id is refused and changes nothing.
+        s.on_bytes(&wire(&HostToBlimpUsb::Provision(prov(255))), &mut brain);
+        assert_eq!(replies(&mut s), result(false, ProvisionCode::InvalidId));
+        // Reboot on the same flash: the identity comes back from it.
+        let again = Blimp::new(BlimpConfig::new(MAC, 1, 0), brain.into_flash());
+        assert_eq!(again.radio_id(), 42);
+        assert_eq!(again.stored_identity(), Some(&prov(42)));
     }
 }

@@ -2,6 +2,7 @@
 //! algorithm in numpy (`numpy_balloon.py`, run on the same frame) for comparison.
 //!
 //! `cargo bench -p mochi-perception --features std --bench perception -- --warm-up-time 1 --measurement-time 3`
+#![allow(clippy::unwrap_used, missing_docs)]
 use std::hint::black_box;
 use std::path::Path;
 use std::process::Command;
@@ -73,9 +74,17 @@ fn numpy(frame: &[u8], fam: &ColorFamily, dir: &Path) -> Option<serde_json::Valu
     let pj = dir.join("params.json");
     std::fs::write(&pj, params.to_string()).ok()?;
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("benches/numpy_balloon.py");
-    let out = Command::new("python3").arg(script).arg(&raw).arg(&pj).output().ok()?;
+    let out = Command::new("python3")
+        .arg(script)
+        .arg(&raw)
+        .arg(&pj)
+        .output()
+        .ok()?;
     if !out.status.success() {
-        eprintln!("numpy comparison skipped: {}", String::from_utf8_lossy(&out.stderr));
+        eprintln!(
+            "numpy comparison skipped: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
         return None;
     }
     serde_json::from_slice(&out.stdout).ok()
@@ -92,24 +101,57 @@ fn benches(c: &mut Criterion) {
     let mut g = c.benchmark_group("balloon");
     g.throughput(Throughput::Elements(1));
     let mut det = BalloonDetector::new(BalloonParams::default(), &[fam]).unwrap();
-    g.bench_function("rgb565_240x160", |b| b.iter(|| det.detect(black_box(&f565))));
+    g.bench_function("rgb565_240x160", |b| {
+        b.iter(|| det.detect(black_box(&f565)))
+    });
     let mut det = BalloonDetector::new(BalloonParams::default(), &[fam]).unwrap();
-    g.bench_function("rgb888_240x160", |b| b.iter(|| det.detect(black_box(&f888))));
+    g.bench_function("rgb888_240x160", |b| {
+        b.iter(|| det.detect(black_box(&f888)))
+    });
     g.finish();
 
     let mut scene = synth::clutter(&mut Rng::new(2), W, H, 25, &|_| false);
-    synth::draw_hoop(&mut scene, HoopShape::Circle, 120.0, 80.0, 70.0, 4.0, 0.0, synth::rgb_of(68.0, -28.0, 44.0));
+    synth::draw_hoop(
+        &mut scene,
+        HoopShape::Circle,
+        120.0,
+        80.0,
+        70.0,
+        4.0,
+        0.0,
+        synth::rgb_of(68.0, -28.0, 44.0),
+    );
     let hoop565 = scene.to_rgb565();
     let h565 = Frame::rgb565(&hoop565, W, H).unwrap();
-    let (on, off) = synth::ir_pair(&mut Rng::new(3), W, H, HoopShape::Triangle, 120.0, 80.0, 70.0, 2, 1);
+    let (on, off) = synth::ir_pair(
+        &mut Rng::new(3),
+        W,
+        H,
+        HoopShape::Triangle,
+        120.0,
+        80.0,
+        70.0,
+        2,
+        1,
+    );
     let (on565, off565) = (on.to_rgb565(), off.to_rgb565());
     let (fon, foff) = (
         Frame::rgb565(&on565, W, H).unwrap(),
         Frame::rgb565(&off565, W, H).unwrap(),
     );
     let mut goal = Box::new(GoalDetector::new(GoalParams::default()));
-    assert!(goal.detect_colour(&h565, GoalColour::Yellow).unwrap().hoop.is_some());
-    assert!(goal.detect_ir(&fon, &foff, GoalColour::Yellow).unwrap().hoop.is_some());
+    assert!(
+        goal.detect_colour(&h565, GoalColour::Yellow)
+            .unwrap()
+            .hoop
+            .is_some()
+    );
+    assert!(
+        goal.detect_ir(&fon, &foff, GoalColour::Yellow)
+            .unwrap()
+            .hoop
+            .is_some()
+    );
     let mut g = c.benchmark_group("goal");
     g.throughput(Throughput::Elements(1));
     g.bench_function("colour_rgb565_240x160", |b| {
@@ -123,8 +165,18 @@ fn benches(c: &mut Criterion) {
     // Same frame, same algorithm, numpy.
     let mut d565 = BalloonDetector::new(BalloonParams::default(), &[fam]).unwrap();
     let mut d888 = BalloonDetector::new(BalloonParams::default(), &[fam]).unwrap();
-    let rust565 = fps(|| drop(black_box(d565.detect(&f565))), 2.0);
-    let rust888 = fps(|| drop(black_box(d888.detect(&f888))), 2.0);
+    let rust565 = fps(
+        || {
+            black_box(d565.detect(&f565)).ok();
+        },
+        2.0,
+    );
+    let rust888 = fps(
+        || {
+            black_box(d888.detect(&f888)).ok();
+        },
+        2.0,
+    );
     let result = d888.detect(&f888).unwrap();
     let dir = std::env::temp_dir().join(format!("mochi-perception-bench-{}", std::process::id()));
     let _ = std::fs::create_dir_all(&dir);

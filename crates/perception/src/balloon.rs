@@ -10,6 +10,8 @@ use crate::lab::Lab;
 
 /// Most grid columns (and rows) a detector accepts.
 pub const MAX_GRID_SIDE: u16 = 64;
+/// Most pixels in one cell (keeps the per-cell integer sums far from overflow).
+pub const MAX_CELL_PIXELS: usize = 1 << 20;
 /// Most colour families one detector tests each cell against.
 pub const MAX_FAMILIES: usize = 8;
 
@@ -173,7 +175,8 @@ impl Default for BalloonParams {
 /// Errors while configuring or running a detector.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum DetectError {
-    /// The grid has zero or too many cells (at most 64 × 64 and 1024 cells).
+    /// The grid has zero or too many cells (at most 64 × 64 and 1024 cells), or a cell
+    /// larger than [`MAX_CELL_PIXELS`].
     BadGrid,
     /// The grid does not fit inside the frame.
     GridOutsideFrame,
@@ -242,6 +245,7 @@ impl BalloonDetector {
             || g.rows > MAX_GRID_SIDE
             || g.cell_w == 0
             || g.cell_h == 0
+            || usize::from(g.cell_w) * usize::from(g.cell_h) > MAX_CELL_PIXELS
             || g.cells() > MAX_CELLS
         {
             return Err(DetectError::BadGrid);
@@ -297,7 +301,8 @@ impl BalloonDetector {
 
     fn index(&self, row: u16, col: u16) -> Option<usize> {
         let g = &self.params.grid;
-        (row < g.rows && col < g.cols).then(|| usize::from(row) * usize::from(g.cols) + usize::from(col))
+        (row < g.rows && col < g.cols)
+            .then(|| usize::from(row) * usize::from(g.cols) + usize::from(col))
     }
 
     /// Computes the per-cell mean L\*a\*b\* of `frame` into the detector (no filtering).
@@ -383,14 +388,20 @@ impl BalloonDetector {
                 sum_p += p;
                 sum_r += r as f32;
                 sum_c += c as f32;
-                bbox = [bbox[0].min(r), bbox[1].min(c), bbox[2].max(r), bbox[3].max(c)];
-                let mut push = |k: usize, stack: &mut [u16; MAX_CELLS], labels: &mut [u16; MAX_CELLS]| {
-                    if labels[k] == 0 && self.filter.is_on(k) {
-                        labels[k] = label;
-                        stack[sp] = k as u16;
-                        sp += 1;
-                    }
-                };
+                bbox = [
+                    bbox[0].min(r),
+                    bbox[1].min(c),
+                    bbox[2].max(r),
+                    bbox[3].max(c),
+                ];
+                let mut push =
+                    |k: usize, stack: &mut [u16; MAX_CELLS], labels: &mut [u16; MAX_CELLS]| {
+                        if labels[k] == 0 && self.filter.is_on(k) {
+                            labels[k] = label;
+                            stack[sp] = k as u16;
+                            sp += 1;
+                        }
+                    };
                 if r > 0 {
                     push(j - cols, &mut self.stack, &mut self.labels);
                 }

@@ -88,7 +88,7 @@ impl LogOddsFilter {
         if p.p_det <= p.p_false_alarm {
             return Err(FilterParamError::DetectionNotInformative);
         }
-        if !(0.0..=1.0).contains(&p.decay) || !(p.clamp > 0.0) {
+        if !(0.0..=1.0).contains(&p.decay) || p.clamp.is_nan() || p.clamp <= 0.0 {
             return Err(FilterParamError::BadDecayOrClamp);
         }
         let l0 = logit(p.prior).clamp(-p.clamp, p.clamp);
@@ -149,6 +149,7 @@ impl LogOddsFilter {
 }
 
 #[cfg(test)]
+#[allow(clippy::unwrap_used)]
 mod tests {
     use super::*;
 

@@ -34,7 +34,10 @@ impl core::fmt::Display for FrameError {
             FrameError::Empty => write!(f, "frame has zero width or height"),
             FrameError::StrideTooSmall => write!(f, "row stride is smaller than the width"),
             FrameError::BufferTooSmall { needed, got } => {
-                write!(f, "frame buffer too small: needs {needed} elements, has {got}")
+                write!(
+                    f,
+                    "frame buffer too small: needs {needed} elements, has {got}"
+                )
             }
         }
     }
@@ -191,6 +194,7 @@ impl<'a> Frame<'a> {
 }
 
 #[cfg(test)]
+#[allow(clippy::unwrap_used)]
 mod tests {
     use super::*;
 
@@ -200,7 +204,10 @@ mod tests {
         assert_eq!(Frame::rgb565(&d, 0, 3).err(), Some(FrameError::Empty));
         assert_eq!(
             Frame::rgb565(&d, 4, 3).err(),
-            Some(FrameError::BufferTooSmall { needed: 12, got: 10 })
+            Some(FrameError::BufferTooSmall {
+                needed: 12,
+                got: 10
+            })
         );
         assert_eq!(
             Frame::new(Pixels::Rgb565(&d), 4, 2, 3).err(),

@@ -299,7 +299,11 @@ impl GoalDetector {
                 }
             }
             led_on.luma_row(y, &mut self.line2[..w]);
-            for ((o, &a), &m) in self.line[..w].iter_mut().zip(&self.line2[..w]).zip(vm.iter()) {
+            for ((o, &a), &m) in self.line[..w]
+                .iter_mut()
+                .zip(&self.line2[..w])
+                .zip(vm.iter())
+            {
                 *o = u8::from(a.saturating_sub(m) >= thr);
             }
             self.encode_row(y, w)?;
@@ -410,14 +414,14 @@ impl GoalDetector {
             if nc < MAX_CANDIDATES {
                 cand[nc] = (b.area, i);
                 nc += 1;
-            } else if let Some(slot) = cand.iter_mut().min_by_key(|c| c.0) {
-                if b.area > slot.0 {
-                    *slot = (b.area, i);
-                }
+            } else if let Some(slot) = cand.iter_mut().min_by_key(|c| c.0)
+                && b.area > slot.0
+            {
+                *slot = (b.area, i);
             }
         }
         let cand = &mut cand[..nc];
-        cand.sort_unstable_by(|a, b| b.0.cmp(&a.0));
+        cand.sort_unstable_by_key(|c| core::cmp::Reverse(c.0));
         let mut out = GoalOutput {
             blobs: nblobs,
             ..GoalOutput::default()

@@ -47,6 +47,7 @@ impl Emitter {
 }
 
 #[cfg(test)]
+#[allow(clippy::unwrap_used)]
 mod tests {
     use super::*;
     use mochi_proto::ibus::IbusFrame;
@@ -63,13 +64,19 @@ mod tests {
             confidence: 0.9,
         };
         let f0 = e.frame(CameraMode::Balloon, &b);
-        assert_eq!((f0.seq, f0.balloon, f0.goal.kind), (0, b, DetectionKind::None));
+        assert_eq!(
+            (f0.seq, f0.balloon, f0.goal.kind),
+            (0, b, DetectionKind::None)
+        );
         let g = Detection {
             kind: DetectionKind::GoalOrange,
             ..b
         };
         let f1 = e.frame(CameraMode::GoalOrange, &g);
-        assert_eq!((f1.seq, f1.goal, f1.balloon.kind), (1, g, DetectionKind::None));
+        assert_eq!(
+            (f1.seq, f1.goal, f1.balloon.kind),
+            (1, g, DetectionKind::None)
+        );
     }
 
     #[test]
@@ -83,10 +90,15 @@ mod tests {
             h: 22.0,
             confidence: 0.9,
         };
-        let r1 = NiclaReport::from_frame(&IbusFrame::decode(&e.ibus(CameraMode::Balloon, &b)).unwrap());
-        let r2 = NiclaReport::from_frame(&IbusFrame::decode(&e.ibus(CameraMode::Balloon, &b)).unwrap());
+        let r1 =
+            NiclaReport::from_frame(&IbusFrame::decode(&e.ibus(CameraMode::Balloon, &b)).unwrap());
+        let r2 =
+            NiclaReport::from_frame(&IbusFrame::decode(&e.ibus(CameraMode::Balloon, &b)).unwrap());
         assert!(r2.is_new_detection(&r1));
         let d = r2.detection();
-        assert_eq!((d.kind, d.cx, d.cy, d.w, d.h), (DetectionKind::Balloon, 100.0, 50.0, 33.0, 22.0));
+        assert_eq!(
+            (d.kind, d.cx, d.cy, d.w, d.h),
+            (DetectionKind::Balloon, 100.0, 50.0, 33.0, 22.0)
+        );
     }
 }

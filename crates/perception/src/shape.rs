@@ -125,7 +125,11 @@ impl ShapeGrid {
             return;
         }
         let x1 = x1.min(self.w - 1);
-        let hi = if x1 == 31 { u32::MAX } else { (1u32 << (x1 + 1)) - 1 };
+        let hi = if x1 == 31 {
+            u32::MAX
+        } else {
+            (1u32 << (x1 + 1)) - 1
+        };
         let lo = (1u32 << x0) - 1;
         self.rows[y] |= hi & !lo;
     }
@@ -136,7 +140,11 @@ impl ShapeGrid {
     }
 
     fn wmask(&self) -> u32 {
-        if self.w == 32 { u32::MAX } else { (1u32 << self.w) - 1 }
+        if self.w == 32 {
+            u32::MAX
+        } else {
+            (1u32 << self.w) - 1
+        }
     }
 }
 
@@ -150,7 +158,11 @@ pub fn classify(grid: &ShapeGrid, p: &ShapeParams) -> (ShapeVerdict, ShapeMetric
     let edge = 1u32 | (1u32 << (w - 1));
     for y in 0..h {
         let free = !blob[y] & wm;
-        out[y] = if y == 0 || y + 1 == h { free } else { free & edge };
+        out[y] = if y == 0 || y + 1 == h {
+            free
+        } else {
+            free & edge
+        };
     }
     loop {
         let mut changed = false;
@@ -334,7 +346,7 @@ fn convex_hull(pts: &[(i32, i32)], out: &mut [(i32, i32)]) -> usize {
 }
 
 /// A vertex is a corner only if the contour turns by at least this (radians, 30°).
-const MIN_CORNER_TURN: f32 = 0.5236;
+const MIN_CORNER_TURN: f32 = core::f32::consts::FRAC_PI_6;
 
 fn turning_angle(a: (f32, f32), b: (f32, f32), c: (f32, f32)) -> f32 {
     let (ux, uy) = (b.0 - a.0, b.1 - a.1);
@@ -444,6 +456,7 @@ fn simplify_closed(p: &[(f32, f32)], eps: f32) -> (u8, f32) {
 }
 
 #[cfg(test)]
+#[allow(clippy::unwrap_used)]
 mod tests {
     use super::*;
 
@@ -464,7 +477,10 @@ mod tests {
     #[test]
     fn ring_is_circle_disc_is_solid() {
         let p = ShapeParams::default();
-        assert_eq!(classify(&ring(16.0, 12.0, 32), &p).0, ShapeVerdict::Hoop(HoopShape::Circle));
+        assert_eq!(
+            classify(&ring(16.0, 12.0, 32), &p).0,
+            ShapeVerdict::Hoop(HoopShape::Circle)
+        );
         assert_eq!(classify(&ring(16.0, 0.0, 32), &p).0, ShapeVerdict::Solid);
     }
 
@@ -473,7 +489,7 @@ mod tests {
         let mut g = ShapeGrid::new(20, 12);
         for y in 0..12 {
             for x in 0..20 {
-                if x < 2 || x >= 18 || y < 2 || y >= 10 {
+                if !(2..18).contains(&x) || !(2..10).contains(&y) {
                     g.set(x, y);
                 }
             }

@@ -88,8 +88,7 @@ impl Image {
 
     /// Borrowed RGB888 frame of this image.
     pub fn frame(&self) -> Frame<'_> {
-        Frame::rgb888(&self.data, self.width, self.height)
-            .unwrap_or_else(|_| unreachable_frame())
+        Frame::rgb888(&self.data, self.width, self.height).unwrap_or_else(|_| unreachable_frame())
     }
 
     /// The image as RGB565 pixels (pass to [`Frame::rgb565`]).
@@ -103,7 +102,9 @@ impl Image {
     /// Adds Gaussian noise of `sigma` code values per channel.
     pub fn add_noise(&mut self, rng: &mut Rng, sigma: f32) {
         for v in &mut self.data {
-            *v = (f32::from(*v) + sigma * rng.normal()).round().clamp(0.0, 255.0) as u8;
+            *v = (f32::from(*v) + sigma * rng.normal())
+                .round()
+                .clamp(0.0, 255.0) as u8;
         }
     }
 
@@ -200,7 +201,9 @@ pub fn clutter(
         let ry = rng.range(4.0, height as f32 / 5.0);
         match rng.next_u64() % 3 {
             0 => img.paint(c, |x, y| (x - cx).abs() < rx && (y - cy).abs() < ry),
-            1 => img.paint(c, |x, y| ((x - cx) / rx).powi(2) + ((y - cy) / ry).powi(2) < 1.0),
+            1 => img.paint(c, |x, y| {
+                ((x - cx) / rx).powi(2) + ((y - cy) / ry).powi(2) < 1.0
+            }),
             _ => {
                 let period = rng.range(3.0, 9.0);
                 img.paint(c, |x, y| {
@@ -265,8 +268,14 @@ pub fn draw_sphere(
             rng.range(0.0, std::f32::consts::PI),
         ));
     }
-    let (x0, x1) = ((cx - r).floor().max(0.0) as usize, ((cx + r).ceil() as usize).min(img.width));
-    let (y0, y1) = ((cy - r).floor().max(0.0) as usize, ((cy + r).ceil() as usize).min(img.height));
+    let (x0, x1) = (
+        (cx - r).floor().max(0.0) as usize,
+        ((cx + r).ceil() as usize).min(img.width),
+    );
+    let (y0, y1) = (
+        (cy - r).floor().max(0.0) as usize,
+        ((cy + r).ceil() as usize).min(img.height),
+    );
     for y in y0..y1 {
         for x in x0..x1 {
             let (px, py) = ((x as f32 + 0.5 - cx) / r, (y as f32 + 0.5 - cy) / r);
@@ -276,11 +285,16 @@ pub fn draw_sphere(
             }
             let n = [px, py, (1.0 - d2).sqrt()];
             let lambert = (n[0] * light[0] + n[1] * light[1] + n[2] * light[2]).max(0.0);
-            let spec = (n[0] * half[0] + n[1] * half[1] + n[2] * half[2]).max(0.0).powf(60.0);
+            let spec = (n[0] * half[0] + n[1] * half[1] + n[2] * half[2])
+                .max(0.0)
+                .powf(60.0);
             let mut c = base_lin.map(|b| b * (0.3 + 0.9 * lambert) + 0.9 * spec);
             for &(sx, sy, a, b, th) in &spots {
                 let (dx, dy) = (x as f32 + 0.5 - sx, y as f32 + 0.5 - sy);
-                let (u, v) = (dx * th.cos() + dy * th.sin(), -dx * th.sin() + dy * th.cos());
+                let (u, v) = (
+                    dx * th.cos() + dy * th.sin(),
+                    -dx * th.sin() + dy * th.cos(),
+                );
                 if (u / a).powi(2) + (v / b).powi(2) < 1.0 {
                     c = c.map(|v| 0.35 * v + 0.65 * 0.9);
                 }
@@ -293,6 +307,7 @@ pub fn draw_sphere(
 /// Whether point (x, y) lies on the outline of a hoop of the given shape, centred at
 /// (cx, cy), `size` across (circle diameter, rectangle width, triangle side), rotated by
 /// `angle` radians, with tape `thickness` pixels wide. Rectangles are 1.4 : 1.
+#[allow(clippy::too_many_arguments)]
 pub fn on_hoop(
     shape: HoopShape,
     cx: f32,
@@ -352,7 +367,9 @@ pub fn draw_hoop(
     angle: f32,
     rgb: [u8; 3],
 ) {
-    img.paint(rgb, |x, y| on_hoop(shape, cx, cy, size, thickness, angle, x, y));
+    img.paint(rgb, |x, y| {
+        on_hoop(shape, cx, cy, size, thickness, angle, x, y)
+    });
 }
 
 /// Draws a solid disc.
@@ -372,9 +389,21 @@ pub fn draw_random_blob(
     rgb: [u8; 3],
 ) {
     let harmonics: Vec<(f32, f32, f32)> = (2..=5)
-        .map(|k| (k as f32, rng.range(0.12, 0.25), rng.range(0.0, std::f32::consts::TAU)))
+        .map(|k| {
+            (
+                k as f32,
+                rng.range(0.12, 0.25),
+                rng.range(0.0, std::f32::consts::TAU),
+            )
+        })
         .collect();
-    let radius = |th: f32| r * (1.0 + harmonics.iter().map(|&(k, a, p)| a * (k * th + p).sin()).sum::<f32>());
+    let radius = |th: f32| {
+        r * (1.0
+            + harmonics
+                .iter()
+                .map(|&(k, a, p)| a * (k * th + p).sin())
+                .sum::<f32>())
+    };
     img.paint(rgb, |x, y| {
         let (dx, dy) = (x - cx, y - cy);
         let d = (dx * dx + dy * dy).sqrt();
@@ -437,7 +466,8 @@ pub fn near_balloon_red(c: [u8; 3]) -> bool {
     // Reject reds/pinks/magentas of any lightness: hue within ±35° of the balloon's, chroma > 15.
     let hue = l.b.atan2(l.a);
     let hr = r.b.atan2(r.a);
-    let dh = (hue - hr + std::f32::consts::PI).rem_euclid(std::f32::consts::TAU) - std::f32::consts::PI;
+    let dh =
+        (hue - hr + std::f32::consts::PI).rem_euclid(std::f32::consts::TAU) - std::f32::consts::PI;
     (l.a * l.a + l.b * l.b).sqrt() > 15.0 && dh.abs() < 35f32.to_radians()
 }
 
@@ -470,13 +500,17 @@ pub fn write_sample_set(dir: &Path, n: usize, seed: u64) -> std::io::Result<Path
     for i in 0..n {
         let (img, (cx, cy, r)) = balloon_scene(&mut rng, w, h);
         let file = format!("img{i:03}.png");
-        img.save_png(&dir.join(&file)).map_err(std::io::Error::other)?;
+        img.save_png(&dir.join(&file))
+            .map_err(std::io::Error::other)?;
         let _ = write!(labels, "\n[[image]]\nfile = \"{file}\"\n");
         if i % 2 == 0 {
             let mut mask = Image::new(w, h, [0, 0, 0]);
-            mask.paint([255, 0, 0], |x, y| (x - cx).powi(2) + (y - cy).powi(2) < r * r);
+            mask.paint([255, 0, 0], |x, y| {
+                (x - cx).powi(2) + (y - cy).powi(2) < r * r
+            });
             let mfile = format!("img{i:03}_mask.png");
-            mask.save_png(&dir.join(&mfile)).map_err(std::io::Error::other)?;
+            mask.save_png(&dir.join(&mfile))
+                .map_err(std::io::Error::other)?;
             let _ = writeln!(labels, "mask = \"{mfile}\"");
         } else {
             // Cells whose centre lies well inside the balloon.

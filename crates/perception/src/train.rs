@@ -287,7 +287,9 @@ fn read_rgb(path: &Path) -> Result<image::RgbImage, TrainError> {
 }
 
 /// Reads a label file and all its images; returns the family names and every labelled cell.
-pub fn load_cells(labels: &Path) -> Result<(Vec<String>, Vec<LabelledCell>, usize, usize), TrainError> {
+pub fn load_cells(
+    labels: &Path,
+) -> Result<(Vec<String>, Vec<LabelledCell>, usize, usize), TrainError> {
     let text = std::fs::read_to_string(labels).map_err(|cause| TrainError::LabelsRead {
         path: labels.to_path_buf(),
         cause,
@@ -328,13 +330,14 @@ pub fn load_cells(labels: &Path) -> Result<(Vec<String>, Vec<LabelledCell>, usiz
             grid,
             ..BalloonParams::default()
         };
-        let mut det = BalloonDetector::new(params, &[]).map_err(|_| TrainError::GridDoesNotFit {
-            path: path.clone(),
-            width: w,
-            height: h,
-            cols: lf.cols,
-            rows: lf.rows,
-        })?;
+        let mut det =
+            BalloonDetector::new(params, &[]).map_err(|_| TrainError::GridDoesNotFit {
+                path: path.clone(),
+                width: w,
+                height: h,
+                cols: lf.cols,
+                rows: lf.rows,
+            })?;
         let frame = Frame::rgb888(img.as_raw(), w as usize, h as usize).map_err(|_| {
             TrainError::GridDoesNotFit {
                 path: path.clone(),
@@ -344,13 +347,14 @@ pub fn load_cells(labels: &Path) -> Result<(Vec<String>, Vec<LabelledCell>, usiz
                 rows: lf.rows,
             }
         })?;
-        det.measure(&frame).map_err(|_| TrainError::GridDoesNotFit {
-            path: path.clone(),
-            width: w,
-            height: h,
-            cols: lf.cols,
-            rows: lf.rows,
-        })?;
+        det.measure(&frame)
+            .map_err(|_| TrainError::GridDoesNotFit {
+                path: path.clone(),
+                width: w,
+                height: h,
+                cols: lf.cols,
+                rows: lf.rows,
+            })?;
         // Label per cell: Some(Some(k)) family k, Some(None) background, None ignored.
         let n = grid.cells();
         let mut label: Vec<Option<Option<usize>>> = vec![Some(None); n];
@@ -513,7 +517,10 @@ pub fn train(
             })?;
         let lmin = train.iter().map(|c| c.lab.l).fold(f32::MAX, f32::min);
         let lmax = train.iter().map(|c| c.lab.l).fold(f32::MIN, f32::max);
-        let l_range = [(lmin - opts.l_margin).max(0.0), (lmax + opts.l_margin).min(100.0)];
+        let l_range = [
+            (lmin - opts.l_margin).max(0.0),
+            (lmax + opts.l_margin).min(100.0),
+        ];
         let fam = ColorFamily::from_covariance(mean, cov, opts.max_distance, l_range)
             .ok_or_else(|| TrainError::Degenerate(fname.clone()))?;
         let (mut pos, mut hits, mut neg, mut fps) = (0usize, 0usize, 0usize, 0usize);

@@ -1,9 +1,8 @@
 //! Balloon detector on synthesised scenes.
+#![allow(clippy::unwrap_used)]
 use mochi_perception::synth::{self, Image, Rng};
 use mochi_perception::train::fit_gaussian;
-use mochi_perception::{
-    BalloonDetector, BalloonParams, ColorFamily, DetectError, Frame, GridSpec,
-};
+use mochi_perception::{BalloonDetector, BalloonParams, ColorFamily, DetectError, Frame, GridSpec};
 use mochi_proto::DetectionKind;
 
 /// Fits the red family from the cells well inside balloons of a few training scenes (once).
@@ -69,7 +68,12 @@ fn components_near(det: &BalloonDetector, cx: f32, cy: f32, reach: f32) -> usize
         let mut stack = vec![(r0, c0)];
         seen[start] = true;
         while let Some((r, c)) = stack.pop() {
-            let nb = [(r.wrapping_sub(1), c), (r + 1, c), (r, c.wrapping_sub(1)), (r, c + 1)];
+            let nb = [
+                (r.wrapping_sub(1), c),
+                (r + 1, c),
+                (r, c.wrapping_sub(1)),
+                (r, c + 1),
+            ];
             for (nr, nc) in nb {
                 if nr < g.rows && nc < g.cols {
                     let k = usize::from(nr) * 21 + usize::from(nc);
@@ -106,7 +110,10 @@ fn foil_sphere_with_highlights_on_clutter_is_one_cluster() {
             "scene {scene}: the balloon's cells fragmented"
         );
         let err = ((d.cx - cx).powi(2) + (d.cy - cy).powi(2)).sqrt();
-        assert!(err < 0.35 * r + 4.0, "scene {scene}: centre off by {err} px (r {r})");
+        assert!(
+            err < 0.35 * r + 4.0,
+            "scene {scene}: centre off by {err} px (r {r})"
+        );
         let inside = cells_inside(cx, cy, r);
         assert!(
             usize::from(out.cells) * 10 >= inside * 6,
@@ -140,7 +147,10 @@ fn sphere_with_many_highlight_pixels_is_still_one_cluster() {
             }
         }
     }
-    assert!(highlight_px > 100, "the synthetic sphere has real highlights ({highlight_px} px)");
+    assert!(
+        highlight_px > 100,
+        "the synthetic sphere has real highlights ({highlight_px} px)"
+    );
 }
 
 #[test]
@@ -183,7 +193,10 @@ fn log_odds_filter_suppresses_single_frame_noise() {
             });
         }
         let out = det.detect(&f.frame()).unwrap();
-        assert!(out.raw_hits >= 1, "frame {frame}: the noise is seen by the raw detector");
+        assert!(
+            out.raw_hits >= 1,
+            "frame {frame}: the noise is seen by the raw detector"
+        );
         assert_eq!(
             out.detection.kind,
             DetectionKind::None,
@@ -244,7 +257,10 @@ fn any_frame_size_and_grid_errors() {
 
     let small = Image::new(100, 100, [0, 0, 0]);
     let mut nicla = BalloonDetector::new(BalloonParams::default(), &[fam]).unwrap();
-    assert_eq!(nicla.detect(&small.frame()).err(), Some(DetectError::GridOutsideFrame));
+    assert_eq!(
+        nicla.detect(&small.frame()).err(),
+        Some(DetectError::GridOutsideFrame)
+    );
     let huge = BalloonParams {
         grid: GridSpec {
             cols: 100,
@@ -252,7 +268,10 @@ fn any_frame_size_and_grid_errors() {
         },
         ..Default::default()
     };
-    assert_eq!(BalloonDetector::new(huge, &[fam]).err(), Some(DetectError::BadGrid));
+    assert_eq!(
+        BalloonDetector::new(huge, &[fam]).err(),
+        Some(DetectError::BadGrid)
+    );
     assert_eq!(
         BalloonDetector::new(BalloonParams::default(), &[fam; 9]).err(),
         Some(DetectError::TooManyFamilies)

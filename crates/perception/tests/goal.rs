@@ -1,4 +1,5 @@
 //! Goal detector on synthesised scenes: colour path, shape filter, IR path.
+#![allow(clippy::unwrap_used)]
 use mochi_perception::goal::LabBox;
 use mochi_perception::synth::{self, Image, Rng};
 use mochi_perception::{Frame, GoalColour, GoalDetector, GoalParams, HoopShape};
@@ -7,7 +8,10 @@ use mochi_proto::DetectionKind;
 fn yellow() -> [u8; 3] {
     let c = synth::rgb_of(68.0, -28.0, 44.0);
     let lab = mochi_perception::lab::srgb_to_lab(c[0], c[1], c[2]);
-    assert!(LabBox::YELLOW.contains(lab), "test colour inside the original's yellow box");
+    assert!(
+        LabBox::YELLOW.contains(lab),
+        "test colour inside the original's yellow box"
+    );
     c
 }
 
@@ -52,8 +56,16 @@ fn the_three_hoop_shapes_are_accepted() {
                 let d = out.detection;
                 assert_eq!(d.kind, DetectionKind::GoalYellow);
                 // Triangles' box centre sits below the centroid; allow for it.
-                assert!((d.cx - cx).abs() < 0.1 * size + 4.0, "{shape:?} cx {} vs {cx}", d.cx);
-                assert!((d.cy - cy).abs() < 0.15 * size + 4.0, "{shape:?} cy {} vs {cy}", d.cy);
+                assert!(
+                    (d.cx - cx).abs() < 0.1 * size + 4.0,
+                    "{shape:?} cx {} vs {cx}",
+                    d.cx
+                );
+                assert!(
+                    (d.cy - cy).abs() < 0.15 * size + 4.0,
+                    "{shape:?} cy {} vs {cy}",
+                    d.cy
+                );
             }
         }
     }
@@ -73,12 +85,20 @@ fn solid_disc_and_random_blobs_are_rejected() {
         let mut img = scene(200 + k);
         synth::draw_random_blob(&mut img, &mut rng, 120.0, 80.0, 35.0, None, yellow());
         let out = det.detect_colour(&img.frame(), GoalColour::Yellow).unwrap();
-        assert_eq!(out.detection.kind, DetectionKind::None, "solid blob {k}: {out:?}");
+        assert_eq!(
+            out.detection.kind,
+            DetectionKind::None,
+            "solid blob {k}: {out:?}"
+        );
 
         let mut img = scene(300 + k);
         synth::draw_random_blob(&mut img, &mut rng, 120.0, 80.0, 35.0, Some(4.0), yellow());
         let out = det.detect_colour(&img.frame(), GoalColour::Yellow).unwrap();
-        assert_eq!(out.detection.kind, DetectionKind::None, "hollow blob {k}: {out:?}");
+        assert_eq!(
+            out.detection.kind,
+            DetectionKind::None,
+            "hollow blob {k}: {out:?}"
+        );
         assert!(out.rejected >= 1);
     }
 }
@@ -89,7 +109,16 @@ fn hoop_is_found_beside_a_larger_solid_blob() {
     let mut det = detector();
     let mut img = scene(400);
     synth::draw_disc(&mut img, 50.0, 60.0, 35.0, yellow());
-    synth::draw_hoop(&mut img, HoopShape::Circle, 170.0, 90.0, 60.0, 4.0, 0.0, yellow());
+    synth::draw_hoop(
+        &mut img,
+        HoopShape::Circle,
+        170.0,
+        90.0,
+        60.0,
+        4.0,
+        0.0,
+        yellow(),
+    );
     let out = det.detect_colour(&img.frame(), GoalColour::Yellow).unwrap();
     assert_eq!(out.hoop.map(|h| h.1), Some(HoopShape::Circle));
     assert!((out.detection.cx - 170.0).abs() < 4.0);
@@ -100,7 +129,16 @@ fn hoop_is_found_beside_a_larger_solid_blob() {
 fn other_colour_is_ignored() {
     let mut det = detector();
     let mut img = scene(500);
-    synth::draw_hoop(&mut img, HoopShape::Circle, 120.0, 80.0, 60.0, 4.0, 0.0, yellow());
+    synth::draw_hoop(
+        &mut img,
+        HoopShape::Circle,
+        120.0,
+        80.0,
+        60.0,
+        4.0,
+        0.0,
+        yellow(),
+    );
     let out = det.detect_colour(&img.frame(), GoalColour::Orange).unwrap();
     assert_eq!(out.detection.kind, DetectionKind::None);
 }
@@ -115,7 +153,9 @@ fn ir_path_finds_hoops_despite_camera_motion() {
             let (cx, cy) = (rng.range(70.0, 170.0), rng.range(60.0, 100.0));
             let size = rng.range(50.0, 80.0);
             let (on, off) = synth::ir_pair(&mut rng, 240, 160, shape, cx, cy, size, dx, dy);
-            let out = det.detect_ir(&on.frame(), &off.frame(), GoalColour::Orange).unwrap();
+            let out = det
+                .detect_ir(&on.frame(), &off.frame(), GoalColour::Orange)
+                .unwrap();
             let (_, got, m) = out
                 .hoop
                 .unwrap_or_else(|| panic!("{shape:?} case {i}/{k} missed: {out:?}"));
@@ -131,14 +171,28 @@ fn ir_path_finds_hoops_despite_camera_motion() {
 #[test]
 fn motion_tolerance_removes_the_edges_a_plain_difference_leaves() {
     let mut rng = Rng::new(4);
-    let (on, off) = synth::ir_pair(&mut rng, 240, 160, HoopShape::Circle, 120.0, 80.0, 60.0, 2, 2);
+    let (on, off) = synth::ir_pair(
+        &mut rng,
+        240,
+        160,
+        HoopShape::Circle,
+        120.0,
+        80.0,
+        60.0,
+        2,
+        2,
+    );
     let mut tolerant = detector();
     let mut plain = Box::new(GoalDetector::new(GoalParams {
         motion_tolerance: 0,
         ..GoalParams::default()
     }));
-    let a = tolerant.detect_ir(&on.frame(), &off.frame(), GoalColour::Yellow).unwrap();
-    let b = plain.detect_ir(&on.frame(), &off.frame(), GoalColour::Yellow).unwrap();
+    let a = tolerant
+        .detect_ir(&on.frame(), &off.frame(), GoalColour::Yellow)
+        .unwrap();
+    let b = plain
+        .detect_ir(&on.frame(), &off.frame(), GoalColour::Yellow)
+        .unwrap();
     assert!(a.hoop.is_some());
     assert!(
         b.blobs > 3 * a.blobs.max(1),
@@ -153,9 +207,15 @@ fn mismatched_or_too_wide_frames_are_errors() {
     let mut det = detector();
     let a = Image::new(20, 10, [0, 0, 0]);
     let b = Image::new(10, 20, [0, 0, 0]);
-    assert!(det.detect_ir(&a.frame(), &b.frame(), GoalColour::Yellow).is_err());
+    assert!(
+        det.detect_ir(&a.frame(), &b.frame(), GoalColour::Yellow)
+            .is_err()
+    );
     let wide = Image::new(700, 2, [0, 0, 0]);
-    assert!(det.detect_colour(&wide.frame(), GoalColour::Yellow).is_err());
+    assert!(
+        det.detect_colour(&wide.frame(), GoalColour::Yellow)
+            .is_err()
+    );
     // A frame of pure noise: either too fragmented to label or no hoop, never a panic.
     let mut noise = Image::new(240, 160, [0, 0, 0]);
     let mut rng = Rng::new(5);

@@ -1,4 +1,5 @@
 //! Colour training end to end on a synthesised sample set, and its error reporting.
+#![allow(clippy::unwrap_used)]
 use std::path::Path;
 
 use mochi_perception::config::ColorSet;
@@ -94,9 +95,14 @@ fn unreadable_images_and_bad_labels_give_clear_errors() {
         "[families.red]\n[[image]]\nfile = \"a.png\"\ncells.red = [[14, 0]]\n",
     );
     let err = train::train(&labels, "x", &opts).unwrap_err();
-    assert!(matches!(err, TrainError::CellOutOfGrid { row: 14, .. }), "{err}");
+    assert!(
+        matches!(err, TrainError::CellOutOfGrid { row: 14, .. }),
+        "{err}"
+    );
 
-    Image::new(10, 10, [0, 0, 0]).save_png(&d.join("small_mask.png")).unwrap();
+    Image::new(10, 10, [0, 0, 0])
+        .save_png(&d.join("small_mask.png"))
+        .unwrap();
     write(
         &labels,
         "[families.red]\nmask_color = [255, 0, 0]\n[[image]]\nfile = \"a.png\"\nmask = \"small_mask.png\"\n",
@@ -114,7 +120,10 @@ fn unreadable_images_and_bad_labels_give_clear_errors() {
         "holdout_every = 0\n[families.red]\n[[image]]\nfile = \"a.png\"\ncells.red = [[5, 5], [5, 4]]\n",
     );
     let err = train::train(&labels, "x", &opts).unwrap_err();
-    assert!(matches!(err, TrainError::NotEnoughSamples { got: 2, .. }), "{err}");
+    assert!(
+        matches!(err, TrainError::NotEnoughSamples { got: 2, .. }),
+        "{err}"
+    );
 }
 
 #[test]

@@ -5,9 +5,18 @@
 //! the same serial bytes a USB dongle would: through an in-process byte duplex or a
 //! pseudo-terminal.
 //!
-//! Layers: [`physics`] (the paper's Newton–Euler model), [`wind`], [`world`] (arena,
-//! balloons, hoops, collisions, events), [`sensors`], [`camera`] (geometric pinhole camera
-//! speaking the original iBus frames).
+//! Layers: [`physics`] (the paper's Newton–Euler model, constants derived from the paper's
+//! numbers), [`wind`], [`world`] (arena, balloons, hoops, collisions, events), [`sensors`]
+//! (noise, drift, faults), [`camera`] (geometric pinhole camera speaking the original iBus
+//! frames), [`air`] (ESP-NOW channels with airtime, loss, duplication, reordering), [`twin`]
+//! (everything together, the real brains and bridge cores), and two ways in: [`stream`]
+//! (tokio duplex streams, in process) and [`pty`] (pseudo-terminals). `docs/sim.md` has the
+//! derivations and figures.
+//!
+//! Embedding: `Twin::new(TwinConfig { .. })`, then `twin.step_until(t_us)` with
+//! `write_serial`/`take_serial`, or `stream::TwinHandle::spawn(twin, Pace::RealTime(1.0))`
+//! and `dongle_streams()`; ground truth through `blimp_truth()`, `balloons()`, `hoops()`,
+//! `drain_events()`.
 //!
 //! May depend on: mochi-proto, mochi-params, mochi-blimp, mochi-dongle, mochi-perception,
 //! nalgebra, rand/rand_chacha, tokio, nix. Nothing in the station or the CLI.

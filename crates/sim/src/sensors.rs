@@ -345,6 +345,23 @@ mod tests {
     }
 
     #[test]
+    fn a_stuck_barometer_stops_reporting() {
+        let mut w = world_with_blimp(Vector3::new(10.0, 7.0, 3.0), 0.0);
+        let mut s = SensorSuite::new(SensorConfig::default(), stream(5, 5));
+        w.step(0.005);
+        let first = s.sample(&w, 0, 0.005);
+        assert!(first.baro_fresh);
+        s.faults.baro_stuck = true;
+        w.bodies[0].state.pos.z = 6.0;
+        for _ in 0..100 {
+            w.step(0.005);
+            let r = s.sample(&w, 0, 0.005);
+            assert!(!r.baro_fresh);
+            assert_eq!(r.baro_altitude, first.baro_altitude);
+        }
+    }
+
+    #[test]
     fn battery_drains_faster_under_thrust() {
         let mut w = world_with_blimp(Vector3::new(10.0, 7.0, 3.0), 0.0);
         let mut s = SensorSuite::new(SensorConfig::default(), stream(5, 4));

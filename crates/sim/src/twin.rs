@@ -108,7 +108,6 @@ pub struct SimBlimp {
     pub camera: Camera,
     rx: Vec<RadioRx>,
     prev_vel: Vector3<f64>,
-    last: SensorReadings,
 }
 
 /// One simulated dongle.
@@ -193,7 +192,6 @@ impl Twin {
                 camera: Camera::new(cfg.camera.clone(), stream(cfg.seed, id + 1)),
                 rx: Vec::new(),
                 prev_vel: Vector3::zeros(),
-                last: SensorReadings::default(),
             });
         }
         let dongles = (0..ndongles)
@@ -249,6 +247,11 @@ impl Twin {
     /// The simulated dongles.
     pub fn dongles(&self) -> &[SimDongle] {
         &self.dongles
+    }
+
+    /// Airtime and frame counters of a Wi-Fi channel.
+    pub fn channel_stats(&self, channel: u8) -> crate::air::ChannelStats {
+        self.air.channel_stats(channel)
     }
 
     /// Injects sensor faults into blimp `i`.
@@ -436,8 +439,7 @@ impl Twin {
             let acc_w = (body.state.vel - self.blimps[i].prev_vel) / dt + Vector3::new(0.0, 0.0, g);
             let acc_b = body.state.att.inverse() * acc_w;
             self.blimps[i].prev_vel = body.state.vel;
-            let s = to_brain_sensors(&r, &self.blimps[i].last, acc_b);
-            self.blimps[i].last = r;
+            let s = to_brain_sensors(&r, acc_b);
             let rx = std::mem::take(&mut self.blimps[i].rx);
             let out = self.blimps[i].brain.step(now_ms, &s, &cam_bytes, &rx);
             self.blimps[i].camera.receive(&out.camera_out);
@@ -466,7 +468,7 @@ impl Twin {
     }
 }
 
-fn to_brain_sensors(r: &SensorReadings, _prev: &SensorReadings, acc_b: Vector3<f64>) -> Sensors {
+fn to_brain_sensors(r: &SensorReadings, acc_b: Vector3<f64>) -> Sensors {
     let q = UnitQuaternion::from_euler_angles(r.attitude[0], r.attitude[1], r.attitude[2]);
     let imu = r.imu_fresh;
     Sensors {

@@ -12,7 +12,12 @@ use std::time::Duration;
 #[tokio::test]
 async fn two_dongles_on_two_channels_each_see_their_blimps() {
     let key = [5u8; 32];
-    let twin = Twin::new(TwinConfig { blimps: 6, dongles: 2, key: Some(key), ..TwinConfig::default() });
+    let twin = Twin::new(TwinConfig {
+        blimps: 6,
+        dongles: 2,
+        key: Some(key),
+        ..TwinConfig::default()
+    });
     let mut h = TwinHandle::spawn(twin, Pace::Fast);
     let streams = h.dongle_streams();
     assert_eq!(streams.len(), 2);
@@ -23,7 +28,8 @@ async fn two_dongles_on_two_channels_each_see_their_blimps() {
         let mut ids = BTreeSet::new();
         let _ = tokio::time::timeout(Duration::from_secs(5), async {
             while ids.len() < 3 {
-                if let Ok(Incoming::Frame(DongleToHost::Received { payload, .. })) = link.recv().await
+                if let Ok(Incoming::Frame(DongleToHost::Received { payload, .. })) =
+                    link.recv().await
                     && let Ok((hd, Body::Heartbeat(_))) = open(&Key::new(key), &payload)
                 {
                     ids.insert(hd.src);

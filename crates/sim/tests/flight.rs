@@ -11,20 +11,35 @@ use mochi_sim::{Twin, TwinConfig};
 const KEY: [u8; 32] = [3; 32];
 
 fn set_mode(t: &mut Twin, mode: Mode, counter: u32) {
+    send_mode(t, mode, counter, BROADCAST_ID, Dest::Broadcast);
+}
+
+fn send_mode(t: &mut Twin, mode: Mode, counter: u32, dst_id: u8, dst: Dest) {
     let key = Key::new(KEY);
-    let h = Header::new(1, STATION_ID, BROADCAST_ID, 1, counter);
+    let mut h = Header::new(1, STATION_ID, dst_id, 1, counter);
+    h.seq = 1;
     let mut buf = [0u8; 250];
-    let n = seal(&key, &h, &Body::SetMode(mode), &mut buf).unwrap();
+    let n = seal(&key, &h, &Body::SetMode(mode), &mut buf).expect("seal");
     let mut payload = Payload::new();
-    payload.extend_from_slice(&buf[..n]).unwrap();
-    let req = HostToDongle::Send(SendRequest { dst: Dest::Broadcast, priority: Priority::Command, seq: counter as u16, payload });
-    let (f, len) = encode_to_array(&req).unwrap();
+    payload.extend_from_slice(&buf[..n]).expect("fits");
+    let req = HostToDongle::Send(SendRequest {
+        dst,
+        priority: Priority::Command,
+        seq: counter as u16,
+        payload,
+    });
+    let (f, len) = encode_to_array(&req).expect("frame");
     t.write_serial(0, &f[..len]);
 }
 
 #[test]
 fn autonomous_blimps_climb_and_wander_and_report_true_heights() {
-    let mut t = Twin::new(TwinConfig { blimps: 3, key: Some(KEY), seed: 11, ..TwinConfig::default() });
+    let mut t = Twin::new(TwinConfig {
+        blimps: 3,
+        key: Some(KEY),
+        seed: 11,
+        ..TwinConfig::default()
+    });
     // Boot: barometer calibration (≈ 1.5 s: the ground level is the height then) and arming.
     t.step_until(1_500_000);
     let ground: Vec<f64> = t.blimp_truth().iter().map(|b| b.pos.z).collect();
@@ -48,16 +63,66 @@ fn autonomous_blimps_climb_and_wander_and_report_true_heights() {
     });
     for (i, (a, b)) in start.iter().zip(&end).enumerate() {
         let moved = ((b.pos - a.pos).xy()).norm();
-        eprintln!("blimp {i}: start {:?} end {:?} moved {moved:.2} state {:?}", a.pos, b.pos, t.blimps()[i].brain.flight_state());
+        eprintln!(
+            "blimp {i}: start {:?} end {:?} moved {moved:.2} state {:?}",
+            a.pos,
+            b.pos,
+            t.blimps()[i].brain.flight_state()
+        );
         assert!(moved > 1.0, "blimp {i} did not wander: {moved}");
-        assert!(b.pos.z > 0.8 && b.pos.z < 11.0, "blimp {i} height {}", b.pos.z);
+        assert!(
+            b.pos.z > 0.8 && b.pos.z < 11.0,
+            "blimp {i} height {}",
+            b.pos.z
+        );
     }
     // The brain's height estimate (relative to its boot ground) tracks the truth.
     for i in 0..3 {
-        let last = telem.iter().rev().find(|(s, _)| *s == i as u8 + 1).map(|x| x.1);
+        let last = telem
+            .iter()
+            .rev()
+            .find(|(s, _)| *s == i as u8 + 1)
+            .map(|x| x.1);
         let last = last.unwrap_or_else(|| panic!("no telemetry from blimp {i}"));
         let truth_rel = end[i].pos.z - ground[i];
-        eprintln!("blimp {i}: telemetry height {} truth rel {truth_rel:.2} sp {}", last.height, last.height_sp);
-        assert!((f64::from(last.height) - truth_rel).abs() < 0.6, "estimate {} vs truth {truth_rel}", last.height);
+        eprintln!(
+            "blimp {i}: telemetry height {} truth rel {truth_rel:.2} sp {}",
+            last.height, last.height_sp
+        );
+        assert!(
+            (f64::from(last.height) - truth_rel).abs() < 0.6,
+            "estimate {} vs truth {truth_rel}",
+            last.height
+        );
     }
+}
+
+/// 40 blimps on one dongle: the 19-slot cache holds some, the rest are reached by broadcast
+/// carrying their destination id; every blimp obeys its own command and only its own.
+#[test]
+fn forty_blimps_through_nineteen_peer_slots() {
+    let mut t = Twin::new(TwinConfig { blimps: 40, key: Some(KEY), seed: 2, ..TwinConfig::default() });
+    t.step_until(6_000_000);
+    // Command the even blimps only, one unicast each.
+    for i in (0..40).step_by(2) {
+        let id = i as u8 + 1;
+        send_mode(&mut t, Mode::AutoBalloon, 100 + i, id, Dest::Unicast(mochi_sim::twin::blimp_mac(i as usize)));
+    }
+    t.step_until(8_000_000);
+    let d = &t.dongles()[0].core;
+    assert!(d.peers().count() <= 19);
+    let extra = d.extra_stats();
+    assert!(extra.broadcast_fallbacks > 0, "{extra:?}");
+    for (i, b) in t.blimps().iter().enumerate() {
+        let flying = !matches!(b.brain.flight_state(), mochi_proto::radio::FlightState::Disarmed);
+        assert_eq!(flying, i % 2 == 0, "blimp {i}: {:?}", b.brain.flight_state());
+    }
+    // Heartbeats and telemetry of 40 blimps keep the channel busy but not saturated.
+    let before = t.channel_stats(1);
+    t.step_until(11_000_000);
+    let after = t.channel_stats(1);
+    let frames = (after.frames - before.frames) as f64 / 3.0;
+    let busy = (after.busy_us - before.busy_us) as f64 / 3e6;
+    eprintln!("40 blimps: {frames:.0} frames/s on the channel, {:.0} % airtime", busy * 100.0);
+    assert!(busy < 0.9, "airtime {busy}");
 }

@@ -18,14 +18,22 @@ pub fn app(n: usize) -> App {
     let mut a = App::new();
     a.on_station(StationMsg::Conn(ConnState::Connected), 0);
     a.on_station(
-        StationMsg::Info(StationInfo { client: ME.into(), version: "0.1.0".into(), ..Default::default() }),
+        StationMsg::Info(StationInfo {
+            client: ME.into(),
+            version: "0.1.0".into(),
+            ..Default::default()
+        }),
         0,
     );
     let mut s = fake::fake_snapshot(n, T);
     // The fake's blimp 4 is held by someone else; nobody holds the rest.
     for b in &mut s.blimps {
         if b.lease.is_some() {
-            b.lease = Some(LeaseView { holder: "console@lab-pc".into(), input_age_ms: 80, confirmed: true });
+            b.lease = Some(LeaseView {
+                holder: "console@lab-pc".into(),
+                input_age_ms: 80,
+                confirmed: true,
+            });
         }
     }
     a.on_station(StationMsg::Snapshot(Box::new(s)), 0);
@@ -36,7 +44,10 @@ pub fn app(n: usize) -> App {
     let series = fake::fake_series(1, T, 60_000);
     a.on_station(
         StationMsg::Reply {
-            req: Request::Series { blimp: fake::fake_mac(1), since_ms: 0 },
+            req: Request::Series {
+                blimp: fake::fake_mac(1),
+                since_ms: 0,
+            },
             result: Ok(serde_json::to_value(series).unwrap()),
         },
         0,
@@ -76,7 +87,11 @@ pub fn snapshot(a: &mut App, n: usize, f: impl FnOnce(&mut SwarmSnapshot)) -> Ve
     let mut s = fake::fake_snapshot(n, T);
     for b in &mut s.blimps {
         if b.lease.is_some() {
-            b.lease = Some(LeaseView { holder: "console@lab-pc".into(), input_age_ms: 80, confirmed: true });
+            b.lease = Some(LeaseView {
+                holder: "console@lab-pc".into(),
+                input_age_ms: 80,
+                confirmed: true,
+            });
         }
     }
     f(&mut s);

@@ -19,8 +19,11 @@ struct Station {
 
 impl Station {
     fn new(epoch: u32) -> Self {
+        Self::with_key(epoch, KEY)
+    }
+    fn with_key(epoch: u32, key: [u8; 32]) -> Self {
         Self {
-            key: Key::new(KEY),
+            key: Key::new(key),
             tx: TxCounter::new(epoch),
             peer: PeerLink::new(),
         }
@@ -517,6 +520,12 @@ fn provisioning_only_over_usb() {
         }],
     );
     assert_eq!(b.drops().provision_by_radio, 1);
+    assert_eq!(
+        b.stored_identity(),
+        None,
+        "nothing written by the radio frame"
+    );
+    assert!(!b.has_key());
     let mut st = Station::new(1);
     let f = st.unicast(Body::SetMode(Mode::Auto));
     b.step(5, &level(), &[], &[f]);
@@ -703,5 +712,155 @@ mod fuzz {
                 prop_assert!(out.radio_out.iter().all(|t| t.data.len() <= MAX_RADIO_FRAME));
             }
         }
+    }
+}
+
+fn provision(key: [u8; 32], name: &str) -> Provision {
+    Provision {
+        swarm_key: key,
+        swarm: SWARM,
+        blimp_id: ID,
+        name: heapless::String::try_from(name).unwrap(),
+    }
+}
+
+/// A config as the firmware builds it before reading flash: no key, placeholder ids.
+fn unprovisioned_config() -> BlimpConfig {
+    let mut c = BlimpConfig::new(Mac([2, 0, 0, 0, 0, 5]), 1, 0);
+    c.seed = 11;
+    c
+}
+
+/// Sends a ParamGet sealed with `key` to `b` at `now`; true if the blimp answered it.
+fn answered(b: &mut Blimp<RamFlash>, key: [u8; 32], now: u64) -> bool {
+    let mut st = Station::with_key(100 + now as u32, key);
+    let f = st.unicast(Body::ParamGet {
+        id: mochi_params::ids::KPZ.id(),
+        bank: Bank::Active,
+    });
+    let bad = b.drops().bad_tag;
+    let out = b.step(now, &level(), &[], &[f]);
+    let ok = out.radio_out.iter().any(|f| {
+        open(&st.key, &f.data).is_ok_and(|(_, body)| matches!(body, Body::ParamValue { .. }))
+    });
+    assert_eq!(
+        b.drops().bad_tag,
+        bad + u32::from(!ok),
+        "a refusal is a bad tag"
+    );
+    ok
+}
+
+#[test]
+fn provisioning_survives_a_reboot() {
+    const OLD: [u8; 32] = [0x11; 32];
+    const NEW: [u8; 32] = [0x22; 32];
+    let mut b = Blimp::new(unprovisioned_config(), RamFlash::new());
+    assert!(!b.has_key());
+    assert_eq!(b.provision_usb(provision(OLD, "b05")), ProvisionCode::Ok);
+    assert!(answered(&mut b, OLD, 5));
+    assert_eq!(
+        b.provision_usb(provision(NEW, "b05-new")),
+        ProvisionCode::Ok
+    );
+    assert!(answered(&mut b, NEW, 10));
+    assert!(!answered(&mut b, OLD, 15));
+    // Power off, power on: a new brain over the same flash.
+    let mut b2 = Blimp::new(unprovisioned_config(), b.into_flash());
+    assert!(b2.has_key());
+    assert_eq!(b2.radio_id(), ID, "radio id from flash");
+    assert_eq!(b2.swarm(), SWARM, "swarm id from flash");
+    assert_eq!(b2.name(), Some("b05-new"));
+    assert_eq!(b2.stored_identity().map(|p| p.swarm_key), Some(NEW));
+    assert_eq!(b2.boot_epoch(), 2);
+    assert!(answered(&mut b2, NEW, 5));
+    assert!(!answered(&mut b2, OLD, 10));
+    // And once more: it stays.
+    let mut b3 = Blimp::new(unprovisioned_config(), b2.into_flash());
+    assert!(answered(&mut b3, NEW, 5));
+}
+
+#[test]
+fn a_configured_key_wins_over_the_stored_identity() {
+    const STORED: [u8; 32] = [0x33; 32];
+    let mut b = Blimp::new(unprovisioned_config(), RamFlash::new());
+    let mut p = provision(STORED, "stored");
+    p.blimp_id = 9;
+    assert_eq!(b.provision_usb(p), ProvisionCode::Ok);
+    // The twin passes its own key and ids: they are used as given.
+    let mut b2 = Blimp::new(config(), b.into_flash());
+    assert_eq!(b2.radio_id(), ID);
+    assert!(answered(&mut b2, KEY, 5));
+    assert!(!answered(&mut b2, STORED, 10));
+    assert_eq!(
+        b2.name(),
+        Some("stored"),
+        "the stored identity is still reported"
+    );
+}
+
+#[test]
+fn provisioning_is_refused_unless_safe() {
+    let mut r = Rig::armed();
+    r.send(Body::SetMode(Mode::AutoBalloon));
+    assert_eq!(r.b.flight_state(), FlightState::RandomWalk);
+    let erases = r.b.flash().total_erases();
+    assert_eq!(
+        r.b.provision_usb(provision([0x44; 32], "flying")),
+        ProvisionCode::NotSafe
+    );
+    assert_eq!(
+        r.b.flash().total_erases(),
+        erases,
+        "no flash erase in flight"
+    );
+    assert_eq!(r.b.stored_identity(), None);
+    // the old key still works
+    let bodies = r.send(Body::ParamGet {
+        id: mochi_params::ids::KPZ.id(),
+        bank: Bank::Active,
+    });
+    assert!(bodies.iter().any(|x| matches!(x, Body::ParamValue { .. })));
+    // disarmed again: accepted and stored
+    r.send(Body::Stop);
+    assert_eq!(r.b.flight_state(), FlightState::Disarmed);
+    assert_eq!(
+        r.b.provision_usb(provision([0x44; 32], "landed")),
+        ProvisionCode::Ok
+    );
+    assert_eq!(r.b.name(), Some("landed"));
+}
+
+#[test]
+fn a_failed_provisioning_write_is_reported_and_keeps_the_old_identity() {
+    const OLD: [u8; 32] = [0x55; 32];
+    const NEW: [u8; 32] = [0x66; 32];
+    let mut b = Blimp::new(unprovisioned_config(), RamFlash::new());
+    assert_eq!(b.provision_usb(provision(OLD, "old")), ProvisionCode::Ok);
+    let flash = b.into_flash();
+    // Bytes the next boot writes (its epoch commit), so the cut falls after them.
+    let mut probe = flash.clone();
+    probe.power_on();
+    let boot_bytes = Blimp::new(unprovisioned_config(), probe)
+        .into_flash()
+        .bytes_written();
+    for k in [0, 30, 67, 68, 70] {
+        let mut f = flash.clone();
+        f.arm(crate::store::Cut::AfterBytes(boot_bytes + k));
+        let mut b = Blimp::new(unprovisioned_config(), f);
+        assert!(b.has_key());
+        assert_eq!(
+            b.provision_usb(provision(NEW, "new")),
+            ProvisionCode::FlashError,
+            "k={k}"
+        );
+        assert_eq!(b.name(), Some("old"), "k={k}");
+        assert!(answered(&mut b, OLD, 5), "RAM keeps the old key, k={k}");
+        let mut f = b.into_flash();
+        f.power_on();
+        let mut b = Blimp::new(unprovisioned_config(), f);
+        assert_eq!(b.name(), Some("old"), "k={k}");
+        assert!(answered(&mut b, OLD, 5), "k={k}");
+        assert!(!answered(&mut b, NEW, 10), "k={k}");
     }
 }

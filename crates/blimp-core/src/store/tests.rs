@@ -277,6 +277,7 @@ fn garbage_flash_boots_defaults_without_panic() {
         assert_eq!(r.invalid_slots, 2);
         assert_eq!(r.epoch, 1);
         assert_eq!(r.epoch_saved, Ok(()));
+        assert_eq!(r.identity, None, "garbage is never an identity");
     }
 }
 
@@ -589,4 +590,269 @@ proptest::proptest! {
             store = s;
         }
     }
+}
+
+// ---- provisioned identity (sectors 2 and 3) ----
+
+fn ident(key: u8, id: u8, name: &str) -> Provision {
+    Provision {
+        swarm_key: [key; 32],
+        swarm: 40 + u16::from(key),
+        blimp_id: id,
+        name: heapless::String::try_from(name).unwrap(),
+    }
+}
+
+fn identity_region(f: &RamFlash) -> Vec<u8> {
+    f.data()[identity::REGION as usize..STORE_SIZE].to_vec()
+}
+
+#[test]
+fn blank_flash_has_no_identity() {
+    let mut f = RamFlash::strict();
+    let (s, r) = Store::boot(&mut f);
+    assert_eq!(r.identity, None);
+    assert_eq!(r.identity_source, BootSource::Empty);
+    assert_eq!(r.identity_ok, Ok(()));
+    assert_eq!(r.identity_invalid_slots, 0);
+    assert_eq!(s.identity(), None);
+}
+
+#[test]
+fn identity_survives_reboot_alternates_slots_and_is_independent_of_params() {
+    let (mut f, mut s) = flash_with_a();
+    let a = ident(1, 7, "b07");
+    let b = ident(2, 9, "blimp-nine-long");
+    s.provision(&mut f, &a).unwrap();
+    assert_eq!(s.identity(), Some(&a));
+    let (mut s, r) = Store::boot(&mut f);
+    assert_eq!(r.identity.as_ref(), Some(&a));
+    assert_eq!(
+        r.identity_source,
+        BootSource::Slot {
+            index: 0,
+            generation: 1
+        }
+    );
+    assert_eq!(r.params, set_a(), "provisioning keeps the parameters");
+    s.provision(&mut f, &b).unwrap();
+    let (mut s, r) = Store::boot(&mut f);
+    assert_eq!(r.identity.as_ref(), Some(&b));
+    assert_eq!(
+        r.identity_source,
+        BootSource::Slot {
+            index: 1,
+            generation: 2
+        }
+    );
+    // parameter commits and epoch writes never touch the identity sectors
+    let before = identity_region(&f);
+    s.commit(&mut f, &set_b()).unwrap();
+    s.save_epochs(&mut f).unwrap();
+    for _ in 0..5 {
+        let (_, r) = Store::boot(&mut f);
+        assert_eq!(r.identity.as_ref(), Some(&b));
+        assert_eq!(r.params, set_b());
+    }
+    assert_eq!(identity_region(&f), before);
+}
+
+#[test]
+fn identity_record_has_the_documented_layout() {
+    // Bytes laid out by hand from the module docs (the format mochi-drivers wrote before).
+    let mut rec = [0xFFu8; identity::RECORD_LEN];
+    rec[0..4].copy_from_slice(b"MOID");
+    rec[4] = 1;
+    rec[5] = 3;
+    rec[6..8].copy_from_slice(&0x1234u16.to_le_bytes());
+    rec[8] = 42;
+    rec[12..16].copy_from_slice(&5u32.to_le_bytes());
+    rec[16..48].copy_from_slice(&[0xA5; 32]);
+    rec[48..51].copy_from_slice(b"b42");
+    let crc = Crc::<u32>::new(&CRC_32_ISCSI).checksum(&rec[..64]);
+    rec[64..68].copy_from_slice(&crc.to_le_bytes());
+    rec[68..72].copy_from_slice(&0x1DC0_FFEEu32.to_le_bytes());
+    let mut f = RamFlash::new();
+    let at = 3 * SECTOR_SIZE;
+    f.data_mut()[at..at + rec.len()].copy_from_slice(&rec);
+    let (_, r) = Store::boot(&mut f);
+    let p = r.identity.unwrap();
+    assert_eq!(p.swarm_key, [0xA5; 32]);
+    assert_eq!((p.swarm, p.blimp_id, p.name.as_str()), (0x1234, 42, "b42"));
+    assert_eq!(
+        r.identity_source,
+        BootSource::Slot {
+            index: 1,
+            generation: 5
+        }
+    );
+    assert_eq!(identity::encode(&p, 5), rec);
+}
+
+#[test]
+fn power_cut_at_every_byte_of_provisioning_leaves_old_or_new() {
+    let old = ident(1, 7, "old");
+    let new = ident(2, 8, "new-identity");
+    // From an identity (old), and from a blimp never provisioned (None).
+    for before in [Some(old.clone()), None] {
+        let (mut base, mut store) = flash_with_a();
+        if let Some(p) = &before {
+            store.provision(&mut base, p).unwrap();
+        }
+        let (total, erases) = measure(&base, |c| {
+            store.clone().provision(c, &new).unwrap();
+        });
+        assert_eq!(erases, 1);
+        assert_eq!(total, identity::RECORD_LEN);
+        let mut saw_new = 0;
+        for k in 0..=total {
+            let mut f = base.clone();
+            f.seed(k as u64 * 104_729 + 3);
+            f.arm(Cut::AfterBytes(k));
+            let mut s = store.clone();
+            let res = s.provision(&mut f, &new);
+            if k < total {
+                assert_eq!(res, Err(StoreError::Flash(FlashError::PowerCut)), "k={k}");
+                assert_eq!(
+                    s.identity(),
+                    before.as_ref(),
+                    "RAM keeps the old one, k={k}"
+                );
+            } else {
+                assert_eq!(res, Ok(()));
+            }
+            f.power_on();
+            let (_, r) = Store::boot(&mut f);
+            let got = r.identity.clone();
+            assert!(got == before || got.as_ref() == Some(&new), "mix at k={k}");
+            if k < total - 1 {
+                // at least the commit word's last byte is still 0xFF
+                assert_eq!(got, before, "commit word incomplete, k={k}");
+            }
+            if got.as_ref() == Some(&new) {
+                saw_new += 1;
+            }
+            assert_eq!(r.params, set_a(), "parameters untouched, k={k}");
+            assert_eq!(r.epoch_saved, Ok(()));
+            // provisioning again after the cut works and wins
+            let (mut s2, _) = Store::boot(&mut f);
+            s2.provision(&mut f, &new).unwrap();
+            assert_eq!(Store::boot(&mut f).1.identity.as_ref(), Some(&new));
+        }
+        assert!(
+            (1..=2).contains(&saw_new),
+            "only a complete commit word yields the new identity ({saw_new})"
+        );
+        // cut in the middle of the erase
+        let mut f = base.clone();
+        f.arm(Cut::InErase(0));
+        let mut s = store.clone();
+        assert_eq!(
+            s.provision(&mut f, &new),
+            Err(StoreError::Flash(FlashError::PowerCut))
+        );
+        f.power_on();
+        assert_eq!(Store::boot(&mut f).1.identity, before);
+    }
+}
+
+#[test]
+fn repeated_provisioning_cuts_never_lose_the_last_good_identity() {
+    let mut f = RamFlash::strict();
+    f.seed(99);
+    let (mut s, _) = Store::boot(&mut f);
+    let ids = [ident(1, 1, "one"), ident(2, 2, "two"), ident(3, 3, "three")];
+    let mut good = None;
+    for round in 0..60usize {
+        let p = &ids[round % 3];
+        if round % 4 == 3 {
+            f.arm(Cut::InErase(0));
+        } else if round % 2 == 1 {
+            f.arm(Cut::AfterBytes((round * 13) % identity::RECORD_LEN));
+        }
+        let res = s.provision(&mut f, p);
+        f.power_on();
+        let (s2, r) = Store::boot(&mut f);
+        if res.is_ok() {
+            assert_eq!(r.identity.as_ref(), Some(p), "round {round}");
+        } else {
+            // a cut: the last good one, or (torn final byte that happened to land) the new
+            assert!(
+                r.identity == good || r.identity.as_ref() == Some(p),
+                "round {round}"
+            );
+        }
+        good = r.identity.clone();
+        assert_eq!(s2.identity(), good.as_ref());
+        s = s2;
+    }
+}
+
+#[test]
+fn a_corrupt_newest_identity_falls_back_to_the_previous_one() {
+    let (mut f, mut s) = flash_with_a();
+    let a = ident(1, 7, "a");
+    let b = ident(2, 8, "b");
+    s.provision(&mut f, &a).unwrap();
+    s.provision(&mut f, &b).unwrap();
+    // b is in identity slot 1 (sector 3): flip a key bit
+    f.data_mut()[3 * SECTOR_SIZE + 20] ^= 0x10;
+    let (_, r) = Store::boot(&mut f);
+    assert_eq!(r.identity, Some(a));
+    assert_eq!(r.identity_invalid_slots, 1);
+}
+
+#[test]
+fn an_identity_the_boot_would_reject_is_not_written() {
+    let (mut f, mut s) = flash_with_a();
+    let before = identity_region(&f);
+    for bad in [ident(1, 0, "zero"), ident(1, 255, "bcast"), ident(1, 3, "")] {
+        assert_eq!(s.provision(&mut f, &bad), Err(StoreError::Verify));
+    }
+    assert_eq!(identity_region(&f), before);
+    assert_eq!(s.identity(), None);
+}
+
+/// A flash of two sectors only (the parameter slots).
+struct TwoSectors(RamFlash);
+
+impl Flash for TwoSectors {
+    fn capacity(&self) -> usize {
+        PARAMS_SIZE
+    }
+    fn read(&mut self, offset: u32, buf: &mut [u8]) -> Result<(), FlashError> {
+        if offset as usize + buf.len() > PARAMS_SIZE {
+            return Err(FlashError::OutOfBounds);
+        }
+        self.0.read(offset, buf)
+    }
+    fn write(&mut self, offset: u32, data: &[u8]) -> Result<(), FlashError> {
+        if offset as usize + data.len() > PARAMS_SIZE {
+            return Err(FlashError::OutOfBounds);
+        }
+        self.0.write(offset, data)
+    }
+    fn erase(&mut self, offset: u32) -> Result<(), FlashError> {
+        if offset as usize >= PARAMS_SIZE {
+            return Err(FlashError::OutOfBounds);
+        }
+        self.0.erase(offset)
+    }
+}
+
+#[test]
+fn two_sector_flash_keeps_params_but_has_no_identity() {
+    let mut f = TwoSectors(RamFlash::strict());
+    let (mut s, r) = Store::boot(&mut f);
+    assert_eq!(r.epoch_saved, Ok(()));
+    assert_eq!(r.identity_ok, Err(StoreError::TooSmall));
+    s.commit(&mut f, &set_a()).unwrap();
+    assert_eq!(
+        s.provision(&mut f, &ident(1, 7, "b07")),
+        Err(StoreError::TooSmall)
+    );
+    let (_, r) = Store::boot(&mut f);
+    assert_eq!(r.params, set_a());
+    assert_eq!(r.epoch, 2);
+    assert_eq!(r.identity, None);
 }
