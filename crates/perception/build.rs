@@ -123,5 +123,12 @@ fn main() {
         write!(src, "],").ok();
     }
     writeln!(src, "];").ok();
+    writeln!(src, "/// sRGB 8-bit code value -> linear light, f32.").ok();
+    write!(src, "pub(crate) static SRGB_TO_LINEAR_F32: [f32; 256] = [").ok();
+    for c in 0..256u32 {
+        let v = srgb_to_linear(f64::from(c) / 255.0) as f32;
+        write!(src, "{v:?},").ok();
+    }
+    writeln!(src, "];").ok();
     std::fs::write(out.join("tables.rs"), src).expect("write tables.rs");
 }

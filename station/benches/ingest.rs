@@ -26,7 +26,7 @@ fn stream(key: &Key) -> Vec<u8> {
     for k in 0..FRAMES {
         let b = &mut blimps[k % BLIMPS as usize];
         // One heartbeat for every five telemetry frames (2 Hz vs 10 Hz).
-        let rx = if (k / BLIMPS as usize) % 5 == 0 {
+        let rx = if (k / BLIMPS as usize).is_multiple_of(5) {
             b.heartbeat()
         } else {
             b.telemetry()
@@ -70,13 +70,13 @@ fn bench(c: &mut Criterion) {
                 let mut dec: FrameDecoder<DongleToHost> = FrameDecoder::new();
                 let mut accepted = 0usize;
                 dec.feed_slice(&bytes, |m| {
-                    if let Ok(DongleToHost::Received { src, rssi, payload }) = m {
-                        if let Ok(rx) = open_frame(&key, 1, &mut windows, src, rssi, &payload) {
-                            accepted += 1;
-                            now += 1;
-                            state.handle(Input::Link(Inbound::Radio(rx)), now / 100, &mut out);
-                            out.clear();
-                        }
+                    if let Ok(DongleToHost::Received { src, rssi, payload }) = m
+                        && let Ok(rx) = open_frame(&key, 1, &mut windows, src, rssi, &payload)
+                    {
+                        accepted += 1;
+                        now += 1;
+                        state.handle(Input::Link(Inbound::Radio(rx)), now / 100, &mut out);
+                        out.clear();
                     }
                 });
                 assert_eq!(accepted, FRAMES);
@@ -91,10 +91,10 @@ fn bench(c: &mut Criterion) {
                 let mut dec: FrameDecoder<DongleToHost> = FrameDecoder::new();
                 let mut accepted = 0usize;
                 dec.feed_slice(&bytes, |m| {
-                    if let Ok(DongleToHost::Received { src, rssi, payload }) = m {
-                        if open_frame(&key, 1, &mut windows, src, rssi, &payload).is_ok() {
-                            accepted += 1;
-                        }
+                    if let Ok(DongleToHost::Received { src, rssi, payload }) = m
+                        && open_frame(&key, 1, &mut windows, src, rssi, &payload).is_ok()
+                    {
+                        accepted += 1;
                     }
                 });
                 assert_eq!(accepted, FRAMES);
@@ -107,10 +107,10 @@ fn bench(c: &mut Criterion) {
     let mut frames = Vec::with_capacity(FRAMES);
     let mut dec: FrameDecoder<DongleToHost> = FrameDecoder::new();
     dec.feed_slice(&bytes, |m| {
-        if let Ok(DongleToHost::Received { src, rssi, payload }) = m {
-            if let Ok(rx) = open_frame(&key, 1, &mut windows, src, rssi, &payload) {
-                frames.push(rx);
-            }
+        if let Ok(DongleToHost::Received { src, rssi, payload }) = m
+            && let Ok(rx) = open_frame(&key, 1, &mut windows, src, rssi, &payload)
+        {
+            frames.push(rx);
         }
     });
     g.bench_function("state_only", |bch| {
@@ -132,5 +132,9 @@ fn bench(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, bench);
-criterion_main!(benches);
+#[allow(missing_docs)]
+mod group {
+    use super::*;
+    criterion_group!(benches, bench);
+}
+criterion_main!(group::benches);

@@ -272,6 +272,9 @@ impl FakeBlimp {
     }
 }
 
+/// Where the fake dongle reports the Control frames it receives (MAC, arrival time).
+pub type ControlTap = Arc<Mutex<Option<mpsc::UnboundedSender<(Mac, std::time::Instant)>>>>;
+
 /// Controls of a running fake dongle.
 #[derive(Clone)]
 pub struct FakeSwarm {
@@ -281,7 +284,7 @@ pub struct FakeSwarm {
     pub loss: Arc<Mutex<f64>>,
     /// When set, the dongle reports here each Control frame it receives (MAC, time) — for
     /// latency measurements.
-    pub controls_seen: Arc<Mutex<Option<mpsc::UnboundedSender<(Mac, std::time::Instant)>>>>,
+    pub controls_seen: ControlTap,
     unplug: mpsc::Sender<()>,
 }
 
@@ -381,7 +384,7 @@ fn sealed(key: &Key, rx: &RadioRx) -> Option<DongleToHost> {
 struct Ctx {
     blimps: Arc<Mutex<Vec<FakeBlimp>>>,
     loss: Arc<Mutex<f64>>,
-    seen: Arc<Mutex<Option<mpsc::UnboundedSender<(Mac, std::time::Instant)>>>>,
+    seen: ControlTap,
     key: Key,
     opts: FakeOptions,
 }

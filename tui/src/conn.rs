@@ -12,7 +12,7 @@ use crate::app::StationMsg;
 use crate::request::{CallError, Request};
 
 /// Snapshot rate the console subscribes at, Hz.
-pub const SNAPSHOT_HZ: f32 = 20.0;
+pub const SNAPSHOT_HZ: f32 = 25.0;
 
 /// What the header shows about the connection.
 #[derive(Debug, Clone, PartialEq)]

@@ -21,7 +21,7 @@ use crate::request::Request;
 use crate::{conn, ui};
 
 /// Redraw period when something changed (the frame rate's floor while snapshots arrive).
-pub const FRAME: Duration = Duration::from_millis(50);
+pub const FRAME: Duration = Duration::from_millis(40);
 
 /// Errors of the console.
 #[derive(Debug, thiserror::Error)]
@@ -284,13 +284,13 @@ pub fn process_cpu_seconds() -> Option<f64> {
 }
 
 /// Measure the console on this terminal: a fake swarm of `blimps` publishing snapshots at
-/// 20 Hz (each one serialised and parsed as JSON, as the real client does), drawn for
+/// 25 Hz (each one serialised and parsed as JSON, as the real client does), drawn for
 /// `seconds` on the real crossterm backend. Restores the terminal before returning.
 pub async fn bench(blimps: usize, seconds: f64) -> Result<BenchReport, ConsoleError> {
     let (st_tx, mut st_rx) = mpsc::channel(64);
     let (_in_tx, mut in_rx) = mpsc::channel(16);
     let feeder = tokio::spawn(async move {
-        let mut iv = tokio::time::interval(Duration::from_millis(50));
+        let mut iv = tokio::time::interval(FRAME);
         let t0 = Instant::now();
         let _ = st_tx
             .send(StationMsg::Conn(conn::ConnState::Connected))

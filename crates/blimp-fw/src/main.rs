@@ -3,12 +3,11 @@
 //! Thin by design: every flight decision (estimation, control, mixing, autonomy, arming and
 //! ESC calibration, lease and failsafes, the parameter store, radio authentication) lives
 //! in the host-tested `mochi-blimp` brain, and every driver and adapter in the host-tested
-//! `mochi-drivers`. This binary wires peripherals to them:
-//!
-//! Pins follow the XIAO layout (D-pins; GPIOs below are the C3's, see `xiao!`):
+//! `mochi-drivers`. This binary wires peripherals to them. Pins follow the XIAO layout
+//! (D-pins; the GPIOs below are the C3's, see `xiao!`):
 //!
 //! - I²C0 (GPIO6 SDA / GPIO7 SCL, 400 kHz), shared: BNO085 IMU (0x4A), BMP390 barometer
-//!   (0x77), GY-US42V2 range finder (0x70);
+//!   (0x77), GY-US42V2 range finder (0x70), sampled by `mochi_drivers::hub::SensorHub`;
 //! - LEDC, one 50 Hz 14-bit timer: servos on GPIO2 / GPIO3, ESCs on GPIO9 / GPIO10;
 //! - UART1 (GPIO21 TX / GPIO20 RX, 115200 8N1) to the camera: iBus in, mode bytes out;
 //! - ADC1 on GPIO4: battery (through a 2:1 divider);
@@ -17,8 +16,9 @@
 //!   nothing else uses in this firmware;
 //! - ESP-NOW: receptions into the brain, its frames out;
 //! - USB-Serial-JTAG: identity and `Provision` (the only way a swarm key gets in);
-//! - a 200 Hz control loop (in `main`) with an overrun counter, and a watchdog (TIMG1,
-//!   500 ms, system reset) fed by that loop.
+//! - a 200 Hz control loop (in `main`, paced by `mochi_drivers::pacer::Pacer`, which counts
+//!   overruns; the brain reports its own step-gap overruns in telemetry), and a watchdog
+//!   (TIMG1, 500 ms, system reset) fed by that loop.
 //!
 //! Depends on esp-hal, esp-radio, esp-rtos (embassy), esp-storage, mochi-blimp,
 //! mochi-drivers and mochi-proto.
@@ -48,15 +48,16 @@ use esp_radio::esp_now::{
     EspNowManager, EspNowReceiver, EspNowSender, EspNowWifiInterface, PeerInfo,
 };
 use esp_storage::FlashStorage;
-use mochi_blimp::{Blimp, BlimpConfig, RadioRx, RadioTx, Sensors};
-use mochi_drivers::battery::{BatteryScale, Ema};
+use mochi_blimp::{Blimp, BlimpConfig, RadioRx, RadioTx};
+use mochi_drivers::battery::BatteryScale;
 use mochi_drivers::bmp390::{self, Bmp390};
-use mochi_drivers::bno08x::{self, Bno08x, ImuEvent};
+use mochi_drivers::bno08x::{self, Bno08x};
 use mochi_drivers::camera::CameraPort;
 use mochi_drivers::flash::NorRegion;
+use mochi_drivers::hub::{HubConfig, SensorHub};
 use mochi_drivers::pacer::Pacer;
 use mochi_drivers::pwm::OutputMap;
-use mochi_drivers::us42::{self, Us42, Us42Event};
+use mochi_drivers::us42::{self, Us42};
 use mochi_drivers::usb_link::UsbSession;
 use mochi_proto::frame::MAX_FRAME;
 use mochi_proto::ids::Mac;
@@ -132,12 +133,6 @@ esp_bootloader_esp_idf::esp_app_desc!();
 const HEAP_BYTES: usize = 66_320;
 /// Control period: 200 Hz.
 const CONTROL_PERIOD_US: u64 = 5_000;
-/// Barometer read spacing (50 Hz, as the original).
-const BARO_MS: u64 = 20;
-/// Battery read spacing.
-const BATTERY_MS: u64 = 50;
-/// Retry spacing of a barometer that was absent at boot.
-const BARO_RETRY_MS: u64 = 1_000;
 /// Range finder cycle.
 const RANGE_MS: u32 = 100;
 /// The brain's store on the chip flash ([`mochi_blimp::store::STORE_SIZE`] bytes).
@@ -341,8 +336,13 @@ async fn main(spawner: Spawner) -> ! {
     ] {
         let _ = imu.enable(report, us);
     }
-    let mut baro = Bmp390::new(RefCellDevice::new(&bus), bmp390::ADDRESS_HIGH).ok();
-    let mut range = Us42::new(RefCellDevice::new(&bus), us42::ADDRESS, RANGE_MS);
+    let baro = Bmp390::new(RefCellDevice::new(&bus), bmp390::ADDRESS_HIGH).ok();
+    let range = Us42::new(RefCellDevice::new(&bus), us42::ADDRESS, RANGE_MS);
+    let hub_cfg = HubConfig {
+        battery: BATTERY,
+        ..HubConfig::default()
+    };
+    let mut sensors = SensorHub::new(imu, baro, range, || RefCellDevice::new(&bus), hub_cfg);
 
     let uart = must(
         Uart::new(p.UART1, UartConfig::default().with_baudrate(115_200)),
@@ -355,12 +355,8 @@ async fn main(spawner: Spawner) -> ! {
     let mut adc_cfg = AdcConfig::new();
     let mut batt_pin = adc_cfg.enable_pin(xiao!(p, BATTERY), Attenuation::_11dB);
     let mut adc = Adc::new(p.ADC1, adc_cfg);
-    let mut batt = Ema::new(0.95);
 
     let mut pacer = Pacer::new(CONTROL_PERIOD_US);
-    let mut last_baro = 0u64;
-    let mut last_baro_try = 0u64;
-    let mut last_batt = 0u64;
     let mut radio: heapless::Vec<RadioRx, 8> = heapless::Vec::new();
     let mut frame = [0u8; MAX_FRAME];
     let mut cam_buf = [0u8; 128];
@@ -382,50 +378,17 @@ async fn main(spawner: Spawner) -> ! {
             }
         }
 
-        // Sensors: only new samples go in.
-        let mut s = Sensors::default();
-        if let ImuEvent::Reports(_) = imu.poll(now) {
-            let r = imu.reading();
-            (s.quat, s.gyro, s.accel) = (r.quat, r.gyro, r.accel);
-        }
-        if now.saturating_sub(last_baro) >= BARO_MS {
-            last_baro = now;
-            match baro.as_mut() {
-                Some(b) => {
-                    if let Ok(m) = b.read() {
-                        s.baro_alt_m =
-                            Some(bmp390::altitude_m(m.pressure_pa, bmp390::SEA_LEVEL_PA));
-                    }
-                }
-                None if now.saturating_sub(last_baro_try) >= BARO_RETRY_MS => {
-                    last_baro_try = now;
-                    baro = Bmp390::new(RefCellDevice::new(&bus), bmp390::ADDRESS_HIGH).ok();
-                }
-                None => {}
-            }
-        }
-        match range.poll(now) {
-            Us42Event::Reading(Some(cm)) => s.range_cm = Some(f32::from(cm)),
-            Us42Event::Reading(None) => s.range_cm = Some(999.0),
-            _ => {}
-        }
-        if now.saturating_sub(last_batt) >= BATTERY_MS {
-            last_batt = now;
-            let mut raw = None;
+        // Sensors: only new samples go in (the hub decides what is read when).
+        let s = sensors.sample(now, || {
             for _ in 0..1000 {
                 match adc.read_oneshot(&mut batt_pin) {
-                    Ok(v) => {
-                        raw = Some(v);
-                        break;
-                    }
+                    Ok(v) => return Some(v),
                     Err(nb::Error::WouldBlock) => {}
-                    Err(nb::Error::Other(())) => break,
+                    Err(nb::Error::Other(())) => return None,
                 }
             }
-            if let Some(v) = raw {
-                s.battery_v = batt.update(BATTERY.volts(v));
-            }
-        }
+            None
+        });
 
         // Camera and radio in, one brain step, everything out.
         let cam_in = camera.poll_rx(&mut cam_buf);

@@ -144,17 +144,8 @@ pub fn run(args: BlimpArgs) -> anyhow::Result<ExitCode> {
                     );
                 }
                 println!(
-                    "{:<12} {:<8} {:<14} {:>6} {:>6} {:>5} {:>6} {:>6} {:<10} {}",
-                    "blimp",
-                    "mode",
-                    "state",
-                    "height",
-                    "yaw",
-                    "batt",
-                    "rxloss",
-                    "rssi",
-                    "lease",
-                    "flags"
+                    "{:<12} {:<8} {:<14} {:>6} {:>6} {:>5} {:>6} {:>6} {:<10} flags",
+                    "blimp", "mode", "state", "height", "yaw", "batt", "rxloss", "rssi", "lease",
                 );
                 for b in &s.blimps {
                     let t = b.telemetry.as_ref();

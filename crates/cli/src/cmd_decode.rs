@@ -214,7 +214,9 @@ fn describe(body: &[u8], from: Direction, key: Option<&Key>) -> Result<Described
 fn radio(payload: &[u8], key: Option<&Key>) -> serde_json::Value {
     match key {
         Some(k) => match auth::open(k, payload) {
-            Ok((h, b)) => json!({ "header": h, "kind": format!("{:?}", h.kind), "body": format!("{b:?}"), "authentic": true }),
+            Ok((h, b)) => {
+                json!({ "header": h, "kind": format!("{:?}", h.kind), "body": format!("{b:?}"), "authentic": true })
+            }
             Err(e) => json!({ "error": format!("{e:?}"), "message": e.to_string() }),
         },
         None => match auth::peek_header(payload) {

@@ -170,14 +170,13 @@ pub fn run(args: ParamArgs) -> anyhow::Result<ExitCode> {
                     tokio::select! {
                         r = &mut call => break r,
                         n = notes.recv() => {
-                            if let Some(n) = n {
-                                if n.method == mochi_api::methods::notify::PARAM_PROGRESS {
-                                    if let Ok(pp) = serde_json::from_value::<mochi_api::PushProgress>(n.params) {
-                                        bar.set_length(pp.total as u64);
-                                        bar.set_position(pp.done as u64);
-                                        bar.set_message(format!("{}: {}", pp.blimp, pp.stage));
-                                    }
-                                }
+                            if let Some(n) = n
+                                && n.method == mochi_api::methods::notify::PARAM_PROGRESS
+                                && let Ok(pp) = serde_json::from_value::<mochi_api::PushProgress>(n.params)
+                            {
+                                bar.set_length(pp.total as u64);
+                                bar.set_position(pp.done as u64);
+                                bar.set_message(format!("{}: {}", pp.blimp, pp.stage));
                             }
                         }
                         _ = tokio::time::sleep(Duration::from_millis(100)) => bar.tick(),

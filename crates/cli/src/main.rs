@@ -7,6 +7,7 @@
 mod cmd_colors;
 mod cmd_decode;
 mod cmd_keygen;
+mod cmd_sim;
 
 use clap::{Parser, Subcommand};
 
@@ -26,6 +27,8 @@ enum Command {
     Decode(cmd_decode::DecodeArgs),
     /// Colour families for the balloon detector: train from labelled images, show, sample.
     Colors(cmd_colors::ColorsArgs),
+    /// The digital twin: simulated blimps behind simulated dongles on pseudo-terminals.
+    Sim(cmd_sim::SimArgs),
 }
 
 fn main() -> std::process::ExitCode {
@@ -33,6 +36,7 @@ fn main() -> std::process::ExitCode {
     let result = match cli.command {
         Command::Keygen(a) => cmd_keygen::run(a),
         Command::Decode(a) => cmd_decode::run(a),
+        Command::Sim(a) => cmd_sim::run(a).map(|()| std::process::ExitCode::SUCCESS),
         Command::Colors(a) => cmd_colors::run(a).map(|()| std::process::ExitCode::SUCCESS),
     };
     match result {

@@ -1,5 +1,7 @@
 //! End-to-end tests of `mochi keygen` and `mochi decode` through the real binary.
 
+#![allow(clippy::unwrap_used)]
+
 use std::os::unix::fs::PermissionsExt;
 use std::process::Command;
 
@@ -17,19 +19,41 @@ fn mochi() -> Command {
 fn keygen_writes_0600_and_refuses_to_overwrite() {
     let dir = tempfile::tempdir().unwrap();
     let key = dir.path().join("cfg").join("swarm.key");
-    let out = mochi().arg("keygen").arg("--key").arg(&key).output().unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let out = mochi()
+        .arg("keygen")
+        .arg("--key")
+        .arg(&key)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let mode = std::fs::metadata(&key).unwrap().permissions().mode() & 0o777;
     assert_eq!(mode, 0o600);
     let first = std::fs::read_to_string(&key).unwrap();
     assert_eq!(first.trim().len(), 64);
 
-    let again = mochi().arg("keygen").arg("--key").arg(&key).output().unwrap();
+    let again = mochi()
+        .arg("keygen")
+        .arg("--key")
+        .arg(&key)
+        .output()
+        .unwrap();
     assert!(!again.status.success());
     assert!(String::from_utf8_lossy(&again.stderr).contains("--force"));
-    assert_eq!(std::fs::read_to_string(&key).unwrap(), first, "key unchanged");
+    assert_eq!(
+        std::fs::read_to_string(&key).unwrap(),
+        first,
+        "key unchanged"
+    );
 
-    let forced = mochi().args(["keygen", "--force", "--key"]).arg(&key).output().unwrap();
+    let forced = mochi()
+        .args(["keygen", "--force", "--key"])
+        .arg(&key)
+        .output()
+        .unwrap();
     assert!(forced.status.success());
     assert_ne!(std::fs::read_to_string(&key).unwrap(), first);
 }
@@ -37,7 +61,11 @@ fn keygen_writes_0600_and_refuses_to_overwrite() {
 #[test]
 fn keygen_default_path_follows_xdg_config_home() {
     let dir = tempfile::tempdir().unwrap();
-    let out = mochi().arg("keygen").env("XDG_CONFIG_HOME", dir.path()).output().unwrap();
+    let out = mochi()
+        .arg("keygen")
+        .env("XDG_CONFIG_HOME", dir.path())
+        .output()
+        .unwrap();
     assert!(out.status.success());
     assert!(dir.path().join("mochi/swarm.key").exists());
 }
@@ -100,7 +128,11 @@ fn decode_prints_each_frame_and_each_error_one_per_line() {
     assert!(lines[0].starts_with("@0 Pong"), "{}", lines[0]);
     assert!(lines[1].contains("Received") && lines[1].contains("\"rssi\":-51"));
     assert!(lines[2].contains("error"), "noise reported: {}", lines[2]);
-    assert!(lines[3].contains("error") && lines[3].contains("CRC"), "{}", lines[3]);
+    assert!(
+        lines[3].contains("error") && lines[3].contains("CRC"),
+        "{}",
+        lines[3]
+    );
     assert!(lines[4].contains("Received"));
     assert!(lines[5].contains("incomplete"));
 }
@@ -119,7 +151,11 @@ fn decode_with_key_authenticates_the_radio_frames_and_json_is_one_object_per_lin
         .arg(&path)
         .output()
         .unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let objs: Vec<serde_json::Value> = String::from_utf8(out.stdout)
         .unwrap()
         .lines()
@@ -128,15 +164,31 @@ fn decode_with_key_authenticates_the_radio_frames_and_json_is_one_object_per_lin
     assert_eq!(objs.len(), 6);
     assert_eq!(objs[1]["type"], "Received");
     assert_eq!(objs[1]["radio"]["authentic"], true);
-    assert!(objs[1]["radio"]["body"].as_str().unwrap().contains("RandomWalk"));
+    assert!(
+        objs[1]["radio"]["body"]
+            .as_str()
+            .unwrap()
+            .contains("RandomWalk")
+    );
     assert_eq!(objs[3]["error"], "BadCrc");
 
     // With the wrong key the radio frames are reported as not authentic, not decoded.
     let wrong = dir.path().join("wrong.key");
     mochi_link::keyfile::write(&wrong, &[1; 32], false).unwrap();
-    let out = mochi().args(["decode", "--json", "--key"]).arg(&wrong).arg(&path).output().unwrap();
-    let first: serde_json::Value =
-        serde_json::from_str(String::from_utf8(out.stdout).unwrap().lines().nth(1).unwrap()).unwrap();
+    let out = mochi()
+        .args(["decode", "--json", "--key"])
+        .arg(&wrong)
+        .arg(&path)
+        .output()
+        .unwrap();
+    let first: serde_json::Value = serde_json::from_str(
+        String::from_utf8(out.stdout)
+            .unwrap()
+            .lines()
+            .nth(1)
+            .unwrap(),
+    )
+    .unwrap();
     assert_eq!(first["radio"]["error"], "BadTag");
 }
 
@@ -154,9 +206,15 @@ fn decode_reads_stdin_and_a_missing_file_is_a_clear_error() {
     child.stdin.take().unwrap().write_all(&buf[..n]).unwrap();
     let out = child.wait_with_output().unwrap();
     let text = String::from_utf8(out.stdout).unwrap();
-    assert!(text.starts_with("@0 Pong") && text.contains("\"nonce\":5"), "{text}");
+    assert!(
+        text.starts_with("@0 Pong") && text.contains("\"nonce\":5"),
+        "{text}"
+    );
 
-    let out = mochi().args(["decode", "/no/such/capture.bin"]).output().unwrap();
+    let out = mochi()
+        .args(["decode", "/no/such/capture.bin"])
+        .output()
+        .unwrap();
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("/no/such/capture.bin"));
 }

@@ -8,6 +8,10 @@
 //! accuracy), game rotation vector (0x08, Q14), and the gyro-integrated rotation vector on
 //! channel 5 (Q14 quaternion + Q10 rates; the original firmware's source).
 //!
+//! Quaternions are returned as `[w, x, y, z]` in the chip's world frame (SH-2's default is
+//! east-north-up: z up, heading referenced to magnetic north for 0x05, to the start
+//! orientation for 0x08 and 0x2A).
+//!
 //! The driver is polled ([`Bno08x::poll`] with the time, never blocking). It re-enables its
 //! reports whenever the chip announces a reset (channel 1, "reset complete"), and resets a
 //! chip that has sent no report for [`Bno08x::STALL_MS`] — the original re-initialised only

@@ -11,6 +11,7 @@
 //! - [`pwm`]: servo and ESC pulse widths to LEDC duty at 50 Hz;
 //! - [`battery`]: battery ADC scaling and smoothing;
 //! - [`camera`]: the camera UART (iBus in, mode bytes out) as a non-blocking byte pump;
+//! - [`hub`]: one control tick's `Sensors` from the above (what is read when);
 //! - [`flash`]: an `embedded-storage` NOR flash region as mochi-blimp's [`mochi_blimp::store::Flash`];
 //! - [`pacer`]: fixed-rate loop bookkeeping with an overrun counter;
 //! - [`usb_link`]: the blimp's USB identity/provisioning session (`Provision` over USB only).
@@ -28,6 +29,7 @@ pub mod bmp390;
 pub mod bno08x;
 pub mod camera;
 pub mod flash;
+pub mod hub;
 pub mod pacer;
 pub mod pwm;
 pub mod us42;

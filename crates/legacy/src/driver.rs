@@ -72,6 +72,18 @@ pub struct LegacyBlimp {
     pub id: RadioId,
 }
 
+/// The roster's blimps, in roster order.
+pub fn blimps_from_roster(roster: &mochi_station::config::Roster) -> Vec<LegacyBlimp> {
+    roster
+        .members
+        .iter()
+        .map(|m| LegacyBlimp {
+            mac: m.mac,
+            id: m.id,
+        })
+        .collect()
+}
+
 #[derive(Debug, Clone)]
 struct BlimpState {
     mac: Mac,
@@ -103,6 +115,7 @@ pub struct LegacyCore {
     queue: Vec<Queued>,
     order: u64,
     gap_until: u64,
+    last_write: u64,
     parser: ReplyParser,
     next_poll: u64,
     last_raw: Option<[u8; 24]>,
@@ -135,6 +148,7 @@ impl LegacyCore {
             queue: Vec::new(),
             order: 0,
             gap_until: 0,
+            last_write: 0,
             parser,
             next_poll: 0,
             last_raw: None,
@@ -615,7 +629,12 @@ impl LegacyCore {
             .filter(|(_, q)| q.at <= now)
             .min_by_key(|(_, q)| (q.at.min(now), q.order))
             .map(|(k, _)| k)?;
+        if self.queue[k].frame.needs_gap() && now < self.last_write + self.cfg.link.pref_gap_ms {
+            // A `D` goes alone in its USB transfer: quiet before it as well as after.
+            return None;
+        }
         let q = self.queue.remove(k);
+        self.last_write = now;
         let gap = if q.frame.needs_gap() {
             self.cfg.link.pref_gap_ms
         } else {
@@ -630,7 +649,16 @@ impl LegacyCore {
     /// When something next needs doing (a write, a poll, a reload, a timeout).
     pub fn next_deadline(&self) -> u64 {
         let mut t = self.next_poll;
-        if let Some(q) = self.queue.iter().map(|q| q.at.max(self.gap_until)).min() {
+        let pref_ready = self.last_write + self.cfg.link.pref_gap_ms;
+        let ready = |q: &Queued| {
+            let t = q.at.max(self.gap_until);
+            if q.frame.needs_gap() {
+                t.max(pref_ready)
+            } else {
+                t
+            }
+        };
+        if let Some(q) = self.queue.iter().map(ready).min() {
             t = t.min(q);
         }
         for b in &self.blimps {
@@ -638,7 +666,10 @@ impl LegacyCore {
                 t = t.min(r);
             }
         }
-        t.min(self.next_poll + self.cfg.link.reply_timeout_ms)
+        match self.parser.next_deadline() {
+            Some(d) => t.min(d),
+            None => t,
+        }
     }
 
     /// Messages for the swarm state, oldest first.
@@ -664,6 +695,25 @@ pub struct LegacyOptions {
     pub swarm: SwarmId,
     /// Delay before reopening a lost stream.
     pub reconnect: Duration,
+}
+
+impl LegacyOptions {
+    /// Options from `config/legacy.toml` (or the built-in defaults when `path` is `None`)
+    /// for swarm `swarm`.
+    pub fn load(
+        path: Option<&std::path::Path>,
+        swarm: SwarmId,
+    ) -> Result<Self, crate::params::ParamMapError> {
+        let config = match path {
+            Some(p) => LegacyConfig::load(p)?,
+            None => LegacyConfig::default(),
+        };
+        Ok(Self {
+            config,
+            swarm,
+            ..Self::default()
+        })
+    }
 }
 
 impl Default for LegacyOptions {

@@ -28,6 +28,6 @@ pub mod params;
 pub mod parser;
 
 pub use codec::{Frame, LegacyTelemetry, PrefError, PrefValue};
-pub use driver::{LegacyBlimp, LegacyLink, LegacyOptions, legacy_capabilities};
+pub use driver::{LegacyBlimp, LegacyLink, LegacyOptions, blimps_from_roster, legacy_capabilities};
 pub use params::{LegacyConfig, ParamMap};
 pub use parser::{Reply, ReplyParser};

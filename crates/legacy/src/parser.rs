@@ -145,6 +145,11 @@ impl ReplyParser {
         self.pending.len()
     }
 
+    /// When the oldest pending telemetry request times out, if any.
+    pub fn next_deadline(&self) -> Option<u64> {
+        self.pending.front().copied()
+    }
+
     /// Feed one input at time `now`; returns what was recognised, in stream order.
     pub fn handle(&mut self, input: ParserInput<'_>, now: u64) -> Vec<Reply> {
         let mut out = Vec::new();

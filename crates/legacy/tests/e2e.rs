@@ -6,7 +6,9 @@ use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
 use mochi_legacy::codec::{Frame, LegacyTelemetry, PrefValue};
-use mochi_legacy::driver::{LegacyBlimp, LegacyLink, LegacyOptions, legacy_capabilities};
+use mochi_legacy::driver::{
+    LegacyBlimp, LegacyLink, LegacyOptions, blimps_from_roster, legacy_capabilities,
+};
 use mochi_legacy::fake::{FakeBlimp, FakeRig, FakeTransceiver, serve};
 use mochi_params::ids;
 use mochi_proto::ids::Mac;
@@ -185,7 +187,16 @@ async fn under_the_station_blimps_are_listed_with_telemetry_and_honest_capabilit
             })
             .unwrap();
     }
-    let st = Station::spawn(StationOptions::new(roster, 1), Box::new(link(b)));
+    let opts = LegacyOptions::load(
+        Some(std::path::Path::new(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../../config/legacy.toml"
+        ))),
+        roster.swarm,
+    )
+    .unwrap();
+    let l = LegacyLink::from_stream("legacy:duplex".into(), b, blimps_from_roster(&roster), opts);
+    let st = Station::spawn(StationOptions::new(roster, 1), Box::new(l));
     let h = st.handle.clone();
     let _watch = h.watch(); // the station publishes snapshots while someone watches
     until("link up and b1 telemetry", || {

@@ -110,10 +110,11 @@ impl<Tx: Serialize, Rx: DeserializeOwned> FramedLink<Tx, Rx> {
             .parity(tokio_serial::Parity::None)
             .stop_bits(tokio_serial::StopBits::One)
             .flow_control(tokio_serial::FlowControl::None);
-        let port = tokio_serial::SerialStream::open(&builder).map_err(|source| LinkError::Open {
-            path: path_str,
-            source,
-        })?;
+        let port =
+            tokio_serial::SerialStream::open(&builder).map_err(|source| LinkError::Open {
+                path: path_str,
+                source,
+            })?;
         Ok(Self::from_stream(port))
     }
 

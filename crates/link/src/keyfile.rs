@@ -32,7 +32,9 @@ pub enum KeyError {
     #[error("swarm key {0} is malformed: expected 64 hex digits (32 bytes)")]
     Malformed(PathBuf),
     /// Refusing to overwrite an existing key.
-    #[error("swarm key {0} already exists; pass --force to replace it (every blimp must then be provisioned again)")]
+    #[error(
+        "swarm key {0} already exists; pass --force to replace it (every blimp must then be provisioned again)"
+    )]
     Exists(PathBuf),
     /// No place for the default path (no HOME and no XDG_CONFIG_HOME).
     #[error("cannot find a config directory: set XDG_CONFIG_HOME or HOME, or pass --key")]
@@ -98,14 +100,15 @@ pub fn generate(path: &Path, force: bool) -> Result<Key, KeyError> {
 /// Writes `bytes` as a key file at `path` (mode 0600), refusing to overwrite unless `force`.
 pub fn write(path: &Path, bytes: &[u8; 32], force: bool) -> Result<(), KeyError> {
     let io = |e| KeyError::Io(path.to_path_buf(), e);
-    if let Some(parent) = path.parent().filter(|p| !p.as_os_str().is_empty()) {
-        if !parent.exists() {
-            fs::DirBuilder::new()
-                .recursive(true)
-                .mode(0o700)
-                .create(parent)
-                .map_err(io)?;
-        }
+    if let Some(parent) = path
+        .parent()
+        .filter(|p| !p.as_os_str().is_empty() && !p.exists())
+    {
+        fs::DirBuilder::new()
+            .recursive(true)
+            .mode(0o700)
+            .create(parent)
+            .map_err(io)?;
     }
     if path.exists() && !force {
         return Err(KeyError::Exists(path.to_path_buf()));
@@ -147,7 +150,11 @@ mod tests {
         let k = generate(&p, false).unwrap();
         let mode = fs::metadata(&p).unwrap().permissions().mode() & 0o777;
         assert_eq!(mode, 0o600);
-        let parent_mode = fs::metadata(p.parent().unwrap()).unwrap().permissions().mode() & 0o777;
+        let parent_mode = fs::metadata(p.parent().unwrap())
+            .unwrap()
+            .permissions()
+            .mode()
+            & 0o777;
         assert_eq!(parent_mode, 0o700);
         assert_eq!(load(&p).unwrap().0, k.0);
     }
@@ -171,7 +178,10 @@ mod tests {
         generate(&p, false).unwrap();
         fs::set_permissions(&p, fs::Permissions::from_mode(0o644)).unwrap();
         let err = load(&p).unwrap_err();
-        assert!(matches!(err, KeyError::LoosePermissions { mode: 0o644, .. }));
+        assert!(matches!(
+            err,
+            KeyError::LoosePermissions { mode: 0o644, .. }
+        ));
         assert!(err.to_string().contains("chmod 600"));
     }
 

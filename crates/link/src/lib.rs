@@ -17,5 +17,5 @@ pub mod framed;
 pub mod keyfile;
 
 pub use framed::{
-    DongleLink, FramedLink, Incoming, LinkError, LinkReceiver, LinkSender, UsbLink, DEFAULT_BAUD,
+    DEFAULT_BAUD, DongleLink, FramedLink, Incoming, LinkError, LinkReceiver, LinkSender, UsbLink,
 };

@@ -1,5 +1,7 @@
 //! mochi-link over an in-memory duplex and over a real pseudo-terminal pair.
 
+#![allow(clippy::unwrap_used)]
+
 use std::os::fd::AsRawFd;
 use std::time::Duration;
 
@@ -25,7 +27,7 @@ fn hello() -> Hello {
 fn all_bytes_frame(i: u8) -> DongleToHost {
     let mut payload = heapless::Vec::new();
     for b in 0..250u16 {
-        payload.push(((b as u8).wrapping_add(i)) as u8).unwrap();
+        payload.push((b as u8).wrapping_add(i)).unwrap();
     }
     DongleToHost::Received {
         src: Mac([2, 0, 0, 0, 0, i]),
@@ -56,13 +58,18 @@ async fn fake_dongle(mut dev: DeviceLink, n: u8) -> DeviceLink {
 async fn exercise_host(host: &mut DongleLink, n: u8) {
     let h = host.hello(Duration::from_secs(5)).await.unwrap();
     assert_eq!(h, hello());
-    host.send(&HostToDongle::Ping { nonce: 0xdead_beef }).await.unwrap();
+    host.send(&HostToDongle::Ping { nonce: 0xdead_beef })
+        .await
+        .unwrap();
     assert_eq!(
         host.recv().await.unwrap(),
         Incoming::Frame(DongleToHost::Pong { nonce: 0xdead_beef })
     );
     for i in 0..n {
-        assert_eq!(host.recv().await.unwrap(), Incoming::Frame(all_bytes_frame(i)));
+        assert_eq!(
+            host.recv().await.unwrap(),
+            Incoming::Frame(all_bytes_frame(i))
+        );
     }
 }
 
@@ -99,7 +106,10 @@ async fn damaged_frames_are_reported_and_the_stream_goes_on() {
             }
         }
     }
-    assert_eq!(bad, 2, "the garbage and the damaged frame are each reported");
+    assert_eq!(
+        bad, 2,
+        "the garbage and the damaged frame are each reported"
+    );
     assert_eq!(host.decoder_stats().dropped(), 2);
 }
 
@@ -117,7 +127,10 @@ async fn opening_a_missing_port_is_a_clear_error() {
         Err(e) => e,
         Ok(_) => panic!("opened a missing port"),
     };
-    assert!(err.to_string().contains("/dev/does-not-exist-mochi"), "{err}");
+    assert!(
+        err.to_string().contains("/dev/does-not-exist-mochi"),
+        "{err}"
+    );
 }
 
 /// A real pseudo-terminal: the host opens the slave path with the real serial-port code, as it
@@ -125,7 +138,8 @@ async fn opening_a_missing_port_is_a_clear_error() {
 #[tokio::test]
 async fn pty_roundtrips_frames_and_reports_unplug() {
     let pty = nix::pty::openpty(None, None).unwrap();
-    let slave_path = std::fs::read_link(format!("/proc/self/fd/{}", pty.slave.as_raw_fd())).unwrap();
+    let slave_path =
+        std::fs::read_link(format!("/proc/self/fd/{}", pty.slave.as_raw_fd())).unwrap();
     let mut host = DongleLink::open_serial(&slave_path, 921_600).unwrap();
     // The host's open put the tty in raw mode; now the device side may talk.
     drop(pty.slave);
@@ -134,6 +148,8 @@ async fn pty_roundtrips_frames_and_reports_unplug() {
     exercise_host(&mut host, 40).await;
     // Unplug: the device side closes; the host's reads end with Closed.
     drop(dev.await.unwrap());
-    let r = tokio::time::timeout(Duration::from_secs(5), host.recv()).await.unwrap();
+    let r = tokio::time::timeout(Duration::from_secs(5), host.recv())
+        .await
+        .unwrap();
     assert!(matches!(r, Err(LinkError::Closed)), "{r:?}");
 }

@@ -5,7 +5,7 @@
 use mochi_proto::{Detection, DetectionKind};
 
 use crate::filter::{FilterParamError, LogOddsFilter, LogOddsParams, MAX_CELLS};
-use crate::frame::Frame;
+use crate::frame::{Frame, Pixels};
 use crate::lab::Lab;
 
 /// Most grid columns (and rows) a detector accepts.
@@ -232,7 +232,14 @@ pub struct BalloonDetector {
     hits: [bool; MAX_CELLS],
     labels: [u16; MAX_CELLS],
     stack: [u16; MAX_CELLS],
+    row_l: [f32; ROW_BUF],
+    row_a: [f32; ROW_BUF],
+    row_b: [f32; ROW_BUF],
 }
+
+/// Widest grid span (pixels) the RGB888 row path handles; wider grids use the per-pixel
+/// fixed-point path.
+const ROW_BUF: usize = 1024;
 
 impl BalloonDetector {
     /// A detector for the given families (at most [`MAX_FAMILIES`]); a cell is a hit when it
@@ -266,6 +273,9 @@ impl BalloonDetector {
             hits: [false; MAX_CELLS],
             labels: [0; MAX_CELLS],
             stack: [0; MAX_CELLS],
+            row_l: [0.0; ROW_BUF],
+            row_a: [0.0; ROW_BUF],
+            row_b: [0.0; ROW_BUF],
         })
     }
 
@@ -313,6 +323,12 @@ impl BalloonDetector {
         }
         let cols = usize::from(g.cols);
         let (cw, ch) = (usize::from(g.cell_w), usize::from(g.cell_h));
+        if let Pixels::Rgb888(data) = frame.pixels()
+            && cols * cw <= ROW_BUF
+        {
+            self.measure_rgb888(data, frame.stride(), &g);
+            return Ok(());
+        }
         let n = (cw * ch) as f32 * 8.0;
         let mut acc = [[0u32; 3]; MAX_GRID_SIDE as usize];
         for row in 0..usize::from(g.rows) {
@@ -341,6 +357,45 @@ impl BalloonDetector {
             }
         }
         Ok(())
+    }
+
+    /// RGB888 through the vectorisable f32 row path.
+    fn measure_rgb888(&mut self, data: &[u8], stride: usize, g: &GridSpec) {
+        let cols = usize::from(g.cols);
+        let (cw, ch) = (usize::from(g.cell_w), usize::from(g.cell_h));
+        let span = cols * cw;
+        let x0 = usize::from(g.x0);
+        let n = (cw * ch) as f32;
+        let mut acc = [[0.0f32; 3]; MAX_GRID_SIDE as usize];
+        for row in 0..usize::from(g.rows) {
+            acc[..cols].fill([0.0; 3]);
+            let y_top = usize::from(g.y0) + row * ch;
+            for y in y_top..y_top + ch {
+                let start = (y * stride + x0) * 3;
+                let Some(px) = data.get(start..start + span * 3) else {
+                    continue;
+                };
+                let (l, a, b) = (
+                    &mut self.row_l[..span],
+                    &mut self.row_a[..span],
+                    &mut self.row_b[..span],
+                );
+                crate::lab::srgb_row_to_lab(px, l, a, b);
+                for (c, s) in acc[..cols].iter_mut().enumerate() {
+                    let r = c * cw..(c + 1) * cw;
+                    s[0] += l[r.clone()].iter().sum::<f32>();
+                    s[1] += a[r.clone()].iter().sum::<f32>();
+                    s[2] += b[r].iter().sum::<f32>();
+                }
+            }
+            for (c, s) in acc[..cols].iter().enumerate() {
+                self.means[row * cols + c] = Lab {
+                    l: s[0] / n,
+                    a: s[1] / n,
+                    b: s[2] / n,
+                };
+            }
+        }
     }
 
     /// Runs one frame: measure, match, filter, cluster.

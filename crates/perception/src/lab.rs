@@ -199,6 +199,67 @@ pub fn srgb_to_lab8(r: u8, g: u8, b: u8) -> (i32, i32, i32) {
     (l8, a8, b8)
 }
 
+#[inline]
+fn cbrt_fast(t: f32) -> f32 {
+    // Division-free: a bit-level guess of t^(-1/3), three Newton steps z ← z(4 − t·z³)/3
+    // (relative error below 1e-6 on the range used, t in (0.0088, 1.1)), then t·z².
+    let mut z = f32::from_bits(0x548C_39CB - t.to_bits() / 3);
+    for _ in 0..3 {
+        z = z * (4.0 - t * z * z * z) * (1.0 / 3.0);
+    }
+    t * z * z
+}
+
+/// Row path for RGB888: converts `rgb` (3 bytes per pixel) to per-pixel L\*, a\*, b\* in
+/// `l`, `a`, `b` (f32, as many pixels as all four slices hold). Written as two plain loops
+/// over arrays (table gather + matrix, then the branch-free cube root) so the compiler can
+/// vectorise the second; no `libm` calls. Tested within 1 ΔE of [`srgb_to_lab`].
+pub fn srgb_row_to_lab(rgb: &[u8], l: &mut [f32], a: &mut [f32], b: &mut [f32]) {
+    let n = (rgb.len() / 3).min(l.len()).min(a.len()).min(b.len());
+    let (l, a, b) = (&mut l[..n], &mut a[..n], &mut b[..n]);
+    let lin = &tables::SRGB_TO_LINEAR_F32;
+    let m = [
+        [
+            SRGB_TO_XYZ[0][0] / WHITE_D65[0],
+            SRGB_TO_XYZ[0][1] / WHITE_D65[0],
+            SRGB_TO_XYZ[0][2] / WHITE_D65[0],
+        ],
+        SRGB_TO_XYZ[1],
+        [
+            SRGB_TO_XYZ[2][0] / WHITE_D65[2],
+            SRGB_TO_XYZ[2][1] / WHITE_D65[2],
+            SRGB_TO_XYZ[2][2] / WHITE_D65[2],
+        ],
+    ];
+    for (((c, x), y), z) in rgb
+        .chunks_exact(3)
+        .zip(l.iter_mut())
+        .zip(a.iter_mut())
+        .zip(b.iter_mut())
+    {
+        let (r, g, bl) = (
+            lin[usize::from(c[0])],
+            lin[usize::from(c[1])],
+            lin[usize::from(c[2])],
+        );
+        *x = m[0][0] * r + m[0][1] * g + m[0][2] * bl;
+        *y = m[1][0] * r + m[1][1] * g + m[1][2] * bl;
+        *z = m[2][0] * r + m[2][1] * g + m[2][2] * bl;
+    }
+    const E: f32 = 216.0 / 24389.0;
+    let f = |t: f32| {
+        let c = cbrt_fast(t.max(1e-12));
+        let s = t * (841.0 / 108.0) + 4.0 / 29.0;
+        if t > E { c } else { s }
+    };
+    for ((x, y), z) in l.iter_mut().zip(a.iter_mut()).zip(b.iter_mut()) {
+        let (fx, fy, fz) = (f(*x), f(*y), f(*z));
+        *x = 116.0 * fy - 16.0;
+        *y = 500.0 * (fx - fy);
+        *z = 200.0 * (fy - fz);
+    }
+}
+
 /// Converts a `(L*8, a*8, b*8)` triple to [`Lab`].
 #[inline]
 pub fn lab8_to_lab(v: (i32, i32, i32)) -> Lab {
@@ -271,6 +332,36 @@ mod tests {
         }
         assert!(n > 100_000);
         eprintln!("worst ΔE {worst}");
+        assert!(worst < 1.0, "worst ΔE {worst}");
+    }
+
+    #[test]
+    fn f32_row_path_within_one_delta_e_over_the_rgb_cube() {
+        let mut rgb = Vec::new();
+        for r in (0..=255u16).step_by(5) {
+            for g in (0..=255u16).step_by(5) {
+                for b in (0..=255u16).step_by(3) {
+                    rgb.extend_from_slice(&[r as u8, g as u8, b as u8]);
+                }
+            }
+        }
+        for c in 0..=255u8 {
+            rgb.extend_from_slice(&[c, c, c, c, 0, 0, 0, c, 0, 0, 0, c, c, 1, 2]);
+        }
+        let n = rgb.len() / 3;
+        let (mut l, mut a, mut b) = (vec![0.0; n], vec![0.0; n], vec![0.0; n]);
+        srgb_row_to_lab(&rgb, &mut l, &mut a, &mut b);
+        let mut worst = 0.0f32;
+        for (i, c) in rgb.chunks_exact(3).enumerate() {
+            let fast = Lab {
+                l: l[i],
+                a: a[i],
+                b: b[i],
+            };
+            worst = worst.max(srgb_to_lab(c[0], c[1], c[2]).delta_e(fast));
+        }
+        eprintln!("worst ΔE {worst}");
+        assert!(n > 100_000);
         assert!(worst < 1.0, "worst ΔE {worst}");
     }
 

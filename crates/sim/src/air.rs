@@ -113,6 +113,15 @@ pub struct Air {
     order: u64,
 }
 
+/// Outcome of [`Air::transmit`].
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct TxResult {
+    /// When the transmission (retries included) ends, µs.
+    pub end_us: u64,
+    /// Acknowledged (broadcast: always true).
+    pub acked: bool,
+}
+
 /// One frame put on the air.
 #[derive(Clone, Copy, Debug)]
 pub struct Frame<'a> {
@@ -200,14 +209,15 @@ impl Air {
     }
 
     /// `tx` is sent on `channel` at `now_us`; `listeners` are the nodes on that channel.
-    /// Schedules deliveries and the sender's `TxDone`; returns the time the transmission ends.
+    /// Schedules deliveries and the sender's `TxDone`; returns when the transmission ends
+    /// and whether it was acknowledged.
     pub fn transmit(
         &mut self,
         now_us: u64,
         channel: u8,
         tx: &Frame,
         listeners: &[Listener],
-    ) -> u64 {
+    ) -> TxResult {
         let Frame {
             from,
             src,
@@ -268,7 +278,7 @@ impl Air {
         self.stats.insert(channel, st);
         self.busy_until.insert(channel, t);
         self.push(t, AirEvent::TxDone { node: from, acked });
-        t
+        TxResult { end_us: t, acked }
     }
 }
 
@@ -310,17 +320,19 @@ mod tests {
         let mut end = 0;
         let mut n = 0;
         while end < 1_000_000 {
-            end = a.transmit(
-                0,
-                1,
-                &Frame {
-                    from: Node::Dongle(0),
-                    src: mac(0),
-                    dst: mac(1 + (n % 4) as u8),
-                    payload: &[0u8; 60],
-                },
-                &l,
-            );
+            end = a
+                .transmit(
+                    0,
+                    1,
+                    &Frame {
+                        from: Node::Dongle(0),
+                        src: mac(0),
+                        dst: mac(1 + (n % 4) as u8),
+                        payload: &[0u8; 60],
+                    },
+                    &l,
+                )
+                .end_us;
             n += 1;
         }
         assert!((550..=650).contains(&n), "{n} frames/s");
@@ -336,7 +348,7 @@ mod tests {
             },
             &l,
         );
-        assert!(e2 < 5_000);
+        assert!(e2.end_us < 5_000);
     }
 
     #[test]
@@ -353,7 +365,13 @@ mod tests {
             },
             &listeners(2),
         );
-        assert_eq!(end, 20_000);
+        assert_eq!(
+            end,
+            TxResult {
+                end_us: 20_000,
+                acked: false
+            }
+        );
         let ev = drain(&mut a);
         assert_eq!(
             ev,

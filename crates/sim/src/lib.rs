@@ -23,7 +23,9 @@
 
 pub mod air;
 pub mod camera;
+pub mod experiment;
 pub mod physics;
+pub mod plot;
 pub mod pty;
 pub mod rng;
 pub mod sensors;

@@ -8,7 +8,7 @@
 use crate::air::{Air, AirConfig, AirEvent, Frame, Listener, Node};
 use crate::camera::{Camera, CameraConfig};
 use crate::physics::{Actuation, BlimpParams, PhysicalSpec};
-use crate::rng::stream;
+use crate::rng::{RngExt, stream};
 use crate::sensors::{Faults, SensorConfig, SensorReadings, SensorSuite};
 use crate::world::{ArenaConfig, Balloon, Event, Hoop, World};
 use mochi_blimp::store::RamFlash;
@@ -48,6 +48,8 @@ pub struct TwinConfig {
     pub camera: CameraConfig,
     /// Physical constants of the blimps.
     pub physical: PhysicalSpec,
+    /// Blimps power on at random times in [0, boot_spread) s.
+    pub boot_spread: f64,
 }
 
 impl Default for TwinConfig {
@@ -64,6 +66,7 @@ impl Default for TwinConfig {
             sensors: SensorConfig::default(),
             camera: CameraConfig::default(),
             physical: PhysicalSpec::default(),
+            boot_spread: 1.0,
         }
     }
 }
@@ -108,6 +111,8 @@ pub struct SimBlimp {
     pub camera: Camera,
     rx: Vec<RadioRx>,
     prev_vel: Vector3<f64>,
+    /// Power-on time, µs (blimps are switched on one after another).
+    pub boot_us: u64,
 }
 
 /// One simulated dongle.
@@ -118,6 +123,10 @@ pub struct SimDongle {
     pub mac: Mac,
     host_in: VecDeque<u8>,
     host_out: Vec<u8>,
+    /// Outstanding transmission: (end, acknowledged).
+    pending: Option<(u64, bool)>,
+    /// When the last transmission ended, µs.
+    free_at: u64,
 }
 
 /// Ground truth of one blimp.
@@ -173,6 +182,7 @@ impl Twin {
                 .unwrap_or(1)
         };
         let mut blimps = Vec::new();
+        let mut boot_rng = stream(cfg.seed, 4);
         for i in 0..cfg.blimps.min(254) {
             world.spawn_blimp(params.clone());
             let mac = blimp_mac(i);
@@ -192,6 +202,7 @@ impl Twin {
                 camera: Camera::new(cfg.camera.clone(), stream(cfg.seed, id + 1)),
                 rx: Vec::new(),
                 prev_vel: Vector3::zeros(),
+                boot_us: (boot_rng.unit() * cfg.boot_spread * 1e6) as u64,
             });
         }
         let dongles = (0..ndongles)
@@ -204,6 +215,8 @@ impl Twin {
                     mac,
                     host_in: VecDeque::new(),
                     host_out: Vec::new(),
+                    pending: None,
+                    free_at: 0,
                 }
             })
             .collect();
@@ -237,6 +250,13 @@ impl Twin {
     /// The world (ground truth: blimp bodies, balloons, hoops, wind).
     pub fn world(&self) -> &World {
         &self.world
+    }
+
+    /// The world, mutable: for embedders that play the human operator of an experiment
+    /// (put a captured balloon back, carry a blimp to another spot). Physics only: the
+    /// brains are not told.
+    pub fn world_mut(&mut self) -> &mut World {
+        &mut self.world
     }
 
     /// The simulated blimps.
@@ -389,40 +409,46 @@ impl Twin {
                         x.core.on_radio_rx(src, rssi, &payload);
                     }
                 }
-                AirEvent::TxDone {
-                    node: Node::Dongle(d),
-                    acked,
-                } => {
-                    if let Some(x) = self.dongles.get_mut(d) {
-                        x.core.on_radio_done(if acked {
-                            RadioResult::Ok
-                        } else {
-                            RadioResult::NoAck
-                        });
-                    }
-                }
-                AirEvent::TxDone {
-                    node: Node::Blimp(_),
-                    ..
-                } => {}
+                // Dongle transmissions complete through `SimDongle::pending` (exact end
+                // times); blimps do not look at their send results.
+                AirEvent::TxDone { .. } => {}
             }
         }
         // Dongles: serial in, radio out, serial out.
         for d in 0..self.dongles.len() {
             let bytes: Vec<u8> = self.dongles[d].host_in.drain(..).collect();
             self.dongles[d].core.on_serial(&bytes, now_ms);
-            while let Some(op) = self.dongles[d].core.poll_radio(now_ms) {
+            // Back-to-back transmissions within the step: the next frame starts when the
+            // previous one ended (not at the next 5 ms tick), as the radio's send-done
+            // callback would allow.
+            loop {
+                let x = &mut self.dongles[d];
+                if let Some((end, acked)) = x.pending
+                    && end <= now
+                {
+                    x.core.on_radio_done(if acked {
+                        RadioResult::Ok
+                    } else {
+                        RadioResult::NoAck
+                    });
+                    x.free_at = end;
+                    x.pending = None;
+                }
+                let Some(op) = x.core.poll_radio(now_ms) else {
+                    break;
+                };
                 if let RadioOp::Transmit(tx) = op {
-                    let ch = self.dongles[d].core.channel();
+                    let ch = x.core.channel();
+                    let start = x.free_at.max(now - STEP_US);
                     let l = self.listeners(ch, true);
-                    let src = self.dongles[d].mac;
                     let f = Frame {
                         from: Node::Dongle(d),
-                        src,
+                        src: self.dongles[d].mac,
                         dst: tx.dst,
                         payload: &tx.payload,
                     };
-                    self.air.transmit(now, ch, &f, &l);
+                    let r = self.air.transmit(start, ch, &f, &l);
+                    self.dongles[d].pending = Some((r.end_us, r.acked));
                 }
             }
             let mut buf = [0u8; MAX_FRAME];
@@ -441,6 +467,10 @@ impl Twin {
             self.blimps[i].prev_vel = body.state.vel;
             let s = to_brain_sensors(&r, acc_b);
             let rx = std::mem::take(&mut self.blimps[i].rx);
+            if now < self.blimps[i].boot_us {
+                // Not switched on yet: motors off, nothing heard, nothing sent.
+                continue;
+            }
             let out = self.blimps[i].brain.step(now_ms, &s, &cam_bytes, &rx);
             self.blimps[i].camera.receive(&out.camera_out);
             let a = out.actuators;

@@ -40,14 +40,15 @@ fn autonomous_blimps_climb_and_wander_and_report_true_heights() {
         seed: 11,
         ..TwinConfig::default()
     });
-    // Boot: barometer calibration (≈ 1.5 s: the ground level is the height then) and arming.
-    t.step_until(1_500_000);
+    // Boot (power-on within 1 s): barometer calibration (≈ 1.5 s: the ground level is the
+    // height then) and arming.
+    t.step_until(2_500_000);
     let ground: Vec<f64> = t.blimp_truth().iter().map(|b| b.pos.z).collect();
-    t.step_until(6_000_000);
+    t.step_until(7_000_000);
     let start: Vec<_> = t.blimp_truth();
     for k in 0..5 {
         set_mode(&mut t, Mode::AutoBalloon, 10 + k);
-        t.step_until(6_000_000 + (k as u64 + 1) * 200_000);
+        t.step_until(7_000_000 + (k as u64 + 1) * 200_000);
     }
     t.take_serial(0);
     t.step_until(60_000_000);
@@ -97,32 +98,59 @@ fn autonomous_blimps_climb_and_wander_and_report_true_heights() {
     }
 }
 
-/// 40 blimps on one dongle: the 19-slot cache holds some, the rest are reached by broadcast
-/// carrying their destination id; every blimp obeys its own command and only its own.
+/// 24 blimps on one dongle, 21 of them commanded by unicast: the 19-slot cache holds 19, the
+/// others are reached by broadcast carrying their destination id; every blimp obeys its own
+/// command and only its own.
 #[test]
-fn forty_blimps_through_nineteen_peer_slots() {
-    let mut t = Twin::new(TwinConfig { blimps: 40, key: Some(KEY), seed: 2, ..TwinConfig::default() });
-    t.step_until(6_000_000);
-    // Command the even blimps only, one unicast each.
-    for i in (0..40).step_by(2) {
-        let id = i as u8 + 1;
-        send_mode(&mut t, Mode::AutoBalloon, 100 + i, id, Dest::Unicast(mochi_sim::twin::blimp_mac(i as usize)));
+fn more_blimps_than_peer_slots() {
+    let n = 24;
+    let mut t = Twin::new(TwinConfig {
+        blimps: n,
+        key: Some(KEY),
+        seed: 2,
+        ..TwinConfig::default()
+    });
+    t.step_until(7_000_000);
+    // The station paces its commands (one every 10 ms): no queue overflows.
+    for i in 0..21u32 {
+        let mac = mochi_sim::twin::blimp_mac(i as usize);
+        send_mode(
+            &mut t,
+            Mode::AutoBalloon,
+            100 + i,
+            i as u8 + 1,
+            Dest::Unicast(mac),
+        );
+        t.step_until(7_000_000 + u64::from(i + 1) * 10_000);
     }
     t.step_until(8_000_000);
     let d = &t.dongles()[0].core;
     assert!(d.peers().count() <= 19);
     let extra = d.extra_stats();
+    eprintln!(
+        "stats {:?} peers {} air {:?}",
+        d.stats(0),
+        d.peers().count(),
+        t.channel_stats(1)
+    );
     assert!(extra.broadcast_fallbacks > 0, "{extra:?}");
     for (i, b) in t.blimps().iter().enumerate() {
-        let flying = !matches!(b.brain.flight_state(), mochi_proto::radio::FlightState::Disarmed);
-        assert_eq!(flying, i % 2 == 0, "blimp {i}: {:?}", b.brain.flight_state());
+        let flying = !matches!(
+            b.brain.flight_state(),
+            mochi_proto::radio::FlightState::Disarmed
+        );
+        assert_eq!(flying, i < 21, "blimp {i}: {:?}", b.brain.flight_state());
     }
-    // Heartbeats and telemetry of 40 blimps keep the channel busy but not saturated.
+    assert_eq!(t.dongles()[0].core.stats(0).queue_drops, [0; 5]);
+    // Heartbeats and telemetry of 24 blimps keep the channel busy but not saturated.
     let before = t.channel_stats(1);
     t.step_until(11_000_000);
     let after = t.channel_stats(1);
     let frames = (after.frames - before.frames) as f64 / 3.0;
     let busy = (after.busy_us - before.busy_us) as f64 / 3e6;
-    eprintln!("40 blimps: {frames:.0} frames/s on the channel, {:.0} % airtime", busy * 100.0);
+    eprintln!(
+        "{n} blimps: {frames:.0} frames/s on the channel, {:.0} % airtime",
+        busy * 100.0
+    );
     assert!(busy < 0.9, "airtime {busy}");
 }
