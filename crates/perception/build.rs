@@ -1,5 +1,5 @@
 //! Generates the colour-conversion tables of mochi-perception at build time (f64 reference
-//! maths, quantised): a 256-entry sRGB → linear table, a 1025-entry CIE f(t) table, and a
+//! maths, quantised): sRGB → linear tables (Q16 and f32), a 16385-entry CIE f(t) table, and a
 //! 65536-entry RGB565 → packed L*a*b* table. The tests check every table against the crate's
 //! own exact conversion.
 use std::io::Write;
@@ -81,17 +81,6 @@ fn main() {
     write!(src, "pub(crate) const SRGB_TO_LINEAR_Q16: [u16; 256] = [").ok();
     for c in 0..256u32 {
         let v = (srgb_to_linear(f64::from(c) / 255.0) * 65535.0).round() as u32;
-        write!(src, "{v},").ok();
-    }
-    writeln!(src, "];").ok();
-    writeln!(
-        src,
-        "/// CIE f(t) sampled at t = i/1024 for i in 0..=1024 (+1 guard), Q16."
-    )
-    .ok();
-    write!(src, "pub(crate) const LAB_F_Q16: [u32; 1026] = [").ok();
-    for i in 0..1026u32 {
-        let v = (lab_f(f64::from(i) / 1024.0) * 65536.0).round() as u32;
         write!(src, "{v},").ok();
     }
     writeln!(src, "];").ok();

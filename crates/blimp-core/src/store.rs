@@ -8,7 +8,7 @@
 //! the old contents), an erase sets a whole 4096-byte sector to `0xFF`. The store only
 //! writes at offsets and lengths that are multiples of 4 and needs [`STORE_SIZE`] bytes
 //! (four sectors) starting at offset 0 of the flash it is given; a firmware adapter maps that
-//! onto its partition. [`RamFlash`] (tests and feature `std`) is a RAM model of it that can
+//! onto its partition. `RamFlash` (tests and feature `std`) is a RAM model of it that can
 //! cut power at any byte of a write sequence and in the middle of an erase.
 //!
 //! # Flash layout

@@ -4,10 +4,15 @@
 //! This crate depends on every host crate; nothing depends on it. It holds no protocol or
 //! flight logic of its own: each subcommand parses its arguments and calls a library.
 
+mod cmd_blimp;
 mod cmd_colors;
 mod cmd_decode;
 mod cmd_keygen;
+mod cmd_param;
+mod cmd_provision;
+mod cmd_roster;
 mod cmd_sim;
+mod cmd_station;
 
 use clap::{Parser, Subcommand};
 
@@ -21,6 +26,16 @@ struct Cli {
 
 #[derive(Subcommand, Debug)]
 enum Command {
+    /// Run the station daemon: links to dongles (or the twin), swarm state, local API.
+    Station(cmd_station::StationArgs),
+    /// Parameters: push a profile, get, set, diff, list, revert (through a running station).
+    Param(cmd_param::ParamArgs),
+    /// The roster (config/swarm.toml): list, adopt an unknown blimp.
+    Roster(cmd_roster::RosterArgs),
+    /// One blimp: status, mode, stop, land, service commands (through a running station).
+    Blimp(cmd_blimp::BlimpArgs),
+    /// Write the swarm key, radio id and name into a blimp's flash over its USB port.
+    Provision(cmd_provision::ProvisionArgs),
     /// Create the swarm key file (32 random bytes, hex, mode 0600).
     Keygen(cmd_keygen::KeygenArgs),
     /// Decode a captured serial byte stream and print each frame (or each error), one per line.
@@ -34,6 +49,11 @@ enum Command {
 fn main() -> std::process::ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
+        Command::Station(a) => cmd_station::run(a),
+        Command::Param(a) => cmd_param::run(a),
+        Command::Roster(a) => cmd_roster::run(a),
+        Command::Blimp(a) => cmd_blimp::run(a),
+        Command::Provision(a) => cmd_provision::run(a),
         Command::Keygen(a) => cmd_keygen::run(a),
         Command::Decode(a) => cmd_decode::run(a),
         Command::Sim(a) => cmd_sim::run(a).map(|()| std::process::ExitCode::SUCCESS),

@@ -65,8 +65,24 @@ fn the_python_example_of_the_api_doc_pushes_and_prints_telemetry() {
         .expect("spawn mochi station");
     let _station = StationProc(child);
     wait_socket(&socket);
-    // Let the twin's blimps boot and send their first heartbeats.
-    std::thread::sleep(Duration::from_secs(2));
+    // Wait until the twin's blimps have booted (flash writes are refused while arming).
+    let t = Instant::now();
+    loop {
+        let out = Command::new(env!("CARGO_BIN_EXE_mochi"))
+            .args(["blimp", "status", "--json", "--socket"])
+            .arg(&socket)
+            .output()
+            .expect("status");
+        let text = String::from_utf8_lossy(&out.stdout).into_owned();
+        if booted(&text, 4) {
+            break;
+        }
+        assert!(
+            t.elapsed() < Duration::from_secs(60),
+            "blimps never became ready:\n{text}"
+        );
+        std::thread::sleep(Duration::from_millis(250));
+    }
     let script = dir.path().join("example.py");
     std::fs::write(&script, python_example()).expect("write example");
     let out = Command::new("python3")
@@ -96,4 +112,18 @@ fn the_python_example_of_the_api_doc_pushes_and_prints_telemetry() {
         .filter(|l| l.starts_with("telemetry "))
         .count();
     assert!(telemetry_lines >= 8, "{stdout}");
+}
+
+/// `mochi blimp status --json` shows `n` blimps, each past booting and arming.
+fn booted(json: &str, n: usize) -> bool {
+    let Ok(v) = serde_json::from_str::<serde_json::Value>(json) else {
+        return false;
+    };
+    let Some(bs) = v["blimps"].as_array() else {
+        return false;
+    };
+    bs.len() == n
+        && bs
+            .iter()
+            .all(|b| matches!(b["state"].as_str(), Some(s) if s != "booting" && s != "arming"))
 }

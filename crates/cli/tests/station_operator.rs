@@ -63,15 +63,12 @@ fn the_operator_guide_runs_from_sim_to_push_and_manual_flight() {
     let t = Instant::now();
     loop {
         let out = Command::new(bin)
-            .args(["blimp", "status"])
+            .args(["blimp", "status", "--json"])
             .env("XDG_RUNTIME_DIR", &run)
             .output()
             .expect("status");
         let text = String::from_utf8_lossy(&out.stdout).into_owned();
-        let ready = text.matches("mochi-0").count() == 8
-            && !text.contains("booting")
-            && !text.contains("arming");
-        if ready {
+        if booted(&text, 8) {
             break;
         }
         assert!(
@@ -120,4 +117,18 @@ fn the_operator_guide_runs_from_sim_to_push_and_manual_flight() {
         .next()
         .unwrap_or_default();
     assert_eq!(last.matches("mochi-0").count(), 8, "{log}");
+}
+
+/// `mochi blimp status --json` shows `n` blimps, each past booting and arming.
+fn booted(json: &str, n: usize) -> bool {
+    let Ok(v) = serde_json::from_str::<serde_json::Value>(json) else {
+        return false;
+    };
+    let Some(bs) = v["blimps"].as_array() else {
+        return false;
+    };
+    bs.len() == n
+        && bs
+            .iter()
+            .all(|b| matches!(b["state"].as_str(), Some(s) if s != "booting" && s != "arming"))
 }

@@ -163,7 +163,7 @@ struct Run {
     x1: u16,
 }
 
-/// The goal detector. About 100 KB of fixed buffers; keep one per camera (in a `static` cell
+/// The goal detector. About 105 KB of fixed buffers; keep one per camera (in a `static` cell
 /// on the MCU, boxed on the host).
 #[derive(Clone, Debug)]
 pub struct GoalDetector {

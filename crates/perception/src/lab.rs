@@ -1,9 +1,11 @@
 //! sRGB → CIE L\*a\*b\* (D65): the exact floating-point conversion and the fast fixed-point and
 //! table paths the detectors use per pixel.
 //!
-//! The fast paths produce values in units of 1/8 (`L*8`, `a*8`, `b*8` as integers). The tests
-//! check them against [`srgb_to_lab`]: every one of the 65536 RGB565 colours and a dense sample
-//! of the RGB888 cube lie within 1 ΔE (CIE76) of the exact value (in practice within 0.2).
+//! Fast paths: the RGB565 table and the integer RGB888 path give values in units of 1/8
+//! (`L*8`, `a*8`, `b*8`); the f32 row path ([`srgb_row_to_lab`]) gives floats. The tests check
+//! all of them against [`srgb_to_lab`]: every one of the 65536 RGB565 colours (worst 0.11 ΔE)
+//! and 230 000 colours of the RGB888 cube (integer path worst 0.31 ΔE, f32 row path 0.01 ΔE)
+//! lie within 1 ΔE (CIE76) of the exact value.
 
 mod tables {
     include!(concat!(env!("OUT_DIR"), "/tables.rs"));
@@ -160,19 +162,6 @@ pub fn rgb565_to_lab8(px: u16) -> (i32, i32, i32) {
 fn f_fine(t: i32) -> i32 {
     let i = ((t.max(0) as usize) + 2) >> 2;
     i32::from(tables::LAB_F_FINE_Q16[i.min(16384)])
-}
-
-/// f(t) by linear interpolation of the coarse table (kept for reference and tests).
-#[allow(dead_code)]
-#[inline]
-fn f_q16(t: i32) -> i32 {
-    // t is Q16 in [0, ~65536]; the table is sampled every 64 steps, linear interpolation.
-    let t = t.clamp(0, 65535) as usize;
-    let i = t >> 6;
-    let frac = (t & 63) as i32;
-    let lo = tables::LAB_F_Q16[i] as i32;
-    let hi = tables::LAB_F_Q16[i + 1] as i32;
-    lo + (((hi - lo) * frac + 32) >> 6)
 }
 
 /// Fast fixed-point sRGB (8 bits per channel) → L\*a\*b\* in units of 1/8:

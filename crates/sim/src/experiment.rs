@@ -1,0 +1,511 @@
+//! The paper's experiments on the twin: the **pickup test** (1–4 blimps × 1–8 balloons,
+//! attempts and successful pickups) and the **pickup-and-delivery (MAPD) test** (4/8, 4/12,
+//! 8/12 blimps/balloons, five minutes, deliveries).
+//!
+//! Each run builds a [`Twin`], lets the real brains boot and arm, sends them a sealed
+//! `SetMode` through the simulated dongle, as a station would, and then plays the paper's
+//! human operator on the ground truth:
+//!
+//! * pickup: an **attempt** is a charge, i.e. a brain's flight state entering
+//!   `PassThroughGoal` (the forward feed-forward the detection triggers); a **success** is a
+//!   `Capture` event; after a capture the balloon is taken out of the net and put back at its
+//!   weight (after the arena's respawn delay) and the blimp is redeployed at rest at a random
+//!   spot of the central 10 × 10 m;
+//! * MAPD: a **delivery** is a `Delivery` event (the balloon goes back to its weight after the
+//!   respawn delay); the blimp that delivered is put back on the ground, at rest, at a random
+//!   spot of the central 10 × 10 m.
+//!
+//! Runs are independent and deterministic by seed; [`run_all`] spreads them over threads.
+
+use crate::rng::{RngExt, stream};
+use crate::twin::{STEP_US, Twin, TwinConfig, TwinEvent};
+use crate::world::{ArenaConfig, Event};
+use mochi_proto::auth::{Key, seal};
+use mochi_proto::frame::encode_to_array;
+use mochi_proto::ids::{BROADCAST_ID, STATION_ID};
+use mochi_proto::radio::{Body, FlightState, Header, Mode};
+use mochi_proto::serial::{Dest, HostToDongle, Payload, Priority, SendRequest};
+use nalgebra::Vector3;
+use std::fmt::Write as _;
+use std::sync::Mutex;
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+/// Swarm key the experiment blimps are provisioned with (the runs are in memory only).
+const KEY: [u8; 32] = [0x5a; 32];
+/// Time the brains get to boot, calibrate and arm before the mode command, µs.
+const BOOT_US: u64 = 7_000_000;
+/// The mode command is repeated this many times, 200 ms apart (the station retries too).
+const MODE_REPEATS: u64 = 5;
+
+/// Which experiment.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Kind {
+    /// Pickup test: `AutoBalloon`, attempts and captures.
+    Pickup,
+    /// Pickup and delivery: `Auto`, deliveries.
+    Mapd,
+}
+
+impl Kind {
+    /// Short name (`pickup`, `mapd`).
+    pub fn name(self) -> &'static str {
+        match self {
+            Kind::Pickup => "pickup",
+            Kind::Mapd => "mapd",
+        }
+    }
+}
+
+/// One run to do.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct RunSpec {
+    /// Experiment.
+    pub kind: Kind,
+    /// Number of blimps.
+    pub blimps: usize,
+    /// Number of target balloons.
+    pub balloons: usize,
+    /// Seed.
+    pub seed: u64,
+    /// Length of the task (after boot and the mode command), s.
+    pub duration_s: f64,
+}
+
+/// What one run measured.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct RunResult {
+    /// The run.
+    pub spec: RunSpec,
+    /// Charges (flight state entering `PassThroughGoal`), balloon and goal charges together
+    /// in MAPD.
+    pub attempts: u32,
+    /// Captures (balloon in a net).
+    pub captures: u32,
+    /// Deliveries (a carrying blimp touched or passed a hoop).
+    pub deliveries: u32,
+    /// Blimp–blimp collisions (start of contact).
+    pub blimp_collisions: u32,
+    /// Blimp–wall/floor/ceiling/obstacle contacts (start of contact).
+    pub wall_collisions: u32,
+    /// Wall-clock time the run took, s.
+    pub wall_s: f64,
+}
+
+/// CSV header matching [`RunResult::csv_row`].
+pub const CSV_HEADER: &str = "experiment,blimps,balloons,seed,duration_s,attempts,captures,deliveries,blimp_collisions,wall_collisions,wall_s";
+
+impl RunResult {
+    /// One CSV line (no newline).
+    pub fn csv_row(&self) -> String {
+        let s = &self.spec;
+        format!(
+            "{},{},{},{},{},{},{},{},{},{},{:.3}",
+            s.kind.name(),
+            s.blimps,
+            s.balloons,
+            s.seed,
+            s.duration_s,
+            self.attempts,
+            self.captures,
+            self.deliveries,
+            self.blimp_collisions,
+            self.wall_collisions,
+            self.wall_s
+        )
+    }
+}
+
+/// The whole CSV file for `results`.
+pub fn to_csv(results: &[RunResult]) -> String {
+    let mut out = String::from(CSV_HEADER);
+    out.push('\n');
+    for r in results {
+        let _ = writeln!(out, "{}", r.csv_row());
+    }
+    out
+}
+
+/// The pickup grid: every `blimps × balloons` pair, `seeds` seeds from `first_seed`.
+pub fn pickup_grid(
+    blimps: &[usize],
+    balloons: &[usize],
+    seeds: u64,
+    first_seed: u64,
+    duration_s: f64,
+) -> Vec<RunSpec> {
+    let mut v = Vec::new();
+    for &b in blimps {
+        for &n in balloons {
+            for k in 0..seeds {
+                v.push(RunSpec {
+                    kind: Kind::Pickup,
+                    blimps: b,
+                    balloons: n,
+                    seed: first_seed + k,
+                    duration_s,
+                });
+            }
+        }
+    }
+    v
+}
+
+/// The paper's three MAPD configurations (blimps, balloons).
+pub const MAPD_CONFIGS: [(usize, usize); 3] = [(4, 8), (4, 12), (8, 12)];
+
+/// The paper's MAPD deliveries for [`MAPD_CONFIGS`] (one five-minute test each).
+pub const MAPD_PAPER: [u32; 3] = [2, 3, 5];
+
+/// The MAPD runs: `configs`, `seeds` seeds each.
+pub fn mapd_grid(
+    configs: &[(usize, usize)],
+    seeds: u64,
+    first_seed: u64,
+    duration_s: f64,
+) -> Vec<RunSpec> {
+    let mut v = Vec::new();
+    for &(b, n) in configs {
+        for k in 0..seeds {
+            v.push(RunSpec {
+                kind: Kind::Mapd,
+                blimps: b,
+                balloons: n,
+                seed: first_seed + k,
+                duration_s,
+            });
+        }
+    }
+    v
+}
+
+fn set_mode(t: &mut Twin, mode: Mode, counter: u32) {
+    let key = Key::new(KEY);
+    let mut h = Header::new(1, STATION_ID, BROADCAST_ID, 1, counter);
+    h.seq = counter as u16;
+    let mut buf = [0u8; 250];
+    let Ok(n) = seal(&key, &h, &Body::SetMode(mode), &mut buf) else {
+        return;
+    };
+    let mut payload = Payload::new();
+    if payload.extend_from_slice(&buf[..n]).is_err() {
+        return;
+    }
+    let req = HostToDongle::Send(SendRequest {
+        dst: Dest::Broadcast,
+        priority: Priority::Command,
+        seq: counter as u16,
+        payload,
+    });
+    if let Ok((f, len)) = encode_to_array(&req) {
+        t.write_serial(0, &f[..len]);
+    }
+}
+
+/// A random free spot of the central 10 × 10 m (the start square) at height `z`.
+fn redeploy_spot(
+    t: &Twin,
+    who: usize,
+    rng: &mut crate::rng::Rng,
+    z: Option<f64>,
+) -> (Vector3<f64>, f64) {
+    let w = t.world();
+    let a: &ArenaConfig = &w.cfg;
+    let h = a.start_area / 2.0;
+    let (cx, cy) = (a.size_x / 2.0, a.size_y / 2.0);
+    let mut p = Vector3::new(cx, cy, 2.0);
+    for _ in 0..50 {
+        p = Vector3::new(
+            cx + rng.range(-h, h),
+            cy + rng.range(-h, h),
+            z.unwrap_or_else(|| rng.range(a.start_heights.0, a.start_heights.1)),
+        );
+        let free = w
+            .bodies
+            .iter()
+            .enumerate()
+            .all(|(j, b)| j == who || (b.state.pos - p).norm() > 2.0 * b.params.radius + 0.2);
+        if free {
+            break;
+        }
+    }
+    (p, rng.range(-core::f64::consts::PI, core::f64::consts::PI))
+}
+
+/// Runs one experiment run to the end and counts.
+pub fn run_one(spec: &RunSpec) -> RunResult {
+    let started = std::time::Instant::now();
+    let mut arena = ArenaConfig {
+        balloons: spec.balloons,
+        ..ArenaConfig::default()
+    };
+    // The paper's operator puts a captured balloon back at once; deliveries too.
+    arena.respawn_after = 5.0;
+    let mut t = Twin::new(TwinConfig {
+        seed: spec.seed,
+        blimps: spec.blimps,
+        key: Some(KEY),
+        arena,
+        ..TwinConfig::default()
+    });
+    let mut op_rng = stream(spec.seed, 9_000);
+    let mode = match spec.kind {
+        Kind::Pickup => Mode::AutoBalloon,
+        Kind::Mapd => Mode::Auto,
+    };
+    t.step_until(BOOT_US);
+    for k in 0..MODE_REPEATS {
+        set_mode(&mut t, mode, 10 + k as u32);
+        t.step_until(BOOT_US + (k + 1) * 200_000);
+    }
+    let t0 = t.now_us();
+    let end = t0 + (spec.duration_s.max(0.0) * 1e6) as u64;
+    let mut res = RunResult {
+        spec: *spec,
+        attempts: 0,
+        captures: 0,
+        deliveries: 0,
+        blimp_collisions: 0,
+        wall_collisions: 0,
+        wall_s: 0.0,
+    };
+    let mut prev: Vec<FlightState> = t.blimps().iter().map(|b| b.brain.flight_state()).collect();
+    t.drain_events();
+    let mut k = 0u64;
+    while t.now_us() + STEP_US <= end {
+        t.step();
+        k += 1;
+        for (i, b) in t.blimps().iter().enumerate() {
+            let s = b.brain.flight_state();
+            if s == FlightState::PassThroughGoal && prev[i] != FlightState::PassThroughGoal {
+                res.attempts += 1;
+            }
+            prev[i] = s;
+        }
+        for e in t.drain_events() {
+            match e {
+                TwinEvent::World(Event::Capture { blimp, balloon, .. }) => {
+                    res.captures += 1;
+                    if spec.kind == Kind::Pickup {
+                        let (p, yaw) = redeploy_spot(&t, blimp, &mut op_rng, None);
+                        let w = t.world_mut();
+                        let after = w.cfg.respawn_after.max(1e-3);
+                        if let Some(body) = w.bodies.get_mut(blimp) {
+                            body.carrying = None;
+                            body.state = crate::physics::BlimpState::at_rest(p, yaw);
+                        }
+                        if let Some(bl) = w.balloons.get_mut(balloon) {
+                            bl.captured_by = None;
+                            bl.respawn_in = Some(after);
+                        }
+                    }
+                }
+                TwinEvent::World(Event::Delivery { blimp, .. }) => {
+                    res.deliveries += 1;
+                    if spec.kind == Kind::Mapd {
+                        let z = t
+                            .world()
+                            .bodies
+                            .get(blimp)
+                            .map_or(0.7, |b| b.params.arm_drop + 0.05);
+                        let (p, yaw) = redeploy_spot(&t, blimp, &mut op_rng, Some(z));
+                        if let Some(body) = t.world_mut().bodies.get_mut(blimp) {
+                            body.state = crate::physics::BlimpState::at_rest(p, yaw);
+                        }
+                    }
+                }
+                TwinEvent::World(Event::BlimpCollision { .. }) => res.blimp_collisions += 1,
+                TwinEvent::World(Event::WallCollision { .. })
+                | TwinEvent::World(Event::ObstacleCollision { .. }) => res.wall_collisions += 1,
+                _ => {}
+            }
+        }
+        // Nobody reads the dongle's serial output here: keep it from piling up.
+        if k.is_multiple_of(200) {
+            t.take_serial(0);
+        }
+    }
+    res.wall_s = started.elapsed().as_secs_f64();
+    res
+}
+
+/// Runs `specs` on `threads` threads (0: all cores), calling `progress(done, total)` after
+/// each; results come back in the order of `specs`.
+pub fn run_all(
+    specs: &[RunSpec],
+    threads: usize,
+    progress: &(dyn Fn(usize, usize) + Sync),
+) -> Vec<RunResult> {
+    let threads = if threads == 0 {
+        std::thread::available_parallelism().map_or(1, |n| n.get())
+    } else {
+        threads
+    }
+    .min(specs.len().max(1));
+    let next = AtomicUsize::new(0);
+    let done = AtomicUsize::new(0);
+    let out: Mutex<Vec<Option<RunResult>>> = Mutex::new(vec![None; specs.len()]);
+    std::thread::scope(|s| {
+        for _ in 0..threads {
+            s.spawn(|| {
+                loop {
+                    let i = next.fetch_add(1, Ordering::Relaxed);
+                    let Some(spec) = specs.get(i) else {
+                        break;
+                    };
+                    let r = run_one(spec);
+                    if let Ok(mut o) = out.lock() {
+                        o[i] = Some(r);
+                    }
+                    let d = done.fetch_add(1, Ordering::Relaxed) + 1;
+                    progress(d, specs.len());
+                }
+            });
+        }
+    });
+    out.into_inner()
+        .unwrap_or_default()
+        .into_iter()
+        .flatten()
+        .collect()
+}
+
+/// Runs `specs` with an indicatif progress bar on stderr (hidden when stderr is not a
+/// terminal).
+pub fn run_with_progress_bar(specs: &[RunSpec], threads: usize, label: &str) -> Vec<RunResult> {
+    let bar = indicatif::ProgressBar::new(specs.len() as u64);
+    if let Ok(style) = indicatif::ProgressStyle::with_template(
+        "{prefix} [{elapsed_precise}] {bar:40} {pos}/{len} runs (eta {eta})",
+    ) {
+        bar.set_style(style);
+    }
+    bar.set_prefix(label.to_string());
+    let r = run_all(specs, threads, &|d, _| bar.set_position(d as u64));
+    bar.finish();
+    r
+}
+
+/// Mean and sample standard deviation, min and max of some counts.
+#[derive(Clone, Copy, Debug, PartialEq, Default)]
+pub struct Spread {
+    /// Number of samples.
+    pub n: usize,
+    /// Mean.
+    pub mean: f64,
+    /// Sample standard deviation (0 for one sample).
+    pub sd: f64,
+    /// Smallest.
+    pub min: f64,
+    /// Largest.
+    pub max: f64,
+}
+
+impl Spread {
+    /// Of these values.
+    pub fn of(v: &[f64]) -> Self {
+        let n = v.len();
+        if n == 0 {
+            return Self::default();
+        }
+        let mean = v.iter().sum::<f64>() / n as f64;
+        let var = if n > 1 {
+            v.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1) as f64
+        } else {
+            0.0
+        };
+        Self {
+            n,
+            mean,
+            sd: var.sqrt(),
+            min: v.iter().copied().fold(f64::INFINITY, f64::min),
+            max: v.iter().copied().fold(f64::NEG_INFINITY, f64::max),
+        }
+    }
+}
+
+/// Results of one (blimps, balloons) cell over its seeds.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Cell {
+    /// Blimps.
+    pub blimps: usize,
+    /// Balloons.
+    pub balloons: usize,
+    /// Attempts over seeds.
+    pub attempts: Spread,
+    /// Captures over seeds.
+    pub captures: Spread,
+    /// Deliveries over seeds.
+    pub deliveries: Spread,
+}
+
+/// Groups results by (blimps, balloons), in first-seen order.
+pub fn cells(results: &[RunResult]) -> Vec<Cell> {
+    let mut keys: Vec<(usize, usize)> = Vec::new();
+    for r in results {
+        let k = (r.spec.blimps, r.spec.balloons);
+        if !keys.contains(&k) {
+            keys.push(k);
+        }
+    }
+    keys.into_iter()
+        .map(|(b, n)| {
+            let sel: Vec<&RunResult> = results
+                .iter()
+                .filter(|r| r.spec.blimps == b && r.spec.balloons == n)
+                .collect();
+            let f = |g: fn(&RunResult) -> u32| {
+                Spread::of(&sel.iter().map(|r| f64::from(g(r))).collect::<Vec<_>>())
+            };
+            Cell {
+                blimps: b,
+                balloons: n,
+                attempts: f(|r| r.attempts),
+                captures: f(|r| r.captures),
+                deliveries: f(|r| r.deliveries),
+            }
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_short_pickup_run_counts_charges_and_is_deterministic() {
+        let spec = RunSpec {
+            kind: Kind::Pickup,
+            blimps: 2,
+            balloons: 4,
+            seed: 3,
+            duration_s: 20.0,
+        };
+        let a = run_one(&spec);
+        let b = run_one(&spec);
+        assert_eq!(
+            (a.attempts, a.captures, a.blimp_collisions),
+            (b.attempts, b.captures, b.blimp_collisions)
+        );
+        // A success is a capture following a charge (or a lucky bump): never more captures
+        // than charges plus a few.
+        assert!(a.captures <= a.attempts + 2, "{a:?}");
+        let csv = to_csv(&[a]);
+        assert_eq!(csv.lines().count(), 2);
+        assert!(csv.lines().nth(1).is_some_and(|l| l.starts_with("pickup,2,4,3,")));
+    }
+
+    #[test]
+    fn spread_is_mean_sd_min_max() {
+        let s = Spread::of(&[1.0, 2.0, 3.0]);
+        assert_eq!((s.n, s.mean, s.min, s.max), (3, 2.0, 1.0, 3.0));
+        assert!((s.sd - 1.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn run_all_keeps_the_order_of_the_specs() {
+        let specs = pickup_grid(&[1], &[1, 2], 1, 5, 1.0);
+        let r = run_all(&specs, 2, &|_, _| {});
+        assert_eq!(r.len(), 2);
+        assert_eq!(r[0].spec.balloons, 1);
+        assert_eq!(r[1].spec.balloons, 2);
+    }
+}
