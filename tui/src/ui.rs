@@ -169,12 +169,12 @@ fn replay_bar(f: &mut Frame, area: Rect, app: &App) {
             Style::new().bg(Color::Magenta).fg(Color::White).bold(),
         ),
         Span::raw(format!(
-            " {state} {:>5}×  t {} ",
+            " {state} {}× t {}  ",
             fmt_speed(r.speed),
             station_time(app.snapshot.t_ms)
         )),
-        Span::styled("p pause  [ ] speed  { } seek ±10 s", DIM),
-        Span::styled("  │ commands unavailable (no radio)", WARN),
+        Span::styled("p:pause [ ]:speed { }:seek", DIM),
+        Span::styled(" │ read-only: no radio", WARN),
     ]);
     f.render_widget(Paragraph::new(line), area);
 }

@@ -407,9 +407,15 @@ impl Supervisor {
             }
             Request::SetMode(Mode::Manual) => self.manual(now, None, s, x),
             Request::SetMode(m) => {
-                if let Some(am) = auto_mode(m).filter(|_| self.can_arm()) {
-                    self.mode = m;
-                    self.enter_auto(am, p, rng, x);
+                if let Some(am) = auto_mode(m) {
+                    if self.can_arm() {
+                        self.mode = m;
+                        self.enter_auto(am, p, rng, x);
+                    } else if matches!(self.phase, Phase::Booting | Phase::Arming { .. }) {
+                        // Remembered: the heartbeat reports it as the requested mode, and
+                        // the blimp enters it as soon as arming is done.
+                        self.mode = m;
+                    }
                 }
             }
             Request::Control(c) => match c.mode {
@@ -538,6 +544,9 @@ impl Supervisor {
             Phase::Arming { until } => {
                 if now >= until {
                     self.phase = Phase::Disarmed;
+                    if let Some(am) = auto_mode(self.mode) {
+                        self.enter_auto(am, p, rng, x);
+                    }
                 }
                 Drive::Raw {
                     motors: [0.0; 2],
@@ -783,8 +792,6 @@ mod tests {
         let mut r = Rig::new();
         assert_eq!(r.run(1000), Drive::Off);
         assert_eq!(r.state(), FlightState::Booting);
-        r.req(Request::SetMode(Mode::Auto));
-        assert_eq!(r.state(), FlightState::Booting, "no flight before arming");
         r.v.calibrated = true;
         r.run(5);
         assert_eq!(r.state(), FlightState::Arming);
@@ -800,6 +807,33 @@ mod tests {
         r.run(10);
         assert_eq!(r.state(), FlightState::Disarmed);
         assert!(r.sup.is_safe());
+    }
+
+    #[test]
+    fn an_auto_mode_requested_during_boot_is_entered_once_armed() {
+        let mut r = Rig::new();
+        r.run(500);
+        r.req(Request::SetMode(Mode::Auto));
+        assert_eq!(r.state(), FlightState::Booting, "no flight before arming");
+        assert_eq!(r.sup.mode, Mode::Auto, "reported as the requested mode");
+        r.v.calibrated = true;
+        r.run(5);
+        assert_eq!(r.state(), FlightState::Arming);
+        r.run(1000);
+        assert_eq!(
+            r.state(),
+            FlightState::Arming,
+            "still arming: motors at minimum"
+        );
+        r.run(3000);
+        assert_eq!(r.state(), FlightState::RandomWalk);
+        // A Stop during boot cancels the remembered request.
+        let mut r = Rig::new();
+        r.req(Request::SetMode(Mode::AutoBalloon));
+        r.req(Request::Stop);
+        r.v.calibrated = true;
+        r.run(5000);
+        assert_eq!(r.state(), FlightState::Disarmed);
     }
 
     #[test]

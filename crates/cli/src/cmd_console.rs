@@ -7,7 +7,7 @@ use std::sync::Mutex;
 use anyhow::Context;
 
 /// Arguments of `mochi console`.
-#[derive(clap::Args, Debug, Clone)]
+#[derive(clap::Args, Debug, Clone, Default)]
 pub struct ConsoleArgs {
     /// The station's socket (default: $XDG_RUNTIME_DIR/mochi/station.sock). With --sim, where
     /// the embedded station serves (default: a fresh temporary folder).
@@ -69,7 +69,7 @@ pub fn run(args: ConsoleArgs) -> anyhow::Result<()> {
         let opts = mochi_tui::ConsoleOptions { socket, client_name: name, gamepad: args.gamepad };
         let r = mochi_tui::run(opts).await;
         if let Some(s) = sim {
-            s.stop();
+            s.stop().await;
         }
         r.map_err(anyhow::Error::from)
     })
@@ -106,7 +106,7 @@ mod embedded {
     use anyhow::Context;
     use mochi_proto::auth::Key;
     use mochi_station::config::{Member, Roster};
-    use mochi_station::fake::{FakeOptions, fake_dongle_factory, fake_mac};
+    use mochi_station::fake::fake_mac;
     use mochi_station::native::{NativeLink, NativeOptions};
     use mochi_station::{Station, StationOptions, server};
 
@@ -116,15 +116,18 @@ mod embedded {
         pub socket: PathBuf,
         station: Station,
         server: tokio::task::JoinHandle<()>,
-        _swarm: mochi_station::fake::FakeSwarm,
+        twin: Option<mochi_sim::stream::TwinHandle>,
         dir: Option<PathBuf>,
     }
 
     impl Embedded {
         /// Stop it and remove its socket.
-        pub fn stop(self) {
+        pub async fn stop(mut self) {
             self.server.abort();
             self.station.shutdown();
+            if let Some(t) = self.twin.take() {
+                t.stop().await;
+            }
             let _ = std::fs::remove_file(&self.socket);
             if let Some(d) = self.dir {
                 let _ = std::fs::remove_dir(d);
@@ -142,9 +145,9 @@ mod embedded {
         Key::new(k)
     }
 
-    /// Start a station on `n` simulated blimps (the simulated dongle speaks the real serial
-    /// protocol to the station's native driver over an in-memory stream).
-    // TODO(lead): swap the fake dongle for the twin's in-process dongle once mochi-sim offers it.
+    /// Start a station on `n` blimps of the digital twin: the twin's simulated dongle speaks
+    /// the real serial protocol to the station's native driver over an in-memory stream, and
+    /// each blimp runs the real brain on simulated physics in real time.
     pub async fn start(n: u8, socket: Option<&Path>) -> anyhow::Result<Embedded> {
         let key = session_key();
         let mut roster = Roster::empty(1);
@@ -158,16 +161,49 @@ mod embedded {
                 })
                 .map_err(|e| anyhow::anyhow!(e))?;
         }
-        let (factory, swarm) = fake_dongle_factory(n, key.clone(), FakeOptions::default());
+        let cfg = mochi_sim::TwinConfig {
+            blimps: usize::from(n),
+            key: Some(key.0),
+            swarm: roster.swarm,
+            ..Default::default()
+        };
+        let mut twin = mochi_sim::stream::TwinHandle::spawn(
+            mochi_sim::Twin::new(cfg),
+            mochi_sim::stream::Pace::RealTime(1.0),
+        );
+        let mut stream = twin.take_stream(0);
         let link = NativeLink::from_streams(
-            "sim:in-process".into(),
-            factory,
+            format!("sim:{n}"),
+            move || stream.take(),
             key,
             roster.swarm,
             1,
             NativeOptions::default(),
         );
+        let names: Vec<String> = roster.members.iter().map(|m| m.name.clone()).collect();
         let station = Station::spawn(StationOptions::new(roster, 1), Box::new(link));
+        // Like an operator's first command: every simulated blimp goes autonomous (it enters
+        // its random walk as soon as it has calibrated and armed).
+        let (notes, _) = tokio::sync::mpsc::channel(1);
+        let me = station.handle.register(notes).await;
+        for blimp in names {
+            let h = station.handle.clone();
+            tokio::spawn(async move {
+                // Until the blimp has been heard and confirms (it boots for a few seconds).
+                for _ in 0..60 {
+                    let cmd = mochi_station::swarm::Command::SetMode {
+                        blimp: blimp.clone(),
+                        mode: mochi_proto::radio::Mode::Auto,
+                    };
+                    match h.request(me, cmd).await {
+                        Ok(_) => return,
+                        Err(e) => tracing::debug!(%blimp, error = ?e, "autostart: retrying"),
+                    }
+                    tokio::time::sleep(std::time::Duration::from_millis(500)).await;
+                }
+                tracing::warn!(%blimp, "autostart of a simulated blimp gave up");
+            });
+        }
         let (socket, dir) = match socket {
             Some(p) => (p.to_path_buf(), None),
             None => {
@@ -184,7 +220,7 @@ mod embedded {
             socket,
             station,
             server,
-            _swarm: swarm,
+            twin: Some(twin),
             dir,
         })
     }

@@ -6,6 +6,7 @@
 
 mod cmd_blimp;
 mod cmd_colors;
+mod cmd_console;
 mod cmd_decode;
 mod cmd_keygen;
 mod cmd_param;
@@ -20,12 +21,16 @@ use clap::{Parser, Subcommand};
 #[derive(Parser, Debug)]
 #[command(name = "mochi", version, propagate_version = true)]
 struct Cli {
+    /// What to do; without one, `mochi` opens the console on an embedded simulated swarm of 8
+    /// blimps (the same as `mochi console --sim 8`).
     #[command(subcommand)]
-    command: Command,
+    command: Option<Command>,
 }
 
 #[derive(Subcommand, Debug)]
 enum Command {
+    /// The operator console: the swarm at a glance, one-key Manual, driving, parameters.
+    Console(cmd_console::ConsoleArgs),
     /// Run the station daemon: links to dongles (or the twin), swarm state, local API.
     Station(cmd_station::StationArgs),
     /// Parameters: push a profile, get, set, diff, list, revert (through a running station).
@@ -48,7 +53,14 @@ enum Command {
 
 fn main() -> std::process::ExitCode {
     let cli = Cli::parse();
-    let result = match cli.command {
+    let command = cli.command.unwrap_or_else(|| {
+        Command::Console(cmd_console::ConsoleArgs {
+            sim: Some(8),
+            ..Default::default()
+        })
+    });
+    let result = match command {
+        Command::Console(a) => cmd_console::run(a).map(|()| std::process::ExitCode::SUCCESS),
         Command::Station(a) => cmd_station::run(a),
         Command::Param(a) => cmd_param::run(a),
         Command::Roster(a) => cmd_roster::run(a),

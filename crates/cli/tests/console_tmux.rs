@@ -88,19 +88,16 @@ fn take_drive_and_hand_back_blimp_2_under_tmux() {
         .map(|o| !o.status.success())
         .unwrap_or(true)
     {
+        // CI installs tmux and sets MOCHI_CI: there a missing tmux is a failure, not a skip.
+        assert!(
+            std::env::var_os("MOCHI_CI").is_none(),
+            "tmux is missing under CI: .ci/run should have installed it"
+        );
         println!("SKIP: tmux is not installed (CI installs it); the console e2e test did not run");
         return;
     }
     let bin = mochi();
-    let help = Command::new(&bin)
-        .args(["console", "--help"])
-        .output()
-        .expect("running mochi");
-    if !help.status.success() {
-        println!("SKIP: `mochi console` is not wired into the binary yet");
-        return;
-    }
-    let dir = tempfile::tempdir().unwrap();
+    let dir = tempfile::tempdir().expect("a temporary folder");
     let log = dir.path().join("console.log");
     let t = Tmux {
         socket: format!("mochi-e2e-{}", std::process::id()),
@@ -129,9 +126,15 @@ fn take_drive_and_hand_back_blimp_2_under_tmux() {
         String::from_utf8_lossy(&o.stderr)
     );
 
-    // Four blimps appear, online, in autonomy.
+    // Four blimps appear, online.
     t.wait("4 blimps online", 30, |s| {
         s.contains("swarm 4/4 online") && s.contains("● connected")
+    });
+
+    // The embedded swarm goes autonomous once each blimp has calibrated and armed.
+    t.wait("blimp-02 flying autonomously", 40, |s| {
+        let r = row(s, "blimp-02");
+        r.contains("auto") && !r.contains("boot") && !r.contains("arm")
     });
 
     // Select blimp 2 by number.
@@ -147,7 +150,7 @@ fn take_drive_and_hand_back_blimp_2_under_tmux() {
             && row(s, "blimp-02").contains("manual")
             && h_sp(s).is_some()
     });
-    let h0 = h_sp(&s).unwrap();
+    let h0 = h_sp(&s).expect("the height setpoint on screen");
     assert!(!row(&s, "blimp-01").contains("you"), "only blimp 2 is held");
 
     // Drive: two height steps and one thrust step, each shown on screen.

@@ -1,5 +1,8 @@
 //! Reply parser throughput: telemetry replies (with LF/CR inside) interleaved with
 //! "Sent Controls!" lines, fed in 64-byte USB-sized chunks.
+//!
+//! `cargo bench -p mochi-legacy --bench parser -- --warm-up-time 1 --measurement-time 3`
+#![allow(missing_docs)] // criterion's macros generate undocumented items
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use mochi_legacy::codec::{Frame, LegacyTelemetry};
