@@ -1313,12 +1313,6 @@ impl SwarmState {
             }
             Command::ManualTake { blimp } => {
                 self.can_transmit()?;
-                if !self.caps.leases {
-                    return Err(RpcError::new(
-                        codes::UNSUPPORTED,
-                        "this link has no Manual leases",
-                    ));
-                }
                 self.refuse_if_latched()?;
                 let i = self.resolve(&blimp)?;
                 let holder = self.client_name(client);
@@ -1362,7 +1356,8 @@ impl SwarmState {
                     last_sent: None,
                     recent: VecDeque::new(),
                     confirmed: false,
-                    take_req: Some(req),
+                    // A link that cannot confirm (the legacy transceiver) answers at once.
+                    take_req: self.caps.confirmations.then_some(req),
                     started: now,
                 });
                 out.push(Output::Link(Outbound::Pin(self.blimps[i].mac)));
@@ -1376,7 +1371,30 @@ impl SwarmState {
                     format!("{holder} takes {l} into Manual"),
                     out,
                 );
-                Ok(None)
+                if !self.caps.leases {
+                    self.event(
+                        now,
+                        "warn",
+                        Some(l.clone()),
+                        "manual_no_lease",
+                        format!(
+                            "{l}: this link has no Manual lease: the blimp keeps its last \
+                             command if the station goes away"
+                        ),
+                        out,
+                    );
+                }
+                if self.caps.confirmations {
+                    return Ok(None);
+                }
+                let r = api::CommandResult {
+                    blimp: l,
+                    confirmed: false,
+                    attempts: 1,
+                    elapsed_ms: 0,
+                    detail: Some("sent; this link cannot confirm".into()),
+                };
+                Ok(Some(to_json(&r)?))
             }
             Command::ManualInput { blimp, inputs } => {
                 let i = self.resolve(&blimp)?;

@@ -24,6 +24,13 @@ pub struct StationArgs {
     /// Run on N fake blimps in-process (a protocol-exact test double without physics).
     #[arg(long, value_name = "N", conflicts_with_all = ["port", "sim"])]
     pub fake: Option<u8>,
+    /// The dongle on --port is an original MochiSwarm transceiver (BaseTranseiver sketch,
+    /// 115200 baud) driving blimps with the original Arduino firmware (docs/legacy.md).
+    #[arg(long, requires = "port")]
+    pub legacy: bool,
+    /// With --legacy: the parameter-name mapping (default config/legacy.toml, else built in).
+    #[arg(long, value_name = "FILE", requires = "legacy")]
+    pub legacy_config: Option<PathBuf>,
     /// API socket (default $XDG_RUNTIME_DIR/mochi/station.sock).
     #[arg(long, value_name = "PATH")]
     pub socket: Option<PathBuf>,
@@ -190,6 +197,18 @@ pub fn run(args: StationArgs) -> anyhow::Result<ExitCode> {
                 return app::serve(r2, Box::new(link), shutdown_signal())
                     .await
                     .map_err(anyhow::Error::from);
+            }
+            None if args.legacy => {
+                // No key: the original protocol is not authenticated.
+                let port = args.port.clone().context("--legacy needs --port")?;
+                let cfg = args.legacy_config.clone().or_else(|| {
+                    let p = PathBuf::from("config/legacy.toml");
+                    p.exists().then_some(p)
+                });
+                let opts = mochi_legacy::LegacyOptions::load(cfg.as_deref(), r.roster.swarm)
+                    .context("reading the legacy parameter mapping")?;
+                let blimps = mochi_legacy::blimps_from_roster(&r.roster);
+                Box::new(mochi_legacy::LegacyLink::serial(port, blimps, opts))
             }
             None => {
                 let key = app::load_key(&r.config)?;

@@ -262,5 +262,43 @@ async fn under_the_station_blimps_are_listed_with_telemetry_and_honest_capabilit
         m.windows(2).any(|w| w == [3.0, 2.0])
     })
     .await;
+
+    // Manual through the station: answered at once as sent-but-unconfirmed (the link cannot
+    // confirm), then driven as the original expects: mode 1 vectors whose height increment
+    // moves the original firmware's setpoint towards the console's absolute setpoint.
+    let r = h
+        .request(client, Command::ManualTake { blimp: "b1".into() })
+        .await
+        .expect("Manual is taken on a link without leases");
+    assert_eq!(r["confirmed"], false, "{r}");
+    assert!(
+        r["detail"].as_str().unwrap().contains("cannot confirm"),
+        "{r}"
+    );
+    h.request(
+        client,
+        Command::ManualInput {
+            blimp: "b1".into(),
+            inputs: ManualInputs {
+                height_sp: 3.0,
+                yaw_sp: t.yaw,
+                fx: 0.2,
+                aux: 0.0,
+            },
+        },
+    )
+    .await
+    .expect("manual input accepted");
+    until(
+        "mode-1 vectors with forward thrust and a height increment",
+        || {
+            let r = rig.lock().unwrap();
+            r.blimps[0]
+                .controls
+                .iter()
+                .any(|c| c[0] == 1.0 && (c[1] - 0.2).abs() < 1e-6 && c[2] > 0.0)
+        },
+    )
+    .await;
     st.shutdown();
 }
