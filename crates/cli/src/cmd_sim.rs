@@ -8,7 +8,11 @@ use std::path::PathBuf;
 
 /// Run the digital twin and serve its simulated dongles on pseudo-terminals.
 #[derive(Debug, clap::Args)]
+#[command(args_conflicts_with_subcommands = true)]
 pub struct SimArgs {
+    /// Experiments on the twin instead of serving it (`mochi sim experiment pickup|mapd`).
+    #[command(subcommand)]
+    pub command: Option<SimCommand>,
     /// Serve each simulated dongle on a pseudo-terminal (the only mode for now).
     #[arg(long)]
     pub pty: bool,
@@ -41,6 +45,13 @@ pub struct SimArgs {
     pub speed: f64,
 }
 
+/// Subcommands of `mochi sim`.
+#[derive(Debug, clap::Subcommand)]
+pub enum SimCommand {
+    /// The paper's experiments (pickup; pickup and delivery) over many seeds: CSV and SVG plots.
+    Experiment(crate::cmd_experiment::ExperimentArgs),
+}
+
 fn print_devices(devs: &[PtyDevice]) {
     for d in devs {
         match &d.link {
@@ -64,6 +75,9 @@ fn check_probability(name: &str, p: f64) -> anyhow::Result<()> {
 
 /// Runs `mochi sim`.
 pub fn run(args: SimArgs) -> anyhow::Result<()> {
+    if let Some(SimCommand::Experiment(e)) = args.command {
+        return crate::cmd_experiment::run(e);
+    }
     if !args.pty {
         bail!(
             "mochi sim needs --pty (the in-process twin is reached through `--sim` of other commands)"

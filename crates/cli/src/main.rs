@@ -8,6 +8,7 @@ mod cmd_blimp;
 mod cmd_colors;
 mod cmd_console;
 mod cmd_decode;
+mod cmd_experiment;
 mod cmd_keygen;
 mod cmd_param;
 mod cmd_provision;

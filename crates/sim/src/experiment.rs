@@ -178,7 +178,10 @@ pub fn mapd_grid(
     v
 }
 
-fn set_mode(t: &mut Twin, mode: Mode, counter: u32) {
+/// Sends a sealed broadcast `SetMode(mode)` to every blimp through dongle 0, as a station
+/// would (the experiments' blimps carry a fixed in-memory key: use it on twins built by
+/// [`experiment_twin`]).
+pub fn set_mode(t: &mut Twin, mode: Mode, counter: u32) {
     let key = Key::new(KEY);
     let mut h = Header::new(1, STATION_ID, BROADCAST_ID, 1, counter);
     h.seq = counter as u16;
@@ -231,32 +234,44 @@ fn redeploy_spot(
     (p, rng.range(-core::f64::consts::PI, core::f64::consts::PI))
 }
 
-/// Runs one experiment run to the end and counts.
-pub fn run_one(spec: &RunSpec) -> RunResult {
-    let started = std::time::Instant::now();
+/// A twin as the experiments build it: `blimps` provisioned with the experiments' key,
+/// `balloons` targets, everything else default (wind, noise, air, geometric camera).
+pub fn experiment_twin(seed: u64, blimps: usize, balloons: usize) -> Twin {
     let mut arena = ArenaConfig {
-        balloons: spec.balloons,
+        balloons,
         ..ArenaConfig::default()
     };
-    // The paper's operator puts a captured balloon back at once; deliveries too.
     arena.respawn_after = 5.0;
-    let mut t = Twin::new(TwinConfig {
-        seed: spec.seed,
-        blimps: spec.blimps,
+    Twin::new(TwinConfig {
+        seed,
+        blimps,
         key: Some(KEY),
         arena,
         ..TwinConfig::default()
-    });
+    })
+}
+
+/// Boots `t` and switches its blimps to `mode` (7 s of boot, five commands 200 ms apart).
+pub fn start(t: &mut Twin, mode: Mode) {
+    t.step_until(BOOT_US);
+    for k in 0..MODE_REPEATS {
+        set_mode(t, mode, 10 + k as u32);
+        t.step_until(BOOT_US + (k + 1) * 200_000);
+    }
+}
+
+/// Runs one experiment run to the end and counts.
+pub fn run_one(spec: &RunSpec) -> RunResult {
+    let started = std::time::Instant::now();
+    // The paper's operator puts a captured balloon back at once (it is at its weight 5 s
+    // later); delivered ones too.
+    let mut t = experiment_twin(spec.seed, spec.blimps, spec.balloons);
     let mut op_rng = stream(spec.seed, 9_000);
     let mode = match spec.kind {
         Kind::Pickup => Mode::AutoBalloon,
         Kind::Mapd => Mode::Auto,
     };
-    t.step_until(BOOT_US);
-    for k in 0..MODE_REPEATS {
-        set_mode(&mut t, mode, 10 + k as u32);
-        t.step_until(BOOT_US + (k + 1) * 200_000);
-    }
+    start(&mut t, mode);
     let t0 = t.now_us();
     let end = t0 + (spec.duration_s.max(0.0) * 1e6) as u64;
     let mut res = RunResult {
@@ -466,6 +481,103 @@ pub fn cells(results: &[RunResult]) -> Vec<Cell> {
         .collect()
 }
 
+/// Files an experiment wrote.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Written {
+    /// The CSV of every run.
+    pub csv: std::path::PathBuf,
+    /// The figure (SVG).
+    pub figure: std::path::PathBuf,
+    /// Per-cell spread over seeds.
+    pub cells: Vec<Cell>,
+}
+
+/// Writing the results failed.
+#[derive(Debug, thiserror::Error)]
+pub enum OutputError {
+    /// A file could not be written.
+    #[error("writing {path}: {source}")]
+    Io {
+        /// File.
+        path: String,
+        /// Cause.
+        source: std::io::Error,
+    },
+    /// The figure could not be drawn.
+    #[error(transparent)]
+    Plot(#[from] crate::plot::PlotError),
+}
+
+/// Writes `<dir>/<kind>.csv` and `<dir>/<kind>.svg` for `results` (all of one kind).
+pub fn write_outputs(
+    kind: Kind,
+    results: &[RunResult],
+    dir: &std::path::Path,
+) -> Result<Written, OutputError> {
+    let io = |path: &std::path::Path| {
+        let path = path.display().to_string();
+        move |source| OutputError::Io { path, source }
+    };
+    std::fs::create_dir_all(dir).map_err(io(dir))?;
+    let csv = dir.join(format!("{}.csv", kind.name()));
+    std::fs::write(&csv, to_csv(results)).map_err(io(&csv))?;
+    let figure = dir.join(format!("{}.svg", kind.name()));
+    let cells = cells(results);
+    match kind {
+        Kind::Pickup => crate::plot::pickup_figure(&cells, &figure)?,
+        Kind::Mapd => crate::plot::mapd_figure(&cells, &figure)?,
+    }
+    Ok(Written { csv, figure, cells })
+}
+
+/// A plain-text table of the cells (mean ± sd [min–max]) for a terminal.
+pub fn summary_table(kind: Kind, cells: &[Cell]) -> String {
+    let mut s = String::new();
+    let f = |x: &Spread| format!("{:5.1} ± {:4.1} [{}–{}]", x.mean, x.sd, x.min, x.max);
+    match kind {
+        Kind::Pickup => {
+            let _ = writeln!(
+                s,
+                "blimps balloons seeds  attempts                 successes"
+            );
+            for c in cells {
+                let _ = writeln!(
+                    s,
+                    "{:6} {:8} {:5}  {}  {}",
+                    c.blimps,
+                    c.balloons,
+                    c.attempts.n,
+                    f(&c.attempts),
+                    f(&c.captures)
+                );
+            }
+        }
+        Kind::Mapd => {
+            let _ = writeln!(
+                s,
+                "blimps balloons seeds  deliveries               captures                 paper"
+            );
+            for c in cells {
+                let paper = MAPD_CONFIGS
+                    .iter()
+                    .position(|&k| k == (c.blimps, c.balloons))
+                    .map_or("-".to_string(), |j| MAPD_PAPER[j].to_string());
+                let _ = writeln!(
+                    s,
+                    "{:6} {:8} {:5}  {}  {}  {}",
+                    c.blimps,
+                    c.balloons,
+                    c.deliveries.n,
+                    f(&c.deliveries),
+                    f(&c.captures),
+                    paper
+                );
+            }
+        }
+    }
+    s
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -490,7 +602,11 @@ mod tests {
         assert!(a.captures <= a.attempts + 2, "{a:?}");
         let csv = to_csv(&[a]);
         assert_eq!(csv.lines().count(), 2);
-        assert!(csv.lines().nth(1).is_some_and(|l| l.starts_with("pickup,2,4,3,")));
+        assert!(
+            csv.lines()
+                .nth(1)
+                .is_some_and(|l| l.starts_with("pickup,2,4,3,"))
+        );
     }
 
     #[test]

@@ -11,7 +11,9 @@
 //! frames), [`air`] (ESP-NOW channels with airtime, loss, duplication, reordering), [`twin`]
 //! (everything together, the real brains and bridge cores), and two ways in: [`stream`]
 //! (tokio duplex streams, in process) and [`pty`] (pseudo-terminals). `docs/sim.md` has the
-//! derivations and figures.
+//! derivations and figures. On top: [`experiment`] (the paper's pickup and MAPD tests, CSV),
+//! [`plot`] (their SVG figures) and [`render`] (rasterised camera views through the real
+//! mochi-perception detector); `docs/experiments.md` has the results.
 //!
 //! Embedding: `Twin::new(TwinConfig { .. })`, then `twin.step_until(t_us)` with
 //! `write_serial`/`take_serial`, or `stream::TwinHandle::spawn(twin, Pace::RealTime(1.0))`
@@ -27,6 +29,7 @@ pub mod experiment;
 pub mod physics;
 pub mod plot;
 pub mod pty;
+pub mod render;
 pub mod rng;
 pub mod sensors;
 pub mod stream;

@@ -52,7 +52,10 @@ pub fn pickup_figure(cells: &[Cell], path: &Path) -> Result<(), PlotError> {
         .fold(1.0, f64::max)
         * 1.1;
     for (p, (title, pick)) in panels.iter().zip([
-        ("attempted pickups", (|c: &Cell| c.attempts) as fn(&Cell) -> _),
+        (
+            "attempted pickups",
+            (|c: &Cell| c.attempts) as fn(&Cell) -> _,
+        ),
         ("successful pickups", |c: &Cell| c.captures),
     ]) {
         let mut chart = ChartBuilder::on(p)

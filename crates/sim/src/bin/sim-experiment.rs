@@ -1,0 +1,74 @@
+//! `sim-experiment pickup|mapd [--seeds N] [--duration S] [--threads T] [--out DIR]`: the
+//! paper's experiments on the twin without building the whole `mochi` binary (the same code
+//! as `mochi sim experiment`). Writes `DIR/<kind>.csv` and `DIR/<kind>.svg`.
+
+use mochi_sim::experiment::{
+    Kind, MAPD_CONFIGS, mapd_grid, pickup_grid, run_with_progress_bar, summary_table, write_outputs,
+};
+use std::process::ExitCode;
+
+fn main() -> ExitCode {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let kind = match args.first().map(String::as_str) {
+        Some("pickup") => Kind::Pickup,
+        Some("mapd") => Kind::Mapd,
+        _ => {
+            eprintln!(
+                "usage: sim-experiment pickup|mapd [--seeds N] [--duration S] [--threads T] [--out DIR]"
+            );
+            return ExitCode::from(2);
+        }
+    };
+    let opt = |name: &str| {
+        args.iter()
+            .position(|a| a == name)
+            .and_then(|i| args.get(i + 1))
+            .cloned()
+    };
+    let num = |name: &str, default: f64| -> Result<f64, String> {
+        opt(name).map_or(Ok(default), |v| {
+            v.parse::<f64>().map_err(|e| format!("{name} {v}: {e}"))
+        })
+    };
+    let parsed = (|| -> Result<(u64, f64, usize), String> {
+        let seeds = num("--seeds", 3.0)? as u64;
+        let default_duration = if kind == Kind::Pickup { 180.0 } else { 300.0 };
+        Ok((
+            seeds.max(1),
+            num("--duration", default_duration)?,
+            num("--threads", 0.0)? as usize,
+        ))
+    })();
+    let (seeds, duration, threads) = match parsed {
+        Ok(x) => x,
+        Err(e) => {
+            eprintln!("{e}");
+            return ExitCode::from(2);
+        }
+    };
+    let out = std::path::PathBuf::from(opt("--out").unwrap_or_else(|| ".".into()));
+    let specs = match kind {
+        Kind::Pickup => pickup_grid(&[1, 2, 3, 4], &[1, 2, 3, 4, 5, 6, 7, 8], seeds, 1, duration),
+        Kind::Mapd => mapd_grid(&MAPD_CONFIGS, seeds, 1, duration),
+    };
+    let t = std::time::Instant::now();
+    let results = run_with_progress_bar(&specs, threads, kind.name());
+    let sim_s: f64 = results.iter().map(|r| r.spec.duration_s).sum();
+    match write_outputs(kind, &results, &out) {
+        Ok(w) => {
+            print!("{}", summary_table(kind, &w.cells));
+            let wall = t.elapsed().as_secs_f64();
+            println!(
+                "{} runs, {sim_s:.0} s simulated in {wall:.1} s wall; wrote {} and {}",
+                results.len(),
+                w.csv.display(),
+                w.figure.display()
+            );
+            ExitCode::SUCCESS
+        }
+        Err(e) => {
+            eprintln!("{e}");
+            ExitCode::FAILURE
+        }
+    }
+}
