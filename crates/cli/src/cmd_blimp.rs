@@ -1,4 +1,4 @@
-//! `mochi blimp status|mode|stop|land|manual|estop|service`: commands to the swarm through
+//! `mochi blimp status|mode|stop|land|manual|estop|test-actuators|calibrate-esc|service`: commands to the swarm through
 //! the station, each confirmed by the blimps.
 
 use std::path::PathBuf;
@@ -74,6 +74,30 @@ pub enum BlimpCmd {
         #[arg(long)]
         yes: bool,
     },
+    /// Bench check: each motor and servo in turn at low power, for --ms each (asks first;
+    /// the blimp must be disarmed or landed).
+    TestActuators {
+        /// Blimp.
+        blimp: String,
+        /// Level, 0-1 (the blimp also caps motors at its `service_max` parameter).
+        #[arg(long, default_value_t = 0.15)]
+        level: f64,
+        /// How long each actuator runs, ms.
+        #[arg(long, default_value_t = 800)]
+        ms: u64,
+        /// Do not ask.
+        #[arg(long)]
+        yes: bool,
+    },
+    /// Calibrate the ESCs: full throttle, then minimum (PROPELLERS OFF; asks first; the blimp
+    /// must be disarmed or landed).
+    CalibrateEsc {
+        /// Blimp.
+        blimp: String,
+        /// Do not ask.
+        #[arg(long)]
+        yes: bool,
+    },
     /// Maintenance: `esc_calibrate` or `actuator_test` (spins motors: needs --yes).
     Service {
         /// Blimp.
@@ -103,6 +127,25 @@ fn print_results(rs: &[CommandResult]) -> bool {
     }
     rs.iter().all(|r| r.confirmed)
 }
+
+/// Asks on the terminal unless `yes`; refuses without a terminal to ask on.
+fn confirm(yes: bool, question: &str) -> anyhow::Result<bool> {
+    use std::io::{BufRead, IsTerminal, Write};
+    if yes {
+        return Ok(true);
+    }
+    if !std::io::stdin().is_terminal() {
+        anyhow::bail!("{question}: this moves actuators; pass --yes to confirm without a terminal");
+    }
+    print!("{question} [y/N] ");
+    std::io::stdout().flush()?;
+    let mut line = String::new();
+    std::io::stdin().lock().read_line(&mut line)?;
+    Ok(matches!(line.trim(), "y" | "Y" | "yes"))
+}
+
+/// The actuators `TestActuator` indexes, in the brain's order.
+const ACTUATORS: [&str; 4] = ["motor 1", "motor 2", "servo 1", "servo 2"];
 
 fn code(ok: bool) -> ExitCode {
     if ok {
@@ -245,6 +288,61 @@ pub fn run(args: BlimpArgs) -> anyhow::Result<ExitCode> {
                     );
                 }
                 Ok(code(rep.unreachable.is_empty()))
+            }
+            BlimpCmd::TestActuators {
+                blimp,
+                level,
+                ms,
+                yes,
+            } => {
+                if !(0.0..=1.0).contains(&level) || ms > 10_000 {
+                    anyhow::bail!("--level must be 0-1 and --ms at most 10000");
+                }
+                let q = format!(
+                    "Run each motor and servo of {blimp} in turn at {:.0} % for {ms} ms?",
+                    level * 100.0
+                );
+                if !confirm(yes, &q)? {
+                    println!("nothing sent");
+                    return Ok(ExitCode::FAILURE);
+                }
+                let mut all = Vec::new();
+                for (index, what) in ACTUATORS.iter().enumerate() {
+                    if !json {
+                        println!("{what} …");
+                    }
+                    let r: CommandResult = c
+                        .call(
+                            mochi_api::methods::name::SERVICE,
+                            &serde_json::json!({ "blimp": blimp, "service": "actuator_test",
+                                "confirm": true, "index": index, "level": level, "ms": ms }),
+                        )
+                        .await?;
+                    let ok = r.confirmed;
+                    all.push(r);
+                    if !ok {
+                        break;
+                    }
+                    // Let the test end before the next one: the blimp takes one at a time.
+                    tokio::time::sleep(std::time::Duration::from_millis(ms + 300)).await;
+                }
+                results(all)
+            }
+            BlimpCmd::CalibrateEsc { blimp, yes } => {
+                let q = format!(
+                    "Calibrate the ESCs of {blimp} (full throttle, then minimum: propellers off)?"
+                );
+                if !confirm(yes, &q)? {
+                    println!("nothing sent");
+                    return Ok(ExitCode::FAILURE);
+                }
+                let r: CommandResult = c
+                    .call(
+                        mochi_api::methods::name::SERVICE,
+                        &serde_json::json!({ "blimp": blimp, "service": "esc_calibrate", "confirm": true }),
+                    )
+                    .await?;
+                results(vec![r])
             }
             BlimpCmd::Service {
                 blimp,
