@@ -107,13 +107,23 @@ async fn sim_pty_twelve_blimps_then_unplug() {
     .await;
     assert!(dead.is_ok(), "old port still alive after SIGUSR1");
     drop(link);
+    // The new pty may reuse the old device number, so the symlink's target need not change:
+    // what counts is that the same path opens again and a (rebooted) dongle answers on it.
     let t = Instant::now();
-    while std::fs::read_link(&link_path).ok().as_ref() == Some(&before) {
-        assert!(t.elapsed() < Duration::from_secs(5), "link not renewed");
-        std::thread::sleep(Duration::from_millis(20));
-    }
-    let mut link = DongleLink::open_serial(&link_path, 115_200).unwrap();
-    link.hello(Duration::from_secs(5)).await.unwrap();
+    let mut link = loop {
+        assert!(
+            t.elapsed() < Duration::from_secs(10),
+            "no dongle behind {} after the unplug (was {})",
+            link_path.display(),
+            before.display()
+        );
+        if let Ok(mut l) = DongleLink::open_serial(&link_path, 115_200) {
+            if l.hello(Duration::from_secs(1)).await.is_ok() {
+                break l;
+            }
+        }
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    };
     let (hb, _) = listen(&mut link, &key, 12).await;
     assert_eq!(hb, all, "heartbeats after the unplug");
 
