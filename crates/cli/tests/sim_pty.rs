@@ -117,10 +117,10 @@ async fn sim_pty_twelve_blimps_then_unplug() {
             link_path.display(),
             before.display()
         );
-        if let Ok(mut l) = DongleLink::open_serial(&link_path, 115_200) {
-            if l.hello(Duration::from_secs(1)).await.is_ok() {
-                break l;
-            }
+        if let Ok(mut l) = DongleLink::open_serial(&link_path, 115_200)
+            && l.hello(Duration::from_secs(1)).await.is_ok()
+        {
+            break l;
         }
         tokio::time::sleep(Duration::from_millis(50)).await;
     };
