@@ -9,6 +9,7 @@ use mochi_proto::auth::Key;
 use crate::config::{ConfigError, Roster, StationConfig, default_state_dir, next_epoch};
 use crate::link::Link;
 use crate::native::{NativeLink, NativeOptions};
+use crate::recorder::RecordConfig;
 use crate::server::{self, ServeError};
 use crate::station::{Station, StationOptions};
 
@@ -44,6 +45,8 @@ pub struct Resolved {
     pub state_dir: PathBuf,
     /// The epoch of this run (bumped and persisted).
     pub epoch: u32,
+    /// Record the run (`None`: no recording; `mochi station` records unless `--no-record`).
+    pub record: Option<RecordConfig>,
 }
 
 /// Read the settings, the roster, bump the epoch. `roster_override`/`socket_override` come
@@ -82,6 +85,7 @@ pub fn resolve(
         socket,
         state_dir,
         epoch,
+        record: None,
     })
 }
 
@@ -106,6 +110,7 @@ pub fn serial_link(r: &Resolved, port: Option<&Path>, key: Key) -> Result<Native
         opts.backoff_max = std::time::Duration::from_millis(ms);
     }
     opts.stats_every = std::time::Duration::from_millis(r.config.timing.stats_ms.max(100));
+    opts.tap_frames = r.record.is_some();
     Ok(NativeLink::serial(
         port,
         baud,
@@ -122,17 +127,43 @@ pub async fn serve(
     link: Box<dyn Link>,
     shutdown: impl Future<Output = ()>,
 ) -> Result<(), AppError> {
+    serve_links(r, vec![link], shutdown).await
+}
+
+/// Serve the API on `r.socket` with several links (dongles) until `shutdown` resolves.
+pub async fn serve_links(
+    r: Resolved,
+    links: Vec<Box<dyn Link>>,
+    shutdown: impl Future<Output = ()>,
+) -> Result<(), AppError> {
+    serve_links_with(r, links, shutdown, |_| {}).await
+}
+
+/// [`serve_links`], calling `on_start` with the running station's handle first (an embedder
+/// adds its own recording channels there: `handle.recorder`). On shutdown the recording is
+/// finished (summary written) before this returns.
+pub async fn serve_links_with(
+    r: Resolved,
+    links: Vec<Box<dyn Link>>,
+    shutdown: impl Future<Output = ()>,
+    on_start: impl FnOnce(&crate::StationHandle),
+) -> Result<(), AppError> {
     let mut opts = StationOptions::new(r.roster.clone(), r.epoch);
     opts.roster_path = r.roster_path.clone();
     opts.timing = r.config.timing.clone();
-    let station = Station::spawn(opts, link);
+    opts.airtime = r.config.airtime;
+    opts.record = r.record.clone();
+    let station = Station::spawn_links(opts, links);
+    on_start(&station.handle);
     let listener = server::bind(&r.socket).await?;
     tracing::info!(socket = %r.socket.display(), epoch = r.epoch, blimps = r.roster.members.len(), "station serving");
     let srv = server::serve(station.handle.clone(), listener, r.socket.clone());
     shutdown.await;
     tracing::info!("station shutting down");
     srv.abort();
-    station.shutdown();
+    if let Some(st) = station.finish().await {
+        tracing::info!(path = %st.path, bytes = st.bytes, messages = st.messages, state = %st.state, "recording closed");
+    }
     let _ = std::fs::remove_file(&r.socket);
     Ok(())
 }

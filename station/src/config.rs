@@ -128,6 +128,8 @@ pub struct StationConfig {
     pub reconnect_max_ms: Option<u64>,
     /// Core timing.
     pub timing: Timing,
+    /// The airtime plan (`[airtime]`: capacity, threshold, floor; `docs/airtime.md`).
+    pub airtime: crate::airtime::AirtimeConfig,
 }
 
 impl StationConfig {
@@ -328,8 +330,17 @@ pub fn default_state_dir() -> PathBuf {
 }
 
 /// Read, bump and persist the station's epoch (`<dir>/station.epoch`), before any frame is
-/// sealed. A missing file starts at 1.
+/// sealed: the new epoch is `max(stored + 1, seconds since the Unix epoch)`, written before
+/// it is returned. At each start, and again whenever the native driver sees a blimp reboot
+/// (docs/protocol.md, "Residual risks"). The clock term keeps epochs above every earlier
+/// one even if the file is lost (at fewer than one bump per second on average); the
+/// stored term keeps them rising when the clock is wrong. Calls within one process are
+/// serialised. A missing file counts as 0.
 pub fn next_epoch(dir: &Path) -> Result<u32, ConfigError> {
+    static LOCK: std::sync::Mutex<()> = std::sync::Mutex::new(());
+    let _guard = LOCK
+        .lock()
+        .unwrap_or_else(std::sync::PoisonError::into_inner);
     let path = dir.join("station.epoch");
     let p = path.display().to_string();
     std::fs::create_dir_all(dir).map_err(|source| ConfigError::Io {
@@ -345,11 +356,18 @@ pub fn next_epoch(dir: &Path) -> Result<u32, ConfigError> {
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => 0,
         Err(source) => return Err(ConfigError::Io { path: p, source }),
     };
-    let new = old.checked_add(1).ok_or_else(|| ConfigError::Parse {
-        path: p.clone(),
-        line: 1,
-        message: "epoch exhausted".into(),
-    })?;
+    let unix = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| u32::try_from(d.as_secs()).unwrap_or(u32::MAX))
+        .unwrap_or(0);
+    let new = old
+        .checked_add(1)
+        .ok_or_else(|| ConfigError::Parse {
+            path: p.clone(),
+            line: 1,
+            message: "epoch exhausted".into(),
+        })?
+        .max(unix);
     let tmp = path.with_extension("tmp");
     std::fs::write(&tmp, format!("{new}\n"))
         .and_then(|_| std::fs::rename(&tmp, &path))
@@ -408,11 +426,39 @@ mac = "02:00:00:00:00:02"
 
     #[test]
     fn epoch_grows_across_starts() {
+        let unix = || {
+            std::time::SystemTime::now()
+                .duration_since(std::time::UNIX_EPOCH)
+                .unwrap()
+                .as_secs() as u32
+        };
         let d = tempfile::tempdir().unwrap();
-        assert_eq!(next_epoch(d.path()).unwrap(), 1);
-        assert_eq!(next_epoch(d.path()).unwrap(), 2);
+        let before = unix();
+        let a = next_epoch(d.path()).unwrap();
+        assert!(a >= before && a <= unix(), "first epoch is the clock: {a}");
+        // Bumps faster than the clock still rise, and each is persisted before use.
+        let b = next_epoch(d.path()).unwrap();
+        let c = next_epoch(d.path()).unwrap();
+        assert!(a < b && b < c, "{a} {b} {c}");
+        let stored = |d: &Path| -> u32 {
+            std::fs::read_to_string(d.join("station.epoch"))
+                .unwrap()
+                .trim()
+                .parse()
+                .unwrap()
+        };
+        assert_eq!(stored(d.path()), c);
+        // A small stored value (an old file): the clock wins, never below stored + 1.
         std::fs::write(d.path().join("station.epoch"), "41\n").unwrap();
-        assert_eq!(next_epoch(d.path()).unwrap(), 42);
+        assert!(next_epoch(d.path()).unwrap() >= before.max(42));
+        // A stored value ahead of the clock: stored + 1.
+        std::fs::write(d.path().join("station.epoch"), "4000000000\n").unwrap();
+        assert_eq!(next_epoch(d.path()).unwrap(), 4_000_000_001);
+        assert_eq!(stored(d.path()), 4_000_000_001);
+        // Exhausted: an error, nothing written.
+        std::fs::write(d.path().join("station.epoch"), format!("{}\n", u32::MAX)).unwrap();
+        assert!(next_epoch(d.path()).is_err());
+        assert_eq!(stored(d.path()), u32::MAX);
     }
 
     #[test]
@@ -450,5 +496,18 @@ mac = "02:00:00:00:00:02"
             ConfigError::Parse { line, .. } => assert_eq!(line, 2),
             e => panic!("{e}"),
         }
+    }
+
+    #[test]
+    fn the_airtime_section_tunes_the_plan() {
+        let c = StationConfig::parse(
+            "s.toml",
+            "[airtime]\ncapacity_fps = 400.0\nthreshold = 0.5\n",
+        )
+        .unwrap();
+        assert_eq!(c.airtime.capacity_fps, 400.0);
+        assert_eq!(c.airtime.threshold, 0.5);
+        assert_eq!(c.airtime.floor_hz, 2.0, "unset keys keep their defaults");
+        assert!(StationConfig::parse("s.toml", "[airtime]\ncapacity = 1\n").is_err());
     }
 }

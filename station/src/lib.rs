@@ -5,14 +5,17 @@
 //! duplex), one owns the swarm state ([`swarm::SwarmState`], sans-IO: `handle(input, now)`),
 //! and one serves each API client of the Unix socket ([`server`]). [`Station`] wires them.
 //!
-//! May depend on mochi-proto, mochi-params, mochi-link, mochi-api, tokio, serde, toml,
+//! May depend on mochi-proto, mochi-params, mochi-link, mochi-api, mochi-record, tokio, serde, toml,
 //! tracing, thiserror. Never on the twin (mochi-sim), the console or the cli.
 
+pub mod airtime;
 pub mod app;
 pub mod config;
 pub mod fake;
 pub mod link;
 pub mod native;
+pub mod recorder;
+pub mod replay;
 pub mod server;
 pub mod station;
 pub mod swarm;

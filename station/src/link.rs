@@ -31,6 +31,11 @@ pub trait Link: Send + 'static {
     /// Run until `io.outbound` closes (the station shut down). Reconnecting, pacing and
     /// version checks are the driver's business; it reports them as [`Inbound`] events.
     fn run(self: Box<Self>, io: LinkIo) -> BoxFuture<'static, ()>;
+    /// The controls of a replay driver (pause, speed, seek), kept by the station for the API's
+    /// `replay.*` methods; `None` for every live link.
+    fn replay_control(&self) -> Option<crate::replay::ReplayControl> {
+        None
+    }
 }
 
 /// The channels between a driver and the swarm state.
@@ -181,4 +186,59 @@ pub enum Inbound {
         /// Count.
         count: u32,
     },
+    /// A radio frame exactly as it crossed the serial line, for the recorder (only when the
+    /// driver taps frames, e.g. `NativeOptions::tap_frames`). The swarm state ignores it.
+    Frame(RawFrame),
+    /// A blimp's battery voltage read outside mochi's heartbeat (the legacy transceiver's
+    /// telemetry carries it).
+    Battery {
+        /// The blimp.
+        mac: Mac,
+        /// Volts.
+        volts: f32,
+    },
+    /// A replay driver's clock and controls, sent on every change and about every 100 ms
+    /// while playing. From the first one on, the swarm state runs on the recording's time
+    /// (ms since its start) instead of the station's.
+    Replay(mochi_api::ReplayStatus),
+    /// A replay driver jumped (seek): the swarm state forgets what it learnt from the frames
+    /// (telemetry, series, heartbeats, link health, events) and keeps the roster and links.
+    Reset,
+}
+
+/// Direction of a [`RawFrame`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum FrameDir {
+    /// Received from the radio.
+    Rx,
+    /// Sealed and written to the dongle.
+    Tx,
+}
+
+/// What the driver made of a [`RawFrame`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum FrameVerdict {
+    /// Received, authentic and fresh: it also reached the swarm state as [`Inbound::Radio`].
+    Accepted,
+    /// Received and dropped.
+    Rejected(Reject),
+    /// Sealed and sent.
+    Sent,
+}
+
+/// A radio frame exactly as it crossed the serial line (see [`Inbound::Frame`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct RawFrame {
+    /// Link index.
+    pub link: usize,
+    /// Direction.
+    pub dir: FrameDir,
+    /// Sender (rx) or destination (tx; [`Mac::BROADCAST`] for a broadcast).
+    pub mac: Mac,
+    /// RSSI, dBm (0 for tx).
+    pub rssi: i8,
+    /// What the driver made of it.
+    pub verdict: FrameVerdict,
+    /// The sealed radio frame, bit-exact.
+    pub bytes: Vec<u8>,
 }

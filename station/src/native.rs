@@ -11,15 +11,18 @@ use std::path::PathBuf;
 use std::time::Duration;
 
 use mochi_link::{DongleLink, Incoming, LinkError};
-use mochi_proto::auth::{Key, OpenError, ReplayWindow, TxCounter, open_checked, peek_header, seal};
+use mochi_proto::auth::{
+    AuthKey, Key, OpenError, ReplayWindow, TxCounter, authenticate_with, peek_header, seal_with,
+};
 use mochi_proto::ids::{Mac, STATION_ID, SwarmId};
-use mochi_proto::radio::{Header, MAX_RADIO_FRAME};
-use mochi_proto::serial::{DongleToHost, HostToDongle, Payload, SendRequest};
+use mochi_proto::radio::{Body, Header, MAX_RADIO_FRAME};
+use mochi_proto::serial::{Dest, DongleToHost, HostToDongle, LogLevel, Payload, SendRequest};
 use std::sync::atomic::Ordering;
 use tokio::time::{Instant, MissedTickBehavior};
 
 use crate::link::{
-    BoxFuture, Capabilities, Inbound, Link, LinkIo, Outbound, RadioRx, RadioTx, Reject,
+    BoxFuture, Capabilities, FrameDir, FrameVerdict, Inbound, Link, LinkIo, Outbound, RadioRx,
+    RadioTx, RawFrame, Reject,
 };
 
 /// Opens (or re-opens) the byte stream to a dongle.
@@ -36,6 +39,9 @@ pub struct NativeOptions {
     pub hello_timeout: Duration,
     /// Stats poll period.
     pub stats_every: Duration,
+    /// Also emit every radio frame, received (with its verdict) or sealed and sent, as
+    /// [`Inbound::Frame`] for the recorder. Off by default.
+    pub tap_frames: bool,
 }
 
 impl Default for NativeOptions {
@@ -45,6 +51,7 @@ impl Default for NativeOptions {
             backoff_max: Duration::from_millis(2000),
             hello_timeout: Duration::from_millis(1000),
             stats_every: Duration::from_millis(1000),
+            tap_frames: false,
         }
     }
 }
@@ -53,12 +60,16 @@ impl Default for NativeOptions {
 pub struct NativeLink {
     name: String,
     connect: ConnectFn,
-    key: Key,
+    /// The swarm key, HMAC pre-keyed once (no re-keying per frame).
+    key: AuthKey,
     swarm: SwarmId,
     counter: TxCounter,
     windows: HashMap<Mac, ReplayWindow>,
     pinned: BTreeSet<Mac>,
     opts: NativeOptions,
+    /// Where the station epoch is persisted (`station.epoch`), for the bump after a blimp
+    /// reboot; `None`: bumped in memory only.
+    epoch_dir: Option<PathBuf>,
 }
 
 impl NativeLink {
@@ -74,13 +85,27 @@ impl NativeLink {
         NativeLink {
             name,
             connect,
-            key,
+            key: key.keyed(),
             swarm,
             counter: TxCounter::new(epoch),
             windows: HashMap::new(),
             pinned: BTreeSet::new(),
             opts,
+            epoch_dir: None,
         }
+    }
+
+    /// Persist the station epoch in `dir` (`station.epoch`, [`crate::config::next_epoch`])
+    /// when a blimp reboot makes the driver start a new one. Without it the new epoch,
+    /// `max(current + 1, Unix seconds)`, lives in memory only.
+    pub fn with_epoch_dir(mut self, dir: PathBuf) -> Self {
+        self.epoch_dir = Some(dir);
+        self
+    }
+
+    /// The station epoch frames are sealed in now.
+    pub fn epoch(&self) -> u32 {
+        self.counter.epoch()
     }
 
     /// A driver on a serial port or pty path (re-opened after an unplug, e.g. when a new pty
@@ -142,7 +167,7 @@ impl NativeLink {
             ack_bits: tx.ack_bits,
         };
         let mut buf = [0u8; MAX_RADIO_FRAME];
-        let n = seal(&self.key, &header, &tx.body, &mut buf).ok()?;
+        let n = seal_with(&self.key, &header, &tx.body, &mut buf).ok()?;
         let payload = Payload::from_slice(&buf[..n]).ok()?;
         Some(SendRequest {
             dst: tx.dest,
@@ -152,8 +177,73 @@ impl NativeLink {
         })
     }
 
-    fn open_rx(&mut self, src: Mac, rssi: i8, payload: &[u8]) -> Result<RadioRx, Reject> {
-        open_frame(&self.key, self.swarm, &mut self.windows, src, rssi, payload)
+    fn open_rx(
+        &mut self,
+        io: &LinkIo,
+        src: Mac,
+        rssi: i8,
+        payload: &[u8],
+    ) -> Result<RadioRx, Reject> {
+        let before = self.windows.get(&src).and_then(ReplayWindow::newest);
+        let rx = open_frame(&self.key, self.swarm, &mut self.windows, src, rssi, payload)?;
+        if let Some((old, _)) = before
+            && rx.header.epoch > old
+        {
+            self.bump_epoch(io, src, old, rx.header.epoch);
+        }
+        Ok(rx)
+    }
+
+    /// Blimp `src` rebooted (its epoch rose from `old` to `new`): start a new station epoch,
+    /// persisted first when a state directory is set, before anything else is sealed. The
+    /// blimp's restored replay window would otherwise accept replays of frames of the
+    /// current epoch recorded before its reboot (docs/protocol.md, "Residual risks"); the
+    /// first frame it gets in the new epoch moves it past all of them.
+    fn bump_epoch(&mut self, io: &LinkIo, src: Mac, old: u32, new: u32) {
+        let cur = self.counter.epoch();
+        let next = match &self.epoch_dir {
+            Some(dir) => match crate::config::next_epoch(dir) {
+                Ok(e) => e,
+                Err(e) => {
+                    tracing::warn!(
+                        "blimp {src} rebooted, but the station epoch cannot be persisted: {e}"
+                    );
+                    return;
+                }
+            },
+            None => {
+                let unix = std::time::SystemTime::now()
+                    .duration_since(std::time::UNIX_EPOCH)
+                    .map(|d| u32::try_from(d.as_secs()).unwrap_or(u32::MAX))
+                    .unwrap_or(0);
+                unix.max(cur.saturating_add(1))
+            }
+        };
+        let (level, text) = if self.counter.bump_epoch(next) {
+            (
+                LogLevel::Info,
+                format!("blimp {src} rebooted (epoch {old} → {new}): station epoch {cur} → {next}"),
+            )
+        } else {
+            (
+                LogLevel::Warn,
+                format!(
+                    "blimp {src} rebooted, but the persisted station epoch {next} is not above {cur}: epoch kept"
+                ),
+            )
+        };
+        tracing::info!("{text}");
+        if io
+            .inbound
+            .try_send(Inbound::Log {
+                link: io.link,
+                level,
+                text,
+            })
+            .is_err()
+        {
+            io.drops.rx.fetch_add(1, Ordering::Relaxed);
+        }
     }
 
     async fn run_loop(mut self: Box<Self>, mut io: LinkIo) {
@@ -283,16 +373,25 @@ impl NativeLink {
                     if let Err(e) = link.send(&msg).await {
                         return SessionEnd::Lost(e.to_string());
                     }
+                    if self.opts.tap_frames {
+                        tap_tx(io, &msg);
+                    }
                 }
                 m = link.recv() => {
                     let ev = match m {
                         Err(e) => return SessionEnd::Lost(e.to_string()),
                         Ok(Incoming::Bad(_)) => Inbound::BadFrames { count: 1 },
                         Ok(Incoming::Frame(f)) => match f {
-                            DongleToHost::Received { src, rssi, payload } => match self.open_rx(src, rssi, &payload) {
-                                Ok(rx) => Inbound::Radio(rx),
-                                Err(why) => Inbound::Rejected { mac: src, why },
-                            },
+                            DongleToHost::Received { src, rssi, payload } => {
+                                let opened = self.open_rx(io, src, rssi, &payload);
+                                if self.opts.tap_frames {
+                                    tap_rx(io, src, rssi, &opened, &payload);
+                                }
+                                match opened {
+                                    Ok(rx) => Inbound::Radio(rx),
+                                    Err(why) => Inbound::Rejected { mac: src, why },
+                                }
+                            }
                             DongleToHost::SendStatus { seq, status } => Inbound::SendStatus { tag: seq, status },
                             DongleToHost::Stats(s) => {
                                 // An uptime that went backwards means the dongle rebooted:
@@ -343,7 +442,7 @@ impl NativeLink {
 /// Authenticate and decode one received radio frame as the driver does: version and swarm
 /// checks, tag, replay window of the sender, body.
 pub fn open_frame(
-    key: &Key,
+    key: &AuthKey,
     swarm: SwarmId,
     windows: &mut HashMap<Mac, ReplayWindow>,
     src: Mac,
@@ -357,18 +456,61 @@ pub fn open_frame(
     if h.swarm != swarm {
         return Err(Reject::OtherSwarm);
     }
-    let w = windows.entry(src).or_default();
-    match open_checked(key, payload, w) {
-        Ok((header, body)) => Ok(RadioRx {
-            mac: src,
-            rssi,
-            header,
-            body,
-        }),
-        Err(OpenError::BadTag) => Err(Reject::BadTag),
-        Err(OpenError::Replayed(_)) => Err(Reject::Replay),
-        Err(OpenError::Version(_)) => Err(Reject::Version),
-        Err(_) => Err(Reject::Malformed),
+    // The tag first: only an authentic sender gets a replay window (forged frames from
+    // made-up MACs must not grow the table).
+    let (header, body) = authenticate_with(key, payload).map_err(|e| match e {
+        OpenError::BadTag => Reject::BadTag,
+        OpenError::Version(_) => Reject::Version,
+        _ => Reject::Malformed,
+    })?;
+    windows
+        .entry(src)
+        .or_default()
+        .accept(header.epoch, header.counter)
+        .map_err(|_| Reject::Replay)?;
+    let body = Body::decode(header.kind, body).map_err(|_| Reject::Malformed)?;
+    Ok(RadioRx {
+        mac: src,
+        rssi,
+        header,
+        body,
+    })
+}
+
+/// Emit a received frame for the recorder (dropped and counted if the state is behind).
+fn tap_rx(io: &LinkIo, src: Mac, rssi: i8, opened: &Result<RadioRx, Reject>, payload: &[u8]) {
+    let frame = RawFrame {
+        link: io.link,
+        dir: FrameDir::Rx,
+        mac: src,
+        rssi,
+        verdict: match opened {
+            Ok(_) => FrameVerdict::Accepted,
+            Err(why) => FrameVerdict::Rejected(*why),
+        },
+        bytes: payload.to_vec(),
+    };
+    if io.inbound.try_send(Inbound::Frame(frame)).is_err() {
+        io.drops.rx.fetch_add(1, Ordering::Relaxed);
+    }
+}
+
+/// Emit a sealed, written frame for the recorder.
+fn tap_tx(io: &LinkIo, msg: &HostToDongle) {
+    let HostToDongle::Send(req) = msg else { return };
+    let frame = RawFrame {
+        link: io.link,
+        dir: FrameDir::Tx,
+        mac: match req.dst {
+            Dest::Unicast(mac) => mac,
+            Dest::Broadcast => Mac::BROADCAST,
+        },
+        rssi: 0,
+        verdict: FrameVerdict::Sent,
+        bytes: req.payload.to_vec(),
+    };
+    if io.inbound.try_send(Inbound::Frame(frame)).is_err() {
+        io.drops.rx.fetch_add(1, Ordering::Relaxed);
     }
 }
 
@@ -408,6 +550,8 @@ impl Link for NativeLink {
             commit: true,
             seek: false,
             authenticated: true,
+            max_telemetry_hz: None,
+            telemetry_slots: None,
         }
     }
 

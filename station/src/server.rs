@@ -674,6 +674,9 @@ async fn call(ctx: &Ctx, method: &str, params: Value) -> Result<Value, RpcError>
                 .map_err(|e| RpcError::invalid_params(format!("{:?}: {e}", a.mac)))?;
             h.request(c, Command::RosterAdd { mac, name: a.name }).await
         }
+        name::REPLAY_STATUS | name::REPLAY_PAUSE | name::REPLAY_SPEED | name::REPLAY_SEEK => {
+            replay_call(h, method, params).await
+        }
         other => Err(RpcError::new(
             codes::METHOD_NOT_FOUND,
             format!("method not found: {other}"),
@@ -735,4 +738,34 @@ fn push(out: &mpsc::Sender<String>, n: &Notification, h: &StationHandle) -> bool
         }
         Err(mpsc::error::TrySendError::Closed(_)) => false,
     }
+}
+
+/// The `replay.*` methods: refused on a live link, else passed to the replay's controls.
+async fn replay_call(h: &StationHandle, method: &str, params: Value) -> Result<Value, RpcError> {
+    let Some(ctl) = h.replay.as_ref() else {
+        return Err(RpcError::new(
+            codes::UNSUPPORTED,
+            "this station serves a live link, not a replay",
+        ));
+    };
+    let status = match method {
+        name::REPLAY_PAUSE => {
+            let a: m::ReplayPauseParams = p(params)?;
+            ctl.pause(a.paused).await
+        }
+        name::REPLAY_SPEED => {
+            let a: m::ReplaySpeedParams = p(params)?;
+            ctl.speed(a.speed).await
+        }
+        name::REPLAY_SEEK => {
+            let a: m::ReplaySeekParams = p(params)?;
+            ctl.seek(a.t_ms).await
+        }
+        _ => Ok(ctl.status()),
+    };
+    let status = status.map_err(|e| match e {
+        crate::replay::ReplayError::BadSpeed(_) => RpcError::invalid_params(e.to_string()),
+        crate::replay::ReplayError::Stopped => RpcError::new(codes::INTERNAL_ERROR, e.to_string()),
+    })?;
+    serde_json::to_value(status).map_err(|e| RpcError::new(codes::INTERNAL_ERROR, e.to_string()))
 }

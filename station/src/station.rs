@@ -16,7 +16,8 @@ use tokio::time::{Instant, MissedTickBehavior};
 
 use crate::config::{Roster, Timing};
 use crate::link::{Inbound, Link, LinkDrops, LinkIo, Outbound};
-use crate::swarm::{ClientId, Command, Input, Output, SwarmState};
+use crate::recorder::{self, Msg as RecMsg, RecordConfig, Recorder, RecorderHandle};
+use crate::swarm::{ClientId, Command, Input, Output, Route, SwarmState};
 
 /// Capacity of the link → state channel.
 pub const LINK_RX_CAP: usize = 4096;
@@ -40,6 +41,10 @@ pub struct StationOptions {
     pub publish_every: Duration,
     /// State tick period.
     pub tick_every: Duration,
+    /// Record this run into an MCAP file (`None`: no recording).
+    pub record: Option<RecordConfig>,
+    /// The airtime plan's tuning.
+    pub airtime: crate::airtime::AirtimeConfig,
 }
 
 impl StationOptions {
@@ -52,6 +57,8 @@ impl StationOptions {
             epoch,
             publish_every: Duration::from_millis(20),
             tick_every: Duration::from_millis(5),
+            record: None,
+            airtime: Default::default(),
         }
     }
 }
@@ -92,6 +99,11 @@ pub struct StationHandle {
     pub counters: Arc<Counters>,
     /// Static facts for `station.info`.
     pub info: Arc<api::StationInfo>,
+    /// The replay controls when a link is a replay (`replay.*` methods); `None` when live.
+    pub replay: Option<crate::replay::ReplayControl>,
+    /// The recorder of this run, when recording: its status, and
+    /// [`RecorderHandle::add_channel`] for an embedder's own channels.
+    pub recorder: Option<RecorderHandle>,
 }
 
 /// A running station: its handle and its tasks.
@@ -99,22 +111,46 @@ pub struct Station {
     /// The handle.
     pub handle: StationHandle,
     state_task: JoinHandle<()>,
-    link_task: JoinHandle<()>,
+    link_tasks: Vec<JoinHandle<()>>,
+    recorder: Option<Recorder>,
 }
 
 impl Station {
     /// Start the state task and the link task. Must be called inside a tokio runtime.
     pub fn spawn(opts: StationOptions, link: Box<dyn Link>) -> Station {
+        Self::spawn_links(opts, vec![link])
+    }
+
+    /// Start the state task and one task per link (several dongles: each blimp is reached
+    /// through the link whose dongle is on its roster channel). Must be called inside a
+    /// tokio runtime.
+    pub fn spawn_links(opts: StationOptions, links: Vec<Box<dyn Link>>) -> Station {
         let (cmd_tx, cmd_rx) = mpsc::channel(CMD_CAP);
-        let (in_tx, in_rx) = mpsc::channel(LINK_RX_CAP);
-        let (out_tx, out_rx) = mpsc::channel(LINK_TX_CAP);
         let (snap_tx, snap_rx) = watch::channel(Arc::new(api::SwarmSnapshot::default()));
         let (ev_tx, _) = broadcast::channel(1024);
         let counters = Arc::new(Counters::default());
         let link_drops = Arc::new(LinkDrops::default());
         let subscribers = Arc::new(AtomicUsize::new(0));
         let mut state = SwarmState::new(opts.roster.clone(), opts.timing.clone(), opts.epoch);
-        let li = state.add_link(link.name(), link.capabilities());
+        state.set_airtime(opts.airtime);
+        let mut in_rxs = Vec::with_capacity(links.len());
+        let mut out_txs = Vec::with_capacity(links.len());
+        let mut link_tasks = Vec::with_capacity(links.len());
+        let replay = links.iter().find_map(|l| l.replay_control());
+        for link in links {
+            let (in_tx, in_rx) = mpsc::channel(LINK_RX_CAP);
+            let (out_tx, out_rx) = mpsc::channel(LINK_TX_CAP);
+            let li = state.add_link(link.name(), link.capabilities());
+            let io = LinkIo {
+                link: li,
+                outbound: out_rx,
+                inbound: in_tx,
+                drops: link_drops.clone(),
+            };
+            link_tasks.push(tokio::spawn(link.run(io)));
+            in_rxs.push(in_rx);
+            out_txs.push(out_tx);
+        }
         let info = Arc::new(api::StationInfo {
             version: env!("CARGO_PKG_VERSION").into(),
             proto_major: u16::from(mochi_proto::version::PROTO_MAJOR),
@@ -123,19 +159,27 @@ impl Station {
             roster: opts.roster.members.len(),
             client: String::new(),
         });
-        let io = LinkIo {
-            link: li,
-            outbound: out_rx,
-            inbound: in_tx,
-            drops: link_drops.clone(),
-        };
-        let link_task = tokio::spawn(link.run(io));
+        let recorder = opts
+            .record
+            .as_ref()
+            .and_then(|cfg| start_recorder(cfg, &opts, &state));
+        let rec = recorder.as_ref().map(Recorder::handle);
+        let rec_every = opts
+            .record
+            .as_ref()
+            .map(|c| c.snapshot_every)
+            .unwrap_or(Duration::from_secs(3600));
         let actor = Actor {
+            rec: rec.clone(),
+            rec_every,
+            rec_error_noted: false,
+            snapshot_reqs: Vec::new(),
             state,
             start: Instant::now(),
             cmd_rx,
-            in_rx,
-            out_tx,
+            in_rxs,
+            next_rx: 0,
+            out_txs,
             snap_tx,
             ev_tx: ev_tx.clone(),
             pending: HashMap::new(),
@@ -158,16 +202,32 @@ impl Station {
                 subscribers,
                 counters,
                 info,
+                replay,
+                recorder: rec,
             },
             state_task,
-            link_task,
+            link_tasks,
+            recorder,
         }
     }
 
-    /// Stop both tasks.
+    /// Stop every task, then let the recorder write what it has and its summary; the final
+    /// recording status (`None` when not recording).
+    pub async fn finish(mut self) -> Option<api::RecordingStatus> {
+        let recorder = self.recorder.take();
+        self.shutdown();
+        match recorder {
+            Some(r) => Some(r.finish().await),
+            None => None,
+        }
+    }
+
+    /// Stop every task.
     pub fn shutdown(self) {
         self.state_task.abort();
-        self.link_task.abort();
+        for t in &self.link_tasks {
+            t.abort();
+        }
     }
 }
 
@@ -236,11 +296,23 @@ impl Drop for SnapshotWatch {
 }
 
 struct Actor {
+    /// The recorder, when recording.
+    rec: Option<RecorderHandle>,
+    /// Snapshot period of the recording.
+    rec_every: Duration,
+    /// The recorder's write error was logged as an event.
+    rec_error_noted: bool,
+    /// Pending `swarm.snapshot` requests (their answers get the recording status).
+    snapshot_reqs: Vec<u64>,
     state: SwarmState,
     start: Instant,
     cmd_rx: mpsc::Receiver<StateMsg>,
-    in_rx: mpsc::Receiver<Inbound>,
-    out_tx: mpsc::Sender<Outbound>,
+    /// One receiver per link, by link index.
+    in_rxs: Vec<mpsc::Receiver<Inbound>>,
+    /// Where polling the links starts next (fairness between dongles).
+    next_rx: usize,
+    /// One sender per link, by link index.
+    out_txs: Vec<mpsc::Sender<Outbound>>,
     snap_tx: watch::Sender<Arc<api::SwarmSnapshot>>,
     ev_tx: broadcast::Sender<api::Event>,
     pending: HashMap<u64, oneshot::Sender<Result<Value, RpcError>>>,
@@ -259,11 +331,94 @@ impl Actor {
         self.start.elapsed().as_millis() as u64
     }
 
+    /// One message of link `k`: to the recorder (raw frames only go there), then the state.
+    fn link_input(&mut self, k: usize, ev: Inbound, now: u64, out: &mut Vec<Output>) {
+        if let Some(r) = &self.rec {
+            let t_ns = recorder::now_ns();
+            match ev {
+                Inbound::Frame(frame) => {
+                    r.send(RecMsg::Frame { t_ns, frame });
+                    return;
+                }
+                Inbound::Radio(ref rx) => {
+                    if matches!(
+                        rx.body,
+                        mochi_proto::radio::Body::Telemetry(_)
+                            | mochi_proto::radio::Body::Heartbeat(_)
+                            | mochi_proto::radio::Body::CameraGrid(_)
+                    ) {
+                        r.send(RecMsg::Radio {
+                            t_ns,
+                            rx: rx.clone(),
+                        });
+                    }
+                }
+                Inbound::Rejected { .. } => {}
+                ref other => {
+                    r.send(RecMsg::Link {
+                        t_ns,
+                        ev: other.clone(),
+                    });
+                }
+            }
+        } else if matches!(ev, Inbound::Frame(_)) {
+            return;
+        }
+        self.state.handle(Input::LinkAt(k, ev), now, out);
+    }
+
+    fn record_request(&self, req: u64, client: ClientId, cmd: &Command) {
+        if let Some(r) = &self.rec
+            && let Some((method, params)) = recorder::command_audit(cmd)
+        {
+            r.send(RecMsg::Command {
+                t_ns: recorder::now_ns(),
+                id: req,
+                client,
+                method,
+                params,
+            });
+        }
+    }
+
+    /// The 2 Hz snapshot of the recording; logs an error event once if the recording failed.
+    fn record_snapshot(&mut self, out: &mut Vec<Output>) {
+        let Some(r) = self.rec.clone() else { return };
+        let status = r.status();
+        if status.state == "error" && !self.rec_error_noted {
+            self.rec_error_noted = true;
+            let now = self.now();
+            let msg = format!(
+                "recording stopped: {} ({}); flying goes on",
+                status.error.as_deref().unwrap_or("write error"),
+                status.path
+            );
+            self.state.note(now, "error", "recording_error", msg, out);
+        }
+        if !r.is_recording() {
+            return;
+        }
+        self.state.drops.link_rx = self.link_drops.rx.load(Ordering::Relaxed);
+        self.state.drops.link_tx = self.link_drops.tx.load(Ordering::Relaxed)
+            + self.counters.link_tx_drops.load(Ordering::Relaxed);
+        self.state.drops.api = self.counters.api_drops.load(Ordering::Relaxed);
+        let t_ns = recorder::now_ns();
+        let mut s = self.state.snapshot(self.now());
+        s.wall_ms = t_ns / 1_000_000;
+        s.recording = Some(status);
+        r.send(RecMsg::Snapshot {
+            t_ns,
+            snap: Arc::new(s),
+        });
+    }
+
     async fn run(mut self) {
         let mut tick = tokio::time::interval(self.tick_every);
         tick.set_missed_tick_behavior(MissedTickBehavior::Delay);
         let mut publish = tokio::time::interval(self.publish_every);
         publish.set_missed_tick_behavior(MissedTickBehavior::Delay);
+        let mut rec_tick = tokio::time::interval(self.rec_every);
+        rec_tick.set_missed_tick_behavior(MissedTickBehavior::Delay);
         let mut out = Vec::with_capacity(256);
         loop {
             tokio::select! {
@@ -276,6 +431,10 @@ impl Actor {
                             let req = self.next_req;
                             self.next_req += 1;
                             self.pending.insert(req, reply);
+                            self.record_request(req, client, &cmd);
+                            if self.rec.is_some() && matches!(cmd, Command::Snapshot) {
+                                self.snapshot_reqs.push(req);
+                            }
                             self.state.handle(Input::Request { client, req, cmd }, now, &mut out);
                         }
                         StateMsg::Register { client, notes } => {
@@ -287,14 +446,16 @@ impl Actor {
                         }
                     }
                 }
-                ev = self.in_rx.recv() => {
-                    let Some(ev) = ev else { return };
+                got = recv_any(&mut self.in_rxs, self.next_rx) => {
+                    let Some((k, ev)) = got else { return };
                     let now = self.now();
-                    self.state.handle(Input::Link(ev), now, &mut out);
+                    let n = self.in_rxs.len();
+                    self.next_rx = if n > 0 { (k + 1) % n } else { 0 };
+                    self.link_input(k, ev, now, &mut out);
                     // Drain what is queued without yielding (bounded work per wake-up).
                     for _ in 0..256 {
-                        match self.in_rx.try_recv() {
-                            Ok(ev) => self.state.handle(Input::Link(ev), now, &mut out),
+                        match self.in_rxs[k].try_recv() {
+                            Ok(ev) => self.link_input(k, ev, now, &mut out),
                             Err(_) => break,
                         }
                         if !out.is_empty() {
@@ -310,6 +471,9 @@ impl Actor {
                     if self.subscribers.load(Ordering::Relaxed) > 0 {
                         self.publish();
                     }
+                }
+                _ = rec_tick.tick(), if self.rec.is_some() => {
+                    self.record_snapshot(&mut out);
                 }
             }
             self.counters.inputs.fetch_add(1, Ordering::Relaxed);
@@ -329,18 +493,49 @@ impl Actor {
             .duration_since(UNIX_EPOCH)
             .map(|d| d.as_millis() as u64)
             .unwrap_or(0);
+        s.recording = self.rec.as_ref().map(RecorderHandle::status);
         let _ = self.snap_tx.send(Arc::new(s));
     }
 
     fn dispatch(&mut self, out: &mut Vec<Output>) {
         for o in out.drain(..) {
             match o {
-                Output::Link(m) => {
-                    if self.out_tx.try_send(m).is_err() {
+                Output::Link(m) => match self.state.route(&m) {
+                    Route::Link(k) => match self.out_txs.get(k) {
+                        Some(tx) if tx.try_send(m).is_ok() => {}
+                        _ => {
+                            self.counters.link_tx_drops.fetch_add(1, Ordering::Relaxed);
+                        }
+                    },
+                    Route::All => {
+                        for tx in &self.out_txs {
+                            if tx.try_send(m.clone()).is_err() {
+                                self.counters.link_tx_drops.fetch_add(1, Ordering::Relaxed);
+                            }
+                        }
+                    }
+                    Route::Nowhere => {
                         self.counters.link_tx_drops.fetch_add(1, Ordering::Relaxed);
                     }
-                }
-                Output::Reply { req, result } => {
+                },
+                Output::Reply { req, mut result } => {
+                    // `swarm.snapshot` answers carry the recording status too.
+                    if let Some(i) = self.snapshot_reqs.iter().position(|&q| q == req) {
+                        self.snapshot_reqs.swap_remove(i);
+                        if let (Some(r), Ok(Value::Object(o))) = (&self.rec, &mut result) {
+                            o.insert(
+                                "recording".into(),
+                                serde_json::to_value(r.status()).unwrap_or(Value::Null),
+                            );
+                        }
+                    }
+                    if let Some(r) = &self.rec {
+                        r.send(RecMsg::CommandResult {
+                            t_ns: recorder::now_ns(),
+                            id: req,
+                            result: result.clone(),
+                        });
+                    }
                     if let Some(tx) = self.pending.remove(&req) {
                         let _ = tx.send(result);
                     }
@@ -362,9 +557,18 @@ impl Actor {
                         "warn" => tracing::warn!(blimp = ?e.blimp, kind = %e.kind, "{}", e.message),
                         _ => tracing::info!(blimp = ?e.blimp, kind = %e.kind, "{}", e.message),
                     }
+                    if let Some(r) = &self.rec {
+                        r.send(RecMsg::Event {
+                            t_ns: recorder::now_ns(),
+                            event: e.clone(),
+                        });
+                    }
                     let _ = self.ev_tx.send(e);
                 }
                 Output::RosterChanged => {
+                    if let Some(r) = &self.rec {
+                        r.send(RecMsg::Roster(self.state.roster().clone()));
+                    }
                     if let Some(p) = &self.roster_path
                         && let Err(e) = self.state.roster().save(p)
                     {
@@ -374,4 +578,59 @@ impl Actor {
             }
         }
     }
+}
+
+/// Start the recorder of a station; a failure to start is logged (the station runs on).
+fn start_recorder(
+    cfg: &RecordConfig,
+    opts: &StationOptions,
+    state: &SwarmState,
+) -> Option<Recorder> {
+    let info = recorder::StartInfo {
+        version: env!("CARGO_PKG_VERSION").into(),
+        epoch: opts.epoch,
+        links: state
+            .snapshot(0)
+            .links
+            .into_iter()
+            .map(|l| l.name)
+            .collect(),
+        roster: opts.roster.clone(),
+    };
+    match Recorder::start(cfg, info) {
+        Ok(r) => {
+            tracing::info!(path = %r.handle().status().path, "recording");
+            Some(r)
+        }
+        Err(e) => {
+            tracing::error!("not recording: {e}");
+            None
+        }
+    }
+}
+
+/// The next message of any link, polling from `start` round-robin; `None` when every link
+/// task has ended (or there is none).
+async fn recv_any(rxs: &mut [mpsc::Receiver<Inbound>], start: usize) -> Option<(usize, Inbound)> {
+    let n = rxs.len();
+    if n == 0 {
+        return std::future::pending().await;
+    }
+    std::future::poll_fn(|cx| {
+        let mut closed = 0;
+        for j in 0..n {
+            let k = (start + j) % n;
+            match rxs[k].poll_recv(cx) {
+                std::task::Poll::Ready(Some(ev)) => return std::task::Poll::Ready(Some((k, ev))),
+                std::task::Poll::Ready(None) => closed += 1,
+                std::task::Poll::Pending => {}
+            }
+        }
+        if closed == n {
+            std::task::Poll::Ready(None)
+        } else {
+            std::task::Poll::Pending
+        }
+    })
+    .await
 }

@@ -18,6 +18,7 @@ use mochi_proto::serial::{Dest, Hello, SendStatusCode};
 use mochi_proto::version::PROTO_MAJOR;
 use serde_json::json;
 
+use crate::airtime::{AirtimeConfig, BlimpLoad, ChannelLoad, ChannelPlan, Planner, RateMeter};
 use crate::config::{Member, Roster, Timing};
 use crate::link::{Capabilities, Inbound, Outbound, RadioRx, RadioTx, Reject};
 
@@ -137,8 +138,10 @@ pub enum Command {
 /// An input of the swarm state.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Input {
-    /// Something from a link driver.
+    /// Something from the first (or only) link driver.
     Link(Inbound),
+    /// Something from link driver `.0` (several dongles).
+    LinkAt(usize, Inbound),
     /// A request of a client; answered by an [`Output::Reply`] with the same `req`.
     Request {
         /// Client.
@@ -256,6 +259,8 @@ enum Expect {
     Stopped,
     /// A ServiceResult.
     Service,
+    /// Only the acknowledgement (e.g. a telemetry rate).
+    Acked,
 }
 
 #[derive(Debug, Clone)]
@@ -391,6 +396,20 @@ struct Blimp {
     estop: EstopMark,
     job: Option<ParamJob>,
     job_queue: VecDeque<u64>,
+    /// The link it was last heard on.
+    heard_link: Option<usize>,
+    /// Every frame heard from it (airtime).
+    rx_meter: RateMeter,
+    /// Its telemetry frames (airtime).
+    telem_meter: RateMeter,
+    /// Every frame sent to it, retries included (airtime).
+    tx_meter: RateMeter,
+    /// The telemetry rate last commanded by the airtime plan (`None`: never touched).
+    telem_cmd: Option<u8>,
+    /// When it was commanded.
+    telem_cmd_at: Millis,
+    /// Battery voltage reported outside a heartbeat (legacy link), V.
+    battery_v: Option<f32>,
 }
 
 impl Blimp {
@@ -426,6 +445,13 @@ impl Blimp {
             estop: EstopMark::None,
             job: None,
             job_queue: VecDeque::new(),
+            heard_link: None,
+            rx_meter: RateMeter::default(),
+            telem_meter: RateMeter::default(),
+            tx_meter: RateMeter::default(),
+            telem_cmd: None,
+            telem_cmd_at: 0,
+            battery_v: None,
         }
     }
 
@@ -446,6 +472,7 @@ struct LinkView {
     hello: Option<Hello>,
     connects: u32,
     queue_drops: u64,
+    caps: Capabilities,
 }
 
 #[derive(Debug, Clone)]
@@ -490,6 +517,33 @@ pub struct SwarmState {
     /// Channel drops reported by the caller.
     pub drops: ChannelDrops,
     epoch: u32,
+    /// The replay clock (`None` on a live link).
+    replay: Option<ReplayClock>,
+    planner: Planner,
+    plans: Vec<AirPlanView>,
+    next_plan_at: Millis,
+    bcast_meter: RateMeter,
+    steer_rot: usize,
+}
+
+/// Where an outbound message goes (see [`SwarmState::route`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Route {
+    /// To this link only.
+    Link(usize),
+    /// To every link (broadcasts; a MAC the station cannot place).
+    All,
+    /// Nowhere: no link serves the blimp's channel.
+    Nowhere,
+}
+
+/// The last airtime plan of one channel, with what was measured.
+#[derive(Debug, Clone)]
+struct AirPlanView {
+    plan: ChannelPlan,
+    link: Option<usize>,
+    blimps: u32,
+    used_fps: f32,
 }
 
 const TAG_RING: usize = 1024;
@@ -593,6 +647,12 @@ impl SwarmState {
             bad_frames: 0,
             drops: ChannelDrops::default(),
             epoch,
+            replay: None,
+            planner: Planner::new(AirtimeConfig::default()),
+            plans: Vec::new(),
+            next_plan_at: 0,
+            bcast_meter: RateMeter::default(),
+            steer_rot: 0,
         };
         for m in roster.members.iter() {
             s.insert_blimp(m.mac, Some(m));
@@ -601,15 +661,78 @@ impl SwarmState {
         s
     }
 
-    /// Declare a link (before its driver runs).
+    /// Declare a link (before its driver runs); returns its index. With several links, each
+    /// blimp is reached through the link whose dongle is on its roster channel.
     pub fn add_link(&mut self, name: String, caps: Capabilities) -> usize {
-        self.caps = caps;
+        if self.links.is_empty() {
+            self.caps = caps;
+        }
         self.links.push(LinkView {
             name,
             state: "connecting",
+            caps,
             ..Default::default()
         });
         self.links.len() - 1
+    }
+
+    /// Set the airtime plan's tuning (see [`crate::airtime`]).
+    pub fn set_airtime(&mut self, cfg: AirtimeConfig) {
+        self.planner = Planner::new(cfg);
+    }
+
+    /// The link blimp `i` is reached through: the only link; else the link whose dongle is
+    /// on the blimp's roster channel (an up one first); else the link it was last heard on.
+    fn link_of(&self, i: usize) -> Option<usize> {
+        if self.links.len() <= 1 {
+            return (!self.links.is_empty()).then_some(0);
+        }
+        let b = &self.blimps[i];
+        if let Some(ch) = b.channel {
+            let on = |l: &LinkView| l.hello.is_some_and(|h| h.channel == ch);
+            if let Some(k) = self.links.iter().position(|l| on(l) && l.state == "up") {
+                return Some(k);
+            }
+            if let Some(k) = self.links.iter().position(on) {
+                return Some(k);
+            }
+        }
+        b.heard_link
+    }
+
+    /// Capabilities of the link serving blimp `i` (the first link's when none does).
+    fn caps_of(&self, i: usize) -> Capabilities {
+        self.link_of(i)
+            .and_then(|k| self.links.get(k))
+            .map(|l| l.caps)
+            .unwrap_or(self.caps)
+    }
+
+    /// The radio channel of blimp `i`: its link's dongle channel, else the roster's.
+    fn channel_of(&self, i: usize) -> Option<u8> {
+        self.link_of(i)
+            .and_then(|k| self.links.get(k))
+            .and_then(|l| l.hello.map(|h| h.channel))
+            .or(self.blimps[i].channel)
+    }
+
+    /// Which link an outbound message must go to: unicasts and pins to the link of their
+    /// blimp, broadcasts to every link.
+    pub fn route(&self, m: &Outbound) -> Route {
+        let mac = match m {
+            Outbound::Radio(tx) => match tx.dest {
+                Dest::Broadcast => return Route::All,
+                Dest::Unicast(mac) => mac,
+            },
+            Outbound::Pin(mac) | Outbound::Unpin(mac) => *mac,
+        };
+        if self.links.len() <= 1 {
+            return Route::Link(0);
+        }
+        match self.index.get(&mac) {
+            Some(&i) => self.link_of(i).map_or(Route::Nowhere, Route::Link),
+            None => Route::All,
+        }
     }
 
     /// The roster (after `roster.add`).
@@ -662,10 +785,25 @@ impl SwarmState {
         out.push(Output::Event(e));
     }
 
+    /// Log an event from outside the state (e.g. the recorder stopped on a write error): it
+    /// joins the event log and goes to subscribers like the state's own.
+    pub fn note(
+        &mut self,
+        now: Millis,
+        level: &str,
+        kind: &str,
+        message: String,
+        out: &mut Vec<Output>,
+    ) {
+        self.event(now, level, None, kind, message, out);
+    }
+
     /// Handle one input at time `now`, appending outputs to `out`.
     pub fn handle(&mut self, input: Input, now: Millis, out: &mut Vec<Output>) {
+        let now = self.replay_input(&input, now);
         match input {
-            Input::Link(ev) => self.on_link(ev, now, out),
+            Input::Link(ev) => self.on_link(0, ev, now, out),
+            Input::LinkAt(link, ev) => self.on_link(link, ev, now, out),
             Input::Request { client, req, cmd } => self.on_request(client, req, cmd, now, out),
             Input::ClientGone(c) => self.on_client_gone(c, now, out),
             Input::Tick => self.on_tick(now, out),
@@ -674,9 +812,9 @@ impl SwarmState {
 
     // ---- link --------------------------------------------------------------------------
 
-    fn on_link(&mut self, ev: Inbound, now: Millis, out: &mut Vec<Output>) {
+    fn on_link(&mut self, from: usize, ev: Inbound, now: Millis, out: &mut Vec<Output>) {
         match ev {
-            Inbound::Radio(rx) => self.on_radio(rx, now, out),
+            Inbound::Radio(rx) => self.on_radio(from, rx, now, out),
             Inbound::SendStatus { tag, status } => {
                 if let Some(Some(mac)) = self.tags.get(tag as usize % TAG_RING)
                     && let Some(&i) = self.index.get(mac)
@@ -713,8 +851,9 @@ impl SwarmState {
                 );
                 // Re-pin the peers that matter: the driver also re-pins after a reboot, but
                 // a fresh driver does not know them.
-                for b in &self.blimps {
-                    if b.lease.is_some() {
+                for (i, b) in self.blimps.iter().enumerate() {
+                    if b.lease.is_some() && (self.links.len() <= 1 || self.link_of(i) == Some(link))
+                    {
                         out.push(Output::Link(Outbound::Pin(b.mac)));
                     }
                 }
@@ -765,10 +904,19 @@ impl SwarmState {
                 }
             }
             Inbound::BadFrames { count } => self.bad_frames += u64::from(count),
+            Inbound::Battery { mac, volts } => {
+                if let Some(&i) = self.index.get(&mac)
+                    && volts.is_finite()
+                {
+                    self.blimps[i].battery_v = Some(volts);
+                }
+            }
+            // Raw frames are for the recorder only.
+            _ => {}
         }
     }
 
-    fn on_radio(&mut self, rx: RadioRx, now: Millis, out: &mut Vec<Output>) {
+    fn on_radio(&mut self, from: usize, rx: RadioRx, now: Millis, out: &mut Vec<Output>) {
         let RadioRx {
             mac,
             rssi,
@@ -797,6 +945,11 @@ impl SwarmState {
         {
             let b = &mut self.blimps[i];
             b.last_heard = Some(now);
+            b.heard_link = Some(from);
+            b.rx_meter.add(now, 1);
+            if matches!(body, Body::Telemetry(_)) {
+                b.telem_meter.add(now, 1);
+            }
             b.rssi = Some(rssi);
             b.heard_id = Some(header.src);
             b.proto_major = Some(header.proto >> 4);
@@ -827,6 +980,7 @@ impl SwarmState {
                     battery_v: b
                         .hb
                         .map(|h| f32::from(h.battery_mv) / 1000.0)
+                        .or(b.battery_v)
                         .unwrap_or(0.0),
                     actuators: [t.motors[0], t.motors[1], t.servos[0], t.servos[1]],
                 };
@@ -884,8 +1038,24 @@ impl SwarmState {
         out: &mut Vec<Output>,
     ) {
         let prev = self.blimps[i].hb;
+        let prev_epoch = self.blimps[i].hb_mark.0;
         self.blimps[i].hb = Some(hb);
         self.blimps[i].hb_mark = (h.epoch, h.counter);
+        if prev.is_some() && h.epoch > prev_epoch {
+            // The blimp rebooted. The driver has already started a new station epoch; one
+            // frame in it, now, moves the blimp's replay window past every frame recorded
+            // before the reboot (docs/protocol.md, "Residual risks").
+            let l = self.blimps[i].label();
+            self.event(
+                now,
+                "info",
+                Some(l.clone()),
+                "rebooted",
+                format!("{l} rebooted (epoch {prev_epoch} → {})", h.epoch),
+                out,
+            );
+            self.send_new(i, Body::Ack, now, out);
+        }
         if prev.is_none() {
             let b = &self.blimps[i];
             self.event(
@@ -918,7 +1088,7 @@ impl SwarmState {
                 Expect::Mode(m) => hb.mode == m,
                 Expect::Released => hb.state != FlightState::EStopped,
                 Expect::Stopped => hb.mode == Mode::Stop,
-                Expect::Service => false,
+                Expect::Service | Expect::Acked => false,
             };
             if ok && c.attempts > 0 {
                 self.finish_cmd(i, k, true, None, now, out);
@@ -1025,6 +1195,7 @@ impl SwarmState {
         let tag = self.next_tag(Some(mac));
         let b = &mut self.blimps[i];
         b.tx_frames += 1;
+        b.tx_meter.add(now, 1);
         if b.sent.len() >= 64
             && let Some(old) = b.sent.pop_front()
         {
@@ -1053,8 +1224,9 @@ impl SwarmState {
         out.push(Output::Link(Outbound::Radio(tx)));
     }
 
-    fn send_broadcast(&mut self, body: Body, out: &mut Vec<Output>) {
+    fn send_broadcast(&mut self, body: Body, now: Millis, out: &mut Vec<Output>) {
         self.bcast_seq = self.bcast_seq.wrapping_add(1);
+        self.bcast_meter.add(now, 1);
         let tag = self.next_tag(None);
         let tx = RadioTx {
             dest: Dest::Broadcast,
@@ -1116,7 +1288,7 @@ impl SwarmState {
     }
 
     fn can_transmit(&self) -> Result<(), RpcError> {
-        if !self.caps.transmit {
+        if !self.caps.transmit && !self.links.iter().any(|l| l.caps.transmit) {
             return Err(RpcError::new(
                 codes::UNSUPPORTED,
                 "this link cannot transmit (replay)",
@@ -1126,6 +1298,39 @@ impl SwarmState {
             return Err(RpcError::new(codes::LINK_DOWN, "no dongle link is up"));
         }
         Ok(())
+    }
+
+    /// With several links: blimp `i`'s own link must be up.
+    fn can_reach(&self, i: usize) -> Result<(), RpcError> {
+        if self.links.len() <= 1 {
+            return Ok(());
+        }
+        let label = self.blimps[i].label();
+        match self.link_of(i) {
+            None => Err(RpcError::with_data(
+                codes::LINK_DOWN,
+                format!(
+                    "no dongle serves {label}'s channel {}",
+                    self.blimps[i]
+                        .channel
+                        .map_or_else(|| "?".to_string(), |c| c.to_string())
+                ),
+                json!({ "blimp": label }),
+            )),
+            Some(k) if self.links[k].state != "up" => Err(RpcError::with_data(
+                codes::LINK_DOWN,
+                format!(
+                    "the dongle link {} of {label} is {}",
+                    self.links[k].name, self.links[k].state
+                ),
+                json!({ "blimp": label, "link": k }),
+            )),
+            Some(k) if !self.links[k].caps.transmit => Err(RpcError::new(
+                codes::UNSUPPORTED,
+                format!("the link {} of {label} cannot transmit", self.links[k].name),
+            )),
+            Some(_) => Ok(()),
+        }
     }
 
     fn on_request(
@@ -1172,7 +1377,7 @@ impl SwarmState {
                 self.clients.insert(client, n.clone());
                 Ok(Some(json!({ "client": n })))
             }
-            Command::Snapshot => Ok(Some(to_json(&self.snapshot(now))?)),
+            Command::Snapshot => Ok(Some(to_json(&self.snapshot_at(now))?)),
             Command::Series { blimp, since_ms } => {
                 let i = self.resolve(&blimp)?;
                 let pts: Vec<_> = self.blimps[i]
@@ -1216,10 +1421,12 @@ impl SwarmState {
                         .ok_or_else(|| RpcError::new(codes::INTERNAL_ERROR, "no free radio id"))?,
                 };
                 let name = name.unwrap_or_else(|| format!("blimp-{id:02}"));
-                let channel = self
-                    .links
-                    .iter()
-                    .find_map(|l| l.hello.map(|h| h.channel))
+                // The channel of the dongle that heard it (several dongles), else the first.
+                let channel = self.blimps[i]
+                    .heard_link
+                    .and_then(|k| self.links.get(k))
+                    .and_then(|l| l.hello.map(|h| h.channel))
+                    .or_else(|| self.links.iter().find_map(|l| l.hello.map(|h| h.channel)))
                     .unwrap_or(1);
                 let m = Member {
                     name: name.clone(),
@@ -1257,6 +1464,7 @@ impl SwarmState {
                 self.can_transmit()?;
                 self.refuse_if_latched()?;
                 let i = self.resolve(&blimp)?;
+                self.can_reach(i)?;
                 self.refuse_if_leased_by_other(i, client)?;
                 let g = self.new_group(Some(req), true, 1);
                 self.start_cmd(i, g, Body::SetMode(mode), Expect::Mode(mode), now, out);
@@ -1265,6 +1473,7 @@ impl SwarmState {
             Command::Stop { blimp } => {
                 self.can_transmit()?;
                 let i = self.resolve(&blimp)?;
+                self.can_reach(i)?;
                 if let Some(l) = self.blimps[i].lease.take() {
                     self.lease_ended(i, &l, "stopped", now, out);
                 }
@@ -1281,7 +1490,7 @@ impl SwarmState {
                     vec![self.resolve(&blimp)?]
                 };
                 if all {
-                    self.send_broadcast(Body::Land(LandScope::All), out);
+                    self.send_broadcast(Body::Land(LandScope::All), now, out);
                 }
                 if targets.is_empty() {
                     return Ok(Some(json!([])));
@@ -1306,6 +1515,7 @@ impl SwarmState {
                 self.can_transmit()?;
                 self.refuse_if_latched()?;
                 let i = self.resolve(&blimp)?;
+                self.can_reach(i)?;
                 self.refuse_if_leased_by_other(i, client)?;
                 let g = self.new_group(Some(req), true, 1);
                 self.start_cmd(i, g, Body::Service(sreq), Expect::Service, now, out);
@@ -1315,6 +1525,8 @@ impl SwarmState {
                 self.can_transmit()?;
                 self.refuse_if_latched()?;
                 let i = self.resolve(&blimp)?;
+                self.can_reach(i)?;
+                let caps = self.caps_of(i);
                 let holder = self.client_name(client);
                 if let Some(l) = &self.blimps[i].lease {
                     if l.client != client {
@@ -1357,7 +1569,7 @@ impl SwarmState {
                     recent: VecDeque::new(),
                     confirmed: false,
                     // A link that cannot confirm (the legacy transceiver) answers at once.
-                    take_req: self.caps.confirmations.then_some(req),
+                    take_req: caps.confirmations.then_some(req),
                     started: now,
                 });
                 out.push(Output::Link(Outbound::Pin(self.blimps[i].mac)));
@@ -1371,7 +1583,7 @@ impl SwarmState {
                     format!("{holder} takes {l} into Manual"),
                     out,
                 );
-                if !self.caps.leases {
+                if !caps.leases {
                     self.event(
                         now,
                         "warn",
@@ -1384,7 +1596,7 @@ impl SwarmState {
                         out,
                     );
                 }
-                if self.caps.confirmations {
+                if caps.confirmations {
                     return Ok(None);
                 }
                 let r = api::CommandResult {
@@ -1484,7 +1696,7 @@ impl SwarmState {
                 for b in &mut self.blimps {
                     b.estop = EstopMark::None;
                 }
-                self.send_broadcast(Body::EStop(EStopAction::Release), out);
+                self.send_broadcast(Body::EStop(EStopAction::Release), now, out);
                 self.event(
                     now,
                     "warn",
@@ -1511,9 +1723,36 @@ impl SwarmState {
             }
             Command::Params { blimps, plan } => {
                 let targets = self.resolve_many(&blimps)?;
+                let needs_read_back =
+                    matches!(plan, ParamPlan::Get { .. } | ParamPlan::RevertStored);
+                if needs_read_back
+                    && !targets.is_empty()
+                    && targets.iter().all(|&i| !self.caps_of(i).read_back)
+                {
+                    let what = if matches!(plan, ParamPlan::Get { .. }) {
+                        "read parameters back"
+                    } else {
+                        "revert parameters"
+                    };
+                    let names: Vec<String> = targets
+                        .iter()
+                        .filter_map(|&i| self.link_of(i))
+                        .map(|k| self.links[k].name.clone())
+                        .collect::<std::collections::BTreeSet<_>>()
+                        .into_iter()
+                        .collect();
+                    return Err(RpcError::with_data(
+                        codes::UNSUPPORTED,
+                        format!(
+                            "the link {} cannot {what} (no read-back): values pushed through it are sent unverified",
+                            names.join(", ")
+                        ),
+                        json!({ "capability": "read_back" }),
+                    ));
+                }
                 if !matches!(plan, ParamPlan::Get { .. }) {
                     self.can_transmit()?;
-                } else if !self.caps.transmit {
+                } else if !self.caps.transmit && !self.links.iter().any(|l| l.caps.transmit) {
                     return Err(RpcError::new(
                         codes::UNSUPPORTED,
                         "this link cannot transmit (replay)",
@@ -1607,7 +1846,12 @@ impl SwarmState {
             );
         }
         let seq = self.send_new(i, body.clone(), now, out);
-        let delay = self.timing.retry_ms.max(1);
+        // Rate changes are not urgent: retried slowly, so that on a crowded channel their
+        // retries do not add to the load they are meant to relieve.
+        let delay = match expect {
+            Expect::Acked => self.timing.retry_ms.max(1) * 4,
+            _ => self.timing.retry_ms.max(1),
+        };
         self.blimps[i].cmds.push(PendingCmd {
             group,
             body,
@@ -1619,6 +1863,19 @@ impl SwarmState {
             deadline: now + self.timing.command_deadline_ms,
             expect,
         });
+        // A link that cannot confirm (the legacy transceiver): sent once, answered at once,
+        // never retried (a retry would repeat the original's canned sequences).
+        if !self.caps_of(i).confirmations {
+            let k = self.blimps[i].cmds.len() - 1;
+            self.finish_cmd(
+                i,
+                k,
+                false,
+                Some("sent; this link cannot confirm".into()),
+                now,
+                out,
+            );
+        }
     }
 
     fn finish_cmd(
@@ -1638,7 +1895,7 @@ impl SwarmState {
             elapsed_ms: now.saturating_sub(c.started),
             detail,
         };
-        if !confirmed {
+        if !confirmed && self.caps_of(i).confirmations {
             let l = self.blimps[i].label();
             self.event(
                 now,
@@ -1741,7 +1998,7 @@ impl SwarmState {
         self.estop_latched = true;
         let burst = self.timing.estop_burst.max(1);
         for _ in 0..burst {
-            self.send_broadcast(Body::EStop(EStopAction::Latch), out);
+            self.send_broadcast(Body::EStop(EStopAction::Latch), now, out);
         }
         for i in 0..self.blimps.len() {
             if let Some(l) = self.blimps[i].lease.take() {
@@ -1903,9 +2160,49 @@ impl SwarmState {
                 reading,
             });
             self.progress(i, op, "set", out);
+            if !self.caps_of(i).read_back {
+                self.unverified_job(i, now, out);
+                return;
+            }
             self.advance_job(i, now, out);
             return;
         }
+    }
+
+    /// A parameter job on a link that cannot read values back (the legacy transceiver):
+    /// reading and reverting are refused with the reason; values are sent once, and the
+    /// result says they were not verified.
+    fn unverified_job(&mut self, i: usize, now: Millis, out: &mut Vec<Output>) {
+        let link = self.link_of(i).and_then(|k| self.links.get(k)).map_or_else(
+            || "this link".to_string(),
+            |l| format!("the link {}", l.name),
+        );
+        let Some(job) = self.blimps[i].job.as_mut() else {
+            return;
+        };
+        let steps: Vec<Step> = job.steps.drain(..).collect();
+        job.attempts = 1;
+        if steps.iter().any(|s| matches!(s, Step::Revert)) {
+            let why = format!("{link} cannot revert parameters (no read-back, no stored bank)");
+            self.end_job(i, api::Outcome::Failed, "revert", Some(why), now, out);
+            return;
+        }
+        let reading = self.blimps[i].job.as_ref().is_some_and(|j| j.reading);
+        if reading {
+            let why = format!("{link} cannot read parameters back (no read-back)");
+            self.end_job(i, api::Outcome::Failed, "verify", Some(why), now, out);
+            return;
+        }
+        for st in steps {
+            let body = match st {
+                Step::Set(id, value) => Body::ParamSet { id, value },
+                Step::Commit => Body::ParamCommit,
+                _ => continue,
+            };
+            self.send_new(i, body, now, out);
+        }
+        let why = format!("sent; {link} cannot read values back, so they are not verified");
+        self.end_job(i, api::Outcome::Applied, "sent", Some(why), now, out);
     }
 
     fn progress(&mut self, i: usize, op: u64, stage: &str, out: &mut Vec<Output>) {
@@ -2417,12 +2714,222 @@ impl SwarmState {
         if self.estop.is_some() {
             self.estop_progress(now, out);
         }
+        if now >= self.next_plan_at {
+            self.next_plan_at = now + self.planner.cfg.period_ms.max(1);
+            self.plan_airtime(now, out);
+        }
+    }
+
+    // ---- airtime -----------------------------------------------------------------------
+
+    /// The telemetry rate blimp `i` sends when not throttled: its `telem_hz` parameter when
+    /// the station read or set it, else the table default; capped by its link; 0 offline.
+    fn nominal_hz(&self, i: usize, caps: &Capabilities) -> f32 {
+        if !self.blimps[i].online {
+            return 0.0;
+        }
+        let def = mochi_params::ids::TELEM_HZ;
+        let v = match self.blimps[i].active.get(&def.id()) {
+            Some(Value::I32(v)) => *v as f32,
+            _ => match mochi_params::def(def.id()).map(|d| d.default) {
+                Some(Value::I32(v)) => v as f32,
+                _ => 10.0,
+            },
+        };
+        caps.max_telemetry_hz.map_or(v, |m| v.min(m)).max(0.0)
+    }
+
+    /// Measure every channel, plan it, and tell the blimps whose rate changes.
+    fn plan_airtime(&mut self, now: Millis, out: &mut Vec<Output>) {
+        let bcast = self.bcast_meter.rate(now);
+        let mut chans: BTreeMap<u8, (ChannelLoad, Vec<usize>, f32)> = BTreeMap::new();
+        for l in &self.links {
+            if let Some(h) = l.hello {
+                chans.entry(h.channel).or_insert_with(|| {
+                    let load = ChannelLoad {
+                        channel: h.channel,
+                        blimps: Vec::new(),
+                        shared_fps: bcast,
+                    };
+                    (load, Vec::new(), bcast)
+                });
+            }
+        }
+        for i in 0..self.blimps.len() {
+            let Some(ch) = self.channel_of(i) else {
+                continue;
+            };
+            let caps = self.caps_of(i);
+            let nominal = self.nominal_hz(i, &caps);
+            let b = &self.blimps[i];
+            let rx = b.rx_meter.rate(now);
+            let tx = b.tx_meter.rate(now);
+            let telem = b.telem_meter.rate(now);
+            let e = chans.entry(ch).or_insert_with(|| {
+                let load = ChannelLoad {
+                    channel: ch,
+                    blimps: Vec::new(),
+                    shared_fps: 0.0,
+                };
+                (load, Vec::new(), 0.0)
+            });
+            e.0.blimps.push(BlimpLoad {
+                nominal_hz: nominal,
+                manual: b.lease.is_some(),
+                other_fps: (rx - telem).max(0.0) + tx,
+            });
+            e.1.push(i);
+            e.2 += rx + tx;
+        }
+        let loads: Vec<ChannelLoad> = chans.values().map(|(l, _, _)| l.clone()).collect();
+        let plans = self.planner.plan(&loads);
+        let cap = self.planner.cfg.capacity_fps.max(1.0);
+        let mut views = Vec::with_capacity(plans.len());
+        for (plan, (load, idx, used)) in plans.into_iter().zip(chans.into_values()) {
+            let link = self
+                .links
+                .iter()
+                .position(|l| l.hello.is_some_and(|h| h.channel == plan.channel))
+                .or_else(|| idx.first().and_then(|&i| self.link_of(i)));
+            let was = self
+                .plans
+                .iter()
+                .find(|v| v.plan.channel == plan.channel)
+                .map(|v| v.plan);
+            if plan.throttled
+                && was.is_none_or(|w| !w.throttled || w.telemetry_hz != plan.telemetry_hz)
+            {
+                let lvl = if plan.over_budget { "warn" } else { "info" };
+                self.event(
+                    now,
+                    lvl,
+                    None,
+                    "airtime_throttle",
+                    format!(
+                        "channel {}: airtime demand {:.0} % of {cap:.0} frames/s: telemetry lowered to {} Hz{}",
+                        plan.channel,
+                        100.0 * plan.demand_fps / cap,
+                        plan.telemetry_hz,
+                        if plan.over_budget {
+                            " (the floor; still over budget)"
+                        } else {
+                            ""
+                        }
+                    ),
+                    out,
+                );
+            } else if !plan.throttled && was.is_some_and(|w| w.throttled) {
+                self.event(
+                    now,
+                    "info",
+                    None,
+                    "airtime_restore",
+                    format!(
+                        "channel {}: airtime demand {:.0} %: telemetry back to full rate",
+                        plan.channel,
+                        100.0 * plan.demand_fps / cap
+                    ),
+                    out,
+                );
+            }
+            let steerable = link.and_then(|k| self.links.get(k)).is_some_and(|l| {
+                l.caps.transmit && l.caps.telemetry_slots.is_none() && l.state == "up"
+            });
+            if steerable && !idx.is_empty() {
+                // Tell a few blimps per period, round-robin: a burst of unicasts to more
+                // blimps than the dongle has peer slots would fall back to broadcast.
+                let slots = link
+                    .and_then(|k| self.links.get(k))
+                    .and_then(|l| l.hello.map(|h| usize::from(h.peer_slots)))
+                    .unwrap_or(19);
+                let mut budget = slots.saturating_sub(4).max(1);
+                let n = idx.len();
+                let start = self.steer_rot % n;
+                for j in 0..n {
+                    if budget == 0 {
+                        break;
+                    }
+                    let k = (start + j) % n;
+                    if self.steer_telemetry(idx[k], &plan, &load.blimps[k], now, out) {
+                        budget -= 1;
+                    }
+                }
+            }
+            views.push(AirPlanView {
+                plan,
+                link,
+                blimps: idx.len() as u32,
+                used_fps: used + load.shared_fps,
+            });
+        }
+        self.plans = views;
+        self.steer_rot = self.steer_rot.wrapping_add(7);
+    }
+
+    /// Command blimp `i`'s telemetry rate when the plan changes it (and again when the blimp
+    /// plainly did not follow: a reboot or a parameter change resets its rate).
+    fn steer_telemetry(
+        &mut self,
+        i: usize,
+        plan: &ChannelPlan,
+        load: &BlimpLoad,
+        now: Millis,
+        out: &mut Vec<Output>,
+    ) -> bool {
+        let b = &self.blimps[i];
+        if !b.online || b.hb.is_none() {
+            return false;
+        }
+        let nominal = load.nominal_hz.round().clamp(0.0, 255.0) as u8;
+        let want = plan.rate_for(load).round().clamp(0.0, 255.0) as u8;
+        let target = (plan.throttled && want < nominal).then_some(want);
+        let send = match (target, b.telem_cmd) {
+            (Some(w), Some(c)) if c == w => {
+                // Following? Measured well above the plan long after the command: resend.
+                now.saturating_sub(b.telem_cmd_at) > 4000
+                    && b.telem_meter.rate(now) > f32::from(w) + 2.0
+            }
+            (Some(_), _) => true,
+            (None, Some(_)) => true,
+            (None, None) => false,
+        };
+        if !send {
+            return false;
+        }
+        let hz = target.unwrap_or(nominal);
+        self.blimps[i].telem_cmd = target;
+        self.blimps[i].telem_cmd_at = now;
+        let g = self.new_group(None, true, 1);
+        self.start_cmd(i, g, Body::TelemetryRate { hz }, Expect::Acked, now, out);
+        true
+    }
+
+    /// The airtime budget per channel, as last planned.
+    pub fn airtime(&self) -> Vec<api::ChannelAirtime> {
+        let cap = self.planner.cfg.capacity_fps;
+        self.plans
+            .iter()
+            .map(|v| api::ChannelAirtime {
+                channel: v.plan.channel,
+                link: v.link,
+                blimps: v.blimps,
+                capacity_fps: cap,
+                used_fps: v.used_fps,
+                share: if cap > 0.0 { v.used_fps / cap } else { 0.0 },
+                telemetry_hz: v.plan.telemetry_hz,
+                throttled: v.plan.throttled,
+            })
+            .collect()
     }
 
     // ---- views -------------------------------------------------------------------------
 
-    /// The swarm as the API shows it.
+    /// The swarm as the API shows it (`now`: the caller's clock, as for [`Self::handle`]).
     pub fn snapshot(&self, now: Millis) -> api::SwarmSnapshot {
+        self.snapshot_at(self.replay_now(now))
+    }
+
+    fn snapshot_at(&self, now: Millis) -> api::SwarmSnapshot {
         let mut blimps = Vec::with_capacity(self.blimps.len());
         for b in &self.blimps {
             blimps.push(self.blimp_view(b, now));
@@ -2443,7 +2950,7 @@ impl SwarmState {
                         format!("{}.{}.{}", h.fw_version.0, h.fw_version.1, h.fw_version.2)
                     }),
                     connects: l.connects,
-                    capabilities: self.caps,
+                    capabilities: l.caps,
                 })
                 .collect(),
             blimps,
@@ -2456,6 +2963,12 @@ impl SwarmState {
                 dongle_queue: self.links.iter().map(|l| l.queue_drops).sum(),
             },
             estop_latched: self.estop_latched,
+            airtime: self.airtime(),
+            replay: self.replay.as_ref().map(|r| api::ReplayStatus {
+                position_ms: now,
+                ..r.status.clone()
+            }),
+            ..Default::default()
         }
     }
 
@@ -2467,13 +2980,17 @@ impl SwarmState {
             name: b.name.clone(),
             id: b.id,
             channel: b.channel,
+            link_index: self.index.get(&b.mac).and_then(|&i| self.link_of(i)),
             known: b.name.is_some(),
             online: b.online,
             mode: b.hb.map(|h| mode_name(h.mode).into()),
             state: b.hb.map(|h| state_name(h.state).into()),
             proto: b.proto_major.map(u16::from),
             proto_mismatch: b.proto_major.is_some_and(|p| p != PROTO_MAJOR),
-            battery_v: b.hb.map(|h| f32::from(h.battery_mv) / 1000.0),
+            battery_v: b
+                .hb
+                .map(|h| f32::from(h.battery_mv) / 1000.0)
+                .or(b.battery_v),
             telemetry: b.telemetry.map(|(t, at)| api::TelemetryView {
                 t_ms: t.t_ms,
                 rx_ms: at,
@@ -2562,6 +3079,79 @@ impl SwarmState {
             .filter(|b| b.lease.as_ref().is_some_and(|l| l.client == client))
             .map(|b| b.mac)
             .collect()
+    }
+}
+
+// ---- replay (helper "replay"): the recording's clock, and the reset of a seek ---------------
+
+/// The clock of a replay: its last status, when it came, and the latest time handed out.
+#[derive(Debug, Clone)]
+struct ReplayClock {
+    status: api::ReplayStatus,
+    /// The caller's time when `status` came.
+    at: Millis,
+    /// Time never goes back between two resets.
+    floor: Millis,
+}
+
+impl SwarmState {
+    /// Takes a replay driver's clock and resets into account; returns the time this input
+    /// runs at: the caller's `now` on a live link, the recording's time (ms since its start)
+    /// on a replay.
+    fn replay_input(&mut self, input: &Input, now: Millis) -> Millis {
+        if let Input::Link(ev) | Input::LinkAt(_, ev) = input {
+            match ev {
+                Inbound::Replay(status) => {
+                    let floor = self.replay.as_ref().map_or(0, |r| r.floor);
+                    self.replay = Some(ReplayClock {
+                        status: status.clone(),
+                        at: now,
+                        floor,
+                    });
+                }
+                Inbound::Reset => self.replay_reset(),
+                _ => {}
+            }
+        }
+        let v = self.replay_now(now);
+        if let Some(r) = self.replay.as_mut() {
+            r.floor = v;
+        }
+        v
+    }
+
+    /// The replay's time at the caller's `now` (the caller's `now` on a live link).
+    fn replay_now(&self, now: Millis) -> Millis {
+        let Some(r) = &self.replay else { return now };
+        let s = &r.status;
+        if s.paused || s.ended {
+            // Exactly where the driver stands (it may be a few ms behind our estimate).
+            return s.position_ms;
+        }
+        let run = now.saturating_sub(r.at) as f64 * f64::from(s.speed);
+        let v = s.position_ms.saturating_add(run as u64);
+        v.min(s.duration_ms.max(s.position_ms)).max(r.floor)
+    }
+
+    /// A seek: forget what the frames told (telemetry, series, heartbeats, link health,
+    /// events, counters); keep the roster and the links. Blimps outside the roster go until
+    /// they are heard again.
+    fn replay_reset(&mut self) {
+        let roster = self.roster.clone();
+        self.blimps.clear();
+        self.index.clear();
+        for m in roster.members.iter() {
+            self.insert_blimp(m.mac, Some(m));
+        }
+        self.events.clear();
+        self.auth_failed = 0;
+        self.bad_frames = 0;
+        if let Some(r) = self.replay.as_mut() {
+            // Until the driver's next status: time stands at 0.
+            r.status.position_ms = 0;
+            r.status.paused = true;
+            r.floor = 0;
+        }
     }
 }
 

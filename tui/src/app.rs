@@ -219,7 +219,8 @@ pub struct PushJob {
     pub error: Option<String>,
 }
 
-/// The replay controls as this console last asked them.
+/// The replay controls as this console last asked them (what `p` and `[ ]` start from when
+/// the station reports no replay status).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ReplayControl {
     /// Paused.
@@ -237,8 +238,60 @@ impl Default for ReplayControl {
     }
 }
 
-/// Replay speeds `[`/`]` step through.
-pub const SPEEDS: &[f32] = &[0.1, 0.25, 0.5, 1.0, 2.0, 4.0, 8.0, 16.0];
+/// Replay speeds `[`/`]` step through (the station takes 0.1…64).
+pub const SPEEDS: &[f32] = &[0.1, 0.25, 0.5, 1.0, 2.0, 4.0, 8.0, 16.0, 32.0, 64.0];
+
+/// How far `{`/`}` seek, ms.
+pub const SEEK_STEP_MS: u64 = 10_000;
+
+/// The speed `d` steps faster (`d > 0`) or slower than `speed` in [`SPEEDS`]; a speed
+/// between two steps moves to the neighbouring step in that direction.
+pub fn next_speed(speed: f32, d: i8) -> f32 {
+    let last = SPEEDS.len() - 1;
+    let i = if d > 0 {
+        // The last step not faster than `speed`, then up.
+        SPEEDS.iter().rposition(|s| *s <= speed + 1e-4).unwrap_or(0)
+    } else {
+        // The first step not slower than `speed`, then down.
+        SPEEDS
+            .iter()
+            .position(|s| *s >= speed - 1e-4)
+            .unwrap_or(last)
+    };
+    let j = (i as isize + isize::from(d)).clamp(0, last as isize) as usize;
+    SPEEDS[j]
+}
+
+/// What a link cannot do that an operator would expect (for a link that can transmit; a
+/// replay's limits are shown by its timeline bar). Short phrases, most important first.
+pub fn link_limits(c: &Capabilities) -> Vec<String> {
+    let mut v = Vec::new();
+    if !c.transmit {
+        return v;
+    }
+    if !c.leases {
+        v.push("no lease".to_string());
+    }
+    if !c.confirmations {
+        v.push("no confirmations".to_string());
+    }
+    let slots = match c.telemetry_slots {
+        Some(1) => Some("one telemetry slot".to_string()),
+        Some(n) => Some(format!("{n} telemetry slots")),
+        None => None,
+    };
+    let hz = c.max_telemetry_hz.map(|h| format!("≤ {h:.0} Hz"));
+    match (slots, hz) {
+        (Some(s), Some(h)) => v.push(format!("{s} {h}")),
+        (Some(s), None) => v.push(s),
+        (None, Some(h)) => v.push(format!("telemetry {h}")),
+        (None, None) => {}
+    }
+    if !c.read_back {
+        v.push("no parameter read-back".to_string());
+    }
+    v
+}
 
 /// The whole console: state, view, manual session.
 #[derive(Debug, Clone)]
@@ -369,11 +422,46 @@ impl App {
             || self.snapshot.links.iter().any(|l| l.capabilities.transmit)
     }
 
-    /// The station serves a replay.
+    /// The station serves a replay (it reports a replay clock, or its only links are ones
+    /// that can seek and cannot transmit).
     pub fn is_replay(&self) -> bool {
-        !self.snapshot.links.is_empty()
-            && self.snapshot.links.iter().all(|l| !l.capabilities.transmit)
-            && self.snapshot.links.iter().any(|l| l.capabilities.seek)
+        self.snapshot.replay.is_some()
+            || (!self.snapshot.links.is_empty()
+                && self.snapshot.links.iter().all(|l| !l.capabilities.transmit)
+                && self.snapshot.links.iter().any(|l| l.capabilities.seek))
+    }
+
+    /// The replay's clock, when the station reports one.
+    pub fn replay_status(&self) -> Option<&ReplayStatus> {
+        self.snapshot.replay.as_ref()
+    }
+
+    /// The capabilities of the link `b` is reached through: its own link, or the only link.
+    pub fn caps_of(&self, b: &BlimpView) -> Option<Capabilities> {
+        let links = &self.snapshot.links;
+        match b.link_index {
+            Some(i) => links.get(i).map(|l| l.capabilities),
+            None if links.len() == 1 => Some(links[0].capabilities),
+            None => None,
+        }
+    }
+
+    /// What `b`'s link cannot do ([`link_limits`]); empty when it can do everything or the
+    /// link is unknown.
+    pub fn limits_of(&self, b: &BlimpView) -> Vec<String> {
+        self.caps_of(b).map(|c| link_limits(&c)).unwrap_or_default()
+    }
+
+    /// `b`'s link confirms what it sends (a link the console does not know is assumed to; a
+    /// replay sends nothing, so this is about live links that transmit without confirming).
+    pub fn confirms(&self, b: &BlimpView) -> bool {
+        self.caps_of(b)
+            .is_none_or(|c| !c.transmit || c.confirmations)
+    }
+
+    /// `b`'s parameter values can be read back: its link can transmit and read back.
+    pub fn can_read_params(&self, b: &BlimpView) -> bool {
+        self.caps_of(b).is_none_or(|c| c.transmit && c.read_back)
     }
 
     fn set_status(&mut self, level: Level, text: impl Into<String>) {
@@ -522,6 +610,9 @@ impl App {
                 Vec::new()
             }
             Action::ParamEdit => {
+                if !self.can_transmit() {
+                    return self.unavailable("editing a parameter");
+                }
                 if let Some(row) = self.param_rows().get(self.param_cursor) {
                     let buffer = row.shown().map(value_text).unwrap_or_default();
                     self.modal = Some(Modal::EditParam {
@@ -569,33 +660,52 @@ impl App {
                     self.set_status(Level::Warn, "p pauses a replay; this is a live link");
                     return Vec::new();
                 }
-                self.replay.paused = !self.replay.paused;
-                vec![Request::ReplayPause {
-                    paused: self.replay.paused,
-                }]
+                let paused = !self
+                    .replay_status()
+                    .map(|r| r.paused)
+                    .unwrap_or(self.replay.paused);
+                self.replay.paused = paused;
+                if let Some(r) = self.snapshot.replay.as_mut() {
+                    r.paused = paused;
+                }
+                vec![Request::ReplayPause { paused }]
             }
             Action::ReplaySpeed(d) => {
                 if !self.is_replay() {
+                    self.set_status(
+                        Level::Warn,
+                        "[ ] change a replay's speed; this is a live link",
+                    );
                     return Vec::new();
                 }
-                let i = SPEEDS
-                    .iter()
-                    .position(|s| *s >= self.replay.speed)
-                    .unwrap_or(3);
-                let j = (i as isize + isize::from(d)).clamp(0, SPEEDS.len() as isize - 1) as usize;
-                self.replay.speed = SPEEDS[j];
-                vec![Request::ReplaySpeed {
-                    speed: self.replay.speed,
-                }]
+                let now = self
+                    .replay_status()
+                    .map(|r| r.speed)
+                    .unwrap_or(self.replay.speed);
+                let speed = next_speed(now, d);
+                self.replay.speed = speed;
+                if let Some(r) = self.snapshot.replay.as_mut() {
+                    r.speed = speed;
+                }
+                vec![Request::ReplaySpeed { speed }]
             }
             Action::ReplaySeek(d) => {
                 if !self.is_replay() {
+                    self.set_status(Level::Warn, "{ } seek in a replay; this is a live link");
                     return Vec::new();
                 }
-                let t = self.snapshot.t_ms as i64 + i64::from(d) * 10_000;
-                vec![Request::ReplaySeek {
-                    t_ms: t.max(0) as u64,
-                }]
+                // Relative to where the replay stands, within the recording.
+                let (pos, end) = match self.replay_status() {
+                    Some(r) => (r.position_ms, Some(r.duration_ms)),
+                    None => (self.snapshot.t_ms, None),
+                };
+                let t = if d < 0 {
+                    pos.saturating_sub(SEEK_STEP_MS * u64::from(d.unsigned_abs()))
+                } else {
+                    let t = pos.saturating_add(SEEK_STEP_MS * d as u64);
+                    end.map_or(t, |e| t.min(e))
+                };
+                vec![Request::ReplaySeek { t_ms: t }]
             }
         }
     }
@@ -825,7 +935,10 @@ impl App {
         if self.param_info.is_empty() {
             out.push(Request::ParamList);
         }
+        // A link without read-back (the original transceiver, a replay) has no values to show:
+        // the pane says so instead of asking.
         if let Some(b) = self.selected_blimp()
+            && self.can_read_params(b)
             && self.params.as_ref().is_none_or(|(m, _)| *m != b.mac)
         {
             out.push(Request::ParamGet {
@@ -1097,6 +1210,12 @@ impl App {
                                 r.elapsed_ms
                             ),
                         );
+                    } else if let Some(d) = r.detail.filter(|_| !self.confirms_mac(&blimp)) {
+                        // A link without leases or confirmations (the original transceiver).
+                        self.set_status(
+                            Level::Warn,
+                            format!("{label} in Manual: {d}; it has no lease"),
+                        );
                     } else {
                         self.set_status(
                             Level::Info,
@@ -1134,12 +1253,14 @@ impl App {
             (Request::ManualInput(_), Ok(_)) => Vec::new(),
             (Request::Release { blimp, mode } | Request::SetMode { blimp, mode }, r) => {
                 let label = self.label_of(&blimp);
-                self.command_status(&label, &format!("mode {mode}"), r);
+                let sure = self.confirms_mac(&blimp);
+                self.command_status(&label, &format!("mode {mode}"), sure, r);
                 Vec::new()
             }
             (Request::Stop { blimp }, r) => {
                 let label = self.label_of(&blimp);
-                self.command_status(&label, "stop", r);
+                let sure = self.confirms_mac(&blimp);
+                self.command_status(&label, "stop", sure, r);
                 Vec::new()
             }
             (Request::LandAll, Ok(v)) => {
@@ -1247,6 +1368,20 @@ impl App {
                 Request::ReplayPause { .. }
                 | Request::ReplaySpeed { .. }
                 | Request::ReplaySeek { .. },
+                Ok(v),
+            ) => {
+                // The answer is the replay's status: show it at once, before the next snapshot.
+                if let Ok(r) = serde_json::from_value::<ReplayStatus>(v) {
+                    self.replay.paused = r.paused;
+                    self.replay.speed = r.speed;
+                    self.snapshot.replay = Some(r);
+                }
+                Vec::new()
+            }
+            (
+                Request::ReplayPause { .. }
+                | Request::ReplaySpeed { .. }
+                | Request::ReplaySeek { .. },
                 Err(e),
             ) => {
                 let text = if e.code == Some(codes::METHOD_NOT_FOUND) {
@@ -1267,7 +1402,6 @@ impl App {
                 self.set_status(Level::Warn, text);
                 Vec::new()
             }
-            (_, Ok(_)) => Vec::new(),
         }
     }
 
@@ -1298,11 +1432,32 @@ impl App {
         }
     }
 
-    fn command_status(&mut self, label: &str, what: &str, r: Result<Value, CallError>) {
+    /// The blimp with this MAC is on a link that confirms (or is unknown).
+    fn confirms_mac(&self, mac: &str) -> bool {
+        self.snapshot
+            .blimps
+            .iter()
+            .find(|b| b.mac == mac)
+            .is_none_or(|b| self.confirms(b))
+    }
+
+    fn command_status(
+        &mut self,
+        label: &str,
+        what: &str,
+        confirmable: bool,
+        r: Result<Value, CallError>,
+    ) {
         match r {
             Ok(v) => {
                 let c: CommandResult = serde_json::from_value(v).unwrap_or_default();
-                if c.confirmed {
+                if !c.confirmed && !confirmable {
+                    // Nothing more can be known: say it was sent, not that it failed.
+                    self.set_status(
+                        Level::Info,
+                        format!("{label}: {what} sent; this link cannot confirm"),
+                    );
+                } else if c.confirmed {
                     self.set_status(
                         Level::Ok,
                         format!(

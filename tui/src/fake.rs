@@ -66,6 +66,7 @@ pub fn fake_blimp(i: usize, t_ms: u64) -> BlimpView {
         name: Some(format!("blimp-{:02}", i + 1)),
         id: Some((i + 1) as u8),
         channel: Some(1),
+        link_index: Some(0),
         known: true,
         online,
         mode: Some(modes[k].into()),
@@ -160,6 +161,7 @@ pub fn fake_snapshot(n: usize, t_ms: u64) -> SwarmSnapshot {
                 commit: true,
                 seek: false,
                 authenticated: true,
+                ..Default::default()
             },
         }],
         blimps: (0..n).map(|i| fake_blimp(i, t_ms)).collect(),
@@ -172,10 +174,69 @@ pub fn fake_snapshot(n: usize, t_ms: u64) -> SwarmSnapshot {
             dongle_queue: 3,
         },
         estop_latched: false,
+        airtime: vec![fake_airtime(1, n)],
+        recording: Some(fake_recording(t_ms)),
+        ..Default::default()
     }
 }
 
-/// The same snapshot as seen through a replay link (cannot transmit, can seek).
+/// The station's recording of the fake run at `t_ms`: 48 kB/s since the start.
+pub fn fake_recording(t_ms: u64) -> RecordingStatus {
+    RecordingStatus {
+        path: "/home/lab/.local/state/mochi/recordings/mochi-20260101-120000.mcap".into(),
+        bytes: 48 * t_ms,
+        messages: t_ms / 4,
+        state: "recording".into(),
+        error: None,
+        dropped: 0,
+    }
+}
+
+/// The airtime of channel `channel` carrying `blimps` fake blimps: 40 frames/s per blimp
+/// against 600 frames/s; above the budget the planned telemetry rate drops (throttled).
+pub fn fake_airtime(channel: u8, blimps: usize) -> ChannelAirtime {
+    let capacity = 600.0f32;
+    let wanted = 40.0 * blimps as f32;
+    let throttled = wanted > 0.8 * capacity;
+    let telemetry_hz = if throttled {
+        (0.8 * capacity / blimps.max(1) as f32 / 4.0)
+            .floor()
+            .max(1.0)
+    } else {
+        10.0
+    };
+    let used = wanted.min(capacity * 0.95);
+    ChannelAirtime {
+        channel,
+        link: Some(0),
+        blimps: blimps as u32,
+        capacity_fps: capacity,
+        used_fps: used,
+        share: used / capacity,
+        telemetry_hz,
+        throttled,
+    }
+}
+
+/// Length of the fake recording, ms (5 minutes).
+pub const FAKE_RECORDING_MS: u64 = 300_000;
+
+/// The replay clock of the fake recording standing at `position_ms`.
+pub fn fake_replay_status(position_ms: u64, speed: f32, paused: bool) -> ReplayStatus {
+    ReplayStatus {
+        file: "/home/lab/mochi/recordings/flight-2026-01-01.mcap".into(),
+        duration_ms: FAKE_RECORDING_MS,
+        position_ms: position_ms.min(FAKE_RECORDING_MS),
+        start_unix_ms: FAKE_WALL0_MS,
+        speed,
+        paused,
+        indexed: true,
+        ended: position_ms >= FAKE_RECORDING_MS,
+    }
+}
+
+/// The same snapshot as seen through a replay link (cannot transmit, can seek), playing at
+/// 1× and standing at `t_ms` of the recording.
 pub fn fake_replay_snapshot(n: usize, t_ms: u64) -> SwarmSnapshot {
     let mut s = fake_snapshot(n, t_ms);
     for l in &mut s.links {
@@ -189,6 +250,63 @@ pub fn fake_replay_snapshot(n: usize, t_ms: u64) -> SwarmSnapshot {
     for b in &mut s.blimps {
         b.lease = None;
     }
+    s.recording = None;
+    s.replay = Some(fake_replay_status(t_ms, 1.0, false));
+    s
+}
+
+/// What an original MochiSwarm transceiver can do (as mochi-legacy declares it).
+pub fn legacy_capabilities() -> Capabilities {
+    Capabilities {
+        transmit: true,
+        max_telemetry_hz: Some(3.0),
+        telemetry_slots: Some(1),
+        ..Default::default()
+    }
+}
+
+/// `n` fake blimps of which the last `legacy` are reached through an original MochiSwarm
+/// transceiver (link 1: no lease, no confirmations, no read-back, one telemetry slot at
+/// ≤ 3 Hz): they report no hashes, hold no lease, and only the focus blimp has fresh
+/// telemetry.
+pub fn fake_mixed_snapshot(n: usize, legacy: usize, t_ms: u64) -> SwarmSnapshot {
+    let mut s = fake_snapshot(n, t_ms);
+    s.links.push(LinkStatus {
+        name: "legacy:/dev/ttyUSB0 (one telemetry slot, ≤ 3 Hz)".into(),
+        state: "up".into(),
+        dongle_mac: Some("34:85:18:00:00:99".into()),
+        channel: Some(1),
+        connects: 1,
+        capabilities: legacy_capabilities(),
+        ..Default::default()
+    });
+    let first = n.saturating_sub(legacy);
+    for (i, b) in s.blimps.iter_mut().enumerate().skip(first) {
+        b.link_index = Some(1);
+        b.name = Some(format!("orig-{:02}", i - first + 1));
+        b.proto = None;
+        b.state = None;
+        b.params = ParamState::default();
+        b.lease = None;
+        b.camera = None;
+        b.link.rssi = None;
+        b.link.tx_loss = 0.0;
+        if i != first {
+            // One telemetry slot: the others are heard rarely.
+            b.link.age_ms = Some(2_400 + 300 * (i - first) as u64);
+        }
+    }
+    s
+}
+
+/// Only original MochiSwarm blimps, on one legacy link (`mochi station --legacy`).
+pub fn fake_legacy_snapshot(n: usize, t_ms: u64) -> SwarmSnapshot {
+    let mut s = fake_mixed_snapshot(n, n, t_ms);
+    s.links.remove(0);
+    for b in &mut s.blimps {
+        b.link_index = Some(0);
+    }
+    s.airtime.clear();
     s
 }
 

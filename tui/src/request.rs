@@ -4,17 +4,6 @@
 use mochi_api::methods::{self, name};
 use serde_json::{Value, json};
 
-/// Proposed replay-control methods (not in `mochi_api::methods` yet): the console sends them
-/// and shows "not offered by this station" when the station answers method-not-found.
-pub mod replay_method {
-    /// `replay.pause {paused}`.
-    pub const PAUSE: &str = "replay.pause";
-    /// `replay.speed {speed}`.
-    pub const SPEED: &str = "replay.speed";
-    /// `replay.seek {t_ms}`.
-    pub const SEEK: &str = "replay.seek";
-}
-
 /// One request to the station.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Request {
@@ -87,19 +76,19 @@ pub enum Request {
         /// Only newer events.
         since_ms: u64,
     },
-    /// `replay.pause {paused}` (proposed).
+    /// `replay.pause {paused}` → the replay's status.
     ReplayPause {
         /// Pause (true) or resume.
         paused: bool,
     },
-    /// `replay.speed {speed}` (proposed).
+    /// `replay.speed {speed}` (0.1…64) → the replay's status.
     ReplaySpeed {
         /// Speed factor.
         speed: f32,
     },
-    /// `replay.seek {t_ms}` (proposed).
+    /// `replay.seek {t_ms}` → the replay's status once it stands there.
     ReplaySeek {
-        /// Target time, ms.
+        /// Target, ms from the start of the recording.
         t_ms: u64,
     },
 }
@@ -122,9 +111,9 @@ impl Request {
             Request::ParamPush { .. } => name::PARAM_PUSH,
             Request::Series { .. } => name::SERIES,
             Request::Events { .. } => name::EVENTS,
-            Request::ReplayPause { .. } => replay_method::PAUSE,
-            Request::ReplaySpeed { .. } => replay_method::SPEED,
-            Request::ReplaySeek { .. } => replay_method::SEEK,
+            Request::ReplayPause { .. } => name::REPLAY_PAUSE,
+            Request::ReplaySpeed { .. } => name::REPLAY_SPEED,
+            Request::ReplaySeek { .. } => name::REPLAY_SEEK,
         }
     }
 

@@ -53,6 +53,20 @@ pub struct ConsoleOptions {
     pub gamepad: bool,
 }
 
+impl ConsoleOptions {
+    /// Options for a console on the station at `socket`, holding leases as `client_name`, no
+    /// gamepad. The console needs nothing else to show a replay: it recognises one from the
+    /// station's snapshots (`SwarmSnapshot.replay`, and links that cannot transmit), shows the
+    /// timeline bar, and greys out everything that would transmit.
+    pub fn new(socket: impl Into<PathBuf>, client_name: impl Into<String>) -> Self {
+        ConsoleOptions {
+            socket: socket.into(),
+            client_name: client_name.into(),
+            gamepad: false,
+        }
+    }
+}
+
 /// What a loop run did.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct LoopStats {

@@ -5,10 +5,11 @@ use mochi_api::types::*;
 use ratatui::Frame;
 use ratatui::layout::{Constraint, Layout, Rect};
 use ratatui::style::{Color, Modifier, Style};
-use ratatui::symbols::Marker;
+use ratatui::symbols::{self, Marker};
 use ratatui::text::{Line, Span};
 use ratatui::widgets::{
-    Axis, Block, Borders, Cell, Chart, Clear, Dataset, Gauge, GraphType, Paragraph, Row, Table,
+    Axis, Block, Borders, Cell, Chart, Clear, Dataset, Gauge, GraphType, LineGauge, Paragraph, Row,
+    Table,
 };
 
 use crate::action::HELP;
@@ -33,6 +34,10 @@ pub fn draw(f: &mut Frame, app: &App) {
     if latched {
         rows.push(Constraint::Length(1));
     }
+    let rec_failed = rec_failed(app);
+    if rec_failed.is_some() {
+        rows.push(Constraint::Length(1));
+    }
     let rest = area.height.saturating_sub(rows.len() as u16 + 1);
     let events_h = (rest / 6).max(3);
     let focus_h = (rest * 2 / 5).max(9);
@@ -46,6 +51,13 @@ pub fn draw(f: &mut Frame, app: &App) {
     k += 1;
     if replay {
         replay_bar(f, parts[k], app);
+        k += 1;
+    }
+    if let Some(t) = &rec_failed {
+        f.render_widget(
+            Paragraph::new(t.as_str()).style(Style::new().bg(Color::Red).fg(Color::White).bold()),
+            parts[k],
+        );
         k += 1;
     }
     if latched {
@@ -68,8 +80,10 @@ pub fn draw(f: &mut Frame, app: &App) {
     }
 }
 
-fn conn_span(app: &App) -> Span<'static> {
+fn conn_span(app: &App, short: bool) -> Span<'static> {
     match &app.conn {
+        // On a narrow terminal the green dot says it; the room goes to the recording.
+        ConnState::Connected if short => Span::styled("●", OK),
         ConnState::Connected => Span::styled("● connected", OK),
         ConnState::Connecting { attempt } => {
             Span::styled(format!("◌ connecting (attempt {attempt})"), WARN)
@@ -86,13 +100,158 @@ fn conn_span(app: &App) -> Span<'static> {
     }
 }
 
+/// A byte count as `845 B`, `12.3 kB`, `4.1 MB`, `1.20 GB`.
+pub fn human_bytes(b: u64) -> String {
+    let f = b as f64;
+    if b < 1_000 {
+        format!("{b} B")
+    } else if b < 1_000_000 {
+        format!("{:.1} kB", f / 1e3)
+    } else if b < 1_000_000_000 {
+        format!("{:.1} MB", f / 1e6)
+    } else {
+        format!("{:.2} GB", f / 1e9)
+    }
+}
+
+/// The last `n` characters of `s`, with `…` in front when cut (a file name's end is the part
+/// that differs: its time stamp).
+fn short_tail(s: &str, n: usize) -> String {
+    let c: Vec<char> = s.chars().collect();
+    if c.len() <= n {
+        s.to_string()
+    } else {
+        let mut t = String::from("…");
+        t.extend(&c[c.len() - n.saturating_sub(1)..]);
+        t
+    }
+}
+
+/// A link's name made short: `driver:` and the file name of its target, without the
+/// parenthesised remarks (`native:/dev/ttyACM0` → `native:ttyACM0`).
+fn link_label(name: &str) -> String {
+    let base = name.split(" (").next().unwrap_or(name);
+    match base.split_once(':') {
+        Some((driver, target)) => format!("{driver}:{}", file_name(target)),
+        None => file_name(base),
+    }
+}
+
+/// The file name of a path.
+fn file_name(path: &str) -> String {
+    std::path::Path::new(path)
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_else(|| path.to_string())
+}
+
+/// The recording's header field, its file name cut to `name_w` characters.
+fn rec_spans(app: &App, name_w: usize) -> Vec<Span<'static>> {
+    let Some(r) = &app.snapshot.recording else {
+        return vec![Span::styled("rec off", DIM)];
+    };
+    let file = file_name(&r.path);
+    let name = short_tail(file.strip_suffix(".mcap").unwrap_or(&file), name_w.max(8));
+    let size = human_bytes(r.bytes);
+    let mut v = match r.state.as_str() {
+        "recording" => vec![
+            Span::styled("● rec ", BAD.bold()),
+            Span::raw(format!("{name} {size}")),
+        ],
+        // The red line under the header says why.
+        "error" => {
+            return vec![
+                Span::styled("✗ rec ", BAD.bold()),
+                Span::styled(name, BAD),
+                Span::styled(" FAILED", BAD.bold()),
+            ];
+        }
+        other => vec![Span::styled(format!("rec {other} {name} {size}"), DIM)],
+    };
+    if r.dropped > 0 {
+        v.push(Span::styled(format!(" ({} dropped)", r.dropped), WARN));
+    }
+    v
+}
+
+/// The recorder failed: the red line under the header (flying is not affected).
+fn rec_failed(app: &App) -> Option<String> {
+    let r = app.snapshot.recording.as_ref()?;
+    (r.state == "error").then(|| {
+        format!(
+            " RECORDING STOPPED (flying goes on): {} ",
+            r.error.as_deref().unwrap_or("write failed")
+        )
+    })
+}
+
+fn width(spans: &[Span]) -> usize {
+    spans.iter().map(|s| s.width()).sum()
+}
+
+/// The recording's file name gets at least this many characters before the header gives up
+/// other words.
+const REC_NAME_MIN: usize = 12;
+
 fn header(f: &mut Frame, area: Rect, app: &App) {
-    let wide = area.width >= 120;
-    let mut spans = vec![Span::styled("mochi ", Style::new().bold()), conn_span(app)];
+    // Full words first; on a narrow terminal the connection's word, then " UTC", give way to
+    // the recording's file name.
+    let w = usize::from(area.width);
+    let mut built = header_spans(app, w, false, true, false);
+    for (short_conn, utc, few_links) in [
+        (true, true, false),
+        (true, false, false),
+        (true, false, true),
+    ] {
+        if built.2 {
+            break;
+        }
+        built = header_spans(app, w, short_conn, utc, few_links);
+    }
+    let (spans, clock, _) = built;
+    let [left, right] = Layout::horizontal([
+        Constraint::Min(0),
+        Constraint::Length(clock.chars().count() as u16 + 1),
+    ])
+    .areas(area);
+    f.render_widget(Paragraph::new(Line::from(spans)), left);
+    f.render_widget(Paragraph::new(clock).right_aligned(), right);
+}
+
+/// The header's spans and clock for width `w`; the flag says whether it all fits and the
+/// recording's name got [`REC_NAME_MIN`] characters (or there is no recording to show).
+/// `few_links`: several links are summed up as `links N/M up` (with any link's error).
+fn header_spans(
+    app: &App,
+    w: usize,
+    short_conn: bool,
+    utc: bool,
+    few_links: bool,
+) -> (Vec<Span<'static>>, String, bool) {
+    let wide = w >= 120;
+    let mut spans = vec![
+        Span::styled("mochi ", Style::new().bold()),
+        conn_span(app, short_conn),
+    ];
     if wide && let Some(me) = app.me() {
         spans.push(Span::styled(format!(" as {me}"), DIM));
     }
-    for l in &app.snapshot.links {
+    let links = &app.snapshot.links;
+    if few_links && links.len() > 1 {
+        let up = links.iter().filter(|l| l.state == "up").count();
+        spans.push(Span::styled(" │ ", DIM));
+        spans.push(Span::styled(
+            format!("links {up}/{} up", links.len()),
+            if up == links.len() { OK } else { WARN },
+        ));
+        for l in links.iter().filter(|l| l.state != "up") {
+            spans.push(Span::styled(
+                format!(" {} {}", link_label(&l.name), l.state),
+                BAD,
+            ));
+        }
+    }
+    for l in links.iter().filter(|_| !few_links || links.len() < 2) {
         spans.push(Span::styled(" │ ", DIM));
         let st = match l.state.as_str() {
             "up" => OK,
@@ -102,14 +261,14 @@ fn header(f: &mut Frame, area: Rect, app: &App) {
         let name = if wide {
             l.name.clone()
         } else {
-            short(&l.name, 22)
+            short(&link_label(&l.name), 22)
         };
         spans.push(Span::raw(format!("{name} ")));
         spans.push(Span::styled(l.state.clone(), st));
         if let Some(ch) = l.channel {
             spans.push(Span::raw(format!(" ch{ch}")));
         }
-        if wide {
+        if w >= 180 {
             if let Some(m) = &l.dongle_mac {
                 spans.push(Span::styled(format!(" dongle {m}"), DIM));
             }
@@ -121,62 +280,142 @@ fn header(f: &mut Frame, area: Rect, app: &App) {
             spans.push(Span::styled(format!(" {e}"), BAD));
         }
     }
-    // Recording: the API reports none yet.
-    spans.push(Span::styled(" │ rec —", DIM));
     let d = &app.snapshot.drops;
     let total = d.link_rx + d.link_tx + d.api + d.auth_failed + d.bad_frames + d.dongle_queue;
-    spans.push(Span::styled(" │ ", DIM));
-    if wide {
-        spans.push(Span::styled(
-            format!(
-                "drops rx {} tx {} api {} auth {} bad {} dongle {}",
-                d.link_rx, d.link_tx, d.api, d.auth_failed, d.bad_frames, d.dongle_queue
-            ),
-            if total == 0 { DIM } else { WARN },
-        ));
+    let drops = if wide && total > 0 {
+        // Only the places that dropped something.
+        let by: Vec<String> = [
+            ("rx", d.link_rx),
+            ("tx", d.link_tx),
+            ("api", d.api),
+            ("auth", d.auth_failed),
+            ("bad", d.bad_frames),
+            ("dongle", d.dongle_queue),
+        ]
+        .iter()
+        .filter(|(_, n)| *n > 0)
+        .map(|(k, n)| format!("{k} {n}"))
+        .collect();
+        Span::styled(format!("drops {total} ({})", by.join(", ")), WARN)
     } else {
-        spans.push(Span::styled(
+        Span::styled(
             format!("drops {total}"),
             if total == 0 { DIM } else { WARN },
-        ));
-    }
-    let clock = if app.is_replay() {
+        )
+    };
+    let utc = if utc { " UTC" } else { "" };
+    let clock = if let Some(r) = app.replay_status() {
+        // The recorded moment on the wall clock.
+        format!(
+            "rec'd {}{utc}",
+            wall_clock(r.start_unix_ms.saturating_add(r.position_ms))
+        )
+    } else if app.is_replay() {
         format!("▶ {}", station_time(app.snapshot.t_ms))
     } else if app.snapshot.wall_ms > 0 {
-        format!("{} UTC", wall_clock(app.snapshot.wall_ms))
+        format!("{}{utc}", wall_clock(app.snapshot.wall_ms))
     } else {
         String::new()
     };
-    let [left, right] = Layout::horizontal([
-        Constraint::Min(0),
-        Constraint::Length(clock.chars().count() as u16 + 1),
-    ])
-    .areas(area);
-    f.render_widget(Paragraph::new(Line::from(spans)), left);
-    f.render_widget(Paragraph::new(clock).right_aligned(), right);
+    let clock_w = clock.chars().count() + 1;
+    let mut fits = true;
+    // The recording (a replay is not recorded): its file name gets the room that is left.
+    if !app.is_replay() {
+        spans.push(Span::styled(" │ ", DIM));
+        // `rec_spans(app, 0)` holds a name of the shortest length shown, 8.
+        let fixed = width(&spans) + width(&rec_spans(app, 0)) + 3 + drops.width() + clock_w;
+        let room = (w + 8).saturating_sub(fixed);
+        fits = app.snapshot.recording.is_none() || room >= REC_NAME_MIN;
+        spans.extend(rec_spans(app, room.min(40)));
+    }
+    spans.push(Span::styled(" │ ", DIM));
+    spans.push(drops);
+    let fits = fits && width(&spans) + clock_w <= w;
+    (spans, clock, fits)
 }
 
 fn replay_bar(f: &mut Frame, area: Rect, app: &App) {
-    let r = app.replay;
-    let state = if r.paused {
-        "⏸ paused"
-    } else {
-        "▶ playing"
+    let wide = area.width >= 120;
+    let tag = Span::styled(
+        " REPLAY ",
+        Style::new().bg(Color::Magenta).fg(Color::White).bold(),
+    );
+    let Some(r) = app.replay_status() else {
+        // A replay link that reports no clock: only the station time.
+        let c = app.replay;
+        let state = if c.paused {
+            "⏸ paused"
+        } else {
+            "▶ playing"
+        };
+        let line = Line::from(vec![
+            tag,
+            Span::raw(format!(
+                " {state} {}× t {}  ",
+                fmt_speed(c.speed),
+                station_time(app.snapshot.t_ms)
+            )),
+            Span::styled("read-only: no radio", WARN),
+        ]);
+        f.render_widget(Paragraph::new(line), area);
+        return;
     };
-    let line = Line::from(vec![
+    let (state, st) = if r.ended {
+        ("■ ended", WARN.bold())
+    } else if r.paused {
+        ("⏸ paused", WARN.bold())
+    } else {
+        ("▶ playing", OK.bold())
+    };
+    let left = vec![
+        tag,
+        Span::styled(format!(" {state}"), st),
         Span::styled(
-            " REPLAY ",
-            Style::new().bg(Color::Magenta).fg(Color::White).bold(),
+            format!(" {}×", fmt_speed(r.speed)),
+            if (r.speed - 1.0).abs() < 1e-3 {
+                Style::new()
+            } else {
+                Style::new().fg(Color::Cyan).bold()
+            },
         ),
-        Span::raw(format!(
-            " {state} {}× t {}  ",
-            fmt_speed(r.speed),
-            station_time(app.snapshot.t_ms)
-        )),
-        Span::styled("p:pause [ ]:speed { }:seek", DIM),
-        Span::styled(" │ read-only: no radio", WARN),
-    ]);
-    f.render_widget(Paragraph::new(line), area);
+        Span::raw(" "),
+    ];
+    let mut right = vec![Span::raw(format!(" {}", station_time(r.duration_ms)))];
+    if !r.indexed {
+        right.push(Span::styled(" indexed by scan", WARN));
+    }
+    if wide {
+        let file = file_name(&r.file);
+        right.push(Span::styled(format!(" · {}", short(&file, 32)), DIM));
+        right.push(Span::styled(" · read-only: no radio", WARN));
+    }
+    let lw: u16 = left.iter().map(|s| s.width() as u16).sum();
+    let rw: u16 = right.iter().map(|s| s.width() as u16).sum();
+    let [l, g, rr] = Layout::horizontal([
+        Constraint::Length(lw),
+        Constraint::Min(10),
+        Constraint::Length(rw),
+    ])
+    .areas(area);
+    f.render_widget(Paragraph::new(Line::from(left)), l);
+    let ratio = if r.duration_ms == 0 {
+        0.0
+    } else {
+        (r.position_ms as f64 / r.duration_ms as f64).clamp(0.0, 1.0)
+    };
+    f.render_widget(
+        LineGauge::default()
+            .ratio(ratio)
+            .label(Span::styled(
+                station_time(r.position_ms),
+                Style::new().bold(),
+            ))
+            .filled_symbol(symbols::line::THICK.horizontal)
+            .filled_style(Style::new().fg(Color::Magenta))
+            .unfilled_style(DIM),
+        g,
+    );
+    f.render_widget(Paragraph::new(Line::from(right)), rr);
 }
 
 fn fmt_speed(s: f32) -> String {
@@ -232,10 +471,14 @@ fn mode_cell(app: &App, b: &BlimpView, wide: bool) -> Cell<'static> {
     let requested = app.manual.as_ref().is_some_and(|m| m.mac == b.mac);
     let confirmed = b.lease.as_ref().is_some_and(|l| l.confirmed) && mode == "manual";
     if requested && !confirmed {
+        if !app.confirms(b) {
+            // Sent over a link that cannot confirm: it will never say more than this.
+            return Cell::from(Span::styled("manual~", Style::new().fg(Color::Cyan)));
+        }
         // Asked, not yet confirmed by the blimp.
         return Cell::from(Span::styled(format!("{mode}→manual…"), WARN));
     }
-    let text = if wide {
+    let text = if wide || state.is_empty() {
         mode.clone()
     } else {
         format!("{mode}·{}", state_short(state))
@@ -255,11 +498,16 @@ fn mode_cell(app: &App, b: &BlimpView, wide: bool) -> Cell<'static> {
 }
 
 fn lease_cell(app: &App, b: &BlimpView, n: usize) -> Cell<'static> {
+    // `~`: the blimp's link has no lease and cannot confirm (an original MochiSwarm blimp).
+    let unconfirmable = !app.confirms(b);
     match &b.lease {
+        None if unconfirmable => Cell::from(Span::styled("~legacy", DIM)),
         None => Cell::from(Span::styled("—", DIM)),
         Some(l) if app.lease_is_mine(b) => {
             if l.confirmed {
                 Cell::from(Span::styled("you ✓", OK.bold()))
+            } else if unconfirmable {
+                Cell::from(Span::styled("you ~", Style::new().fg(Color::Cyan).bold()))
             } else {
                 Cell::from(Span::styled("you …", WARN))
             }
@@ -286,9 +534,11 @@ fn link_cell(b: &BlimpView) -> Cell<'static> {
     Cell::from(Span::styled(format!("{:.0}%", loss * 100.0), st))
 }
 
-fn param_cell(b: &BlimpView) -> Cell<'static> {
+fn param_cell(app: &App, b: &BlimpView) -> Cell<'static> {
     let p = &b.params;
-    if p.schema_drift {
+    if !app.can_read_params(b) && p.active_hash.is_none() {
+        Cell::from(Span::styled("n/a", DIM))
+    } else if p.schema_drift {
         Cell::from(Span::styled("schema", BAD))
     } else if p.drift {
         Cell::from(Span::styled("drift", WARN))
@@ -322,6 +572,7 @@ fn swarm_table(f: &mut Frame, area: Rect, app: &App) {
     let block = Block::new()
         .borders(Borders::TOP)
         .title(title)
+        .title_top(airtime_line(app, wide).right_aligned())
         .border_style(DIM);
     let inner_h = area.height.saturating_sub(2) as usize;
     let offset = if app.selected < inner_h {
@@ -438,7 +689,7 @@ fn swarm_table(f: &mut Frame, area: Rect, app: &App) {
                         .unwrap_or_else(|| "never".into()),
                 ));
                 cells.push(lease_cell(app, b, 16));
-                cells.push(param_cell(b));
+                cells.push(param_cell(app, b));
                 let es = match b.estop.as_str() {
                     "confirmed" => Span::styled("✓ stop", BAD),
                     "pending" => Span::styled("…", WARN),
@@ -456,7 +707,7 @@ fn swarm_table(f: &mut Frame, area: Rect, app: &App) {
                 cells.push(link_cell(b));
                 cells.push(Cell::from(rssi));
                 cells.push(lease_cell(app, b, 7));
-                cells.push(param_cell(b));
+                cells.push(param_cell(app, b));
                 cells.push(det_cell(b, 5));
             }
             let row = Row::new(cells);
@@ -474,6 +725,50 @@ fn swarm_table(f: &mut Frame, area: Rect, app: &App) {
         .column_spacing(1)
         .block(block);
     f.render_widget(table, area);
+}
+
+/// Each channel's airtime: share of its capacity, the telemetry rate planned per blimp, and
+/// whether rates were lowered to fit (`throttled`). Empty when the station reports none.
+fn airtime_line(app: &App, wide: bool) -> Line<'static> {
+    let air = &app.snapshot.airtime;
+    if air.is_empty() {
+        return Line::default();
+    }
+    let mut spans = vec![Span::raw(" airtime")];
+    for (k, c) in air.iter().enumerate() {
+        if k > 0 {
+            spans.push(Span::styled(" ·", DIM));
+        }
+        let st = if c.share >= 0.9 {
+            BAD.bold()
+        } else if c.share >= 0.7 || c.throttled {
+            WARN
+        } else {
+            OK
+        };
+        spans.push(Span::raw(format!(" ch{}", c.channel)));
+        spans.push(Span::styled(format!(" {:.0}%", c.share * 100.0), st));
+        let hz = if c.telemetry_hz >= 10.0 || c.telemetry_hz == c.telemetry_hz.round() {
+            format!("{:.0}", c.telemetry_hz)
+        } else {
+            format!("{:.1}", c.telemetry_hz)
+        };
+        if wide {
+            spans.push(Span::raw(format!(
+                " {}/{} fps, {} blimps at {hz} Hz",
+                c.used_fps.round(),
+                c.capacity_fps.round(),
+                c.blimps
+            )));
+        } else {
+            spans.push(Span::raw(format!(" {hz} Hz")));
+        }
+        if c.throttled {
+            spans.push(Span::styled(" ⚠throttled", WARN.bold()));
+        }
+    }
+    spans.push(Span::raw(" "));
+    Line::from(spans)
 }
 
 fn mac_suffix(mac: &str, n: usize) -> String {
@@ -532,6 +827,40 @@ fn focus(f: &mut Frame, area: Rect, app: &App) {
         .border_style(DIM);
     let inner = block.inner(area);
     f.render_widget(block, area);
+    // What this blimp's link cannot do, above everything else.
+    let limits = app.limits_of(b);
+    let inner = if limits.is_empty() || inner.height < 4 {
+        inner
+    } else {
+        let [top, rest] =
+            Layout::vertical([Constraint::Length(1), Constraint::Min(0)]).areas(inner);
+        let mut text = limits.join(" · ");
+        if top.width < 100 {
+            text = text
+                .replace("no confirmations", "no confirm")
+                .replace("one telemetry slot", "1 telemetry slot")
+                .replace("parameter", "param");
+        }
+        let via = match b.link_index.and_then(|i| app.snapshot.links.get(i)) {
+            Some(l) if app.snapshot.links.len() > 1 && top.width >= 100 => {
+                format!(" ({})", link_label(&l.name))
+            }
+            _ => String::new(),
+        };
+        let line = Line::from(vec![
+            Span::styled(
+                if top.width < 100 {
+                    "link: ".to_string()
+                } else {
+                    format!("link limits{via}: ")
+                },
+                WARN.bold(),
+            ),
+            Span::styled(text, WARN),
+        ]);
+        f.render_widget(Paragraph::new(line), top);
+        rest
+    };
     let cam_w = if inner.width >= 60 { 23 } else { 0 };
     let [left, cam] =
         Layout::horizontal([Constraint::Min(10), Constraint::Length(cam_w)]).areas(inner);
@@ -691,7 +1020,7 @@ fn chart(
 
 fn camera(f: &mut Frame, area: Rect, b: &BlimpView) {
     let Some(c) = &b.camera else {
-        f.render_widget(Paragraph::new("no camera").style(DIM), area);
+        f.render_widget(Paragraph::new(" no camera").style(DIM), area);
         return;
     };
     let title = match &c.detection {
@@ -750,13 +1079,25 @@ fn params(f: &mut Frame, area: Rect, app: &App) {
         .selected_blimp()
         .map(|b| b.label().to_string())
         .unwrap_or_default();
-    let mut title = format!(" parameters · {label} ");
+    let readable = app.selected_blimp().is_none_or(|b| app.can_read_params(b));
+    let mut title = vec![Span::raw(format!(" parameters · {label} "))];
+    if !readable {
+        let why = if app.can_transmit() {
+            "read-back unavailable on this link: values unknown "
+        } else {
+            "replay: no read-back "
+        };
+        title.push(Span::styled(format!("· {why}"), WARN));
+    }
     if !app.staged.is_empty() {
-        title.push_str(&format!("· {} staged (c commits) ", app.staged.len()));
+        title.push(Span::raw(format!(
+            "· {} staged (c commits) ",
+            app.staged.len()
+        )));
     }
     let block = Block::new()
         .borders(Borders::TOP)
-        .title(title)
+        .title(Line::from(title))
         .border_style(DIM);
     let rows = app.param_rows();
     if rows.is_empty() {
@@ -769,6 +1110,7 @@ fn params(f: &mut Frame, area: Rect, app: &App) {
         return;
     }
     let loaded = app.params.is_some();
+    let unknown = if readable { "…" } else { "n/a" };
     let inner_h = area.height.saturating_sub(2) as usize;
     let offset = if app.param_cursor < inner_h {
         0
@@ -778,7 +1120,7 @@ fn params(f: &mut Frame, area: Rect, app: &App) {
     let show = |v: &Option<serde_json::Value>| {
         v.as_ref()
             .map(value_text)
-            .unwrap_or_else(|| if loaded { "—".into() } else { "…".into() })
+            .unwrap_or_else(|| if loaded { "—".into() } else { unknown.into() })
     };
     let body: Vec<Row> = rows
         .iter()
@@ -894,7 +1236,7 @@ fn footer(f: &mut Frame, area: Rect, app: &App) {
     }
     let line = if !app.can_transmit() {
         Line::from(vec![
-            Span::raw(" ?:help Tab:params q:quit  "),
+            Span::raw(" p:pause [ ]:speed { }:±10 s ?:help q:quit "),
             Span::styled(
                 "m a s L E R P: unavailable (replay)",
                 DIM.add_modifier(Modifier::CROSSED_OUT),

@@ -371,36 +371,6 @@ fn quit_while_holding_asks_first() {
 }
 
 #[test]
-fn replay_shows_the_timeline_and_commands_unavailable() {
-    let mut a = App::new();
-    a.on_station(StationMsg::Conn(ConnState::Connected), 0);
-    a.on_station(
-        StationMsg::Snapshot(Box::new(fake::fake_replay_snapshot(8, 83_400))),
-        0,
-    );
-    let idle = render(&a, 80, 24);
-    assert!(idle.contains("REPLAY"));
-    insta::assert_snapshot!("replay", idle);
-    assert!(
-        key(&mut a, KeyCode::Char('m')).is_empty(),
-        "nothing goes to a radio in replay"
-    );
-    insta::assert_snapshot!("replay_manual_unavailable", render(&a, 80, 24));
-    assert_eq!(
-        key(&mut a, KeyCode::Char('p')),
-        vec![Request::ReplayPause { paused: true }]
-    );
-    assert_eq!(
-        key(&mut a, KeyCode::Char(']')),
-        vec![Request::ReplaySpeed { speed: 2.0 }]
-    );
-    assert_eq!(
-        key(&mut a, KeyCode::Char('{')),
-        vec![Request::ReplaySeek { t_ms: 73_400 }]
-    );
-}
-
-#[test]
 fn reconnecting_before_any_snapshot() {
     let mut a = App::new();
     a.on_station(

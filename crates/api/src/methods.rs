@@ -57,6 +57,48 @@ pub mod name {
     pub const ROSTER_LIST: &str = "roster.list";
     /// `roster.add {mac, name?}` → [`crate::RosterEntry`].
     pub const ROSTER_ADD: &str = "roster.add";
+    /// `replay.status` → [`crate::ReplayStatus`] (refused with [`crate::codes::UNSUPPORTED`]
+    /// on a live link).
+    pub const REPLAY_STATUS: &str = "replay.status";
+    /// `replay.pause {paused}` → [`crate::ReplayStatus`].
+    pub const REPLAY_PAUSE: &str = "replay.pause";
+    /// `replay.speed {speed}` (0.1…64) → [`crate::ReplayStatus`].
+    pub const REPLAY_SPEED: &str = "replay.speed";
+    /// `replay.seek {t_ms}` (ms from the start of the recording) → [`crate::ReplayStatus`]
+    /// once the replay stands there.
+    pub const REPLAY_SEEK: &str = "replay.seek";
+
+    /// Every method, in the order `docs/api.md` lists them (a test keeps the two in step).
+    pub const ALL: &[&str] = &[
+        STATION_INFO,
+        CLIENT_HELLO,
+        SNAPSHOT,
+        SUBSCRIBE,
+        UNSUBSCRIBE,
+        SERIES,
+        EVENTS,
+        SET_MODE,
+        STOP,
+        LAND,
+        SERVICE,
+        MANUAL_TAKE,
+        MANUAL_INPUT,
+        MANUAL_RELEASE,
+        ESTOP_ALL,
+        ESTOP_RELEASE,
+        PARAM_LIST,
+        PARAM_GET,
+        PARAM_SET,
+        PARAM_PUSH,
+        PARAM_DIFF,
+        PARAM_REVERT,
+        ROSTER_LIST,
+        ROSTER_ADD,
+        REPLAY_STATUS,
+        REPLAY_PAUSE,
+        REPLAY_SPEED,
+        REPLAY_SEEK,
+    ];
 }
 
 /// Notification names.
@@ -255,4 +297,25 @@ pub struct RosterAddParams {
 pub struct Subscription {
     /// Subscription id.
     pub subscription: u64,
+}
+
+/// `replay.pause`.
+#[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]
+pub struct ReplayPauseParams {
+    /// Pause (`true`) or play (`false`).
+    pub paused: bool,
+}
+
+/// `replay.speed`.
+#[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]
+pub struct ReplaySpeedParams {
+    /// Speed factor, 0.1…64 (1 = the recorded pace).
+    pub speed: f32,
+}
+
+/// `replay.seek`.
+#[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]
+pub struct ReplaySeekParams {
+    /// Target, ms from the start of the recording (past the end: the end).
+    pub t_ms: u64,
 }

@@ -22,6 +22,80 @@ pub struct SwarmSnapshot {
     pub drops: Drops,
     /// Whether an e-stop is latched (until `estop.release`).
     pub estop_latched: bool,
+    /// The airtime budget of each radio channel in use (see `docs/airtime.md`).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub airtime: Vec<ChannelAirtime>,
+    /// The replay being served (`None` on a live link): file, position, speed, pause.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub replay: Option<ReplayStatus>,
+    /// The recording of this run (`None`: not recording, e.g. `--no-record`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub recording: Option<RecordingStatus>,
+}
+
+/// The station's recording of this run (`docs/recording.md`).
+#[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]
+pub struct RecordingStatus {
+    /// The MCAP file.
+    pub path: String,
+    /// Bytes written so far.
+    pub bytes: u64,
+    /// Messages written so far.
+    pub messages: u64,
+    /// `recording`, `stopped` (finished, summary written) or `error` (a write failed: the
+    /// recording stopped, flying goes on).
+    pub state: String,
+    /// The write error, when `state` is `error`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub error: Option<String>,
+    /// Messages the recorder dropped because it did not keep up.
+    #[serde(default)]
+    pub dropped: u64,
+}
+
+/// A replay's clock and controls (`replay.status`, and `SwarmSnapshot.replay`).
+#[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]
+pub struct ReplayStatus {
+    /// The recording file.
+    pub file: String,
+    /// Its length, ms (first to last message).
+    pub duration_ms: u64,
+    /// Where the replay is, ms from the start of the recording.
+    pub position_ms: u64,
+    /// Wall-clock time of the start of the recording, ms since the Unix epoch.
+    pub start_unix_ms: u64,
+    /// Speed factor, 0.1…64.
+    pub speed: f32,
+    /// Paused.
+    pub paused: bool,
+    /// `true`: seeks use the file's index; `false`: the file was never finished and its index
+    /// was built by a linear scan (it ends at its last complete chunk).
+    pub indexed: bool,
+    /// The replay reached the end of the recording (it stays there until a seek).
+    pub ended: bool,
+}
+
+/// The airtime budget of one radio channel: what the station sends and hears on it, against
+/// the channel's capacity, and the telemetry rate it plans per blimp (`docs/airtime.md`).
+#[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]
+pub struct ChannelAirtime {
+    /// Wi-Fi channel.
+    pub channel: u8,
+    /// The link (dongle) on this channel, if one is up on it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub link: Option<usize>,
+    /// Blimps assigned to this channel.
+    pub blimps: u32,
+    /// Capacity, unicast frames per second.
+    pub capacity_fps: f32,
+    /// Frames per second on the channel (both directions, measured over the last seconds).
+    pub used_fps: f32,
+    /// `used_fps / capacity_fps`, 0…1 (can exceed 1 when the channel is saturated).
+    pub share: f32,
+    /// Planned telemetry rate of a blimp that is not in Manual, Hz.
+    pub telemetry_hz: f32,
+    /// Telemetry rates are lowered on this channel to stay within the budget.
+    pub throttled: bool,
 }
 
 /// Drop counters of the station's bounded channels.
@@ -67,7 +141,7 @@ pub struct LinkStatus {
 }
 
 /// What a link driver can do; clients grey out what it cannot.
-#[derive(Debug, Clone, Copy, Default, Serialize, Deserialize, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, Default, Serialize, Deserialize, PartialEq)]
 pub struct Capabilities {
     /// It can transmit at all (a replay cannot).
     pub transmit: bool,
@@ -83,6 +157,12 @@ pub struct Capabilities {
     pub seek: bool,
     /// Frames are authenticated.
     pub authenticated: bool,
+    /// Highest telemetry rate per blimp the link can carry, Hz (`None`: no limit of its own).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub max_telemetry_hz: Option<f32>,
+    /// How many blimps' telemetry the link can carry at once (`None`: every blimp).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub telemetry_slots: Option<u16>,
 }
 
 /// One blimp as the station sees it.
@@ -99,6 +179,10 @@ pub struct BlimpView {
     /// Channel from the roster.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub channel: Option<u8>,
+    /// Index in `SwarmSnapshot.links` of the link this blimp is reached through (its
+    /// capabilities say what can be done with it); `None` when no link serves its channel.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub link_index: Option<usize>,
     /// In the roster. An unknown blimp that sends valid heartbeats appears with `false`;
     /// `roster.add` adopts it.
     pub known: bool,

@@ -9,6 +9,7 @@ use mochi_api::CommandResult;
 use mochi_api::methods::ManualInputParams;
 
 use crate::cmd_station::{connect, print_json, runtime};
+use crate::out::outln;
 
 /// Drive the swarm: status, modes, stop, land, Manual, e-stop, service.
 #[derive(clap::Args, Debug)]
@@ -112,7 +113,7 @@ pub enum BlimpCmd {
 
 fn print_results(rs: &[CommandResult]) -> bool {
     for r in rs {
-        println!(
+        outln!(
             "{:<12} {:<12} attempts {:>2}  {:>5} ms  {}",
             r.blimp,
             if r.confirmed {
@@ -176,7 +177,7 @@ pub fn run(args: BlimpArgs) -> anyhow::Result<ExitCode> {
                     return Ok(ExitCode::SUCCESS);
                 }
                 for l in &s.links {
-                    println!(
+                    outln!(
                         "link {} {}{}",
                         l.name,
                         l.state,
@@ -186,7 +187,7 @@ pub fn run(args: BlimpArgs) -> anyhow::Result<ExitCode> {
                             .unwrap_or_default()
                     );
                 }
-                println!(
+                outln!(
                     "{:<12} {:<8} {:<14} {:>6} {:>6} {:>5} {:>6} {:>6} {:<10} flags",
                     "blimp", "mode", "state", "height", "yaw", "batt", "rxloss", "rssi", "lease",
                 );
@@ -208,7 +209,7 @@ pub fn run(args: BlimpArgs) -> anyhow::Result<ExitCode> {
                     if b.proto_mismatch {
                         flags.push("proto-mismatch");
                     }
-                    println!(
+                    outln!(
                         "{:<12} {:<8} {:<14} {:>6} {:>6} {:>5} {:>5.0}% {:>6} {:<10} {}",
                         b.label(),
                         b.mode.as_deref().unwrap_or("-"),
@@ -276,9 +277,9 @@ pub fn run(args: BlimpArgs) -> anyhow::Result<ExitCode> {
                 if json {
                     print_json(&rep)?;
                 } else {
-                    println!("e-stop: burst of {} broadcasts", rep.burst);
-                    println!("confirmed:   {}", rep.confirmed.join(", "));
-                    println!(
+                    outln!("e-stop: burst of {} broadcasts", rep.burst);
+                    outln!("confirmed:   {}", rep.confirmed.join(", "));
+                    outln!(
                         "UNREACHABLE: {}",
                         if rep.unreachable.is_empty() {
                             "none".into()
@@ -303,13 +304,13 @@ pub fn run(args: BlimpArgs) -> anyhow::Result<ExitCode> {
                     level * 100.0
                 );
                 if !confirm(yes, &q)? {
-                    println!("nothing sent");
+                    outln!("nothing sent");
                     return Ok(ExitCode::FAILURE);
                 }
                 let mut all = Vec::new();
                 for (index, what) in ACTUATORS.iter().enumerate() {
                     if !json {
-                        println!("{what} …");
+                        outln!("{what} …");
                     }
                     let r: CommandResult = c
                         .call(
@@ -333,7 +334,7 @@ pub fn run(args: BlimpArgs) -> anyhow::Result<ExitCode> {
                     "Calibrate the ESCs of {blimp} (full throttle, then minimum: propellers off)?"
                 );
                 if !confirm(yes, &q)? {
-                    println!("nothing sent");
+                    outln!("nothing sent");
                     return Ok(ExitCode::FAILURE);
                 }
                 let r: CommandResult = c

@@ -16,6 +16,17 @@ pub struct ConsoleArgs {
     /// Start an embedded station on N simulated blimps (1-254) and open the console on it.
     #[arg(long, value_name = "N", value_parser = clap::value_parser!(u8).range(1..=254))]
     pub sim: Option<u8>,
+    /// With --sim: folder of the run's MCAP recording (default `recordings/`; see
+    /// docs/recording.md). Replay it with `mochi replay FILE`.
+    #[arg(long, value_name = "DIR", requires = "sim")]
+    pub record_dir: Option<PathBuf>,
+    /// With --sim: do not record the run.
+    #[arg(long, conflicts_with = "record_dir")]
+    pub no_record: bool,
+    /// With --sim: how the simulated cameras see (geometric projection, or rendered images
+    /// run through the real detectors).
+    #[arg(long, value_name = "KIND", default_value = "geometric")]
+    pub camera: mochi_sim::CameraKind,
     /// Log file (default: mochi-console.log in the temporary folder).
     #[arg(long, value_name = "FILE")]
     pub log: Option<PathBuf>,
@@ -58,7 +69,12 @@ pub fn run(args: ConsoleArgs) -> anyhow::Result<()> {
         let mut sim = None;
         let socket = match args.sim {
             Some(n) => {
-                let s = embedded::start(n, args.socket.as_deref()).await?;
+                let record = (!args.no_record).then(|| {
+                    args.record_dir
+                        .clone()
+                        .unwrap_or_else(|| PathBuf::from(mochi_station::recorder::DEFAULT_DIR))
+                });
+                let s = embedded::start(n, args.socket.as_deref(), record, args.camera).await?;
                 let path = s.socket.clone();
                 sim = Some(s);
                 path
@@ -67,9 +83,23 @@ pub fn run(args: ConsoleArgs) -> anyhow::Result<()> {
         };
         tracing::info!(socket = %socket.display(), %name, "console starting");
         let opts = mochi_tui::ConsoleOptions { socket, client_name: name, gamepad: args.gamepad };
-        let r = mochi_tui::run(opts).await;
-        if let Some(s) = sim {
-            s.stop().await;
+        let console = mochi_tui::run(opts);
+        tokio::pin!(console);
+        let r = match &sim {
+            // The twin's ground truth goes into the recording beside the console.
+            Some(s) => tokio::select! {
+                r = &mut console => r,
+                _ = s.scene() => console.await,
+            },
+            None => console.await,
+        };
+        if let Some(s) = sim
+            && let Some(status) = s.stop().await
+        {
+            eprintln!(
+                "recorded {} ({} messages, {} bytes); replay it with `mochi replay {}`",
+                status.path, status.messages, status.bytes, status.path
+            );
         }
         r.map_err(anyhow::Error::from)
     })
@@ -117,14 +147,24 @@ mod embedded {
         station: Station,
         server: tokio::task::JoinHandle<()>,
         twin: Option<mochi_sim::stream::TwinHandle>,
+        scene: Option<mochi_station::recorder::ExtraChannel>,
         dir: Option<PathBuf>,
     }
 
     impl Embedded {
-        /// Stop it and remove its socket.
-        pub async fn stop(mut self) {
+        /// Publish the twin's ground truth into the recording until it stops (never returns
+        /// when there is no recording).
+        pub async fn scene(&self) {
+            match (&self.twin, &self.scene) {
+                (Some(t), Some(ch)) => crate::scene::run(t, ch.clone()).await,
+                _ => std::future::pending().await,
+            }
+        }
+
+        /// Stop it, finish its recording and remove its socket; the recording's final status.
+        pub async fn stop(mut self) -> Option<mochi_api::RecordingStatus> {
             self.server.abort();
-            self.station.shutdown();
+            let status = self.station.finish().await;
             if let Some(t) = self.twin.take() {
                 t.stop().await;
             }
@@ -132,6 +172,7 @@ mod embedded {
             if let Some(d) = self.dir {
                 let _ = std::fs::remove_dir(d);
             }
+            status
         }
     }
 
@@ -148,7 +189,12 @@ mod embedded {
     /// Start a station on `n` blimps of the digital twin: the twin's simulated dongle speaks
     /// the real serial protocol to the station's native driver over an in-memory stream, and
     /// each blimp runs the real brain on simulated physics in real time.
-    pub async fn start(n: u8, socket: Option<&Path>) -> anyhow::Result<Embedded> {
+    pub async fn start(
+        n: u8,
+        socket: Option<&Path>,
+        record: Option<PathBuf>,
+        camera: mochi_sim::CameraKind,
+    ) -> anyhow::Result<Embedded> {
         let key = session_key();
         let mut roster = Roster::empty(1);
         for i in 1..=n {
@@ -165,6 +211,7 @@ mod embedded {
             blimps: usize::from(n),
             key: Some(key.0),
             swarm: roster.swarm,
+            camera_kind: camera,
             ..Default::default()
         };
         let mut twin = mochi_sim::stream::TwinHandle::spawn(
@@ -178,10 +225,16 @@ mod embedded {
             key,
             roster.swarm,
             1,
-            NativeOptions::default(),
+            NativeOptions {
+                tap_frames: record.is_some(),
+                ..Default::default()
+            },
         );
         let names: Vec<String> = roster.members.iter().map(|m| m.name.clone()).collect();
-        let station = Station::spawn(StationOptions::new(roster, 1), Box::new(link));
+        let mut so = StationOptions::new(roster, 1);
+        so.record = record.map(mochi_station::recorder::RecordConfig::in_dir);
+        let station = Station::spawn(so, Box::new(link));
+        let scene = station.handle.recorder.as_ref().map(crate::scene::channel);
         // Like an operator's first command: every simulated blimp goes autonomous (it enters
         // its random walk as soon as it has calibrated and armed).
         let (notes, _) = tokio::sync::mpsc::channel(1);
@@ -221,6 +274,7 @@ mod embedded {
             station,
             server,
             twin: Some(twin),
+            scene,
             dir,
         })
     }

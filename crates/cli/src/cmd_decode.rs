@@ -59,8 +59,8 @@ pub fn run(args: DecodeArgs) -> anyhow::Result<ExitCode> {
         Some(p) => Some(mochi_link::keyfile::load(p)?),
         None => None,
     };
-    let stdout = std::io::stdout();
-    let mut out = std::io::BufWriter::new(stdout.lock());
+    // A closed pipe (`mochi decode cap.bin | head`) ends the process quietly.
+    let mut out = crate::out::stdout();
     let summary = decode_stream(&input, args.from, args.json, key.as_ref(), &mut out)?;
     out.flush()?;
     eprintln!(

@@ -2,8 +2,10 @@
 //! seeds spread over all cores, CSV and an SVG figure out (see `docs/experiments.md`).
 
 use anyhow::{Context, bail};
+use mochi_sim::CameraKind;
 use mochi_sim::experiment::{
-    Kind, MAPD_CONFIGS, mapd_grid, pickup_grid, run_with_progress_bar, summary_table, write_outputs,
+    Kind, MAPD_CONFIGS, mapd_grid, pickup_grid, run_profiled_with_progress_bar,
+    run_with_progress_bar, summary_table, write_outputs,
 };
 use std::path::PathBuf;
 
@@ -33,6 +35,14 @@ pub struct Common {
     /// Directory for `<experiment>.csv` and `<experiment>.svg`.
     #[arg(long, default_value = ".")]
     pub out: PathBuf,
+    /// Blimp cameras: `geometric` (projected geometry, fast) or `rendered` (each image
+    /// rasterised and run through the real mochi-perception detectors; about 20× slower).
+    #[arg(long, default_value = "geometric", value_name = "geometric|rendered")]
+    pub camera: CameraKind,
+    /// Print where the simulation time went (world physics, air, dongles, sensors,
+    /// camera/render, brains), summed over all runs.
+    #[arg(long)]
+    pub profile: bool,
 }
 
 /// The experiments.
@@ -60,7 +70,7 @@ pub enum Which {
 
 /// Runs the experiment, prints the summary table and where the files went.
 pub fn run(args: ExperimentArgs) -> anyhow::Result<()> {
-    let (kind, specs, common) = match args.which {
+    let (kind, mut specs, common) = match args.which {
         Which::Pickup {
             blimps,
             balloons,
@@ -88,8 +98,19 @@ pub fn run(args: ExperimentArgs) -> anyhow::Result<()> {
     {
         bail!("--duration must be a non-negative number of seconds");
     }
+    for s in &mut specs {
+        s.camera = common.camera;
+    }
     let started = std::time::Instant::now();
-    let results = run_with_progress_bar(&specs, common.threads, kind.name());
+    let (results, profile) = if common.profile {
+        let (r, p) = run_profiled_with_progress_bar(&specs, common.threads, kind.name());
+        (r, Some(p))
+    } else {
+        (
+            run_with_progress_bar(&specs, common.threads, kind.name()),
+            None,
+        )
+    };
     let written = write_outputs(kind, &results, &common.out)
         .with_context(|| format!("writing results to {}", common.out.display()))?;
     print!("{}", summary_table(kind, &written.cells));
@@ -101,5 +122,12 @@ pub fn run(args: ExperimentArgs) -> anyhow::Result<()> {
         written.csv.display(),
         written.figure.display()
     );
+    if let Some(p) = profile {
+        print!(
+            "where the time went ({} camera, all runs, one thread's view):\n{}",
+            common.camera,
+            p.table()
+        );
+    }
     Ok(())
 }

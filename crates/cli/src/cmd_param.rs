@@ -11,6 +11,7 @@ use mochi_api::methods::{
 use mochi_api::{ClientError, Outcome, PushReport};
 
 use crate::cmd_station::{connect, print_json, runtime};
+use crate::out::outln;
 
 /// Parameters of the blimps: push a profile, read, set, compare, list, revert.
 #[derive(clap::Args, Debug)]
@@ -106,9 +107,13 @@ fn parse_assignment(s: &str) -> anyhow::Result<(String, serde_json::Value)> {
 
 /// Print a per-blimp result table; true when every blimp succeeded.
 pub(crate) fn print_report(rep: &PushReport) -> bool {
-    println!(
+    outln!(
         "{:<12} {:<14} {:<8} {:>8} {:>7}  reason",
-        "blimp", "outcome", "stage", "attempts", "ms"
+        "blimp",
+        "outcome",
+        "stage",
+        "attempts",
+        "ms"
     );
     for r in &rep.results {
         let o = match r.outcome {
@@ -117,7 +122,7 @@ pub(crate) fn print_report(rep: &PushReport) -> bool {
             Outcome::NotCommitted => "NOT COMMITTED",
             Outcome::Failed => "FAILED",
         };
-        println!(
+        outln!(
             "{:<12} {:<14} {:<8} {:>8} {:>7}  {}",
             r.blimp,
             o,
@@ -133,7 +138,7 @@ pub(crate) fn print_report(rep: &PushReport) -> bool {
         .iter()
         .filter(|r| matches!(r.outcome, Outcome::Committed | Outcome::Applied))
         .count();
-    println!("{good} of {} blimps ok", rep.results.len());
+    outln!("{good} of {} blimps ok", rep.results.len());
     ok
 }
 
@@ -219,11 +224,11 @@ pub fn run(args: ParamArgs) -> anyhow::Result<ExitCode> {
                     print_json(&got)?;
                 } else {
                     for b in &got {
-                        println!("== {}{}", b.blimp, b.error.as_ref().map(|e| format!("  (error: {e})")).unwrap_or_default());
-                        println!("   {:<16} {:>12} {:>12} {:>12}", "name", "active", "stored", "default");
+                        outln!("== {}{}", b.blimp, b.error.as_ref().map(|e| format!("  (error: {e})")).unwrap_or_default());
+                        outln!("   {:<16} {:>12} {:>12} {:>12}", "name", "active", "stored", "default");
                         for e in &b.entries {
                             let s = |v: &Option<serde_json::Value>| v.as_ref().map(|x| x.to_string()).unwrap_or_else(|| "?".into());
-                            println!("   {:<16} {:>12} {:>12} {:>12}", e.name, s(&e.active), s(&e.stored), e.default);
+                            outln!("   {:<16} {:>12} {:>12} {:>12}", e.name, s(&e.active), s(&e.stored), e.default);
                         }
                     }
                 }
@@ -239,12 +244,12 @@ pub fn run(args: ParamArgs) -> anyhow::Result<ExitCode> {
                 if args.json {
                     print_json(&d)?;
                 } else if d.is_empty() {
-                    println!("no differences");
+                    outln!("no differences");
                 } else {
-                    println!("{:<12} {:<16} {:>12} {:>12} {:>12}", "blimp", "name", "expected", "active", "stored");
+                    outln!("{:<12} {:<16} {:>12} {:>12} {:>12}", "blimp", "name", "expected", "active", "stored");
                     for x in &d {
                         let s = |v: &Option<serde_json::Value>| v.as_ref().map(|x| x.to_string()).unwrap_or_else(|| "?".into());
-                        println!("{:<12} {:<16} {:>12} {:>12} {:>12}", x.blimp, x.name, x.expected, s(&x.active), s(&x.stored));
+                        outln!("{:<12} {:<16} {:>12} {:>12} {:>12}", x.blimp, x.name, x.expected, s(&x.active), s(&x.stored));
                     }
                 }
                 Ok(if d.is_empty() { ExitCode::SUCCESS } else { ExitCode::from(1) })
@@ -254,10 +259,10 @@ pub fn run(args: ParamArgs) -> anyhow::Result<ExitCode> {
                 if args.json {
                     print_json(&l)?;
                 } else {
-                    println!("{:>4} {:<16} {:<5} {:>10} {:>10} {:>10} {:<8} doc", "id", "name", "type", "default", "min", "max", "unit");
+                    outln!("{:>4} {:<16} {:<5} {:>10} {:>10} {:>10} {:<8} doc", "id", "name", "type", "default", "min", "max", "unit");
                     for p in &l {
                         let s = |v: &Option<serde_json::Value>| v.as_ref().map(|x| x.to_string()).unwrap_or_default();
-                        println!("{:>4} {:<16} {:<5} {:>10} {:>10} {:>10} {:<8} {}", p.id, p.name, p.ty, p.default, s(&p.min), s(&p.max), p.unit, p.doc);
+                        outln!("{:>4} {:<16} {:<5} {:>10} {:>10} {:>10} {:<8} {}", p.id, p.name, p.ty, p.default, s(&p.min), s(&p.max), p.unit, p.doc);
                     }
                 }
                 Ok(ExitCode::SUCCESS)

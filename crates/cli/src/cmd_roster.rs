@@ -4,6 +4,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use crate::cmd_station::{connect, print_json, runtime};
+use crate::out::outln;
 
 /// The swarm roster (who is who).
 #[derive(clap::Args, Debug)]
@@ -45,12 +46,12 @@ pub fn run(args: RosterArgs) -> anyhow::Result<ExitCode> {
                 if args.json {
                     print_json(&serde_json::json!({ "roster": r, "unknown": unknown.iter().map(|b| &b.mac).collect::<Vec<_>>() }))?;
                 } else {
-                    println!("{:<14} {:>4} {:<18} {:>7}", "name", "id", "mac", "channel");
+                    outln!("{:<14} {:>4} {:<18} {:>7}", "name", "id", "mac", "channel");
                     for m in &r {
-                        println!("{:<14} {:>4} {:<18} {:>7}", m.name, m.id, m.mac, m.channel);
+                        outln!("{:<14} {:>4} {:<18} {:>7}", m.name, m.id, m.mac, m.channel);
                     }
                     for b in unknown {
-                        println!("{:<14} {:>4} {:<18} {:>7}   (unknown: `mochi roster add {}`)", "?", "?", b.mac, "?", b.mac);
+                        outln!("{:<14} {:>4} {:<18} {:>7}   (unknown: `mochi roster add {}`)", "?", "?", b.mac, "?", b.mac);
                     }
                 }
             }
@@ -59,7 +60,7 @@ pub fn run(args: RosterArgs) -> anyhow::Result<ExitCode> {
                 if args.json {
                     print_json(&e)?;
                 } else {
-                    println!("adopted {} as {} (radio id {}, channel {})", e.mac, e.name, e.id, e.channel);
+                    outln!("adopted {} as {} (radio id {}, channel {})", e.mac, e.name, e.id, e.channel);
                 }
             }
         }

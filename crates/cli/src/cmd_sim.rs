@@ -3,7 +3,7 @@
 use anyhow::{Context, bail};
 use mochi_sim::air::AirConfig;
 use mochi_sim::pty::{PtyControl, PtyDevice, PtyServer};
-use mochi_sim::{Twin, TwinConfig};
+use mochi_sim::{CameraKind, Twin, TwinConfig};
 use std::path::PathBuf;
 
 /// Run the digital twin and serve its simulated dongles on pseudo-terminals.
@@ -43,6 +43,10 @@ pub struct SimArgs {
     /// Simulated seconds per real second.
     #[arg(long, default_value_t = 1.0)]
     pub speed: f64,
+    /// Blimp cameras: `geometric` (projected geometry, fast) or `rendered` (each image
+    /// rasterised and run through the real mochi-perception detectors).
+    #[arg(long, default_value = "geometric", value_name = "geometric|rendered")]
+    pub camera: CameraKind,
 }
 
 /// Subcommands of `mochi sim`.
@@ -125,6 +129,7 @@ pub fn run(args: SimArgs) -> anyhow::Result<()> {
             reorder: args.reorder,
             ..AirConfig::default()
         },
+        camera_kind: args.camera,
         ..TwinConfig::default()
     };
     let rt = tokio::runtime::Builder::new_multi_thread()
@@ -135,8 +140,8 @@ pub fn run(args: SimArgs) -> anyhow::Result<()> {
         let mut server = PtyServer::new(Twin::new(cfg), &args.links)?;
         server.speed = args.speed;
         println!(
-            "mochi sim: {} blimps, {} dongle(s), seed {}; SIGUSR1 unplugs, Ctrl-C ends",
-            args.blimps, args.dongles, args.seed
+            "mochi sim: {} blimps, {} dongle(s), seed {}, {} camera; SIGUSR1 unplugs, Ctrl-C ends",
+            args.blimps, args.dongles, args.seed, args.camera
         );
         print_devices(&server.devices());
         let (ctl, rx) = tokio::sync::mpsc::channel(8);

@@ -11,13 +11,22 @@ use mochi_station::app;
 /// Run the ground station: talk to a dongle, serve the local API.
 #[derive(clap::Args, Debug)]
 pub struct StationArgs {
-    /// Serial port of the dongle (e.g. /dev/ttyACM0, or the twin's pty symlink).
+    /// Serial port of a dongle (e.g. /dev/ttyACM0, or the twin's pty symlink). Repeat it for
+    /// several dongles: each blimp is reached through the dongle on its roster channel.
     #[arg(long, value_name = "PATH")]
-    pub port: Option<PathBuf>,
+    pub port: Vec<PathBuf>,
     /// Run on the digital twin with N blimps, in-process (an in-memory duplex to the twin's
     /// simulated dongle: the real serial framing and authenticated radio frames).
     #[arg(long, value_name = "N", conflicts_with = "port")]
     pub sim: Option<u8>,
+    /// With --sim: D simulated dongles on channels 1, 6, 11, 2, 7, … (blimp i on the channel
+    /// of dongle i mod D).
+    #[arg(long, value_name = "D", default_value_t = 1, requires = "sim")]
+    pub dongles: usize,
+    /// With --sim: how the simulated cameras see (geometric projection, or rendered images
+    /// run through the real detectors).
+    #[arg(long, value_name = "KIND", default_value = "geometric")]
+    pub camera: mochi_sim::CameraKind,
     /// With --sim: simulated-time speed factor (1 = real time).
     #[arg(long, default_value_t = 1.0, requires = "sim")]
     pub speed: f64,
@@ -49,6 +58,17 @@ pub struct StationArgs {
     /// Log file (default <state dir>/station.log).
     #[arg(long, value_name = "FILE")]
     pub log_file: Option<PathBuf>,
+    /// Folder of the run's MCAP recording, `mochi-YYYYmmdd-HHMMSS.mcap` (default
+    /// `recordings/`; see docs/recording.md).
+    #[arg(long, value_name = "DIR")]
+    pub record_dir: Option<PathBuf>,
+    /// Do not record this run.
+    #[arg(long, conflicts_with = "record_dir")]
+    pub no_record: bool,
+    /// Serve a recording instead of a dongle (the replay driver: pause, speed and seek
+    /// through the API's `replay.*` methods; nothing is transmitted, nothing recorded).
+    #[arg(long, value_name = "FILE.mcap", conflicts_with_all = ["port", "sim", "fake", "legacy"])]
+    pub replay: Option<PathBuf>,
 }
 
 /// A multi-threaded runtime for a command.
@@ -76,8 +96,7 @@ pub(crate) async fn connect(
 
 /// Print `v` as pretty JSON.
 pub(crate) fn print_json<T: serde::Serialize>(v: &T) -> anyhow::Result<()> {
-    println!("{}", serde_json::to_string_pretty(v)?);
-    Ok(())
+    crate::out::json(v) // quiet on a closed pipe (`| head`)
 }
 
 fn init_logs(filter: &str, file: &Path) -> anyhow::Result<()> {
@@ -107,7 +126,7 @@ fn init_logs(filter: &str, file: &Path) -> anyhow::Result<()> {
     Ok(())
 }
 
-async fn shutdown_signal() {
+pub(crate) async fn shutdown_signal() {
     let mut term = match tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()) {
         Ok(t) => t,
         Err(_) => {
@@ -138,38 +157,60 @@ pub fn run(args: StationArgs) -> anyhow::Result<ExitCode> {
         .or_else(|| r.config.log_file.clone())
         .unwrap_or_else(|| r.state_dir.join("station.log"));
     init_logs(r.config.log_filter.as_deref().unwrap_or("info"), &log)?;
+    if let Some(file) = &args.replay {
+        return crate::cmd_replay::serve_station(r, file, 1.0);
+    }
+    if !args.no_record {
+        let dir = args
+            .record_dir
+            .clone()
+            .unwrap_or_else(|| PathBuf::from(mochi_station::recorder::DEFAULT_DIR));
+        r.record = Some(mochi_station::recorder::RecordConfig::in_dir(dir));
+    }
+    let tap = r.record.is_some();
     let rt = runtime()?;
     rt.block_on(async move {
         if let Some(n) = args.sim {
             // In-process only: the key never leaves this process.
             let key = [0x5a; 32];
             let mut r2 = r.clone();
-            if r2.roster.members.is_empty() {
-                r2.roster = fake_roster(n);
-            }
-            let cfg = mochi_sim::TwinConfig {
+            let dongles = args.dongles.clamp(1, 13);
+            let mut cfg = mochi_sim::TwinConfig {
                 blimps: usize::from(n),
+                dongles,
                 key: Some(key),
-                swarm: r2.roster.swarm,
+                camera_kind: args.camera,
                 ..Default::default()
             };
+            if r2.roster.members.is_empty() {
+                r2.roster = sim_roster(n, &cfg);
+            }
+            cfg.swarm = r2.roster.swarm;
             let twin = mochi_sim::Twin::new(cfg);
             let mut handle = mochi_sim::stream::TwinHandle::spawn(
                 twin,
                 mochi_sim::stream::Pace::RealTime(args.speed),
             );
-            let mut stream = handle.take_stream(0);
-            let link = mochi_station::native::NativeLink::from_streams(
-                format!("sim:{n}"),
-                move || stream.take(),
-                mochi_proto::auth::Key::new(key),
-                r2.roster.swarm,
-                r2.epoch,
-                Default::default(),
-            );
-            let res = app::serve(r2, Box::new(link), shutdown_signal())
-                .await
-                .map_err(anyhow::Error::from);
+            let links = sim_links(&mut handle, n, key, r2.roster.swarm, r2.epoch, tap);
+            // The twin's ground truth goes into the recording as a 3D scene.
+            let (scene_tx, scene_rx) = tokio::sync::oneshot::channel();
+            let serve = app::serve_links_with(r2, links, shutdown_signal(), move |h| {
+                if let Some(rec) = &h.recorder {
+                    let _ = scene_tx.send(crate::scene::channel(rec));
+                }
+            });
+            tokio::pin!(serve);
+            let scene = async {
+                match scene_rx.await {
+                    Ok(ch) => crate::scene::run(&handle, ch).await,
+                    Err(_) => std::future::pending().await,
+                }
+            };
+            let res = tokio::select! {
+                r = &mut serve => r,
+                _ = scene => serve.await,
+            }
+            .map_err(anyhow::Error::from);
             handle.stop().await;
             return res;
         }
@@ -192,7 +233,10 @@ pub fn run(args: StationArgs) -> anyhow::Result<ExitCode> {
                     key,
                     r2.roster.swarm,
                     r2.epoch,
-                    Default::default(),
+                    mochi_station::native::NativeOptions {
+                        tap_frames: tap,
+                        ..Default::default()
+                    },
                 );
                 return app::serve(r2, Box::new(link), shutdown_signal())
                     .await
@@ -200,7 +244,14 @@ pub fn run(args: StationArgs) -> anyhow::Result<ExitCode> {
             }
             None if args.legacy => {
                 // No key: the original protocol is not authenticated.
-                let port = args.port.clone().context("--legacy needs --port")?;
+                if args.port.len() > 1 {
+                    anyhow::bail!("--legacy drives one original transceiver: give one --port");
+                }
+                let port = args
+                    .port
+                    .first()
+                    .cloned()
+                    .context("--legacy needs --port")?;
                 let cfg = args.legacy_config.clone().or_else(|| {
                     let p = PathBuf::from("config/legacy.toml");
                     p.exists().then_some(p)
@@ -210,9 +261,23 @@ pub fn run(args: StationArgs) -> anyhow::Result<ExitCode> {
                 let blimps = mochi_legacy::blimps_from_roster(&r.roster);
                 Box::new(mochi_legacy::LegacyLink::serial(port, blimps, opts))
             }
+            None if args.port.len() > 1 => {
+                let key = app::load_key(&r.config)?;
+                let mut links: Vec<Box<dyn mochi_station::Link>> = Vec::new();
+                for p in &args.port {
+                    links.push(Box::new(app::serial_link(&r, Some(p), key.clone())?));
+                }
+                return app::serve_links(r, links, shutdown_signal())
+                    .await
+                    .map_err(anyhow::Error::from);
+            }
             None => {
                 let key = app::load_key(&r.config)?;
-                Box::new(app::serial_link(&r, args.port.as_deref(), key)?)
+                Box::new(app::serial_link(
+                    &r,
+                    args.port.first().map(PathBuf::as_path),
+                    key,
+                )?)
             }
         };
         app::serve(r, link, shutdown_signal())
@@ -220,6 +285,54 @@ pub fn run(args: StationArgs) -> anyhow::Result<ExitCode> {
             .map_err(anyhow::Error::from)
     })?;
     Ok(ExitCode::SUCCESS)
+}
+
+/// A roster for the twin's `n` blimps: blimp k (1-based) on the channel of dongle
+/// (k − 1) mod D, as the twin places them.
+pub fn sim_roster(n: u8, cfg: &mochi_sim::TwinConfig) -> mochi_station::config::Roster {
+    let mut r = fake_roster(n);
+    let d = cfg.dongles.max(1);
+    for (k, m) in r.members.iter_mut().enumerate() {
+        let c = k % d % cfg.channels.len().max(1);
+        m.channel = cfg.channels.get(c).copied().unwrap_or(1);
+    }
+    r
+}
+
+/// One native link per dongle of a running twin (in-memory duplexes), named `sim:N/d`.
+pub fn sim_links(
+    handle: &mut mochi_sim::stream::TwinHandle,
+    n: u8,
+    key: [u8; 32],
+    swarm: mochi_proto::ids::SwarmId,
+    epoch: u32,
+    tap_frames: bool,
+) -> Vec<Box<dyn mochi_station::Link>> {
+    let streams = handle.dongle_streams();
+    let many = streams.len() > 1;
+    streams
+        .into_iter()
+        .enumerate()
+        .map(|(d, s)| {
+            let mut s = Some(s);
+            let name = if many {
+                format!("sim:{n}/{d}")
+            } else {
+                format!("sim:{n}")
+            };
+            Box::new(mochi_station::native::NativeLink::from_streams(
+                name,
+                move || s.take(),
+                mochi_proto::auth::Key::new(key),
+                swarm,
+                epoch,
+                mochi_station::native::NativeOptions {
+                    tap_frames,
+                    ..Default::default()
+                },
+            )) as Box<dyn mochi_station::Link>
+        })
+        .collect()
 }
 
 /// A roster for `n` blimps with the MACs of the fake swarm and the twin (`02:00:00:00:00:nn`).
@@ -234,4 +347,27 @@ pub(crate) fn fake_roster(n: u8) -> mochi_station::config::Roster {
         });
     }
     r
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_sim_roster_puts_each_blimp_on_its_twins_dongle_channel() {
+        let cfg = mochi_sim::TwinConfig {
+            blimps: 12,
+            dongles: 5,
+            ..Default::default()
+        };
+        let r = sim_roster(12, &cfg);
+        let twin = mochi_sim::Twin::new(cfg);
+        assert_eq!(r.members.len(), 12);
+        for (m, b) in r.members.iter().zip(twin.blimps()) {
+            assert_eq!(m.mac, b.mac, "{}", m.name);
+            assert_eq!(m.channel, b.channel, "{}", m.name);
+        }
+        let chans: Vec<u8> = r.members.iter().take(6).map(|m| m.channel).collect();
+        assert_eq!(chans, vec![1, 6, 11, 2, 7, 1]);
+    }
 }

@@ -12,9 +12,12 @@ mod cmd_experiment;
 mod cmd_keygen;
 mod cmd_param;
 mod cmd_provision;
+mod cmd_replay;
 mod cmd_roster;
 mod cmd_sim;
 mod cmd_station;
+mod out;
+mod scene;
 
 use clap::{Parser, Subcommand};
 
@@ -50,6 +53,10 @@ enum Command {
     Colors(cmd_colors::ColorsArgs),
     /// The digital twin: simulated blimps behind simulated dongles on pseudo-terminals.
     Sim(cmd_sim::SimArgs),
+    /// Replay a recording in the console: pause, speed 0.1-64x, seek; never transmits.
+    Replay(cmd_replay::ReplayArgs),
+    /// Export a recording as CSV files, one per blimp and channel.
+    Export(cmd_replay::ExportArgs),
 }
 
 fn main() -> std::process::ExitCode {
@@ -71,6 +78,8 @@ fn main() -> std::process::ExitCode {
         Command::Decode(a) => cmd_decode::run(a),
         Command::Sim(a) => cmd_sim::run(a).map(|()| std::process::ExitCode::SUCCESS),
         Command::Colors(a) => cmd_colors::run(a).map(|()| std::process::ExitCode::SUCCESS),
+        Command::Replay(a) => cmd_replay::run_replay(a).map(|()| std::process::ExitCode::SUCCESS),
+        Command::Export(a) => cmd_replay::run_export(a).map(|()| std::process::ExitCode::SUCCESS),
     };
     match result {
         Ok(code) => code,

@@ -3,128 +3,27 @@
 //! polls `capture-pane` until a deadline; there are no fixed sleeps. Skips (with a message)
 //! when tmux is not installed; CI installs it.
 
-use std::path::PathBuf;
-use std::process::{Command, Output};
-use std::time::{Duration, Instant};
+mod console_common;
 
-struct Tmux {
-    socket: String,
-    session: String,
-}
-
-impl Tmux {
-    fn cmd(&self, args: &[&str]) -> Output {
-        Command::new("tmux")
-            .args(["-L", &self.socket, "-f", "/dev/null"])
-            .args(args)
-            .output()
-            .expect("running tmux")
-    }
-    fn screen(&self) -> String {
-        let o = self.cmd(&["capture-pane", "-p", "-t", &self.session]);
-        String::from_utf8_lossy(&o.stdout).into_owned()
-    }
-    fn keys(&self, keys: &[&str]) {
-        for k in keys {
-            let o = self.cmd(&["send-keys", "-t", &self.session, k]);
-            assert!(
-                o.status.success(),
-                "send-keys {k}: {}",
-                String::from_utf8_lossy(&o.stderr)
-            );
-        }
-    }
-    fn alive(&self) -> bool {
-        self.cmd(&["has-session", "-t", &self.session])
-            .status
-            .success()
-    }
-    /// Poll the pane until `ok` holds, or fail with the last screen after `secs`.
-    fn wait(&self, what: &str, secs: u64, ok: impl Fn(&str) -> bool) -> String {
-        let deadline = Instant::now() + Duration::from_secs(secs);
-        loop {
-            let s = self.screen();
-            if ok(&s) {
-                return s;
-            }
-            if Instant::now() > deadline {
-                panic!("timed out waiting for {what}; the screen was:\n{s}");
-            }
-            std::thread::sleep(Duration::from_millis(50));
-        }
-    }
-}
-
-impl Drop for Tmux {
-    fn drop(&mut self) {
-        let _ = self.cmd(&["kill-server"]);
-    }
-}
-
-fn mochi() -> PathBuf {
-    std::env::var_os("MOCHI_BIN")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| PathBuf::from(env!("CARGO_BIN_EXE_mochi")))
-}
-
-/// The height setpoint shown in the focus pane's MANUAL title.
-fn h_sp(screen: &str) -> Option<f32> {
-    let i = screen.find("MANUAL h_sp ")? + "MANUAL h_sp ".len();
-    screen[i..].split_whitespace().next()?.parse().ok()
-}
-
-fn row<'a>(screen: &'a str, name: &str) -> &'a str {
-    screen
-        .lines()
-        .find(|l| l.contains(name) && !l.contains(" 02:4d"))
-        .unwrap_or("")
-}
+use console_common::{Tmux, h_sp, have_tmux, mochi, row};
 
 #[test]
 fn take_drive_and_hand_back_blimp_2_under_tmux() {
-    if Command::new("tmux")
-        .arg("-V")
-        .output()
-        .map(|o| !o.status.success())
-        .unwrap_or(true)
-    {
-        // CI installs tmux and sets MOCHI_CI: there a missing tmux is a failure, not a skip.
-        assert!(
-            std::env::var_os("MOCHI_CI").is_none(),
-            "tmux is missing under CI: .ci/run should have installed it"
-        );
-        println!("SKIP: tmux is not installed (CI installs it); the console e2e test did not run");
+    if !have_tmux("the console e2e test") {
         return;
     }
     let bin = mochi();
     let dir = tempfile::tempdir().expect("a temporary folder");
     let log = dir.path().join("console.log");
-    let t = Tmux {
-        socket: format!("mochi-e2e-{}", std::process::id()),
-        session: "console".into(),
-    };
+    let t = Tmux::new("e2e");
     let cmdline = format!(
-        "{} console --sim 4 --socket {} --log {}",
+        "{} console --sim 4 --socket {} --log {} --record-dir {}",
         bin.display(),
         dir.path().join("station.sock").display(),
-        log.display()
+        log.display(),
+        dir.path().join("rec").display()
     );
-    let o = t.cmd(&[
-        "new-session",
-        "-d",
-        "-s",
-        &t.session,
-        "-x",
-        "100",
-        "-y",
-        "30",
-        &cmdline,
-    ]);
-    assert!(
-        o.status.success(),
-        "tmux new-session: {}",
-        String::from_utf8_lossy(&o.stderr)
-    );
+    t.start(100, 30, &cmdline);
 
     // Four blimps appear, online.
     t.wait("4 blimps online", 30, |s| {
@@ -173,18 +72,24 @@ fn take_drive_and_hand_back_blimp_2_under_tmux() {
 
     // Quit (not holding anything: no question asked).
     t.keys(&["q"]);
-    let deadline = Instant::now() + Duration::from_secs(10);
-    while t.alive() {
-        assert!(
-            Instant::now() < deadline,
-            "the console did not exit; screen:\n{}",
-            t.screen()
-        );
-        std::thread::sleep(Duration::from_millis(50));
-    }
+    t.wait_gone(10);
     let logged = std::fs::read_to_string(&log).unwrap_or_default();
     assert!(
         logged.contains("console starting"),
         "the console logs to its file:\n{logged}"
+    );
+    // The flight was recorded, and quitting finished the file (an MCAP file ends with its
+    // magic only once its summary is written), so `mochi replay` can open it.
+    let files: Vec<_> = std::fs::read_dir(dir.path().join("rec"))
+        .expect("the recording folder")
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.extension().is_some_and(|x| x == "mcap"))
+        .collect();
+    assert_eq!(files.len(), 1, "one recording per run: {files:?}");
+    let bytes = std::fs::read(&files[0]).expect("the recording");
+    assert!(
+        bytes.len() > 10_000 && bytes.ends_with(b"\x89MCAP0\r\n"),
+        "a finished recording of the flight ({} bytes)",
+        bytes.len()
     );
 }

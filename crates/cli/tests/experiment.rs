@@ -45,7 +45,10 @@ fn pickup_at_a_tiny_size_writes_csv_and_figure() {
     ]);
     let r = rows(&dir.path().join("pickup.csv"));
     assert_eq!(r.len(), 2 * 2 * 2, "{r:?}");
-    assert!(r.iter().all(|c| c[0] == "pickup" && c.len() == 11));
+    assert!(
+        r.iter()
+            .all(|c| c[0] == "pickup" && c.len() == 12 && c[11] == "geometric")
+    );
     let cells: std::collections::BTreeSet<(String, String, String)> = r
         .iter()
         .map(|c| (c[1].clone(), c[2].clone(), c[3].clone()))
@@ -53,6 +56,47 @@ fn pickup_at_a_tiny_size_writes_csv_and_figure() {
     assert_eq!(cells.len(), 8, "every blimps × balloons × seed once");
     let svg = std::fs::read_to_string(dir.path().join("pickup.svg")).unwrap();
     assert!(svg.len() > 1000 && svg.contains("successful pickups"));
+}
+
+#[test]
+fn pickup_with_rendered_cameras_at_a_tiny_size() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().to_str().unwrap();
+    let o = mochi_sim_experiment(&[
+        "pickup",
+        "--blimps",
+        "1",
+        "--balloons",
+        "2",
+        "--seeds",
+        "1",
+        "--duration",
+        "2",
+        "--camera",
+        "rendered",
+        "--profile",
+        "--out",
+        out,
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let r = rows(&dir.path().join("pickup.csv"));
+    assert_eq!(r.len(), 1, "{r:?}");
+    assert_eq!(r[0][11], "rendered");
+    // The profile names every phase and the camera's share is there.
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    for phase in [
+        "world physics",
+        "air/radio",
+        "dongles",
+        "sensors",
+        "camera/render",
+        "brains",
+    ] {
+        assert!(stdout.contains(phase), "{phase} missing from:\n{stdout}");
+    }
+    let o = mochi_sim_experiment(&["pickup", "--camera", "photo"]);
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("photo"));
 }
 
 #[test]

@@ -39,7 +39,7 @@ fn the_operator_guide_runs_from_sim_to_push_and_manual_flight() {
     let state = dir.path().join("state");
     let bin = env!("CARGO_BIN_EXE_mochi");
     let child = Command::new(bin)
-        .args(["station", "--sim", "8", "--speed", "2"])
+        .args(["station", "--sim", "8", "--speed", "2", "--no-record"])
         .env("XDG_RUNTIME_DIR", &run)
         .env("XDG_STATE_HOME", &state)
         .current_dir(repo())

@@ -80,6 +80,7 @@ fn start(n: usize, sim_extra: &[&str]) -> Rig {
         .arg(&roster_path)
         .arg("--state-dir")
         .arg(dir.path().join("state"))
+        .arg("--no-record")
         .stdout(Stdio::null())
         .stderr(Stdio::null())
         .spawn()

@@ -18,10 +18,13 @@
 //!   new sample) into `Telemetry` of the one blimp whose feedback `[6]` is on (the focus:
 //!   the blimp last driven in Manual, else the first roster blimp) — the transceiver keeps
 //!   one slot and ignores the sender;
-//! - what the original cannot do is refused with a reason, as a warning [`Inbound::Log`]
-//!   (the station has no refusal message yet): `Land`, service other than ESC calibration,
-//!   parameter read-back (`ParamGet`), `ParamRevert`, `ParamTable`, parameters without an
-//!   original key.
+//! - what the original cannot do is refused with a reason, as a warning [`Inbound::Log`]:
+//!   `Land`, service other than ESC calibration, parameter read-back (`ParamGet`),
+//!   `ParamRevert`, `ParamTable`, parameters without an original key. The station already
+//!   refuses read-back and revert itself from [`legacy_capabilities`] (no `read_back`), and
+//!   answers commands at once as unconfirmed (no `confirmations`), so these rarely come;
+//! - each telemetry sample also reports the blimp's battery voltage ([`Inbound::Battery`]:
+//!   the original sends it in its telemetry, mochi in its heartbeats).
 
 use std::collections::HashMap;
 use std::path::PathBuf;
@@ -48,9 +51,12 @@ pub const MAX_BLIMPS: usize = 19;
 /// Consecutive `I` timeouts after which the link is reported down.
 pub const DOWN_AFTER_TIMEOUTS: u32 = 4;
 
+/// Highest telemetry rate of the legacy link: the station polls `I` at most 3 times a second.
+pub const MAX_TELEMETRY_HZ: f32 = 3.0;
+
 /// What the legacy link can do: transmit, nothing else (no lease, no confirmations, no
-/// read-back, no commit step, no authentication). One telemetry slot at ≤ 3 Hz is not
-/// expressible in [`Capabilities`] yet; it is stated in the link name and in the docs.
+/// read-back, no commit step, no authentication), and telemetry of one blimp at a time (the
+/// transceiver keeps one slot) at ≤ 3 Hz.
 pub fn legacy_capabilities() -> Capabilities {
     Capabilities {
         transmit: true,
@@ -60,6 +66,8 @@ pub fn legacy_capabilities() -> Capabilities {
         commit: false,
         seek: false,
         authenticated: false,
+        max_telemetry_hz: Some(MAX_TELEMETRY_HZ),
+        telemetry_slots: Some(1),
     }
 }
 
@@ -584,12 +592,20 @@ impl LegacyCore {
         let mut header = Header::new(self.swarm, b.id, STATION_ID, 0, self.counter);
         header.kind = mochi_proto::radio::Kind::Telemetry as u8;
         header.seq = b.seq;
+        let mac = b.mac;
         self.inbound.push(Inbound::Radio(RadioRx {
-            mac: b.mac,
+            mac,
             rssi: 0,
             header,
             body: Body::Telemetry(tel),
         }));
+        // The original's telemetry carries the battery voltage (mochi's is in heartbeats).
+        if t.battery.is_finite() && t.battery > 0.0 {
+            self.inbound.push(Inbound::Battery {
+                mac,
+                volts: t.battery,
+            });
+        }
     }
 
     /// Time passed: telemetry polls, reloads, reply timeouts.
@@ -604,7 +620,7 @@ impl LegacyCore {
             }
         }
         if now >= self.next_poll && self.parser.pending() == 0 {
-            let period = (1000.0 / self.cfg.link.telemetry_hz.clamp(0.01, 3.0)) as u64;
+            let period = (1000.0 / self.cfg.link.telemetry_hz.clamp(0.01, MAX_TELEMETRY_HZ)) as u64;
             self.next_poll = now + period;
             if !self
                 .queue
@@ -898,5 +914,73 @@ impl Link for LegacyLink {
 
     fn run(self: Box<Self>, io: LinkIo) -> BoxFuture<'static, ()> {
         Box::pin(self.run_loop(io))
+    }
+}
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used)]
+mod tests {
+    use super::*;
+    use crate::fake::{FakeBlimp, FakeRig, FakeTransceiver};
+
+    #[test]
+    fn the_legacy_link_declares_one_telemetry_slot_at_three_hz() {
+        let c = legacy_capabilities();
+        assert_eq!(c.max_telemetry_hz, Some(3.0));
+        assert_eq!(c.telemetry_slots, Some(1));
+        assert!(c.transmit && !c.leases && !c.confirmations && !c.read_back && !c.commit);
+    }
+
+    #[test]
+    fn each_telemetry_sample_also_reports_the_battery() {
+        let t = Mac([0x34, 0x85, 0x18, 0, 0, 0x99]);
+        let b1 = Mac([0xdc, 0xda, 0x0c, 0, 0, 1]);
+        let mut core = LegacyCore::new(
+            "legacy:test".into(),
+            0,
+            7,
+            &[LegacyBlimp { mac: b1, id: 1 }],
+            LegacyConfig::default(),
+        );
+        core.connect(0);
+        let mut rig = FakeRig {
+            transceiver: FakeTransceiver::new(t),
+            blimps: vec![FakeBlimp::new(b1)],
+        };
+        let mut inbound = Vec::new();
+        let mut now = 0;
+        while now < 2000 {
+            core.tick(now);
+            while let Some(b) = core.next_write(now) {
+                let out = rig.transceiver.feed(&b);
+                rig.deliver();
+                core.bytes(&out, now);
+            }
+            if now % 300 == 0 {
+                // A new sample each time (an unchanged slot is not a new sample).
+                rig.blimps[0].sample = LegacyTelemetry {
+                    height: now as f32 / 1000.0,
+                    battery: 3.9,
+                    ..Default::default()
+                };
+                rig.report();
+            }
+            inbound.extend(core.drain_inbound());
+            now += 5;
+        }
+        let samples = inbound
+            .iter()
+            .filter(|e| matches!(e, Inbound::Radio(r) if matches!(r.body, Body::Telemetry(_))))
+            .count();
+        let volts: Vec<f32> = inbound
+            .iter()
+            .filter_map(|e| match e {
+                Inbound::Battery { mac, volts } if *mac == b1 => Some(*volts),
+                _ => None,
+            })
+            .collect();
+        assert!(samples >= 2, "{inbound:?}");
+        assert_eq!(volts.len(), samples);
+        assert!(volts.iter().all(|v| (v - 3.9).abs() < 1e-6), "{volts:?}");
     }
 }

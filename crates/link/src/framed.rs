@@ -161,13 +161,14 @@ impl<Rx: DeserializeOwned> LinkReceiver<Rx> {
             if n == 0 {
                 return Err(LinkError::Closed);
             }
-            for &b in &self.chunk[..n] {
-                match self.decoder.feed(b) {
-                    Some(Ok(msg)) => self.pending.push_back(Incoming::Frame(msg)),
-                    Some(Err(e)) => self.pending.push_back(Incoming::Bad(e)),
-                    None => {}
-                }
-            }
+            // A run at a time (the same frames as feeding byte by byte, several times faster).
+            let pending = &mut self.pending;
+            self.decoder.feed_slice(&self.chunk[..n], |r| {
+                pending.push_back(match r {
+                    Ok(msg) => Incoming::Frame(msg),
+                    Err(e) => Incoming::Bad(e),
+                })
+            });
         }
     }
 

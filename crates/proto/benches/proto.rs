@@ -8,7 +8,7 @@
 use std::hint::black_box;
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
-use mochi_proto::auth::{Key, open, seal};
+use mochi_proto::auth::{Key, open, open_with, seal, seal_with};
 use mochi_proto::detection::{Detection, DetectionKind};
 use mochi_proto::frame::{self, FrameDecoder, MAX_FRAME};
 use mochi_proto::ids::{Mac, STATION_ID};
@@ -95,6 +95,17 @@ fn bench(c: &mut Criterion) {
 
     g.bench_function("radio_open_telemetry", |b| {
         b.iter(|| open(&key, black_box(&radio[..rn])).unwrap())
+    });
+
+    // The same with the HMAC keyed once (what the station and the blimp keep).
+    let akey = key.keyed();
+    g.bench_function("radio_seal_telemetry_prekeyed", |b| {
+        let mut out = [0u8; MAX_RADIO_FRAME];
+        b.iter(|| seal_with(&akey, black_box(&header()), black_box(&body), &mut out).unwrap())
+    });
+
+    g.bench_function("radio_open_telemetry_prekeyed", |b| {
+        b.iter(|| open_with(&akey, black_box(&radio[..rn])).unwrap())
     });
     g.finish();
 }

@@ -42,9 +42,55 @@ impl Key {
         <HmacSha256 as KeyInit>::new(&block.into())
     }
 
-    /// The 8-byte tag over `data`.
+    /// The 8-byte tag over `data` (keys the HMAC first: see [`AuthKey`]).
     pub fn tag(&self, data: &[u8]) -> [u8; TAG_LEN] {
-        let mut m = self.mac();
+        self.keyed().tag(data)
+    }
+
+    /// Constant-time check of an 8-byte tag over `data` (keys the HMAC first).
+    pub fn verify(&self, data: &[u8], tag: &[u8]) -> bool {
+        self.keyed().verify(data, tag)
+    }
+
+    /// The HMAC state keyed once with this key, for the fast paths ([`seal_with`],
+    /// [`open_checked_with`], …). Build it once per key and keep it.
+    pub fn keyed(&self) -> AuthKey {
+        AuthKey::new(self)
+    }
+}
+
+/// A swarm key with its HMAC-SHA256 state already keyed (the inner and outer pads
+/// absorbed), so each frame costs only the compressions of its own bytes: [`Key::tag`]
+/// absorbs both pads again on every call (two extra SHA-256 blocks per frame).
+///
+/// Cloning copies the keyed state (about 200 bytes, no allocation). `Debug` never shows
+/// the key. Tags are identical to [`Key::tag`]'s.
+#[derive(Clone)]
+pub struct AuthKey {
+    mac: HmacSha256,
+}
+
+impl fmt::Debug for AuthKey {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str("AuthKey(<redacted>)")
+    }
+}
+
+impl From<&Key> for AuthKey {
+    fn from(key: &Key) -> Self {
+        AuthKey::new(key)
+    }
+}
+
+impl AuthKey {
+    /// Key the HMAC state with `key`.
+    pub fn new(key: &Key) -> Self {
+        AuthKey { mac: key.mac() }
+    }
+
+    /// The 8-byte tag over `data` (same as [`Key::tag`]).
+    pub fn tag(&self, data: &[u8]) -> [u8; TAG_LEN] {
+        let mut m = self.mac.clone();
         m.update(data);
         let full = m.finalize().into_bytes();
         let mut t = [0u8; TAG_LEN];
@@ -52,9 +98,9 @@ impl Key {
         t
     }
 
-    /// Constant-time check of an 8-byte tag over `data`.
+    /// Constant-time check of an 8-byte tag over `data` (same as [`Key::verify`]).
     pub fn verify(&self, data: &[u8], tag: &[u8]) -> bool {
-        let mut m = self.mac();
+        let mut m = self.mac.clone();
         m.update(data);
         tag.len() == TAG_LEN && m.verify_truncated_left(tag).is_ok()
     }
@@ -127,8 +173,19 @@ impl From<BodyDecodeError> for OpenError {
 }
 
 /// Seal `body` under `header` into `out`: writes header (with `kind` taken from the body),
-/// body and tag; returns the frame length (≤ 250).
+/// body and tag; returns the frame length (≤ 250). Keys the HMAC on every call: a sender
+/// of many frames keeps an [`AuthKey`] and calls [`seal_with`].
 pub fn seal(key: &Key, header: &Header, body: &Body, out: &mut [u8]) -> Result<usize, SealError> {
+    seal_with(&key.keyed(), header, body, out)
+}
+
+/// [`seal`] with a pre-keyed HMAC state (same bytes, less work).
+pub fn seal_with(
+    key: &AuthKey,
+    header: &Header,
+    body: &Body,
+    out: &mut [u8],
+) -> Result<usize, SealError> {
     let mut h = *header;
     h.kind = body.kind() as u8;
     let cap = out.len().min(MAX_RADIO_FRAME);
@@ -169,6 +226,14 @@ pub fn peek_header(frame: &[u8]) -> Result<Header, OpenError> {
 
 /// Authenticate a frame; returns its header and raw body bytes (not yet decoded).
 pub fn authenticate<'a>(key: &Key, frame: &'a [u8]) -> Result<(Header, &'a [u8]), OpenError> {
+    authenticate_with(&key.keyed(), frame)
+}
+
+/// [`authenticate`] with a pre-keyed HMAC state.
+pub fn authenticate_with<'a>(
+    key: &AuthKey,
+    frame: &'a [u8],
+) -> Result<(Header, &'a [u8]), OpenError> {
     let h = peek_header(frame)?;
     let (signed, tag) = frame.split_at(frame.len() - TAG_LEN);
     if !key.verify(signed, tag) {
@@ -179,7 +244,12 @@ pub fn authenticate<'a>(key: &Key, frame: &'a [u8]) -> Result<(Header, &'a [u8])
 
 /// Authenticate and decode a frame (no replay check: see [`open_checked`]).
 pub fn open(key: &Key, frame: &[u8]) -> Result<(Header, Body), OpenError> {
-    let (h, b) = authenticate(key, frame)?;
+    open_with(&key.keyed(), frame)
+}
+
+/// [`open`] with a pre-keyed HMAC state.
+pub fn open_with(key: &AuthKey, frame: &[u8]) -> Result<(Header, Body), OpenError> {
+    let (h, b) = authenticate_with(key, frame)?;
     Ok((h, Body::decode(h.kind, b)?))
 }
 
@@ -190,7 +260,16 @@ pub fn open_checked(
     frame: &[u8],
     window: &mut ReplayWindow,
 ) -> Result<(Header, Body), OpenError> {
-    let (h, b) = authenticate(key, frame)?;
+    open_checked_with(&key.keyed(), frame, window)
+}
+
+/// [`open_checked`] with a pre-keyed HMAC state.
+pub fn open_checked_with(
+    key: &AuthKey,
+    frame: &[u8],
+    window: &mut ReplayWindow,
+) -> Result<(Header, Body), OpenError> {
+    let (h, b) = authenticate_with(key, frame)?;
     window
         .accept(h.epoch, h.counter)
         .map_err(OpenError::Replayed)?;

@@ -28,7 +28,9 @@ pub mod serial;
 pub mod usb;
 pub mod version;
 
-pub use auth::{Key, OpenError, ReplayWindow, SealError, TxCounter, open, open_checked, seal};
+pub use auth::{
+    AuthKey, Key, OpenError, ReplayWindow, SealError, TxCounter, open, open_checked, seal,
+};
 pub use detection::{Detection, DetectionKind};
 pub use frame::{FrameDecoder, FrameError, MAX_FRAME};
 pub use ibus::{CameraMode, IbusParser, NiclaReport, PerceptionFrame};

@@ -556,3 +556,48 @@ fn counter_exhaustion_is_an_error_and_epochs_never_go_back() {
     assert!(c.bump_epoch(7));
     assert_eq!(c.take(), Ok((7, 0)));
 }
+
+// ---- the pre-keyed HMAC state ----
+
+#[test]
+fn prekeyed_state_gives_the_same_tags_and_frames_as_the_key() {
+    let k = key();
+    let ak = k.keyed();
+    // RFC 4231 test case 2 again, through the pre-keyed state, used twice: the keyed
+    // state must not carry the first message into the second tag.
+    let mut jefe = [0u8; 32];
+    jefe[..4].copy_from_slice(b"Jefe");
+    let jk = AuthKey::new(&Key::new(jefe));
+    for _ in 0..2 {
+        assert_eq!(
+            hex::encode(jk.tag(b"what do ya want for nothing?")),
+            "5bdcc146bf60754e"
+        );
+    }
+    for (i, b) in largest_bodies().iter().enumerate() {
+        let h = Header::new(1, 7, STATION_ID, 3, i as u32);
+        let mut a = [0u8; MAX_RADIO_FRAME];
+        let mut z = [0u8; MAX_RADIO_FRAME];
+        let n = seal(&k, &h, b, &mut a).unwrap();
+        let m = seal_with(&ak, &h, b, &mut z).unwrap();
+        assert_eq!(a[..n], z[..m], "{:?}", b.kind());
+        assert_eq!(open_with(&ak, &a[..n]).unwrap(), open(&k, &a[..n]).unwrap());
+        assert!(ak.verify(&a[..n - TAG_LEN], &a[n - TAG_LEN..n]));
+    }
+    // A different key's state refuses the frame; the replay window still applies.
+    let h = Header::new(1, 7, STATION_ID, 3, 99);
+    let f = sealed(&h, &Body::Stop);
+    assert_eq!(open_with(&other_key().keyed(), &f), Err(OpenError::BadTag));
+    let mut w = ReplayWindow::new();
+    assert!(open_checked_with(&ak, &f, &mut w).is_ok());
+    assert_eq!(
+        open_checked_with(&ak, &f, &mut w),
+        Err(OpenError::Replayed(ReplayError::Duplicate))
+    );
+    let mut f2 = f.clone();
+    f2[3] ^= 1;
+    assert_eq!(authenticate_with(&ak, &f2), Err(OpenError::BadTag));
+    // Debug never shows the key.
+    let s = format!("{ak:?}");
+    assert!(s.contains("redacted") && !s.contains("1f"), "{s}");
+}

@@ -4,13 +4,61 @@
 //! imitates the original camera script's tracker, and speaks to the brain exactly as the
 //! real camera does: one 32-byte iBus frame per processed image (about 10 Hz) in, single
 //! camera-mode bytes (0x40 balloon, 0x80 yellow goal, 0x81 orange goal) back.
+//!
+//! Two kinds of camera ([`CameraKind`], chosen per run in `TwinConfig::camera_kind`): the
+//! **geometric** one turns the projections into detections with configured miss and
+//! false-positive rates and pixel noise; the **rendered** one ([`crate::render`]) rasterises
+//! each image and runs the real mochi-perception detectors (balloon grid, goal hoop colour
+//! path) on it. Both feed the same tracker and the same iBus frames to the brain.
 
+use crate::render::RenderedCamera;
 use crate::rng::{Rng, RngExt, normal};
 use crate::world::{Hit, HoopColour, World};
 use mochi_proto::ibus::{CameraMode, NiclaReport};
 use mochi_proto::{Detection, DetectionKind};
 use nalgebra::{UnitQuaternion, Vector3};
 use std::collections::VecDeque;
+
+/// Where a camera's detections come from.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum CameraKind {
+    /// Projected geometry with misses, false positives and pixel noise drawn at the
+    /// configured rates (cheap).
+    #[default]
+    Geometric,
+    /// Every image is rasterised ([`crate::render`]) and goes through mochi-perception's
+    /// balloon and goal detectors, as on the NiclaVision.
+    Rendered,
+}
+
+impl CameraKind {
+    /// Short name (`geometric`, `rendered`).
+    pub fn name(self) -> &'static str {
+        match self {
+            CameraKind::Geometric => "geometric",
+            CameraKind::Rendered => "rendered",
+        }
+    }
+}
+
+impl core::str::FromStr for CameraKind {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        match s {
+            "geometric" => Ok(CameraKind::Geometric),
+            "rendered" => Ok(CameraKind::Rendered),
+            other => Err(format!(
+                "unknown camera kind {other:?} (geometric or rendered)"
+            )),
+        }
+    }
+}
+
+impl core::fmt::Display for CameraKind {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.write_str(self.name())
+    }
+}
 
 /// Camera configuration.
 #[derive(Clone, Debug, PartialEq)]
@@ -106,6 +154,8 @@ pub struct Camera {
     report: NiclaReport,
     /// Images processed.
     pub frames: u64,
+    /// The rasteriser and real detectors, in rendered mode.
+    rendered: Option<Box<RenderedCamera>>,
 }
 
 /// Frames without a detection after which the balloon track is dropped.
@@ -128,7 +178,32 @@ impl Camera {
             smooth: None,
             report: NiclaReport::from_detection(CameraMode::Balloon, &Detection::default(), 0),
             frames: 0,
+            rendered: None,
         }
+    }
+
+    /// A camera of the given kind; `seed` seeds the rendered camera's scene (clutter,
+    /// foil streaks, sensor noise).
+    pub fn with_kind(cfg: CameraConfig, kind: CameraKind, rng: Rng, seed: u64) -> Self {
+        let mut c = Self::new(cfg, rng);
+        if kind == CameraKind::Rendered {
+            c.rendered = Some(Box::new(RenderedCamera::new(seed)));
+        }
+        c
+    }
+
+    /// Which kind of camera this is.
+    pub fn kind(&self) -> CameraKind {
+        if self.rendered.is_some() {
+            CameraKind::Rendered
+        } else {
+            CameraKind::Geometric
+        }
+    }
+
+    /// The rendered camera (rendered mode only): its last image and detector state.
+    pub fn rendered(&self) -> Option<&RenderedCamera> {
+        self.rendered.as_deref()
     }
 
     /// The mode the camera is in.
@@ -171,114 +246,15 @@ impl Camera {
             self.toggle = 0;
             self.lost = u32::MAX;
             self.smooth = None;
-        }
-    }
-
-    fn pose(&self, world: &World, i: usize) -> (Vector3<f64>, UnitQuaternion<f64>) {
-        let st = &world.bodies[i].state;
-        let mount = UnitQuaternion::from_euler_angles(0.0, -self.cfg.tilt_up, 0.0);
-        (st.pos + st.att * self.cfg.mount, st.att * mount)
-    }
-
-    /// Pinhole projection of a world point: (u, v, depth) if in front of the camera.
-    fn project_point(
-        &self,
-        pos: &Vector3<f64>,
-        att: &UnitQuaternion<f64>,
-        p: &Vector3<f64>,
-    ) -> Option<(f64, f64, f64)> {
-        let c = att.inverse() * (p - pos);
-        if c.x <= 0.05 {
-            return None;
-        }
-        let f = self.cfg.focal_px();
-        let u = self.cfg.width as f64 / 2.0 - f * c.y / c.x;
-        let v = self.cfg.height as f64 / 2.0 - f * c.z / c.x;
-        Some((u, v, c.x))
-    }
-
-    fn occluded(
-        &self,
-        world: &World,
-        i: usize,
-        from: &Vector3<f64>,
-        to: &Vector3<f64>,
-        slack: f64,
-    ) -> bool {
-        let d = to - from;
-        let dist = d.norm();
-        if dist < 1e-9 {
-            return false;
-        }
-        match world.raycast(from, &(d / dist), dist, Some(i)) {
-            Some((t, Hit::Blimp(_) | Hit::Obstacle(_))) => t < dist - slack,
-            _ => false,
+            if let Some(r) = &mut self.rendered {
+                r.reset();
+            }
         }
     }
 
     /// Ground-truth projections of every visible balloon and hoop, nearest first.
     pub fn visible(&self, world: &World, i: usize) -> Vec<Projection> {
-        let (pos, att) = self.pose(world, i);
-        let (wpx, hpx) = (self.cfg.width as f64, self.cfg.height as f64);
-        let f = self.cfg.focal_px();
-        let in_frame = |u: f64, v: f64| u >= 0.0 && u < wpx && v >= 0.0 && v < hpx;
-        let mut out = Vec::new();
-        for (k, b) in world.balloons.iter().enumerate() {
-            let carried_by_other = b.captured_by.is_some_and(|j| j != i);
-            if !(b.in_play() || carried_by_other) {
-                continue;
-            }
-            let Some((u, v, depth)) = self.project_point(&pos, &att, &b.pos) else {
-                continue;
-            };
-            if !in_frame(u, v) || self.occluded(world, i, &pos, &b.pos, b.radius) {
-                continue;
-            }
-            let d = 2.0 * f * b.radius / depth;
-            out.push(Projection {
-                object: ObjectRef::Balloon(k),
-                cx: u,
-                cy: v,
-                w: d,
-                h: d,
-                distance: (b.pos - pos).norm(),
-            });
-        }
-        for (k, h) in world.cfg.hoops.iter().enumerate() {
-            let Some((u, v, _)) = self.project_point(&pos, &att, &h.centre) else {
-                continue;
-            };
-            let pts: Vec<_> = h
-                .outline_world()
-                .iter()
-                .filter_map(|p| self.project_point(&pos, &att, p))
-                .collect();
-            if pts.len() < 3 || self.occluded(world, i, &pos, &h.centre, 0.05) {
-                continue;
-            }
-            let (mut x0, mut x1, mut y0, mut y1) = (f64::MAX, f64::MIN, f64::MAX, f64::MIN);
-            for (a, b, _) in &pts {
-                x0 = x0.min(*a);
-                x1 = x1.max(*a);
-                y0 = y0.min(*b);
-                y1 = y1.max(*b);
-            }
-            // Clip the box to the image; the centre must be on it.
-            let (cx0, cx1, cy0, cy1) = (x0.max(0.0), x1.min(wpx), y0.max(0.0), y1.min(hpx));
-            if cx1 <= cx0 || cy1 <= cy0 || !in_frame(u, v) {
-                continue;
-            }
-            out.push(Projection {
-                object: ObjectRef::Hoop(k),
-                cx: (cx0 + cx1) / 2.0,
-                cy: (cy0 + cy1) / 2.0,
-                w: cx1 - cx0,
-                h: cy1 - cy0,
-                distance: (h.centre - pos).norm(),
-            });
-        }
-        out.sort_by(|a, b| a.distance.total_cmp(&b.distance));
-        out
+        visible_in(&self.cfg, world, i, false)
     }
 
     /// Advances to time `world.t`; returns the bytes that reach the brain's UART now.
@@ -287,8 +263,21 @@ impl Camera {
         if t + 1e-9 >= self.next_frame {
             self.next_frame = t + self.cfg.period * (1.0 + 0.05 * (self.rng.unit() - 0.5));
             self.apply_mode_byte();
-            let det = self.detect(world, i);
-            let report = self.track(det);
+            let (det, cells) = match &mut self.rendered {
+                Some(r) => {
+                    let d = r.detect(world, i, &self.cfg, self.mode).map(|d| {
+                        (
+                            f64::from(d.cx),
+                            f64::from(d.cy),
+                            f64::from(d.w),
+                            f64::from(d.h),
+                        )
+                    });
+                    (d, Some(f64::from(r.cells())))
+                }
+                None => (self.detect(world, i), None),
+            };
+            let report = self.track(det, cells);
             self.report = report;
             self.frames += 1;
             self.outbox
@@ -355,12 +344,16 @@ impl Camera {
 
     /// The original script's tracker: smoothing, toggle bits, lost-frame limits, and the
     /// balloon "size" as a confidence mass (10 × kernel-weighted activated cells, ≤ 270).
-    fn track(&mut self, det: Option<(f64, f64, f64, f64)>) -> NiclaReport {
+    /// `cells`: the detector's activated cells (rendered camera); the geometric camera
+    /// estimates them from the balloon's area on the image (11 × 11 px cells).
+    fn track(&mut self, det: Option<(f64, f64, f64, f64)>, cells: Option<f64>) -> NiclaReport {
         let balloon = self.mode == CameraMode::Balloon;
         match det {
             Some((x, y, w, h)) => {
                 let (sx, sy, sw, sh) = if balloon {
-                    let cells = (core::f64::consts::FRAC_PI_4 * w * h / 121.0).min(25.0);
+                    let cells = cells
+                        .unwrap_or(core::f64::consts::FRAC_PI_4 * w * h / 121.0)
+                        .min(25.0);
                     let val = if cells >= 1.0 { cells + 2.0 } else { cells };
                     let v = 10.0 * val;
                     match self.smooth {
@@ -405,6 +398,127 @@ impl Camera {
             }
         }
     }
+}
+
+/// Camera position and attitude of blimp `i` in {W}.
+pub(crate) fn pose(
+    cfg: &CameraConfig,
+    world: &World,
+    i: usize,
+) -> (Vector3<f64>, UnitQuaternion<f64>) {
+    let st = &world.bodies[i].state;
+    let mount = UnitQuaternion::from_euler_angles(0.0, -cfg.tilt_up, 0.0);
+    (st.pos + st.att * cfg.mount, st.att * mount)
+}
+
+/// Pinhole projection of a world point: (u, v, depth) if in front of the camera
+/// (`att_inv`: the inverse of the camera attitude).
+pub(crate) fn project_point(
+    cfg: &CameraConfig,
+    pos: &Vector3<f64>,
+    att_inv: &UnitQuaternion<f64>,
+    p: &Vector3<f64>,
+) -> Option<(f64, f64, f64)> {
+    let c = att_inv * (p - pos);
+    if c.x <= 0.05 {
+        return None;
+    }
+    let f = cfg.focal_px();
+    let u = cfg.width as f64 / 2.0 - f * c.y / c.x;
+    let v = cfg.height as f64 / 2.0 - f * c.z / c.x;
+    Some((u, v, c.x))
+}
+
+fn occluded(world: &World, i: usize, from: &Vector3<f64>, to: &Vector3<f64>, slack: f64) -> bool {
+    let d = to - from;
+    let dist = d.norm();
+    if dist < 1e-9 {
+        return false;
+    }
+    match world.raycast(from, &(d / dist), dist, Some(i)) {
+        Some((t, Hit::Blimp(_) | Hit::Obstacle(_))) => t < dist - slack,
+        _ => false,
+    }
+}
+
+/// Projections of every visible balloon and hoop, nearest first. With `partial` (the
+/// rendered camera) objects that overlap the image at all count, not only those whose
+/// centre is on it, and hoop boxes are not clipped to the image.
+pub(crate) fn visible_in(
+    cfg: &CameraConfig,
+    world: &World,
+    i: usize,
+    partial: bool,
+) -> Vec<Projection> {
+    let (pos, att) = pose(cfg, world, i);
+    let att_inv = att.inverse();
+    let (wpx, hpx) = (cfg.width as f64, cfg.height as f64);
+    let f = cfg.focal_px();
+    let in_frame = |u: f64, v: f64, m: f64| u >= -m && u < wpx + m && v >= -m && v < hpx + m;
+    let mut out = Vec::new();
+    for (k, b) in world.balloons.iter().enumerate() {
+        let carried_by_other = b.captured_by.is_some_and(|j| j != i);
+        if !(b.in_play() || carried_by_other) {
+            continue;
+        }
+        let Some((u, v, depth)) = project_point(cfg, &pos, &att_inv, &b.pos) else {
+            continue;
+        };
+        let margin = if partial { f * b.radius / depth } else { 0.0 };
+        if !in_frame(u, v, margin) || occluded(world, i, &pos, &b.pos, b.radius) {
+            continue;
+        }
+        let d = 2.0 * f * b.radius / depth;
+        out.push(Projection {
+            object: ObjectRef::Balloon(k),
+            cx: u,
+            cy: v,
+            w: d,
+            h: d,
+            distance: (b.pos - pos).norm(),
+        });
+    }
+    for (k, h) in world.cfg.hoops.iter().enumerate() {
+        let Some((u, v, _)) = project_point(cfg, &pos, &att_inv, &h.centre) else {
+            continue;
+        };
+        let pts: Vec<_> = h
+            .outline_world()
+            .iter()
+            .filter_map(|p| project_point(cfg, &pos, &att_inv, p))
+            .collect();
+        if pts.len() < 3 || occluded(world, i, &pos, &h.centre, 0.05) {
+            continue;
+        }
+        let (mut x0, mut x1, mut y0, mut y1) = (f64::MAX, f64::MIN, f64::MAX, f64::MIN);
+        for (a, b, _) in &pts {
+            x0 = x0.min(*a);
+            x1 = x1.max(*a);
+            y0 = y0.min(*b);
+            y1 = y1.max(*b);
+        }
+        // Geometric: clip the box to the image, the centre must be on it. Rendered: the
+        // whole outline, if any of it is on the image.
+        let (cx0, cx1, cy0, cy1) = if partial {
+            (x0, x1, y0, y1)
+        } else {
+            (x0.max(0.0), x1.min(wpx), y0.max(0.0), y1.min(hpx))
+        };
+        let overlaps = x1 > 0.0 && x0 < wpx && y1 > 0.0 && y0 < hpx;
+        if cx1 <= cx0 || cy1 <= cy0 || !overlaps || (!partial && !in_frame(u, v, 0.0)) {
+            continue;
+        }
+        out.push(Projection {
+            object: ObjectRef::Hoop(k),
+            cx: (cx0 + cx1) / 2.0,
+            cy: (cy0 + cy1) / 2.0,
+            w: cx1 - cx0,
+            h: cy1 - cy0,
+            distance: (h.centre - pos).norm(),
+        });
+    }
+    out.sort_by(|a, b| a.distance.total_cmp(&b.distance));
+    out
 }
 
 #[cfg(test)]

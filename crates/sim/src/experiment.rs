@@ -17,8 +17,9 @@
 //!
 //! Runs are independent and deterministic by seed; [`run_all`] spreads them over threads.
 
+use crate::camera::CameraKind;
 use crate::rng::{RngExt, stream};
-use crate::twin::{STEP_US, Twin, TwinConfig, TwinEvent};
+use crate::twin::{PhaseTimes, STEP_US, Twin, TwinConfig, TwinEvent};
 use crate::world::{ArenaConfig, Event};
 use mochi_proto::auth::{Key, seal};
 use mochi_proto::frame::encode_to_array;
@@ -69,6 +70,8 @@ pub struct RunSpec {
     pub seed: u64,
     /// Length of the task (after boot and the mode command), s.
     pub duration_s: f64,
+    /// Geometric or rendered cameras.
+    pub camera: CameraKind,
 }
 
 /// What one run measured.
@@ -92,14 +95,14 @@ pub struct RunResult {
 }
 
 /// CSV header matching [`RunResult::csv_row`].
-pub const CSV_HEADER: &str = "experiment,blimps,balloons,seed,duration_s,attempts,captures,deliveries,blimp_collisions,wall_collisions,wall_s";
+pub const CSV_HEADER: &str = "experiment,blimps,balloons,seed,duration_s,attempts,captures,deliveries,blimp_collisions,wall_collisions,wall_s,camera";
 
 impl RunResult {
     /// One CSV line (no newline).
     pub fn csv_row(&self) -> String {
         let s = &self.spec;
         format!(
-            "{},{},{},{},{},{},{},{},{},{},{:.3}",
+            "{},{},{},{},{},{},{},{},{},{},{:.3},{}",
             s.kind.name(),
             s.blimps,
             s.balloons,
@@ -110,7 +113,8 @@ impl RunResult {
             self.deliveries,
             self.blimp_collisions,
             self.wall_collisions,
-            self.wall_s
+            self.wall_s,
+            s.camera.name()
         )
     }
 }
@@ -143,6 +147,7 @@ pub fn pickup_grid(
                     balloons: n,
                     seed: first_seed + k,
                     duration_s,
+                    camera: CameraKind::Geometric,
                 });
             }
         }
@@ -172,6 +177,7 @@ pub fn mapd_grid(
                 balloons: n,
                 seed: first_seed + k,
                 duration_s,
+                camera: CameraKind::Geometric,
             });
         }
     }
@@ -237,6 +243,11 @@ fn redeploy_spot(
 /// A twin as the experiments build it: `blimps` provisioned with the experiments' key,
 /// `balloons` targets, everything else default (wind, noise, air, geometric camera).
 pub fn experiment_twin(seed: u64, blimps: usize, balloons: usize) -> Twin {
+    experiment_twin_with(seed, blimps, balloons, CameraKind::Geometric)
+}
+
+/// As [`experiment_twin`], with the given kind of camera.
+pub fn experiment_twin_with(seed: u64, blimps: usize, balloons: usize, camera: CameraKind) -> Twin {
     let mut arena = ArenaConfig {
         balloons,
         ..ArenaConfig::default()
@@ -247,6 +258,7 @@ pub fn experiment_twin(seed: u64, blimps: usize, balloons: usize) -> Twin {
         blimps,
         key: Some(KEY),
         arena,
+        camera_kind: camera,
         ..TwinConfig::default()
     })
 }
@@ -262,15 +274,21 @@ pub fn start(t: &mut Twin, mode: Mode) {
 
 /// Runs one experiment run to the end and counts.
 pub fn run_one(spec: &RunSpec) -> RunResult {
+    run_one_profiled(spec, false).0
+}
+
+/// As [`run_one`]; with `profile`, also where the time went ([`Twin::set_profiling`]).
+pub fn run_one_profiled(spec: &RunSpec, profile: bool) -> (RunResult, Option<PhaseTimes>) {
     let started = std::time::Instant::now();
     // The paper's operator puts a captured balloon back at once (it is at its weight 5 s
     // later); delivered ones too.
-    let mut t = experiment_twin(spec.seed, spec.blimps, spec.balloons);
+    let mut t = experiment_twin_with(spec.seed, spec.blimps, spec.balloons, spec.camera);
     let mut op_rng = stream(spec.seed, 9_000);
     let mode = match spec.kind {
         Kind::Pickup => Mode::AutoBalloon,
         Kind::Mapd => Mode::Auto,
     };
+    t.set_profiling(profile);
     start(&mut t, mode);
     let t0 = t.now_us();
     let end = t0 + (spec.duration_s.max(0.0) * 1e6) as u64;
@@ -340,7 +358,7 @@ pub fn run_one(spec: &RunSpec) -> RunResult {
         }
     }
     res.wall_s = started.elapsed().as_secs_f64();
-    res
+    (res, t.phase_times())
 }
 
 /// Runs `specs` on `threads` threads (0: all cores), calling `progress(done, total)` after
@@ -350,6 +368,19 @@ pub fn run_all(
     threads: usize,
     progress: &(dyn Fn(usize, usize) + Sync),
 ) -> Vec<RunResult> {
+    run_all_profiled(specs, threads, progress, false)
+        .into_iter()
+        .map(|r| r.0)
+        .collect()
+}
+
+/// As [`run_all`]; with `profile`, each result comes with its run's phase times.
+pub fn run_all_profiled(
+    specs: &[RunSpec],
+    threads: usize,
+    progress: &(dyn Fn(usize, usize) + Sync),
+    profile: bool,
+) -> Vec<(RunResult, Option<PhaseTimes>)> {
     let threads = if threads == 0 {
         std::thread::available_parallelism().map_or(1, |n| n.get())
     } else {
@@ -358,7 +389,8 @@ pub fn run_all(
     .min(specs.len().max(1));
     let next = AtomicUsize::new(0);
     let done = AtomicUsize::new(0);
-    let out: Mutex<Vec<Option<RunResult>>> = Mutex::new(vec![None; specs.len()]);
+    type Slot = Option<(RunResult, Option<PhaseTimes>)>;
+    let out: Mutex<Vec<Slot>> = Mutex::new(vec![None; specs.len()]);
     std::thread::scope(|s| {
         for _ in 0..threads {
             s.spawn(|| {
@@ -367,7 +399,7 @@ pub fn run_all(
                     let Some(spec) = specs.get(i) else {
                         break;
                     };
-                    let r = run_one(spec);
+                    let r = run_one_profiled(spec, profile);
                     if let Ok(mut o) = out.lock() {
                         o[i] = Some(r);
                     }
@@ -387,6 +419,33 @@ pub fn run_all(
 /// Runs `specs` with an indicatif progress bar on stderr (hidden when stderr is not a
 /// terminal).
 pub fn run_with_progress_bar(specs: &[RunSpec], threads: usize, label: &str) -> Vec<RunResult> {
+    run_bar(specs, threads, label, false)
+        .into_iter()
+        .map(|r| r.0)
+        .collect()
+}
+
+/// As [`run_with_progress_bar`], profiling every run; returns the phase times summed over
+/// the runs too.
+pub fn run_profiled_with_progress_bar(
+    specs: &[RunSpec],
+    threads: usize,
+    label: &str,
+) -> (Vec<RunResult>, PhaseTimes) {
+    let r = run_bar(specs, threads, label, true);
+    let mut total = PhaseTimes::default();
+    for p in r.iter().filter_map(|x| x.1.as_ref()) {
+        total.add(p);
+    }
+    (r.into_iter().map(|x| x.0).collect(), total)
+}
+
+fn run_bar(
+    specs: &[RunSpec],
+    threads: usize,
+    label: &str,
+    profile: bool,
+) -> Vec<(RunResult, Option<PhaseTimes>)> {
     let bar = indicatif::ProgressBar::new(specs.len() as u64);
     if let Ok(style) = indicatif::ProgressStyle::with_template(
         "{prefix} [{elapsed_precise}] {bar:40} {pos}/{len} runs (eta {eta})",
@@ -394,7 +453,7 @@ pub fn run_with_progress_bar(specs: &[RunSpec], threads: usize, label: &str) -> 
         bar.set_style(style);
     }
     bar.set_prefix(label.to_string());
-    let r = run_all(specs, threads, &|d, _| bar.set_position(d as u64));
+    let r = run_all_profiled(specs, threads, &|d, _| bar.set_position(d as u64), profile);
     bar.finish();
     r
 }
@@ -590,6 +649,7 @@ mod tests {
             balloons: 4,
             seed: 3,
             duration_s: 20.0,
+            camera: CameraKind::Geometric,
         };
         let a = run_one(&spec);
         let b = run_one(&spec);

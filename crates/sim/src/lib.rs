@@ -12,8 +12,10 @@
 //! (everything together, the real brains and bridge cores), and two ways in: [`stream`]
 //! (tokio duplex streams, in process) and [`pty`] (pseudo-terminals). `docs/sim.md` has the
 //! derivations and figures. On top: [`experiment`] (the paper's pickup and MAPD tests, CSV),
-//! [`plot`] (their SVG figures) and [`render`] (rasterised camera views through the real
-//! mochi-perception detector); `docs/experiments.md` has the results.
+//! [`plot`] (their SVG figures) and [`render`] (the rendered camera: rasterised 240 × 160
+//! views through the real mochi-perception balloon and goal detectors, chosen per run with
+//! `TwinConfig::camera_kind`); `docs/experiments.md` has the results. `Twin::set_profiling`
+//! measures where the time goes ([`PhaseTimes`]).
 //!
 //! Embedding: `Twin::new(TwinConfig { .. })`, then `twin.step_until(t_us)` with
 //! `write_serial`/`take_serial`, or `stream::TwinHandle::spawn(twin, Pace::RealTime(1.0))`
@@ -37,4 +39,5 @@ pub mod twin;
 pub mod wind;
 pub mod world;
 
-pub use twin::{Twin, TwinConfig, TwinEvent};
+pub use camera::CameraKind;
+pub use twin::{PhaseTimes, Twin, TwinConfig, TwinEvent};

@@ -6,7 +6,7 @@
 //! pseudo-terminals.
 
 use crate::air::{Air, AirConfig, AirEvent, Frame, Listener, Node};
-use crate::camera::{Camera, CameraConfig};
+use crate::camera::{Camera, CameraConfig, CameraKind};
 use crate::physics::{Actuation, BlimpParams, PhysicalSpec};
 use crate::rng::{RngExt, stream};
 use crate::sensors::{Faults, SensorConfig, SensorReadings, SensorSuite};
@@ -19,6 +19,7 @@ use mochi_proto::frame::MAX_FRAME;
 use mochi_proto::ids::{Mac, RadioId, SwarmId};
 use nalgebra::{UnitQuaternion, Vector3};
 use std::collections::VecDeque;
+use std::time::{Duration, Instant};
 
 /// Control period of the brains and physics step, µs (200 Hz).
 pub const STEP_US: u64 = 5_000;
@@ -46,6 +47,8 @@ pub struct TwinConfig {
     pub sensors: SensorConfig,
     /// Camera.
     pub camera: CameraConfig,
+    /// Geometric or rendered camera, for every blimp of the run.
+    pub camera_kind: CameraKind,
     /// Physical constants of the blimps.
     pub physical: PhysicalSpec,
     /// Blimps power on at random times in [0, boot_spread) s.
@@ -65,6 +68,7 @@ impl Default for TwinConfig {
             air: AirConfig::default(),
             sensors: SensorConfig::default(),
             camera: CameraConfig::default(),
+            camera_kind: CameraKind::Geometric,
             physical: PhysicalSpec::default(),
             boot_spread: 1.0,
         }
@@ -157,6 +161,96 @@ pub struct Twin {
     dongles: Vec<SimDongle>,
     air: Air,
     events: Vec<TwinEvent>,
+    profile: Option<PhaseTimes>,
+}
+
+/// Wall-clock time spent in each phase of [`Twin::step`], summed over steps (see
+/// [`Twin::set_profiling`]).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct PhaseTimes {
+    /// World physics: rigid bodies (RK4), wind, collisions, balloons, events.
+    pub world: Duration,
+    /// Air: delivering due frames, finding listeners, scheduling transmissions.
+    pub air: Duration,
+    /// Dongles: the bridge cores' serial and radio handling.
+    pub dongles: Duration,
+    /// Sensors: IMU, barometer, rangefinder, battery models with noise and faults.
+    pub sensors: Duration,
+    /// Cameras: geometric projection or rendering plus the real detectors, tracker, iBus.
+    pub camera: Duration,
+    /// Brains: `mochi_blimp::Blimp::step` (estimator, control, autonomy, radio sealing).
+    pub brains: Duration,
+    /// Steps measured.
+    pub steps: u64,
+}
+
+impl PhaseTimes {
+    /// Phase names and times, in a fixed order.
+    pub fn phases(&self) -> [(&'static str, Duration); 6] {
+        [
+            ("world physics", self.world),
+            ("air/radio", self.air),
+            ("dongles", self.dongles),
+            ("sensors", self.sensors),
+            ("camera/render", self.camera),
+            ("brains", self.brains),
+        ]
+    }
+
+    /// Time in all phases.
+    pub fn total(&self) -> Duration {
+        self.phases().iter().map(|p| p.1).sum()
+    }
+
+    /// Adds another measurement.
+    pub fn add(&mut self, o: &PhaseTimes) {
+        self.world += o.world;
+        self.air += o.air;
+        self.dongles += o.dongles;
+        self.sensors += o.sensors;
+        self.camera += o.camera;
+        self.brains += o.brains;
+        self.steps += o.steps;
+    }
+
+    /// A small table: per phase, µs per simulated second and share of the total.
+    pub fn table(&self) -> String {
+        use std::fmt::Write as _;
+        let total = self.total().as_secs_f64().max(1e-12);
+        let sim_s = (self.steps as f64 * STEP_US as f64 * 1e-6).max(1e-12);
+        let mut s = String::new();
+        let _ = writeln!(s, "phase            µs per sim s   share");
+        for (name, d) in self.phases() {
+            let _ = writeln!(
+                s,
+                "{name:<16} {:>12.0}   {:>5.1} %",
+                d.as_secs_f64() * 1e6 / sim_s,
+                100.0 * d.as_secs_f64() / total
+            );
+        }
+        let _ = writeln!(
+            s,
+            "{:<16} {:>12.0}   real-time factor {:.0}×",
+            "total",
+            total * 1e6 / sim_s,
+            sim_s / total
+        );
+        s
+    }
+}
+
+/// Lap timer for the profile (a no-op when profiling is off).
+struct Laps(Option<Instant>);
+
+impl Laps {
+    #[inline]
+    fn lap(&mut self, d: &mut Duration) {
+        if let Some(last) = self.0 {
+            let now = Instant::now();
+            *d += now - last;
+            self.0 = Some(now);
+        }
+    }
 }
 
 fn airframe(p: &BlimpParams) -> Airframe {
@@ -199,7 +293,12 @@ impl Twin {
                 channel: chan(i % ndongles),
                 brain,
                 sensors: SensorSuite::new(cfg.sensors.clone(), stream(cfg.seed, id)),
-                camera: Camera::new(cfg.camera.clone(), stream(cfg.seed, id + 1)),
+                camera: Camera::with_kind(
+                    cfg.camera.clone(),
+                    cfg.camera_kind,
+                    stream(cfg.seed, id + 1),
+                    cfg.seed.wrapping_mul(1000).wrapping_add(i as u64),
+                ),
                 rx: Vec::new(),
                 prev_vel: Vector3::zeros(),
                 boot_us: (boot_rng.unit() * cfg.boot_spread * 1e6) as u64,
@@ -229,7 +328,19 @@ impl Twin {
             dongles,
             air,
             events: Vec::new(),
+            profile: None,
         }
+    }
+
+    /// Turns the per-phase wall-clock profile on (from zero) or off. It costs a few clock
+    /// reads per blimp and step.
+    pub fn set_profiling(&mut self, on: bool) {
+        self.profile = on.then(PhaseTimes::default);
+    }
+
+    /// Time spent per phase since profiling was turned on.
+    pub fn phase_times(&self) -> Option<PhaseTimes> {
+        self.profile
     }
 
     /// Configuration.
@@ -379,6 +490,8 @@ impl Twin {
         self.t_us += STEP_US;
         let now = self.t_us;
         let now_ms = now / 1000;
+        let mut pt = PhaseTimes::default();
+        let mut laps = Laps(self.profile.is_some().then(Instant::now));
         // Air events due.
         while let Some(e) = self.air.pop_due(now) {
             match e {
@@ -414,6 +527,7 @@ impl Twin {
                 AirEvent::TxDone { .. } => {}
             }
         }
+        laps.lap(&mut pt.air);
         // Dongles: serial in, radio out, serial out.
         for d in 0..self.dongles.len() {
             let bytes: Vec<u8> = self.dongles[d].host_in.drain(..).collect();
@@ -456,22 +570,27 @@ impl Twin {
                 self.dongles[d].host_out.extend_from_slice(&buf[..n]);
             }
         }
+        // (Dongle transmissions are counted with the dongles.)
+        laps.lap(&mut pt.dongles);
         // Blimps: sense, think, act.
         let g = self.world.bodies.first().map_or(9.81, |b| b.params.g);
         for i in 0..self.blimps.len() {
             let r = self.blimps[i].sensors.sample(&self.world, i, dt);
-            let cam_bytes = self.blimps[i].camera.step(&self.world, i);
             let body = &self.world.bodies[i];
             let acc_w = (body.state.vel - self.blimps[i].prev_vel) / dt + Vector3::new(0.0, 0.0, g);
             let acc_b = body.state.att.inverse() * acc_w;
             self.blimps[i].prev_vel = body.state.vel;
             let s = to_brain_sensors(&r, acc_b);
+            laps.lap(&mut pt.sensors);
+            let cam_bytes = self.blimps[i].camera.step(&self.world, i);
+            laps.lap(&mut pt.camera);
             let rx = std::mem::take(&mut self.blimps[i].rx);
             if now < self.blimps[i].boot_us {
                 // Not switched on yet: motors off, nothing heard, nothing sent.
                 continue;
             }
             let out = self.blimps[i].brain.step(now_ms, &s, &cam_bytes, &rx);
+            laps.lap(&mut pt.brains);
             self.blimps[i].camera.receive(&out.camera_out);
             let a = out.actuators;
             self.world.bodies[i].cmd = Actuation {
@@ -490,10 +609,16 @@ impl Twin {
                 };
                 self.air.transmit(now, ch, &f, &l);
             }
+            laps.lap(&mut pt.air);
         }
         self.world.step(dt);
         for e in self.world.drain_events() {
             self.events.push(TwinEvent::World(e));
+        }
+        laps.lap(&mut pt.world);
+        if let Some(p) = &mut self.profile {
+            pt.steps = 1;
+            p.add(&pt);
         }
     }
 }
@@ -658,5 +783,32 @@ mod more_tests {
         let f1 = t.blimps()[1].brain.estimate().faults;
         assert_ne!(f0 & mochi_blimp::estimate::FAULT_IMU_STALLED, 0);
         assert_eq!(f1 & mochi_blimp::estimate::FAULT_IMU_STALLED, 0);
+    }
+
+    #[test]
+    fn profiling_counts_every_step_and_changes_nothing() {
+        let run = |profile: bool| {
+            let mut t = Twin::new(TwinConfig {
+                blimps: 3,
+                key: Some([3; 32]),
+                ..TwinConfig::default()
+            });
+            t.set_profiling(profile);
+            t.step_until(2_000_000);
+            let truth: Vec<u64> = t.blimp_truth().iter().map(|b| b.pos.x.to_bits()).collect();
+            (t.take_serial(0), truth, t.phase_times())
+        };
+        let (bytes_a, truth_a, off) = run(false);
+        let (bytes_b, truth_b, on) = run(true);
+        assert_eq!((bytes_a, truth_a), (bytes_b, truth_b));
+        assert!(off.is_none());
+        let p = on.unwrap();
+        assert_eq!(p.steps, 400);
+        assert!(p.world > Duration::ZERO && p.brains > Duration::ZERO);
+        assert!(p.sensors > Duration::ZERO && p.camera > Duration::ZERO);
+        let table = p.table();
+        for (name, _) in p.phases() {
+            assert!(table.contains(name), "{table}");
+        }
     }
 }

@@ -66,6 +66,10 @@ pub struct Wind {
     cfg: WindConfig,
     modes: Vec<Mode>,
     rng: Rng,
+    /// `advance`'s update factors for the last `dt`: (dt, a, b, lag).
+    factors: Option<(f64, f64, f64, f64)>,
+    /// `rms / √(n · ½ · 2 · g)`: scales the sum of modes to the configured RMS.
+    scale: f64,
 }
 
 impl Wind {
@@ -87,7 +91,16 @@ impl Wind {
                 amp: ou,
             });
         }
-        Self { cfg, modes, rng }
+        let n = modes.len() as f64;
+        let g = cfg.tau / (cfg.tau + SMOOTH);
+        let scale = cfg.rms / (n * 0.5 * 2.0 * g).sqrt();
+        Self {
+            cfg,
+            modes,
+            rng,
+            factors: None,
+            scale,
+        }
     }
 
     /// Configuration in use.
@@ -97,9 +110,16 @@ impl Wind {
 
     /// Advances the gust amplitudes by `dt` seconds (exact OU update).
     pub fn advance(&mut self, dt: f64) {
-        let a = (-dt / self.cfg.tau.max(1e-3)).exp();
-        let b = (1.0 - a * a).sqrt();
-        let lag = 1.0 - (-dt / SMOOTH).exp();
+        let (a, b, lag) = match self.factors {
+            Some((d, a, b, lag)) if d == dt => (a, b, lag),
+            _ => {
+                let a = (-dt / self.cfg.tau.max(1e-3)).exp();
+                let b = (1.0 - a * a).sqrt();
+                let lag = 1.0 - (-dt / SMOOTH).exp();
+                self.factors = Some((dt, a, b, lag));
+                (a, b, lag)
+            }
+        };
         for m in &mut self.modes {
             m.ou.x = a * m.ou.x + b * normal(&mut self.rng);
             m.ou.y = a * m.ou.y + b * normal(&mut self.rng);
@@ -116,10 +136,9 @@ impl Wind {
                 w += m.amp * (m.k.dot(pos) + m.phase).cos();
             }
             // Each mode contributes variance ½·g per horizontal axis (cos² averages ½; the lag
-            // keeps a fraction g = τ/(τ+τ_s) of the driver's variance), two horizontal axes.
-            let n = self.modes.len() as f64;
-            let g = self.cfg.tau / (self.cfg.tau + SMOOTH);
-            w *= self.cfg.rms / (n * 0.5 * 2.0 * g).sqrt();
+            // keeps a fraction g = τ/(τ+τ_s) of the driver's variance), two horizontal axes:
+            // `scale` = rms / √(n · ½ · 2 · g), computed once.
+            w *= self.scale;
         }
         w += self.cfg.steady;
         let s = w.norm();

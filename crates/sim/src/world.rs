@@ -7,7 +7,6 @@ use crate::physics::{self, Actuation, BlimpParams, BlimpState};
 use crate::rng::{Rng, RngExt, stream};
 use crate::wind::{Wind, WindConfig};
 use nalgebra::{UnitQuaternion, Vector3};
-use std::collections::BTreeSet;
 
 /// Restitution of blimp collisions (soft foil envelopes bounce little).
 const RESTITUTION: f64 = 0.3;
@@ -352,8 +351,42 @@ pub struct World {
     /// The wind field.
     pub wind: Wind,
     events: Vec<Event>,
-    contacts: BTreeSet<(u8, usize, usize)>,
+    contacts: Contacts,
+    /// Scratch: envelope centres of the collision pass.
+    centres: Vec<Vector3<f64>>,
     rng: Rng,
+}
+
+/// Which contacts are ongoing (blimp pairs, blimp–wall, blimp–obstacle), so that only the
+/// start of a contact is an event. Dense tables grown on demand (a set lookup per pair and
+/// step was a measurable share of the world step).
+#[derive(Clone, Debug, Default)]
+struct Contacts {
+    /// `[kind][i]` → touching flags of blimp i against j (kind 0: blimps, 1: walls,
+    /// 2: obstacles).
+    rows: [Vec<Vec<bool>>; 3],
+}
+
+impl Contacts {
+    /// Records whether contact `(kind, i, j)` is on; true when it just started.
+    #[inline]
+    fn edge(&mut self, kind: usize, i: usize, j: usize, touching: bool) -> bool {
+        let rows = &mut self.rows[kind];
+        if !touching {
+            if let Some(c) = rows.get_mut(i).and_then(|r| r.get_mut(j)) {
+                *c = false;
+            }
+            return false;
+        }
+        if rows.len() <= i {
+            rows.resize_with(i + 1, Vec::new);
+        }
+        let row = &mut rows[i];
+        if row.len() <= j {
+            row.resize(j + 1, false);
+        }
+        !std::mem::replace(&mut row[j], true)
+    }
 }
 
 /// A ray hit.
@@ -395,7 +428,8 @@ impl World {
             balloons,
             wind,
             events: Vec::new(),
-            contacts: BTreeSet::new(),
+            contacts: Contacts::default(),
+            centres: Vec::new(),
             rng,
         }
     }
@@ -463,23 +497,21 @@ impl World {
         self.task_events();
     }
 
-    fn contact_edge(&mut self, key: (u8, usize, usize), touching: bool) -> bool {
-        if touching {
-            self.contacts.insert(key)
-        } else {
-            self.contacts.remove(&key);
-            false
-        }
-    }
-
     fn collide(&mut self) {
         let t = self.t;
         let n = self.bodies.len();
-        // Blimp–blimp.
+        // Blimp–blimp. Envelope centres are computed once and again only for a blimp that
+        // was pushed (exactly what computing them per pair gives).
+        let mut centres = std::mem::take(&mut self.centres);
+        centres.clear();
+        centres.extend(
+            self.bodies
+                .iter()
+                .map(|b| b.state.balloon_centre(&b.params)),
+        );
         for i in 0..n {
             for j in (i + 1)..n {
-                let ci = self.bodies[i].state.balloon_centre(&self.bodies[i].params);
-                let cj = self.bodies[j].state.balloon_centre(&self.bodies[j].params);
+                let (ci, cj) = (centres[i], centres[j]);
                 let rsum = self.bodies[i].params.radius + self.bodies[j].params.radius;
                 let d = cj - ci;
                 let dist = d.norm();
@@ -497,8 +529,11 @@ impl World {
                         self.bodies[i].state.vel -= nrm * jimp;
                         self.bodies[j].state.vel += nrm * jimp;
                     }
+                    for k in [i, j] {
+                        centres[k] = self.bodies[k].state.balloon_centre(&self.bodies[k].params);
+                    }
                 }
-                if self.contact_edge((0, i, j), touching) {
+                if self.contacts.edge(0, i, j, touching) {
                     self.events.push(Event::BlimpCollision {
                         t,
                         a: i,
@@ -508,7 +543,8 @@ impl World {
                 }
             }
         }
-        // Walls, floor, ceiling, obstacles.
+        // Walls, floor, ceiling, obstacles (wall events before obstacle events, per blimp).
+        let mut obstacle_events = Vec::new();
         for i in 0..n {
             let (sx, sy, ceil) = (self.cfg.size_x, self.cfg.size_y, self.cfg.ceiling);
             let b = &mut self.bodies[i];
@@ -523,8 +559,8 @@ impl World {
                 (Wall::Floor, -bottom, Vector3::z()),
                 (Wall::Ceiling, c.z + r - ceil, -Vector3::z()),
             ];
-            let mut touched = Vec::new();
-            for (wall, pen, nrm) in checks {
+            let mut touched = [(Wall::West, false); 6];
+            for (slot, (wall, pen, nrm)) in touched.iter_mut().zip(checks) {
                 let touching = pen > 0.0;
                 if touching {
                     b.state.pos += nrm * pen;
@@ -533,12 +569,11 @@ impl World {
                         b.state.vel -= nrm * ((1.0 + RESTITUTION) * vn);
                     }
                 }
-                touched.push((wall, touching));
+                *slot = (wall, touching);
             }
-            let mut obs_touch = Vec::new();
+            let mut c = b.state.balloon_centre(&b.params);
             for (k, o) in self.cfg.obstacles.iter().enumerate() {
                 let b = &mut self.bodies[i];
-                let c = b.state.balloon_centre(&b.params);
                 let q = Vector3::new(
                     c.x.clamp(o.min.x, o.max.x),
                     c.y.clamp(o.min.y, o.max.y),
@@ -554,28 +589,29 @@ impl World {
                     if vn < 0.0 {
                         b.state.vel -= nrm * ((1.0 + RESTITUTION) * vn);
                     }
+                    c = b.state.balloon_centre(&b.params);
                 }
-                obs_touch.push((k, touching));
-            }
-            for (wall, touching) in touched {
-                if self.contact_edge((1, i, wall as usize), touching) {
-                    self.events.push(Event::WallCollision { t, blimp: i, wall });
-                }
-            }
-            for (k, touching) in obs_touch {
-                if self.contact_edge((2, i, k), touching) {
-                    self.events.push(Event::ObstacleCollision {
+                if self.contacts.edge(2, i, k, touching) {
+                    obstacle_events.push(Event::ObstacleCollision {
                         t,
                         blimp: i,
                         obstacle: k,
                     });
                 }
             }
+            for (wall, touching) in touched {
+                if self.contacts.edge(1, i, wall as usize, touching) {
+                    self.events.push(Event::WallCollision { t, blimp: i, wall });
+                }
+            }
+            self.events.append(&mut obstacle_events);
         }
+        self.centres = centres;
     }
 
     fn move_balloons(&mut self, dt: f64) {
         let t = self.t;
+        let follow = 1.0 - (-dt).exp();
         let nets: Vec<Vector3<f64>> = (0..self.bodies.len()).map(|i| self.net_centre(i)).collect();
         for (k, bl) in self.balloons.iter_mut().enumerate() {
             if let Some(left) = bl.respawn_in.as_mut() {
@@ -596,7 +632,7 @@ impl World {
             let w = self.wind.at(&bl.pos);
             let lean = Vector3::new(w.x * w.x.abs() * 0.6, w.y * w.y.abs() * 0.6, 1.0).normalize();
             let target = bl.anchor + lean * bl.tether;
-            bl.pos += (target - bl.pos) * (1.0 - (-dt).exp());
+            bl.pos += (target - bl.pos) * follow;
             // Pushed aside by envelopes.
             for b in &self.bodies {
                 let c = b.state.balloon_centre(&b.params);

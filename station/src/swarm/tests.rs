@@ -81,13 +81,19 @@ fn caps() -> Capabilities {
         commit: true,
         seek: false,
         authenticated: true,
+        max_telemetry_hz: None,
+        telemetry_slots: None,
     }
 }
 
 impl Harness {
     fn new(n_roster: u8, n_fakes: u8) -> Self {
+        Self::with_caps(n_roster, n_fakes, caps())
+    }
+
+    fn with_caps(n_roster: u8, n_fakes: u8, caps: Capabilities) -> Self {
         let mut st = SwarmState::new(roster(n_roster), Timing::default(), 1);
-        st.add_link("fake".into(), caps());
+        st.add_link("fake".into(), caps);
         let mut h = Harness {
             st,
             now: 0,
@@ -668,4 +674,517 @@ fn param_get_reads_both_banks_and_a_dead_blimp_is_named_failed() {
         "{:?}",
         got[1]
     );
+}
+
+// ---- several links ---------------------------------------------------------------------
+
+/// Two dongles (channels 1 and 6) and blimps on channels 1, 6 and 11 (no dongle there).
+struct Multi {
+    st: SwarmState,
+    now: Millis,
+    /// (link, fake) pairs: the fake sits on that link's channel.
+    fakes: Vec<(usize, FakeBlimp)>,
+    /// Frames each link carried.
+    carried: Vec<Vec<Outbound>>,
+    replies: HashMap<ReqId, Result<serde_json::Value, RpcError>>,
+    next_req: ReqId,
+}
+
+impl Multi {
+    fn new() -> Self {
+        let mut r = Roster::empty(1);
+        for (k, ch) in [(1u8, 1u8), (2, 6), (3, 11), (4, 6)] {
+            r.add(Member {
+                name: format!("b{k}"),
+                id: k,
+                mac: crate::fake::fake_mac(k),
+                channel: ch,
+            })
+            .unwrap();
+        }
+        let mut st = SwarmState::new(r, Timing::default(), 1);
+        assert_eq!(st.add_link("d0".into(), caps()), 0);
+        assert_eq!(st.add_link("d1".into(), caps()), 1);
+        let mut m = Multi {
+            st,
+            now: 0,
+            fakes: vec![
+                (0, FakeBlimp::new(1)),
+                (1, FakeBlimp::new(2)),
+                (1, FakeBlimp::new(4)),
+            ],
+            carried: vec![Vec::new(), Vec::new()],
+            replies: HashMap::new(),
+            next_req: 1,
+        };
+        for (link, ch) in [(0usize, 1u8), (1, 6)] {
+            let mut h = hello();
+            h.channel = ch;
+            h.mac = Mac([9, 9, 9, 9, 9, link as u8]);
+            m.input(Input::LinkAt(
+                link,
+                Inbound::Up {
+                    link,
+                    hello: h,
+                    name: format!("d{link}"),
+                },
+            ));
+        }
+        m
+    }
+
+    fn input(&mut self, i: Input) {
+        let mut out = Vec::new();
+        self.st.handle(i, self.now, &mut out);
+        let mut queue: VecDeque<Output> = out.into();
+        while let Some(o) = queue.pop_front() {
+            match o {
+                Output::Link(msg) => {
+                    let links: Vec<usize> = match self.st.route(&msg) {
+                        Route::Link(k) => vec![k],
+                        Route::All => vec![0, 1],
+                        Route::Nowhere => vec![],
+                    };
+                    for k in links {
+                        self.carried[k].push(msg.clone());
+                        let Outbound::Radio(tx) = &msg else { continue };
+                        let mut answers = Vec::new();
+                        for (l, f) in self.fakes.iter_mut() {
+                            if *l == k {
+                                answers.extend(f.receive(tx.dest, &header_of(tx), &tx.body));
+                            }
+                        }
+                        for a in answers {
+                            let mut o2 = Vec::new();
+                            self.st
+                                .handle(Input::LinkAt(k, Inbound::Radio(a)), self.now, &mut o2);
+                            queue.extend(o2);
+                        }
+                    }
+                }
+                Output::Reply { req, result } => {
+                    self.replies.insert(req, result);
+                }
+                _ => {}
+            }
+        }
+    }
+
+    fn run(&mut self, ms: u64) {
+        for _ in 0..ms / 10 {
+            self.now += 10;
+            if self.now.is_multiple_of(100) {
+                for k in 0..self.fakes.len() {
+                    let f = if self.now.is_multiple_of(500) {
+                        self.fakes[k].1.heartbeat()
+                    } else {
+                        self.fakes[k].1.telemetry()
+                    };
+                    let link = self.fakes[k].0;
+                    self.input(Input::LinkAt(link, Inbound::Radio(f)));
+                }
+            }
+            self.input(Input::Tick);
+        }
+    }
+
+    fn request(&mut self, cmd: Command) -> ReqId {
+        let req = self.next_req;
+        self.next_req += 1;
+        self.input(Input::Request {
+            client: 1,
+            req,
+            cmd,
+        });
+        req
+    }
+
+    fn run_until(&mut self, req: ReqId, max_ms: u64) -> Result<serde_json::Value, RpcError> {
+        let mut t = 0;
+        while !self.replies.contains_key(&req) && t < max_ms {
+            self.run(10);
+            t += 10;
+        }
+        self.replies.remove(&req).expect("a reply")
+    }
+
+    fn unicasts_to(&self, link: usize, mac: Mac) -> usize {
+        self.carried[link]
+            .iter()
+            .filter(|m| matches!(m, Outbound::Radio(tx) if tx.dest == Dest::Unicast(mac)))
+            .count()
+    }
+}
+
+#[test]
+fn with_two_dongles_each_blimp_is_reached_through_the_dongle_on_its_roster_channel() {
+    let mut m = Multi::new();
+    m.run(1500);
+    let b2 = crate::fake::fake_mac(2);
+    let b1 = crate::fake::fake_mac(1);
+    // Routes: unicasts and pins to the blimp's link, broadcasts to every link.
+    let uni = |mac| {
+        Outbound::Radio(RadioTx {
+            dest: Dest::Unicast(mac),
+            dst_id: 1,
+            swarm: 1,
+            priority: mochi_proto::serial::Priority::Command,
+            seq: 0,
+            ack: 0,
+            ack_bits: 0,
+            tag: 0,
+            body: Body::Stop,
+        })
+    };
+    assert_eq!(m.st.route(&uni(b1)), Route::Link(0));
+    assert_eq!(m.st.route(&uni(b2)), Route::Link(1));
+    assert_eq!(m.st.route(&Outbound::Pin(b2)), Route::Link(1));
+    assert_eq!(m.st.route(&uni(crate::fake::fake_mac(3))), Route::Nowhere);
+    assert_eq!(m.st.route(&uni(Mac([7; 6]))), Route::All);
+    // A mode switch of b2 is confirmed through link 1 and never sent on link 0.
+    let req = m.request(Command::SetMode {
+        blimp: "b2".into(),
+        mode: Mode::Stop,
+    });
+    let r: api::CommandResult = serde_json::from_value(m.run_until(req, 3000).unwrap()).unwrap();
+    assert!(r.confirmed, "{r:?}");
+    assert!(m.unicasts_to(1, b2) >= 1);
+    assert_eq!(m.unicasts_to(0, b2), 0);
+    // b3's channel 11 has no dongle: refused, naming the channel.
+    let req = m.request(Command::SetMode {
+        blimp: "b3".into(),
+        mode: Mode::Stop,
+    });
+    let e = m.run_until(req, 100).unwrap_err();
+    assert_eq!(e.code, codes::LINK_DOWN);
+    assert!(e.message.contains("channel 11"), "{}", e.message);
+    // The snapshot lists both links and says which link serves which blimp.
+    let s = m.st.snapshot(m.now);
+    assert_eq!(s.links.len(), 2);
+    assert_eq!(s.links[1].channel, Some(6));
+    let li = |n: &str| {
+        s.blimps
+            .iter()
+            .find(|b| b.name.as_deref() == Some(n))
+            .unwrap()
+            .link_index
+    };
+    assert_eq!(
+        (li("b1"), li("b2"), li("b3"), li("b4")),
+        (Some(0), Some(1), None, Some(1))
+    );
+    // Airtime: one entry per channel with its link and blimps.
+    let a6 = s.airtime.iter().find(|a| a.channel == 6).unwrap();
+    assert_eq!((a6.link, a6.blimps), (Some(1), 2));
+    assert!(a6.used_fps > 15.0 && !a6.throttled, "{a6:?}");
+}
+
+#[test]
+fn an_estop_goes_to_every_dongle_and_is_confirmed_by_blimps_on_both() {
+    let mut m = Multi::new();
+    m.run(1000);
+    let req = m.request(Command::EstopAll);
+    let broadcasts = |m: &Multi, k: usize| {
+        m.carried[k]
+            .iter()
+            .filter(|o| matches!(o, Outbound::Radio(tx) if tx.dest == Dest::Broadcast))
+            .count()
+    };
+    assert!(broadcasts(&m, 0) >= 1 && broadcasts(&m, 0) == broadcasts(&m, 1));
+    let rep: api::EstopReport = serde_json::from_value(m.run_until(req, 6000).unwrap()).unwrap();
+    for n in ["b1", "b2", "b4"] {
+        assert!(rep.confirmed.iter().any(|c| c == n), "{rep:?}");
+    }
+    // b3 (no dongle on its channel) cannot confirm.
+    assert_eq!(rep.unreachable, vec!["b3".to_string()]);
+}
+
+#[test]
+fn a_blimp_whose_dongle_is_down_is_refused_with_the_link_named() {
+    let mut m = Multi::new();
+    m.run(600);
+    m.input(Input::LinkAt(
+        1,
+        Inbound::Down {
+            link: 1,
+            reason: "unplugged".into(),
+        },
+    ));
+    let req = m.request(Command::ManualTake { blimp: "b2".into() });
+    let e = m.run_until(req, 100).unwrap_err();
+    assert_eq!(e.code, codes::LINK_DOWN);
+    assert!(
+        e.message.contains("d1") && e.message.contains("down"),
+        "{}",
+        e.message
+    );
+    // b1 on the other dongle is still driven.
+    let req = m.request(Command::SetMode {
+        blimp: "b1".into(),
+        mode: Mode::Stop,
+    });
+    assert!(m.run_until(req, 3000).is_ok());
+}
+
+// ---- airtime ---------------------------------------------------------------------------
+
+fn telemetry_rates_sent(h: &Harness, mac: Mac) -> Vec<u8> {
+    h.sent
+        .iter()
+        .filter(|tx| tx.dest == Dest::Unicast(mac))
+        .filter_map(|tx| match tx.body {
+            Body::TelemetryRate { hz } => Some(hz),
+            _ => None,
+        })
+        .collect()
+}
+
+#[test]
+fn a_channel_over_its_budget_lowers_telemetry_and_restores_it_when_load_falls() {
+    let mut h = Harness::new(6, 6);
+    // A small channel: 95 frames/s, budget 57. Six blimps at 10 frames/s (8 telemetry + 2
+    // heartbeat) demand 6 × (2 + 10 nominal) = 72: throttled to ⌊(57 − 12) / 6⌋ = 7 Hz at
+    // first; the rate commands and their acknowledgements cost air too, so it may settle
+    // lower. These fakes ignore the rate, so the plan never sees relief.
+    h.st.set_airtime(crate::airtime::AirtimeConfig {
+        capacity_fps: 95.0,
+        ..Default::default()
+    });
+    h.run(1100);
+    let a = h.st.snapshot(h.now).airtime;
+    assert_eq!(a.len(), 1);
+    assert!(a[0].throttled, "{a:?}");
+    assert_eq!(a[0].telemetry_hz, 7.0);
+    h.run(2000);
+    let a = h.st.snapshot(h.now).airtime;
+    assert!(
+        a[0].throttled && (4.0..=7.0).contains(&a[0].telemetry_hz),
+        "{a:?}"
+    );
+    for k in 1..=6 {
+        let rates = telemetry_rates_sent(&h, crate::fake::fake_mac(k));
+        // Each blimp was told each new level once, going down, ending at the plan's level.
+        assert_eq!(rates[0], 7, "b{k}: {rates:?}");
+        assert!(rates.windows(2).all(|w| w[1] < w[0]), "b{k}: {rates:?}");
+        assert_eq!(f32::from(*rates.last().unwrap()), a[0].telemetry_hz);
+    }
+    let level = a[0].telemetry_hz as u8;
+    assert!(h.events.iter().any(|e| e.kind == "airtime_throttle"));
+    // Four blimps leave: 2 × 12 = 24 < 47.5 (50 %): restored to their nominal 10 Hz.
+    for k in 2..6 {
+        h.fakes[k].dead = true;
+    }
+    h.run(5000);
+    let a = h.st.snapshot(h.now).airtime;
+    assert!(!a[0].throttled, "{a:?}");
+    let r1 = telemetry_rates_sent(&h, crate::fake::fake_mac(1));
+    assert_eq!(r1.last(), Some(&10), "{r1:?}");
+    // The dead ones were not told anything more (retries of the last level aside).
+    let mut r6 = telemetry_rates_sent(&h, crate::fake::fake_mac(6));
+    r6.dedup();
+    assert!(!r6.contains(&10), "{r6:?}");
+    let _ = level;
+    assert!(h.events.iter().any(|e| e.kind == "airtime_restore"));
+}
+
+#[test]
+fn a_blimp_held_in_manual_keeps_its_full_telemetry_rate() {
+    let mut h = Harness::new(6, 6);
+    h.st.set_airtime(crate::airtime::AirtimeConfig {
+        capacity_fps: 95.0,
+        ..Default::default()
+    });
+    h.run(600);
+    let req = h.request(1, Command::ManualTake { blimp: "b1".into() });
+    h.run_until(req, 3000).unwrap();
+    h.run(3000);
+    let a = h.st.snapshot(h.now).airtime;
+    assert!(a[0].throttled, "{a:?}");
+    // The 25 Hz Manual stream (and its acknowledgements) costs the others: lower than
+    // without it (7 Hz).
+    assert!(a[0].telemetry_hz < 7.0, "{a:?}");
+    assert!(telemetry_rates_sent(&h, crate::fake::fake_mac(1)).is_empty());
+    assert!(!telemetry_rates_sent(&h, crate::fake::fake_mac(2)).is_empty());
+}
+
+#[test]
+fn a_known_telem_hz_parameter_is_the_nominal_rate() {
+    let mut h = Harness::new(6, 6);
+    h.st.set_airtime(crate::airtime::AirtimeConfig {
+        capacity_fps: 95.0,
+        ..Default::default()
+    });
+    h.run(600);
+    // The operator set telem_hz = 4 on every blimp: demand 6 × (2 + 4) = 36 < 60.
+    let req = h.request(
+        1,
+        Command::Params {
+            blimps: vec!["all".into()],
+            plan: ParamPlan::Set {
+                values: vec![(mochi_params::ids::TELEM_HZ.id(), Value::I32(4))],
+                commit: false,
+            },
+        },
+    );
+    h.run_until(req, 10_000).unwrap();
+    // Once the push's own traffic has left the 4 s window, the demand is under 50 %.
+    h.run(6000);
+    let a = h.st.snapshot(h.now).airtime;
+    assert!(!a[0].throttled, "{a:?}");
+    assert_eq!(a[0].telemetry_hz, 4.0);
+}
+
+// ---- honest capabilities ---------------------------------------------------------------
+
+/// What the legacy transceiver declares (crates/legacy): transmit only, 1 slot at 3 Hz.
+fn legacy_caps() -> Capabilities {
+    Capabilities {
+        transmit: true,
+        max_telemetry_hz: Some(3.0),
+        telemetry_slots: Some(1),
+        ..Capabilities::default()
+    }
+}
+
+#[test]
+fn the_snapshot_shows_each_links_limits() {
+    let mut h = Harness::with_caps(2, 2, legacy_caps());
+    h.run(600);
+    let s = h.st.snapshot(h.now);
+    let c = s.links[0].capabilities;
+    assert_eq!(
+        (c.max_telemetry_hz, c.telemetry_slots),
+        (Some(3.0), Some(1))
+    );
+    assert!(!c.leases && !c.confirmations && !c.read_back);
+    assert_eq!(h.view("b1").link_index, Some(0));
+    // JSON of an older station (no limits) still parses.
+    let old: api::Capabilities = serde_json::from_value(json!({
+        "transmit": true, "leases": true, "confirmations": true, "read_back": true,
+        "commit": true, "seek": false, "authenticated": true
+    }))
+    .unwrap();
+    assert_eq!(old.max_telemetry_hz, None);
+}
+
+#[test]
+fn without_read_back_param_get_and_revert_are_refused_with_the_reason() {
+    let mut h = Harness::with_caps(2, 2, legacy_caps());
+    h.run(600);
+    let req = h.request(
+        1,
+        Command::Params {
+            blimps: vec!["b1".into()],
+            plan: ParamPlan::Get {
+                ids: vec![mochi_params::ids::KPZ.id()],
+            },
+        },
+    );
+    let e = h.run_until(req, 100).unwrap_err();
+    assert_eq!(e.code, codes::UNSUPPORTED);
+    assert!(
+        e.message.contains("cannot read parameters back"),
+        "{}",
+        e.message
+    );
+    assert!(e.message.contains("fake"), "names the link: {}", e.message);
+    let req = h.request(
+        1,
+        Command::Params {
+            blimps: vec!["all".into()],
+            plan: ParamPlan::RevertStored,
+        },
+    );
+    let e = h.run_until(req, 100).unwrap_err();
+    assert!(e.message.contains("cannot revert"), "{}", e.message);
+    assert!(
+        !h.sent
+            .iter()
+            .any(|t| matches!(t.body, Body::ParamGet { .. } | Body::ParamRevert))
+    );
+}
+
+#[test]
+fn without_read_back_a_push_is_sent_once_and_reported_unverified() {
+    let mut h = Harness::with_caps(2, 2, legacy_caps());
+    h.run(600);
+    let kpz = mochi_params::ids::KPZ.id();
+    let req = h.request(
+        1,
+        Command::Params {
+            blimps: vec!["b1".into()],
+            plan: ParamPlan::Set {
+                values: vec![(kpz, Value::F32(1.3))],
+                commit: true,
+            },
+        },
+    );
+    let rep: api::PushReport = serde_json::from_value(h.run_until(req, 100).unwrap()).unwrap();
+    let r = &rep.results[0];
+    assert_eq!(
+        (r.outcome, r.stage.as_str()),
+        (api::Outcome::Applied, "sent")
+    );
+    assert!(r.reason.as_ref().unwrap().contains("not verified"), "{r:?}");
+    h.run(3000);
+    let sets = h
+        .sent
+        .iter()
+        .filter(|t| matches!(t.body, Body::ParamSet { id, .. } if id == kpz))
+        .count();
+    assert_eq!(sets, 1, "sent once, never retried");
+    assert_eq!(
+        h.sent
+            .iter()
+            .filter(|t| t.body == Body::ParamCommit)
+            .count(),
+        1
+    );
+    assert!(
+        !h.sent
+            .iter()
+            .any(|t| matches!(t.body, Body::ParamGet { .. }))
+    );
+}
+
+#[test]
+fn without_confirmations_a_command_is_sent_once_and_answered_as_unconfirmed() {
+    let mut h = Harness::with_caps(2, 2, legacy_caps());
+    h.run(600);
+    let req = h.request(
+        1,
+        Command::SetMode {
+            blimp: "b2".into(),
+            mode: Mode::AutoBalloon,
+        },
+    );
+    let r: api::CommandResult = serde_json::from_value(h.run_until(req, 20).unwrap()).unwrap();
+    assert!(!r.confirmed);
+    assert_eq!(r.detail.as_deref(), Some("sent; this link cannot confirm"));
+    h.run(3000);
+    let n = h
+        .sent
+        .iter()
+        .filter(|t| matches!(t.body, Body::SetMode(_)))
+        .count();
+    assert_eq!(n, 1, "no retries on a link that cannot confirm");
+    assert!(!h.events.iter().any(|e| e.kind == "unconfirmed"));
+    // Manual stays allowed, answered the same way (a deliberate choice).
+    let req = h.request(1, Command::ManualTake { blimp: "b1".into() });
+    let r: api::CommandResult = serde_json::from_value(h.run_until(req, 20).unwrap()).unwrap();
+    assert!(!r.confirmed);
+    assert_eq!(r.detail.as_deref(), Some("sent; this link cannot confirm"));
+    assert!(h.events.iter().any(|e| e.kind == "manual_no_lease"));
+}
+
+#[test]
+fn a_battery_reading_outside_heartbeats_is_shown() {
+    let mut h = Harness::with_caps(2, 0, legacy_caps());
+    assert_eq!(h.view("b1").battery_v, None);
+    h.input(Input::Link(Inbound::Battery {
+        mac: crate::fake::fake_mac(1),
+        volts: 3.9,
+    }));
+    assert_eq!(h.view("b1").battery_v, Some(3.9));
+    assert_eq!(h.view("b2").battery_v, None);
 }

@@ -144,3 +144,19 @@ pub fn redact_clock(s: &str) -> String {
     }
     out
 }
+
+/// Render at `w`×`h` and return the buffer (for colours).
+pub fn render_buffer(a: &App, w: u16, h: u16) -> ratatui::buffer::Buffer {
+    let mut t = Terminal::new(TestBackend::new(w, h)).unwrap();
+    t.draw(|f| mochi_tui::ui::draw(f, a)).unwrap();
+    t.backend().buffer().clone()
+}
+
+/// The row of the screen that contains `text`, as (row index, background of its first cell).
+pub fn row_with(buf: &ratatui::buffer::Buffer, text: &str) -> Option<(u16, ratatui::style::Color)> {
+    let area = buf.area;
+    (0..area.height).find_map(|y| {
+        let line: String = (0..area.width).map(|x| buf[(x, y)].symbol()).collect();
+        line.contains(text).then(|| (y, buf[(0, y)].bg))
+    })
+}

@@ -1,0 +1,27 @@
+//! # mochi-record — flight recordings as MCAP files
+//!
+//! The station records every run into one MCAP file (see `docs/recording.md`): raw radio
+//! frames bit-exact, per-blimp telemetry as JSON with JSON Schema so Foxglove plots it, the
+//! command audit trail, events as `foxglove.Log`, swarm snapshots, and whatever extra channels
+//! the embedder adds (the twin's ground truth as a `foxglove.SceneUpdate`).
+//!
+//! - [`topics`]: topic, schema and metadata names of the layout (the contract with readers).
+//! - [`frame`]: the binary `mochi.frame.v1` record of one raw radio frame.
+//! - [`schemas`]: the JSON Schemas of the JSON channels.
+//! - [`writer`]: the MCAP writer (zstd chunks, periodic flush, time as a parameter).
+//! - [`read`], [`export`]: reading, seeking and CSV export.
+//!
+//! It may depend only on mcap, serde, serde_json and thiserror: never on the station, the
+//! protocol crates or the twin (the station depends on it, not the other way round).
+
+pub mod export;
+pub mod frame;
+pub mod read;
+pub mod schemas;
+pub mod topics;
+pub mod writer;
+
+pub use frame::{FrameDir, FrameRecord, FrameRecordError, FrameVerdict};
+/// The mcap crate this layout is written with, for readers and tests.
+pub use mcap;
+pub use writer::{ChannelId, Finished, RecordError, Writer, WriterOptions};

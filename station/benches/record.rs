@@ -1,0 +1,401 @@
+//! Ingest with the recorder on, on one core: serial bytes of authenticated Telemetry and
+//! Heartbeat frames from 100 blimps → frame decode → tag check and replay window → body
+//! decode → swarm state, **and** everything the recorder does with each frame (the raw frame
+//! record, the decoded JSON, MCAP chunking with zstd, the writes) in the same thread, through
+//! [`InlineRecorder`] (exactly what the recorder thread runs). Goal: ≥ 200,000 frames/s.
+//!
+//! | case | what |
+//! |---|---|
+//! | `bytes_to_state_and_recording_100_blimps` | the whole path, recorder on |
+//! | `recording_only_100_blimps` | the recorder's share alone (frames already opened) |
+//!
+//! Times are on-CPU time of the benchmark thread (`/proc/thread-self/schedstat`), as in the
+//! ingest bench. Before the benches it prints the **recording size per blimp-hour**: ten
+//! simulated minutes of 12 blimps (telemetry 10 Hz with varying values, heartbeat 2 Hz,
+//! per-blimp link and the station snapshot at 2 Hz), written to memory and extrapolated.
+//!
+//! `cargo bench -p mochi-station --bench record -- --warm-up-time 1 --measurement-time 3`
+
+use std::collections::HashMap;
+use std::io::Write;
+use std::sync::{Arc, Mutex};
+
+use criterion::measurement::{Measurement, ValueFormatter};
+use criterion::{BatchSize, Criterion, Throughput, criterion_group, criterion_main};
+use mochi_api as api;
+use mochi_proto::auth::{AuthKey, Key, seal};
+use mochi_proto::frame::{FrameDecoder, MAX_FRAME, encode};
+use mochi_proto::radio::{Body, MAX_RADIO_FRAME};
+use mochi_proto::serial::{DongleToHost, Payload};
+use mochi_record::WriterOptions;
+use mochi_station::config::{Member, Roster, Timing};
+use mochi_station::fake::{FakeBlimp, fake_mac};
+use mochi_station::link::{FrameDir, FrameVerdict, Inbound, RadioRx, RawFrame};
+use mochi_station::native::open_frame;
+use mochi_station::recorder::{InlineRecorder, StartInfo};
+use mochi_station::swarm::{Input, SwarmState};
+
+const BLIMPS: u8 = 100;
+const FRAMES: usize = 20_000;
+const T0: u64 = 1_790_000_000_000_000_000;
+
+/// A tiny deterministic noise source.
+struct Lcg(u64);
+impl Lcg {
+    fn f(&mut self) -> f32 {
+        self.0 = self
+            .0
+            .wrapping_mul(6_364_136_223_846_793_005)
+            .wrapping_add(1_442_695_040_888_963_407);
+        ((self.0 >> 40) as f32 / (1u64 << 24) as f32) - 0.5
+    }
+}
+
+/// Telemetry of a flying blimp: values that change every frame, as real ones do.
+fn flying(rx: &mut RadioRx, t: f32, noise: &mut Lcg) {
+    if let Body::Telemetry(tm) = &mut rx.body {
+        tm.height = 1.5 + 0.4 * (0.3 * t).sin() + 0.01 * noise.f();
+        tm.vz = 0.12 * (0.3 * t).cos() + 0.01 * noise.f();
+        tm.roll = 0.02 * noise.f();
+        tm.pitch = 0.02 * noise.f();
+        tm.yaw = (0.2 * t) % std::f32::consts::TAU - std::f32::consts::PI;
+        tm.yaw_rate = 0.2 + 0.05 * noise.f();
+        tm.height_sp = 1.5;
+        tm.yaw_sp = tm.yaw + 0.05 * noise.f();
+        tm.fx_sp = 0.3 + 0.1 * noise.f();
+        tm.motors = [0.4 + 0.1 * noise.f(), 0.4 + 0.1 * noise.f()];
+        tm.servos = [0.2 * noise.f(), 0.2 * noise.f()];
+    }
+}
+
+fn roster(n: u8) -> Roster {
+    let mut roster = Roster::empty(1);
+    for k in 1..=n {
+        roster
+            .add(Member {
+                name: format!("mochi-{k:02}"),
+                id: k,
+                mac: fake_mac(k),
+                channel: 1,
+            })
+            .expect("roster");
+    }
+    roster
+}
+
+/// Serial bytes of `frames` frames of `n` blimps (1 heartbeat per 5 telemetry frames).
+fn stream(key: &Key, n: u8, frames: usize) -> Vec<u8> {
+    let mut blimps: Vec<FakeBlimp> = (1..=n).map(FakeBlimp::new).collect();
+    let mut noise = Lcg(7);
+    let mut bytes = Vec::new();
+    let mut buf = [0u8; MAX_FRAME];
+    for k in 0..frames {
+        let b = &mut blimps[k % n as usize];
+        let mut rx = if (k / n as usize).is_multiple_of(5) {
+            b.heartbeat()
+        } else {
+            b.telemetry()
+        };
+        flying(&mut rx, k as f32 / (10.0 * f32::from(n)), &mut noise);
+        let mut sealed = [0u8; MAX_RADIO_FRAME];
+        let m = seal(key, &rx.header, &rx.body, &mut sealed).expect("seal");
+        let msg = DongleToHost::Received {
+            src: rx.mac,
+            rssi: rx.rssi,
+            payload: Payload::from_slice(&sealed[..m]).expect("payload"),
+        };
+        let l = encode(&msg, &mut buf).expect("encode");
+        bytes.extend_from_slice(&buf[..l]);
+    }
+    bytes
+}
+
+/// Counts bytes, keeps none.
+#[derive(Clone, Default)]
+struct Count(Arc<Mutex<u64>>);
+impl Write for Count {
+    fn write(&mut self, b: &[u8]) -> std::io::Result<usize> {
+        if let Ok(mut g) = self.0.lock() {
+            *g += b.len() as u64;
+        }
+        Ok(b.len())
+    }
+    fn flush(&mut self) -> std::io::Result<()> {
+        Ok(())
+    }
+}
+
+fn recorder(n: u8, sink: Count) -> InlineRecorder {
+    let info = StartInfo {
+        version: "bench".into(),
+        epoch: 1,
+        links: vec!["native:bench".into()],
+        roster: roster(n),
+    };
+    InlineRecorder::new(Box::new(sink), WriterOptions::default(), info, T0).expect("recorder")
+}
+
+/// Ingest one received frame the way the station does with the recorder on.
+#[allow(clippy::too_many_arguments)]
+fn ingest(
+    akey: &AuthKey,
+    windows: &mut HashMap<mochi_proto::ids::Mac, mochi_proto::auth::ReplayWindow>,
+    state: &mut SwarmState,
+    rec: &mut InlineRecorder,
+    out: &mut Vec<mochi_station::swarm::Output>,
+    src: mochi_proto::ids::Mac,
+    rssi: i8,
+    payload: &[u8],
+    now_ms: u64,
+    t_ns: u64,
+) -> bool {
+    let opened = open_frame(akey, 1, windows, src, rssi, payload);
+    rec.frame(
+        t_ns,
+        RawFrame {
+            link: 0,
+            dir: FrameDir::Rx,
+            mac: src,
+            rssi,
+            verdict: if opened.is_ok() {
+                FrameVerdict::Accepted
+            } else {
+                FrameVerdict::Rejected(mochi_station::link::Reject::BadTag)
+            },
+            bytes: payload.to_vec(),
+        },
+    );
+    let Ok(rx) = opened else { return false };
+    rec.radio(t_ns, rx.clone());
+    state.handle(Input::Link(Inbound::Radio(rx)), now_ms, out);
+    out.clear();
+    true
+}
+
+/// Prints the recording size of a blimp-hour (see the module docs).
+fn size_per_blimp_hour() {
+    const N: u8 = 12;
+    const MINUTES: u64 = 10;
+    let key = Key::new([3; 32]);
+    let akey = key.keyed();
+    // 12 blimps × 12 frames/s (10 telemetry + 2 heartbeat) × 600 s.
+    let frames = usize::from(N) * 12 * 60 * MINUTES as usize;
+    let bytes = stream(&key, N, frames);
+    let sink = Count::default();
+    let mut rec = recorder(N, sink.clone());
+    let mut state = SwarmState::new(roster(N), Timing::default(), 1);
+    let mut out = Vec::new();
+    let mut windows = HashMap::new();
+    let mut k = 0u64;
+    let per_frame_ns = 1_000_000_000 / (u64::from(N) * 12);
+    let mut next_snap = T0;
+    let mut dec: FrameDecoder<DongleToHost> = FrameDecoder::new();
+    dec.feed_slice(&bytes, |m| {
+        if let Ok(DongleToHost::Received { src, rssi, payload }) = m {
+            let t = T0 + k * per_frame_ns;
+            k += 1;
+            let now_ms = (t - T0) / 1_000_000;
+            ingest(
+                &akey,
+                &mut windows,
+                &mut state,
+                &mut rec,
+                &mut out,
+                src,
+                rssi,
+                &payload,
+                now_ms,
+                t,
+            );
+            if t >= next_snap {
+                next_snap += 500_000_000;
+                let mut s: api::SwarmSnapshot = state.snapshot(now_ms);
+                s.wall_ms = t / 1_000_000;
+                rec.snapshot(t, Arc::new(s));
+            }
+            rec.tick(t);
+        }
+    });
+    let st = rec.finish();
+    let total = sink.0.lock().map(|g| *g).unwrap_or(0);
+    let hours = MINUTES as f64 / 60.0 * f64::from(N);
+    println!(
+        "recording size: {total} bytes for {N} blimps × {MINUTES} min ({} messages) = {:.1} MB per blimp-hour (state {})",
+        st.messages,
+        total as f64 / hours / 1e6,
+        st.state
+    );
+}
+
+fn bench(c: &mut Criterion<OnCpu>) {
+    size_per_blimp_hour();
+    let key = Key::new([3; 32]);
+    let akey: AuthKey = key.keyed();
+    let bytes = stream(&key, BLIMPS, FRAMES);
+    let roster = roster(BLIMPS);
+    let mut g = c.benchmark_group("record");
+    g.throughput(Throughput::Elements(FRAMES as u64));
+    g.bench_function("bytes_to_state_and_recording_100_blimps", |bch| {
+        let mut state = SwarmState::new(roster.clone(), Timing::default(), 1);
+        let mut rec = recorder(BLIMPS, Count::default());
+        let mut out = Vec::with_capacity(64);
+        let mut k = 0u64;
+        bch.iter_batched(
+            HashMap::new,
+            |mut windows| {
+                let mut dec: FrameDecoder<DongleToHost> = FrameDecoder::new();
+                let mut accepted = 0usize;
+                dec.feed_slice(&bytes, |m| {
+                    if let Ok(DongleToHost::Received { src, rssi, payload }) = m {
+                        k += 1;
+                        // 1,200 frames/s of simulated time: a flush every 1,200 frames.
+                        let t = T0 + k * 833_333;
+                        if ingest(
+                            &akey,
+                            &mut windows,
+                            &mut state,
+                            &mut rec,
+                            &mut out,
+                            src,
+                            rssi,
+                            &payload,
+                            k / 100,
+                            t,
+                        ) {
+                            accepted += 1;
+                        }
+                        rec.tick(t);
+                    }
+                });
+                assert_eq!(accepted, FRAMES);
+            },
+            BatchSize::LargeInput,
+        )
+    });
+    // The recorder's share alone, on frames already opened.
+    let mut windows = HashMap::new();
+    let mut opened: Vec<(RawFrame, RadioRx)> = Vec::with_capacity(FRAMES);
+    let mut dec: FrameDecoder<DongleToHost> = FrameDecoder::new();
+    dec.feed_slice(&bytes, |m| {
+        if let Ok(DongleToHost::Received { src, rssi, payload }) = m
+            && let Ok(rx) = open_frame(&akey, 1, &mut windows, src, rssi, &payload)
+        {
+            let raw = RawFrame {
+                link: 0,
+                dir: FrameDir::Rx,
+                mac: src,
+                rssi,
+                verdict: FrameVerdict::Accepted,
+                bytes: payload.to_vec(),
+            };
+            opened.push((raw, rx));
+        }
+    });
+    assert_eq!(opened.len(), FRAMES);
+    g.bench_function("recording_only_100_blimps", |bch| {
+        let mut rec = recorder(BLIMPS, Count::default());
+        let mut k = 0u64;
+        bch.iter_batched(
+            || opened.clone(),
+            |fs| {
+                for (raw, rx) in fs {
+                    k += 1;
+                    let t = T0 + k * 833_333;
+                    rec.frame(t, raw);
+                    rec.radio(t, rx);
+                    rec.tick(t);
+                }
+            },
+            BatchSize::LargeInput,
+        )
+    });
+    g.finish();
+}
+
+/// On-CPU nanoseconds of the calling thread (see the module docs).
+struct OnCpu {
+    start: std::time::Instant,
+}
+
+impl OnCpu {
+    fn now(&self) -> u64 {
+        std::fs::read_to_string("/proc/thread-self/schedstat")
+            .ok()
+            .and_then(|t| t.split_whitespace().next()?.parse().ok())
+            .unwrap_or_else(|| self.start.elapsed().as_nanos() as u64)
+    }
+}
+
+impl Measurement for OnCpu {
+    type Intermediate = u64;
+    type Value = u64;
+    fn start(&self) -> u64 {
+        self.now()
+    }
+    fn end(&self, i: u64) -> u64 {
+        self.now().saturating_sub(i)
+    }
+    fn add(&self, a: &u64, b: &u64) -> u64 {
+        a + b
+    }
+    fn zero(&self) -> u64 {
+        0
+    }
+    fn to_f64(&self, v: &u64) -> f64 {
+        *v as f64
+    }
+    fn formatter(&self) -> &dyn ValueFormatter {
+        &CpuFormatter
+    }
+}
+
+/// Formats CPU nanoseconds like criterion's wall-time formatter.
+struct CpuFormatter;
+
+impl ValueFormatter for CpuFormatter {
+    fn scale_values(&self, ns: f64, values: &mut [f64]) -> &'static str {
+        let (factor, unit) = if ns < 1e3 {
+            (1.0, "ns cpu")
+        } else if ns < 1e6 {
+            (1e-3, "µs cpu")
+        } else if ns < 1e9 {
+            (1e-6, "ms cpu")
+        } else {
+            (1e-9, "s cpu")
+        };
+        values.iter_mut().for_each(|v| *v *= factor);
+        unit
+    }
+    fn scale_throughputs(&self, typical: f64, t: &Throughput, values: &mut [f64]) -> &'static str {
+        let per = match *t {
+            Throughput::Elements(n) | Throughput::Bytes(n) | Throughput::BytesDecimal(n) => n,
+            Throughput::Bits(n) => n,
+        } as f64;
+        let rate = per * 1e9 / typical.max(1.0);
+        let (div, unit) = if rate < 1e3 {
+            (1.0, "elem/cpu-s")
+        } else if rate < 1e6 {
+            (1e3, "Kelem/cpu-s")
+        } else {
+            (1e6, "Melem/cpu-s")
+        };
+        values
+            .iter_mut()
+            .for_each(|v| *v = per * 1e9 / v.max(1.0) / div);
+        unit
+    }
+    fn scale_for_machines(&self, _values: &mut [f64]) -> &'static str {
+        "ns"
+    }
+}
+
+#[allow(missing_docs)]
+mod group {
+    use super::*;
+    criterion_group! {
+        name = benches;
+        config = Criterion::default().with_measurement(OnCpu { start: std::time::Instant::now() });
+        targets = bench
+    }
+}
+criterion_main!(group::benches);

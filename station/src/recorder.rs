@@ -1,0 +1,1133 @@
+//! The recorder actor: one MCAP file per station run (`docs/recording.md`).
+//!
+//! The station actor hands it what crosses the station — raw radio frames
+//! ([`Inbound::Frame`]), decoded telemetry, heartbeats and camera grids, link events, API
+//! commands and their results, events, and a snapshot twice a second — over a bounded
+//! channel with `try_send` (never blocking the swarm state: what does not fit is counted in
+//! [`RecordingStatus::dropped`]). The recorder runs on its own thread (it does blocking file
+//! I/O and compression) and writes with [`mochi_record::Writer`]: zstd chunks, flushed about
+//! every second, so a killed station leaves a file readable up to its last flush.
+//!
+//! A write error (a full disk) stops the recording for good: the status turns to `error`
+//! (the station logs an error event), messages are then discarded, and flying goes on.
+//! Embedders add their own channels with [`RecorderHandle::add_channel`] (the cli adds the
+//! twin's ground truth as a `foxglove.SceneUpdate`). [`Recorder::finish`] writes the summary.
+
+use std::collections::{BTreeMap, HashMap};
+use std::fmt;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, AtomicU16, AtomicU64, Ordering};
+use std::sync::mpsc::{Receiver, RecvTimeoutError, SyncSender, TrySendError, sync_channel};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, SystemTime, UNIX_EPOCH};
+
+use mochi_api::{self as api, RecordingStatus, RpcError};
+use mochi_proto::ids::Mac;
+use mochi_proto::radio::Body;
+use mochi_record::{ChannelId, Writer, WriterOptions, schemas, topics};
+use serde_json::{Value, json};
+use tokio::sync::oneshot;
+
+use crate::config::Roster;
+use crate::link::{FrameDir, FrameVerdict, Inbound, RadioRx, RawFrame, Reject};
+
+/// Default recording folder (relative to the working directory).
+pub const DEFAULT_DIR: &str = "recordings";
+/// Default capacity of the station → recorder channel (messages).
+pub const QUEUE_CAP: usize = 65_536;
+
+/// Time now, ns since the Unix epoch.
+pub fn now_ns() -> u64 {
+    SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .map(|d| d.as_nanos() as u64)
+        .unwrap_or(0)
+}
+
+/// `mochi-YYYYmmdd-HHMMSS.mcap` for a time in seconds since the Unix epoch (UTC).
+pub fn file_name_for(unix_secs: u64) -> String {
+    let days = (unix_secs / 86_400) as i64;
+    let rem = unix_secs % 86_400;
+    let (y, m, d) = civil_from_days(days);
+    format!(
+        "mochi-{y:04}{m:02}{d:02}-{:02}{:02}{:02}.mcap",
+        rem / 3600,
+        rem / 60 % 60,
+        rem % 60
+    )
+}
+
+/// Gregorian date of a day count since 1970-01-01.
+fn civil_from_days(z: i64) -> (i64, u32, u32) {
+    let z = z + 719_468;
+    let era = z.div_euclid(146_097);
+    let doe = z.rem_euclid(146_097);
+    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let d = (doy - (153 * mp + 2) / 5 + 1) as u32;
+    let m = if mp < 10 { mp + 3 } else { mp - 9 } as u32;
+    let y = yoe + era * 400 + i64::from(m <= 2);
+    (y, m, d)
+}
+
+/// A byte sink a test hands the recorder instead of a file (e.g. one that fails after N
+/// bytes, to play a full disk).
+pub type Sink = Box<dyn Write + Send>;
+
+/// Where a recording goes.
+#[derive(Clone)]
+pub enum RecordTarget {
+    /// A new file in this folder, named [`file_name_for`] the start time (`-2`, `-3`, … when
+    /// that name is taken).
+    Dir(PathBuf),
+    /// Exactly this file (created or truncated).
+    File(PathBuf),
+    /// A sink, shown as `label` in the status (taken by the first recorder that starts).
+    Sink {
+        /// Shown as the path.
+        label: String,
+        /// The sink.
+        sink: Arc<Mutex<Option<Sink>>>,
+    },
+}
+
+impl fmt::Debug for RecordTarget {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            RecordTarget::Dir(p) => f.debug_tuple("Dir").field(p).finish(),
+            RecordTarget::File(p) => f.debug_tuple("File").field(p).finish(),
+            RecordTarget::Sink { label, .. } => f.debug_tuple("Sink").field(label).finish(),
+        }
+    }
+}
+
+/// How the station records (`StationOptions::record`).
+#[derive(Debug, Clone)]
+pub struct RecordConfig {
+    /// Where.
+    pub target: RecordTarget,
+    /// Writer settings (flush period, compression).
+    pub writer: WriterOptions,
+    /// Snapshot period (`/mochi/snapshot` and the per-blimp `/link` channels).
+    pub snapshot_every: Duration,
+    /// Channel capacity, messages.
+    pub queue: usize,
+}
+
+impl RecordConfig {
+    /// Record into a new file in `dir`, with the default settings.
+    pub fn in_dir(dir: impl Into<PathBuf>) -> Self {
+        RecordConfig {
+            target: RecordTarget::Dir(dir.into()),
+            writer: WriterOptions::default(),
+            snapshot_every: Duration::from_millis(500),
+            queue: QUEUE_CAP,
+        }
+    }
+
+    /// Record into `sink` (tests).
+    pub fn to_sink(label: &str, sink: Sink) -> Self {
+        RecordConfig {
+            target: RecordTarget::Sink {
+                label: label.into(),
+                sink: Arc::new(Mutex::new(Some(sink))),
+            },
+            ..Self::in_dir(DEFAULT_DIR)
+        }
+    }
+}
+
+/// Facts about the run, written as the `station` and `roster` metadata.
+#[derive(Debug, Clone, Default)]
+pub struct StartInfo {
+    /// Station version.
+    pub version: String,
+    /// Station epoch.
+    pub epoch: u32,
+    /// Link (driver) names, by link index.
+    pub links: Vec<String>,
+    /// The roster (never a key: the roster holds none).
+    pub roster: Roster,
+}
+
+/// Why a recording could not start.
+#[derive(Debug, thiserror::Error)]
+pub enum RecorderError {
+    /// The folder or file could not be created.
+    #[error("cannot create the recording {path}: {source}")]
+    Create {
+        /// The path.
+        path: String,
+        /// Cause.
+        source: std::io::Error,
+    },
+    /// The MCAP header could not be written.
+    #[error(transparent)]
+    Record(#[from] mochi_record::RecordError),
+    /// The sink was already taken.
+    #[error("the recording sink was already used")]
+    SinkTaken,
+    /// The recorder thread could not start.
+    #[error("cannot start the recorder thread: {0}")]
+    Thread(std::io::Error),
+}
+
+/// What the station hands the recorder.
+pub(crate) enum Msg {
+    Frame {
+        t_ns: u64,
+        frame: RawFrame,
+    },
+    Radio {
+        t_ns: u64,
+        rx: RadioRx,
+    },
+    Link {
+        t_ns: u64,
+        ev: Inbound,
+    },
+    Command {
+        t_ns: u64,
+        id: u64,
+        client: u64,
+        method: String,
+        params: String,
+    },
+    CommandResult {
+        t_ns: u64,
+        id: u64,
+        result: Result<Value, RpcError>,
+    },
+    Event {
+        t_ns: u64,
+        event: api::Event,
+    },
+    Snapshot {
+        t_ns: u64,
+        snap: Arc<api::SwarmSnapshot>,
+    },
+    Roster(Roster),
+    AddExtra {
+        key: u16,
+        topic: String,
+        schema_name: String,
+        schema_json: String,
+    },
+    Extra {
+        key: u16,
+        t_ns: u64,
+        data: Vec<u8>,
+    },
+    Finish(oneshot::Sender<RecordingStatus>),
+}
+
+struct Shared {
+    status: Mutex<RecordingStatus>,
+    dropped: AtomicU64,
+    recording: AtomicBool,
+}
+
+/// A cheap, cloneable handle to feed a running recorder.
+#[derive(Clone)]
+pub struct RecorderHandle {
+    tx: SyncSender<Msg>,
+    shared: Arc<Shared>,
+    next_extra: Arc<AtomicU16>,
+}
+
+impl RecorderHandle {
+    /// Queue a message; counts a drop when the recorder is behind. False when dropped.
+    pub(crate) fn send(&self, m: Msg) -> bool {
+        if !self.shared.recording.load(Ordering::Relaxed) {
+            return false;
+        }
+        match self.tx.try_send(m) {
+            Ok(()) => true,
+            Err(TrySendError::Full(_)) => {
+                self.shared.dropped.fetch_add(1, Ordering::Relaxed);
+                false
+            }
+            Err(TrySendError::Disconnected(_)) => false,
+        }
+    }
+
+    /// The current status (path, size, messages, state).
+    pub fn status(&self) -> RecordingStatus {
+        let mut s = match self.shared.status.lock() {
+            Ok(g) => g.clone(),
+            Err(p) => p.into_inner().clone(),
+        };
+        s.dropped = self.shared.dropped.load(Ordering::Relaxed);
+        s
+    }
+
+    /// Whether the recorder is still writing.
+    pub fn is_recording(&self) -> bool {
+        self.shared.recording.load(Ordering::Relaxed)
+    }
+
+    /// A channel of the embedder's own, JSON with a JSON Schema (e.g. [`topics::SIM_SCENE`]
+    /// as [`topics::SCHEMA_SCENE_UPDATE`] with [`schemas::scene_update`]).
+    pub fn add_channel(&self, topic: &str, schema_name: &str, schema_json: &str) -> ExtraChannel {
+        let key = self.next_extra.fetch_add(1, Ordering::Relaxed);
+        let m = Msg::AddExtra {
+            key,
+            topic: topic.into(),
+            schema_name: schema_name.into(),
+            schema_json: schema_json.into(),
+        };
+        // Registration must not be lost: wait for room (the queue drains continuously).
+        if self.shared.recording.load(Ordering::Relaxed) {
+            let _ = self.tx.send(m);
+        }
+        ExtraChannel {
+            key,
+            handle: self.clone(),
+        }
+    }
+}
+
+/// A channel an embedder added ([`RecorderHandle::add_channel`]).
+#[derive(Clone)]
+pub struct ExtraChannel {
+    key: u16,
+    handle: RecorderHandle,
+}
+
+impl ExtraChannel {
+    /// Record `value` at `t_ns` (ns since the Unix epoch). False when it was dropped (the
+    /// recorder is behind or stopped).
+    pub fn log(&self, t_ns: u64, value: &Value) -> bool {
+        let Ok(data) = serde_json::to_vec(value) else {
+            return false;
+        };
+        self.handle.send(Msg::Extra {
+            key: self.key,
+            t_ns,
+            data,
+        })
+    }
+
+    /// Whether the recorder still writes (an embedder's publisher may stop when it does not).
+    pub fn is_recording(&self) -> bool {
+        self.handle.is_recording()
+    }
+}
+
+/// A running recorder: its handle and its thread.
+pub struct Recorder {
+    handle: RecorderHandle,
+    thread: Option<std::thread::JoinHandle<()>>,
+}
+
+impl Recorder {
+    /// Open the target and start the recorder thread.
+    pub fn start(cfg: &RecordConfig, info: StartInfo) -> Result<Recorder, RecorderError> {
+        let start = now_ns();
+        let (label, sink): (String, Sink) = match &cfg.target {
+            RecordTarget::Dir(dir) => {
+                let path = fresh_path(dir, start / 1_000_000_000)?;
+                let f = create(&path)?;
+                (path.display().to_string(), f)
+            }
+            RecordTarget::File(path) => {
+                if let Some(d) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+                    std::fs::create_dir_all(d).map_err(|e| RecorderError::Create {
+                        path: d.display().to_string(),
+                        source: e,
+                    })?;
+                }
+                (path.display().to_string(), create(path)?)
+            }
+            RecordTarget::Sink { label, sink } => {
+                let s = match sink.lock() {
+                    Ok(mut g) => g.take(),
+                    Err(p) => p.into_inner().take(),
+                };
+                (label.clone(), s.ok_or(RecorderError::SinkTaken)?)
+            }
+        };
+        let writer = Writer::new(sink, cfg.writer.clone())?;
+        let (tx, rx) = sync_channel(cfg.queue.max(16));
+        let shared = Arc::new(Shared {
+            status: Mutex::new(RecordingStatus {
+                path: label,
+                state: "recording".into(),
+                ..Default::default()
+            }),
+            dropped: AtomicU64::new(0),
+            recording: AtomicBool::new(true),
+        });
+        let mut worker = Worker::new(writer, shared.clone(), info.roster.clone());
+        worker.begin(start, &info);
+        let thread = std::thread::Builder::new()
+            .name("mochi-recorder".into())
+            .spawn(move || worker.run(rx))
+            .map_err(RecorderError::Thread)?;
+        Ok(Recorder {
+            handle: RecorderHandle {
+                tx,
+                shared,
+                next_extra: Arc::new(AtomicU16::new(0)),
+            },
+            thread: Some(thread),
+        })
+    }
+
+    /// A handle to feed it.
+    pub fn handle(&self) -> RecorderHandle {
+        self.handle.clone()
+    }
+
+    /// Write everything queued, the summary and the footer; the final status.
+    pub async fn finish(mut self) -> RecordingStatus {
+        let (tx, rx) = oneshot::channel();
+        let sender = self.handle.tx.clone();
+        let sent = tokio::task::spawn_blocking(move || sender.send(Msg::Finish(tx)).is_ok())
+            .await
+            .unwrap_or(false);
+        if sent {
+            let _ = rx.await;
+        }
+        if let Some(t) = self.thread.take() {
+            let _ = tokio::task::spawn_blocking(move || t.join()).await;
+        }
+        self.handle.status()
+    }
+}
+
+fn create(path: &Path) -> Result<Sink, RecorderError> {
+    let f = std::fs::File::create(path).map_err(|e| RecorderError::Create {
+        path: path.display().to_string(),
+        source: e,
+    })?;
+    Ok(Box::new(std::io::BufWriter::with_capacity(256 * 1024, f)))
+}
+
+fn fresh_path(dir: &Path, unix_secs: u64) -> Result<PathBuf, RecorderError> {
+    std::fs::create_dir_all(dir).map_err(|e| RecorderError::Create {
+        path: dir.display().to_string(),
+        source: e,
+    })?;
+    let name = file_name_for(unix_secs);
+    let mut p = dir.join(&name);
+    let stem = name.trim_end_matches(".mcap").to_string();
+    let mut k = 2;
+    while p.exists() {
+        p = dir.join(format!("{stem}-{k}.mcap"));
+        k += 1;
+    }
+    Ok(p)
+}
+
+/// Radio sequence number of a sealed frame, when its header reads.
+fn frame_seq(bytes: &[u8]) -> Option<u32> {
+    mochi_proto::auth::peek_header(bytes)
+        .ok()
+        .map(|h| u32::from(h.seq))
+}
+
+fn verdict(v: FrameVerdict) -> mochi_record::FrameVerdict {
+    use mochi_record::FrameVerdict as V;
+    match v {
+        FrameVerdict::Accepted => V::Accepted,
+        FrameVerdict::Sent => V::Sent,
+        FrameVerdict::Rejected(Reject::BadTag) => V::BadTag,
+        FrameVerdict::Rejected(Reject::Replay) => V::Replay,
+        FrameVerdict::Rejected(Reject::Version) => V::Version,
+        FrameVerdict::Rejected(Reject::OtherSwarm) => V::OtherSwarm,
+        FrameVerdict::Rejected(Reject::Malformed) => V::Malformed,
+    }
+}
+
+/// The `foxglove.Log` level of a station event level.
+pub fn log_level(level: &str) -> u8 {
+    match level {
+        "debug" => 1,
+        "info" => 2,
+        "warn" | "warning" => 3,
+        "error" => 4,
+        "fatal" => 5,
+        _ => 0,
+    }
+}
+
+/// The `/mochi/link` JSON of a link event (`None` for what is not one).
+pub fn link_event_json(ev: &Inbound) -> Option<Value> {
+    Some(match ev {
+        Inbound::Up { link, hello, name } => json!({
+            "link": link, "event": "up", "name": name,
+            "hello": {
+                "mac": hello.mac.to_string(), "channel": hello.channel,
+                "proto_major": hello.proto_major, "proto_minor": hello.proto_minor,
+                "fw_version": [hello.fw_version.0, hello.fw_version.1, hello.fw_version.2],
+                "peer_slots": hello.peer_slots,
+            },
+        }),
+        Inbound::Down { link, reason } => {
+            json!({ "link": link, "event": "down", "reason": reason })
+        }
+        Inbound::Incompatible { link, error } => {
+            json!({ "link": link, "event": "incompatible", "error": error })
+        }
+        Inbound::Stats { link, stats } => json!({
+            "link": link, "event": "stats",
+            "stats": serde_json::to_value(stats).unwrap_or(Value::Null),
+        }),
+        Inbound::Log { link, level, text } => json!({
+            "link": link, "event": "log", "level": format!("{level:?}").to_lowercase(), "text": text,
+        }),
+        Inbound::SendStatus { tag, status } => json!({
+            "link": null, "event": "send_status", "tag": tag, "status": format!("{status:?}"),
+        }),
+        Inbound::BadFrames { count } => {
+            json!({ "link": null, "event": "bad_frames", "count": count })
+        }
+        _ => return None,
+    })
+}
+
+/// The JSON of a decoded blimp body on its per-blimp topic kind, `None` for other bodies.
+pub fn body_json(body: &Body) -> Option<(&'static str, Value)> {
+    let r = match body {
+        Body::Telemetry(t) => (topics::BLIMP_TELEMETRY, serde_json::to_value(t)),
+        Body::Heartbeat(h) => (topics::BLIMP_HEARTBEAT, serde_json::to_value(h)),
+        Body::CameraGrid(c) => (topics::BLIMP_CAMERA, serde_json::to_value(c)),
+        _ => return None,
+    };
+    r.1.ok().map(|v| (r.0, v))
+}
+
+/// The `/blimp/<b>/link` JSON of a blimp view.
+pub fn blimp_link_json(b: &api::BlimpView) -> Value {
+    json!({
+        "online": b.online,
+        "link": b.link_index,
+        "rx_loss": b.link.rx_loss,
+        "tx_loss": b.link.tx_loss,
+        "rssi": b.link.rssi,
+        "mac_fail": b.link.mac_fail,
+        "rx_frames": b.link.rx_frames,
+        "tx_frames": b.link.tx_frames,
+        "age_ms": b.link.age_ms,
+        "duplicates": b.link.duplicates,
+    })
+}
+
+struct Worker {
+    writer: Option<Writer<Sink>>,
+    shared: Arc<Shared>,
+    names: HashMap<Mac, String>,
+    blimp_channels: HashMap<(Mac, &'static str), ChannelId>,
+    label_channels: HashMap<(String, &'static str), ChannelId>,
+    fixed: HashMap<&'static str, ChannelId>,
+    extras: HashMap<u16, ChannelId>,
+    clients: HashMap<u64, String>,
+    methods: HashMap<u64, (u64, String)>,
+    frame_buf: Vec<u8>,
+    since_status: u32,
+}
+
+impl Worker {
+    fn new(writer: Writer<Sink>, shared: Arc<Shared>, roster: Roster) -> Self {
+        let mut w = Worker {
+            writer: Some(writer),
+            shared,
+            names: HashMap::new(),
+            blimp_channels: HashMap::new(),
+            label_channels: HashMap::new(),
+            fixed: HashMap::new(),
+            extras: HashMap::new(),
+            clients: HashMap::new(),
+            methods: HashMap::new(),
+            frame_buf: Vec::with_capacity(512),
+            since_status: 0,
+        };
+        w.set_roster(&roster);
+        w
+    }
+
+    fn set_roster(&mut self, roster: &Roster) {
+        self.names = roster
+            .members
+            .iter()
+            .map(|m| (m.mac, m.name.clone()))
+            .collect();
+        self.blimp_channels.clear();
+    }
+
+    fn begin(&mut self, start_ns: u64, info: &StartInfo) {
+        let mut station = BTreeMap::new();
+        station.insert("version".to_string(), info.version.clone());
+        station.insert("epoch".to_string(), info.epoch.to_string());
+        station.insert(
+            "proto_major".to_string(),
+            mochi_proto::version::PROTO_MAJOR.to_string(),
+        );
+        station.insert("start_unix_ns".to_string(), start_ns.to_string());
+        station.insert(
+            "start_utc".to_string(),
+            file_name_for(start_ns / 1_000_000_000)
+                .trim_start_matches("mochi-")
+                .trim_end_matches(".mcap")
+                .to_string(),
+        );
+        station.insert("links".to_string(), info.links.join(", "));
+        station.insert("layout".to_string(), "mochi.recording.v1".to_string());
+        let r = self.with(|w| {
+            w.metadata(topics::META_STATION, station)?;
+            // Open the fixed channels up front so every file lists them.
+            w.frame_channel()
+        });
+        if let Some(frames) = r {
+            self.fixed.insert(topics::FRAMES, frames);
+            for (topic, schema) in [
+                (topics::LINK, topics::SCHEMA_LINK_EVENT),
+                (topics::COMMANDS, topics::SCHEMA_COMMAND),
+                (topics::EVENTS, topics::SCHEMA_LOG),
+                (topics::SNAPSHOT, topics::SCHEMA_SNAPSHOT),
+            ] {
+                self.fixed_channel(topic, schema);
+            }
+        }
+        self.write_roster(&info.roster);
+        self.with(|w| w.tick(start_ns));
+        self.publish_status();
+    }
+
+    fn write_roster(&mut self, roster: &Roster) {
+        let mut m = BTreeMap::new();
+        m.insert("swarm".to_string(), roster.swarm.to_string());
+        for b in &roster.members {
+            m.insert(
+                b.name.clone(),
+                json!({ "mac": b.mac.to_string(), "id": b.id, "channel": b.channel }).to_string(),
+            );
+        }
+        self.with(|w| w.metadata(topics::META_ROSTER, m));
+    }
+
+    /// Run `f` on the writer; on an error stop recording for good.
+    fn with<T>(
+        &mut self,
+        f: impl FnOnce(&mut Writer<Sink>) -> Result<T, mochi_record::RecordError>,
+    ) -> Option<T> {
+        let w = self.writer.as_mut()?;
+        match f(w) {
+            Ok(v) => Some(v),
+            Err(e) => {
+                self.fail(e.to_string());
+                None
+            }
+        }
+    }
+
+    fn fail(&mut self, error: String) {
+        tracing::error!("recording stopped: {error}");
+        let (bytes, messages) = self
+            .writer
+            .as_ref()
+            .map(|w| (w.bytes(), w.messages()))
+            .unwrap_or_default();
+        if let Some(w) = self.writer.take() {
+            w.abandon();
+        }
+        self.shared.recording.store(false, Ordering::Relaxed);
+        if let Ok(mut s) = self.shared.status.lock() {
+            s.state = "error".into();
+            s.error = Some(error);
+            s.bytes = bytes;
+            s.messages = messages;
+        }
+    }
+
+    fn publish_status(&mut self) {
+        self.since_status = 0;
+        let Some(w) = &self.writer else { return };
+        let (bytes, messages) = (w.bytes(), w.messages());
+        if let Ok(mut s) = self.shared.status.lock() {
+            s.bytes = bytes;
+            s.messages = messages;
+        }
+    }
+
+    fn fixed_channel(&mut self, topic: &'static str, schema: &'static str) -> Option<ChannelId> {
+        if let Some(&c) = self.fixed.get(topic) {
+            return Some(c);
+        }
+        let text = schemas::by_name(schema).unwrap_or_default();
+        let c = self.with(|w| w.json_channel(topic, schema, &text))?;
+        self.fixed.insert(topic, c);
+        Some(c)
+    }
+
+    fn blimp_channel(&mut self, mac: Mac, kind: &'static str) -> Option<ChannelId> {
+        if let Some(&c) = self.blimp_channels.get(&(mac, kind)) {
+            return Some(c);
+        }
+        let label = self
+            .names
+            .get(&mac)
+            .cloned()
+            .unwrap_or_else(|| mac.to_string());
+        let c = self.label_channel(&label, kind)?;
+        self.blimp_channels.insert((mac, kind), c);
+        Some(c)
+    }
+
+    fn label_channel(&mut self, label: &str, kind: &'static str) -> Option<ChannelId> {
+        if let Some(&c) = self.label_channels.get(&(label.to_string(), kind)) {
+            return Some(c);
+        }
+        let schema = topics::blimp_schema(kind)?;
+        let text = schemas::by_name(schema).unwrap_or_default();
+        let topic = topics::blimp_topic(label, kind);
+        let c = self.with(|w| w.json_channel(&topic, schema, &text))?;
+        self.label_channels.insert((label.to_string(), kind), c);
+        Some(c)
+    }
+
+    fn run(mut self, rx: Receiver<Msg>) {
+        loop {
+            match rx.recv_timeout(Duration::from_millis(200)) {
+                Ok(Msg::Finish(reply)) => {
+                    self.finish(&rx, reply);
+                    return;
+                }
+                Ok(m) => {
+                    self.handle(m);
+                    // Drain what is queued (bounded) before looking at the clock again.
+                    for _ in 0..4096 {
+                        match rx.try_recv() {
+                            Ok(Msg::Finish(reply)) => {
+                                self.finish(&rx, reply);
+                                return;
+                            }
+                            Ok(m) => self.handle(m),
+                            Err(_) => break,
+                        }
+                    }
+                }
+                Err(RecvTimeoutError::Timeout) => {}
+                Err(RecvTimeoutError::Disconnected) => {
+                    let (tx, _rx) = oneshot::channel();
+                    self.finish(&rx, tx);
+                    return;
+                }
+            }
+            let now = now_ns();
+            self.with(|w| w.tick(now));
+            self.publish_status();
+        }
+    }
+
+    fn finish(&mut self, rx: &Receiver<Msg>, reply: oneshot::Sender<RecordingStatus>) {
+        while let Ok(m) = rx.try_recv() {
+            if !matches!(m, Msg::Finish(_)) {
+                self.handle(m);
+            }
+        }
+        let _ = reply.send(self.close());
+    }
+
+    /// Writes the summary; the final status.
+    fn close(&mut self) -> RecordingStatus {
+        self.shared.recording.store(false, Ordering::Relaxed);
+        if let Some(w) = self.writer.take() {
+            match w.finish() {
+                Ok((_, fin)) => {
+                    if let Ok(mut s) = self.shared.status.lock() {
+                        s.state = "stopped".into();
+                        s.bytes = fin.bytes;
+                        s.messages = fin.messages;
+                    }
+                    tracing::info!(
+                        messages = fin.messages,
+                        bytes = fin.bytes,
+                        "recording finished"
+                    );
+                }
+                Err(e) => self.fail(e.to_string()),
+            }
+        }
+        match self.shared.status.lock() {
+            Ok(g) => g.clone(),
+            Err(p) => p.into_inner().clone(),
+        }
+    }
+
+    fn handle(&mut self, m: Msg) {
+        if self.writer.is_none() {
+            return; // stopped after an error: discard
+        }
+        self.since_status += 1;
+        match m {
+            Msg::Frame { t_ns, frame } => self.frame(t_ns, &frame),
+            Msg::Radio { t_ns, rx } => {
+                // Serialised straight from the body (no intermediate JSON value): this is
+                // the recorder's hottest path.
+                let kind = match rx.body {
+                    Body::Telemetry(_) => topics::BLIMP_TELEMETRY,
+                    Body::Heartbeat(_) => topics::BLIMP_HEARTBEAT,
+                    Body::CameraGrid(_) => topics::BLIMP_CAMERA,
+                    _ => return,
+                };
+                if let Some(c) = self.blimp_channel(rx.mac, kind) {
+                    let seq = Some(u32::from(rx.header.seq));
+                    self.with(|w| match &rx.body {
+                        Body::Telemetry(t) => w.write_json(c, t_ns, seq, t),
+                        Body::Heartbeat(h) => w.write_json(c, t_ns, seq, h),
+                        Body::CameraGrid(g) => w.write_json(c, t_ns, seq, g),
+                        _ => Ok(()),
+                    });
+                }
+            }
+            Msg::Link { t_ns, ev } => {
+                if let Some(v) = link_event_json(&ev)
+                    && let Some(c) = self.fixed_channel(topics::LINK, topics::SCHEMA_LINK_EVENT)
+                {
+                    self.with(|w| w.write_json(c, t_ns, None, &v));
+                }
+            }
+            Msg::Command {
+                t_ns,
+                id,
+                client,
+                method,
+                params,
+            } => self.command(t_ns, id, client, method, params),
+            Msg::CommandResult { t_ns, id, result } => self.command_result(t_ns, id, result),
+            Msg::Event { t_ns, event } => {
+                let v = json!({
+                    "timestamp": { "sec": t_ns / 1_000_000_000, "nsec": t_ns % 1_000_000_000 },
+                    "level": log_level(&event.level),
+                    "message": event.message,
+                    "name": match &event.blimp {
+                        Some(b) => format!("{}/{b}", event.kind),
+                        None => event.kind.clone(),
+                    },
+                    "file": "",
+                    "line": 0,
+                });
+                if let Some(c) = self.fixed_channel(topics::EVENTS, topics::SCHEMA_LOG) {
+                    self.with(|w| w.write_json(c, t_ns, None, &v));
+                }
+            }
+            Msg::Snapshot { t_ns, snap } => {
+                if let Some(c) = self.fixed_channel(topics::SNAPSHOT, topics::SCHEMA_SNAPSHOT) {
+                    self.with(|w| w.write_json(c, t_ns, None, &*snap));
+                }
+                for b in &snap.blimps {
+                    if let Some(c) = self.label_channel(b.label(), topics::BLIMP_LINK) {
+                        let v = blimp_link_json(b);
+                        self.with(|w| w.write_json(c, t_ns, None, &v));
+                    }
+                }
+            }
+            Msg::Roster(r) => {
+                self.set_roster(&r);
+                self.write_roster(&r);
+            }
+            Msg::AddExtra {
+                key,
+                topic,
+                schema_name,
+                schema_json,
+            } => {
+                if let Some(c) = self.with(|w| w.json_channel(&topic, &schema_name, &schema_json)) {
+                    self.extras.insert(key, c);
+                }
+            }
+            Msg::Extra { key, t_ns, data } => {
+                if let Some(&c) = self.extras.get(&key) {
+                    self.with(|w| w.write(c, t_ns, None, &data));
+                }
+            }
+            Msg::Finish(_) => {}
+        }
+        if self.since_status >= 1024 {
+            self.publish_status();
+        }
+    }
+
+    fn frame(&mut self, t_ns: u64, f: &RawFrame) {
+        let Some(&c) = self.fixed.get(topics::FRAMES) else {
+            return;
+        };
+        let mut buf = std::mem::take(&mut self.frame_buf);
+        buf.clear();
+        mochi_record::frame::encode_parts(
+            &mut buf,
+            match f.dir {
+                FrameDir::Rx => mochi_record::FrameDir::Rx,
+                FrameDir::Tx => mochi_record::FrameDir::Tx,
+            },
+            u8::try_from(f.link).unwrap_or(u8::MAX),
+            f.mac.0,
+            f.rssi,
+            verdict(f.verdict),
+            &f.bytes,
+        );
+        let seq = frame_seq(&f.bytes);
+        self.with(|w| w.write(c, t_ns, seq, &buf));
+        self.frame_buf = buf;
+    }
+
+    fn command(&mut self, t_ns: u64, id: u64, client: u64, method: String, params: String) {
+        if method == "Hello"
+            && let Some(name) = params.split('"').nth(1)
+        {
+            self.clients.insert(client, name.to_string());
+        }
+        let v = json!({
+            "id": id, "client": client,
+            "client_name": self.clients.get(&client).cloned().unwrap_or_default(),
+            "phase": "request", "method": method, "params": params,
+        });
+        self.methods.insert(id, (client, method));
+        if let Some(c) = self.fixed_channel(topics::COMMANDS, topics::SCHEMA_COMMAND) {
+            self.with(|w| w.write_json(c, t_ns, u32::try_from(id).ok(), &v));
+        }
+    }
+
+    fn command_result(&mut self, t_ns: u64, id: u64, result: Result<Value, RpcError>) {
+        let Some((client, method)) = self.methods.remove(&id) else {
+            return;
+        };
+        if method == "Params"
+            && let Ok(r) = &result
+        {
+            self.params_metadata(r);
+        }
+        let (ok, result, error) = match result {
+            Ok(v) => (true, v, None),
+            Err(e) => (false, Value::Null, Some(e.message)),
+        };
+        let v = json!({
+            "id": id, "client": client,
+            "client_name": self.clients.get(&client).cloned().unwrap_or_default(),
+            "phase": "result", "method": method, "ok": ok, "result": result, "error": error,
+        });
+        if let Some(c) = self.fixed_channel(topics::COMMANDS, topics::SCHEMA_COMMAND) {
+            self.with(|w| w.write_json(c, t_ns, u32::try_from(id).ok(), &v));
+        }
+    }
+
+    /// `params/<blimp>` metadata from a parameter transaction's answer that lists values.
+    fn params_metadata(&mut self, result: &Value) {
+        let mut found = Vec::new();
+        collect_blimp_params(result, &mut found, 0);
+        for (blimp, entries) in found {
+            let mut m = BTreeMap::new();
+            for e in entries {
+                if let Some(name) = e.get("name").and_then(Value::as_str) {
+                    let mut rest = e.clone();
+                    if let Some(o) = rest.as_object_mut() {
+                        o.remove("name");
+                    }
+                    m.insert(name.to_string(), rest.to_string());
+                }
+            }
+            if !m.is_empty() {
+                let name = format!("{}{blimp}", topics::META_PARAMS_PREFIX);
+                self.with(|w| w.metadata(&name, m));
+            }
+        }
+    }
+}
+
+/// The recorder's work without its thread or channel, for benchmarks and tools: feed it
+/// in the caller's thread, then finish. It writes exactly what [`Recorder`] writes.
+pub struct InlineRecorder {
+    worker: Worker,
+}
+
+impl InlineRecorder {
+    /// Starts a recording on `sink` at `start_ns` (writes the header, metadata and channels).
+    pub fn new(
+        sink: Sink,
+        writer: WriterOptions,
+        info: StartInfo,
+        start_ns: u64,
+    ) -> Result<Self, RecorderError> {
+        let w = Writer::new(sink, writer)?;
+        let shared = Arc::new(Shared {
+            status: Mutex::new(RecordingStatus {
+                state: "recording".into(),
+                ..Default::default()
+            }),
+            dropped: AtomicU64::new(0),
+            recording: AtomicBool::new(true),
+        });
+        let mut worker = Worker::new(w, shared, info.roster.clone());
+        worker.begin(start_ns, &info);
+        Ok(InlineRecorder { worker })
+    }
+
+    /// A raw radio frame at `t_ns`.
+    pub fn frame(&mut self, t_ns: u64, frame: RawFrame) {
+        self.worker.handle(Msg::Frame { t_ns, frame });
+    }
+
+    /// A decoded radio frame at `t_ns` (telemetry, heartbeat and camera grids are recorded).
+    pub fn radio(&mut self, t_ns: u64, rx: RadioRx) {
+        self.worker.handle(Msg::Radio { t_ns, rx });
+    }
+
+    /// A station snapshot at `t_ns`.
+    pub fn snapshot(&mut self, t_ns: u64, snap: Arc<api::SwarmSnapshot>) {
+        self.worker.handle(Msg::Snapshot { t_ns, snap });
+    }
+
+    /// Time passed: flushes when due.
+    pub fn tick(&mut self, now_ns: u64) {
+        self.worker.with(|w| w.tick(now_ns));
+        self.worker.publish_status();
+    }
+
+    /// The status so far.
+    pub fn status(&mut self) -> RecordingStatus {
+        self.worker.publish_status();
+        match self.worker.shared.status.lock() {
+            Ok(g) => g.clone(),
+            Err(p) => p.into_inner().clone(),
+        }
+    }
+
+    /// Writes the summary; the final status.
+    pub fn finish(mut self) -> RecordingStatus {
+        self.worker.close()
+    }
+}
+
+/// Every `{blimp, entries: [...]}` object inside `v`.
+fn collect_blimp_params(v: &Value, out: &mut Vec<(String, Vec<Value>)>, depth: u32) {
+    if depth > 4 {
+        return;
+    }
+    match v {
+        Value::Object(o) => {
+            if let (Some(b), Some(Value::Array(e))) =
+                (o.get("blimp").and_then(Value::as_str), o.get("entries"))
+            {
+                out.push((b.to_string(), e.clone()));
+                return;
+            }
+            for x in o.values() {
+                collect_blimp_params(x, out, depth + 1);
+            }
+        }
+        Value::Array(a) => {
+            for x in a {
+                collect_blimp_params(x, out, depth + 1);
+            }
+        }
+        _ => {}
+    }
+}
+
+/// The audit-trail method name and parameters of a command (`None`: a read-only query that
+/// is not recorded).
+pub(crate) fn command_audit(cmd: &crate::swarm::Command) -> Option<(String, String)> {
+    use crate::swarm::Command as C;
+    if matches!(
+        cmd,
+        C::Snapshot | C::Series { .. } | C::Events { .. } | C::RosterList
+    ) {
+        return None;
+    }
+    let params = format!("{cmd:?}");
+    let method = params
+        .split(|c: char| !c.is_alphanumeric())
+        .next()
+        .unwrap_or_default()
+        .to_string();
+    Some((method, params))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn file_names_are_utc_dates() {
+        assert_eq!(file_name_for(0), "mochi-19700101-000000.mcap");
+        // 2026-12-13 22:35:53 UTC
+        assert_eq!(file_name_for(1_797_201_353), "mochi-20261213-223553.mcap");
+        // A leap day.
+        assert_eq!(file_name_for(951_782_400), "mochi-20000229-000000.mcap");
+    }
+
+    #[test]
+    fn event_levels_map_to_foxglove_levels() {
+        assert_eq!(log_level("info"), 2);
+        assert_eq!(log_level("warn"), 3);
+        assert_eq!(log_level("error"), 4);
+        assert_eq!(log_level("what"), 0);
+    }
+
+    #[test]
+    fn blimp_bodies_are_covered_by_their_schemas() {
+        use mochi_proto::radio::{CameraGrid, Heartbeat, Telemetry};
+        let mut grid = CameraGrid::empty(77);
+        grid.centre = Some((3, 4));
+        let tele = Telemetry {
+            t_ms: 1,
+            height: 1.5,
+            vz: 0.1,
+            roll: 0.0,
+            pitch: 0.0,
+            yaw: 1.0,
+            yaw_rate: 0.0,
+            height_sp: 1.5,
+            yaw_sp: 1.0,
+            fx_sp: 0.2,
+            motors: [0.1, 0.2],
+            servos: [0.3, 0.4],
+            balloon: Default::default(),
+            goal: Default::default(),
+            overruns: 0,
+        };
+        let hb = Heartbeat {
+            mode: mochi_proto::radio::Mode::Auto,
+            state: mochi_proto::radio::FlightState::RandomWalk,
+            battery_mv: 3900,
+            schema_hash: 1,
+            active_hash: 2,
+            stored_hash: 3,
+            rx: 4,
+            tx: 5,
+            drops: 6,
+            uptime_ms: 7,
+            faults: 0,
+        };
+        for body in [
+            Body::CameraGrid(grid),
+            Body::Telemetry(tele),
+            Body::Heartbeat(hb),
+        ] {
+            let (kind, v) = body_json(&body).unwrap();
+            let schema: Value = serde_json::from_str(
+                &schemas::by_name(topics::blimp_schema(kind).unwrap()).unwrap(),
+            )
+            .unwrap();
+            let missing = schemas::uncovered_fields(&v, &schema);
+            assert!(missing.is_empty(), "{kind}: {missing:?} in {v}");
+        }
+        assert!(body_json(&Body::Stop).is_none());
+        let view = api::BlimpView::default();
+        let schema: Value = serde_json::from_str(&schemas::blimp_link()).unwrap();
+        assert!(schemas::uncovered_fields(&blimp_link_json(&view), &schema).is_empty());
+    }
+
+    #[test]
+    fn params_answers_become_metadata_entries() {
+        let v = json!([{ "blimp": "mochi-01", "entries": [{ "name": "kp", "active": 1.5, "default": 1.0 }] }]);
+        let mut out = Vec::new();
+        collect_blimp_params(&v, &mut out, 0);
+        assert_eq!(out.len(), 1);
+        assert_eq!(out[0].0, "mochi-01");
+    }
+}
