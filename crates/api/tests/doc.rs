@@ -19,7 +19,9 @@ fn documented() -> Vec<String> {
         .take_while(|l| l.starts_with('|'))
         .filter_map(|l| {
             let cell = l.split('|').nth(1)?.trim();
-            cell.strip_prefix('`')?.strip_suffix('`').map(str::to_string)
+            cell.strip_prefix('`')?
+                .strip_suffix('`')
+                .map(str::to_string)
         })
         .collect()
 }
@@ -43,10 +45,18 @@ fn every_method_is_documented_and_the_doc_lists_no_other() {
         .iter()
         .map(|s| s.to_string())
         .collect();
-    assert_eq!(all, declared(), "name::ALL lists every constant of the name module");
+    assert_eq!(
+        all,
+        declared(),
+        "name::ALL lists every constant of the name module"
+    );
     let doc: Vec<String> = documented();
     let doc_set: BTreeSet<String> = doc.iter().cloned().collect();
-    assert_eq!(doc.len(), doc_set.len(), "a method listed twice in docs/api.md");
+    assert_eq!(
+        doc.len(),
+        doc_set.len(),
+        "a method listed twice in docs/api.md"
+    );
     let missing: Vec<_> = all.difference(&doc_set).collect();
     let extra: Vec<_> = doc_set.difference(&all).collect();
     assert!(
