@@ -308,6 +308,9 @@ enum EstopMark {
     },
     Confirmed,
     Unreachable,
+    /// Sent, on a link whose blimps cannot confirm (the legacy link): neither confirmed nor
+    /// unreachable, and not waited for.
+    Unconfirmable,
 }
 
 #[derive(Debug, Clone, PartialEq)]
@@ -2010,11 +2013,15 @@ impl SwarmState {
             }
             let seq = self.send_new(i, Body::EStop(EStopAction::Latch), now, out);
             let delay = self.timing.retry_ms.max(1);
-            self.blimps[i].estop = EstopMark::Pending {
-                seq,
-                attempts: 1,
-                delay,
-                next_at: now + delay,
+            self.blimps[i].estop = if self.caps_of(i).confirmations {
+                EstopMark::Pending {
+                    seq,
+                    attempts: 1,
+                    delay,
+                    next_at: now + delay,
+                }
+            } else {
+                EstopMark::Unconfirmable
             };
         }
         self.estop = Some(EstopOp {
@@ -2062,17 +2069,27 @@ impl SwarmState {
             match b.estop {
                 EstopMark::Confirmed => rep.confirmed.push(b.label()),
                 EstopMark::Unreachable => rep.unreachable.push(b.label()),
+                EstopMark::Unconfirmable => rep.unconfirmed.push(b.label()),
                 _ => {}
             }
         }
         let msg = format!(
-            "e-stop: {} confirmed, {} unreachable{}",
+            "e-stop: {} confirmed, {} unreachable{}{}",
             rep.confirmed.len(),
             rep.unreachable.len(),
             if rep.unreachable.is_empty() {
                 String::new()
             } else {
                 format!(" ({})", rep.unreachable.join(", "))
+            },
+            if rep.unconfirmed.is_empty() {
+                String::new()
+            } else {
+                format!(
+                    ", {} sent on a link that cannot confirm ({})",
+                    rep.unconfirmed.len(),
+                    rep.unconfirmed.join(", ")
+                )
             }
         );
         let lvl = if rep.unreachable.is_empty() {
@@ -3067,6 +3084,7 @@ impl SwarmState {
                 EstopMark::Pending { .. } => "pending",
                 EstopMark::Confirmed => "confirmed",
                 EstopMark::Unreachable => "unreachable",
+                EstopMark::Unconfirmable => "sent",
             }
             .into(),
         }

@@ -694,6 +694,7 @@ fn swarm_table(f: &mut Frame, area: Rect, app: &App) {
                     "confirmed" => Span::styled("✓ stop", BAD),
                     "pending" => Span::styled("…", WARN),
                     "unreachable" => Span::styled("✗ unrch", BAD.bold()),
+                    "sent" => Span::styled("~ sent", WARN),
                     _ => Span::styled("—", DIM),
                 };
                 cells.push(Cell::from(es));
@@ -1517,8 +1518,12 @@ fn estop_grid(f: &mut Frame, area: Rect, app: &App) {
     let inner = popup(f, area, w, h, "E-STOP ALL", BAD.bold());
     let confirmed = blimps.iter().filter(|b| b.estop == "confirmed").count();
     let unreachable = blimps.iter().filter(|b| b.estop == "unreachable").count();
-    let pending = blimps.len() - confirmed - unreachable;
+    let sent = blimps.iter().filter(|b| b.estop == "sent").count();
+    let pending = blimps.len() - confirmed - unreachable - sent;
     let mut head = format!("{confirmed} confirmed · {pending} waiting · {unreachable} unreachable");
+    if sent > 0 {
+        head.push_str(&format!(" · {sent} sent, cannot confirm"));
+    }
     if let Some(r) = &app.estop_report {
         head.push_str(&format!(" · burst {} frames", r.burst));
     } else if app.estop_pending {
@@ -1534,8 +1539,12 @@ fn estop_grid(f: &mut Frame, area: Rect, app: &App) {
                     || reported.is_some_and(|r| r.unreachable.iter().any(|u| u == b.label()));
                 let ok = b.estop == "confirmed"
                     || reported.is_some_and(|r| r.confirmed.iter().any(|u| u == b.label()));
+                let unconfirmable = b.estop == "sent"
+                    || reported.is_some_and(|r| r.unconfirmed.iter().any(|u| u == b.label()));
                 let (mark, st) = if ok {
                     ("✓", Style::new().bg(Color::Green).fg(Color::Black))
+                } else if unconfirmable {
+                    ("~", Style::new().bg(Color::Blue).fg(Color::White))
                 } else if unreach {
                     ("✗", Style::new().bg(Color::Red).fg(Color::White).bold())
                 } else {

@@ -511,6 +511,10 @@ pub struct EstopReport {
     pub confirmed: Vec<String>,
     /// Blimps that never confirmed before the deadline.
     pub unreachable: Vec<String>,
+    /// Blimps the e-stop was sent to on a link that cannot confirm (the legacy link): not
+    /// waited for, and neither confirmed nor unreachable.
+    #[serde(default)]
+    pub unconfirmed: Vec<String>,
     /// Broadcast frames sent in the burst.
     pub burst: u32,
 }

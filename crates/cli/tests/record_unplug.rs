@@ -1,5 +1,5 @@
 //! The recording stays one continuous file across dongle unplugs: `mochi station --port`
-//! on the twin's pty (`mochi sim --pty`), five SIGUSR1 unplugs, then SIGINT; the file holds
+//! on the twin's pty (`mochi sim --pty`), ten SIGUSR1 unplugs, then SIGINT; the file holds
 //! every link down and up event, and accepted radio frames before and after each unplug.
 
 use std::path::{Path, PathBuf};
@@ -22,7 +22,7 @@ impl Drop for Proc {
     }
 }
 
-const UNPLUGS: u32 = 5;
+const UNPLUGS: u32 = 10;
 
 fn roster(n: usize) -> String {
     let mut s = String::from("swarm = 1\n");

@@ -1188,3 +1188,30 @@ fn a_battery_reading_outside_heartbeats_is_shown() {
     assert_eq!(h.view("b1").battery_v, Some(3.9));
     assert_eq!(h.view("b2").battery_v, None);
 }
+
+#[test]
+fn on_a_link_that_cannot_confirm_an_estop_is_sent_and_reported_as_such_not_as_unreachable() {
+    let mut h = Harness::with_caps(2, 2, legacy_caps());
+    h.run(600);
+    let before = h.sent.len();
+    let req = h.request(1, Command::EstopAll);
+    // Answered at once: nothing to wait for on this link.
+    let rep: api::EstopReport = serde_json::from_value(h.run_until(req, 50).unwrap()).unwrap();
+    assert!(rep.confirmed.is_empty());
+    assert!(rep.unreachable.is_empty(), "{:?}", rep.unreachable);
+    assert_eq!(rep.unconfirmed, vec!["b1", "b2"]);
+    assert!(
+        h.sent[before..]
+            .iter()
+            .any(|t| t.dest == Dest::Broadcast && t.body == Body::EStop(EStopAction::Latch)),
+        "the burst still goes out"
+    );
+    assert_eq!(h.view("b1").estop, "sent");
+    assert!(h.st.snapshot(h.now).estop_latched);
+    assert!(
+        h.events
+            .iter()
+            .any(|e| e.kind == "estop_report" && e.message.contains("cannot confirm")),
+        "the event log says so"
+    );
+}
