@@ -111,14 +111,12 @@ pub fn serial_link(r: &Resolved, port: Option<&Path>, key: Key) -> Result<Native
     }
     opts.stats_every = std::time::Duration::from_millis(r.config.timing.stats_ms.max(100));
     opts.tap_frames = r.record.is_some();
-    Ok(NativeLink::serial(
-        port,
-        baud,
-        key,
-        r.roster.swarm,
-        r.epoch,
-        opts,
-    ))
+    // A blimp reboot starts a new station epoch, persisted beside this run's (so it can never
+    // go below a stored value): see docs/protocol.md, "Residual risks".
+    Ok(
+        NativeLink::serial(port, baud, key, r.roster.swarm, r.epoch, opts)
+            .with_epoch_dir(r.state_dir.clone()),
+    )
 }
 
 /// Serve the API on `r.socket` with `link` until `shutdown` resolves.

@@ -467,6 +467,7 @@ mac = "02:00:00:00:00:02"
         let c = StationConfig::load(&dir.join("station.example.toml")).unwrap();
         // The example shows the defaults.
         assert_eq!(c.timing, Timing::default());
+        assert_eq!(c.airtime, crate::airtime::AirtimeConfig::default());
         let text = std::fs::read_to_string(dir.join("station.example.toml")).unwrap();
         for key in [
             "port",

@@ -39,8 +39,10 @@ use nix::sys::termios::{SetArg, cfmakeraw, tcgetattr, tcsetattr};
 use tokio::sync::mpsc;
 
 const BLIMPS: usize = 100;
-/// Samples per latency measurement (`MOCHI_PTY_SAMPLES` overrides).
-const SAMPLES: usize = 200;
+/// Samples per latency measurement (`MOCHI_PTY_SAMPLES` overrides). Each takes a few
+/// seconds: the take and the release wait for the blimp's confirmation over the twin's
+/// saturated channel.
+const SAMPLES: usize = 30;
 const UNPLUGS: usize = 10;
 const KEY: [u8; 32] = [0x6d; 32];
 
