@@ -16,20 +16,21 @@
 //!
 //! `cargo bench -p mochi-station --bench record -- --warm-up-time 1 --measurement-time 3`
 
+mod common;
+
 use std::collections::HashMap;
 use std::io::Write;
 use std::sync::{Arc, Mutex};
 
-use criterion::measurement::{Measurement, ValueFormatter};
+use common::{OnCpu, roster};
 use criterion::{BatchSize, Criterion, Throughput, criterion_group, criterion_main};
 use mochi_api as api;
-use mochi_proto::auth::{AuthKey, Key, seal};
-use mochi_proto::frame::{FrameDecoder, MAX_FRAME, encode};
-use mochi_proto::radio::{Body, MAX_RADIO_FRAME};
-use mochi_proto::serial::{DongleToHost, Payload};
+use mochi_proto::auth::{AuthKey, Key};
+use mochi_proto::frame::FrameDecoder;
+use mochi_proto::radio::Body;
+use mochi_proto::serial::DongleToHost;
 use mochi_record::WriterOptions;
-use mochi_station::config::{Member, Roster, Timing};
-use mochi_station::fake::{FakeBlimp, fake_mac};
+use mochi_station::config::Timing;
 use mochi_station::link::{FrameDir, FrameVerdict, Inbound, RadioRx, RawFrame};
 use mochi_station::native::open_frame;
 use mochi_station::recorder::{InlineRecorder, StartInfo};
@@ -68,46 +69,12 @@ fn flying(rx: &mut RadioRx, t: f32, noise: &mut Lcg) {
     }
 }
 
-fn roster(n: u8) -> Roster {
-    let mut roster = Roster::empty(1);
-    for k in 1..=n {
-        roster
-            .add(Member {
-                name: format!("mochi-{k:02}"),
-                id: k,
-                mac: fake_mac(k),
-                channel: 1,
-            })
-            .expect("roster");
-    }
-    roster
-}
-
-/// Serial bytes of `frames` frames of `n` blimps (1 heartbeat per 5 telemetry frames).
+/// Serial bytes of `frames` frames of `n` flying blimps (1 heartbeat per 5 telemetry frames).
 fn stream(key: &Key, n: u8, frames: usize) -> Vec<u8> {
-    let mut blimps: Vec<FakeBlimp> = (1..=n).map(FakeBlimp::new).collect();
     let mut noise = Lcg(7);
-    let mut bytes = Vec::new();
-    let mut buf = [0u8; MAX_FRAME];
-    for k in 0..frames {
-        let b = &mut blimps[k % n as usize];
-        let mut rx = if (k / n as usize).is_multiple_of(5) {
-            b.heartbeat()
-        } else {
-            b.telemetry()
-        };
-        flying(&mut rx, k as f32 / (10.0 * f32::from(n)), &mut noise);
-        let mut sealed = [0u8; MAX_RADIO_FRAME];
-        let m = seal(key, &rx.header, &rx.body, &mut sealed).expect("seal");
-        let msg = DongleToHost::Received {
-            src: rx.mac,
-            rssi: rx.rssi,
-            payload: Payload::from_slice(&sealed[..m]).expect("payload"),
-        };
-        let l = encode(&msg, &mut buf).expect("encode");
-        bytes.extend_from_slice(&buf[..l]);
-    }
-    bytes
+    common::stream(key, n, frames, |rx, k| {
+        flying(rx, k as f32 / (10.0 * f32::from(n)), &mut noise)
+    })
 }
 
 /// Counts bytes, keeps none.
@@ -310,83 +277,6 @@ fn bench(c: &mut Criterion<OnCpu>) {
         )
     });
     g.finish();
-}
-
-/// On-CPU nanoseconds of the calling thread (see the module docs).
-struct OnCpu {
-    start: std::time::Instant,
-}
-
-impl OnCpu {
-    fn now(&self) -> u64 {
-        std::fs::read_to_string("/proc/thread-self/schedstat")
-            .ok()
-            .and_then(|t| t.split_whitespace().next()?.parse().ok())
-            .unwrap_or_else(|| self.start.elapsed().as_nanos() as u64)
-    }
-}
-
-impl Measurement for OnCpu {
-    type Intermediate = u64;
-    type Value = u64;
-    fn start(&self) -> u64 {
-        self.now()
-    }
-    fn end(&self, i: u64) -> u64 {
-        self.now().saturating_sub(i)
-    }
-    fn add(&self, a: &u64, b: &u64) -> u64 {
-        a + b
-    }
-    fn zero(&self) -> u64 {
-        0
-    }
-    fn to_f64(&self, v: &u64) -> f64 {
-        *v as f64
-    }
-    fn formatter(&self) -> &dyn ValueFormatter {
-        &CpuFormatter
-    }
-}
-
-/// Formats CPU nanoseconds like criterion's wall-time formatter.
-struct CpuFormatter;
-
-impl ValueFormatter for CpuFormatter {
-    fn scale_values(&self, ns: f64, values: &mut [f64]) -> &'static str {
-        let (factor, unit) = if ns < 1e3 {
-            (1.0, "ns cpu")
-        } else if ns < 1e6 {
-            (1e-3, "µs cpu")
-        } else if ns < 1e9 {
-            (1e-6, "ms cpu")
-        } else {
-            (1e-9, "s cpu")
-        };
-        values.iter_mut().for_each(|v| *v *= factor);
-        unit
-    }
-    fn scale_throughputs(&self, typical: f64, t: &Throughput, values: &mut [f64]) -> &'static str {
-        let per = match *t {
-            Throughput::Elements(n) | Throughput::Bytes(n) | Throughput::BytesDecimal(n) => n,
-            Throughput::Bits(n) => n,
-        } as f64;
-        let rate = per * 1e9 / typical.max(1.0);
-        let (div, unit) = if rate < 1e3 {
-            (1.0, "elem/cpu-s")
-        } else if rate < 1e6 {
-            (1e3, "Kelem/cpu-s")
-        } else {
-            (1e6, "Melem/cpu-s")
-        };
-        values
-            .iter_mut()
-            .for_each(|v| *v = per * 1e9 / v.max(1.0) / div);
-        unit
-    }
-    fn scale_for_machines(&self, _values: &mut [f64]) -> &'static str {
-        "ns"
-    }
 }
 
 #[allow(missing_docs)]

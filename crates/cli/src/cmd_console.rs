@@ -112,7 +112,8 @@ fn default_name() -> String {
     format!("console@{host}#{}", std::process::id())
 }
 
-fn init_file_log(path: &Path) -> anyhow::Result<()> {
+/// Logs to `path` (appended), never to the terminal the console owns; `MOCHI_LOG` filters.
+pub(crate) fn init_file_log(path: &Path) -> anyhow::Result<()> {
     let file = std::fs::OpenOptions::new()
         .create(true)
         .append(true)
@@ -129,16 +130,36 @@ fn init_file_log(path: &Path) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// Serve the API of an in-process `station` on `socket`, or on `station.sock` in a fresh
+/// folder `mochi-<what>-<pid>` of the temporary folder (returned, to remove at the end).
+pub(crate) async fn serve_embedded(
+    station: &mochi_station::Station,
+    socket: Option<&Path>,
+    what: &str,
+) -> anyhow::Result<(PathBuf, Option<PathBuf>, tokio::task::JoinHandle<()>)> {
+    let (socket, dir) = match socket {
+        Some(p) => (p.to_path_buf(), None),
+        None => {
+            let d = std::env::temp_dir().join(format!("mochi-{what}-{}", std::process::id()));
+            (d.join("station.sock"), Some(d))
+        }
+    };
+    let listener = mochi_station::server::bind(&socket)
+        .await
+        .with_context(|| format!("serving the {what}'s station on {}", socket.display()))?;
+    let server = mochi_station::server::serve(station.handle.clone(), listener, socket.clone());
+    Ok((socket, dir, server))
+}
+
 /// An embedded station on simulated blimps, serving the API on a socket.
 mod embedded {
     use std::path::{Path, PathBuf};
 
-    use anyhow::Context;
     use mochi_proto::auth::Key;
     use mochi_station::config::{Member, Roster};
     use mochi_station::fake::fake_mac;
     use mochi_station::native::{NativeLink, NativeOptions};
-    use mochi_station::{Station, StationOptions, server};
+    use mochi_station::{Station, StationOptions};
 
     /// A running embedded station.
     pub struct Embedded {
@@ -257,17 +278,7 @@ mod embedded {
                 tracing::warn!(%blimp, "autostart of a simulated blimp gave up");
             });
         }
-        let (socket, dir) = match socket {
-            Some(p) => (p.to_path_buf(), None),
-            None => {
-                let d = std::env::temp_dir().join(format!("mochi-console-{}", std::process::id()));
-                (d.join("station.sock"), Some(d))
-            }
-        };
-        let listener = server::bind(&socket)
-            .await
-            .with_context(|| format!("serving the embedded station on {}", socket.display()))?;
-        let server = server::serve(station.handle.clone(), listener, socket.clone());
+        let (socket, dir, server) = super::serve_embedded(&station, socket, "console").await?;
         tracing::info!(socket = %socket.display(), blimps = n, "embedded station serving");
         Ok(Embedded {
             socket,

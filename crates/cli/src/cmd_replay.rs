@@ -8,7 +8,7 @@ use std::time::Duration;
 
 use anyhow::Context;
 use mochi_station::replay::{MAX_SPEED, MIN_SPEED, ReplayLink, ReplayOptions};
-use mochi_station::{Station, StationOptions, app, server};
+use mochi_station::{Station, StationOptions, app};
 
 /// Replay a recording in the console (pause, speed, seek); nothing is ever transmitted.
 #[derive(clap::Args, Debug, Clone)]
@@ -68,22 +68,6 @@ fn open(file: &Path, speed: f32, paused: bool) -> anyhow::Result<ReplayLink> {
     ReplayLink::open(file, opts).context("cannot replay")
 }
 
-fn init_file_log(path: &Path) -> anyhow::Result<()> {
-    let file = std::fs::OpenOptions::new()
-        .create(true)
-        .append(true)
-        .open(path)
-        .with_context(|| format!("opening the log file {}", path.display()))?;
-    let filter = tracing_subscriber::EnvFilter::try_from_env("MOCHI_LOG")
-        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info"));
-    let _ = tracing_subscriber::fmt()
-        .with_writer(std::sync::Mutex::new(file))
-        .with_ansi(false)
-        .with_env_filter(filter)
-        .try_init();
-    Ok(())
-}
-
 /// `mochi replay`.
 pub fn run_replay(args: ReplayArgs) -> anyhow::Result<()> {
     // Open first: a bad file is reported before anything takes the terminal.
@@ -92,7 +76,7 @@ pub fn run_replay(args: ReplayArgs) -> anyhow::Result<()> {
         .log
         .clone()
         .unwrap_or_else(|| std::env::temp_dir().join("mochi-replay.log"));
-    init_file_log(&log)?;
+    crate::cmd_console::init_file_log(&log)?;
     let rt = crate::cmd_station::runtime()?;
     rt.block_on(async move {
         let roster = link
@@ -100,17 +84,8 @@ pub fn run_replay(args: ReplayArgs) -> anyhow::Result<()> {
             .unwrap_or_else(|| mochi_station::config::Roster::empty(1));
         let status = link.status();
         let station = Station::spawn(StationOptions::new(roster, 1), Box::new(link));
-        let (socket, dir) = match &args.socket {
-            Some(p) => (p.clone(), None),
-            None => {
-                let d = std::env::temp_dir().join(format!("mochi-replay-{}", std::process::id()));
-                (d.join("station.sock"), Some(d))
-            }
-        };
-        let listener = server::bind(&socket)
-            .await
-            .with_context(|| format!("serving the replay on {}", socket.display()))?;
-        let srv = server::serve(station.handle.clone(), listener, socket.clone());
+        let (socket, dir, srv) =
+            crate::cmd_console::serve_embedded(&station, args.socket.as_deref(), "replay").await?;
         tracing::info!(file = %status.file, socket = %socket.display(), "replay serving");
         let res = if args.print {
             print_until_end(&station).await
