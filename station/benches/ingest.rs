@@ -26,11 +26,10 @@ mod common;
 use std::collections::HashMap;
 use std::hint::black_box;
 
-use criterion::{BatchSize, Criterion, Throughput, criterion_group, criterion_main};
+use criterion::{BatchSize, Criterion, Throughput};
 use mochi_proto::auth::{AuthKey, Key, authenticate, authenticate_with};
-use mochi_proto::frame::FrameDecoder;
 use mochi_proto::radio::{Body, HEADER_LEN, TAG_LEN};
-use mochi_proto::serial::{DongleToHost, Payload};
+use mochi_proto::serial::Payload;
 use mochi_station::config::Timing;
 use mochi_station::link::Inbound;
 use mochi_station::native::open_frame;
@@ -55,12 +54,9 @@ fn bench(c: &mut Criterion<OnCpu>) {
         bch.iter_batched(
             HashMap::new,
             |mut windows| {
-                let mut dec: FrameDecoder<DongleToHost> = FrameDecoder::new();
                 let mut accepted = 0usize;
-                dec.feed_slice(&bytes, |m| {
-                    if let Ok(DongleToHost::Received { src, rssi, payload }) = m
-                        && let Ok(rx) = open_frame(&akey, 1, &mut windows, src, rssi, &payload)
-                    {
+                common::each_received(&bytes, |src, rssi, payload| {
+                    if let Ok(rx) = open_frame(&akey, 1, &mut windows, src, rssi, &payload) {
                         accepted += 1;
                         now += 1;
                         state.handle(Input::Link(Inbound::Radio(rx)), now / 100, &mut out);
@@ -76,12 +72,9 @@ fn bench(c: &mut Criterion<OnCpu>) {
         bch.iter_batched(
             HashMap::new,
             |mut windows| {
-                let mut dec: FrameDecoder<DongleToHost> = FrameDecoder::new();
                 let mut accepted = 0usize;
-                dec.feed_slice(&bytes, |m| {
-                    if let Ok(DongleToHost::Received { src, rssi, payload }) = m
-                        && open_frame(&akey, 1, &mut windows, src, rssi, &payload).is_ok()
-                    {
+                common::each_received(&bytes, |src, rssi, payload| {
+                    if open_frame(&akey, 1, &mut windows, src, rssi, &payload).is_ok() {
                         accepted += 1;
                     }
                 });
@@ -94,23 +87,15 @@ fn bench(c: &mut Criterion<OnCpu>) {
     // ---- stages ----
     g.bench_function("stage_frame_decode", |bch| {
         bch.iter(|| {
-            let mut dec: FrameDecoder<DongleToHost> = FrameDecoder::new();
             let mut n = 0usize;
-            dec.feed_slice(black_box(&bytes), |m| {
-                if let Ok(DongleToHost::Received { payload, .. }) = m {
-                    n += payload.len();
-                }
-            });
+            common::each_received(black_box(&bytes), |_, _, payload| n += payload.len());
             n
         })
     });
     // The received payloads (sealed radio frames) and their senders.
     let mut received: Vec<(mochi_proto::ids::Mac, i8, Payload)> = Vec::with_capacity(FRAMES);
-    let mut dec: FrameDecoder<DongleToHost> = FrameDecoder::new();
-    dec.feed_slice(&bytes, |m| {
-        if let Ok(DongleToHost::Received { src, rssi, payload }) = m {
-            received.push((src, rssi, payload));
-        }
+    common::each_received(&bytes, |src, rssi, payload| {
+        received.push((src, rssi, payload))
     });
     assert_eq!(received.len(), FRAMES);
     g.bench_function("stage_auth_prekeyed", |bch| {
@@ -192,13 +177,6 @@ fn bench(c: &mut Criterion<OnCpu>) {
     g.finish();
 }
 
-#[allow(missing_docs)]
-mod group {
-    use super::*;
-    criterion_group! {
-        name = benches;
-        config = Criterion::default().with_measurement(OnCpu { start: std::time::Instant::now() });
-        targets = bench
-    }
+fn main() {
+    common::main_on_cpu(bench);
 }
-criterion_main!(group::benches);

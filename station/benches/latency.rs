@@ -8,26 +8,29 @@
 //!
 //! `cargo bench -p mochi-station --bench latency`
 
-use std::time::{Duration, Instant};
+mod common;
 
+use std::time::Duration;
+
+use common::fixtures::{fake_link, roster, short_name};
+use common::latency::{self, pct, reconnects, switch_in_process, switch_over_socket, wait_online};
 use mochi_api::Client;
 use mochi_proto::auth::Key;
-use mochi_station::config::{Member, Roster};
-use mochi_station::fake::{FakeOptions, fake_dongle_factory, fake_mac};
-use mochi_station::native::{NativeLink, NativeOptions};
-use mochi_station::swarm::{Command, parse_mode};
+use mochi_station::fake::{FakeOptions, fake_mac};
+use mochi_station::native::NativeOptions;
 use mochi_station::{Station, StationOptions, server};
 use tokio::sync::mpsc;
 
 const BLIMPS: u8 = 100;
 const SAMPLES: usize = 300;
-
-fn pct(v: &mut [Duration], p: f64) -> Duration {
-    v.sort();
-    v[((v.len() as f64 - 1.0) * p).round() as usize]
-}
+/// A switch whose Control frame is not seen within this is left out of the figures.
+const SWITCH_WITHIN: Duration = Duration::from_secs(1);
 
 fn report(name: &str, v: &mut [Duration]) {
+    if v.is_empty() {
+        println!("{name:<40} n=0");
+        return;
+    }
     println!(
         "{name:<40} n={:<4} p50 {:>8.3} ms  p99 {:>8.3} ms  max {:>8.3} ms",
         v.len(),
@@ -48,35 +51,21 @@ fn rss_mb() -> f64 {
 }
 
 fn main() {
-    let rt = tokio::runtime::Builder::new_multi_thread()
-        .worker_threads(2)
-        .enable_all()
-        .build()
-        .expect("runtime");
-    rt.block_on(run());
+    latency::block_on(run());
 }
 
 async fn run() {
     let rss0 = rss_mb();
     let key = Key::new([9; 32]);
-    let mut roster = Roster::empty(1);
-    for k in 1..=BLIMPS {
-        roster
-            .add(Member {
-                name: format!("b{k}"),
-                id: k,
-                mac: fake_mac(k),
-                channel: 1,
-            })
-            .expect("roster");
-    }
-    let (make, swarm) = fake_dongle_factory(BLIMPS, key.clone(), FakeOptions::default());
     let opts = NativeOptions {
         backoff_min: Duration::from_millis(5),
         ..Default::default()
     };
-    let link = NativeLink::from_streams("native:fake".into(), make, key, 1, 1, opts);
-    let station = Station::spawn(StationOptions::new(roster, 1), Box::new(link));
+    let (link, swarm) = fake_link(BLIMPS, &key, 1, FakeOptions::default(), opts);
+    let station = Station::spawn(
+        StationOptions::new(roster(BLIMPS, short_name), 1),
+        Box::new(link),
+    );
     let h = station.handle.clone();
     let dir = tempfile::tempdir().expect("tempdir");
     let sock = dir.path().join("s.sock");
@@ -89,109 +78,38 @@ async fn run() {
     // Let every blimp be heard.
     let (notes, _keep) = mpsc::channel(16);
     let me = h.register(notes).await;
-    loop {
-        let s = h.request(me, Command::Snapshot).await.expect("snapshot");
-        let online = s["blimps"]
-            .as_array()
-            .map(|b| b.iter().filter(|x| x["online"] == true).count())
-            .unwrap_or(0);
-        if online == BLIMPS as usize {
-            break;
-        }
-        tokio::time::sleep(Duration::from_millis(50)).await;
-    }
-    let auto = parse_mode("auto").expect("mode");
+    wait_online(
+        &h,
+        me,
+        usize::from(BLIMPS),
+        Duration::from_millis(50),
+        Duration::from_secs(60),
+    )
+    .await;
+    let blimps: Vec<_> = (1..=BLIMPS).map(|n| (short_name(n), fake_mac(n))).collect();
 
     // In-process.
-    let mut lat = Vec::new();
-    for k in 0..SAMPLES {
-        let n = (k % BLIMPS as usize) as u8 + 1;
-        let mac = fake_mac(n);
-        while rx.try_recv().is_ok() {}
-        let hh = h.clone();
-        let t0 = Instant::now();
-        let take = tokio::spawn(async move {
-            hh.request(
-                me,
-                Command::ManualTake {
-                    blimp: format!("b{n}"),
-                },
-            )
-            .await
-        });
-        loop {
-            match rx.recv().await {
-                Some((m, t)) if m == mac => {
-                    lat.push(t - t0);
-                    break;
-                }
-                Some(_) => continue,
-                None => return,
-            }
-        }
-        let _ = take.await;
-        let _ = h
-            .request(
-                me,
-                Command::ManualRelease {
-                    blimp: format!("b{n}"),
-                    mode: auto,
-                },
-            )
-            .await;
-    }
+    let mut lat = switch_in_process(&h, me, &blimps, SAMPLES, &mut rx, SWITCH_WITHIN).await;
     report("manual switch, in-process (request→dongle)", &mut lat);
 
     // Through the API socket.
     let (c, _n) = Client::connect(&sock).await.expect("connect");
-    let mut lat = Vec::new();
-    for k in 0..SAMPLES {
-        let n = (k % BLIMPS as usize) as u8 + 1;
-        let mac = fake_mac(n);
-        while rx.try_recv().is_ok() {}
-        let cc = c.clone();
-        let t0 = Instant::now();
-        let take = tokio::spawn(async move { cc.take_manual(&format!("b{n}")).await });
-        loop {
-            match rx.recv().await {
-                Some((m, t)) if m == mac => {
-                    lat.push(t - t0);
-                    break;
-                }
-                Some(_) => continue,
-                None => return,
-            }
-        }
-        let _ = take.await;
-        let _ = c.release_manual(&format!("b{n}"), Some("auto")).await;
-    }
+    let mut lat = switch_over_socket(&c, &blimps, SAMPLES, &mut rx, SWITCH_WITHIN).await;
     report("manual switch, API socket (request→dongle)", &mut lat);
 
     // Reconnect after unplug.
-    let mut ev = h.events();
-    let mut rec = Vec::new();
-    for _ in 0..20 {
-        let t0 = Instant::now();
-        swarm.unplug().await;
-        loop {
-            match ev.recv().await {
-                Ok(e) if e.kind == "link_up" => break,
-                Ok(_) => continue,
-                Err(tokio::sync::broadcast::error::RecvError::Lagged(_)) => continue,
-                Err(_) => return,
-            }
-        }
-        rec.push(t0.elapsed());
-        tokio::time::sleep(Duration::from_millis(50)).await;
-    }
+    let mut rec = reconnects(
+        &h,
+        20,
+        Duration::from_secs(10),
+        Duration::from_millis(50),
+        || swarm.unplug(),
+    )
+    .await;
     report("reconnect after unplug (→ Hello, link up)", &mut rec);
 
     tokio::time::sleep(Duration::from_secs(2)).await;
-    let s = h.request(me, Command::Snapshot).await.expect("snapshot");
-    let online = s["blimps"]
-        .as_array()
-        .map(|b| b.iter().filter(|x| x["online"] == true).count())
-        .unwrap_or(0);
+    let online = latency::online(&h, me).await.len();
     println!(
         "RSS with {BLIMPS} blimps ({online} online, 10 Hz telemetry, station + fake swarm in one process): {:.1} MB (at start {:.1} MB)",
         rss_mb(),

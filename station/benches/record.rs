@@ -22,13 +22,12 @@ use std::collections::HashMap;
 use std::io::Write;
 use std::sync::{Arc, Mutex};
 
-use common::{OnCpu, roster};
-use criterion::{BatchSize, Criterion, Throughput, criterion_group, criterion_main};
+use common::{Lcg, OnCpu, roster};
+use criterion::{BatchSize, Criterion, Throughput};
 use mochi_api as api;
 use mochi_proto::auth::{AuthKey, Key};
-use mochi_proto::frame::FrameDecoder;
+use mochi_proto::ids::Mac;
 use mochi_proto::radio::Body;
-use mochi_proto::serial::DongleToHost;
 use mochi_record::WriterOptions;
 use mochi_station::config::Timing;
 use mochi_station::link::{FrameDir, FrameVerdict, Inbound, RadioRx, RawFrame};
@@ -39,18 +38,6 @@ use mochi_station::swarm::{Input, SwarmState};
 const BLIMPS: u8 = 100;
 const FRAMES: usize = 20_000;
 const T0: u64 = 1_790_000_000_000_000_000;
-
-/// A tiny deterministic noise source.
-struct Lcg(u64);
-impl Lcg {
-    fn f(&mut self) -> f32 {
-        self.0 = self
-            .0
-            .wrapping_mul(6_364_136_223_846_793_005)
-            .wrapping_add(1_442_695_040_888_963_407);
-        ((self.0 >> 40) as f32 / (1u64 << 24) as f32) - 0.5
-    }
-}
 
 /// Telemetry of a flying blimp: values that change every frame, as real ones do.
 fn flying(rx: &mut RadioRx, t: f32, noise: &mut Lcg) {
@@ -102,41 +89,59 @@ fn recorder(n: u8, sink: Count) -> InlineRecorder {
     InlineRecorder::new(Box::new(sink), WriterOptions::default(), info, T0).expect("recorder")
 }
 
-/// Ingest one received frame the way the station does with the recorder on.
-#[allow(clippy::too_many_arguments)]
-fn ingest(
-    akey: &AuthKey,
-    windows: &mut HashMap<mochi_proto::ids::Mac, mochi_proto::auth::ReplayWindow>,
-    state: &mut SwarmState,
-    rec: &mut InlineRecorder,
-    out: &mut Vec<mochi_station::swarm::Output>,
-    src: mochi_proto::ids::Mac,
-    rssi: i8,
-    payload: &[u8],
-    now_ms: u64,
-    t_ns: u64,
-) -> bool {
-    let opened = open_frame(akey, 1, windows, src, rssi, payload);
-    rec.frame(
-        t_ns,
-        RawFrame {
-            link: 0,
-            dir: FrameDir::Rx,
-            mac: src,
-            rssi,
-            verdict: if opened.is_ok() {
-                FrameVerdict::Accepted
-            } else {
-                FrameVerdict::Rejected(mochi_station::link::Reject::BadTag)
+/// The station's receive path with the recorder on: the swarm state and the recorder of `n`
+/// blimps, fed one received frame at a time.
+struct Ingest<'a> {
+    akey: &'a AuthKey,
+    state: SwarmState,
+    rec: InlineRecorder,
+    out: Vec<mochi_station::swarm::Output>,
+}
+
+impl<'a> Ingest<'a> {
+    fn new(akey: &'a AuthKey, n: u8, sink: Count) -> Self {
+        Ingest {
+            akey,
+            state: SwarmState::new(roster(n), Timing::default(), 1),
+            rec: recorder(n, sink),
+            out: Vec::with_capacity(64),
+        }
+    }
+
+    /// Ingest one received frame the way the station does with the recorder on; whether it
+    /// was accepted.
+    fn ingest(
+        &mut self,
+        windows: &mut HashMap<Mac, mochi_proto::auth::ReplayWindow>,
+        src: Mac,
+        rssi: i8,
+        payload: &[u8],
+        now_ms: u64,
+        t_ns: u64,
+    ) -> bool {
+        let opened = open_frame(self.akey, 1, windows, src, rssi, payload);
+        self.rec.frame(
+            t_ns,
+            RawFrame {
+                link: 0,
+                dir: FrameDir::Rx,
+                mac: src,
+                rssi,
+                verdict: if opened.is_ok() {
+                    FrameVerdict::Accepted
+                } else {
+                    FrameVerdict::Rejected(mochi_station::link::Reject::BadTag)
+                },
+                bytes: payload.to_vec(),
             },
-            bytes: payload.to_vec(),
-        },
-    );
-    let Ok(rx) = opened else { return false };
-    rec.radio(t_ns, rx.clone());
-    state.handle(Input::Link(Inbound::Radio(rx)), now_ms, out);
-    out.clear();
-    true
+        );
+        let Ok(rx) = opened else { return false };
+        self.rec.radio(t_ns, rx.clone());
+        self.state
+            .handle(Input::Link(Inbound::Radio(rx)), now_ms, &mut self.out);
+        self.out.clear();
+        true
+    }
 }
 
 /// Prints the recording size of a blimp-hour (see the module docs).
@@ -149,41 +154,25 @@ fn size_per_blimp_hour() {
     let frames = usize::from(N) * 12 * 60 * MINUTES as usize;
     let bytes = stream(&key, N, frames);
     let sink = Count::default();
-    let mut rec = recorder(N, sink.clone());
-    let mut state = SwarmState::new(roster(N), Timing::default(), 1);
-    let mut out = Vec::new();
+    let mut st = Ingest::new(&akey, N, sink.clone());
     let mut windows = HashMap::new();
     let mut k = 0u64;
     let per_frame_ns = 1_000_000_000 / (u64::from(N) * 12);
     let mut next_snap = T0;
-    let mut dec: FrameDecoder<DongleToHost> = FrameDecoder::new();
-    dec.feed_slice(&bytes, |m| {
-        if let Ok(DongleToHost::Received { src, rssi, payload }) = m {
-            let t = T0 + k * per_frame_ns;
-            k += 1;
-            let now_ms = (t - T0) / 1_000_000;
-            ingest(
-                &akey,
-                &mut windows,
-                &mut state,
-                &mut rec,
-                &mut out,
-                src,
-                rssi,
-                &payload,
-                now_ms,
-                t,
-            );
-            if t >= next_snap {
-                next_snap += 500_000_000;
-                let mut s: api::SwarmSnapshot = state.snapshot(now_ms);
-                s.wall_ms = t / 1_000_000;
-                rec.snapshot(t, Arc::new(s));
-            }
-            rec.tick(t);
+    common::each_received(&bytes, |src, rssi, payload| {
+        let t = T0 + k * per_frame_ns;
+        k += 1;
+        let now_ms = (t - T0) / 1_000_000;
+        st.ingest(&mut windows, src, rssi, &payload, now_ms, t);
+        if t >= next_snap {
+            next_snap += 500_000_000;
+            let mut s: api::SwarmSnapshot = st.state.snapshot(now_ms);
+            s.wall_ms = t / 1_000_000;
+            st.rec.snapshot(t, Arc::new(s));
         }
+        st.rec.tick(t);
     });
-    let st = rec.finish();
+    let st = st.rec.finish();
     let total = sink.0.lock().map(|g| *g).unwrap_or(0);
     let hours = MINUTES as f64 / 60.0 * f64::from(N);
     println!(
@@ -199,40 +188,23 @@ fn bench(c: &mut Criterion<OnCpu>) {
     let key = Key::new([3; 32]);
     let akey: AuthKey = key.keyed();
     let bytes = stream(&key, BLIMPS, FRAMES);
-    let roster = roster(BLIMPS);
     let mut g = c.benchmark_group("record");
     g.throughput(Throughput::Elements(FRAMES as u64));
     g.bench_function("bytes_to_state_and_recording_100_blimps", |bch| {
-        let mut state = SwarmState::new(roster.clone(), Timing::default(), 1);
-        let mut rec = recorder(BLIMPS, Count::default());
-        let mut out = Vec::with_capacity(64);
+        let mut st = Ingest::new(&akey, BLIMPS, Count::default());
         let mut k = 0u64;
         bch.iter_batched(
             HashMap::new,
             |mut windows| {
-                let mut dec: FrameDecoder<DongleToHost> = FrameDecoder::new();
                 let mut accepted = 0usize;
-                dec.feed_slice(&bytes, |m| {
-                    if let Ok(DongleToHost::Received { src, rssi, payload }) = m {
-                        k += 1;
-                        // 1,200 frames/s of simulated time: a flush every 1,200 frames.
-                        let t = T0 + k * 833_333;
-                        if ingest(
-                            &akey,
-                            &mut windows,
-                            &mut state,
-                            &mut rec,
-                            &mut out,
-                            src,
-                            rssi,
-                            &payload,
-                            k / 100,
-                            t,
-                        ) {
-                            accepted += 1;
-                        }
-                        rec.tick(t);
+                common::each_received(&bytes, |src, rssi, payload| {
+                    k += 1;
+                    // 1,200 frames/s of simulated time: a flush every 1,200 frames.
+                    let t = T0 + k * 833_333;
+                    if st.ingest(&mut windows, src, rssi, &payload, k / 100, t) {
+                        accepted += 1;
                     }
+                    st.rec.tick(t);
                 });
                 assert_eq!(accepted, FRAMES);
             },
@@ -242,11 +214,8 @@ fn bench(c: &mut Criterion<OnCpu>) {
     // The recorder's share alone, on frames already opened.
     let mut windows = HashMap::new();
     let mut opened: Vec<(RawFrame, RadioRx)> = Vec::with_capacity(FRAMES);
-    let mut dec: FrameDecoder<DongleToHost> = FrameDecoder::new();
-    dec.feed_slice(&bytes, |m| {
-        if let Ok(DongleToHost::Received { src, rssi, payload }) = m
-            && let Ok(rx) = open_frame(&akey, 1, &mut windows, src, rssi, &payload)
-        {
+    common::each_received(&bytes, |src, rssi, payload| {
+        if let Ok(rx) = open_frame(&akey, 1, &mut windows, src, rssi, &payload) {
             let raw = RawFrame {
                 link: 0,
                 dir: FrameDir::Rx,
@@ -279,13 +248,6 @@ fn bench(c: &mut Criterion<OnCpu>) {
     g.finish();
 }
 
-#[allow(missing_docs)]
-mod group {
-    use super::*;
-    criterion_group! {
-        name = benches;
-        config = Criterion::default().with_measurement(OnCpu { start: std::time::Instant::now() });
-        targets = bench
-    }
+fn main() {
+    common::main_on_cpu(bench);
 }
-criterion_main!(group::benches);

@@ -15,17 +15,20 @@
 //!
 //! `cargo bench -p mochi-station --bench replay -- --warm-up-time 1 --measurement-time 3`
 
+mod common;
+
 use std::f32::consts::{PI, TAU};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
+use common::Lcg;
 use criterion::{Criterion, criterion_group, criterion_main};
 use mochi_proto::auth::{Key, seal};
 use mochi_proto::radio::{Body, MAX_RADIO_FRAME};
 use mochi_record::WriterOptions;
 use mochi_record::read::Recording;
-use mochi_station::config::{Member, Roster, Timing};
-use mochi_station::fake::{FakeBlimp, fake_mac};
+use mochi_station::config::{Roster, Timing};
+use mochi_station::fake::FakeBlimp;
 use mochi_station::link::{FrameDir, FrameVerdict, Inbound, RawFrame};
 use mochi_station::recorder::{InlineRecorder, StartInfo};
 use mochi_station::swarm::{Input, SwarmState};
@@ -35,29 +38,7 @@ const SECONDS: u64 = 3600;
 const T0: u64 = 1_790_000_000_000_000_000;
 
 fn roster() -> Roster {
-    let mut r = Roster::empty(1);
-    for k in 1..=BLIMPS {
-        r.add(Member {
-            name: format!("mochi-{k:02}"),
-            id: k,
-            mac: fake_mac(k),
-            channel: 1,
-        })
-        .expect("roster");
-    }
-    r
-}
-
-/// A tiny deterministic noise source.
-struct Lcg(u64);
-impl Lcg {
-    fn f(&mut self) -> f32 {
-        self.0 = self
-            .0
-            .wrapping_mul(6_364_136_223_846_793_005)
-            .wrapping_add(1_442_695_040_888_963_407);
-        ((self.0 >> 40) as f32 / (1u64 << 24) as f32) - 0.5
-    }
+    common::roster(BLIMPS)
 }
 
 /// Writes the hour (see the module docs).

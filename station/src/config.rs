@@ -132,14 +132,19 @@ pub struct StationConfig {
     pub airtime: crate::airtime::AirtimeConfig,
 }
 
+/// The text of the file at `path`, and the path as errors show it.
+fn read_text(path: &Path) -> Result<(String, String), ConfigError> {
+    let p = path.display().to_string();
+    match std::fs::read_to_string(path) {
+        Ok(text) => Ok((p, text)),
+        Err(source) => Err(ConfigError::Io { path: p, source }),
+    }
+}
+
 impl StationConfig {
     /// Read a settings file.
     pub fn load(path: &Path) -> Result<Self, ConfigError> {
-        let p = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Io {
-            path: p.clone(),
-            source,
-        })?;
+        let (p, text) = read_text(path)?;
         Self::parse(&p, &text)
     }
 
@@ -214,11 +219,7 @@ impl Roster {
 
     /// Read a roster file.
     pub fn load(path: &Path) -> Result<Self, ConfigError> {
-        let p = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Io {
-            path: p.clone(),
-            source,
-        })?;
+        let (p, text) = read_text(path)?;
         Self::parse(&p, &text)
     }
 

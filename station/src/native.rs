@@ -28,6 +28,10 @@ use crate::link::{
 /// Opens (or re-opens) the byte stream to a dongle.
 pub type ConnectFn = Box<dyn FnMut() -> BoxFuture<'static, Result<DongleLink, LinkError>> + Send>;
 
+/// What the native driver offers: [`Capabilities::FULL_LINK`] (a dongle speaks the full
+/// protocol: leases, confirmations, read-back, commits, authenticated frames).
+pub const NATIVE_CAPABILITIES: Capabilities = Capabilities::FULL_LINK;
+
 /// Settings of the native driver.
 #[derive(Debug, Clone)]
 pub struct NativeOptions {
@@ -250,41 +254,21 @@ impl NativeLink {
         let mut backoff = self.opts.backoff_min;
         let mut reported_down = false;
         loop {
-            let attempt = (self.connect)().await;
-            let mut link = match attempt {
-                Ok(l) => l,
-                Err(e) => {
-                    if !reported_down {
-                        reported_down = true;
-                        let _ = io
-                            .inbound
-                            .send(Inbound::Down {
-                                link: io.link,
-                                reason: e.to_string(),
-                            })
-                            .await;
-                    }
-                    if !idle(&mut io, &mut self.pinned, backoff).await {
-                        return;
-                    }
-                    backoff = (backoff * 2).min(self.opts.backoff_max);
-                    continue;
-                }
+            // Open the port and read the dongle's Hello; a failure is reported once per outage.
+            let opened = match (self.connect)().await {
+                Err(e) => Err(e.to_string()),
+                Ok(mut l) => match l.hello(self.opts.hello_timeout).await {
+                    Ok(h) => Ok((l, h)),
+                    Err(e) => Err(format!("no Hello from the dongle: {e}")),
+                },
             };
-            let hello = match link.hello(self.opts.hello_timeout).await {
-                Ok(h) => h,
-                Err(e) => {
+            let (mut link, hello) = match opened {
+                Ok(x) => x,
+                Err(reason) => {
                     if !reported_down {
                         reported_down = true;
-                        let _ = io
-                            .inbound
-                            .send(Inbound::Down {
-                                link: io.link,
-                                reason: format!("no Hello from the dongle: {e}"),
-                            })
-                            .await;
+                        report_down(&io, reason).await;
                     }
-                    drop(link);
                     if !idle(&mut io, &mut self.pinned, backoff).await {
                         return;
                     }
@@ -327,23 +311,15 @@ impl NativeLink {
                 SessionEnd::Lost(reason) => {
                     tracing::warn!("dongle link lost: {reason}");
                     reported_down = true;
-                    let _ = io
-                        .inbound
-                        .send(Inbound::Down {
-                            link: io.link,
-                            reason,
-                        })
-                        .await;
+                    report_down(&io, reason).await;
                 }
             }
         }
     }
 
     async fn session(&mut self, link: &mut DongleLink, io: &mut LinkIo) -> SessionEnd {
-        for mac in self.pinned.clone() {
-            if let Err(e) = link.send(&HostToDongle::PinPeer { mac }).await {
-                return SessionEnd::Lost(e.to_string());
-            }
+        if let Err(e) = pin_all(link, &self.pinned).await {
+            return SessionEnd::Lost(e.to_string());
         }
         let mut stats = tokio::time::interval_at(
             Instant::now() + self.opts.stats_every,
@@ -396,12 +372,10 @@ impl NativeLink {
                             DongleToHost::Stats(s) => {
                                 // An uptime that went backwards means the dongle rebooted:
                                 // its peer cache is empty again.
-                                if last_uptime.is_some_and(|u| s.uptime_ms < u) {
-                                    for mac in self.pinned.clone() {
-                                        if let Err(e) = link.send(&HostToDongle::PinPeer { mac }).await {
-                                            return SessionEnd::Lost(e.to_string());
-                                        }
-                                    }
+                                if last_uptime.is_some_and(|u| s.uptime_ms < u)
+                                    && let Err(e) = pin_all(link, &self.pinned).await
+                                {
+                                    return SessionEnd::Lost(e.to_string());
                                 }
                                 last_uptime = Some(s.uptime_ms);
                                 Inbound::Stats { link: io.link, stats: s }
@@ -413,10 +387,8 @@ impl NativeLink {
                                     let _ = io.inbound.send(Inbound::Incompatible { link: io.link, error }).await;
                                     return SessionEnd::Lost("incompatible dongle".into());
                                 }
-                                for mac in self.pinned.clone() {
-                                    if let Err(e) = link.send(&HostToDongle::PinPeer { mac }).await {
-                                        return SessionEnd::Lost(e.to_string());
-                                    }
+                                if let Err(e) = pin_all(link, &self.pinned).await {
+                                    return SessionEnd::Lost(e.to_string());
                                 }
                                 Inbound::Up { link: io.link, hello: h, name: self.name.clone() }
                             }
@@ -519,6 +491,26 @@ enum SessionEnd {
     Lost(String),
 }
 
+/// Tell the station the link is down, and why.
+async fn report_down(io: &LinkIo, reason: String) {
+    let _ = io
+        .inbound
+        .send(Inbound::Down {
+            link: io.link,
+            reason,
+        })
+        .await;
+}
+
+/// Pin every peer of `pinned` on the dongle (after a connect, or when the dongle rebooted and
+/// forgot them).
+async fn pin_all(link: &mut DongleLink, pinned: &BTreeSet<Mac>) -> Result<(), LinkError> {
+    for &mac in pinned {
+        link.send(&HostToDongle::PinPeer { mac }).await?;
+    }
+    Ok(())
+}
+
 /// Wait `d` while the link is down, dropping outbound traffic (it cannot be sent); false when
 /// the station shut down.
 async fn idle(io: &mut LinkIo, pinned: &mut BTreeSet<Mac>, d: Duration) -> bool {
@@ -542,17 +534,7 @@ impl Link for NativeLink {
     }
 
     fn capabilities(&self) -> Capabilities {
-        Capabilities {
-            transmit: true,
-            leases: true,
-            confirmations: true,
-            read_back: true,
-            commit: true,
-            seek: false,
-            authenticated: true,
-            max_telemetry_hz: None,
-            telemetry_slots: None,
-        }
+        NATIVE_CAPABILITIES
     }
 
     fn run(self: Box<Self>, io: LinkIo) -> BoxFuture<'static, ()> {

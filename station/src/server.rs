@@ -348,6 +348,22 @@ fn profile_values(path: Option<&str>, text: &str) -> Result<Vec<(u16, PValue)>, 
     }
 }
 
+/// Every parameter at its table default.
+fn table_defaults() -> Vec<(u16, PValue)> {
+    mochi_params::TABLE
+        .iter()
+        .map(|d| (d.id, d.default))
+        .collect()
+}
+
+/// The request that sets `values` on `blimps` (and stores them when `commit`).
+fn set_params(blimps: Vec<String>, values: Vec<(u16, PValue)>, commit: bool) -> Command {
+    Command::Params {
+        blimps,
+        plan: ParamPlan::Set { values, commit },
+    }
+}
+
 async fn call(ctx: &Ctx, method: &str, params: Value) -> Result<Value, RpcError> {
     let h = &ctx.handle;
     let c = ctx.client;
@@ -553,17 +569,7 @@ async fn call(ctx: &Ctx, method: &str, params: Value) -> Result<Value, RpcError>
                 ));
             }
             values.sort_by_key(|(id, _)| *id);
-            h.request(
-                c,
-                Command::Params {
-                    blimps: a.blimps,
-                    plan: ParamPlan::Set {
-                        values,
-                        commit: a.commit,
-                    },
-                },
-            )
-            .await
+            h.request(c, set_params(a.blimps, values, a.commit)).await
         }
         name::PARAM_PUSH => {
             let a: m::ParamPushParams = p(params)?;
@@ -575,26 +581,13 @@ async fn call(ctx: &Ctx, method: &str, params: Value) -> Result<Value, RpcError>
                     json!({ "errors": [] }),
                 ));
             }
-            h.request(
-                c,
-                Command::Params {
-                    blimps: a.blimps,
-                    plan: ParamPlan::Set {
-                        values,
-                        commit: a.commit,
-                    },
-                },
-            )
-            .await
+            h.request(c, set_params(a.blimps, values, a.commit)).await
         }
         name::PARAM_DIFF => {
             let a: m::ParamDiffParams = p(params)?;
             let reference: Vec<(u16, PValue)> = match &a.profile {
                 Some(t) => profile_values(a.path.as_deref(), t)?,
-                None => mochi_params::TABLE
-                    .iter()
-                    .map(|d| (d.id, d.default))
-                    .collect(),
+                None => table_defaults(),
             };
             let ids = reference.iter().map(|(id, _)| *id).collect();
             let got = h
@@ -644,10 +637,7 @@ async fn call(ctx: &Ctx, method: &str, params: Value) -> Result<Value, RpcError>
             let plan = match a.to.as_str() {
                 "stored" => ParamPlan::RevertStored,
                 "default" => ParamPlan::Set {
-                    values: mochi_params::TABLE
-                        .iter()
-                        .map(|d| (d.id, d.default))
-                        .collect(),
+                    values: table_defaults(),
                     commit: a.commit,
                 },
                 s => {

@@ -337,6 +337,17 @@ impl Step {
             Step::Confirm { .. } => "confirm",
         }
     }
+
+    /// The frame this step sends; `None` for a confirmation, which only waits.
+    fn body(&self) -> Option<Body> {
+        match *self {
+            Step::Set(id, value) => Some(Body::ParamSet { id, value }),
+            Step::Get(id, bank) => Some(Body::ParamGet { id, bank }),
+            Step::Commit => Some(Body::ParamCommit),
+            Step::Revert => Some(Body::ParamRevert),
+            Step::Confirm { .. } => None,
+        }
+    }
 }
 
 #[derive(Debug, Clone)]
@@ -621,6 +632,15 @@ fn param_result_text(r: ParamResult) -> &'static str {
     }
 }
 
+/// The refusal of a command to `label` while `holder` holds it in Manual.
+fn lease_held(label: &str, holder: &str) -> RpcError {
+    RpcError::with_data(
+        codes::LEASE_HELD,
+        format!("{label} is held in Manual by {holder}"),
+        json!({ "holder": holder }),
+    )
+}
+
 fn to_json<T: serde::Serialize>(v: &T) -> Result<serde_json::Value, RpcError> {
     serde_json::to_value(v).map_err(|e| RpcError::new(codes::INTERNAL_ERROR, e.to_string()))
 }
@@ -786,6 +806,21 @@ impl SwarmState {
         }
         self.events.push_back(e.clone());
         out.push(Output::Event(e));
+    }
+
+    /// An event about blimp `i`: its label is the event's subject and goes to `message`.
+    fn blimp_event(
+        &mut self,
+        i: usize,
+        now: Millis,
+        level: &str,
+        kind: &str,
+        message: impl FnOnce(&str) -> String,
+        out: &mut Vec<Output>,
+    ) {
+        let label = self.blimps[i].label();
+        let text = message(&label);
+        self.event(now, level, Some(label), kind, text, out);
     }
 
     /// Log an event from outside the state (e.g. the recorder stopped on a write error): it
@@ -1048,38 +1083,35 @@ impl SwarmState {
             // The blimp rebooted. The driver has already started a new station epoch; one
             // frame in it, now, moves the blimp's replay window past every frame recorded
             // before the reboot (docs/protocol.md, "Residual risks").
-            let l = self.blimps[i].label();
-            self.event(
+            self.blimp_event(
+                i,
                 now,
                 "info",
-                Some(l.clone()),
                 "rebooted",
-                format!("{l} rebooted (epoch {prev_epoch} → {})", h.epoch),
+                |l| format!("{l} rebooted (epoch {prev_epoch} → {})", h.epoch),
                 out,
             );
             self.send_new(i, Body::Ack, now, out);
         }
         if prev.is_none() {
-            let b = &self.blimps[i];
-            self.event(
+            self.blimp_event(
+                i,
                 now,
                 "info",
-                Some(b.label()),
                 "joined",
-                format!("{} is up ({:?}, {:?})", b.label(), hb.mode, hb.state),
+                |l| format!("{l} is up ({:?}, {:?})", hb.mode, hb.state),
                 out,
             );
         }
         if hb.faults & mochi_proto::radio::faults::LEASE_LAPSED != 0
             && self.blimps[i].lease.is_some()
         {
-            let l = self.blimps[i].label();
-            self.event(
+            self.blimp_event(
+                i,
                 now,
                 "warn",
-                Some(l.clone()),
                 "lease_lapsed",
-                format!("{l}: manual lease lapsed"),
+                |l| format!("{l}: manual lease lapsed"),
                 out,
             );
         }
@@ -1464,13 +1496,8 @@ impl SwarmState {
                 if mode == Mode::Manual {
                     return Err(RpcError::invalid_params("use manual.take to enter Manual"));
                 }
-                self.can_transmit()?;
-                self.refuse_if_latched()?;
-                let i = self.resolve(&blimp)?;
-                self.can_reach(i)?;
-                self.refuse_if_leased_by_other(i, client)?;
-                let g = self.new_group(Some(req), true, 1);
-                self.start_cmd(i, g, Body::SetMode(mode), Expect::Mode(mode), now, out);
+                let i = self.commandable(&blimp, client)?;
+                self.start_mode(i, req, mode, now, out);
                 Ok(None)
             }
             Command::Stop { blimp } => {
@@ -1480,8 +1507,7 @@ impl SwarmState {
                 if let Some(l) = self.blimps[i].lease.take() {
                     self.lease_ended(i, &l, "stopped", now, out);
                 }
-                let g = self.new_group(Some(req), true, 1);
-                self.start_cmd(i, g, Body::Stop, Expect::Stopped, now, out);
+                self.start_one(i, Some(req), Body::Stop, Expect::Stopped, now, out);
                 Ok(None)
             }
             Command::Land { blimp } => {
@@ -1515,34 +1541,15 @@ impl SwarmState {
                 Ok(None)
             }
             Command::Service { blimp, req: sreq } => {
-                self.can_transmit()?;
-                self.refuse_if_latched()?;
-                let i = self.resolve(&blimp)?;
-                self.can_reach(i)?;
-                self.refuse_if_leased_by_other(i, client)?;
-                let g = self.new_group(Some(req), true, 1);
-                self.start_cmd(i, g, Body::Service(sreq), Expect::Service, now, out);
+                let i = self.commandable(&blimp, client)?;
+                self.start_one(i, Some(req), Body::Service(sreq), Expect::Service, now, out);
                 Ok(None)
             }
             Command::ManualTake { blimp } => {
-                self.can_transmit()?;
-                self.refuse_if_latched()?;
-                let i = self.resolve(&blimp)?;
-                self.can_reach(i)?;
+                let i = self.commandable(&blimp, client)?;
                 let caps = self.caps_of(i);
                 let holder = self.client_name(client);
                 if let Some(l) = &self.blimps[i].lease {
-                    if l.client != client {
-                        return Err(RpcError::with_data(
-                            codes::LEASE_HELD,
-                            format!(
-                                "{} is held in Manual by {}",
-                                self.blimps[i].label(),
-                                l.holder
-                            ),
-                            json!({ "holder": l.holder }),
-                        ));
-                    }
                     // Already ours: answer at once.
                     let r = api::CommandResult {
                         blimp: self.blimps[i].label(),
@@ -1577,25 +1584,26 @@ impl SwarmState {
                 });
                 out.push(Output::Link(Outbound::Pin(self.blimps[i].mac)));
                 self.renew_lease(i, now, out);
-                let l = self.blimps[i].label();
-                self.event(
+                self.blimp_event(
+                    i,
                     now,
                     "info",
-                    Some(l.clone()),
                     "manual_take",
-                    format!("{holder} takes {l} into Manual"),
+                    |l| format!("{holder} takes {l} into Manual"),
                     out,
                 );
                 if !caps.leases {
-                    self.event(
+                    self.blimp_event(
+                        i,
                         now,
                         "warn",
-                        Some(l.clone()),
                         "manual_no_lease",
-                        format!(
-                            "{l}: this link has no Manual lease: the blimp keeps its last \
-                             command if the station goes away"
-                        ),
+                        |l| {
+                            format!(
+                                "{l}: this link has no Manual lease: the blimp keeps its last \
+                                 command if the station goes away"
+                            )
+                        },
                         out,
                     );
                 }
@@ -1603,7 +1611,7 @@ impl SwarmState {
                     return Ok(None);
                 }
                 let r = api::CommandResult {
-                    blimp: l,
+                    blimp: self.blimps[i].label(),
                     confirmed: false,
                     attempts: 1,
                     elapsed_ms: 0,
@@ -1633,11 +1641,7 @@ impl SwarmState {
                         l.last_input = now;
                         Ok(Some(json!(true)))
                     }
-                    Some(l) => Err(RpcError::with_data(
-                        codes::LEASE_HELD,
-                        format!("{label} is held in Manual by {}", l.holder),
-                        json!({ "holder": l.holder }),
-                    )),
+                    Some(l) => Err(lease_held(&label, &l.holder)),
                     None => Err(RpcError::new(
                         codes::NOT_HOLDER,
                         format!("{label} is not in Manual; manual.take first"),
@@ -1649,13 +1653,7 @@ impl SwarmState {
                 let label = self.blimps[i].label();
                 match &self.blimps[i].lease {
                     Some(l) if l.client == client => {}
-                    Some(l) => {
-                        return Err(RpcError::with_data(
-                            codes::LEASE_HELD,
-                            format!("{label} is held in Manual by {}", l.holder),
-                            json!({ "holder": l.holder }),
-                        ));
-                    }
+                    Some(l) => return Err(lease_held(&label, &l.holder)),
                     None => {
                         return Err(RpcError::new(
                             codes::NOT_HOLDER,
@@ -1672,8 +1670,7 @@ impl SwarmState {
                 } else {
                     mode
                 };
-                let g = self.new_group(Some(req), true, 1);
-                self.start_cmd(i, g, Body::SetMode(mode), Expect::Mode(mode), now, out);
+                self.start_mode(i, req, mode, now, out);
                 Ok(None)
             }
             Command::EstopAll => {
@@ -1780,17 +1777,20 @@ impl SwarmState {
 
     fn refuse_if_leased_by_other(&self, i: usize, client: ClientId) -> Result<(), RpcError> {
         match &self.blimps[i].lease {
-            Some(l) if l.client != client => Err(RpcError::with_data(
-                codes::LEASE_HELD,
-                format!(
-                    "{} is held in Manual by {}",
-                    self.blimps[i].label(),
-                    l.holder
-                ),
-                json!({ "holder": l.holder }),
-            )),
+            Some(l) if l.client != client => Err(lease_held(&self.blimps[i].label(), &l.holder)),
             _ => Ok(()),
         }
+    }
+
+    /// The blimp `sel` names, when `client` may command it now: a link can transmit, the
+    /// e-stop is not latched, the blimp is reachable and no other client holds it in Manual.
+    fn commandable(&self, sel: &str, client: ClientId) -> Result<usize, RpcError> {
+        self.can_transmit()?;
+        self.refuse_if_latched()?;
+        let i = self.resolve(sel)?;
+        self.can_reach(i)?;
+        self.refuse_if_leased_by_other(i, client)?;
+        Ok(i)
     }
 
     fn roster_entries(&self) -> Vec<api::RosterEntry> {
@@ -1821,6 +1821,32 @@ impl SwarmState {
             },
         );
         g
+    }
+
+    /// Send one command to blimp `i` in a group of its own, answered to `req` (if any).
+    fn start_one(
+        &mut self,
+        i: usize,
+        req: Option<ReqId>,
+        body: Body,
+        expect: Expect,
+        now: Millis,
+        out: &mut Vec<Output>,
+    ) {
+        let g = self.new_group(req, true, 1);
+        self.start_cmd(i, g, body, expect, now, out);
+    }
+
+    /// Switch blimp `i` to `mode`, answered to `req` once it is confirmed.
+    fn start_mode(&mut self, i: usize, req: ReqId, mode: Mode, now: Millis, out: &mut Vec<Output>) {
+        self.start_one(
+            i,
+            Some(req),
+            Body::SetMode(mode),
+            Expect::Mode(mode),
+            now,
+            out,
+        );
     }
 
     fn start_cmd(
@@ -1899,13 +1925,12 @@ impl SwarmState {
             detail,
         };
         if !confirmed && self.caps_of(i).confirmations {
-            let l = self.blimps[i].label();
-            self.event(
+            self.blimp_event(
+                i,
                 now,
                 "warn",
-                Some(l.clone()),
                 "unconfirmed",
-                format!("{l}: {:?} not confirmed", c.body.kind()),
+                |l| format!("{l}: {:?} not confirmed", c.body.kind()),
                 out,
             );
         }
@@ -1958,13 +1983,12 @@ impl SwarmState {
                 )),
             });
         }
-        let label = self.blimps[i].label();
-        self.event(
+        self.blimp_event(
+            i,
             now,
             "info",
-            Some(label.clone()),
             "manual_end",
-            format!("{label}: Manual lease of {} ended ({why})", l.holder),
+            |label| format!("{label}: Manual lease of {} ended ({why})", l.holder),
             out,
         );
     }
@@ -2256,24 +2280,20 @@ impl SwarmState {
             self.end_job(i, outcome, "done", None, now, out);
             return;
         };
-        let body = match step {
-            Step::Set(id, value) => Body::ParamSet { id, value },
-            Step::Get(id, bank) => Body::ParamGet { id, bank },
-            Step::Commit => Body::ParamCommit,
-            Step::Revert => Body::ParamRevert,
-            Step::Confirm { until, .. } => {
-                if now >= until {
-                    self.end_job(
-                        i,
-                        api::Outcome::Failed,
-                        "confirm",
-                        Some("no heartbeat confirmed the stored values".into()),
-                        now,
-                        out,
-                    );
-                }
-                return;
+        let Some(body) = step.body() else {
+            if let Step::Confirm { until, .. } = step
+                && now >= until
+            {
+                self.end_job(
+                    i,
+                    api::Outcome::Failed,
+                    "confirm",
+                    Some("no heartbeat confirmed the stored values".into()),
+                    now,
+                    out,
+                );
             }
+            return;
         };
         let seq = self.send_new(i, body, now, out);
         let t = self.timing.param_timeout_ms.max(1);
@@ -2334,20 +2354,21 @@ impl SwarmState {
             elapsed_ms: now.saturating_sub(job.started),
         };
         let mac = b.mac;
-        let label = b.label();
         if let Some(o) = self.ops.get_mut(&job.op) {
             o.results.insert(mac, r);
         }
         if outcome == api::Outcome::Failed || outcome == api::Outcome::NotCommitted {
-            self.event(
+            self.blimp_event(
+                i,
                 now,
                 "warn",
-                Some(label.clone()),
                 "param_failed",
-                format!(
-                    "{label}: parameters {stage}: {}",
-                    reason.unwrap_or_default()
-                ),
+                |label| {
+                    format!(
+                        "{label}: parameters {stage}: {}",
+                        reason.unwrap_or_default()
+                    )
+                },
                 out,
             );
         }
@@ -2436,15 +2457,7 @@ impl SwarmState {
                     ParamResult::Ok if value == want => self.step_done(i, now, out),
                     ParamResult::Ok | ParamResult::Busy => {} // stale echo or busy: the retry timer resends
                     r => {
-                        let name = mochi_params::def(id).map(|d| d.name).unwrap_or("?");
-                        self.end_job(
-                            i,
-                            api::Outcome::Failed,
-                            "set",
-                            Some(format!("{name}: {}", param_result_text(r))),
-                            now,
-                            out,
-                        );
+                        self.param_refused(i, "set", id, r, now, out);
                     }
                 }
             }
@@ -2459,8 +2472,6 @@ impl SwarmState {
                     (ParamResult::Ok, Some(w)) if w == value => self.step_done(i, now, out),
                     (ParamResult::Ok, Some(w)) => {
                         // Read-back disagrees: set it again (one retry path), never accept it.
-                        let name = mochi_params::def(id).map(|d| d.name).unwrap_or("?");
-                        let _ = (w, name);
                         if let Some(job) = self.blimps[i].job.as_mut() {
                             job.steps.push_front(Step::Set(id, w));
                             job.inflight = None;
@@ -2470,20 +2481,27 @@ impl SwarmState {
                     (ParamResult::Ok, None) => self.step_done(i, now, out),
                     (ParamResult::Busy, _) => {}
                     (r, _) => {
-                        let name = mochi_params::def(id).map(|d| d.name).unwrap_or("?");
-                        self.end_job(
-                            i,
-                            api::Outcome::Failed,
-                            "verify",
-                            Some(format!("{name}: {}", param_result_text(r))),
-                            now,
-                            out,
-                        );
+                        self.param_refused(i, "verify", id, r, now, out);
                     }
                 }
             }
             _ => {}
         }
+    }
+
+    /// End blimp `i`'s job: at `stage`, the blimp answered parameter `id` with `r`.
+    fn param_refused(
+        &mut self,
+        i: usize,
+        stage: &str,
+        id: u16,
+        r: ParamResult,
+        now: Millis,
+        out: &mut Vec<Output>,
+    ) {
+        let name = mochi_params::def(id).map(|d| d.name).unwrap_or("?");
+        let reason = format!("{name}: {}", param_result_text(r));
+        self.end_job(i, api::Outcome::Failed, stage, Some(reason), now, out);
     }
 
     fn on_commit_result(
@@ -2583,13 +2601,12 @@ impl SwarmState {
             let online = heard.is_some_and(|h| now.saturating_sub(h) < t.offline_ms);
             if self.blimps[i].online && !online {
                 self.blimps[i].online = false;
-                let l = self.blimps[i].label();
-                self.event(
+                self.blimp_event(
+                    i,
                     now,
                     "warn",
-                    Some(l.clone()),
                     "left",
-                    format!("{l} not heard for {} ms", t.offline_ms),
+                    |l| format!("{l} not heard for {} ms", t.offline_ms),
                     out,
                 );
             }
@@ -2706,13 +2723,7 @@ impl SwarmState {
                         .as_ref()
                         .and_then(|j| j.steps.front().cloned())
                     {
-                        let body = match step {
-                            Step::Set(id, value) => Body::ParamSet { id, value },
-                            Step::Get(id, bank) => Body::ParamGet { id, bank },
-                            Step::Commit => Body::ParamCommit,
-                            Step::Revert => Body::ParamRevert,
-                            Step::Confirm { .. } => Body::Ack,
-                        };
+                        let body = step.body().unwrap_or(Body::Ack);
                         self.send_seq(i, body, seq, now, out);
                         let back = (t.param_timeout_ms.max(1) << attempts.min(3))
                             .min(t.retry_max_ms.max(t.param_timeout_ms));
@@ -2916,8 +2927,7 @@ impl SwarmState {
         let hz = target.unwrap_or(nominal);
         self.blimps[i].telem_cmd = target;
         self.blimps[i].telem_cmd_at = now;
-        let g = self.new_group(None, true, 1);
-        self.start_cmd(i, g, Body::TelemetryRate { hz }, Expect::Acked, now, out);
+        self.start_one(i, None, Body::TelemetryRate { hz }, Expect::Acked, now, out);
         true
     }
 

@@ -2,6 +2,8 @@
 //! The station end to end in-process: native driver ↔ fake dongle (real serial framing and
 //! sealed radio frames over a duplex) ↔ fake blimps, and clients on the real Unix socket.
 
+mod common;
+
 use std::os::unix::fs::PermissionsExt;
 use std::path::PathBuf;
 use std::time::Duration;
@@ -9,9 +11,8 @@ use std::time::Duration;
 use mochi_api::methods::{ManualInputParams, ParamPushParams};
 use mochi_api::{Client, codes};
 use mochi_proto::auth::Key;
-use mochi_station::config::{Member, Roster};
-use mochi_station::fake::{FakeOptions, FakeSwarm, fake_dongle_factory, fake_mac};
-use mochi_station::native::{NativeLink, NativeOptions};
+use mochi_station::fake::{FakeOptions, FakeSwarm};
+use mochi_station::native::NativeOptions;
 use mochi_station::{Station, StationOptions, server};
 use tokio::io::{AsyncBufReadExt, AsyncWriteExt, BufReader};
 use tokio::net::UnixStream;
@@ -40,25 +41,16 @@ impl Drop for Rig {
 async fn rig(n: u8, fopts: FakeOptions) -> Rig {
     let dir = tempfile::tempdir().unwrap();
     let socket = dir.path().join("run").join("station.sock");
-    let mut roster = Roster::empty(1);
-    for k in 1..=n {
-        roster
-            .add(Member {
-                name: format!("b{k}"),
-                id: k,
-                mac: fake_mac(k),
-                channel: 1,
-            })
-            .unwrap();
-    }
-    let (make, swarm) = fake_dongle_factory(n, key(), fopts);
     let opts = NativeOptions {
         backoff_min: Duration::from_millis(20),
         backoff_max: Duration::from_millis(200),
         ..Default::default()
     };
-    let link = NativeLink::from_streams("native:fake".into(), make, key(), 1, 5, opts);
-    let station = Station::spawn(StationOptions::new(roster, 5), Box::new(link));
+    let (link, swarm) = common::fake_link(n, &key(), 5, fopts, opts);
+    let station = Station::spawn(
+        StationOptions::new(common::roster(n, common::short_name), 5),
+        Box::new(link),
+    );
     let listener = server::bind(&socket).await.unwrap();
     let server = server::serve(station.handle.clone(), listener, socket.clone());
     Rig {

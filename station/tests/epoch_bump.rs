@@ -11,6 +11,8 @@
 
 #![allow(clippy::unwrap_used, clippy::expect_used)] // tests may unwrap
 
+mod common;
+
 use std::path::Path;
 use std::time::Duration;
 
@@ -18,8 +20,8 @@ use mochi_link::{FramedLink, Incoming};
 use mochi_proto::auth::{Key, OpenError, ReplayError, ReplayWindow, open, open_checked, seal};
 use mochi_proto::radio::MAX_RADIO_FRAME;
 use mochi_proto::serial::{DongleToHost, Hello, HostToDongle, Payload};
-use mochi_station::config::{Member, Roster};
-use mochi_station::fake::{FakeBlimp, fake_mac};
+use mochi_station::config::Roster;
+use mochi_station::fake::FakeBlimp;
 use mochi_station::native::{NativeLink, NativeOptions};
 use mochi_station::swarm::{Command, parse_mode};
 use mochi_station::{Station, StationOptions};
@@ -35,15 +37,7 @@ fn key() -> Key {
 const START_EPOCH: u32 = 7;
 
 fn roster() -> Roster {
-    let mut r = Roster::empty(1);
-    r.add(Member {
-        name: "b1".into(),
-        id: 1,
-        mac: fake_mac(1),
-        channel: 1,
-    })
-    .unwrap();
-    r
+    common::roster(1, common::short_name)
 }
 
 /// The station's native driver on one end of a duplex; the test holds the other end.

@@ -4,6 +4,8 @@
 //! crate: documented channels and schemas, frames bit-exact, no key; and a full disk stops
 //! the recording with an event while commands go on.
 
+mod common;
+
 use std::collections::{BTreeSet, HashMap};
 use std::io::Write;
 use std::sync::{Arc, Mutex};
@@ -12,9 +14,8 @@ use std::time::Duration;
 use mochi_proto::auth::Key;
 use mochi_proto::radio::Mode;
 use mochi_record::{FrameDir, FrameRecord, FrameVerdict, schemas, topics};
-use mochi_station::config::{Member, Roster};
-use mochi_station::fake::{FakeOptions, fake_dongle_factory, fake_mac};
-use mochi_station::native::{NativeLink, NativeOptions};
+use mochi_station::fake::FakeOptions;
+use mochi_station::native::NativeOptions;
 use mochi_station::recorder::RecordConfig;
 use mochi_station::swarm::Command;
 use mochi_station::{Station, StationOptions};
@@ -27,25 +28,13 @@ const KEY: [u8; 32] = [
 ];
 
 fn station(n: u8, record: RecordConfig) -> (Station, mochi_station::fake::FakeSwarm) {
-    let mut roster = Roster::empty(1);
-    for k in 1..=n {
-        roster
-            .add(Member {
-                name: format!("b{k}"),
-                id: k,
-                mac: fake_mac(k),
-                channel: 1,
-            })
-            .unwrap();
-    }
-    let (make, swarm) = fake_dongle_factory(n, Key::new(KEY), FakeOptions::default());
     let opts = NativeOptions {
         backoff_min: Duration::from_millis(20),
         tap_frames: true,
         ..Default::default()
     };
-    let link = NativeLink::from_streams("native:fake".into(), make, Key::new(KEY), 1, 5, opts);
-    let mut so = StationOptions::new(roster, 5);
+    let (link, swarm) = common::fake_link(n, &Key::new(KEY), 5, FakeOptions::default(), opts);
+    let mut so = StationOptions::new(common::roster(n, common::short_name), 5);
     so.record = Some(record);
     (Station::spawn(so, Box::new(link)), swarm)
 }

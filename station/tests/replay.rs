@@ -4,19 +4,22 @@
 //! through `ReplayLink`, and the replayed swarm states, seeks, speed, pause, refusals and the
 //! CSV export are checked against what the file holds.
 
-use std::collections::{BTreeMap, BTreeSet};
+mod common;
+
+use std::collections::BTreeSet;
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 use std::time::Duration;
 
+use common::{follow_replay, recorded_sample, recorded_snapshots, topic_counts, view};
 use mochi_api::{Client, SwarmSnapshot, codes};
 use mochi_proto::auth::Key;
 use mochi_proto::radio::{Body, Mode};
 use mochi_record::read::Recording;
 use mochi_record::{FrameRecord, topics};
-use mochi_station::config::{Member, Roster};
-use mochi_station::fake::{FakeOptions, fake_dongle_factory, fake_mac};
-use mochi_station::native::{NativeLink, NativeOptions};
+use mochi_station::config::Roster;
+use mochi_station::fake::{FakeOptions, fake_mac};
+use mochi_station::native::NativeOptions;
 use mochi_station::recorder::RecordConfig;
 use mochi_station::replay::{ReplayLink, ReplayOptions, open_unverified};
 use mochi_station::swarm::Command;
@@ -34,17 +37,7 @@ struct Fixture {
 }
 
 fn roster() -> Roster {
-    let mut r = Roster::empty(1);
-    for k in 1..=BLIMPS {
-        r.add(Member {
-            name: format!("b{k}"),
-            id: k,
-            mac: fake_mac(k),
-            channel: 1,
-        })
-        .unwrap();
-    }
-    r
+    common::roster(BLIMPS, common::short_name)
 }
 
 /// Records about 7 s of four fake blimps with mode changes at known times (once per test
@@ -68,12 +61,11 @@ fn fixture() -> &'static Fixture {
 async fn record_flight() -> Fixture {
     let dir = tempfile::tempdir().unwrap().keep();
     let key = Key::new([7; 32]);
-    let (make, _swarm) = fake_dongle_factory(BLIMPS, key.clone(), FakeOptions::default());
     let nopts = NativeOptions {
         tap_frames: true,
         ..Default::default()
     };
-    let link = NativeLink::from_streams("native:fake".into(), make, key, 1, 5, nopts);
+    let (link, _swarm) = common::fake_link(BLIMPS, &key, 5, FakeOptions::default(), nopts);
     let mut opts = StationOptions::new(roster(), 5);
     opts.record = Some(RecordConfig::in_dir(dir.join("rec")));
     let station = Station::spawn(opts, Box::new(link));
@@ -122,25 +114,6 @@ async fn record_flight() -> Fixture {
         cut,
         cut_end_ms,
     }
-}
-
-/// Every recorded `/mochi/snapshot`, by log time (ms from the start of the recording).
-fn recorded_snapshots(path: &Path) -> Vec<(u64, SwarmSnapshot)> {
-    let mut rec = Recording::open(path).unwrap();
-    let start = rec.start_ns();
-    let id = rec
-        .known_channels()
-        .find(|c| c.topic == topics::SNAPSHOT)
-        .unwrap()
-        .id;
-    rec.messages_from(0)
-        .only([id])
-        .map(|m| {
-            let m = m.unwrap();
-            let s: SwarmSnapshot = serde_json::from_slice(&m.data).unwrap();
-            ((m.log_time - start) / 1_000_000, s)
-        })
-        .collect()
 }
 
 /// The blimp clock (`Telemetry.t_ms`) and log time (ms from the start) of every telemetry
@@ -193,13 +166,6 @@ async fn wait_until(
     }
 }
 
-fn view<'a>(s: &'a SwarmSnapshot, name: &str) -> &'a mochi_api::BlimpView {
-    s.blimps
-        .iter()
-        .find(|b| b.name.as_deref() == Some(name))
-        .unwrap()
-}
-
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn replay_reproduces_the_recorded_swarm_states() {
     let fx = fixture();
@@ -212,70 +178,52 @@ async fn replay_reproduces_the_recorded_swarm_states() {
             ..Default::default()
         },
     );
-    let h = st.handle.clone();
-    let mut w = h.watch();
     let mut compared = 0;
     let mut modes_seen: BTreeSet<(String, String)> = BTreeSet::new();
-    let deadline = tokio::time::Instant::now() + Duration::from_secs(15);
-    loop {
-        let _ = tokio::time::timeout(Duration::from_millis(100), w.rx.changed()).await;
-        let s = w.rx.borrow_and_update().clone();
-        let Some(r) = s.replay.clone() else { continue };
-        assert!(tokio::time::Instant::now() < deadline, "replay did not end");
-        if r.ended {
-            break;
-        }
-        let p = r.position_ms;
-        // The recorded snapshots around this time (the recorder took them at 2 Hz).
-        let near: Vec<_> = recorded
-            .iter()
-            .filter(|(t, _)| t.abs_diff(p) <= 700)
-            .map(|(_, s)| s)
-            .collect();
-        if near.is_empty() || p < 1000 {
-            continue;
-        }
-        for b in &s.blimps {
-            let name = b.name.clone().unwrap();
-            if let Some(m) = &b.mode {
-                modes_seen.insert((name.clone(), m.clone()));
-            }
-            let ok = near.iter().any(|n| {
-                let rb = view(n, &name);
-                rb.mode == b.mode && rb.state == b.state && rb.battery_v == b.battery_v
-            });
-            assert!(
-                ok,
-                "{name} at {p} ms: replayed {:?}/{:?}, recorded {:?}",
-                b.mode,
-                b.state,
-                near.iter()
-                    .map(|n| view(n, &name).mode.clone())
-                    .collect::<Vec<_>>()
-            );
-            // The same telemetry sample (blimp clock) carries the same values.
-            if let Some(t) = &b.telemetry
-                && let Some(rt) = recorded.iter().find_map(|(_, n)| {
-                    view(n, &name)
-                        .telemetry
-                        .clone()
-                        .filter(|x| x.t_ms == t.t_ms)
-                })
-            {
-                assert_eq!(rt.height, t.height);
-                assert_eq!(rt.yaw, t.yaw);
-                assert_eq!(rt.actuators, t.actuators);
-                // Received at the recorded time (the recording's clock), within a tick.
+    // Each replayed state against the recorded snapshots around its time.
+    follow_replay(
+        &st.handle,
+        &recorded,
+        Duration::from_secs(15),
+        |p, s, near| {
+            for b in &s.blimps {
+                let name = b.name.clone().unwrap();
+                if let Some(m) = &b.mode {
+                    modes_seen.insert((name.clone(), m.clone()));
+                }
+                let ok = near.iter().any(|n| {
+                    let rb = view(n, &name);
+                    rb.mode == b.mode && rb.state == b.state && rb.battery_v == b.battery_v
+                });
                 assert!(
-                    rt.rx_ms.abs_diff(t.rx_ms) < 1000,
-                    "{} vs {}",
-                    rt.rx_ms,
-                    t.rx_ms
+                    ok,
+                    "{name} at {p} ms: replayed {:?}/{:?}, recorded {:?}",
+                    b.mode,
+                    b.state,
+                    near.iter()
+                        .map(|n| view(n, &name).mode.clone())
+                        .collect::<Vec<_>>()
                 );
+                // The same telemetry sample (blimp clock) carries the same values.
+                if let Some(t) = &b.telemetry
+                    && let Some(rt) = recorded_sample(&recorded, &name, t.t_ms)
+                {
+                    assert_eq!(rt.height, t.height);
+                    assert_eq!(rt.yaw, t.yaw);
+                    assert_eq!(rt.actuators, t.actuators);
+                    // Received at the recorded time (the recording's clock), within a tick.
+                    assert!(
+                        rt.rx_ms.abs_diff(t.rx_ms) < 1000,
+                        "{} vs {}",
+                        rt.rx_ms,
+                        t.rx_ms
+                    );
+                }
+                compared += 1;
             }
-            compared += 1;
-        }
-    }
+        },
+    )
+    .await;
     assert!(compared >= 40, "only {compared} comparisons");
     // Every mode change of the flight was replayed.
     let recorded_modes: BTreeSet<(String, String)> = recorded
@@ -559,15 +507,8 @@ async fn transmitting_commands_are_refused_on_a_replay_and_replay_methods_work_o
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn replay_methods_are_refused_on_a_live_station() {
     let key = Key::new([7; 32]);
-    let (make, _swarm) = fake_dongle_factory(1, key.clone(), FakeOptions::default());
-    let link = NativeLink::from_streams(
-        "native:fake".into(),
-        make,
-        key,
-        1,
-        5,
-        NativeOptions::default(),
-    );
+    let (link, _swarm) =
+        common::fake_link(1, &key, 5, FakeOptions::default(), NativeOptions::default());
     let st = Station::spawn(StationOptions::new(roster(), 5), Box::new(link));
     let dir = tempfile::tempdir().unwrap();
     let sock = dir.path().join("s.sock");
@@ -589,15 +530,7 @@ fn export_writes_one_csv_per_blimp_and_channel_with_every_message() {
     let fx = fixture();
     let out = tempfile::tempdir().unwrap();
     let r = mochi_record::export::export_csv(&fx.file, out.path(), &mut |_| {}).unwrap();
-    let mut rec = Recording::open(&fx.file).unwrap();
-    let mut counts: BTreeMap<String, u64> = BTreeMap::new();
-    let ids: BTreeMap<u16, String> = rec
-        .known_channels()
-        .map(|c| (c.id, c.topic.clone()))
-        .collect();
-    for m in rec.messages_from(0) {
-        *counts.entry(ids[&m.unwrap().channel].clone()).or_default() += 1;
-    }
+    let counts = topic_counts(&fx.file);
     for k in 1..=BLIMPS {
         for kind in ["telemetry", "heartbeat"] {
             let name = format!("b{k}_{kind}.csv");

@@ -153,16 +153,7 @@ pub fn fake_snapshot(n: usize, t_ms: u64) -> SwarmSnapshot {
             channel: Some(1),
             firmware: Some("0.1.0".into()),
             connects: 1,
-            capabilities: Capabilities {
-                transmit: true,
-                leases: true,
-                confirmations: true,
-                read_back: true,
-                commit: true,
-                seek: false,
-                authenticated: true,
-                ..Default::default()
-            },
+            capabilities: Capabilities::FULL_LINK,
         }],
         blimps: (0..n).map(|i| fake_blimp(i, t_ms)).collect(),
         drops: Drops {

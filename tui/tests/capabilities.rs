@@ -144,12 +144,7 @@ fn the_parameters_pane_says_read_back_is_unavailable() {
     insta::assert_snapshot!(s);
 
     // A value can still be pushed: the original stores preferences in its flash.
-    key(&mut a, KeyCode::Enter);
-    for _ in 0..5 {
-        key(&mut a, KeyCode::Backspace);
-    }
-    type_text(&mut a, "1.3");
-    key(&mut a, KeyCode::Enter);
+    edit_param(&mut a, "1.3");
     key(&mut a, KeyCode::Char('c'));
     let reqs = key(&mut a, KeyCode::Char('y'));
     let mut values = serde_json::Map::new();

@@ -7,8 +7,7 @@
 mod common;
 
 use common::*;
-use crossterm::event::KeyCode;
-use mochi_tui::{Request, fake};
+use mochi_tui::fake;
 use ratatui::style::Color;
 
 #[test]
@@ -73,12 +72,7 @@ fn a_failed_recording_warns_in_red_and_flying_goes_on() {
     );
     // The swarm is still there and still flown: Manual is offered as usual.
     assert!(s.contains("blimp-07"));
-    assert_eq!(
-        key(&mut a, KeyCode::Char('m')),
-        vec![Request::TakeManual {
-            blimp: fake::fake_mac(1)
-        }]
-    );
+    take_manual(&mut a);
     a.status = None;
     insta::assert_snapshot!(render(&a, 80, 24));
 }

@@ -17,13 +17,7 @@ use serde_json::json;
 fn held(n: usize) -> mochi_tui::App {
     let mut a = app(n);
     key(&mut a, KeyCode::Char('m'));
-    reply(
-        &mut a,
-        Request::TakeManual {
-            blimp: fake::fake_mac(1),
-        },
-        json!({"blimp":"blimp-02","confirmed":true,"attempts":1,"elapsed_ms":30}),
-    );
+    grant_manual(&mut a, 30);
     a
 }
 
@@ -65,25 +59,13 @@ fn selection_follows_the_blimp_when_rows_move() {
 #[test]
 fn m_takes_manual_from_the_current_height_and_yaw() {
     let mut a = app(8);
-    let reqs = key(&mut a, KeyCode::Char('m'));
-    assert_eq!(
-        reqs,
-        vec![Request::TakeManual {
-            blimp: fake::fake_mac(1)
-        }]
-    );
+    take_manual(&mut a);
     let t = a.selected_blimp().unwrap().telemetry.clone().unwrap();
     let m = a.manual.clone().unwrap();
     assert!((m.height - t.height).abs() < 0.01 && (m.yaw - t.yaw).abs() < 1e-6 && m.forward == 0.0);
     assert!(!m.granted);
     // Granted: the console sends its first input at once.
-    let reqs = reply(
-        &mut a,
-        Request::TakeManual {
-            blimp: fake::fake_mac(1),
-        },
-        json!({"blimp":"blimp-02","confirmed":true,"attempts":1,"elapsed_ms":30}),
-    );
+    let reqs = grant_manual(&mut a, 30);
     assert!(matches!(&reqs[..], [Request::ManualInput(p)] if p.blimp == fake::fake_mac(1)));
     assert!(a.manual.as_ref().unwrap().granted);
 }

@@ -43,6 +43,21 @@ fn answer(a: &mut App, req: Request, r: ReplayStatus) {
     reply(a, req, serde_json::to_value(r).unwrap());
 }
 
+/// Press `c` `times` times; the replay speeds the console asks for (nothing else may be
+/// asked).
+fn speeds_asked(a: &mut App, c: char, times: usize) -> Vec<f32> {
+    let mut asked = Vec::new();
+    for _ in 0..times {
+        for r in key(a, KeyCode::Char(c)) {
+            match r {
+                Request::ReplaySpeed { speed } => asked.push(speed),
+                other => panic!("{c} asked for {other:?}"),
+            }
+        }
+    }
+    asked
+}
+
 fn status(a: &App) -> ReplayStatus {
     a.snapshot.replay.clone().unwrap()
 }
@@ -105,29 +120,25 @@ fn replay_at_its_end_says_ended() {
 #[test]
 fn p_pauses_and_resumes_from_what_the_station_reports() {
     let mut a = replay_app(83_400, |_| {});
-    assert_eq!(
-        key(&mut a, KeyCode::Char('p')),
-        vec![Request::ReplayPause { paused: true }]
-    );
-    answer(
-        &mut a,
-        Request::ReplayPause { paused: true },
-        fake::fake_replay_status(83_400, 1.0, true),
-    );
+    // `p` asks for a pause; the station answers it paused at `pos`.
+    let pause = |a: &mut App, pos: u64| {
+        assert_eq!(
+            key(a, KeyCode::Char('p')),
+            vec![Request::ReplayPause { paused: true }]
+        );
+        answer(
+            a,
+            Request::ReplayPause { paused: true },
+            fake::fake_replay_status(pos, 1.0, true),
+        );
+    };
+    pause(&mut a, 83_400);
     assert!(render(&a, 80, 24).contains("⏸ paused"));
     // Another console resumed it meanwhile: `p` pauses again rather than "resuming".
     let mut s = fake::fake_replay_snapshot(8, 84_000);
     s.replay.as_mut().unwrap().paused = false;
     a.on_station(StationMsg::Snapshot(Box::new(s)), 0);
-    assert_eq!(
-        key(&mut a, KeyCode::Char('p')),
-        vec![Request::ReplayPause { paused: true }]
-    );
-    answer(
-        &mut a,
-        Request::ReplayPause { paused: true },
-        fake::fake_replay_status(84_000, 1.0, true),
-    );
+    pause(&mut a, 84_000);
     assert_eq!(
         key(&mut a, KeyCode::Char('p')),
         vec![Request::ReplayPause { paused: false }]
@@ -137,24 +148,10 @@ fn p_pauses_and_resumes_from_what_the_station_reports() {
 #[test]
 fn speed_steps_from_a_tenth_to_64_times() {
     let mut a = replay_app(83_400, |_| {});
-    let mut up = Vec::new();
-    for _ in 0..8 {
-        for r in key(&mut a, KeyCode::Char(']')) {
-            if let Request::ReplaySpeed { speed } = r {
-                up.push(speed);
-            }
-        }
-    }
+    let up = speeds_asked(&mut a, ']', 8);
     assert_eq!(up, vec![2.0, 4.0, 8.0, 16.0, 32.0, 64.0, 64.0, 64.0]);
     assert!(render(&a, 80, 24).contains("64×"), "shown at once");
-    let mut down = Vec::new();
-    for _ in 0..12 {
-        for r in key(&mut a, KeyCode::Char('[')) {
-            if let Request::ReplaySpeed { speed } = r {
-                down.push(speed);
-            }
-        }
-    }
+    let down = speeds_asked(&mut a, '[', 12);
     assert_eq!(
         down,
         vec![
@@ -162,24 +159,17 @@ fn speed_steps_from_a_tenth_to_64_times() {
         ]
     );
     // A speed set elsewhere between two steps moves to the neighbouring step.
-    answer(
-        &mut a,
-        Request::ReplaySpeed { speed: 3.0 },
-        fake::fake_replay_status(83_400, 3.0, false),
-    );
-    assert_eq!(
-        key(&mut a, KeyCode::Char(']')),
-        vec![Request::ReplaySpeed { speed: 4.0 }]
-    );
-    answer(
-        &mut a,
-        Request::ReplaySpeed { speed: 3.0 },
-        fake::fake_replay_status(83_400, 3.0, false),
-    );
-    assert_eq!(
-        key(&mut a, KeyCode::Char('[')),
-        vec![Request::ReplaySpeed { speed: 2.0 }]
-    );
+    let set_elsewhere = |a: &mut App| {
+        answer(
+            a,
+            Request::ReplaySpeed { speed: 3.0 },
+            fake::fake_replay_status(83_400, 3.0, false),
+        )
+    };
+    set_elsewhere(&mut a);
+    assert_eq!(speeds_asked(&mut a, ']', 1), vec![4.0]);
+    set_elsewhere(&mut a);
+    assert_eq!(speeds_asked(&mut a, '[', 1), vec![2.0]);
 }
 
 #[test]

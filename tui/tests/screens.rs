@@ -40,13 +40,7 @@ fn help_overlay() {
 #[test]
 fn manual_requested_then_confirmed_by_the_blimp() {
     let mut a = app(8);
-    let reqs = key(&mut a, KeyCode::Char('m'));
-    assert_eq!(
-        reqs,
-        vec![Request::TakeManual {
-            blimp: fake::fake_mac(1)
-        }]
-    );
+    take_manual(&mut a);
     let requested = render(&a, 80, 24);
     assert!(
         requested.contains("auto→manual…"),
@@ -55,13 +49,7 @@ fn manual_requested_then_confirmed_by_the_blimp() {
     insta::assert_snapshot!("manual_requested", requested);
 
     // The station grants it; the blimp's heartbeat confirms Manual.
-    reply(
-        &mut a,
-        Request::TakeManual {
-            blimp: fake::fake_mac(1),
-        },
-        json!({"blimp":"blimp-02","confirmed":true,"attempts":1,"elapsed_ms":38}),
-    );
+    grant_manual(&mut a, 38);
     snapshot(&mut a, 8, |s| {
         let b = &mut s.blimps[1];
         b.mode = Some("manual".into());
@@ -145,12 +133,7 @@ fn params_app() -> App {
 fn parameters_pane_with_a_staged_value() {
     let mut a = params_app();
     key(&mut a, KeyCode::Down);
-    key(&mut a, KeyCode::Enter);
-    for _ in 0..5 {
-        key(&mut a, KeyCode::Backspace);
-    }
-    type_text(&mut a, "0.9");
-    key(&mut a, KeyCode::Enter);
+    edit_param(&mut a, "0.9");
     assert!(a.modal.is_none(), "a valid value closes the editor");
     a.status = None;
     insta::assert_snapshot!(render(&a, 80, 24));
@@ -159,12 +142,7 @@ fn parameters_pane_with_a_staged_value() {
 #[test]
 fn parameter_edit_refuses_a_value_out_of_bounds() {
     let mut a = params_app();
-    key(&mut a, KeyCode::Enter);
-    for _ in 0..5 {
-        key(&mut a, KeyCode::Backspace);
-    }
-    type_text(&mut a, "7.5");
-    key(&mut a, KeyCode::Enter);
+    edit_param(&mut a, "7.5");
     assert!(a.staged.is_empty());
     let s = render(&a, 80, 24);
     assert!(s.contains("above the maximum 5"));
@@ -174,12 +152,7 @@ fn parameter_edit_refuses_a_value_out_of_bounds() {
 #[test]
 fn commit_asks_then_shows_per_blimp_results() {
     let mut a = params_app();
-    key(&mut a, KeyCode::Enter);
-    for _ in 0..5 {
-        key(&mut a, KeyCode::Backspace);
-    }
-    type_text(&mut a, "1.5");
-    key(&mut a, KeyCode::Enter);
+    edit_param(&mut a, "1.5");
     assert!(
         key(&mut a, KeyCode::Char('c')).is_empty(),
         "commit asks first"
@@ -349,13 +322,7 @@ fn estop_release_asks_first() {
 fn quit_while_holding_asks_first() {
     let mut a = app(8);
     key(&mut a, KeyCode::Char('m'));
-    reply(
-        &mut a,
-        Request::TakeManual {
-            blimp: fake::fake_mac(1),
-        },
-        json!({"blimp":"blimp-02","confirmed":true,"attempts":1,"elapsed_ms":38}),
-    );
+    grant_manual(&mut a, 38);
     assert!(key(&mut a, KeyCode::Char('q')).is_empty());
     assert!(!a.quit);
     insta::assert_snapshot!(render(&a, 80, 24));

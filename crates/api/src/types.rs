@@ -165,6 +165,23 @@ pub struct Capabilities {
     pub telemetry_slots: Option<u16>,
 }
 
+impl Capabilities {
+    /// A link that speaks the whole protocol (a mochi dongle): every capability but seeking
+    /// — leases, confirmations, read-back, commits, authenticated frames — and no telemetry
+    /// limit of its own.
+    pub const FULL_LINK: Capabilities = Capabilities {
+        transmit: true,
+        leases: true,
+        confirmations: true,
+        read_back: true,
+        commit: true,
+        seek: false,
+        authenticated: true,
+        max_telemetry_hz: None,
+        telemetry_slots: None,
+    };
+}
+
 /// One blimp as the station sees it.
 #[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]
 pub struct BlimpView {

@@ -6,7 +6,7 @@
 
 use criterion::{BatchSize, Criterion, criterion_group, criterion_main};
 use mochi_blimp::store::RamFlash;
-use mochi_blimp::{Blimp, BlimpConfig, RadioRx, Sensors};
+use mochi_blimp::{Blimp, BlimpConfig, RadioRx, Sensors, StepOutput};
 use mochi_proto::auth::{Key, TxCounter};
 use mochi_proto::ibus::{FLAG_BALLOON_MODE, NiclaReport};
 use mochi_proto::ids::{Mac, STATION_ID};
@@ -38,7 +38,15 @@ impl Station {
         let mut buf = [0u8; MAX_RADIO_FRAME];
         let (n, _) = self
             .peer
-            .seal_new(&self.key, &mut self.tx, 1, STATION_ID, 5, body, &mut buf)
+            .seal_new(
+                &self.key.keyed(),
+                &mut self.tx,
+                1,
+                STATION_ID,
+                5,
+                body,
+                &mut buf,
+            )
             .unwrap();
         RadioRx {
             src_mac: Mac([9; 6]),
@@ -77,10 +85,12 @@ fn bench(c: &mut Criterion) {
     .encode();
     let s = sensors();
     let (mut b, _st, mut t) = flying();
+    let mut out = StepOutput::default();
     c.bench_function("step_no_radio", |bn| {
         bn.iter(|| {
             t += 5;
-            black_box(b.step(t, &s, &cam, &[]))
+            b.step_into(t, &s, &cam, &[], &mut out);
+            black_box(&out);
         })
     });
     let (mut b, mut st, mut t) = flying();

@@ -28,7 +28,7 @@ use crate::mix::{bicopter, differential};
 use crate::store::{Flash, Store, StoreError};
 use crate::supervisor::{Drive, Phase, Request, Supervisor, Vitals};
 use mochi_params::{COUNT, Params, param_flags};
-use mochi_proto::auth::{Key, OpenError, ReplayWindow, TxCounter, authenticate};
+use mochi_proto::auth::{AuthKey, Key, OpenError, ReplayWindow, TxCounter, authenticate_with};
 use mochi_proto::ibus::CameraMode;
 use mochi_proto::ids::{BROADCAST_ID, Mac, RadioId, STATION_ID, SwarmId, is_blimp_id};
 use mochi_proto::peer::{PeerLink, RxVerdict};
@@ -170,13 +170,16 @@ pub struct Blimp<F: Flash> {
     store: Store,
     epoch_ok: bool,
     active: Params,
+    /// `active.hash()`, kept current by every change of `active` (sent in each heartbeat).
+    active_hash: u32,
     tuning: Tuning,
     est: Estimator,
     ctrl: Controller,
     sup: Supervisor,
     cam: CameraLink,
     rng: Rng,
-    key: Option<Key>,
+    /// The swarm key, HMAC state pre-keyed (frames cost only their own SHA-256 blocks).
+    key: Option<AuthKey>,
     swarm: SwarmId,
     id: RadioId,
     station_mac: Option<Mac>,
@@ -221,12 +224,13 @@ impl<F: Flash> Blimp<F> {
         }
         let active = report.params.clone();
         let tuning = Tuning::from_params(&active, &config);
+        let active_hash = active.hash();
         let station_floor = report.station_epoch;
         let boot_esc_cal = active.bool(mochi_params::ids::ESC_CALIBRATE);
         let mut sup = Supervisor::new();
         sup.esc_cal_at_boot = boot_esc_cal;
         Self {
-            key: config.key.clone(),
+            key: config.key.as_ref().map(Key::keyed),
             swarm: config.swarm,
             id: config.radio_id,
             rng: Rng::new(config.seed),
@@ -262,6 +266,7 @@ impl<F: Flash> Blimp<F> {
             store,
             active,
             tuning,
+            active_hash,
         }
     }
 
@@ -372,7 +377,7 @@ impl<F: Flash> Blimp<F> {
         if self.store.provision(&mut self.flash, &p).is_err() {
             return ProvisionCode::FlashError;
         }
-        self.key = Some(Key::new(p.swarm_key));
+        self.key = Some(Key::new(p.swarm_key).keyed());
         self.swarm = p.swarm;
         self.id = p.blimp_id;
         self.peer = PeerLink::new();
@@ -393,6 +398,7 @@ impl<F: Flash> Blimp<F> {
     }
 
     fn retune(&mut self) {
+        self.active_hash = self.active.hash();
         self.tuning = Tuning::from_params(&self.active, &self.cfg);
         self.est.set_config(self.tuning.estimator);
         self.hb.set_hz(self.tuning.rates.hb_hz);
@@ -401,6 +407,9 @@ impl<F: Flash> Blimp<F> {
     }
 
     /// One control step. `now_ms` is monotonic milliseconds (any origin).
+    ///
+    /// Returns the output by value; [`Blimp::step_into`] fills a caller's buffer instead
+    /// (a [`StepOutput`] holds up to [`MAX_TX_PER_STEP`] frames, about 4 KiB).
     pub fn step(
         &mut self,
         now_ms: u64,
@@ -409,6 +418,23 @@ impl<F: Flash> Blimp<F> {
         radio_in: &[RadioRx],
     ) -> StepOutput {
         let mut out = StepOutput::default();
+        self.step_into(now_ms, sensors, camera_in, radio_in, &mut out);
+        out
+    }
+
+    /// As [`Blimp::step`], writing into `out` (cleared first): the allocation-free, copy-free
+    /// form for loops that step many blimps (the twin).
+    pub fn step_into(
+        &mut self,
+        now_ms: u64,
+        sensors: &Sensors,
+        camera_in: &[u8],
+        radio_in: &[RadioRx],
+        out: &mut StepOutput,
+    ) {
+        out.actuators = Actuators::default();
+        out.camera_out.clear();
+        out.radio_out.clear();
         let boot = *self.boot_ms.get_or_insert(now_ms);
         let dt = self
             .last_ms
@@ -422,7 +448,7 @@ impl<F: Flash> Blimp<F> {
         self.est.update(now_ms, sensors);
 
         for rx in radio_in {
-            self.receive(now_ms, boot, rx, &mut out);
+            self.receive(now_ms, boot, rx, out);
         }
 
         // Camera mode follows the mission's target.
@@ -463,21 +489,20 @@ impl<F: Flash> Blimp<F> {
                 let _ = self
                     .active
                     .set_bool(mochi_params::ids::ESC_CALIBRATE, false);
+                self.active_hash = self.active.hash();
                 let _ = self.store.commit(&mut self.flash, &self.active);
             }
             let request = self
                 .sup
                 .last_service
                 .unwrap_or(mochi_proto::radio::ServiceRequest::CalibrateEsc);
-            self.send(
-                &Body::ServiceResult(ServiceResult { request, status }),
-                &mut out,
-            );
+            self.send(&Body::ServiceResult(ServiceResult { request, status }), out);
         }
-        out.actuators = self.output(drive, dt);
-        self.last_act = out.actuators;
+        let act = self.output(drive, dt);
+        self.last_act = act;
+        out.actuators = act;
 
-        self.periodic(now_ms, boot, &mut out);
+        self.periodic(now_ms, boot, out);
 
         // Persist a raised station epoch floor, only in a safe state, at most every 10 s.
         if self.sup.is_safe()
@@ -487,11 +512,10 @@ impl<F: Flash> Blimp<F> {
             self.last_epoch_save_ms = now_ms;
             let _ = self.store.save_epochs(&mut self.flash);
         }
-        out
     }
 
     fn output(&mut self, drive: Drive, dt: f32) -> Actuators {
-        let o = self.tuning.output;
+        let o = &self.tuning.output;
         let park = o.park_deg;
         match drive {
             Drive::Off => {
@@ -525,14 +549,17 @@ impl<F: Flash> Blimp<F> {
                     yaw_enabled: self.tuning.yaw_en,
                 };
                 let f_max = o.geometry.f_max.max(1e-6);
-                let mut gains = self.tuning.control;
-                if o.mixer == MixerKind::Differential {
-                    gains.yaw =
-                        gains
-                            .yaw
-                            .boosted(o.yaw_boost, cmd.forward, o.limits.fx_max / f_max);
-                }
-                let req = self.ctrl.step(&gains, self.est.estimate(), &sp, dt);
+                let gains = &self.tuning.control;
+                let yaw = if o.mixer == MixerKind::Differential {
+                    gains
+                        .yaw
+                        .boosted(o.yaw_boost, cmd.forward, o.limits.fx_max / f_max)
+                } else {
+                    gains.yaw
+                };
+                let req = self
+                    .ctrl
+                    .step_with_yaw(gains, &yaw, self.est.estimate(), &sp, dt);
                 let req = o.limits.apply(req);
                 let (rotors, servos) = match o.mixer {
                     MixerKind::Bicopter => {
@@ -647,7 +674,7 @@ impl<F: Flash> Blimp<F> {
             d.no_key = d.no_key.wrapping_add(1);
             return;
         };
-        let (h, raw) = match authenticate(key, data) {
+        let (h, raw) = match authenticate_with(key, data) {
             Ok(v) => v,
             Err(e) => {
                 match e {
@@ -857,7 +884,7 @@ impl<F: Flash> Blimp<F> {
                 state: self.sup.flight_state(),
                 battery_mv: clamp(finite_or(e.battery_v, 0.0) * 1000.0, 0.0, 65535.0) as u16,
                 schema_hash: mochi_params::schema_hash(),
-                active_hash: self.active.hash(),
+                active_hash: self.active_hash,
                 stored_hash: self.store.stored_hash(),
                 rx: self.rx_count,
                 tx: self.tx_count,

@@ -16,7 +16,7 @@
 
 use crate::estimate::{Estimate, G};
 use crate::math::{
-    clamp, clamp_abs, cross, finite_or, mat_t_vec, mat_vec, rot_from_euler, wrap_pi,
+    Mat3, clamp, clamp_abs, cross, finite_or, mat_t_vec, mat_vec, rot_from_euler, wrap_pi,
 };
 use crate::mix::WrenchReq;
 use core::f32::consts::PI;
@@ -255,6 +255,19 @@ pub fn fuse(
     forward_n: f32,
 ) -> ([f32; 3], [f32; 3]) {
     let r = rot_from_euler(euler.0, euler.1, euler.2);
+    fuse_rot(p, &r, omega, az_d, wz_dot_d, forward_n)
+}
+
+/// [`fuse`] with the attitude given as its rotation matrix (body → world).
+pub fn fuse_rot(
+    p: &Physical,
+    r: &Mat3,
+    omega: [f32; 3],
+    az_d: f32,
+    wz_dot_d: f32,
+    forward_n: f32,
+) -> ([f32; 3], [f32; 3]) {
+    let r = *r;
     let f_e = [0.0, 0.0, p.buoyancy - p.mass * G];
     let world = [-f_e[0], -f_e[1], p.mass * az_d - f_e[2]];
     let mut f = mat_t_vec(&r, world);
@@ -328,11 +341,27 @@ pub struct Controller {
     pub height: HeightPid,
     /// Yaw cascade.
     pub yaw: YawCascade,
+    /// The rotation of the last attitude used: the estimate changes at the IMU's rate (half
+    /// the loop's), so every other step reuses it instead of six sines and cosines.
+    rot: Option<([f32; 3], Mat3)>,
 }
 
 impl Controller {
     /// One control step: from the estimate and the setpoint to the mixer request.
     pub fn step(&mut self, g: &ControlGains, est: &Estimate, sp: &Setpoint, dt: f32) -> WrenchReq {
+        self.step_with_yaw(g, &g.yaw, est, sp, dt)
+    }
+
+    /// [`Controller::step`] with the yaw gains given apart from `g` (the differential
+    /// airframe boosts them with forward speed every step).
+    pub fn step_with_yaw(
+        &mut self,
+        g: &ControlGains,
+        yaw: &YawGains,
+        est: &Estimate,
+        sp: &Setpoint,
+        dt: f32,
+    ) -> WrenchReq {
         let dt = clamp(finite_or(dt, 0.0), 0.0, 0.1);
         let az = if sp.height_enabled {
             self.height
@@ -342,7 +371,7 @@ impl Controller {
             0.0
         };
         let wz = if sp.yaw_enabled {
-            self.yaw.update(&g.yaw, sp.yaw, est.yaw, est.rates[2], dt)
+            self.yaw.update(yaw, sp.yaw, est.yaw, est.rates[2], dt)
         } else {
             self.yaw.reset();
             0.0
@@ -357,7 +386,16 @@ impl Controller {
         } else {
             (0.0, 0.0)
         };
-        let (f, t) = fuse(ph, (roll, pitch, est.yaw), est.rates, az_d, wz_d, forward_n);
+        let e = [roll, pitch, est.yaw];
+        let r = match self.rot {
+            Some((k, r)) if k == e => r,
+            _ => {
+                let r = rot_from_euler(e[0], e[1], e[2]);
+                self.rot = Some((e, r));
+                r
+            }
+        };
+        let (f, t) = fuse_rot(ph, &r, est.rates, az_d, wz_d, forward_n);
         let a = &g.attitude;
         let mut fx = f[0];
         if g.pitch_enabled {

@@ -19,7 +19,7 @@
 //! `baro_average` (10) are averaged into the ground level; heights are relative to it.
 //! Until then [`Estimate::calibrated`] is false and the height is 0.
 
-use crate::math::{clamp, euler_from_quat, finite_or, mat_vec, rot_from_euler, wrap_pi};
+use crate::math::{clamp, euler_from_quat, finite_or, unit_quat, wrap_pi};
 
 /// Standard gravity, m/s².
 pub const G: f32 = 9.80665;
@@ -211,13 +211,24 @@ impl Estimator {
             .accel
             .filter(|acc| self.cfg.use_accel && acc.iter().all(|c| c.is_finite()));
         if let Some(acc) = accel {
-            let r = rot_from_euler(self.est.roll, self.est.pitch, self.est.yaw);
-            let world = if self.have_attitude {
-                mat_vec(&r, acc)
+            // Only the world-vertical component is needed: the third row of R. From this
+            // step's quaternion when there is one (no trigonometry), else from roll and
+            // pitch (yaw does not enter it).
+            let up = if !self.have_attitude {
+                [0.0, 0.0, 1.0]
+            } else if let Some([w, x, y, z]) = s.quat.and_then(unit_quat) {
+                [
+                    2.0 * (x * z - w * y),
+                    2.0 * (y * z + w * x),
+                    1.0 - 2.0 * (x * x + y * y),
+                ]
             } else {
-                acc
+                let (sr, cr) = (libm::sinf(self.est.roll), libm::cosf(self.est.roll));
+                let (sp, cp) = (libm::sinf(self.est.pitch), libm::cosf(self.est.pitch));
+                [-sp, cp * sr, cp * cr]
             };
-            a = world[2] - G - self.est.accel_bias;
+            let vertical = up[0] * acc[0] + up[1] * acc[1] + up[2] * acc[2];
+            a = vertical - G - self.est.accel_bias;
         }
         if self.est.calibrated {
             self.est.height += self.est.vz * dt + 0.5 * a * dt * dt;

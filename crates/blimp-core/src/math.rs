@@ -3,9 +3,13 @@
 use core::f32::consts::PI;
 
 /// Wraps an angle into `[-π, π)`.
+#[inline]
 pub fn wrap_pi(a: f32) -> f32 {
     if !a.is_finite() {
         return 0.0;
+    }
+    if (-PI..PI).contains(&a) {
+        return a; // already wrapped (the usual case): no `fmodf`
     }
     let mut x = libm::fmodf(a + PI, 2.0 * PI);
     if x < 0.0 {
@@ -14,16 +18,24 @@ pub fn wrap_pi(a: f32) -> f32 {
     x - PI
 }
 
-/// Clamps `x` into `[lo, hi]`; a NaN becomes `lo.max(0).min(hi)`-like 0 clamped, never NaN.
+/// Clamps `x` into `[lo, hi]` (swapped if given the wrong way round); a NaN `x` becomes 0
+/// clamped, never NaN. Never panics: a NaN bound is ignored (`f32::clamp` would panic).
+#[inline]
 pub fn clamp(x: f32, lo: f32, hi: f32) -> f32 {
-    let (lo, hi) = if lo <= hi { (lo, hi) } else { (hi, lo) };
-    if x.is_nan() {
-        return 0.0f32.clamp(lo, hi);
+    // Plain comparisons (false for NaN), cheaper than `min`/`max`'s NaN rules.
+    let (lo, hi) = if lo > hi { (hi, lo) } else { (lo, hi) };
+    let x = if x.is_nan() { 0.0 } else { x };
+    if x < lo {
+        lo
+    } else if x > hi {
+        hi
+    } else {
+        x
     }
-    x.clamp(lo, hi)
 }
 
 /// Clamps `x` into `[-m, m]` (`m` taken as its absolute value).
+#[inline]
 pub fn clamp_abs(x: f32, m: f32) -> f32 {
     let m = libm::fabsf(m);
     clamp(x, -m, m)
@@ -33,6 +45,7 @@ pub fn clamp_abs(x: f32, m: f32) -> f32 {
 pub type Vec3 = [f32; 3];
 
 /// Cross product `a × b`.
+#[inline]
 pub fn cross(a: Vec3, b: Vec3) -> Vec3 {
     [
         a[1] * b[2] - a[2] * b[1],
@@ -45,6 +58,7 @@ pub fn cross(a: Vec3, b: Vec3) -> Vec3 {
 pub type Mat3 = [[f32; 3]; 3];
 
 /// `R · v`.
+#[inline]
 pub fn mat_vec(m: &Mat3, v: Vec3) -> Vec3 {
     [
         m[0][0] * v[0] + m[0][1] * v[1] + m[0][2] * v[2],
@@ -54,6 +68,7 @@ pub fn mat_vec(m: &Mat3, v: Vec3) -> Vec3 {
 }
 
 /// `Rᵀ · v`.
+#[inline]
 pub fn mat_t_vec(m: &Mat3, v: Vec3) -> Vec3 {
     [
         m[0][0] * v[0] + m[1][0] * v[1] + m[2][0] * v[2],
@@ -74,14 +89,19 @@ pub fn rot_from_euler(roll: f32, pitch: f32, yaw: f32) -> Mat3 {
     ]
 }
 
-/// Z-Y-X Euler angles `(roll, pitch, yaw)` of a unit quaternion `[w, x, y, z]`, each in
-/// `[-π, π]`. A zero or non-finite quaternion yields `None`.
-pub fn euler_from_quat(q: [f32; 4]) -> Option<(f32, f32, f32)> {
+/// `q` (`[w, x, y, z]`) scaled to unit length; `None` if zero or not finite.
+pub fn unit_quat(q: [f32; 4]) -> Option<[f32; 4]> {
     let n = libm::sqrtf(q.iter().map(|c| c * c).sum::<f32>());
     if !n.is_finite() || n < 1e-6 {
         return None;
     }
-    let [w, x, y, z] = [q[0] / n, q[1] / n, q[2] / n, q[3] / n];
+    Some([q[0] / n, q[1] / n, q[2] / n, q[3] / n])
+}
+
+/// Z-Y-X Euler angles `(roll, pitch, yaw)` of a unit quaternion `[w, x, y, z]`, each in
+/// `[-π, π]`. A zero or non-finite quaternion yields `None`.
+pub fn euler_from_quat(q: [f32; 4]) -> Option<(f32, f32, f32)> {
+    let [w, x, y, z] = unit_quat(q)?;
     let roll = libm::atan2f(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y));
     let sp = clamp(2.0 * (w * y - z * x), -1.0, 1.0);
     let pitch = libm::asinf(sp);
@@ -90,6 +110,7 @@ pub fn euler_from_quat(q: [f32; 4]) -> Option<(f32, f32, f32)> {
 }
 
 /// Replaces a non-finite value with `fallback`.
+#[inline]
 pub fn finite_or(x: f32, fallback: f32) -> f32 {
     if x.is_finite() { x } else { fallback }
 }
@@ -137,6 +158,10 @@ mod tests {
         assert_eq!(clamp(f32::NAN, -1.0, 1.0), 0.0);
         assert_eq!(clamp(f32::NAN, 0.5, 1.0), 0.5);
         assert_eq!(clamp(5.0, 1.0, -1.0), 1.0);
+        // A NaN bound is ignored, never a panic.
+        assert_eq!(clamp(5.0, f32::NAN, 1.0), 1.0);
+        assert_eq!(clamp(-5.0, -1.0, f32::NAN), -1.0);
+        assert_eq!(clamp(0.3, f32::NAN, f32::NAN), 0.3);
         assert_eq!(clamp_abs(-3.0, 2.0), -2.0);
     }
 }

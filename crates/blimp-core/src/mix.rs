@@ -179,7 +179,8 @@ pub fn differential(req: WrenchReq, g: &Geometry) -> RotorCmd {
     }
     let big_f = libm::sqrtf(fx * fx + r.fz * r.fz);
     let alpha = finite_or(libm::atan2f(r.fz, fx), 0.0);
-    let c = libm::cosf(alpha);
+    // cos α = fx / |F| (no cosine needed).
+    let c = if big_f > 0.0 { fx / big_f } else { 1.0 };
     let diff = if libm::fabsf(c) > 1e-6 && big_f > 0.0 {
         clamp_abs(r.tz / (d * c), big_f)
     } else {

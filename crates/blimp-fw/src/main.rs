@@ -48,7 +48,7 @@ use esp_radio::esp_now::{
     EspNowManager, EspNowReceiver, EspNowSender, EspNowWifiInterface, PeerInfo,
 };
 use esp_storage::FlashStorage;
-use mochi_blimp::{Blimp, BlimpConfig, RadioRx, RadioTx};
+use mochi_blimp::{Blimp, BlimpConfig, RadioRx, RadioTx, StepOutput};
 use mochi_drivers::battery::BatteryScale;
 use mochi_drivers::bmp390::{self, Bmp390};
 use mochi_drivers::bno08x::{self, Bno08x};
@@ -360,6 +360,8 @@ async fn main(spawner: Spawner) -> ! {
     let mut radio: heapless::Vec<RadioRx, 8> = heapless::Vec::new();
     let mut frame = [0u8; MAX_FRAME];
     let mut cam_buf = [0u8; 128];
+    // The brain's output, reused every step (about 4 KiB: not copied per step).
+    let mut out = StepOutput::default();
     loop {
         let t0 = Instant::now().as_micros();
         let now = t0 / 1000;
@@ -398,11 +400,11 @@ async fn main(spawner: Spawner) -> ! {
                 break;
             }
         }
-        let out = brain.step(now, &s, cam_in, &radio);
+        brain.step_into(now, &s, cam_in, &radio, &mut out);
         write(map.duties(out.actuators.servos_deg, out.actuators.motors_us));
         camera.send(&out.camera_out);
-        for tx in out.radio_out {
-            let _ = RADIO_OUT.try_send(tx);
+        for tx in &out.radio_out {
+            let _ = RADIO_OUT.try_send(tx.clone());
         }
 
         let next = pacer.finish(t0, Instant::now().as_micros());

@@ -18,11 +18,16 @@
 //!
 //! `cargo bench -p mochi --bench pty_latency`
 
+// The measurements are the station's own latency bench's.
+#[path = "../../../station/benches/common/latency.rs"]
+mod latency;
+
 use std::os::fd::OwnedFd;
 use std::path::{Path, PathBuf};
 use std::sync::mpsc as std_mpsc;
 use std::time::{Duration, Instant};
 
+use latency::{pct, reconnects, switch_in_process, switch_over_socket, wait_online};
 use mochi_api::Client;
 use mochi_proto::auth::Key;
 use mochi_proto::frame::FrameDecoder;
@@ -32,7 +37,6 @@ use mochi_proto::serial::{Dest, HostToDongle};
 use mochi_sim::twin::{Twin, TwinConfig, blimp_mac};
 use mochi_station::config::{Member, Roster};
 use mochi_station::native::{NativeLink, NativeOptions};
-use mochi_station::swarm::{Command, parse_mode};
 use mochi_station::{Station, StationOptions, server};
 use nix::fcntl::{FcntlArg, OFlag, fcntl};
 use nix::sys::termios::{SetArg, cfmakeraw, tcgetattr, tcsetattr};
@@ -45,11 +49,6 @@ const BLIMPS: usize = 100;
 const SAMPLES: usize = 30;
 const UNPLUGS: usize = 10;
 const KEY: [u8; 32] = [0x6d; 32];
-
-fn pct(v: &mut [Duration], p: f64) -> Duration {
-    v.sort();
-    v[((v.len() as f64 - 1.0) * p).round() as usize]
-}
 
 fn row(name: &str, v: &mut [Duration]) {
     if v.is_empty() {
@@ -171,12 +170,7 @@ fn serve_twin(
 }
 
 fn main() {
-    let rt = tokio::runtime::Builder::new_multi_thread()
-        .worker_threads(2)
-        .enable_all()
-        .build()
-        .expect("runtime");
-    rt.block_on(run());
+    latency::block_on(run());
 }
 
 async fn run() {
@@ -236,19 +230,14 @@ async fn run() {
     let me = h.register(notes).await;
 
     // Wait for the swarm to be heard (blimps boot over a second or so).
-    let t = Instant::now();
-    let mut online = 0;
-    while t.elapsed() < Duration::from_secs(30) {
-        let s = h.request(me, Command::Snapshot).await.expect("snapshot");
-        online = s["blimps"]
-            .as_array()
-            .map(|b| b.iter().filter(|x| x["online"] == true).count())
-            .unwrap_or(0);
-        if online == BLIMPS {
-            break;
-        }
-        tokio::time::sleep(Duration::from_millis(100)).await;
-    }
+    let online = wait_online(
+        &h,
+        me,
+        BLIMPS,
+        Duration::from_millis(100),
+        Duration::from_secs(30),
+    )
+    .await;
     // Let the blimps arm (Manual is refused while booting) and the stream settle.
     tokio::time::sleep(Duration::from_secs(3)).await;
     let f0 = rx_frames.load(std::sync::atomic::Ordering::Relaxed);
@@ -256,19 +245,14 @@ async fn run() {
     tokio::time::sleep(Duration::from_secs(2)).await;
     let rate = (rx_frames.load(std::sync::atomic::Ordering::Relaxed) - f0) as f64
         / t0.elapsed().as_secs_f64();
-    let auto = parse_mode("auto").expect("mode");
-    let blimps: Vec<usize> = {
-        let s = h.request(me, Command::Snapshot).await.expect("snapshot");
-        s["blimps"]
-            .as_array()
-            .map(|b| {
-                b.iter()
-                    .filter(|x| x["online"] == true)
-                    .filter_map(|x| x["name"].as_str()?.strip_prefix('b')?.parse().ok())
-                    .collect()
-            })
-            .unwrap_or_default()
-    };
+    let blimps: Vec<(String, Mac)> = latency::online(&h, me)
+        .await
+        .into_iter()
+        .filter_map(|name| {
+            let n: usize = name.strip_prefix('b')?.parse().ok()?;
+            Some((name, blimp_mac(n - 1)))
+        })
+        .collect();
     assert!(!blimps.is_empty(), "no blimp came online over the pty");
     eprintln!(
         "{} blimps online, {rate:.0} frames/s from the dongle; measuring…",
@@ -276,97 +260,23 @@ async fn run() {
     );
 
     // In-process: StationHandle::request.
-    let mut inproc = Vec::new();
-    for k in 0..samples {
-        let n = blimps[k % blimps.len()];
-        let mac = blimp_mac(n - 1);
-        while seen.try_recv().is_ok() {}
-        let hh = h.clone();
-        let t0 = Instant::now();
-        let take = tokio::spawn(async move {
-            hh.request(
-                me,
-                Command::ManualTake {
-                    blimp: format!("b{n}"),
-                },
-            )
-            .await
-        });
-        let got = tokio::time::timeout(Duration::from_secs(1), async {
-            loop {
-                match seen.recv().await {
-                    Some((m, t)) if m == mac => break Some(t),
-                    Some(_) => continue,
-                    None => break None,
-                }
-            }
-        })
-        .await;
-        if let Ok(Some(t)) = got {
-            inproc.push(t - t0);
-        }
-        let _ = take.await;
-        let _ = h
-            .request(
-                me,
-                Command::ManualRelease {
-                    blimp: format!("b{n}"),
-                    mode: auto,
-                },
-            )
-            .await;
-    }
-
+    let within = Duration::from_secs(1);
+    let mut inproc = switch_in_process(&h, me, &blimps, samples, &mut seen, within).await;
     // Through the API socket.
     let (c, _n) = Client::connect(&sock).await.expect("connect");
-    let mut api = Vec::new();
-    for k in 0..samples {
-        let n = blimps[k % blimps.len()];
-        let mac = blimp_mac(n - 1);
-        while seen.try_recv().is_ok() {}
-        let cc = c.clone();
-        let t0 = Instant::now();
-        let take = tokio::spawn(async move { cc.take_manual(&format!("b{n}")).await });
-        let got = tokio::time::timeout(Duration::from_secs(1), async {
-            loop {
-                match seen.recv().await {
-                    Some((m, t)) if m == mac => break Some(t),
-                    Some(_) => continue,
-                    None => break None,
-                }
-            }
-        })
-        .await;
-        if let Ok(Some(t)) = got {
-            api.push(t - t0);
-        }
-        let _ = take.await;
-        let _ = c.release_manual(&format!("b{n}"), Some("auto")).await;
-    }
-
+    let mut api = switch_over_socket(&c, &blimps, samples, &mut seen, within).await;
     // Reconnect after an unplug (new pty behind the same symlink, dongle rebooted).
-    let mut ev = h.events();
-    let mut rec = Vec::new();
-    for _ in 0..UNPLUGS {
-        while ev.try_recv().is_ok() {}
-        let t0 = Instant::now();
-        ctl_tx.send(Ctl::Unplug).expect("twin thread");
-        let up = tokio::time::timeout(Duration::from_secs(10), async {
-            loop {
-                match ev.recv().await {
-                    Ok(e) if e.kind == "link_up" => break true,
-                    Ok(_) => continue,
-                    Err(tokio::sync::broadcast::error::RecvError::Lagged(_)) => continue,
-                    Err(_) => break false,
-                }
-            }
-        })
-        .await;
-        if up == Ok(true) {
-            rec.push(t0.elapsed());
-        }
-        tokio::time::sleep(Duration::from_millis(200)).await;
-    }
+    let mut rec = reconnects(
+        &h,
+        UNPLUGS,
+        Duration::from_secs(10),
+        Duration::from_millis(200),
+        || {
+            ctl_tx.send(Ctl::Unplug).expect("twin thread");
+            std::future::ready(())
+        },
+    )
+    .await;
 
     println!();
     println!(

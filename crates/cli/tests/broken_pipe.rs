@@ -5,36 +5,14 @@
 //! write meets a closed pipe every time (a reader that closes after a few lines could let
 //! a small output fit the pipe buffer and never see the error).
 
+mod station_common;
+
 use std::io::Read;
-use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
+use std::path::PathBuf;
+use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-/// A station process, killed (by its own pid) when dropped.
-struct StationProc(Child);
-
-impl Drop for StationProc {
-    fn drop(&mut self) {
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-    }
-}
-
-fn mochi() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_mochi"))
-}
-
-fn wait_socket(p: &Path) {
-    let t = Instant::now();
-    while std::os::unix::net::UnixStream::connect(p).is_err() {
-        assert!(
-            t.elapsed() < Duration::from_secs(30),
-            "station socket {} never answered",
-            p.display()
-        );
-        std::thread::sleep(Duration::from_millis(50));
-    }
-}
+use station_common::{Proc, mochi_cmd as mochi, station, wait_socket};
 
 /// Run `cmd` with its standard output closed by the reader at once; returns (exit code,
 /// stderr).
@@ -75,19 +53,8 @@ fn assert_quiet(what: &str, (code, err): (Option<i32>, String)) {
 fn printing_commands_exit_quietly_when_the_reader_closes() {
     let dir = tempfile::tempdir().expect("tempdir");
     let socket = dir.path().join("station.sock");
-    let child = mochi()
-        .args(["station", "--sim", "4"])
-        .arg("--socket")
-        .arg(&socket)
-        .arg("--state-dir")
-        .arg(dir.path().join("state"))
-        .current_dir(dir.path())
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .spawn()
-        .expect("spawn mochi station");
-    let _station = StationProc(child);
-    wait_socket(&socket);
+    let _station = Proc::spawn(&mut station(dir.path(), ["--sim", "4"]), "mochi station");
+    wait_socket(&socket, Duration::from_secs(30));
     let via_station: &[&[&str]] = &[
         &["blimp", "status"],
         &["blimp", "status", "--json"],

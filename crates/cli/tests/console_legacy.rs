@@ -10,33 +10,25 @@
 #![allow(clippy::unwrap_used)]
 
 mod console_common;
+mod station_common;
 
 use std::os::fd::AsFd;
 use std::path::PathBuf;
-use std::process::{Child, Command, Stdio};
+use std::process::{Command, Stdio};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
-use console_common::{Tmux, have_tmux, mochi, row};
+use console_common::{Tmux, have_tmux, row};
 use mochi_legacy::codec::{LegacyTelemetry, PREF_MAGIC, PrefValue, op, parse_pref_message};
 use mochi_legacy::fake::{FakeBlimp, FakeRig, FakeTransceiver, serve};
 use mochi_proto::ids::Mac;
+use station_common::{Proc, mochi_bin as mochi, wait_socket};
 
 const TRANSCEIVER: Mac = Mac([0x34, 0x85, 0x18, 0, 0, 0x99]);
 const B1: Mac = Mac([0xdc, 0xda, 0x0c, 0, 0, 1]);
 const B2: Mac = Mac([0xdc, 0xda, 0x0c, 0, 0, 2]);
 const HEIGHT: f32 = 2.0;
 const YAW: f32 = 0.5;
-
-/// A child process, killed by its own pid when dropped.
-struct Proc(Child);
-
-impl Drop for Proc {
-    fn drop(&mut self) {
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-    }
-}
 
 fn mac_text(m: Mac) -> String {
     m.0.iter()
@@ -169,21 +161,11 @@ fn console_on_the_fake_original_transceiver() {
     if String::from_utf8_lossy(&help.stdout).contains("--no-record") {
         station.arg("--no-record");
     }
-    let _station = Proc(
-        station
-            .stdout(Stdio::null())
-            .stderr(Stdio::null())
-            .spawn()
-            .expect("spawn mochi station --legacy"),
+    let _station = Proc::spawn(
+        station.stdout(Stdio::null()).stderr(Stdio::null()),
+        "mochi station --legacy",
     );
-    let t0 = Instant::now();
-    while std::os::unix::net::UnixStream::connect(&socket).is_err() {
-        assert!(
-            t0.elapsed() < Duration::from_secs(20),
-            "the station never served its socket"
-        );
-        std::thread::sleep(Duration::from_millis(50));
-    }
+    wait_socket(&socket, Duration::from_secs(20));
 
     // The console under tmux.
     let t = Tmux::new("legacy");

@@ -5,84 +5,32 @@
 //! a deadline.
 
 mod console_common;
+mod station_common;
 
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
-use console_common::{Tmux, have_tmux, mochi};
-use nix::sys::signal::{Signal, kill};
-use nix::unistd::Pid;
-
-/// A child process, killed by its own pid when dropped.
-struct Proc(Child);
-
-impl Drop for Proc {
-    fn drop(&mut self) {
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-    }
-}
+use console_common::{Tmux, have_tmux};
+use nix::sys::signal::Signal;
+use station_common::{Proc, mochi_bin as mochi, recording, station, wait_flushes};
 
 /// Record a short run of `mochi station --sim 2`; returns the finished file.
 fn record(dir: &Path) -> PathBuf {
     let rec = dir.join("recordings");
-    let mut st = Proc(
-        Command::new(mochi())
-            .args(["station", "--sim", "2"])
-            .arg("--record-dir")
-            .arg(&rec)
-            .arg("--socket")
-            .arg(dir.join("station.sock"))
-            .arg("--state-dir")
-            .arg(dir.join("state"))
-            .current_dir(dir)
-            .stdout(Stdio::null())
-            .stderr(Stdio::null())
-            .spawn()
-            .expect("spawn mochi station"),
+    let mut st = Proc::spawn(
+        station(dir, ["--sim", "2"]).arg("--record-dir").arg(&rec),
+        "mochi station",
     );
-    let t = Instant::now();
-    let file = loop {
-        let f = std::fs::read_dir(&rec)
-            .ok()
-            .and_then(|mut rd| rd.find_map(|e| e.ok().map(|e| e.path())));
-        if let Some(f) = f {
-            break f;
-        }
-        assert!(
-            t.elapsed() < Duration::from_secs(30),
-            "no recording started"
-        );
-        std::thread::sleep(Duration::from_millis(50));
-    };
+    let file = recording(&rec, Duration::from_secs(30));
     // Some seconds of flight: the file grows as chunks are written.
     let t = Instant::now();
-    let mut grew = 0;
-    let mut last = 0;
-    while grew < 3 || t.elapsed() < Duration::from_secs(4) {
-        let len = std::fs::metadata(&file).map(|m| m.len()).unwrap_or(0);
-        if len > last {
-            grew += usize::from(last > 0);
-            last = len;
-        }
-        assert!(
-            t.elapsed() < Duration::from_secs(60),
-            "the recording did not grow"
-        );
-        std::thread::sleep(Duration::from_millis(50));
+    wait_flushes(&file, 3, Duration::from_secs(60));
+    if let Some(rest) = Duration::from_secs(4).checked_sub(t.elapsed()) {
+        std::thread::sleep(rest);
     }
     // Ctrl-C: the station finishes the file (summary and index) and exits.
-    let pid = Pid::from_raw(st.0.id() as i32);
-    kill(pid, Signal::SIGINT).expect("SIGINT");
-    let t = Instant::now();
-    while st.0.try_wait().expect("wait").is_none() {
-        assert!(
-            t.elapsed() < Duration::from_secs(20),
-            "the station did not exit"
-        );
-        std::thread::sleep(Duration::from_millis(50));
-    }
+    st.signal(Signal::SIGINT);
+    st.wait_exit(Duration::from_secs(20), "the station exiting");
     file
 }
 

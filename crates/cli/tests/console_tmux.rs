@@ -4,8 +4,10 @@
 //! when tmux is not installed; CI installs it.
 
 mod console_common;
+mod station_common;
 
-use console_common::{Tmux, h_sp, have_tmux, mochi, row};
+use console_common::{Tmux, h_sp, have_tmux, row};
+use station_common::mochi_bin as mochi;
 
 #[test]
 fn take_drive_and_hand_back_blimp_2_under_tmux() {

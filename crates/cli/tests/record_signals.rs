@@ -3,74 +3,31 @@
 //! Rust mcap crate and with the Python `mcap` package (skipped with a reason when it is not
 //! installed, except under CI: `MOCHI_CI=1`).
 
+mod station_common;
+
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
-use std::time::{Duration, Instant};
+use std::process::Command;
+use std::time::Duration;
 
 use mochi_record::mcap;
 use mochi_record::{FrameRecord, topics};
-use nix::sys::signal::{Signal, kill};
-use nix::unistd::Pid;
+use nix::sys::signal::Signal;
+use station_common::{Proc, recording, wait_flushes};
 
-/// A child process, killed by its own pid when dropped.
-struct Proc(Child);
-
-impl Drop for Proc {
-    fn drop(&mut self) {
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-    }
-}
-
-fn station(dir: &Path, rec: &Path) -> Proc {
-    let child = Command::new(env!("CARGO_BIN_EXE_mochi"))
-        .args(["station", "--sim", "4", "--speed", "2"])
-        .arg("--record-dir")
-        .arg(rec)
-        .arg("--socket")
-        .arg(dir.join("station.sock"))
-        .arg("--state-dir")
-        .arg(dir.join("state"))
-        .current_dir(dir)
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .spawn()
-        .expect("spawn mochi station");
-    Proc(child)
-}
-
-/// The one recording in `rec`, once it exists.
-fn recording(rec: &Path, within: Duration) -> PathBuf {
-    let t = Instant::now();
-    loop {
-        if let Ok(rd) = std::fs::read_dir(rec) {
-            let files: Vec<PathBuf> = rd.filter_map(|e| e.ok().map(|e| e.path())).collect();
-            if let [f] = files.as_slice() {
-                return f.clone();
-            }
-            assert!(files.len() <= 1, "one file per run: {files:?}");
-        }
-        assert!(t.elapsed() < within, "no recording in {}", rec.display());
-        std::thread::sleep(Duration::from_millis(50));
-    }
-}
-
-/// Waits until the file grew `n` times (each growth is a flush: chunks are written whole).
-fn wait_flushes(path: &Path, n: usize, within: Duration) {
-    let t = Instant::now();
-    let mut last = 0;
-    let mut grew = 0;
-    while grew < n {
-        let len = std::fs::metadata(path).map(|m| m.len()).unwrap_or(0);
-        if len > last {
-            if last > 0 {
-                grew += 1;
-            }
-            last = len;
-        }
-        assert!(t.elapsed() < within, "only {grew} flushes");
-        std::thread::sleep(Duration::from_millis(30));
-    }
+/// `mochi station --sim 4` recording into a temporary folder, once its file was flushed
+/// `flushes` times: (the folder, the station, the file).
+fn recording_run(flushes: usize) -> (tempfile::TempDir, Proc, PathBuf) {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let rec = dir.path().join("recs");
+    let st = Proc::spawn(
+        station_common::station(dir.path(), ["--sim", "4", "--speed", "2"])
+            .arg("--record-dir")
+            .arg(&rec),
+        "mochi station",
+    );
+    let path = recording(&rec, Duration::from_secs(30));
+    wait_flushes(&path, flushes, Duration::from_secs(30));
+    (dir, st, path)
 }
 
 /// Messages read in file order until the first error: (count, frames, error?).
@@ -139,12 +96,8 @@ fn python_read(path: &Path) -> Option<(usize, String)> {
 
 #[test]
 fn sigkill_leaves_a_file_readable_up_to_its_last_flush_in_rust_and_python() {
-    let dir = tempfile::tempdir().unwrap();
-    let rec = dir.path().join("recs");
-    let mut st = station(dir.path(), &rec);
-    let path = recording(&rec, Duration::from_secs(30));
-    wait_flushes(&path, 3, Duration::from_secs(30));
-    kill(Pid::from_raw(st.0.id() as i32), Signal::SIGKILL).unwrap();
+    let (_dir, mut st, path) = recording_run(3);
+    st.signal(Signal::SIGKILL);
     let _ = st.0.wait();
     let bytes = std::fs::read(&path).unwrap();
     let (n, frames, err) = rust_read(&bytes);
@@ -168,23 +121,9 @@ fn sigkill_leaves_a_file_readable_up_to_its_last_flush_in_rust_and_python() {
 
 #[test]
 fn sigint_finishes_a_file_with_its_summary_and_the_twin_scene() {
-    let dir = tempfile::tempdir().unwrap();
-    let rec = dir.path().join("recs");
-    let mut st = station(dir.path(), &rec);
-    let path = recording(&rec, Duration::from_secs(30));
-    wait_flushes(&path, 2, Duration::from_secs(30));
-    kill(Pid::from_raw(st.0.id() as i32), Signal::SIGINT).unwrap();
-    let t = Instant::now();
-    let status = loop {
-        if let Some(s) = st.0.try_wait().unwrap() {
-            break s;
-        }
-        assert!(
-            t.elapsed() < Duration::from_secs(15),
-            "station did not stop"
-        );
-        std::thread::sleep(Duration::from_millis(50));
-    };
+    let (_dir, mut st, path) = recording_run(2);
+    st.signal(Signal::SIGINT);
+    let status = st.wait_exit(Duration::from_secs(15), "the station stopping");
     assert!(status.success(), "{status:?}");
     let bytes = std::fs::read(&path).unwrap();
     let (n, frames, err) = rust_read(&bytes);

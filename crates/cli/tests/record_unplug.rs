@@ -2,61 +2,19 @@
 //! on the twin's pty (`mochi sim --pty`), ten SIGUSR1 unplugs, then SIGINT; the file holds
 //! every link down and up event, and accepted radio frames before and after each unplug.
 
-use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
-use std::time::{Duration, Instant};
+mod station_common;
 
-use mochi_api::{Client, SwarmSnapshot};
+use std::ffi::OsStr;
+use std::path::{Path, PathBuf};
+use std::time::Duration;
+
+use mochi_api::SwarmSnapshot;
 use mochi_record::mcap;
 use mochi_record::{FrameDir, FrameRecord, FrameVerdict, topics};
-use nix::sys::signal::{Signal, kill};
-use nix::unistd::Pid;
-
-/// A child process, killed by its own pid when dropped.
-struct Proc(Child);
-
-impl Drop for Proc {
-    fn drop(&mut self) {
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-    }
-}
+use nix::sys::signal::Signal;
+use station_common::{connect, sim_pty, wait_for};
 
 const UNPLUGS: u32 = 10;
-
-fn roster(n: usize) -> String {
-    let mut s = String::from("swarm = 1\n");
-    for i in 0..n {
-        s.push_str(&format!(
-            "[[blimp]]\nname = \"mochi-{:02}\"\nid = {}\nmac = \"02:4d:42:00:00:{:02x}\"\nchannel = 1\n",
-            i + 1,
-            i + 1,
-            i
-        ));
-    }
-    s
-}
-
-async fn wait_for(
-    c: &Client,
-    secs: u64,
-    what: &str,
-    mut f: impl FnMut(&SwarmSnapshot) -> bool,
-) -> SwarmSnapshot {
-    let t = Instant::now();
-    loop {
-        let s = c.snapshot().await.expect("snapshot");
-        if f(&s) {
-            return s;
-        }
-        assert!(
-            t.elapsed() < Duration::from_secs(secs),
-            "{what}: not within {secs} s: {:#?}",
-            s.links
-        );
-        tokio::time::sleep(Duration::from_millis(50)).await;
-    }
-}
 
 fn rx_frames(s: &SwarmSnapshot) -> u64 {
     s.blimps.iter().map(|b| b.link.rx_frames).sum()
@@ -73,67 +31,17 @@ fn only_file(dir: &Path) -> PathBuf {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn the_recording_is_continuous_across_unplugs() {
-    let dir = tempfile::tempdir().expect("tempdir");
-    let key = dir.path().join("swarm.key");
-    let link = dir.path().join("dongle");
-    let socket = dir.path().join("station.sock");
-    let rec = dir.path().join("recs");
-    let roster_path = dir.path().join("swarm.toml");
-    std::fs::write(&roster_path, roster(3)).expect("roster");
-    let bin = env!("CARGO_BIN_EXE_mochi");
-    let sim = Proc(
-        Command::new(bin)
-            .args(["sim", "--pty", "--blimps", "3", "--seed", "5"])
-            .arg("--key")
-            .arg(&key)
-            .arg("--link")
-            .arg(&link)
-            .stdout(Stdio::null())
-            .stderr(Stdio::null())
-            .spawn()
-            .expect("spawn mochi sim"),
-    );
-    let t = Instant::now();
-    while std::fs::read_link(&link).is_err() || !key.exists() {
-        assert!(t.elapsed() < Duration::from_secs(20), "no pty");
-        std::thread::sleep(Duration::from_millis(20));
-    }
-    let mut station = Proc(
-        Command::new(bin)
-            .arg("station")
-            .arg("--port")
-            .arg(&link)
-            .arg("--key")
-            .arg(&key)
-            .arg("--socket")
-            .arg(&socket)
-            .arg("--roster")
-            .arg(&roster_path)
-            .arg("--state-dir")
-            .arg(dir.path().join("state"))
-            .arg("--record-dir")
-            .arg(&rec)
-            .current_dir(dir.path())
-            .stdout(Stdio::null())
-            .stderr(Stdio::null())
-            .spawn()
-            .expect("spawn mochi station"),
-    );
-    let t = Instant::now();
-    while std::os::unix::net::UnixStream::connect(&socket).is_err() {
-        assert!(t.elapsed() < Duration::from_secs(20), "no socket");
-        std::thread::sleep(Duration::from_millis(20));
-    }
-    let (c, _n) = Client::connect(&socket).await.expect("connect");
-    c.hello("unplug-test").await.expect("hello");
+    let pty = sim_pty(3, 5, &[]);
+    let rec = pty.dir.path().join("recs");
+    let mut station = pty.station([OsStr::new("--record-dir"), rec.as_os_str()]);
+    let c = connect(&pty.socket, "unplug-test").await;
     let mut s = wait_for(&c, 30, "3 blimps heard", |s| {
         s.blimps.len() == 3 && s.blimps.iter().all(|b| b.online)
     })
     .await;
-    let pid = Pid::from_raw(sim.0.id() as i32);
     for k in 0..UNPLUGS {
         let before = rx_frames(&s);
-        kill(pid, Signal::SIGUSR1).expect("SIGUSR1");
+        pty.sim.signal(Signal::SIGUSR1);
         wait_for(&c, 15, "reconnected", |s| {
             s.links[0].connects >= k + 2 && s.links[0].state == "up"
         })
@@ -146,15 +54,8 @@ async fn the_recording_is_continuous_across_unplugs() {
     }
     let live = s.recording.clone().expect("recording status");
     assert_eq!(live.state, "recording");
-    kill(Pid::from_raw(station.0.id() as i32), Signal::SIGINT).expect("SIGINT");
-    let t = Instant::now();
-    while station.0.try_wait().expect("wait").is_none() {
-        assert!(
-            t.elapsed() < Duration::from_secs(15),
-            "station did not stop"
-        );
-        std::thread::sleep(Duration::from_millis(50));
-    }
+    station.signal(Signal::SIGINT);
+    station.wait_exit(Duration::from_secs(15), "the station stopping");
     let path = only_file(&rec);
     assert_eq!(path.display().to_string(), live.path.replace("./", ""));
     let bytes = std::fs::read(&path).expect("read");

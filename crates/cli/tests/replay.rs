@@ -3,24 +3,24 @@
 //! replay driver: the replayed swarm states match the recorded `/mochi/snapshot` ones; and
 //! the `mochi replay` / `mochi export` commands on that file (and on bad files).
 
+// The station's own test fixtures: rosters and what a recording holds.
+#[path = "../../../station/tests/common/mod.rs"]
+mod station_fixtures;
+
 use std::collections::BTreeSet;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::sync::OnceLock;
 use std::time::Duration;
 
-use mochi_api::SwarmSnapshot;
 use mochi_proto::auth::Key;
 use mochi_proto::radio::Mode;
-use mochi_record::read::Recording;
-use mochi_record::topics;
-use mochi_station::config::{Member, Roster};
-use mochi_station::fake::fake_mac;
 use mochi_station::native::{NativeLink, NativeOptions};
 use mochi_station::recorder::RecordConfig;
 use mochi_station::replay::{ReplayLink, ReplayOptions};
 use mochi_station::swarm::Command as Cmd;
 use mochi_station::{Station, StationOptions};
+use station_fixtures::{follow_replay, recorded_sample, recorded_snapshots, topic_counts, view};
 
 const BLIMPS: u8 = 3;
 
@@ -48,17 +48,7 @@ fn twin_recording() -> &'static Path {
 async fn record_twin() -> PathBuf {
     let dir = tempfile::tempdir().unwrap().keep();
     let key = [0x42; 32];
-    let mut roster = Roster::empty(1);
-    for k in 1..=BLIMPS {
-        roster
-            .add(Member {
-                name: format!("mochi-{k:02}"),
-                id: k,
-                mac: fake_mac(k),
-                channel: 1,
-            })
-            .unwrap();
-    }
+    let roster = station_fixtures::roster(BLIMPS, station_fixtures::mochi_name);
     let cfg = mochi_sim::TwinConfig {
         blimps: usize::from(BLIMPS),
         key: Some(key),
@@ -118,33 +108,6 @@ async fn record_twin() -> PathBuf {
     PathBuf::from(st.path)
 }
 
-fn recorded_snapshots(path: &Path) -> Vec<(u64, SwarmSnapshot)> {
-    let mut rec = Recording::open(path).unwrap();
-    let start = rec.start_ns();
-    let id = rec
-        .known_channels()
-        .find(|c| c.topic == topics::SNAPSHOT)
-        .unwrap()
-        .id;
-    rec.messages_from(0)
-        .only([id])
-        .map(|m| {
-            let m = m.unwrap();
-            (
-                (m.log_time - start) / 1_000_000,
-                serde_json::from_slice(&m.data).unwrap(),
-            )
-        })
-        .collect()
-}
-
-fn view<'a>(s: &'a SwarmSnapshot, name: &str) -> &'a mochi_api::BlimpView {
-    s.blimps
-        .iter()
-        .find(|b| b.name.as_deref() == Some(name))
-        .unwrap()
-}
-
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_twin_flight_replays_to_the_states_it_recorded() {
     let file = twin_recording();
@@ -161,78 +124,59 @@ async fn a_twin_flight_replays_to_the_states_it_recorded() {
     let roster = link.roster().unwrap();
     assert_eq!(roster.members.len(), usize::from(BLIMPS));
     let st = Station::spawn(StationOptions::new(roster, 1), Box::new(link));
-    let mut w = st.handle.watch();
     let mut compared = 0;
     let mut heights = 0;
     let mut states: BTreeSet<String> = BTreeSet::new();
-    let deadline = tokio::time::Instant::now() + Duration::from_secs(20);
-    loop {
-        let _ = tokio::time::timeout(Duration::from_millis(100), w.rx.changed()).await;
-        let s = w.rx.borrow_and_update().clone();
-        assert!(
-            tokio::time::Instant::now() < deadline,
-            "the replay did not end"
-        );
-        let Some(r) = s.replay.clone() else { continue };
-        if r.ended {
-            break;
-        }
-        let p = r.position_ms;
-        let near: Vec<_> = recorded
-            .iter()
-            .filter(|(t, _)| t.abs_diff(p) <= 700)
-            .map(|(_, s)| s)
-            .collect();
-        if near.is_empty() || p < 1000 {
-            continue;
-        }
-        for b in &s.blimps {
-            let name = b.name.clone().unwrap();
-            if let Some(x) = &b.state {
-                states.insert(x.clone());
+    // Each replayed state against the recorded snapshots around its time.
+    follow_replay(
+        &st.handle,
+        &recorded,
+        Duration::from_secs(20),
+        |p, s, near| {
+            for b in &s.blimps {
+                let name = b.name.clone().unwrap();
+                if let Some(x) = &b.state {
+                    states.insert(x.clone());
+                }
+                // Mode and state as recorded around this time; the battery (it changes with
+                // every heartbeat, between two 2 Hz snapshots) within what was recorded around it.
+                let ok = near.iter().any(|n| {
+                    let rb = view(n, &name);
+                    rb.mode == b.mode && rb.state == b.state
+                });
+                let volts: Vec<f32> = near
+                    .iter()
+                    .filter_map(|n| view(n, &name).battery_v)
+                    .collect();
+                let lo = volts.iter().copied().fold(f32::MAX, f32::min) - 0.02;
+                let hi = volts.iter().copied().fold(f32::MIN, f32::max) + 0.02;
+                let ok = ok && b.battery_v.is_none_or(|v| v >= lo && v <= hi);
+                assert!(
+                    ok,
+                    "{name} at {p} ms: replayed {:?}/{:?}/{:?}, recorded {:?}",
+                    b.mode,
+                    b.state,
+                    b.battery_v,
+                    near.iter()
+                        .map(|n| {
+                            let v = view(n, &name);
+                            (v.mode.clone(), v.state.clone(), v.battery_v)
+                        })
+                        .collect::<Vec<_>>()
+                );
+                if let Some(t) = &b.telemetry
+                    && let Some(rt) = recorded_sample(&recorded, &name, t.t_ms)
+                {
+                    assert_eq!(rt.height, t.height, "{name}: height of sample {}", t.t_ms);
+                    assert_eq!(rt.yaw, t.yaw);
+                    assert_eq!(rt.height_sp, t.height_sp);
+                    heights += 1;
+                }
+                compared += 1;
             }
-            // Mode and state as recorded around this time; the battery (it changes with
-            // every heartbeat, between two 2 Hz snapshots) within what was recorded around it.
-            let ok = near.iter().any(|n| {
-                let rb = view(n, &name);
-                rb.mode == b.mode && rb.state == b.state
-            });
-            let volts: Vec<f32> = near
-                .iter()
-                .filter_map(|n| view(n, &name).battery_v)
-                .collect();
-            let lo = volts.iter().copied().fold(f32::MAX, f32::min) - 0.02;
-            let hi = volts.iter().copied().fold(f32::MIN, f32::max) + 0.02;
-            let ok = ok && b.battery_v.is_none_or(|v| v >= lo && v <= hi);
-            assert!(
-                ok,
-                "{name} at {p} ms: replayed {:?}/{:?}/{:?}, recorded {:?}",
-                b.mode,
-                b.state,
-                b.battery_v,
-                near.iter()
-                    .map(|n| {
-                        let v = view(n, &name);
-                        (v.mode.clone(), v.state.clone(), v.battery_v)
-                    })
-                    .collect::<Vec<_>>()
-            );
-            if let Some(t) = &b.telemetry
-                && let Some(rt) = recorded.iter().find_map(|(_, n)| {
-                    view(n, &name)
-                        .telemetry
-                        .clone()
-                        .filter(|x| x.t_ms == t.t_ms)
-                })
-            {
-                assert_eq!(rt.height, t.height, "{name}: height of sample {}", t.t_ms);
-                assert_eq!(rt.yaw, t.yaw);
-                assert_eq!(rt.height_sp, t.height_sp);
-                heights += 1;
-            }
-            compared += 1;
-        }
-    }
+        },
+    )
+    .await;
     st.shutdown();
     assert!(compared >= 30, "only {compared} comparisons");
     assert!(heights >= 10, "only {heights} telemetry samples matched");
@@ -250,15 +194,7 @@ fn export_of_a_twin_flight_writes_one_csv_per_blimp_and_channel() {
         .output()
         .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let mut rec = Recording::open(file).unwrap();
-    let ids: std::collections::BTreeMap<u16, String> = rec
-        .known_channels()
-        .map(|c| (c.id, c.topic.clone()))
-        .collect();
-    let mut counts: std::collections::BTreeMap<String, u64> = Default::default();
-    for m in rec.messages_from(0) {
-        *counts.entry(ids[&m.unwrap().channel].clone()).or_default() += 1;
-    }
+    let counts = topic_counts(file);
     for k in 1..=BLIMPS {
         for kind in ["telemetry", "heartbeat", "link"] {
             let p = out.path().join(format!("mochi-{k:02}_{kind}.csv"));

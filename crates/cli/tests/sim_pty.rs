@@ -2,33 +2,19 @@
 //! like a real dongle; 12 blimps' heartbeats and telemetry arrive sealed with the swarm key;
 //! the twin survives a SIGUSR1 unplug (new pty behind the same symlink, `Hello` again).
 
+mod station_common;
+
 use mochi_link::{DongleLink, Incoming};
 use mochi_proto::auth::open;
 use mochi_proto::radio::Body;
 use mochi_proto::serial::DongleToHost;
-use nix::sys::signal::{Signal, kill};
-use nix::unistd::Pid;
+use nix::sys::signal::Signal;
 use std::collections::BTreeSet;
 use std::io::{BufRead, BufReader};
-use std::process::{Child, Command, Stdio};
+use std::process::Stdio;
 use std::time::{Duration, Instant};
 
-struct Sim(Child);
-
-impl Drop for Sim {
-    fn drop(&mut self) {
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-    }
-}
-
-fn wait_for(path: &std::path::Path, within: Duration) {
-    let t = Instant::now();
-    while std::fs::read_link(path).is_err() {
-        assert!(t.elapsed() < within, "{} never appeared", path.display());
-        std::thread::sleep(Duration::from_millis(20));
-    }
-}
+use station_common::{Proc, mochi_cmd, poll};
 
 /// Collects (heartbeat sources, telemetry sources) until both hold `want` blimps.
 async fn listen(
@@ -66,7 +52,7 @@ async fn sim_pty_twelve_blimps_then_unplug() {
     let dir = tempfile::tempdir().unwrap();
     let key_path = dir.path().join("swarm.key");
     let link_path = dir.path().join("dongle");
-    let mut child = Command::new(env!("CARGO_BIN_EXE_mochi"))
+    let mut child = mochi_cmd()
         .args([
             "sim", "--pty", "--blimps", "12", "--speed", "3", "--seed", "4",
         ])
@@ -79,14 +65,16 @@ async fn sim_pty_twelve_blimps_then_unplug() {
         .spawn()
         .unwrap();
     let stdout = child.stdout.take().unwrap();
-    let sim = Sim(child);
+    let sim = Proc(child);
     let lines = std::thread::spawn(move || {
         BufReader::new(stdout)
             .lines()
             .map_while(Result::ok)
             .collect::<Vec<String>>()
     });
-    wait_for(&link_path, Duration::from_secs(20));
+    poll("the twin's pty", Duration::from_secs(20), || {
+        std::fs::read_link(&link_path).is_ok()
+    });
 
     // The key file was created 0600 and the blimps use it.
     let key = mochi_link::keyfile::load(&key_path).unwrap();
@@ -100,7 +88,7 @@ async fn sim_pty_twelve_blimps_then_unplug() {
 
     // SIGUSR1: the port goes away and a new one appears behind the same link.
     let before = std::fs::read_link(&link_path).unwrap();
-    kill(Pid::from_raw(sim.0.id() as i32), Signal::SIGUSR1).unwrap();
+    sim.signal(Signal::SIGUSR1);
     let dead = tokio::time::timeout(Duration::from_secs(5), async {
         while link.recv().await.is_ok() {}
     })
@@ -129,7 +117,7 @@ async fn sim_pty_twelve_blimps_then_unplug() {
 
     // Ctrl-C (SIGINT) ends it cleanly and removes the link.
     drop(link);
-    kill(Pid::from_raw(sim.0.id() as i32), Signal::SIGINT).unwrap();
+    sim.signal(Signal::SIGINT);
     let mut sim = sim;
     let status = sim.0.wait().unwrap();
     assert!(status.success(), "{status:?}");

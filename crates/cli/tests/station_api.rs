@@ -1,34 +1,11 @@
 //! `docs/api.md`'s Python example, run as written against `mochi station --sim 4`.
 
-use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
-use std::time::{Duration, Instant};
+mod station_common;
 
-/// A station process, killed (by its own pid) when dropped.
-pub struct StationProc(pub Child);
+use std::process::Command;
+use std::time::Duration;
 
-impl Drop for StationProc {
-    fn drop(&mut self) {
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-    }
-}
-
-fn repo() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
-}
-
-fn wait_socket(p: &Path) {
-    let t = Instant::now();
-    while std::os::unix::net::UnixStream::connect(p).is_err() {
-        assert!(
-            t.elapsed() < Duration::from_secs(20),
-            "station socket {} never answered",
-            p.display()
-        );
-        std::thread::sleep(Duration::from_millis(50));
-    }
-}
+use station_common::{Proc, mochi_cmd, repo, station, wait_booted, wait_socket};
 
 fn python_example() -> String {
     let doc = std::fs::read_to_string(repo().join("docs/api.md")).expect("docs/api.md");
@@ -52,37 +29,18 @@ fn the_python_example_of_the_api_doc_pushes_and_prints_telemetry() {
     }
     let dir = tempfile::tempdir().expect("tempdir");
     let socket = dir.path().join("station.sock");
-    let child = Command::new(env!("CARGO_BIN_EXE_mochi"))
-        .args(["station", "--sim", "4", "--speed", "2"])
-        .arg("--socket")
-        .arg(&socket)
-        .arg("--state-dir")
-        .arg(dir.path().join("state"))
-        .current_dir(dir.path())
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .spawn()
-        .expect("spawn mochi station");
-    let _station = StationProc(child);
-    wait_socket(&socket);
+    let _station = Proc::spawn(
+        &mut station(dir.path(), ["--sim", "4", "--speed", "2"]),
+        "mochi station",
+    );
+    wait_socket(&socket, Duration::from_secs(20));
     // Wait until the twin's blimps have booted (flash writes are refused while arming).
-    let t = Instant::now();
-    loop {
-        let out = Command::new(env!("CARGO_BIN_EXE_mochi"))
-            .args(["blimp", "status", "--json", "--socket"])
-            .arg(&socket)
-            .output()
-            .expect("status");
-        let text = String::from_utf8_lossy(&out.stdout).into_owned();
-        if booted(&text, 4) {
-            break;
-        }
-        assert!(
-            t.elapsed() < Duration::from_secs(60),
-            "blimps never became ready:\n{text}"
-        );
-        std::thread::sleep(Duration::from_millis(250));
-    }
+    wait_booted(4, || {
+        let mut c = mochi_cmd();
+        c.args(["blimp", "status", "--json", "--socket"])
+            .arg(&socket);
+        c
+    });
     let script = dir.path().join("example.py");
     std::fs::write(&script, python_example()).expect("write example");
     let out = Command::new("python3")
@@ -112,18 +70,4 @@ fn the_python_example_of_the_api_doc_pushes_and_prints_telemetry() {
         .filter(|l| l.starts_with("telemetry "))
         .count();
     assert!(telemetry_lines >= 8, "{stdout}");
-}
-
-/// `mochi blimp status --json` shows `n` blimps, each past booting and arming.
-fn booted(json: &str, n: usize) -> bool {
-    let Ok(v) = serde_json::from_str::<serde_json::Value>(json) else {
-        return false;
-    };
-    let Some(bs) = v["blimps"].as_array() else {
-        return false;
-    };
-    bs.len() == n
-        && bs
-            .iter()
-            .all(|b| matches!(b["state"].as_str(), Some(s) if s != "booting" && s != "arming"))
 }

@@ -1,22 +1,12 @@
 //! `docs/operator.md` run as written: a station on the twin, then the guide's commands, each
 //! of which must succeed.
 
-use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
-use std::time::{Duration, Instant};
+mod station_common;
 
-struct StationProc(Child);
+use std::process::{Command, Stdio};
+use std::time::Duration;
 
-impl Drop for StationProc {
-    fn drop(&mut self) {
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-    }
-}
-
-fn repo() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
-}
+use station_common::{Proc, repo, wait_booted, wait_socket};
 
 fn guide_commands() -> Vec<String> {
     let doc = std::fs::read_to_string(repo().join("docs/operator.md")).expect("docs/operator.md");
@@ -47,36 +37,19 @@ fn the_operator_guide_runs_from_sim_to_push_and_manual_flight() {
         .stderr(Stdio::null())
         .spawn()
         .expect("spawn mochi station");
-    let _station = StationProc(child);
-    let socket = run.join("mochi").join("station.sock");
-    let t = Instant::now();
-    while std::os::unix::net::UnixStream::connect(&socket).is_err() {
-        assert!(
-            t.elapsed() < Duration::from_secs(20),
-            "the station never served {}",
-            socket.display()
-        );
-        std::thread::sleep(Duration::from_millis(50));
-    }
+    let _station = Proc(child);
+    wait_socket(
+        &run.join("mochi").join("station.sock"),
+        Duration::from_secs(20),
+    );
     // Wait until the twin's blimps finished booting (the guide's reader would see that in
     // `mochi blimp status` too).
-    let t = Instant::now();
-    loop {
-        let out = Command::new(bin)
-            .args(["blimp", "status", "--json"])
-            .env("XDG_RUNTIME_DIR", &run)
-            .output()
-            .expect("status");
-        let text = String::from_utf8_lossy(&out.stdout).into_owned();
-        if booted(&text, 8) {
-            break;
-        }
-        assert!(
-            t.elapsed() < Duration::from_secs(60),
-            "blimps never became ready:\n{text}"
-        );
-        std::thread::sleep(Duration::from_millis(250));
-    }
+    wait_booted(8, || {
+        let mut c = Command::new(bin);
+        c.args(["blimp", "status", "--json"])
+            .env("XDG_RUNTIME_DIR", &run);
+        c
+    });
     let cmds = guide_commands();
     assert!(cmds.len() >= 8, "{cmds:?}");
     let mut log = String::new();
@@ -117,18 +90,4 @@ fn the_operator_guide_runs_from_sim_to_push_and_manual_flight() {
         .next()
         .unwrap_or_default();
     assert_eq!(last.matches("mochi-0").count(), 8, "{log}");
-}
-
-/// `mochi blimp status --json` shows `n` blimps, each past booting and arming.
-fn booted(json: &str, n: usize) -> bool {
-    let Ok(v) = serde_json::from_str::<serde_json::Value>(json) else {
-        return false;
-    };
-    let Some(bs) = v["blimps"].as_array() else {
-        return false;
-    };
-    bs.len() == n
-        && bs
-            .iter()
-            .all(|b| matches!(b["state"].as_str(), Some(s) if s != "booting" && s != "arming"))
 }

@@ -1,132 +1,30 @@
 //! The station's native driver against the twin on a real pseudo-terminal
 //! (`mochi sim --pty`), driven through the station's API like any client.
 
-use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
-use std::time::{Duration, Instant};
+mod station_common;
 
 use mochi_api::methods::{ParamGetParams, ParamSetParams};
 use mochi_api::{Client, Outcome, SwarmSnapshot};
-use nix::sys::signal::{Signal, kill};
-use nix::unistd::Pid;
+use nix::sys::signal::Signal;
+use station_common::{Proc, SimPty, sim_pty, wait_for};
 
-/// A child process, killed by its own pid when dropped.
-struct Proc(Child);
-
-impl Drop for Proc {
-    fn drop(&mut self) {
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-    }
-}
-
+/// The twin on a pty and a station on it (`--no-record`).
 struct Rig {
-    _dir: tempfile::TempDir,
-    sim: Proc,
+    pty: SimPty,
     _station: Proc,
-    socket: PathBuf,
-}
-
-fn roster(n: usize) -> String {
-    let mut s = String::from("swarm = 1\n");
-    for i in 0..n {
-        s.push_str(&format!(
-            "[[blimp]]\nname = \"mochi-{:02}\"\nid = {}\nmac = \"02:4d:42:00:00:{:02x}\"\nchannel = 1\n",
-            i + 1,
-            i + 1,
-            i
-        ));
-    }
-    s
 }
 
 fn start(n: usize, sim_extra: &[&str]) -> Rig {
-    let dir = tempfile::tempdir().expect("tempdir");
-    let key = dir.path().join("swarm.key");
-    let link = dir.path().join("dongle");
-    let socket = dir.path().join("station.sock");
-    let roster_path = dir.path().join("swarm.toml");
-    std::fs::write(&roster_path, roster(n)).expect("roster");
-    let bin = env!("CARGO_BIN_EXE_mochi");
-    let sim = Command::new(bin)
-        .args(["sim", "--pty", "--blimps", &n.to_string(), "--seed", "3"])
-        .args(sim_extra)
-        .arg("--key")
-        .arg(&key)
-        .arg("--link")
-        .arg(&link)
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .spawn()
-        .expect("spawn mochi sim");
-    let sim = Proc(sim);
-    let t = Instant::now();
-    while std::fs::read_link(&link).is_err() {
-        assert!(
-            t.elapsed() < Duration::from_secs(20),
-            "the twin's pty never appeared"
-        );
-        std::thread::sleep(Duration::from_millis(20));
-    }
-    let station = Command::new(bin)
-        .arg("station")
-        .arg("--port")
-        .arg(&link)
-        .arg("--key")
-        .arg(&key)
-        .arg("--socket")
-        .arg(&socket)
-        .arg("--roster")
-        .arg(&roster_path)
-        .arg("--state-dir")
-        .arg(dir.path().join("state"))
-        .arg("--no-record")
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .spawn()
-        .expect("spawn mochi station");
-    let station = Proc(station);
-    let t = Instant::now();
-    while std::os::unix::net::UnixStream::connect(&socket).is_err() {
-        assert!(
-            t.elapsed() < Duration::from_secs(20),
-            "the station never served its socket"
-        );
-        std::thread::sleep(Duration::from_millis(50));
-    }
+    let pty = sim_pty(n, 3, sim_extra);
+    let station = pty.station(["--no-record"]);
     Rig {
-        _dir: dir,
-        sim,
+        pty,
         _station: station,
-        socket,
     }
 }
 
-async fn connect(p: &Path) -> Client {
-    let (c, _n) = Client::connect(p).await.expect("connect");
-    c.hello("pty-test").await.expect("hello");
-    c
-}
-
-async fn wait_for(
-    c: &Client,
-    secs: u64,
-    what: &str,
-    mut f: impl FnMut(&SwarmSnapshot) -> bool,
-) -> SwarmSnapshot {
-    let t = Instant::now();
-    loop {
-        let s = c.snapshot().await.expect("snapshot");
-        if f(&s) {
-            return s;
-        }
-        assert!(
-            t.elapsed() < Duration::from_secs(secs),
-            "{what}: not within {secs} s: {:#?}",
-            s.links
-        );
-        tokio::time::sleep(Duration::from_millis(100)).await;
-    }
+async fn connect(r: &Rig) -> Client {
+    station_common::connect(&r.pty.socket, "pty-test").await
 }
 
 fn ready(s: &SwarmSnapshot, n: usize) -> bool {
@@ -151,7 +49,7 @@ fn kpz(v: f32) -> ParamSetParams {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn twelve_blimps_over_a_pty_push_manual_stop_and_estop_confirmed() {
     let r = start(12, &[]);
-    let c = connect(&r.socket).await;
+    let c = connect(&r).await;
     wait_for(&c, 30, "12 blimps up with telemetry", |s| ready(s, 12)).await;
     let rep = c.param_set(&kpz(1.1)).await.expect("push");
     assert_eq!(rep.results.len(), 12);
@@ -182,7 +80,7 @@ async fn twelve_blimps_over_a_pty_push_manual_stop_and_estop_confirmed() {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_push_through_30_percent_loss_duplication_and_reordering_is_never_wrong() {
     let r = start(6, &["--loss", "0.3", "--dup", "0.1", "--reorder", "0.1"]);
-    let c = connect(&r.socket).await;
+    let c = connect(&r).await;
     wait_for(&c, 40, "6 blimps up", |s| ready(s, 6)).await;
     let rep = c.param_set(&kpz(1.3)).await.expect("push");
     assert_eq!(rep.results.len(), 6);
@@ -229,13 +127,12 @@ async fn a_push_through_30_percent_loss_duplication_and_reordering_is_never_wron
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn ten_unplugs_each_reconnect_with_state_kept() {
     let r = start(4, &[]);
-    let c = connect(&r.socket).await;
+    let c = connect(&r).await;
     wait_for(&c, 30, "4 blimps up", |s| ready(s, 4)).await;
     let take = c.take_manual("mochi-02").await.expect("take");
     assert!(take.confirmed);
-    let pid = Pid::from_raw(r.sim.0.id() as i32);
     for k in 0..10u32 {
-        kill(pid, Signal::SIGUSR1).expect("SIGUSR1");
+        r.pty.sim.signal(Signal::SIGUSR1);
         let s = wait_for(&c, 15, "reconnected", |s| {
             s.links[0].connects >= k + 2 && s.links[0].state == "up"
         })

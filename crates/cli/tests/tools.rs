@@ -3,7 +3,7 @@
 #![allow(clippy::unwrap_used)]
 
 use std::os::unix::fs::PermissionsExt;
-use std::process::Command;
+use std::process::{Command, Output};
 
 use mochi_proto::auth::{self, Key};
 use mochi_proto::frame;
@@ -15,21 +15,22 @@ fn mochi() -> Command {
     Command::new(env!("CARGO_BIN_EXE_mochi"))
 }
 
-#[test]
-fn keygen_writes_0600_and_refuses_to_overwrite() {
-    let dir = tempfile::tempdir().unwrap();
-    let key = dir.path().join("cfg").join("swarm.key");
-    let out = mochi()
-        .arg("keygen")
-        .arg("--key")
-        .arg(&key)
-        .output()
-        .unwrap();
+/// Run `cmd`, asserting it succeeds (its stderr in the failure); its output.
+fn run_ok(cmd: &mut Command) -> Output {
+    let out = cmd.output().unwrap();
     assert!(
         out.status.success(),
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
+    out
+}
+
+#[test]
+fn keygen_writes_0600_and_refuses_to_overwrite() {
+    let dir = tempfile::tempdir().unwrap();
+    let key = dir.path().join("cfg").join("swarm.key");
+    run_ok(mochi().arg("keygen").arg("--key").arg(&key));
     let mode = std::fs::metadata(&key).unwrap().permissions().mode() & 0o777;
     assert_eq!(mode, 0o600);
     let first = std::fs::read_to_string(&key).unwrap();
@@ -145,16 +146,11 @@ fn decode_with_key_authenticates_the_radio_frames_and_json_is_one_object_per_lin
     mochi_link::keyfile::write(&key_path, &key.0, false).unwrap();
     let path = dir.path().join("capture.bin");
     std::fs::write(&path, capture(&key)).unwrap();
-    let out = mochi()
-        .args(["decode", "--json", "--key"])
-        .arg(&key_path)
-        .arg(&path)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
+    let out = run_ok(
+        mochi()
+            .args(["decode", "--json", "--key"])
+            .arg(&key_path)
+            .arg(&path),
     );
     let objs: Vec<serde_json::Value> = String::from_utf8(out.stdout)
         .unwrap()

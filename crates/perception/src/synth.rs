@@ -290,11 +290,7 @@ pub fn draw_sphere(
                 .powf(60.0);
             let mut c = base_lin.map(|b| b * (0.3 + 0.9 * lambert) + 0.9 * spec);
             for &(sx, sy, a, b, th) in &spots {
-                let (dx, dy) = (x as f32 + 0.5 - sx, y as f32 + 0.5 - sy);
-                let (u, v) = (
-                    dx * th.cos() + dy * th.sin(),
-                    -dx * th.sin() + dy * th.cos(),
-                );
+                let (u, v) = unrotate(x as f32 + 0.5 - sx, y as f32 + 0.5 - sy, th);
                 if (u / a).powi(2) + (v / b).powi(2) < 1.0 {
                     c = c.map(|v| 0.35 * v + 0.65 * 0.9);
                 }
@@ -318,11 +314,7 @@ pub fn on_hoop(
     x: f32,
     y: f32,
 ) -> bool {
-    let (dx, dy) = (x - cx, y - cy);
-    let (u, v) = (
-        dx * angle.cos() + dy * angle.sin(),
-        -dx * angle.sin() + dy * angle.cos(),
-    );
+    let (u, v) = unrotate(x - cx, y - cy, angle);
     match shape {
         HoopShape::Circle => ((u * u + v * v).sqrt() - size / 2.0).abs() <= thickness / 2.0,
         HoopShape::Rectangle => {
@@ -341,6 +333,12 @@ pub fn on_hoop(
             polygon_edge_distance(&pts, u, v) <= thickness / 2.0
         }
     }
+}
+
+/// Offset (dx, dy) in the frame of a shape rotated by `angle` radians.
+fn unrotate(dx: f32, dy: f32, angle: f32) -> (f32, f32) {
+    let (s, c) = angle.sin_cos();
+    (dx * c + dy * s, -dx * s + dy * c)
 }
 
 fn polygon_edge_distance(pts: &[(f32, f32)], x: f32, y: f32) -> f32 {

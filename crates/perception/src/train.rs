@@ -309,15 +309,14 @@ pub fn load_cells(
         let path = base.join(&entry.file);
         let img = read_rgb(&path)?;
         let (w, h) = img.dimensions();
-        let grid = GridSpec::fit(w as usize, h as usize, lf.cols, lf.rows).ok_or_else(|| {
-            TrainError::GridDoesNotFit {
-                path: path.clone(),
-                width: w,
-                height: h,
-                cols: lf.cols,
-                rows: lf.rows,
-            }
-        })?;
+        let no_fit = || TrainError::GridDoesNotFit {
+            path: path.clone(),
+            width: w,
+            height: h,
+            cols: lf.cols,
+            rows: lf.rows,
+        };
+        let grid = GridSpec::fit(w as usize, h as usize, lf.cols, lf.rows).ok_or_else(no_fit)?;
         let held_out = entry
             .holdout
             .unwrap_or(lf.holdout_every > 0 && idx % lf.holdout_every == lf.holdout_every - 1);
@@ -330,31 +329,9 @@ pub fn load_cells(
             grid,
             ..BalloonParams::default()
         };
-        let mut det =
-            BalloonDetector::new(params, &[]).map_err(|_| TrainError::GridDoesNotFit {
-                path: path.clone(),
-                width: w,
-                height: h,
-                cols: lf.cols,
-                rows: lf.rows,
-            })?;
-        let frame = Frame::rgb888(img.as_raw(), w as usize, h as usize).map_err(|_| {
-            TrainError::GridDoesNotFit {
-                path: path.clone(),
-                width: w,
-                height: h,
-                cols: lf.cols,
-                rows: lf.rows,
-            }
-        })?;
-        det.measure(&frame)
-            .map_err(|_| TrainError::GridDoesNotFit {
-                path: path.clone(),
-                width: w,
-                height: h,
-                cols: lf.cols,
-                rows: lf.rows,
-            })?;
+        let mut det = BalloonDetector::new(params, &[]).map_err(|_| no_fit())?;
+        let frame = Frame::rgb888(img.as_raw(), w as usize, h as usize).map_err(|_| no_fit())?;
+        det.measure(&frame).map_err(|_| no_fit())?;
         // Label per cell: Some(Some(k)) family k, Some(None) background, None ignored.
         let n = grid.cells();
         let mut label: Vec<Option<Option<usize>>> = vec![Some(None); n];

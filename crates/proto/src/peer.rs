@@ -8,7 +8,7 @@
 //! received, `ack_bits` bit i = seq `ack − i` received. A seq seen twice is a duplicate: the
 //! receiver acknowledges it again but does not act on it again.
 
-use crate::auth::{Key, SealError, TxCounter, seal};
+use crate::auth::{AuthKey, SealError, TxCounter, seal_with};
 use crate::ids::{RadioId, SwarmId};
 use crate::radio::{Body, Header};
 
@@ -376,7 +376,7 @@ impl PeerLink {
     #[allow(clippy::too_many_arguments)]
     pub fn seal_new(
         &mut self,
-        key: &Key,
+        key: &AuthKey,
         counter: &mut TxCounter,
         swarm: SwarmId,
         src: RadioId,
@@ -387,7 +387,7 @@ impl PeerLink {
         let (epoch, c) = counter.take()?;
         let mut h = Header::new(swarm, src, dst, epoch, c);
         let seq = self.fill_header(&mut h);
-        let n = seal(key, &h, body, out)?;
+        let n = seal_with(key, &h, body, out)?;
         Ok((n, seq))
     }
 
@@ -395,7 +395,7 @@ impl PeerLink {
     #[allow(clippy::too_many_arguments)]
     pub fn seal_resend(
         &self,
-        key: &Key,
+        key: &AuthKey,
         counter: &mut TxCounter,
         swarm: SwarmId,
         src: RadioId,
@@ -407,6 +407,6 @@ impl PeerLink {
         let (epoch, c) = counter.take()?;
         let mut h = Header::new(swarm, src, dst, epoch, c);
         self.fill_header_resend(&mut h, seq);
-        seal(key, &h, body, out)
+        seal_with(key, &h, body, out)
     }
 }

@@ -189,7 +189,7 @@ proptest! {
 
         for i in 0..n_msgs {
             let body = Body::ParamTable { page: i as u8 };
-            let (n, seq) = st.seal_new(&key(), &mut st_ctr, 1, STATION_ID, 7, &body, &mut out).unwrap();
+            let (n, seq) = st.seal_new(&key().keyed(), &mut st_ctr, 1, STATION_ID, 7, &body, &mut out).unwrap();
             st.track(seq, 0).unwrap();
             bodies.insert(seq, body);
             if !drop() {
@@ -203,7 +203,7 @@ proptest! {
         for _ in 0..2000 {
             now += 5;
             // Blimp answers with an Ack frame every tick (it may be lost too).
-            let (n, _) = bl.seal_new(&key(), &mut bl_ctr, 1, 7, STATION_ID, &Body::Ack, &mut out).unwrap();
+            let (n, _) = bl.seal_new(&key().keyed(), &mut bl_ctr, 1, 7, STATION_ID, &Body::Ack, &mut out).unwrap();
             if !drop() {
                 let (h, _) = open_checked(&key(), &out[..n], &mut st_window).unwrap();
                 acked.extend(st.receive(&h).acked.iter().copied());
@@ -212,7 +212,7 @@ proptest! {
                 match ev {
                     TxEvent::Resend { seq, .. } => {
                         let body = &bodies[&seq];
-                        let n = st.seal_resend(&key(), &mut st_ctr, 1, STATION_ID, 7, seq, body, &mut out).unwrap();
+                        let n = st.seal_resend(&key().keyed(), &mut st_ctr, 1, STATION_ID, 7, seq, body, &mut out).unwrap();
                         if !drop() {
                             let (h, b) = open_checked(&key(), &out[..n], &mut bl_window).unwrap();
                             prop_assert_eq!(h.seq, seq);

@@ -75,6 +75,37 @@ pub struct Progress {
     pub total_ns: u64,
 }
 
+/// Reports the progress of one pass about every 1 % of the recording.
+struct Ticker {
+    pass: u8,
+    next_ns: u64,
+    step_ns: u64,
+    total_ns: u64,
+}
+
+impl Ticker {
+    fn new(pass: u8, total_ns: u64) -> Self {
+        Self {
+            pass,
+            next_ns: 0,
+            step_ns: (total_ns / 100).max(1),
+            total_ns,
+        }
+    }
+
+    /// The pass reached `done_ns`: report it when a step has passed since the last report.
+    fn at(&mut self, done_ns: u64, progress: &mut dyn FnMut(Progress)) {
+        if done_ns >= self.next_ns {
+            progress(Progress {
+                pass: self.pass,
+                done_ns,
+                total_ns: self.total_ns,
+            });
+            self.next_ns = done_ns + self.step_ns;
+        }
+    }
+}
+
 /// The CSV file name (without the folder) of a topic, `None` when it is not exported.
 pub fn csv_name(topic: &str) -> Option<String> {
     if let Some((blimp, kind)) = topics::parse_blimp_topic(topic) {
@@ -149,25 +180,17 @@ pub fn export_csv(
     std::fs::create_dir_all(dir).map_err(|e| werr(dir, e))?;
     let start = rec.start_ns();
     let total = rec.duration_ns();
-    let step = (total / 100).max(1);
     let mut tables: BTreeMap<u16, Table> = BTreeMap::new();
     let mut skipped = 0u64;
     let mut cells = Vec::new();
     // Pass 1: the columns of every table.
     {
-        let mut next_report = 0u64;
+        let mut ticker = Ticker::new(1, total);
         let mut it = rec.messages_from(0);
         while let Some(m) = it.next() {
             let m = m?;
             let done = m.log_time.saturating_sub(start);
-            if done >= next_report {
-                progress(Progress {
-                    pass: 1,
-                    done_ns: done,
-                    total_ns: total,
-                });
-                next_report = done + step;
-            }
+            ticker.at(done, progress);
             if let std::collections::btree_map::Entry::Vacant(slot) = tables.entry(m.channel) {
                 let Some(c) = it.recording().channel(m.channel) else {
                     continue;
@@ -213,20 +236,13 @@ pub fn export_csv(
     }
     // Pass 2: the rows.
     {
-        let mut next_report = 0u64;
+        let mut ticker = Ticker::new(2, total);
         let mut row: Vec<String> = Vec::new();
         let wanted: Vec<u16> = tables.keys().copied().collect();
         for m in rec.messages_from(0).only(wanted) {
             let m = m?;
             let done = m.log_time.saturating_sub(start);
-            if done >= next_report {
-                progress(Progress {
-                    pass: 2,
-                    done_ns: done,
-                    total_ns: total,
-                });
-                next_report = done + step;
-            }
+            ticker.at(done, progress);
             let Some(t) = tables.get_mut(&m.channel) else {
                 continue;
             };

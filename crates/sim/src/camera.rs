@@ -254,7 +254,7 @@ impl Camera {
 
     /// Ground-truth projections of every visible balloon and hoop, nearest first.
     pub fn visible(&self, world: &World, i: usize) -> Vec<Projection> {
-        visible_in(&self.cfg, world, i, false)
+        visible_in(&self.cfg, world, i, false, Wanted::All)
     }
 
     /// Advances to time `world.t`; returns the bytes that reach the brain's UART now.
@@ -298,8 +298,12 @@ impl Camera {
     /// One image: the detection the camera's detector would make (before tracking).
     fn detect(&mut self, world: &World, i: usize) -> Option<(f64, f64, f64, f64)> {
         let want = self.mode;
-        let candidates: Vec<Projection> = self
-            .visible(world, i)
+        // Only the kind of object the mode looks for is projected.
+        let wanted = match want {
+            CameraMode::Balloon => Wanted::Balloons,
+            _ => Wanted::Hoops,
+        };
+        let candidates: Vec<Projection> = visible_in(&self.cfg, world, i, false, wanted)
             .into_iter()
             .filter(|p| match (p.object, want) {
                 (ObjectRef::Balloon(_), CameraMode::Balloon) => true,
@@ -412,9 +416,10 @@ pub(crate) fn pose(
 }
 
 /// Pinhole projection of a world point: (u, v, depth) if in front of the camera
-/// (`att_inv`: the inverse of the camera attitude).
+/// (`f`: [`CameraConfig::focal_px`]; `att_inv`: the inverse of the camera attitude).
 pub(crate) fn project_point(
     cfg: &CameraConfig,
+    f: f64,
     pos: &Vector3<f64>,
     att_inv: &UnitQuaternion<f64>,
     p: &Vector3<f64>,
@@ -423,7 +428,6 @@ pub(crate) fn project_point(
     if c.x <= 0.05 {
         return None;
     }
-    let f = cfg.focal_px();
     let u = cfg.width as f64 / 2.0 - f * c.y / c.x;
     let v = cfg.height as f64 / 2.0 - f * c.z / c.x;
     Some((u, v, c.x))
@@ -444,11 +448,23 @@ fn occluded(world: &World, i: usize, from: &Vector3<f64>, to: &Vector3<f64>, sla
 /// Projections of every visible balloon and hoop, nearest first. With `partial` (the
 /// rendered camera) objects that overlap the image at all count, not only those whose
 /// centre is on it, and hoop boxes are not clipped to the image.
+/// Which objects [`visible_in`] projects.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(crate) enum Wanted {
+    /// Balloons and hoops.
+    All,
+    /// Balloons only.
+    Balloons,
+    /// Hoops only.
+    Hoops,
+}
+
 pub(crate) fn visible_in(
     cfg: &CameraConfig,
     world: &World,
     i: usize,
     partial: bool,
+    wanted: Wanted,
 ) -> Vec<Projection> {
     let (pos, att) = pose(cfg, world, i);
     let att_inv = att.inverse();
@@ -456,12 +472,22 @@ pub(crate) fn visible_in(
     let f = cfg.focal_px();
     let in_frame = |u: f64, v: f64, m: f64| u >= -m && u < wpx + m && v >= -m && v < hpx + m;
     let mut out = Vec::new();
-    for (k, b) in world.balloons.iter().enumerate() {
+    let balloons = if wanted == Wanted::Hoops {
+        &[][..]
+    } else {
+        &world.balloons[..]
+    };
+    let hoops = if wanted == Wanted::Balloons {
+        &[][..]
+    } else {
+        &world.cfg.hoops[..]
+    };
+    for (k, b) in balloons.iter().enumerate() {
         let carried_by_other = b.captured_by.is_some_and(|j| j != i);
         if !(b.in_play() || carried_by_other) {
             continue;
         }
-        let Some((u, v, depth)) = project_point(cfg, &pos, &att_inv, &b.pos) else {
+        let Some((u, v, depth)) = project_point(cfg, f, &pos, &att_inv, &b.pos) else {
             continue;
         };
         let margin = if partial { f * b.radius / depth } else { 0.0 };
@@ -478,14 +504,14 @@ pub(crate) fn visible_in(
             distance: (b.pos - pos).norm(),
         });
     }
-    for (k, h) in world.cfg.hoops.iter().enumerate() {
-        let Some((u, v, _)) = project_point(cfg, &pos, &att_inv, &h.centre) else {
+    for (k, h) in hoops.iter().enumerate() {
+        let Some((u, v, _)) = project_point(cfg, f, &pos, &att_inv, &h.centre) else {
             continue;
         };
         let pts: Vec<_> = h
             .outline_world()
             .iter()
-            .filter_map(|p| project_point(cfg, &pos, &att_inv, p))
+            .filter_map(|p| project_point(cfg, f, &pos, &att_inv, p))
             .collect();
         if pts.len() < 3 || occluded(world, i, &pos, &h.centre, 0.05) {
             continue;

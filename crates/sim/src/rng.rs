@@ -39,9 +39,8 @@ impl RngExt for Rng {
     }
 }
 
-/// A standard normal draw (Box–Muller).
+/// A standard normal draw (`rand_distr`'s ziggurat: one 64-bit draw and no transcendental
+/// function in about 99 % of the draws).
 pub fn normal(r: &mut Rng) -> f64 {
-    let u1 = 1.0 - r.unit(); // (0, 1]
-    let u2 = r.unit();
-    (-2.0 * u1.ln()).sqrt() * (core::f64::consts::TAU * u2).cos()
+    r.sample(rand_distr::StandardNormal)
 }

@@ -4,7 +4,7 @@
 
 use crate::rng::{Rng, RngExt, normal};
 use crate::world::World;
-use nalgebra::Vector3;
+use nalgebra::{UnitQuaternion, Vector3};
 
 /// Noise and battery parameters.
 #[derive(Clone, Debug, PartialEq)]
@@ -90,14 +90,14 @@ pub struct SensorReadings {
     pub t: f64,
     /// Barometric altitude above sea level, m.
     pub baro_altitude: f64,
-    /// Static pressure, Pa.
-    pub pressure: f64,
     /// Air temperature, °C.
     pub temperature: f64,
     /// A new barometer value arrived this step.
     pub baro_fresh: bool,
-    /// Roll, pitch, yaw (rad, yaw from magnetic north = {W} x), wrapped to ±π.
-    pub attitude: [f64; 3],
+    /// Attitude quaternion `[w, x, y, z]`, body → world, as the BNO085's rotation-vector
+    /// report gives it (yaw from magnetic north = {W} x). All zero before the first report;
+    /// [`SensorReadings::euler`] gives roll, pitch, yaw.
+    pub quat: [f64; 4],
     /// Body rates, rad/s.
     pub rates: [f64; 3],
     /// A new IMU report arrived this step.
@@ -110,6 +110,25 @@ pub struct SensorReadings {
     pub range: Option<f64>,
 }
 
+impl SensorReadings {
+    /// Static pressure behind [`SensorReadings::baro_altitude`], Pa (the standard
+    /// atmosphere, as the BMP390 driver's `readAltitude` inverts it).
+    pub fn pressure(&self) -> f64 {
+        101_325.0 * (1.0 - 2.255_77e-5 * self.baro_altitude).powf(5.255_88)
+    }
+
+    /// Roll, pitch, yaw of [`SensorReadings::quat`], rad (zeros before the first report).
+    pub fn euler(&self) -> [f64; 3] {
+        let [w, x, y, z] = self.quat;
+        let q = nalgebra::Quaternion::new(w, x, y, z);
+        if q.norm() < 1e-12 {
+            return [0.0; 3];
+        }
+        let (r, p, yaw) = UnitQuaternion::new_normalize(q).euler_angles();
+        [r, p, yaw]
+    }
+}
+
 /// The sensors of one blimp.
 #[derive(Clone, Debug)]
 pub struct SensorSuite {
@@ -119,7 +138,10 @@ pub struct SensorSuite {
     pub faults: Faults,
     rng: Rng,
     baro_bias: f64,
-    yaw_bias: f64,
+    /// Time the barometer drift has walked since it was last drawn, s.
+    baro_walk_s: f64,
+    /// The heading bias as a rotation about {W} z (applied on the left).
+    yaw_bias: UnitQuaternion<f64>,
     gyro_bias: [f64; 3],
     soc: f64,
     next_baro: f64,
@@ -172,7 +194,8 @@ impl SensorSuite {
             faults: Faults::default(),
             rng,
             baro_bias: 0.0,
-            yaw_bias,
+            baro_walk_s: 0.0,
+            yaw_bias: UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw_bias),
             gyro_bias,
             soc,
             next_baro: 0.0,
@@ -188,25 +211,28 @@ impl SensorSuite {
     }
 
     /// Samples blimp `i` of `world` after a step of `dt` seconds.
-    pub fn sample(&mut self, world: &World, i: usize, dt: f64) -> SensorReadings {
+    /// The readings live in the suite and are updated in place (no copies per step).
+    pub fn sample(&mut self, world: &World, i: usize, dt: f64) -> &SensorReadings {
         let t = world.t;
         let body = &world.bodies[i];
         let st = &body.state;
-        let mut out = self.last;
+        let out = &mut self.last;
         out.t = t;
         out.baro_fresh = false;
         out.imu_fresh = false;
-        // Barometer.
-        self.baro_bias += self.cfg.baro_drift * dt.sqrt() * normal(&mut self.rng);
+        // Barometer. The drift is a random walk, drawn at each output over the time since
+        // the last one (the same distribution as drawing it every step).
+        self.baro_walk_s += dt;
         if t + 1e-9 >= self.next_baro {
             self.next_baro = t + self.cfg.baro_period;
+            self.baro_bias += self.cfg.baro_drift * self.baro_walk_s.sqrt() * normal(&mut self.rng);
+            self.baro_walk_s = 0.0;
             if !self.faults.baro_stuck {
                 let h = self.cfg.site_altitude
                     + st.pos.z
                     + self.baro_bias
                     + self.cfg.baro_noise * normal(&mut self.rng);
                 out.baro_altitude = h;
-                out.pressure = 101_325.0 * (1.0 - 2.255_77e-5 * h).powf(5.255_88);
                 out.temperature = 21.0 + 0.05 * normal(&mut self.rng);
                 out.baro_fresh = true;
             }
@@ -215,12 +241,17 @@ impl SensorSuite {
         if t + 1e-9 >= self.next_imu {
             self.next_imu = t + self.cfg.imu_period;
             if !self.faults.imu_stalled {
-                let (r, p, y) = st.euler();
-                out.attitude = [
-                    wrap_pi(r + self.cfg.tilt_noise * normal(&mut self.rng)),
-                    wrap_pi(p + self.cfg.tilt_noise * normal(&mut self.rng)),
-                    wrap_pi(y + self.yaw_bias + self.cfg.yaw_noise * normal(&mut self.rng)),
-                ];
+                // Heading bias about {W} z, then white noise as a small body-frame rotation
+                // (roll, pitch: tilt noise; yaw: heading noise), first-order, renormalised.
+                let n = Vector3::new(
+                    self.cfg.tilt_noise * normal(&mut self.rng),
+                    self.cfg.tilt_noise * normal(&mut self.rng),
+                    self.cfg.yaw_noise * normal(&mut self.rng),
+                ) * 0.5;
+                let noise =
+                    UnitQuaternion::new_normalize(nalgebra::Quaternion::new(1.0, n.x, n.y, n.z));
+                let q = (self.yaw_bias * st.att * noise).into_inner();
+                out.quat = [q.w, q.i, q.j, q.k];
                 for k in 0..3 {
                     out.rates[k] = st.omega[k]
                         + self.gyro_bias[k]
@@ -233,7 +264,10 @@ impl SensorSuite {
         let frac: f64 = st
             .thrust
             .iter()
-            .map(|f| (f / body.params.max_thrust).clamp(0.0, 1.0).powf(1.5))
+            .map(|f| {
+                let x = (f / body.params.max_thrust).clamp(0.0, 1.0);
+                x * x.sqrt() // x^1.5
+            })
             .sum();
         let current = self.cfg.base_current + self.cfg.motor_current * frac;
         self.soc =
@@ -258,7 +292,6 @@ impl SensorSuite {
                 }
             };
         }
-        self.last = out;
         out
     }
 }
@@ -290,7 +323,7 @@ mod tests {
         let mut vals = vec![];
         for _ in 0..2000 {
             w.step(0.005);
-            let r = s.sample(&w, 0, 0.005);
+            let r = *s.sample(&w, 0, 0.005);
             if r.baro_fresh {
                 vals.push(r.baro_altitude - 110.0 - w.bodies[0].state.pos.z);
             }
@@ -303,22 +336,76 @@ mod tests {
         assert!(mean.abs() < 0.2, "drift {mean}");
     }
 
+    /// Attitude noise: white about the truth with the configured spread, plus a constant
+    /// heading bias within its bound.
+    #[test]
+    fn imu_attitude_noise_and_heading_bias() {
+        let (roll, pitch, yaw) = (0.1, -0.05, 2.0);
+        let mut w = World::new(
+            ArenaConfig {
+                wind: WindConfig::calm(),
+                ..ArenaConfig::default()
+            },
+            1,
+        );
+        let mut st = BlimpState::at_rest(Vector3::new(10.0, 7.0, 3.0), 0.0);
+        st.att = UnitQuaternion::from_euler_angles(roll, pitch, yaw);
+        w.add_blimp(BlimpParams::default(), st);
+        let cfg = SensorConfig::default();
+        let mut s = SensorSuite::new(cfg.clone(), stream(9, 3));
+        let mut errs = [vec![], vec![], vec![]];
+        for k in 0..4000 {
+            w.t = k as f64 * 0.005;
+            let r = *s.sample(&w, 0, 0.005);
+            if r.imu_fresh {
+                let e = r.euler();
+                for (i, truth) in [roll, pitch, yaw].into_iter().enumerate() {
+                    errs[i].push(wrap_pi(e[i] - truth));
+                }
+            }
+        }
+        let stats = |v: &[f64]| {
+            let n = v.len() as f64;
+            let m = v.iter().sum::<f64>() / n;
+            (
+                m,
+                (v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / n).sqrt(),
+            )
+        };
+        assert!(errs[0].len() > 1500, "100 Hz: {}", errs[0].len());
+        for (i, sd_want) in [cfg.tilt_noise, cfg.tilt_noise, cfg.yaw_noise]
+            .into_iter()
+            .enumerate()
+        {
+            let (m, sd) = stats(&errs[i]);
+            assert!(
+                sd > 0.7 * sd_want && sd < 1.3 * sd_want,
+                "axis {i}: sd {sd} want {sd_want}"
+            );
+            if i < 2 {
+                assert!(m.abs() < 0.2 * sd_want, "axis {i} is biased: {m}");
+            }
+        }
+        let (bias, _) = stats(&errs[2]);
+        assert!(bias.abs() <= cfg.yaw_bias + 0.01, "heading bias {bias}");
+    }
+
     #[test]
     fn imu_reports_attitude_and_a_stalled_imu_freezes() {
         let mut w = world_with_blimp(Vector3::new(10.0, 7.0, 3.0), 1.0);
         let mut s = SensorSuite::new(SensorConfig::default(), stream(5, 2));
         w.step(0.005);
-        let r = s.sample(&w, 0, 0.005);
+        let r = *s.sample(&w, 0, 0.005);
         assert!(r.imu_fresh);
-        assert!((r.attitude[2] - 1.0).abs() < 0.1);
+        assert!((r.euler()[2] - 1.0).abs() < 0.1);
         s.faults.imu_stalled = true;
         w.bodies[0].state.omega.z = 0.3;
         let mut fresh = 0;
         for _ in 0..100 {
             w.step(0.005);
-            let q = s.sample(&w, 0, 0.005);
+            let q = *s.sample(&w, 0, 0.005);
             fresh += q.imu_fresh as u32;
-            assert_eq!(q.attitude, r.attitude);
+            assert_eq!(q.quat, r.quat);
         }
         assert_eq!(fresh, 0);
     }
@@ -328,7 +415,7 @@ mod tests {
         let mut w = world_with_blimp(Vector3::new(16.0, 7.0, 3.0), 0.0);
         let mut s = SensorSuite::new(SensorConfig::default(), stream(5, 3));
         w.step(0.005);
-        let r = s.sample(&w, 0, 0.005);
+        let r = *s.sample(&w, 0, 0.005);
         let d = r.range.unwrap_or(0.0);
         assert!((d - 3.9).abs() < 0.2, "range {d}");
         // Facing the far wall (16 m away): out of range.
@@ -349,13 +436,13 @@ mod tests {
         let mut w = world_with_blimp(Vector3::new(10.0, 7.0, 3.0), 0.0);
         let mut s = SensorSuite::new(SensorConfig::default(), stream(5, 5));
         w.step(0.005);
-        let first = s.sample(&w, 0, 0.005);
+        let first = *s.sample(&w, 0, 0.005);
         assert!(first.baro_fresh);
         s.faults.baro_stuck = true;
         w.bodies[0].state.pos.z = 6.0;
         for _ in 0..100 {
             w.step(0.005);
-            let r = s.sample(&w, 0, 0.005);
+            let r = *s.sample(&w, 0, 0.005);
             assert!(!r.baro_fresh);
             assert_eq!(r.baro_altitude, first.baro_altitude);
         }

@@ -12,12 +12,12 @@ use crate::rng::{RngExt, stream};
 use crate::sensors::{Faults, SensorConfig, SensorReadings, SensorSuite};
 use crate::world::{ArenaConfig, Balloon, Event, Hoop, World};
 use mochi_blimp::store::RamFlash;
-use mochi_blimp::{Airframe, Blimp, BlimpConfig, RadioRx, Sensors};
+use mochi_blimp::{Airframe, Blimp, BlimpConfig, RadioRx, Sensors, StepOutput};
 use mochi_dongle::{Dongle, DongleConfig, RadioOp, RadioResult};
 use mochi_proto::auth::Key;
 use mochi_proto::frame::MAX_FRAME;
 use mochi_proto::ids::{Mac, RadioId, SwarmId};
-use nalgebra::{UnitQuaternion, Vector3};
+use nalgebra::Vector3;
 use std::collections::VecDeque;
 use std::time::{Duration, Instant};
 
@@ -162,13 +162,17 @@ pub struct Twin {
     air: Air,
     events: Vec<TwinEvent>,
     profile: Option<PhaseTimes>,
+    /// The brains' output buffer, reused by every blimp every step (no 4 KiB copies).
+    out: Box<StepOutput>,
+    /// Scratch: the listeners of the frame being sent.
+    listening: Vec<Listener>,
 }
 
 /// Wall-clock time spent in each phase of [`Twin::step`], summed over steps (see
 /// [`Twin::set_profiling`]).
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct PhaseTimes {
-    /// World physics: rigid bodies (RK4), wind, collisions, balloons, events.
+    /// World physics: rigid bodies (semi-implicit Euler), wind, collisions, balloons, events.
     pub world: Duration,
     /// Air: delivering due frames, finding listeners, scheduling transmissions.
     pub air: Duration,
@@ -329,6 +333,8 @@ impl Twin {
             air,
             events: Vec::new(),
             profile: None,
+            out: Box::default(),
+            listening: Vec::new(),
         }
     }
 
@@ -460,17 +466,20 @@ impl Twin {
         }
     }
 
-    fn listeners(&self, channel: u8, include_blimps: bool) -> Vec<Listener> {
-        let mut l: Vec<Listener> = self
-            .dongles
-            .iter()
-            .enumerate()
-            .filter(|(_, d)| d.core.channel() == channel)
-            .map(|(k, d)| Listener {
-                node: Node::Dongle(k),
-                mac: d.mac,
-            })
-            .collect();
+    /// Fills `l` with the nodes listening on `channel` (a reused buffer: no allocation per
+    /// frame).
+    fn listeners(&self, channel: u8, include_blimps: bool, l: &mut Vec<Listener>) {
+        l.clear();
+        l.extend(
+            self.dongles
+                .iter()
+                .enumerate()
+                .filter(|(_, d)| d.core.channel() == channel)
+                .map(|(k, d)| Listener {
+                    node: Node::Dongle(k),
+                    mac: d.mac,
+                }),
+        );
         if include_blimps {
             for (i, b) in self.blimps.iter().enumerate() {
                 if b.channel == channel {
@@ -481,7 +490,6 @@ impl Twin {
                 }
             }
         }
-        l
     }
 
     /// One 5 ms step of everything.
@@ -554,7 +562,8 @@ impl Twin {
                 if let RadioOp::Transmit(tx) = op {
                     let ch = x.core.channel();
                     let start = x.free_at.max(now - STEP_US);
-                    let l = self.listeners(ch, true);
+                    let mut l = std::mem::take(&mut self.listening);
+                    self.listeners(ch, true, &mut l);
                     let f = Frame {
                         from: Node::Dongle(d),
                         src: self.dongles[d].mac,
@@ -562,6 +571,7 @@ impl Twin {
                         payload: &tx.payload,
                     };
                     let r = self.air.transmit(start, ch, &f, &l);
+                    self.listening = l;
                     self.dongles[d].pending = Some((r.end_us, r.acked));
                 }
             }
@@ -574,40 +584,55 @@ impl Twin {
         laps.lap(&mut pt.dongles);
         // Blimps: sense, think, act.
         let g = self.world.bodies.first().map_or(9.81, |b| b.params.g);
+        let inv_dt = 1.0 / dt;
         for i in 0..self.blimps.len() {
-            let r = self.blimps[i].sensors.sample(&self.world, i, dt);
+            let sb = &mut self.blimps[i];
             let body = &self.world.bodies[i];
-            let acc_w = (body.state.vel - self.blimps[i].prev_vel) / dt + Vector3::new(0.0, 0.0, g);
-            let acc_b = body.state.att.inverse() * acc_w;
-            self.blimps[i].prev_vel = body.state.vel;
-            let s = to_brain_sensors(&r, acc_b);
+            let acc_w = (body.state.vel - sb.prev_vel) * inv_dt + Vector3::new(0.0, 0.0, g);
+            sb.prev_vel = body.state.vel;
+            let r = sb.sensors.sample(&self.world, i, dt);
+            // The specific force in {B}, only when the IMU reports (the brain ignores it
+            // otherwise).
+            let acc_b = if r.imu_fresh {
+                body.state.att.inverse_transform_vector(&acc_w)
+            } else {
+                Vector3::zeros()
+            };
+            let s = to_brain_sensors(r, acc_b);
             laps.lap(&mut pt.sensors);
             let cam_bytes = self.blimps[i].camera.step(&self.world, i);
             laps.lap(&mut pt.camera);
-            let rx = std::mem::take(&mut self.blimps[i].rx);
             if now < self.blimps[i].boot_us {
                 // Not switched on yet: motors off, nothing heard, nothing sent.
+                self.blimps[i].rx.clear();
                 continue;
             }
-            let out = self.blimps[i].brain.step(now_ms, &s, &cam_bytes, &rx);
+            let b = &mut self.blimps[i];
+            b.brain
+                .step_into(now_ms, &s, &cam_bytes, &b.rx, &mut self.out);
+            b.rx.clear();
             laps.lap(&mut pt.brains);
-            self.blimps[i].camera.receive(&out.camera_out);
-            let a = out.actuators;
+            b.camera.receive(&self.out.camera_out);
+            let a = self.out.actuators;
             self.world.bodies[i].cmd = Actuation {
                 thrust: [f64::from(a.motors[0]), f64::from(a.motors[1])],
                 tilt: [f64::from(a.tilt[0]), f64::from(a.tilt[1])],
             };
-            let ch = self.blimps[i].channel;
-            for tx in out.radio_out {
+            if !self.out.radio_out.is_empty() {
+                let (ch, src) = (self.blimps[i].channel, self.blimps[i].mac);
                 // Blimp frames matter only to dongles (blimps drop each other's frames).
-                let l = self.listeners(ch, false);
-                let f = Frame {
-                    from: Node::Blimp(i),
-                    src: self.blimps[i].mac,
-                    dst: tx.dst,
-                    payload: &tx.data,
-                };
-                self.air.transmit(now, ch, &f, &l);
+                let mut l = std::mem::take(&mut self.listening);
+                self.listeners(ch, false, &mut l);
+                for tx in &self.out.radio_out {
+                    let f = Frame {
+                        from: Node::Blimp(i),
+                        src,
+                        dst: tx.dst,
+                        payload: &tx.data,
+                    };
+                    self.air.transmit(now, ch, &f, &l);
+                }
+                self.listening = l;
             }
             laps.lap(&mut pt.air);
         }
@@ -624,13 +649,14 @@ impl Twin {
 }
 
 fn to_brain_sensors(r: &SensorReadings, acc_b: Vector3<f64>) -> Sensors {
-    let q = UnitQuaternion::from_euler_angles(r.attitude[0], r.attitude[1], r.attitude[2]);
     let imu = r.imu_fresh;
+    let q = r.quat;
+    let quat = imu.then_some([q[0] as f32, q[1] as f32, q[2] as f32, q[3] as f32]);
     Sensors {
         baro_alt_m: r.baro_fresh.then_some(r.baro_altitude as f32),
         accel: imu.then_some([acc_b.x as f32, acc_b.y as f32, acc_b.z as f32]),
         gyro: imu.then_some([r.rates[0] as f32, r.rates[1] as f32, r.rates[2] as f32]),
-        quat: imu.then_some([q.w as f32, q.i as f32, q.j as f32, q.k as f32]),
+        quat,
         range_cm: Some(r.range.map_or(999.0, |d| (d * 100.0) as f32)),
         battery_v: Some(r.battery_voltage as f32),
     }

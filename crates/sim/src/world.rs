@@ -57,11 +57,9 @@ impl HoopShape {
     /// Outline in the hoop's plane (u horizontal, v up), relative to the centre, m.
     pub fn outline(&self) -> Vec<(f64, f64)> {
         match *self {
-            HoopShape::Circle { radius } => (0..16)
-                .map(|k| {
-                    let a = core::f64::consts::TAU * k as f64 / 16.0;
-                    (radius * a.cos(), radius * a.sin())
-                })
+            HoopShape::Circle { radius } => unit_16gon()
+                .iter()
+                .map(|&(c, s)| (radius * c, radius * s))
                 .collect(),
             HoopShape::Rectangle { half_w, half_h } => {
                 vec![
@@ -83,6 +81,18 @@ impl HoopShape {
             }
         }
     }
+}
+
+/// The 16 vertices of the unit circle's 16-gon, (cos, sin), computed once (the cameras ask
+/// for hoop outlines at every frame).
+fn unit_16gon() -> &'static [(f64, f64); 16] {
+    static GON: std::sync::OnceLock<[(f64, f64); 16]> = std::sync::OnceLock::new();
+    GON.get_or_init(|| {
+        core::array::from_fn(|k| {
+            let a = core::f64::consts::TAU * k as f64 / 16.0;
+            (a.cos(), a.sin())
+        })
+    })
 }
 
 /// Colour of a hoop's retro-reflective tape (the camera's goal modes 0x80 / 0x81).
@@ -352,10 +362,22 @@ pub struct World {
     pub wind: Wind,
     events: Vec<Event>,
     contacts: Contacts,
-    /// Scratch: envelope centres of the collision pass.
+    /// Envelope centres, current after the collision pass.
     centres: Vec<Vector3<f64>>,
+    /// Net centres of this step (after the collision pass).
+    nets: Vec<Vector3<f64>>,
+    /// Wind held at each blimp's envelope and at each balloon since the last sample.
+    wind_bodies: Vec<Vector3<f64>>,
+    wind_balloons: Vec<Vector3<f64>>,
+    /// Steps since the wind was last sampled, modulo [`WIND_EVERY`].
+    wind_due: u32,
+    /// Wind samples taken (balloons are sampled on every fourth).
+    wind_samples: u32,
     rng: Rng,
 }
+
+/// The world samples the wind every this many steps and holds it in between.
+pub const WIND_EVERY: u32 = 8;
 
 /// Which contacts are ongoing (blimp pairs, blimp–wall, blimp–obstacle), so that only the
 /// start of a contact is an event. Dense tables grown on demand (a set lookup per pair and
@@ -365,9 +387,25 @@ struct Contacts {
     /// `[kind][i]` → touching flags of blimp i against j (kind 0: blimps, 1: walls,
     /// 2: obstacles).
     rows: [Vec<Vec<bool>>; 3],
+    /// `[kind][i]`: blimp i had some contact of this kind after the last pass.
+    any: [Vec<bool>; 3],
+    /// Scratch for the blimp–blimp pass.
+    scratch: Vec<bool>,
 }
 
 impl Contacts {
+    /// Whether blimp `i`'s contacts of `kind` need a pass (something touches now or did
+    /// before); records `any_now` for the next step.
+    #[inline]
+    fn pass_needed(&mut self, kind: usize, i: usize, any_now: bool) -> bool {
+        let any = &mut self.any[kind];
+        if any.len() <= i {
+            any.resize(i + 1, false);
+        }
+        let was = std::mem::replace(&mut any[i], any_now);
+        any_now || was
+    }
+
     /// Records whether contact `(kind, i, j)` is on; true when it just started.
     #[inline]
     fn edge(&mut self, kind: usize, i: usize, j: usize, touching: bool) -> bool {
@@ -430,6 +468,11 @@ impl World {
             events: Vec::new(),
             contacts: Contacts::default(),
             centres: Vec::new(),
+            nets: Vec::new(),
+            wind_bodies: Vec::new(),
+            wind_balloons: Vec::new(),
+            wind_due: 0,
+            wind_samples: 0,
             rng,
         }
     }
@@ -485,18 +528,41 @@ impl World {
     }
 
     /// Advances the whole arena by `dt` seconds.
+    ///
+    /// The wind is sampled every [`WIND_EVERY`] steps (25 Hz at the twin's 200 Hz) and held
+    /// in between: its gusts change over seconds and metres, so the held value differs from
+    /// a fresh one by millimetres per second, while the samples were the largest single cost
+    /// of the world step.
     pub fn step(&mut self, dt: f64) {
-        self.wind.advance(dt);
-        for b in &mut self.bodies {
-            let w = self.wind.at(&b.state.balloon_centre(&b.params));
-            physics::step(&b.params, &mut b.state, &b.cmd, &w, &Vector3::zeros(), dt);
+        let sample_wind = self.wind_due == 0 || self.wind_bodies.len() != self.bodies.len();
+        if sample_wind {
+            self.wind.advance(dt * f64::from(WIND_EVERY));
+            self.wind_bodies.clear();
+            self.wind_bodies.extend(
+                self.bodies
+                    .iter()
+                    .map(|b| self.wind.at(&b.state.balloon_centre(&b.params))),
+            );
+            self.wind_due = 0;
+            self.wind_samples = self.wind_samples.wrapping_add(1);
+        }
+        for (b, w) in self.bodies.iter_mut().zip(&self.wind_bodies) {
+            physics::step(&b.params, &mut b.state, &b.cmd, w, &Vector3::zeros(), dt);
         }
         self.t += dt;
         self.collide();
         self.move_balloons(dt);
         self.task_events();
+        self.wind_due = (self.wind_due + 1) % WIND_EVERY;
     }
 
+    /// The wind at blimp `i`'s envelope as the last step used it (held between samples).
+    pub fn wind_at_blimp(&self, i: usize) -> Option<Vector3<f64>> {
+        self.wind_bodies.get(i).copied()
+    }
+
+    // `i` indexes the bodies, their centres and the contact tables alike.
+    #[allow(clippy::needless_range_loop)]
     fn collide(&mut self) {
         let t = self.t;
         let n = self.bodies.len();
@@ -509,15 +575,23 @@ impl World {
                 .iter()
                 .map(|b| b.state.balloon_centre(&b.params)),
         );
+        // A pair's contact flag can only be on if both blimps had some blimp contact after
+        // the last step: other pairs that do not touch now need no bookkeeping.
+        let mut had = std::mem::take(&mut self.contacts.any[0]);
+        had.resize(n, false);
+        let mut has = std::mem::take(&mut self.contacts.scratch);
+        has.clear();
+        has.resize(n, false);
         for i in 0..n {
             for j in (i + 1)..n {
                 let (ci, cj) = (centres[i], centres[j]);
                 let rsum = self.bodies[i].params.radius + self.bodies[j].params.radius;
                 let d = cj - ci;
-                let dist = d.norm();
-                let touching = dist < rsum;
+                // Square first: a sqrt per pair only for pairs that touch.
+                let touching = d.norm_squared() < rsum * rsum;
                 let mut speed = 0.0;
                 if touching {
+                    let dist = d.norm();
                     let nrm = if dist > 1e-9 { d / dist } else { Vector3::x() };
                     let pen = rsum - dist;
                     self.bodies[i].state.pos -= nrm * (pen / 2.0);
@@ -533,7 +607,11 @@ impl World {
                         centres[k] = self.bodies[k].state.balloon_centre(&self.bodies[k].params);
                     }
                 }
-                if self.contacts.edge(0, i, j, touching) {
+                if touching {
+                    has[i] = true;
+                    has[j] = true;
+                }
+                if (touching || (had[i] && had[j])) && self.contacts.edge(0, i, j, touching) {
                     self.events.push(Event::BlimpCollision {
                         t,
                         a: i,
@@ -543,13 +621,16 @@ impl World {
                 }
             }
         }
+        self.contacts.any[0] = has;
+        self.contacts.scratch = had;
         // Walls, floor, ceiling, obstacles (wall events before obstacle events, per blimp).
         let mut obstacle_events = Vec::new();
         for i in 0..n {
             let (sx, sy, ceil) = (self.cfg.size_x, self.cfg.size_y, self.cfg.ceiling);
             let b = &mut self.bodies[i];
             let r = b.params.radius;
-            let c = b.state.balloon_centre(&b.params);
+            // Exact: the pair pass keeps `centres` current.
+            let c = centres[i];
             let bottom = b.state.pos.z - b.params.arm_drop - 0.05;
             let checks = [
                 (Wall::West, r - c.x, Vector3::x()),
@@ -571,7 +652,13 @@ impl World {
                 }
                 *slot = (wall, touching);
             }
-            let mut c = b.state.balloon_centre(&b.params);
+            let mut c = if touched.iter().any(|&(_, on)| on) {
+                b.state.balloon_centre(&b.params)
+            } else {
+                c
+            };
+            // Obstacles touching now (the first 64; any further ones are tracked one by one).
+            let mut obstacles_on = 0u64;
             for (k, o) in self.cfg.obstacles.iter().enumerate() {
                 let b = &mut self.bodies[i];
                 let q = Vector3::new(
@@ -580,9 +667,9 @@ impl World {
                     c.z.clamp(o.min.z, o.max.z),
                 );
                 let d = c - q;
-                let dist = d.norm();
-                let touching = dist < r;
+                let touching = d.norm_squared() < r * r;
                 if touching {
+                    let dist = d.norm();
                     let nrm = if dist > 1e-9 { d / dist } else { Vector3::z() };
                     b.state.pos += nrm * (r - dist);
                     let vn = b.state.vel.dot(&nrm);
@@ -591,18 +678,44 @@ impl World {
                     }
                     c = b.state.balloon_centre(&b.params);
                 }
-                if self.contacts.edge(2, i, k, touching) {
-                    obstacle_events.push(Event::ObstacleCollision {
-                        t,
-                        blimp: i,
-                        obstacle: k,
-                    });
+                if k >= 64 {
+                    if self.contacts.edge(2, i, k, touching) {
+                        obstacle_events.push(Event::ObstacleCollision {
+                            t,
+                            blimp: i,
+                            obstacle: k,
+                        });
+                    }
+                } else if touching {
+                    obstacles_on |= 1 << k;
                 }
             }
-            for (wall, touching) in touched {
-                if self.contacts.edge(1, i, wall as usize, touching) {
-                    self.events.push(Event::WallCollision { t, blimp: i, wall });
+            centres[i] = c;
+            // Contact bookkeeping only for a blimp touching something now or before (most
+            // blimps touch nothing most of the time).
+            let walls_on = touched.iter().any(|&(_, on)| on);
+            if self.contacts.pass_needed(1, i, walls_on) {
+                for (wall, touching) in touched {
+                    if self.contacts.edge(1, i, wall as usize, touching) {
+                        self.events.push(Event::WallCollision { t, blimp: i, wall });
+                    }
                 }
+            }
+            if self.contacts.pass_needed(2, i, obstacles_on != 0) {
+                let first = self.cfg.obstacles.len().min(64);
+                for k in 0..first {
+                    if self.contacts.edge(2, i, k, obstacles_on >> k & 1 == 1) {
+                        obstacle_events.push(Event::ObstacleCollision {
+                            t,
+                            blimp: i,
+                            obstacle: k,
+                        });
+                    }
+                }
+                obstacle_events.sort_by_key(|e| match e {
+                    Event::ObstacleCollision { obstacle, .. } => *obstacle,
+                    _ => 0,
+                });
             }
             self.events.append(&mut obstacle_events);
         }
@@ -612,7 +725,22 @@ impl World {
     fn move_balloons(&mut self, dt: f64) {
         let t = self.t;
         let follow = 1.0 - (-dt).exp();
-        let nets: Vec<Vector3<f64>> = (0..self.bodies.len()).map(|i| self.net_centre(i)).collect();
+        // Net centres: computed once per step, used by `task_events` too (nothing moves the
+        // blimps in between).
+        let mut nets = std::mem::take(&mut self.nets);
+        nets.clear();
+        nets.extend((0..self.bodies.len()).map(|i| self.net_centre(i)));
+        // Envelope centres: `collide` leaves them current.
+        let centres = &self.centres;
+        // Tethered balloons only lean with the wind (through a 1 s lag): every fourth wind
+        // sample is plenty (6.25 Hz).
+        let sample_wind = (self.wind_due == 0 && self.wind_samples.is_multiple_of(4))
+            || self.wind_balloons.len() != self.balloons.len();
+        if sample_wind {
+            self.wind_balloons.clear();
+            self.wind_balloons
+                .extend(self.balloons.iter().map(|bl| self.wind.at(&bl.pos)));
+        }
         for (k, bl) in self.balloons.iter_mut().enumerate() {
             if let Some(left) = bl.respawn_in.as_mut() {
                 *left -= dt;
@@ -629,21 +757,23 @@ impl World {
             }
             // Tethered: the balloon leans with the wind (drag against net lift, ~1:10) and
             // follows that equilibrium with a 1 s lag.
-            let w = self.wind.at(&bl.pos);
+            let w = self.wind_balloons[k];
             let lean = Vector3::new(w.x * w.x.abs() * 0.6, w.y * w.y.abs() * 0.6, 1.0).normalize();
             let target = bl.anchor + lean * bl.tether;
             bl.pos += (target - bl.pos) * follow;
             // Pushed aside by envelopes.
-            for b in &self.bodies {
-                let c = b.state.balloon_centre(&b.params);
+            for (b, &c) in self.bodies.iter().zip(centres) {
                 let d = bl.pos - c;
                 let min = b.params.radius + bl.radius;
-                let dist = d.norm();
-                if dist < min && dist > 1e-9 {
-                    bl.pos = c + d / dist * min;
+                if d.norm_squared() < min * min {
+                    let dist = d.norm();
+                    if dist > 1e-9 {
+                        bl.pos = c + d / dist * min;
+                    }
                 }
             }
         }
+        self.nets = nets;
     }
 
     fn task_events(&mut self) {
@@ -653,12 +783,12 @@ impl World {
             if self.bodies[i].carrying.is_some() {
                 continue;
             }
-            let net = self.net_centre(i);
+            let net = self.nets[i];
             let r_net = self.cfg.net.1;
             let found = self
                 .balloons
                 .iter()
-                .position(|bl| bl.in_play() && (bl.pos - net).norm() < r_net);
+                .position(|bl| bl.in_play() && (bl.pos - net).norm_squared() < r_net * r_net);
             if let Some(k) = found {
                 self.balloons[k].captured_by = Some(i);
                 self.bodies[i].carrying = Some(k);
@@ -736,6 +866,14 @@ impl World {
         }
         for (i, b) in self.bodies.iter().enumerate() {
             if Some(i) == skip {
+                continue;
+            }
+            // Cheap reject first: the envelope lies inside a sphere of radius r + l about
+            // the body origin (l: centre-of-buoyancy offset), no rotation needed.
+            let (r, l) = (b.params.radius, b.params.cob_height.abs());
+            let oc = origin - b.state.pos;
+            let (bb, cc) = (oc.dot(dir), oc.norm_squared() - (r + l) * (r + l));
+            if bb * bb < cc || (bb > 0.0 && cc > 0.0) {
                 continue;
             }
             if let Some(d) = ray_sphere(

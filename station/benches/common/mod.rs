@@ -1,31 +1,68 @@
-//! What the station's benchmarks share: the on-CPU-time measurement, a roster, and the serial
-//! byte stream of authenticated Telemetry and Heartbeat frames from many blimps.
+//! What the station's benchmarks share: the on-CPU-time measurement and a criterion `main`
+//! with it, a roster, the serial byte stream of authenticated Telemetry and Heartbeat frames
+//! from many blimps and its decoding, a tiny noise source, and the latency measurements
+//! ([`latency`]). The fixtures the integration tests share (`tests/common`) come along as
+//! [`fixtures`].
 #![allow(dead_code)]
 
-use criterion::Throughput;
 use criterion::measurement::{Measurement, ValueFormatter};
+use criterion::{Criterion, Throughput};
 use mochi_proto::auth::{Key, seal};
-use mochi_proto::frame::{MAX_FRAME, encode};
+use mochi_proto::frame::{FrameDecoder, MAX_FRAME, encode};
+use mochi_proto::ids::Mac;
 use mochi_proto::radio::MAX_RADIO_FRAME;
 use mochi_proto::serial::{DongleToHost, Payload};
-use mochi_station::config::{Member, Roster};
-use mochi_station::fake::{FakeBlimp, fake_mac};
+use mochi_station::config::Roster;
+use mochi_station::fake::FakeBlimp;
 use mochi_station::link::RadioRx;
+
+/// The integration tests' shared fixtures (fake rosters and links).
+#[path = "../../tests/common/mod.rs"]
+pub mod fixtures;
+
+/// The latency benches' measurements (the cli's `pty_latency` includes the same file).
+pub mod latency;
 
 /// A roster of `n` blimps named `mochi-01`… with the fake swarm's MACs, all on channel 1.
 pub fn roster(n: u8) -> Roster {
-    let mut roster = Roster::empty(1);
-    for k in 1..=n {
-        roster
-            .add(Member {
-                name: format!("mochi-{k:02}"),
-                id: k,
-                mac: fake_mac(k),
-                channel: 1,
-            })
-            .expect("roster");
+    fixtures::roster(n, fixtures::mochi_name)
+}
+
+/// Runs `bench` under criterion with the [`OnCpu`] measurement, as `criterion_group!` and
+/// `criterion_main!` would (command-line options and the final summary included).
+pub fn main_on_cpu(bench: fn(&mut Criterion<OnCpu>)) {
+    let mut c = Criterion::default()
+        .with_measurement(OnCpu {
+            start: std::time::Instant::now(),
+        })
+        .configure_from_args();
+    bench(&mut c);
+    c.final_summary();
+}
+
+/// Decodes the serial `bytes` and calls `f(src, rssi, payload)` for every radio frame the
+/// dongle reports received.
+pub fn each_received(bytes: &[u8], mut f: impl FnMut(Mac, i8, Payload)) {
+    let mut dec: FrameDecoder<DongleToHost> = FrameDecoder::new();
+    dec.feed_slice(bytes, |m| {
+        if let Ok(DongleToHost::Received { src, rssi, payload }) = m {
+            f(src, rssi, payload);
+        }
+    });
+}
+
+/// A tiny deterministic noise source (a linear congruential generator).
+pub struct Lcg(pub u64);
+
+impl Lcg {
+    /// The next value, uniform in [-0.5, 0.5).
+    pub fn f(&mut self) -> f32 {
+        self.0 = self
+            .0
+            .wrapping_mul(6_364_136_223_846_793_005)
+            .wrapping_add(1_442_695_040_888_963_407);
+        ((self.0 >> 40) as f32 / (1u64 << 24) as f32) - 0.5
     }
-    roster
 }
 
 /// Serial bytes of `frames` frames of `n` blimps, sealed with `key`: one heartbeat for every

@@ -26,7 +26,7 @@ struct Harness {
     st: SwarmState,
     now: Millis,
     fakes: Vec<FakeBlimp>,
-    replies: HashMap<ReqId, Result<serde_json::Value, RpcError>>,
+    replies: Replies,
     events: Vec<api::Event>,
     sent: Vec<RadioTx>,
     pins: Vec<Outbound>,
@@ -72,18 +72,9 @@ fn hello() -> Hello {
     }
 }
 
+/// A full link: what the native dongle driver declares.
 fn caps() -> Capabilities {
-    Capabilities {
-        transmit: true,
-        leases: true,
-        confirmations: true,
-        read_back: true,
-        commit: true,
-        seek: false,
-        authenticated: true,
-        max_telemetry_hz: None,
-        telemetry_slots: None,
-    }
+    crate::native::NATIVE_CAPABILITIES
 }
 
 impl Harness {
@@ -198,8 +189,40 @@ impl Harness {
         req
     }
 
-    /// Advance time in 10 ms ticks; each blimp sends a heartbeat every 500 ms and telemetry
-    /// every 100 ms.
+    fn view(&self, name: &str) -> api::BlimpView {
+        self.st
+            .snapshot(self.now)
+            .blimps
+            .into_iter()
+            .find(|b| b.name.as_deref() == Some(name) || b.mac == name)
+            .unwrap()
+    }
+}
+
+type Replies = HashMap<ReqId, Result<serde_json::Value, RpcError>>;
+
+/// A test world driven by hand in 10 ms ticks, collecting the replies to its requests.
+trait Drive {
+    /// Advance time by `ms`.
+    fn run(&mut self, ms: u64);
+    /// The replies received and not yet taken.
+    fn replies(&mut self) -> &mut Replies;
+
+    /// Run until request `req` is answered (at most `max_ms`) and take its reply.
+    fn run_until(&mut self, req: ReqId, max_ms: u64) -> Result<serde_json::Value, RpcError> {
+        let mut t = 0;
+        while !self.replies().contains_key(&req) && t < max_ms {
+            self.run(10);
+            t += 10;
+        }
+        self.replies()
+            .remove(&req)
+            .unwrap_or_else(|| panic!("no reply to {req} within {max_ms} ms"))
+    }
+}
+
+impl Drive for Harness {
+    /// Each blimp sends a heartbeat every 500 ms and telemetry every 100 ms.
     fn run(&mut self, ms: u64) {
         for _ in 0..ms / 10 {
             self.now += 10;
@@ -220,24 +243,8 @@ impl Harness {
         }
     }
 
-    fn run_until(&mut self, req: ReqId, max_ms: u64) -> Result<serde_json::Value, RpcError> {
-        let mut t = 0;
-        while !self.replies.contains_key(&req) && t < max_ms {
-            self.run(10);
-            t += 10;
-        }
-        self.replies
-            .remove(&req)
-            .unwrap_or_else(|| panic!("no reply to {req} within {max_ms} ms"))
-    }
-
-    fn view(&self, name: &str) -> api::BlimpView {
-        self.st
-            .snapshot(self.now)
-            .blimps
-            .into_iter()
-            .find(|b| b.name.as_deref() == Some(name) || b.mac == name)
-            .unwrap()
+    fn replies(&mut self) -> &mut Replies {
+        &mut self.replies
     }
 }
 
@@ -285,13 +292,11 @@ fn unknown_blimp_is_flagged_then_adopted_with_a_free_id() {
     let v = h.view("02:4d:42:00:00:08");
     assert!(!v.known);
     assert!(h.events.iter().any(|e| e.kind == "unknown_blimp"));
-    let req = h.request(
-        1,
-        Command::RosterAdd {
-            mac: stranger.mac,
-            name: None,
-        },
-    );
+    let adopt = Command::RosterAdd {
+        mac: stranger.mac,
+        name: None,
+    };
+    let req = h.request(1, adopt.clone());
     let r: api::RosterEntry =
         serde_json::from_value(h.replies.remove(&req).unwrap().unwrap()).unwrap();
     // It keeps the id it already uses when that id is free.
@@ -301,13 +306,7 @@ fn unknown_blimp_is_flagged_then_adopted_with_a_free_id() {
     assert!(h.view("blimp-77").known);
     assert_eq!(h.st.roster().members.len(), 3);
     // Adopting twice is refused.
-    let req = h.request(
-        1,
-        Command::RosterAdd {
-            mac: stranger.mac,
-            name: None,
-        },
-    );
+    let req = h.request(1, adopt);
     assert_eq!(
         h.replies.remove(&req).unwrap().unwrap_err().code,
         codes::INVALID_PARAMS
@@ -554,6 +553,19 @@ fn estop_bursts_then_confirms_each_blimp_and_backs_off_from_the_unreachable() {
     assert!(!h.st.snapshot(h.now).estop_latched);
 }
 
+/// A parameter request to the blimps `sel` names.
+fn params(sel: &str, plan: ParamPlan) -> Command {
+    Command::Params {
+        blimps: vec![sel.into()],
+        plan,
+    }
+}
+
+/// Set `values` on the blimps `sel` names, storing them when `commit`.
+fn set_params(sel: &str, values: Vec<(u16, Value)>, commit: bool) -> Command {
+    params(sel, ParamPlan::Set { values, commit })
+}
+
 fn push_values() -> Vec<(u16, Value)> {
     vec![
         (mochi_params::ids::KPZ.id(), Value::F32(1.25)),
@@ -567,16 +579,7 @@ fn push_sets_verifies_commits_and_confirms_on_every_blimp() {
     let mut h = Harness::new(5, 5);
     h.run(600);
     h.fakes[2].flying = true;
-    let req = h.request(
-        1,
-        Command::Params {
-            blimps: vec!["all".into()],
-            plan: ParamPlan::Set {
-                values: push_values(),
-                commit: true,
-            },
-        },
-    );
+    let req = h.request(1, set_params("all", push_values(), true));
     let rep: api::PushReport = serde_json::from_value(h.run_until(req, 10_000).unwrap()).unwrap();
     assert_eq!(rep.results.len(), 5);
     for (k, r) in rep.results.iter().enumerate() {
@@ -613,16 +616,7 @@ fn push_under_loss_duplication_and_reordering_never_commits_a_wrong_value() {
             loss: 0.3,
             dup: 0.15,
         });
-        let req = h.request(
-            1,
-            Command::Params {
-                blimps: vec!["all".into()],
-                plan: ParamPlan::Set {
-                    values: push_values(),
-                    commit: true,
-                },
-            },
-        );
+        let req = h.request(1, set_params("all", push_values(), true));
         let rep: api::PushReport =
             serde_json::from_value(h.run_until(req, 60_000).unwrap()).unwrap();
         assert_eq!(rep.results.len(), 6);
@@ -657,13 +651,7 @@ fn param_get_reads_both_banks_and_a_dead_blimp_is_named_failed() {
         .unwrap();
     h.fakes[1].dead = true;
     let ids = vec![mochi_params::ids::KPZ.id()];
-    let req = h.request(
-        1,
-        Command::Params {
-            blimps: vec!["b1,b2".into()],
-            plan: ParamPlan::Get { ids },
-        },
-    );
+    let req = h.request(1, params("b1,b2", ParamPlan::Get { ids }));
     let got: Vec<api::BlimpParams> =
         serde_json::from_value(h.run_until(req, 30_000).unwrap()).unwrap();
     assert_eq!(got[0].entries[0].active, Some(json!(2.0)));
@@ -686,7 +674,7 @@ struct Multi {
     fakes: Vec<(usize, FakeBlimp)>,
     /// Frames each link carried.
     carried: Vec<Vec<Outbound>>,
-    replies: HashMap<ReqId, Result<serde_json::Value, RpcError>>,
+    replies: Replies,
     next_req: ReqId,
 }
 
@@ -770,6 +758,26 @@ impl Multi {
         }
     }
 
+    fn request(&mut self, cmd: Command) -> ReqId {
+        let req = self.next_req;
+        self.next_req += 1;
+        self.input(Input::Request {
+            client: 1,
+            req,
+            cmd,
+        });
+        req
+    }
+
+    fn unicasts_to(&self, link: usize, mac: Mac) -> usize {
+        self.carried[link]
+            .iter()
+            .filter(|m| matches!(m, Outbound::Radio(tx) if tx.dest == Dest::Unicast(mac)))
+            .count()
+    }
+}
+
+impl Drive for Multi {
     fn run(&mut self, ms: u64) {
         for _ in 0..ms / 10 {
             self.now += 10;
@@ -788,31 +796,8 @@ impl Multi {
         }
     }
 
-    fn request(&mut self, cmd: Command) -> ReqId {
-        let req = self.next_req;
-        self.next_req += 1;
-        self.input(Input::Request {
-            client: 1,
-            req,
-            cmd,
-        });
-        req
-    }
-
-    fn run_until(&mut self, req: ReqId, max_ms: u64) -> Result<serde_json::Value, RpcError> {
-        let mut t = 0;
-        while !self.replies.contains_key(&req) && t < max_ms {
-            self.run(10);
-            t += 10;
-        }
-        self.replies.remove(&req).expect("a reply")
-    }
-
-    fn unicasts_to(&self, link: usize, mac: Mac) -> usize {
-        self.carried[link]
-            .iter()
-            .filter(|m| matches!(m, Outbound::Radio(tx) if tx.dest == Dest::Unicast(mac)))
-            .count()
+    fn replies(&mut self) -> &mut Replies {
+        &mut self.replies
     }
 }
 
@@ -928,6 +913,16 @@ fn a_blimp_whose_dongle_is_down_is_refused_with_the_link_named() {
 
 // ---- airtime ---------------------------------------------------------------------------
 
+/// Six blimps on a small channel: 95 frames/s, a budget of 57.
+fn small_channel() -> Harness {
+    let mut h = Harness::new(6, 6);
+    h.st.set_airtime(crate::airtime::AirtimeConfig {
+        capacity_fps: 95.0,
+        ..Default::default()
+    });
+    h
+}
+
 fn telemetry_rates_sent(h: &Harness, mac: Mac) -> Vec<u8> {
     h.sent
         .iter()
@@ -941,15 +936,11 @@ fn telemetry_rates_sent(h: &Harness, mac: Mac) -> Vec<u8> {
 
 #[test]
 fn a_channel_over_its_budget_lowers_telemetry_and_restores_it_when_load_falls() {
-    let mut h = Harness::new(6, 6);
-    // A small channel: 95 frames/s, budget 57. Six blimps at 10 frames/s (8 telemetry + 2
-    // heartbeat) demand 6 × (2 + 10 nominal) = 72: throttled to ⌊(57 − 12) / 6⌋ = 7 Hz at
-    // first; the rate commands and their acknowledgements cost air too, so it may settle
-    // lower. These fakes ignore the rate, so the plan never sees relief.
-    h.st.set_airtime(crate::airtime::AirtimeConfig {
-        capacity_fps: 95.0,
-        ..Default::default()
-    });
+    // Six blimps at 10 frames/s (8 telemetry + 2 heartbeat) on the small channel demand
+    // 6 × (2 + 10 nominal) = 72: throttled to ⌊(57 − 12) / 6⌋ = 7 Hz at first; the rate
+    // commands and their acknowledgements cost air too, so it may settle lower. These fakes
+    // ignore the rate, so the plan never sees relief.
+    let mut h = small_channel();
     h.run(1100);
     let a = h.st.snapshot(h.now).airtime;
     assert_eq!(a.len(), 1);
@@ -989,11 +980,7 @@ fn a_channel_over_its_budget_lowers_telemetry_and_restores_it_when_load_falls() 
 
 #[test]
 fn a_blimp_held_in_manual_keeps_its_full_telemetry_rate() {
-    let mut h = Harness::new(6, 6);
-    h.st.set_airtime(crate::airtime::AirtimeConfig {
-        capacity_fps: 95.0,
-        ..Default::default()
-    });
+    let mut h = small_channel();
     h.run(600);
     let req = h.request(1, Command::ManualTake { blimp: "b1".into() });
     h.run_until(req, 3000).unwrap();
@@ -1009,23 +996,11 @@ fn a_blimp_held_in_manual_keeps_its_full_telemetry_rate() {
 
 #[test]
 fn a_known_telem_hz_parameter_is_the_nominal_rate() {
-    let mut h = Harness::new(6, 6);
-    h.st.set_airtime(crate::airtime::AirtimeConfig {
-        capacity_fps: 95.0,
-        ..Default::default()
-    });
+    let mut h = small_channel();
     h.run(600);
     // The operator set telem_hz = 4 on every blimp: demand 6 × (2 + 4) = 36 < 60.
-    let req = h.request(
-        1,
-        Command::Params {
-            blimps: vec!["all".into()],
-            plan: ParamPlan::Set {
-                values: vec![(mochi_params::ids::TELEM_HZ.id(), Value::I32(4))],
-                commit: false,
-            },
-        },
-    );
+    let telem_hz = mochi_params::ids::TELEM_HZ.id();
+    let req = h.request(1, set_params("all", vec![(telem_hz, Value::I32(4))], false));
     h.run_until(req, 10_000).unwrap();
     // Once the push's own traffic has left the 4 s window, the demand is under 50 %.
     h.run(6000);
@@ -1071,15 +1046,8 @@ fn the_snapshot_shows_each_links_limits() {
 fn without_read_back_param_get_and_revert_are_refused_with_the_reason() {
     let mut h = Harness::with_caps(2, 2, legacy_caps());
     h.run(600);
-    let req = h.request(
-        1,
-        Command::Params {
-            blimps: vec!["b1".into()],
-            plan: ParamPlan::Get {
-                ids: vec![mochi_params::ids::KPZ.id()],
-            },
-        },
-    );
+    let ids = vec![mochi_params::ids::KPZ.id()];
+    let req = h.request(1, params("b1", ParamPlan::Get { ids }));
     let e = h.run_until(req, 100).unwrap_err();
     assert_eq!(e.code, codes::UNSUPPORTED);
     assert!(
@@ -1088,13 +1056,7 @@ fn without_read_back_param_get_and_revert_are_refused_with_the_reason() {
         e.message
     );
     assert!(e.message.contains("fake"), "names the link: {}", e.message);
-    let req = h.request(
-        1,
-        Command::Params {
-            blimps: vec!["all".into()],
-            plan: ParamPlan::RevertStored,
-        },
-    );
+    let req = h.request(1, params("all", ParamPlan::RevertStored));
     let e = h.run_until(req, 100).unwrap_err();
     assert!(e.message.contains("cannot revert"), "{}", e.message);
     assert!(
@@ -1109,16 +1071,7 @@ fn without_read_back_a_push_is_sent_once_and_reported_unverified() {
     let mut h = Harness::with_caps(2, 2, legacy_caps());
     h.run(600);
     let kpz = mochi_params::ids::KPZ.id();
-    let req = h.request(
-        1,
-        Command::Params {
-            blimps: vec!["b1".into()],
-            plan: ParamPlan::Set {
-                values: vec![(kpz, Value::F32(1.3))],
-                commit: true,
-            },
-        },
-    );
+    let req = h.request(1, set_params("b1", vec![(kpz, Value::F32(1.3))], true));
     let rep: api::PushReport = serde_json::from_value(h.run_until(req, 100).unwrap()).unwrap();
     let r = &rep.results[0];
     assert_eq!(

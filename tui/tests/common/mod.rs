@@ -25,18 +25,7 @@ pub fn app(n: usize) -> App {
         }),
         0,
     );
-    let mut s = fake::fake_snapshot(n, T);
-    // The fake's blimp 4 is held by someone else; nobody holds the rest.
-    for b in &mut s.blimps {
-        if b.lease.is_some() {
-            b.lease = Some(LeaseView {
-                holder: "console@lab-pc".into(),
-                input_age_ms: 80,
-                confirmed: true,
-            });
-        }
-    }
-    a.on_station(StationMsg::Snapshot(Box::new(s)), 0);
+    a.on_station(StationMsg::Snapshot(Box::new(fake_snapshot(n))), 0);
     for e in fake::fake_events(n, T) {
         a.on_station(StationMsg::Event(e), 0);
     }
@@ -76,14 +65,26 @@ pub fn type_text(a: &mut App, s: &str) {
     }
 }
 
+/// Edit the selected parameter: Enter opens the editor, its text is erased, `text` typed and
+/// Enter submits it.
+pub fn edit_param(a: &mut App, text: &str) {
+    key(a, KeyCode::Enter);
+    for _ in 0..5 {
+        key(a, KeyCode::Backspace);
+    }
+    type_text(a, text);
+    key(a, KeyCode::Enter);
+}
+
 /// The answer of the station to a request.
 pub fn reply(a: &mut App, req: Request, v: serde_json::Value) -> Vec<Request> {
     let now = a.now_ms;
     a.on_station(StationMsg::Reply { req, result: Ok(v) }, now)
 }
 
-/// A new snapshot modified by `f`.
-pub fn snapshot(a: &mut App, n: usize, f: impl FnOnce(&mut SwarmSnapshot)) -> Vec<Request> {
+/// The fake station's snapshot of `n` blimps at time `T`: its blimp 4 is held by someone
+/// else; nobody holds the rest.
+pub fn fake_snapshot(n: usize) -> SwarmSnapshot {
     let mut s = fake::fake_snapshot(n, T);
     for b in &mut s.blimps {
         if b.lease.is_some() {
@@ -94,9 +95,42 @@ pub fn snapshot(a: &mut App, n: usize, f: impl FnOnce(&mut SwarmSnapshot)) -> Ve
             });
         }
     }
+    s
+}
+
+/// A new snapshot modified by `f`.
+pub fn snapshot(a: &mut App, n: usize, f: impl FnOnce(&mut SwarmSnapshot)) -> Vec<Request> {
+    let mut s = fake_snapshot(n);
     f(&mut s);
     let now = a.now_ms;
     a.on_station(StationMsg::Snapshot(Box::new(s)), now)
+}
+
+/// `m` on the selected blimp 2: asserts the console asks the station for Manual on it.
+pub fn take_manual(a: &mut App) {
+    assert_eq!(
+        key(a, KeyCode::Char('m')),
+        vec![Request::TakeManual {
+            blimp: fake::fake_mac(1)
+        }]
+    );
+}
+
+/// The station grants the Manual request on blimp 2, confirmed after `elapsed_ms`; the
+/// requests the console sends then.
+pub fn grant_manual(a: &mut App, elapsed_ms: u64) -> Vec<Request> {
+    reply(
+        a,
+        Request::TakeManual {
+            blimp: fake::fake_mac(1),
+        },
+        serde_json::json!({
+            "blimp": "blimp-02",
+            "confirmed": true,
+            "attempts": 1,
+            "elapsed_ms": elapsed_ms
+        }),
+    )
 }
 
 /// Render at `w`×`h` and return the screen as text, the header's clock redacted.

@@ -33,7 +33,7 @@ impl Station {
         let (n, _) = self
             .peer
             .seal_new(
-                &self.key,
+                &self.key.keyed(),
                 &mut self.tx,
                 SWARM,
                 STATION_ID,

@@ -1,8 +1,8 @@
 //! Shared by the console's end-to-end tests: a private tmux server whose pane is polled with
-//! deadlines (never fixed sleeps), and the `mochi` binary under test.
+//! deadlines (never fixed sleeps), and reading the console's screen. The `mochi` binary
+//! under test and its processes are `station_common`'s.
 #![allow(dead_code)]
 
-use std::path::PathBuf;
 use std::process::{Command, Output};
 use std::time::{Duration, Instant};
 
@@ -127,13 +127,6 @@ pub fn have_tmux(test: &str) -> bool {
         println!("SKIP: tmux is not installed (CI installs it); {test} did not run");
     }
     ok
-}
-
-/// The `mochi` binary under test (`MOCHI_BIN` overrides).
-pub fn mochi() -> PathBuf {
-    std::env::var_os("MOCHI_BIN")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| PathBuf::from(env!("CARGO_BIN_EXE_mochi")))
 }
 
 /// The table row of blimp `name` (not the focus pane's title, which shows its MAC).

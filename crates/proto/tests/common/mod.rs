@@ -2,13 +2,28 @@
 #![allow(dead_code, clippy::unwrap_used)]
 
 use mochi_proto::detection::{Detection, DetectionKind};
-use mochi_proto::ibus::{CameraMode, NiclaReport, PerceptionFrame};
+use mochi_proto::ibus::{CameraMode, IBUS_CHANNELS, IbusFrame, NiclaReport, PerceptionFrame};
 use mochi_proto::ids::Mac;
 use mochi_proto::radio::*;
 use mochi_proto::serial::*;
 use mochi_proto::usb::*;
 use proptest::collection::vec;
 use proptest::prelude::*;
+use serde::de::DeserializeOwned;
+
+/// Any variant of a field-less message enum. The variants come from mochi-proto itself (every
+/// one-byte encoding its decoder accepts), so no test lists them by hand and a new variant is
+/// generated as soon as it exists; `tests/golden.rs` pins their wire bytes.
+pub fn unit_variant<T>() -> impl Strategy<Value = T>
+where
+    T: DeserializeOwned + Clone + core::fmt::Debug + 'static,
+{
+    let all: Vec<T> = (0..=u8::MAX)
+        .filter_map(|b| postcard::from_bytes(&[b]).ok())
+        .collect();
+    assert!(!all.is_empty(), "not a field-less enum");
+    proptest::sample::select(all)
+}
 
 pub fn f() -> impl Strategy<Value = f32> {
     prop_oneof![
@@ -33,12 +48,7 @@ pub fn payload() -> impl Strategy<Value = Payload> {
 }
 
 pub fn detection_kind() -> impl Strategy<Value = DetectionKind> {
-    prop_oneof![
-        Just(DetectionKind::None),
-        Just(DetectionKind::Balloon),
-        Just(DetectionKind::GoalYellow),
-        Just(DetectionKind::GoalOrange)
-    ]
+    unit_variant()
 }
 
 pub fn detection() -> impl Strategy<Value = Detection> {
@@ -55,7 +65,7 @@ pub fn detection() -> impl Strategy<Value = Detection> {
 }
 
 pub fn priority() -> impl Strategy<Value = Priority> {
-    (0usize..5).prop_map(|i| Priority::from_index(i).unwrap())
+    proptest::sample::select(Priority::ALL.to_vec())
 }
 
 pub fn dest() -> impl Strategy<Value = Dest> {
@@ -83,24 +93,11 @@ pub fn host_to_dongle() -> impl Strategy<Value = HostToDongle> {
 }
 
 pub fn status_code() -> impl Strategy<Value = SendStatusCode> {
-    prop_oneof![
-        Just(SendStatusCode::Acked),
-        Just(SendStatusCode::NoAck),
-        Just(SendStatusCode::QueueFull),
-        Just(SendStatusCode::NoPeerSlot),
-        Just(SendStatusCode::TooLong),
-        Just(SendStatusCode::RadioError)
-    ]
+    unit_variant()
 }
 
 pub fn log_level() -> impl Strategy<Value = LogLevel> {
-    prop_oneof![
-        Just(LogLevel::Error),
-        Just(LogLevel::Warn),
-        Just(LogLevel::Info),
-        Just(LogLevel::Debug),
-        Just(LogLevel::Trace)
-    ]
+    unit_variant()
 }
 
 pub fn hello() -> impl Strategy<Value = Hello> {
@@ -179,13 +176,7 @@ pub fn host_to_blimp_usb() -> impl Strategy<Value = HostToBlimpUsb> {
 }
 
 pub fn provision_code() -> impl Strategy<Value = ProvisionCode> {
-    prop_oneof![
-        Just(ProvisionCode::Ok),
-        Just(ProvisionCode::InvalidId),
-        Just(ProvisionCode::InvalidName),
-        Just(ProvisionCode::FlashError),
-        Just(ProvisionCode::NotSafe)
-    ]
+    unit_variant()
 }
 
 pub fn blimp_usb_to_host() -> impl Strategy<Value = BlimpUsbToHost> {
@@ -232,35 +223,11 @@ pub fn blimp_usb_to_host() -> impl Strategy<Value = BlimpUsbToHost> {
 }
 
 pub fn mode() -> impl Strategy<Value = Mode> {
-    prop_oneof![
-        Just(Mode::Stop),
-        Just(Mode::Manual),
-        Just(Mode::Auto),
-        Just(Mode::AutoBalloon),
-        Just(Mode::AutoGoal),
-        Just(Mode::Land)
-    ]
+    unit_variant()
 }
 
-pub const STATES: [FlightState; 14] = [
-    FlightState::Booting,
-    FlightState::Arming,
-    FlightState::CalibratingEsc,
-    FlightState::Disarmed,
-    FlightState::Manual,
-    FlightState::LeaseHold,
-    FlightState::RandomWalk,
-    FlightState::MoveToGoal,
-    FlightState::PassThroughGoal,
-    FlightState::Landing,
-    FlightState::Landed,
-    FlightState::EStopped,
-    FlightState::LowBattery,
-    FlightState::Service,
-];
-
 pub fn flight_state() -> impl Strategy<Value = FlightState> {
-    (0usize..STATES.len()).prop_map(|i| STATES[i])
+    unit_variant()
 }
 
 pub fn heartbeat() -> impl Strategy<Value = Heartbeat> {
@@ -364,20 +331,11 @@ pub fn value() -> impl Strategy<Value = Value> {
 }
 
 pub fn bank() -> impl Strategy<Value = Bank> {
-    prop_oneof![Just(Bank::Default), Just(Bank::Active), Just(Bank::Stored)]
+    unit_variant()
 }
 
 pub fn param_result() -> impl Strategy<Value = ParamResult> {
-    prop_oneof![
-        Just(ParamResult::Ok),
-        Just(ParamResult::UnknownId),
-        Just(ParamResult::WrongType),
-        Just(ParamResult::OutOfRange),
-        Just(ParamResult::NotSafe),
-        Just(ParamResult::ReadOnly),
-        Just(ParamResult::FlashError),
-        Just(ParamResult::Busy)
-    ]
+    unit_variant()
 }
 
 pub fn service_request() -> impl Strategy<Value = ServiceRequest> {
@@ -389,21 +347,11 @@ pub fn service_request() -> impl Strategy<Value = ServiceRequest> {
 }
 
 pub fn service_status() -> impl Strategy<Value = ServiceStatus> {
-    prop_oneof![
-        Just(ServiceStatus::Started),
-        Just(ServiceStatus::Done),
-        Just(ServiceStatus::NotSafe),
-        Just(ServiceStatus::Invalid),
-        Just(ServiceStatus::Failed)
-    ]
+    unit_variant()
 }
 
 pub fn value_type() -> impl Strategy<Value = ValueType> {
-    prop_oneof![
-        Just(ValueType::Bool),
-        Just(ValueType::I32),
-        Just(ValueType::F32)
-    ]
+    unit_variant()
 }
 
 pub fn param_entry() -> impl Strategy<Value = ParamEntry> {
@@ -445,8 +393,8 @@ pub fn body() -> impl Strategy<Value = Body> {
         ),
         mode().prop_map(Body::SetMode),
         Just(Body::Stop),
-        prop_oneof![Just(EStopAction::Latch), Just(EStopAction::Release)].prop_map(Body::EStop),
-        prop_oneof![Just(LandScope::One), Just(LandScope::All)].prop_map(Body::Land),
+        unit_variant().prop_map(Body::EStop),
+        unit_variant().prop_map(Body::Land),
         service_request().prop_map(Body::Service),
         (service_request(), service_status())
             .prop_map(|(request, status)| Body::ServiceResult(ServiceResult { request, status })),
@@ -491,11 +439,7 @@ pub fn header() -> impl Strategy<Value = Header> {
 }
 
 pub fn camera_mode() -> impl Strategy<Value = CameraMode> {
-    prop_oneof![
-        Just(CameraMode::Balloon),
-        Just(CameraMode::GoalYellow),
-        Just(CameraMode::GoalOrange)
-    ]
+    unit_variant()
 }
 
 pub fn perception_frame() -> impl Strategy<Value = PerceptionFrame> {
@@ -509,17 +453,8 @@ pub fn perception_frame() -> impl Strategy<Value = PerceptionFrame> {
     )
 }
 
+/// A report read from a frame of random channels (the channel meanings are the crate's).
 pub fn nicla_report() -> impl Strategy<Value = NiclaReport> {
-    any::<[u16; 10]>().prop_map(|c| NiclaReport {
-        flag: c[0],
-        x_roi: c[1],
-        y_roi: c[2],
-        w_roi: c[3],
-        h_roi: c[4],
-        x_value: c[5],
-        y_value: c[6],
-        w_value: c[7],
-        h_value: c[8],
-        dis: c[9],
-    })
+    any::<[u16; IBUS_CHANNELS]>()
+        .prop_map(|channels| NiclaReport::from_frame(&IbusFrame { channels }))
 }
