@@ -215,7 +215,8 @@ pub fn clutter(
     img
 }
 
-fn srgb_to_lin(c: u8) -> f32 {
+/// 8-bit sRGB → linear light (0..=1), the sRGB transfer curve (also the twin's renderer's).
+pub fn srgb_to_lin(c: u8) -> f32 {
     let c = f32::from(c) / 255.0;
     if c <= 0.04045 {
         c / 12.92
@@ -224,7 +225,8 @@ fn srgb_to_lin(c: u8) -> f32 {
     }
 }
 
-fn lin_to_srgb(v: f32) -> u8 {
+/// Linear light (clamped to 0..=1) → 8-bit sRGB, rounded.
+pub fn lin_to_srgb(v: f32) -> u8 {
     let v = v.clamp(0.0, 1.0);
     let c = if v <= 0.003_130_8 {
         12.92 * v

@@ -181,25 +181,10 @@ fn lin_to_srgb_table() -> &'static [u8; 4097] {
     T.get_or_init(|| {
         let mut t = [0u8; 4097];
         for (k, o) in t.iter_mut().enumerate() {
-            let v = k as f32 / 4096.0;
-            let c = if v <= 0.003_130_8 {
-                12.92 * v
-            } else {
-                1.055 * v.powf(1.0 / 2.4) - 0.055
-            };
-            *o = (c * 255.0).round().clamp(0.0, 255.0) as u8;
+            *o = synth::lin_to_srgb(k as f32 / 4096.0);
         }
         t
     })
-}
-
-fn srgb_to_lin(c: u8) -> f32 {
-    let c = f32::from(c) / 255.0;
-    if c <= 0.04045 {
-        c / 12.92
-    } else {
-        ((c + 0.055) / 1.055).powf(2.4)
-    }
 }
 
 #[inline]
@@ -288,7 +273,7 @@ impl Canvas<'_> {
         }
         let light = normalize([-0.5, -0.6, 0.8]);
         let half = normalize([light[0], light[1], light[2] + 1.0]);
-        let base_lin = base.map(srgb_to_lin);
+        let base_lin = base.map(synth::srgb_to_lin);
         let to_srgb = lin_to_srgb_table();
         let mut spots = [(0.0f32, 0.0f32, 1.0f32, 1.0f32, 1.0f32, 0.0f32); 4];
         for s in &mut spots {

@@ -150,17 +150,6 @@ pub struct SensorSuite {
     last: SensorReadings,
 }
 
-/// Wraps an angle to (−π, π].
-pub fn wrap_pi(a: f64) -> f64 {
-    let mut x = a % core::f64::consts::TAU;
-    if x > core::f64::consts::PI {
-        x -= core::f64::consts::TAU;
-    } else if x <= -core::f64::consts::PI {
-        x += core::f64::consts::TAU;
-    }
-    x
-}
-
 /// Open-circuit voltage of a 1-cell LiPo at state of charge `soc`.
 pub fn lipo_ocv(soc: f64) -> f64 {
     const CURVE: [(f64, f64); 7] = [
@@ -360,7 +349,10 @@ mod tests {
             if r.imu_fresh {
                 let e = r.euler();
                 for (i, truth) in [roll, pitch, yaw].into_iter().enumerate() {
-                    errs[i].push(wrap_pi(e[i] - truth));
+                    errs[i].push(
+                        (e[i] - truth + core::f64::consts::PI).rem_euclid(core::f64::consts::TAU)
+                            - core::f64::consts::PI,
+                    );
                 }
             }
         }
