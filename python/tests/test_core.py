@@ -138,3 +138,15 @@ def test_both_clients_share_every_method_and_the_table_names_each():
 def test_connecting_to_a_missing_socket_says_where_it_looked(tmp_path):
     with pytest.raises(errors.ConnectError, match="station.sock"):
         mochi_swarm.Station(tmp_path / "station.sock")
+
+
+def test_confirmations_are_a_list_per_blimp_also_from_a_station_that_answers_one_object():
+    from typing import List
+
+    from mochi_swarm.types import CommandResult
+
+    one = {"blimp": "mochi-01", "confirmed": True, "attempts": 1, "elapsed_ms": 9}
+    assert decode(List[CommandResult], [one, dict(one, blimp="mochi-02")])[1].blimp == "mochi-02"
+    assert decode(List[CommandResult], one) == [CommandResult(blimp="mochi-01", confirmed=True, attempts=1, elapsed_ms=9)]
+    with pytest.raises(errors.DecodeError):
+        decode(List[str], {"a": 1})

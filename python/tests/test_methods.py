@@ -109,14 +109,14 @@ def test_series_and_events(station):
 
 
 def test_modes_stop_and_land(station):
-    r = station.set_mode("mochi-02", Mode.STOP)
+    (r,) = station.set_mode("mochi-02", Mode.STOP)
     assert isinstance(r, CommandResult) and r.confirmed and r.blimp == "mochi-02"
     wait_until("mochi-02 in stop", 10, lambda: station.snapshot().blimp("mochi-02").mode is Mode.STOP)
-    assert station.set_mode("mochi-02", "auto").confirmed
-    assert station.stop("mochi-03").confirmed
+    assert station.set_mode("mochi-02", "auto")[0].confirmed
+    assert station.stop("mochi-03")[0].confirmed
     landed = station.land("mochi-03")
     assert [x.blimp for x in landed] == ["mochi-03"] and landed[0].confirmed
-    assert station.set_mode("mochi-03", "auto").confirmed
+    assert station.set_mode("mochi-03", "auto")[0].confirmed
     with pytest.raises(UnknownBlimp):
         station.set_mode("mochi-99", "auto")
     with pytest.raises(mochi_swarm.InvalidParams):
@@ -127,7 +127,7 @@ def test_service_needs_confirm(station):
     with pytest.raises(NeedsConfirm):
         station.service("mochi-04", "esc_calibrate", confirm=False)
     station.stop("mochi-04")
-    r = station.service("mochi-04", "actuator_test", confirm=True, index=0, level=0.1, ms=200)
+    (r,) = station.service("mochi-04", "actuator_test", confirm=True, index=0, level=0.1, ms=200)
     assert isinstance(r, CommandResult) and r.blimp == "mochi-04"
     wait_until(
         "mochi-04 out of service",
@@ -135,7 +135,7 @@ def test_service_needs_confirm(station):
         lambda: station.snapshot().blimp("mochi-04").state is not FlightState.SERVICE,
         every=0.25,
     )
-    assert station.set_mode("mochi-04", "auto").confirmed
+    assert station.set_mode("mochi-04", "auto")[0].confirmed
 
 
 def test_manual_take_input_release_and_the_lease_holder(station, sim):

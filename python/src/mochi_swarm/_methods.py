@@ -53,10 +53,12 @@ METHODS: Dict[str, MethodSpec] = {
     "swarm.unsubscribe": MethodSpec("unsubscribe", ("subscription",), bool),
     "swarm.series": MethodSpec("series", ("blimp", "since_ms"), List[SeriesPoint]),
     "swarm.events": MethodSpec("events", ("since_ms",), List[Event]),
-    "blimp.set_mode": MethodSpec("set_mode", ("blimp", "mode"), CommandResult),
-    "blimp.stop": MethodSpec("stop", ("blimp",), CommandResult),
+    "blimp.set_mode": MethodSpec("set_mode", ("blimp", "mode"), List[CommandResult]),
+    "blimp.stop": MethodSpec("stop", ("blimp",), List[CommandResult]),
     "blimp.land": MethodSpec("land", ("blimp",), List[CommandResult]),
-    "blimp.service": MethodSpec("service", ("blimp", "service", "confirm", "index", "level", "ms"), CommandResult),
+    "blimp.service": MethodSpec(
+        "service", ("blimp", "service", "confirm", "index", "level", "ms"), List[CommandResult]
+    ),
     "manual.take": MethodSpec("manual_take", ("blimp",), CommandResult),
     "manual.input": MethodSpec("manual_input", ("blimp", "height", "yaw", "forward", "aux"), bool),
     "manual.release": MethodSpec("manual_release", ("blimp", "mode"), CommandResult),
@@ -129,13 +131,14 @@ class Methods:
 
     # ---- commands
 
-    def set_mode(self, blimp: str, mode: Union[Mode, str]) -> CommandResult:
-        """``blimp.set_mode``: ``stop``, ``auto``, ``auto_balloon``, ``auto_goal`` or ``land``."""
-        return self._call("blimp.set_mode", {"blimp": blimp, "mode": str(mode)}, CommandResult)
+    def set_mode(self, blimp: str, mode: Union[Mode, str]) -> List[CommandResult]:
+        """``blimp.set_mode``: ``stop``, ``auto``, ``auto_balloon``, ``auto_goal`` or ``land``;
+        one blimp or ``"all"``, one confirmation per blimp."""
+        return self._call("blimp.set_mode", {"blimp": blimp, "mode": str(mode)}, List[CommandResult])
 
-    def stop(self, blimp: str) -> CommandResult:
-        """``blimp.stop``."""
-        return self._call("blimp.stop", {"blimp": blimp}, CommandResult)
+    def stop(self, blimp: str) -> List[CommandResult]:
+        """``blimp.stop``: one blimp or ``"all"``, one confirmation per blimp."""
+        return self._call("blimp.stop", {"blimp": blimp}, List[CommandResult])
 
     def land(self, blimp: str = "all") -> List[CommandResult]:
         """``blimp.land``: one blimp, or ``"all"``."""
@@ -150,13 +153,13 @@ class Methods:
         index: Optional[int] = None,
         level: Optional[float] = None,
         ms: Optional[int] = None,
-    ) -> CommandResult:
+    ) -> List[CommandResult]:
         """``blimp.service``: ``esc_calibrate``, or ``actuator_test`` with ``index`` 0–3,
         ``level`` 0–1 and ``ms``. These spin motors: ``confirm=True`` is required."""
         p = _drop_none(
             {"blimp": blimp, "service": str(service), "confirm": confirm, "index": index, "level": level, "ms": ms}
         )
-        return self._call("blimp.service", p, CommandResult)
+        return self._call("blimp.service", p, List[CommandResult])
 
     def manual_take(self, blimp: str) -> CommandResult:
         """``manual.take``: hold the blimp in Manual (see :meth:`manual` for a block of code)."""

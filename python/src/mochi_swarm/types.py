@@ -66,12 +66,13 @@ class FlightState(WireEnum):
 
 
 class EstopState(WireEnum):
-    """A blimp's e-stop confirmation state."""
+    """A blimp's e-stop state (``SENT``: sent on a link that cannot confirm)."""
 
     NONE = "none"
     PENDING = "pending"
     CONFIRMED = "confirmed"
     UNREACHABLE = "unreachable"
+    SENT = "sent"
     UNKNOWN = "unknown"
 
 
@@ -88,7 +89,6 @@ class LinkState(WireEnum):
 class EventLevel(WireEnum):
     """An event's level."""
 
-    DEBUG = "debug"
     INFO = "info"
     WARN = "warn"
     ERROR = "error"
@@ -109,7 +109,6 @@ class ParamKind(WireEnum):
 
     BOOL = "bool"
     I32 = "i32"
-    U32 = "u32"
     F32 = "f32"
     UNKNOWN = "unknown"
 
@@ -588,6 +587,9 @@ def decode(tp: Any, value: Any, where: str = "$") -> Any:
             return None
         return decode(args[0], value, where)
     if origin in (list, List):
+        if isinstance(value, dict) and typing.get_args(tp) == (CommandResult,):
+            # A station that confirms one blimp with one object: a list of one.
+            return [decode(CommandResult, value, where)]
         if not isinstance(value, list):
             raise DecodeError(f"{where}: expected a list, got {type(value).__name__}")
         (item,) = typing.get_args(tp) or (Any,)
