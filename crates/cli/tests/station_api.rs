@@ -1,4 +1,5 @@
-//! `docs/api.md`'s Python example, run as written against `mochi station --sim 4`.
+//! `docs/api.md`'s Python example (`python/examples/push_and_watch.py`, standard library and
+//! the package in `python/src` only), run as a user runs it against `mochi station --sim 4`.
 
 mod station_common;
 
@@ -6,20 +7,6 @@ use std::process::Command;
 use std::time::Duration;
 
 use station_common::{Proc, mochi_cmd, repo, station, wait_booted, wait_socket};
-
-fn python_example() -> String {
-    let doc = std::fs::read_to_string(repo().join("docs/api.md")).expect("docs/api.md");
-    let start = doc
-        .find("<!-- example:begin -->")
-        .expect("example start marker");
-    let end = doc
-        .find("<!-- example:end -->")
-        .expect("example end marker");
-    let block = &doc[start..end];
-    let code_start = block.find("```python\n").expect("python block") + "```python\n".len();
-    let code_end = block[code_start..].find("```").expect("end of block") + code_start;
-    block[code_start..code_end].to_string()
-}
 
 #[test]
 fn the_python_example_of_the_api_doc_pushes_and_prints_telemetry() {
@@ -41,11 +28,10 @@ fn the_python_example_of_the_api_doc_pushes_and_prints_telemetry() {
             .arg(&socket);
         c
     });
-    let script = dir.path().join("example.py");
-    std::fs::write(&script, python_example()).expect("write example");
     let out = Command::new("python3")
-        .arg(&script)
+        .arg(repo().join("python/examples/push_and_watch.py"))
         .arg(&socket)
+        .env("PYTHONPATH", repo().join("python/src"))
         .output()
         .expect("run python3");
     let stdout = String::from_utf8_lossy(&out.stdout);
