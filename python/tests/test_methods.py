@@ -29,7 +29,7 @@ from mochi_swarm import (
 )
 from mochi_swarm._methods import METHODS
 
-from conftest import REPO, Sim, start_station, wait_until
+from conftest import Sim, start_station, wait_until
 
 CALLED: Set[str] = set()
 BLIMPS = ["mochi-01", "mochi-02", "mochi-03", "mochi-04"]

@@ -71,6 +71,25 @@ class SubscriptionBuffer:
         return self.items.popleft() if self.items else None
 
 
+class SubscriptionView:
+    """What both clients' subscriptions show of their buffer: id and drop counts."""
+
+    def __init__(self, station: Any, buf: SubscriptionBuffer) -> None:
+        self._station = station
+        self._buf = buf
+        self.id = buf.id
+
+    @property
+    def local_dropped(self) -> int:
+        """Notifications dropped here because they were not read in time."""
+        return self._buf.local_dropped
+
+    @property
+    def station_drops(self) -> Optional[Drops]:
+        """The station's drop counters of the latest snapshot (``.api``: towards slow clients)."""
+        return self._buf.station_drops
+
+
 class Session:
     """Requests out, responses and notifications in; no I/O."""
 

@@ -11,10 +11,10 @@ import os
 from typing import Any, Dict, Optional, Union
 
 from ._methods import Methods
-from ._session import Item, Session, SubscriptionBuffer, socket_path
+from ._session import Item, Session, SubscriptionView, socket_path
 from .client import Manual
 from .errors import ConnectError, ConnectionClosed, MochiError, NotHolder
-from .types import Drops, Mode, decode
+from .types import Mode, decode
 
 PathLike = Union[str, "os.PathLike[str]", None]
 
@@ -113,23 +113,8 @@ class AsyncStation(Methods):
         return AsyncManual(self, blimp, release_to)
 
 
-class AsyncSubscription:
+class AsyncSubscription(SubscriptionView):
     """``async for snap in sub``: snapshots (and events), with the drop counts."""
-
-    def __init__(self, station: AsyncStation, buf: SubscriptionBuffer) -> None:
-        self._station = station
-        self._buf = buf
-        self.id = buf.id
-
-    @property
-    def local_dropped(self) -> int:
-        """Notifications dropped here because they were not read in time."""
-        return self._buf.local_dropped
-
-    @property
-    def station_drops(self) -> Optional[Drops]:
-        """The station's drop counters of the latest snapshot."""
-        return self._buf.station_drops
 
     def __aiter__(self) -> "AsyncSubscription":
         return self

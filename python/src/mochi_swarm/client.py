@@ -14,9 +14,9 @@ import threading
 from typing import Any, Callable, Dict, Iterator, Optional, Union
 
 from ._methods import Methods
-from ._session import Item, Session, SubscriptionBuffer, socket_path
+from ._session import Item, Session, SubscriptionView, socket_path
 from .errors import ConnectError, ConnectionClosed, NotHolder
-from .types import CommandResult, Drops, Mode, PushProgress, decode
+from .types import CommandResult, Mode, PushProgress, decode
 
 PathLike = Union[str, "os.PathLike[str]", None]
 
@@ -121,24 +121,9 @@ class Station(Methods):
         return Manual(self, blimp, release_to)
 
 
-class Subscription:
+class Subscription(SubscriptionView):
     """The notifications of one subscription: iterate for :class:`~mochi_swarm.types.SwarmSnapshot`
     (and :class:`~mochi_swarm.types.Event` when subscribed with ``events=True``)."""
-
-    def __init__(self, station: Station, buf: SubscriptionBuffer) -> None:
-        self._station = station
-        self._buf = buf
-        self.id = buf.id
-
-    @property
-    def local_dropped(self) -> int:
-        """Notifications dropped here because they were not read in time."""
-        return self._buf.local_dropped
-
-    @property
-    def station_drops(self) -> Optional[Drops]:
-        """The station's drop counters of the latest snapshot (``.api``: towards slow clients)."""
-        return self._buf.station_drops
 
     def next(self) -> Item:
         """The next snapshot or event (waits for it)."""
