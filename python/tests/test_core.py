@@ -101,8 +101,8 @@ def test_a_subscription_buffer_drops_the_oldest_and_counts_it_and_keeps_station_
 
 def test_unknown_enum_values_fall_back_to_unknown_and_keep_the_wire_text():
     b = decode(BlimpView, {"mac": "m", "mode": "hover", "state": "random_walk", "estop": "none", "new_field": 1})
-    assert b.mode is Mode.UNKNOWN and b.extra["mode"] == "hover"
-    assert b.state == "random_walk" and b.extra["new_field"] == 1
+    assert b.mode is Mode.UNKNOWN and b.unknown_fields["mode"] == "hover"
+    assert b.state == "random_walk" and b.unknown_fields["new_field"] == 1
 
 
 def test_a_result_of_the_wrong_shape_names_the_field():

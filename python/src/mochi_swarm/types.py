@@ -2,8 +2,8 @@
 
 Every dataclass is built from the station's JSON by :func:`decode`, which follows the type
 hints: nested dataclasses, lists, optionals and enums. Fields the station adds that this
-package does not name yet land in ``extra`` (never lost, never an error); enums fall back to
-``UNKNOWN`` for a wire value they do not list (the raw text stays in ``extra`` of the
+package does not name yet land in ``unknown_fields`` (never lost, never an error); enums fall
+back to ``UNKNOWN`` for a wire value they do not list (the raw text stays in ``unknown_fields`` of the
 enclosing object under the field's name). Enums are ``str`` subclasses, so
 ``blimp.mode == "auto"`` holds as well as ``blimp.mode is Mode.AUTO``.
 """
@@ -148,12 +148,13 @@ class StationInfo:
     """``station.info``."""
 
     version: str = ""
+    api_version: int = 0
     proto_major: int = 0
     epoch: int = 0
     socket: str = ""
     roster: int = 0
     client: str = ""
-    extra: Dict[str, Any] = _extra()
+    unknown_fields: Dict[str, Any] = _extra()
 
 
 @dataclass
@@ -161,7 +162,7 @@ class Hello:
     """``client.hello``: how other clients see this one."""
 
     client: str = ""
-    extra: Dict[str, Any] = _extra()
+    unknown_fields: Dict[str, Any] = _extra()
 
 
 @dataclass
@@ -169,7 +170,7 @@ class Subscribed:
     """``swarm.subscribe``."""
 
     subscription: int = 0
-    extra: Dict[str, Any] = _extra()
+    unknown_fields: Dict[str, Any] = _extra()
 
 
 @dataclass
@@ -185,7 +186,7 @@ class Capabilities:
     authenticated: bool = False
     max_telemetry_hz: Optional[float] = None
     telemetry_slots: Optional[int] = None
-    extra: Dict[str, Any] = _extra()
+    unknown_fields: Dict[str, Any] = _extra()
 
 
 @dataclass
@@ -200,7 +201,7 @@ class LinkStatus:
     firmware: Optional[str] = None
     connects: int = 0
     capabilities: Capabilities = field(default_factory=Capabilities)
-    extra: Dict[str, Any] = _extra()
+    unknown_fields: Dict[str, Any] = _extra()
 
 
 @dataclass
@@ -213,7 +214,7 @@ class Drops:
     auth_failed: int = 0
     bad_frames: int = 0
     dongle_queue: int = 0
-    extra: Dict[str, Any] = _extra()
+    unknown_fields: Dict[str, Any] = _extra()
 
 
 @dataclass
@@ -230,7 +231,9 @@ class TelemetryView:
     yaw_sp: float = 0.0
     forward: float = 0.0
     actuators: List[float] = field(default_factory=list)
-    extra: Dict[str, Any] = _extra()
+    #: Any further fields the blimp sends, by name.
+    extra: Dict[str, Any] = field(default_factory=dict)
+    unknown_fields: Dict[str, Any] = _extra()
 
 
 @dataclass
@@ -243,7 +246,7 @@ class CameraView:
     cells: List[List[int]] = field(default_factory=list)
     centre: Optional[List[float]] = None
     detection: Optional[str] = None
-    extra: Dict[str, Any] = _extra()
+    unknown_fields: Dict[str, Any] = _extra()
 
 
 @dataclass
@@ -258,7 +261,7 @@ class LinkHealth:
     tx_frames: int = 0
     age_ms: Optional[int] = None
     duplicates: int = 0
-    extra: Dict[str, Any] = _extra()
+    unknown_fields: Dict[str, Any] = _extra()
 
 
 @dataclass
@@ -272,7 +275,7 @@ class ParamState:
     schema_drift: bool = False
     uncommitted: bool = False
     drift: bool = False
-    extra: Dict[str, Any] = _extra()
+    unknown_fields: Dict[str, Any] = _extra()
 
 
 @dataclass
@@ -282,7 +285,7 @@ class LeaseView:
     holder: str = ""
     input_age_ms: int = 0
     confirmed: bool = False
-    extra: Dict[str, Any] = _extra()
+    unknown_fields: Dict[str, Any] = _extra()
 
 
 @dataclass
@@ -307,7 +310,7 @@ class BlimpView:
     params: ParamState = field(default_factory=ParamState)
     lease: Optional[LeaseView] = None
     estop: EstopState = EstopState.NONE
-    extra: Dict[str, Any] = _extra()
+    unknown_fields: Dict[str, Any] = _extra()
 
     @property
     def label(self) -> str:
@@ -327,7 +330,7 @@ class ChannelAirtime:
     share: float = 0.0
     telemetry_hz: float = 0.0
     throttled: bool = False
-    extra: Dict[str, Any] = _extra()
+    unknown_fields: Dict[str, Any] = _extra()
 
 
 @dataclass
@@ -342,7 +345,7 @@ class ReplayStatus:
     paused: bool = False
     indexed: bool = False
     ended: bool = False
-    extra: Dict[str, Any] = _extra()
+    unknown_fields: Dict[str, Any] = _extra()
 
 
 @dataclass
@@ -355,7 +358,7 @@ class RecordingStatus:
     state: RecordingState = RecordingState.UNKNOWN
     error: Optional[str] = None
     dropped: int = 0
-    extra: Dict[str, Any] = _extra()
+    unknown_fields: Dict[str, Any] = _extra()
 
 
 @dataclass
@@ -371,7 +374,7 @@ class SwarmSnapshot:
     airtime: List[ChannelAirtime] = field(default_factory=list)
     replay: Optional[ReplayStatus] = None
     recording: Optional[RecordingStatus] = None
-    extra: Dict[str, Any] = _extra()
+    unknown_fields: Dict[str, Any] = _extra()
 
     def blimp(self, name: str) -> Optional[BlimpView]:
         """The blimp named ``name`` (roster name, radio id or MAC), if the snapshot has it."""
@@ -390,7 +393,7 @@ class Event:
     blimp: Optional[str] = None
     kind: str = ""
     message: str = ""
-    extra: Dict[str, Any] = _extra()
+    unknown_fields: Dict[str, Any] = _extra()
 
 
 @dataclass
@@ -405,7 +408,7 @@ class SeriesPoint:
     forward: float = 0.0
     battery_v: float = 0.0
     actuators: List[float] = field(default_factory=list)
-    extra: Dict[str, Any] = _extra()
+    unknown_fields: Dict[str, Any] = _extra()
 
 
 @dataclass
@@ -417,7 +420,7 @@ class CommandResult:
     attempts: int = 0
     elapsed_ms: int = 0
     detail: Optional[str] = None
-    extra: Dict[str, Any] = _extra()
+    unknown_fields: Dict[str, Any] = _extra()
 
 
 @dataclass
@@ -428,7 +431,7 @@ class EstopReport:
     unreachable: List[str] = field(default_factory=list)
     unconfirmed: List[str] = field(default_factory=list)
     burst: int = 0
-    extra: Dict[str, Any] = _extra()
+    unknown_fields: Dict[str, Any] = _extra()
 
 
 @dataclass
@@ -443,7 +446,7 @@ class ParamInfo:
     max: Any = None
     unit: str = ""
     doc: str = ""
-    extra: Dict[str, Any] = _extra()
+    unknown_fields: Dict[str, Any] = _extra()
 
 
 @dataclass
@@ -454,7 +457,7 @@ class ParamEntry:
     active: Any = None
     stored: Any = None
     default: Any = None
-    extra: Dict[str, Any] = _extra()
+    unknown_fields: Dict[str, Any] = _extra()
 
 
 @dataclass
@@ -464,7 +467,7 @@ class BlimpParams:
     blimp: str = ""
     entries: List[ParamEntry] = field(default_factory=list)
     error: Optional[str] = None
-    extra: Dict[str, Any] = _extra()
+    unknown_fields: Dict[str, Any] = _extra()
 
     def values(self) -> Dict[str, Any]:
         """Active values by name."""
@@ -480,7 +483,7 @@ class ParamDiff:
     expected: Any = None
     active: Any = None
     stored: Any = None
-    extra: Dict[str, Any] = _extra()
+    unknown_fields: Dict[str, Any] = _extra()
 
 
 @dataclass
@@ -495,7 +498,7 @@ class BlimpResult:
     attempts: int = 0
     stored_hash: Optional[str] = None
     elapsed_ms: int = 0
-    extra: Dict[str, Any] = _extra()
+    unknown_fields: Dict[str, Any] = _extra()
 
     @property
     def ok(self) -> bool:
@@ -508,7 +511,7 @@ class PushReport:
     """The report of ``param.push``, ``param.set`` and ``param.revert``: one entry per blimp."""
 
     results: List[BlimpResult] = field(default_factory=list)
-    extra: Dict[str, Any] = _extra()
+    unknown_fields: Dict[str, Any] = _extra()
 
     @property
     def all_ok(self) -> bool:
@@ -533,7 +536,7 @@ class PushProgress:
     stage: str = ""
     done: int = 0
     total: int = 0
-    extra: Dict[str, Any] = _extra()
+    unknown_fields: Dict[str, Any] = _extra()
 
 
 @dataclass
@@ -544,7 +547,7 @@ class RosterEntry:
     id: int = 0
     mac: str = ""
     channel: int = 0
-    extra: Dict[str, Any] = _extra()
+    unknown_fields: Dict[str, Any] = _extra()
 
 
 @dataclass
@@ -553,7 +556,7 @@ class SnapshotNote:
 
     subscription: int = 0
     snapshot: SwarmSnapshot = field(default_factory=SwarmSnapshot)
-    extra: Dict[str, Any] = _extra()
+    unknown_fields: Dict[str, Any] = _extra()
 
 
 @dataclass
@@ -562,7 +565,7 @@ class EventNote:
 
     subscription: int = 0
     event: Event = field(default_factory=Event)
-    extra: Dict[str, Any] = _extra()
+    unknown_fields: Dict[str, Any] = _extra()
 
 
 _HINTS: Dict[type, Dict[str, Any]] = {}
@@ -631,7 +634,7 @@ def _decode_dataclass(cls: Type[T], value: Any, where: str) -> T:
     extra: Dict[str, Any] = {}
     names = {f.name for f in dataclasses.fields(cls)}
     for k, v in value.items():
-        if k in names and k != "extra":
+        if k in names and k != "unknown_fields":
             tp = hints[k]
             kwargs[k] = decode(tp, v, f"{where}.{k}")
             if isinstance(kwargs[k], WireEnum) and kwargs[k].name == "UNKNOWN":
@@ -639,11 +642,11 @@ def _decode_dataclass(cls: Type[T], value: Any, where: str) -> T:
         else:
             extra[k] = v
     obj = cls(**kwargs)
-    if "extra" in names:
-        obj.extra = extra  # type: ignore[attr-defined]
+    if "unknown_fields" in names:
+        obj.unknown_fields = extra  # type: ignore[attr-defined]
     return obj
 
 
 def wire_fields(cls: type) -> Tuple[str, ...]:
-    """The JSON field names of a result dataclass (``extra`` excluded)."""
-    return tuple(f.name for f in dataclasses.fields(cls) if f.name != "extra")
+    """The JSON field names of a result dataclass (``unknown_fields`` excluded)."""
+    return tuple(f.name for f in dataclasses.fields(cls) if f.name != "unknown_fields")
