@@ -344,6 +344,8 @@ pub struct App {
     pub steps: Steps,
     /// Replay controls.
     pub replay: ReplayControl,
+    /// The gamepad's notice and tuning.
+    pub gamepad: crate::gamepad::PadView,
     /// Set when the console should exit.
     pub quit: bool,
     /// Folder offered for profile files.
@@ -386,6 +388,7 @@ impl App {
             status: None,
             steps: Steps::default(),
             replay: ReplayControl::default(),
+            gamepad: crate::gamepad::PadView::default(),
             quit: false,
             profile_dir: "config/params/".into(),
             now_ms: 0,

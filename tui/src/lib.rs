@@ -6,14 +6,17 @@
 //! - [`app`]: the State fed by the API (snapshots, events, series, parameters), the View
 //!   (selection, pane, modals) and the Manual session; sans-IO (`on_action`, `on_station`,
 //!   `on_tick` take the time and return [`request::Request`]s);
-//! - [`action`]: keys → [`action::Action`]; [`gamepad`]: pad → drive and actions;
+//! - [`action`]: keys → [`action::Action`]; [`gamepad`]: pad → drive and actions, read
+//!   through evdev on Linux (pure Rust, no system library) behind a kernel trait that tests
+//!   replace with scripted event streams;
 //! - [`conn`]: the Connection (connect, subscribe, reconnect with capped backoff);
 //! - [`ui`]: drawing; [`runner`]: the `select! { biased; input, station, tick }` loop and the
 //!   terminal set-up that restores it on exit and on panic;
 //! - [`fake`]: a deterministic fake station for snapshot tests and the frame-rate bench.
 //!
-//! It may depend on mochi-api, ratatui, crossterm, tokio, serde_json, thiserror and tracing
-//! (and gilrs behind the `gamepad` feature, off by default: it needs libudev).
+//! It may depend on mochi-api, ratatui, crossterm, tokio, serde, serde_json, toml, thiserror
+//! and tracing, evdev on Linux (the kernel's input devices, no system library), and gilrs
+//! behind the `gamepad` feature (off by default: it needs libudev on Linux).
 
 pub mod action;
 pub mod app;

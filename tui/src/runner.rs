@@ -16,7 +16,7 @@ use tokio::sync::mpsc;
 
 use crate::action::map_key;
 use crate::app::{App, StationMsg};
-use crate::gamepad::{Pad, PadConfig, PadState};
+use crate::gamepad::{self, Pad, PadMsg};
 use crate::request::Request;
 use crate::{conn, ui};
 
@@ -38,8 +38,8 @@ pub enum Input {
     Key(KeyEvent),
     /// The terminal changed size.
     Resize,
-    /// A gamepad poll.
-    Pad(PadState),
+    /// A gamepad message: a poll's state or a notice.
+    Pad(PadMsg),
 }
 
 /// How the console runs.
@@ -49,8 +49,10 @@ pub struct ConsoleOptions {
     pub socket: PathBuf,
     /// The name other clients see as the lease holder (e.g. `console@laptop`).
     pub client_name: String,
-    /// Use a gamepad when built with the `gamepad` feature.
+    /// Read a gamepad (`--gamepad`).
     pub gamepad: bool,
+    /// The gamepad's layouts and tuning (the console config's `[gamepad]` table).
+    pub pad: gamepad::Settings,
 }
 
 impl ConsoleOptions {
@@ -63,6 +65,7 @@ impl ConsoleOptions {
             socket: socket.into(),
             client_name: client_name.into(),
             gamepad: false,
+            pad: gamepad::Settings::default(),
         }
     }
 }
@@ -94,7 +97,7 @@ pub async fn run_loop<B: Backend>(
     let now = || t0.elapsed().as_millis() as u64;
     let mut tick = tokio::time::interval(FRAME);
     tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
-    let mut pad = Pad::new(PadConfig::default());
+    let mut pad = Pad::new(app.gamepad.config);
     let mut last_pad: Option<Instant> = None;
     let mut stats = LoopStats::default();
     let mut dirty = true;
@@ -113,14 +116,10 @@ pub async fn run_loop<B: Backend>(
                         }
                     }
                     Some(Input::Resize) => {}
-                    Some(Input::Pad(s)) => {
+                    Some(Input::Pad(m)) => {
                         let dt = last_pad.map(|t| t.elapsed().as_secs_f32()).unwrap_or(0.0).min(0.2);
-                        last_pad = Some(Instant::now());
-                        let (drive, actions) = pad.update(&s, dt, app.manual.is_some());
-                        for a in actions {
-                            for r in app.on_action(a, now()) { send(r) }
-                        }
-                        for r in app.on_drive(drive, now()) { send(r) }
+                        last_pad = matches!(m, PadMsg::State(_)).then(Instant::now);
+                        for r in gamepad::apply(app, &mut pad, m, dt, now()) { send(r) }
                     }
                     None => inputs_open = false,
                 }
@@ -228,10 +227,15 @@ pub async fn run(opts: ConsoleOptions) -> Result<(), ConsoleError> {
     let mut terminal = setup_terminal()?;
     let _restore = Restore(stop.clone());
     spawn_input_thread(in_tx.clone(), stop.clone());
-    if opts.gamepad {
-        start_gamepad(in_tx);
-    }
     let mut app = App::new();
+    if opts.gamepad {
+        app.gamepad.config = opts.pad.config;
+        let tx = in_tx.clone();
+        gamepad::spawn(
+            opts.pad.clone(),
+            Box::new(move |m| tx.blocking_send(Input::Pad(m)).is_ok()),
+        );
+    }
     let c2 = conn.clone();
     run_loop(
         &mut terminal,
@@ -245,28 +249,6 @@ pub async fn run(opts: ConsoleOptions) -> Result<(), ConsoleError> {
     // Let a last request (the release on quit) reach the station.
     tokio::time::sleep(Duration::from_millis(300)).await;
     Ok(())
-}
-
-#[cfg(feature = "gamepad")]
-fn start_gamepad(tx: mpsc::Sender<Input>) {
-    let (ptx, mut prx) = mpsc::channel(64);
-    match crate::gamepad::spawn_gilrs(ptx) {
-        Ok(()) => {
-            tokio::spawn(async move {
-                while let Some(s) = prx.recv().await {
-                    if tx.send(Input::Pad(s)).await.is_err() {
-                        return;
-                    }
-                }
-            });
-        }
-        Err(e) => tracing::warn!("no gamepad: {e}"),
-    }
-}
-
-#[cfg(not(feature = "gamepad"))]
-fn start_gamepad(_tx: mpsc::Sender<Input>) {
-    tracing::info!("gamepad support not built in (cargo feature `gamepad` of mochi-tui)");
 }
 
 /// Result of [`bench`].

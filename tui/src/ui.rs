@@ -38,6 +38,13 @@ pub fn draw(f: &mut Frame, app: &App) {
     if rec_failed.is_some() {
         rows.push(Constraint::Length(1));
     }
+    // The gamepad's notice, wrapped onto as many rows as it needs (at most 3).
+    let pad_line = app.gamepad.notice.as_ref().and_then(|n| n.line());
+    if let Some((t, _)) = &pad_line {
+        let w = usize::from(area.width.max(1));
+        let n = (t.chars().count() + 2).div_ceil(w).clamp(1, 3);
+        rows.push(Constraint::Length(n as u16));
+    }
     let rest = area.height.saturating_sub(rows.len() as u16 + 1);
     let events_h = (rest / 6).max(3);
     let focus_h = (rest * 2 / 5).max(9);
@@ -56,6 +63,19 @@ pub fn draw(f: &mut Frame, app: &App) {
     if let Some(t) = &rec_failed {
         f.render_widget(
             Paragraph::new(t.as_str()).style(Style::new().bg(Color::Red).fg(Color::White).bold()),
+            parts[k],
+        );
+        k += 1;
+    }
+    if let Some((t, bad)) = &pad_line {
+        let style = match bad {
+            true => Style::new().bg(Color::Red).fg(Color::White).bold(),
+            false => Style::new().bg(Color::Yellow).fg(Color::Black),
+        };
+        f.render_widget(
+            Paragraph::new(format!(" {t} "))
+                .style(style)
+                .wrap(ratatui::widgets::Wrap { trim: false }),
             parts[k],
         );
         k += 1;

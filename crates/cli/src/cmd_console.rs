@@ -33,9 +33,14 @@ pub struct ConsoleArgs {
     /// The name other clients see as the holder of a Manual lease (default console@HOST#PID).
     #[arg(long, value_name = "NAME")]
     pub name: Option<String>,
-    /// Read a gamepad (needs mochi-tui built with its `gamepad` feature).
+    /// Drive with a gamepad (Xbox wired or Bluetooth, or any pad a layout reads; on Linux
+    /// through /dev/input). Problems (no pad, no permission) show on screen.
     #[arg(long)]
     pub gamepad: bool,
+    /// The console's config file, with its `[gamepad]` table of layouts (default:
+    /// $XDG_CONFIG_HOME/mochi/console.toml when it exists; see config/console.example.toml).
+    #[arg(long, value_name = "FILE")]
+    pub config: Option<PathBuf>,
     /// Measure the redraw rate and CPU use on this terminal with a fake swarm of N blimps.
     #[arg(long, hide = true, value_name = "N")]
     pub bench_frames: Option<usize>,
@@ -82,7 +87,9 @@ pub fn run(args: ConsoleArgs) -> anyhow::Result<()> {
             None => args.socket.clone().unwrap_or_else(mochi_api::default_socket_path),
         };
         tracing::info!(socket = %socket.display(), %name, "console starting");
-        let opts = mochi_tui::ConsoleOptions { socket, client_name: name, gamepad: args.gamepad };
+        let mut opts = mochi_tui::ConsoleOptions::new(socket, name);
+        opts.gamepad = args.gamepad;
+        opts.pad = pad_settings(args.config.as_deref())?;
         let console = mochi_tui::run(opts);
         tokio::pin!(console);
         let r = match &sim {
@@ -103,6 +110,19 @@ pub fn run(args: ConsoleArgs) -> anyhow::Result<()> {
         }
         r.map_err(anyhow::Error::from)
     })
+}
+
+/// The gamepad's settings from the console config: `--config FILE` (which must exist), or
+/// the default file when there is one, or the built-in layouts.
+fn pad_settings(path: Option<&Path>) -> anyhow::Result<mochi_tui::gamepad::Settings> {
+    let default = mochi_link::keyfile::default_path()
+        .ok()
+        .map(|p| p.with_file_name("console.toml"))
+        .filter(|p| p.exists());
+    match path.map(Path::to_path_buf).or(default) {
+        Some(p) => Ok(mochi_tui::gamepad::Settings::load(&p)?),
+        None => Ok(mochi_tui::gamepad::Settings::default()),
+    }
 }
 
 fn default_name() -> String {

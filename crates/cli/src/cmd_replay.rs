@@ -90,11 +90,10 @@ pub fn run_replay(args: ReplayArgs) -> anyhow::Result<()> {
         let res = if args.print {
             print_until_end(&station).await
         } else {
-            let opts = mochi_tui::ConsoleOptions {
-                socket: socket.clone(),
-                client_name: format!("replay@{}", std::process::id()),
-                gamepad: false,
-            };
+            let opts = mochi_tui::ConsoleOptions::new(
+                socket.clone(),
+                format!("replay@{}", std::process::id()),
+            );
             mochi_tui::run(opts).await.map_err(anyhow::Error::from)
         };
         srv.abort();
