@@ -140,3 +140,26 @@ impl Kernel for Evdev {
         self.dev = None;
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::gamepad::backend::Backend;
+    use crate::gamepad::{PadMsg, PadNotice, Settings};
+
+    #[test]
+    fn a_folder_without_pads_is_no_pad_and_nodes_that_are_no_devices_are_skipped() {
+        let dir = tempfile::tempdir().expect("temp dir");
+        std::fs::write(dir.path().join("event0"), b"not a device").expect("write");
+        std::fs::write(dir.path().join("mouse0"), b"").expect("write");
+        let mut k = Evdev::new(dir.path());
+        assert!(k.scan().is_empty());
+        assert!(matches!(
+            k.open(&dir.path().join("event0")),
+            Err(OpenError::Other(..))
+        ));
+        assert!(k.read(&mut Vec::new()).is_err(), "nothing open");
+        let mut b = Backend::new(Evdev::new(dir.path().join("missing")), Settings::default());
+        assert_eq!(b.poll(0), vec![PadMsg::Notice(PadNotice::NoPad)]);
+    }
+}
