@@ -23,11 +23,20 @@ fn range(min: i32, max: i32, flat: i32, value: i32) -> AbsRange {
     }
 }
 
-fn hat() -> [(u16, AbsRange); 2] {
-    [
-        (ABS_HAT0X, range(-1, 1, 0, 0)),
-        (ABS_HAT0Y, range(-1, 1, 0, 0)),
-    ]
+/// A pad with the Xbox buttons, these axes and a d-pad on `ABS_HAT0X/Y`.
+fn pad(path: &str, name: &str, id: (u16, u16), axes: &[(u16, AbsRange)]) -> DeviceInfo {
+    let mut axes = axes.to_vec();
+    axes.push((ABS_HAT0X, range(-1, 1, 0, 0)));
+    axes.push((ABS_HAT0Y, range(-1, 1, 0, 0)));
+    DeviceInfo {
+        path: path.into(),
+        name: name.into(),
+        vendor: id.0,
+        product: id.1,
+        keys: XBOX_KEYS.to_vec(),
+        axes,
+        keys_down: Vec::new(),
+    }
 }
 
 /// An Xbox One S pad on USB (driver xpad): sticks -32768…32767 with flat 128, triggers
@@ -35,24 +44,19 @@ fn hat() -> [(u16, AbsRange); 2] {
 pub fn xbox_wired() -> DeviceInfo {
     let stick = range(-32768, 32767, 128, 0);
     let trig = range(0, 1023, 0, 0);
-    let mut axes = vec![
-        (ABS_X, stick),
-        (ABS_Y, stick),
-        (ABS_Z, trig),
-        (ABS_RX, stick),
-        (ABS_RY, stick),
-        (ABS_RZ, trig),
-    ];
-    axes.extend(hat());
-    DeviceInfo {
-        path: "/dev/input/event20".into(),
-        name: "Microsoft X-Box One S pad".into(),
-        vendor: 0x045e,
-        product: 0x02ea,
-        keys: XBOX_KEYS.to_vec(),
-        axes,
-        keys_down: Vec::new(),
-    }
+    pad(
+        "/dev/input/event20",
+        "Microsoft X-Box One S pad",
+        (0x045e, 0x02ea),
+        &[
+            (ABS_X, stick),
+            (ABS_Y, stick),
+            (ABS_Z, trig),
+            (ABS_RX, stick),
+            (ABS_RY, stick),
+            (ABS_RZ, trig),
+        ],
+    )
 }
 
 /// An Xbox Wireless Controller on Bluetooth (driver hid-microsoft): sticks 0…65535 with
@@ -61,24 +65,19 @@ pub fn xbox_wired() -> DeviceInfo {
 pub fn xbox_bluetooth() -> DeviceInfo {
     let stick = range(0, 65535, 4095, 32768);
     let trig = range(0, 1023, 63, 0);
-    let mut axes = vec![
-        (ABS_X, stick),
-        (ABS_Y, stick),
-        (ABS_Z, stick),
-        (ABS_RZ, stick),
-        (ABS_GAS, trig),
-        (ABS_BRAKE, trig),
-    ];
-    axes.extend(hat());
-    DeviceInfo {
-        path: "/dev/input/event21".into(),
-        name: "Xbox Wireless Controller".into(),
-        vendor: 0x045e,
-        product: 0x0b13,
-        keys: XBOX_KEYS.to_vec(),
-        axes,
-        keys_down: Vec::new(),
-    }
+    pad(
+        "/dev/input/event21",
+        "Xbox Wireless Controller",
+        (0x045e, 0x0b13),
+        &[
+            (ABS_X, stick),
+            (ABS_Y, stick),
+            (ABS_Z, stick),
+            (ABS_RZ, stick),
+            (ABS_GAS, trig),
+            (ABS_BRAKE, trig),
+        ],
+    )
 }
 
 /// A pad no built-in layout names (a DualShock 4, driver hid-playstation): sticks and
@@ -87,24 +86,19 @@ pub fn xbox_bluetooth() -> DeviceInfo {
 pub fn generic_pad() -> DeviceInfo {
     let stick = range(0, 255, 0, 128);
     let trig = range(0, 255, 0, 0);
-    let mut axes = vec![
-        (ABS_X, stick),
-        (ABS_Y, stick),
-        (ABS_Z, trig),
-        (ABS_RX, stick),
-        (ABS_RY, stick),
-        (ABS_RZ, trig),
-    ];
-    axes.extend(hat());
-    DeviceInfo {
-        path: "/dev/input/event22".into(),
-        name: "Sony Interactive Entertainment Wireless Controller".into(),
-        vendor: 0x054c,
-        product: 0x09cc,
-        keys: XBOX_KEYS.to_vec(),
-        axes,
-        keys_down: Vec::new(),
-    }
+    pad(
+        "/dev/input/event22",
+        "Sony Interactive Entertainment Wireless Controller",
+        (0x054c, 0x09cc),
+        &[
+            (ABS_X, stick),
+            (ABS_Y, stick),
+            (ABS_Z, trig),
+            (ABS_RX, stick),
+            (ABS_RY, stick),
+            (ABS_RZ, trig),
+        ],
+    )
 }
 
 /// A touchpad: buttons and absolute axes, but no gamepad buttons (`BTN_LEFT`, `BTN_TOUCH`).
