@@ -294,6 +294,126 @@ impl RateMeter {
     }
 }
 
+/// Transmit classes of a dongle (`Priority` indices: EStop, Manual, Command, Param, Bulk).
+pub const CLASSES: usize = 5;
+
+/// The one pacer of a dongle's transmit queues: credit from the dongle's send statuses.
+///
+/// The dongle keeps one FIFO of [`mochi_proto::serial::Priority`] class `k` at most `depth`
+/// frames deep (8 on the mochi dongle) and answers every `Send` with exactly one
+/// `SendStatus`, at once when it refuses it (`QueueFull`) or when the frame left the radio.
+/// The pacer lets at most `depth` frames of a class be unanswered on the dongle; the rest
+/// wait here, in their class, and leave in class order (EStop first) as answers come back,
+/// so the dongle never drops a frame for a full queue. Each frame handed to the dongle gets
+/// a serial `seq` of the pacer's own (unique among those in flight), mapped back to the
+/// sender's tag when its status arrives. Every sender of radio work (e-stop, commands,
+/// parameter pushes, Manual, the driver's own announcements) goes through the one pacer of
+/// its link's driver.
+///
+/// A status that never comes (a serial frame lost) would hold a credit forever: entries
+/// older than `expire_ms` are given up. After a dongle reboot or reconnection, call
+/// [`Pacer::reset`] (its queues are empty again).
+#[derive(Debug, Clone)]
+pub struct Pacer<T> {
+    depth: usize,
+    expire_ms: u64,
+    waiting: [std::collections::VecDeque<(u16, T)>; CLASSES],
+    /// Wire seq → (class, sender's tag, time handed over).
+    in_flight: std::collections::HashMap<u16, (usize, u16, u64)>,
+    outstanding: [usize; CLASSES],
+    next_seq: u16,
+    /// Frames given up (no status within `expire_ms`).
+    pub expired: u64,
+}
+
+impl<T> Pacer<T> {
+    /// A pacer for queues `depth` deep; statuses older than `expire_ms` are given up.
+    pub fn new(depth: usize, expire_ms: u64) -> Self {
+        Pacer {
+            depth: depth.max(1),
+            expire_ms,
+            waiting: Default::default(),
+            in_flight: std::collections::HashMap::new(),
+            outstanding: [0; CLASSES],
+            next_seq: 0,
+            expired: 0,
+        }
+    }
+
+    /// Queue `item` (tagged `tag` by its sender) in `class` (clamped to the last class).
+    pub fn push(&mut self, class: usize, tag: u16, item: T) {
+        self.waiting[class.min(CLASSES - 1)].push_back((tag, item));
+    }
+
+    /// The next frame the dongle has room for, highest class first, with the serial seq to
+    /// send it under; it counts as on the dongle until [`Pacer::on_status`].
+    pub fn pop(&mut self, now_ms: u64) -> Option<(u16, T)> {
+        let k = (0..CLASSES)
+            .find(|&k| self.outstanding[k] < self.depth && !self.waiting[k].is_empty())?;
+        let (tag, item) = self.waiting[k].pop_front()?;
+        let mut seq = self.next_seq;
+        while self.in_flight.contains_key(&seq) {
+            seq = seq.wrapping_add(1);
+        }
+        self.next_seq = seq.wrapping_add(1);
+        self.in_flight.insert(seq, (k, tag, now_ms));
+        self.outstanding[k] += 1;
+        Some((seq, item))
+    }
+
+    /// The dongle answered serial seq `seq`: its credit is back. Returns the sender's tag,
+    /// `None` for a seq the pacer did not hand out (or gave up).
+    pub fn on_status(&mut self, seq: u16) -> Option<u16> {
+        let (k, tag, _) = self.in_flight.remove(&seq)?;
+        self.outstanding[k] = self.outstanding[k].saturating_sub(1);
+        Some(tag)
+    }
+
+    /// Give up frames unanswered for `expire_ms` (their credit comes back).
+    pub fn expire(&mut self, now_ms: u64) {
+        let limit = self.expire_ms;
+        let old: Vec<u16> = self
+            .in_flight
+            .iter()
+            .filter(|(_, (_, _, t))| now_ms.saturating_sub(*t) >= limit)
+            .map(|(s, _)| *s)
+            .collect();
+        for s in old {
+            self.on_status(s);
+            self.expired += 1;
+        }
+    }
+
+    /// The dongle's queues are empty again (reboot, reconnection): every credit is back;
+    /// waiting frames stay queued.
+    pub fn reset(&mut self) {
+        self.in_flight.clear();
+        self.outstanding = [0; CLASSES];
+    }
+
+    /// Frames waiting here.
+    pub fn waiting(&self) -> usize {
+        self.waiting
+            .iter()
+            .map(std::collections::VecDeque::len)
+            .sum()
+    }
+
+    /// Frames on the dongle, not yet answered.
+    pub fn in_flight(&self) -> usize {
+        self.in_flight.len()
+    }
+
+    /// Drop every waiting frame (the link is gone); returns how many.
+    pub fn clear(&mut self) -> usize {
+        let n = self.waiting();
+        for q in &mut self.waiting {
+            q.clear();
+        }
+        n
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -444,5 +564,39 @@ mod tests {
         }
         let r = e.rate(499);
         assert!((r - 10.0).abs() < 2.5, "{r}");
+    }
+
+    #[test]
+    fn the_pacer_never_overfills_a_class_and_sends_estop_first() {
+        let mut p: Pacer<u32> = Pacer::new(8, 1000);
+        for i in 0..20 {
+            p.push(3, 100 + i as u16, i);
+        }
+        for i in 0..10 {
+            p.push(0, 200 + i as u16, 1000 + i);
+        }
+        let mut sent = vec![];
+        while let Some((seq, item)) = p.pop(0) {
+            sent.push((seq, item));
+        }
+        // Eight of each class, EStop first.
+        assert_eq!(sent.len(), 16);
+        assert!(sent[..8].iter().all(|(_, i)| *i >= 1000));
+        assert_eq!(p.waiting(), 14);
+        // One EStop answered: exactly one more EStop frame goes.
+        let (seq0, _) = sent[0];
+        assert_eq!(p.on_status(seq0), Some(200));
+        assert_eq!(p.on_status(seq0), None, "answered once");
+        assert_eq!(p.pop(0).map(|(_, i)| i), Some(1008));
+        assert_eq!(p.pop(0), None);
+        // Unanswered frames are given up after the expiry; a reset frees everything.
+        p.expire(999);
+        assert_eq!(p.in_flight(), 16);
+        p.expire(1000);
+        assert_eq!((p.in_flight(), p.expired), (0, 16));
+        while p.pop(1000).is_some() {}
+        p.reset();
+        assert_eq!(p.in_flight(), 0);
+        assert!(p.pop(1000).is_some());
     }
 }

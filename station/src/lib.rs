@@ -16,6 +16,7 @@ pub mod link;
 pub mod native;
 pub mod recorder;
 pub mod replay;
+pub mod security;
 pub mod server;
 pub mod station;
 pub mod swarm;

@@ -107,12 +107,17 @@ pub struct RadioRx {
     pub body: Body,
 }
 
-/// Why a driver dropped a received frame.
+/// Why a received frame was dropped (by the driver, or by the swarm state for
+/// [`Reject::WrongMac`] and [`Reject::UnknownSender`]).
+///
+/// [`Reject::BadTag`], [`Reject::Version`], [`Reject::OtherSwarm`] and [`Reject::Malformed`]
+/// are known before authentication: the sender id in such a frame is only a claim. The
+/// others are decided on authentic frames.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Reject {
     /// Bad authentication tag (wrong key or damaged).
     BadTag,
-    /// A replayed or duplicated counter.
+    /// A counter already accepted, or too far behind the newest (same epoch).
     Replay,
     /// Another protocol major version.
     Version,
@@ -120,6 +125,25 @@ pub enum Reject {
     OtherSwarm,
     /// Truncated or undecodable.
     Malformed,
+    /// An epoch older than the newest accepted from this sender (or its persisted floor).
+    StaleEpoch,
+    /// Authentic, but claiming the station's id (0) or the broadcast id (255) as its sender:
+    /// the station's own frame sent back to it.
+    Reflected,
+    /// Authentic, from a roster blimp's id, carried by a MAC that is not that blimp's.
+    WrongMac,
+    /// Authentic, from an id and MAC the station does not know, and not a heartbeat.
+    UnknownSender,
+}
+
+impl Reject {
+    /// Known before authentication (the claimed sender may be anyone).
+    pub const fn pre_auth(self) -> bool {
+        matches!(
+            self,
+            Reject::BadTag | Reject::Version | Reject::OtherSwarm | Reject::Malformed
+        )
+    }
 }
 
 /// From a driver to the swarm state.
@@ -176,8 +200,12 @@ pub enum Inbound {
     },
     /// A frame the driver dropped.
     Rejected {
+        /// Link index.
+        link: usize,
         /// Sender MAC.
         mac: Mac,
+        /// Sender radio id the header claims, when the header reads.
+        id: Option<RadioId>,
         /// Why.
         why: Reject,
     },

@@ -1,8 +1,11 @@
 //! The native link driver: a mochi dongle through mochi-link, over any byte stream.
 //!
 //! It seals every outgoing radio frame with the swarm key (one station `epoch ‖ counter`
-//! stream), opens every received one (a replay window per blimp MAC), asks `HelloRequest`
-//! and checks the protocol major version on every (re)connection, reconnects with capped
+//! stream), opens every received one (a replay window per blimp radio id, whatever MAC
+//! carries the frame, its floor persisted next to the station epoch), refuses the station's
+//! own frames sent back to it, announces the dongle's MAC to the blimps in an authentic
+//! `StationHello` broadcast (where blimps send their reports), asks `HelloRequest` and
+//! checks the protocol major version on every (re)connection, reconnects with capped
 //! exponential backoff when the port vanishes, re-pins peers after a reconnect or a dongle
 //! reboot, and polls `Stats`.
 
@@ -12,14 +15,18 @@ use std::time::Duration;
 
 use mochi_link::{DongleLink, Incoming, LinkError};
 use mochi_proto::auth::{
-    AuthKey, Key, OpenError, ReplayWindow, TxCounter, authenticate_with, peek_header, seal_with,
+    AuthKey, Key, OpenError, ReplayError, ReplayWindow, TxCounter, authenticate_with, peek_header,
+    seal_with,
 };
-use mochi_proto::ids::{Mac, STATION_ID, SwarmId};
+use mochi_proto::ids::{BROADCAST_ID, Mac, RadioId, STATION_ID, SwarmId};
 use mochi_proto::radio::{Body, Header, MAX_RADIO_FRAME};
-use mochi_proto::serial::{Dest, DongleToHost, HostToDongle, LogLevel, Payload, SendRequest};
+use mochi_proto::serial::{
+    Dest, DongleToHost, HostToDongle, LogLevel, Payload, Priority, SendRequest,
+};
 use std::sync::atomic::Ordering;
 use tokio::time::{Instant, MissedTickBehavior};
 
+use crate::airtime::Pacer;
 use crate::link::{
     BoxFuture, Capabilities, FrameDir, FrameVerdict, Inbound, Link, LinkIo, Outbound, RadioRx,
     RadioTx, RawFrame, Reject,
@@ -46,6 +53,9 @@ pub struct NativeOptions {
     /// Also emit every radio frame, received (with its verdict) or sealed and sent, as
     /// [`Inbound::Frame`] for the recorder. Off by default.
     pub tap_frames: bool,
+    /// Period of the `StationHello` broadcast naming the dongle (also sent when the link
+    /// comes up and after every station epoch change).
+    pub announce_every: Duration,
 }
 
 impl Default for NativeOptions {
@@ -56,6 +66,7 @@ impl Default for NativeOptions {
             hello_timeout: Duration::from_millis(1000),
             stats_every: Duration::from_millis(1000),
             tap_frames: false,
+            announce_every: Duration::from_millis(1000),
         }
     }
 }
@@ -68,13 +79,36 @@ pub struct NativeLink {
     key: AuthKey,
     swarm: SwarmId,
     counter: TxCounter,
-    windows: HashMap<Mac, ReplayWindow>,
+    windows: Windows,
+    /// The windows changed since they were last persisted.
+    floors_dirty: bool,
+    /// The one pacer of the dongle's transmit queues: every radio frame leaves through it.
+    pacer: Pacer<RadioTx>,
+    /// The driver's clock origin (the pacer's milliseconds).
+    t0: Instant,
     pinned: BTreeSet<Mac>,
     opts: NativeOptions,
     /// Where the station epoch is persisted (`station.epoch`), for the bump after a blimp
-    /// reboot; `None`: bumped in memory only.
+    /// reboot, and the replay floors (`replay.floors`); `None`: in memory only.
     epoch_dir: Option<PathBuf>,
 }
+
+/// The station's replay windows: one per blimp radio id (a blimp has one stream to the
+/// station), whatever MAC carries its frames.
+pub type Windows = HashMap<RadioId, ReplayWindow>;
+
+/// Tag of the driver's own `StationHello` sends (echoed in the dongle's send status).
+pub const ANNOUNCE_TAG: u16 = u16::MAX;
+
+/// Frames of one class the pacer lets be unanswered on the dongle: the mochi dongle's queue
+/// depth per class (`mochi_dongle::QUEUE_DEPTH`).
+pub const DONGLE_QUEUE_DEPTH: usize = 8;
+
+/// A frame on the dongle without a status for this long is given up by the pacer, ms.
+pub const PACER_EXPIRE_MS: u64 = 2000;
+
+/// File of the persisted replay floors in the station's state directory.
+pub const FLOORS_FILE: &str = "replay.floors";
 
 impl NativeLink {
     /// A driver that opens `connect` (and again after every loss of the stream).
@@ -93,6 +127,9 @@ impl NativeLink {
             swarm,
             counter: TxCounter::new(epoch),
             windows: HashMap::new(),
+            floors_dirty: false,
+            pacer: Pacer::new(DONGLE_QUEUE_DEPTH, PACER_EXPIRE_MS),
+            t0: Instant::now(),
             pinned: BTreeSet::new(),
             opts,
             epoch_dir: None,
@@ -102,9 +139,76 @@ impl NativeLink {
     /// Persist the station epoch in `dir` (`station.epoch`, [`crate::config::next_epoch`])
     /// when a blimp reboot makes the driver start a new one. Without it the new epoch,
     /// `max(current + 1, Unix seconds)`, lives in memory only.
+    ///
+    /// The replay floors of every blimp are kept in the same directory (`replay.floors`) and
+    /// restored here, so a station restart does not reopen the replay windows: frames a
+    /// blimp sent before the restart stay refused.
     pub fn with_epoch_dir(mut self, dir: PathBuf) -> Self {
+        match load_floors(&dir) {
+            Ok(floors) => {
+                for (id, (epoch, next)) in floors {
+                    self.windows
+                        .insert(id, ReplayWindow::resume_at(epoch, next));
+                }
+            }
+            Err(e) => tracing::warn!("replay floors not restored: {e}"),
+        }
         self.epoch_dir = Some(dir);
         self
+    }
+
+    /// Write the replay floors (merged with what the file holds: several drivers may share
+    /// the directory), if a state directory is set and they changed.
+    fn save_floors(&mut self) {
+        if !self.floors_dirty {
+            return;
+        }
+        self.floors_dirty = false;
+        let Some(dir) = &self.epoch_dir else { return };
+        let floors = self.windows.iter().map(|(&id, w)| (id, w.floor()));
+        if let Err(e) = merge_floors(dir, floors) {
+            tracing::warn!("replay floors not persisted: {e}");
+        }
+    }
+
+    /// Queue the authentic `StationHello` broadcast naming `dongle` in the pacer.
+    fn announce(&mut self, dongle: Mac) {
+        let tx = RadioTx {
+            dest: Dest::Broadcast,
+            dst_id: BROADCAST_ID,
+            swarm: self.swarm,
+            priority: Priority::Command,
+            seq: 0,
+            ack: 0,
+            ack_bits: 0,
+            tag: ANNOUNCE_TAG,
+            body: Body::StationHello { dongle },
+        };
+        self.pacer.push(Priority::Command.index(), ANNOUNCE_TAG, tx);
+    }
+
+    fn now_ms(&self) -> u64 {
+        u64::try_from(self.t0.elapsed().as_millis()).unwrap_or(u64::MAX)
+    }
+
+    /// Seal and write every frame the dongle has room for (the pacer decides), sealing each
+    /// just before it is written so counters follow the order frames reach the dongle.
+    async fn drain(&mut self, link: &mut DongleLink, io: &LinkIo) -> Result<(), LinkError> {
+        loop {
+            let now = self.now_ms();
+            let Some((seq, tx)) = self.pacer.pop(now) else {
+                return Ok(());
+            };
+            let Some(req) = self.seal_tx(&tx, seq) else {
+                self.pacer.on_status(seq);
+                continue;
+            };
+            let msg = HostToDongle::Send(req);
+            link.send(&msg).await?;
+            if self.opts.tap_frames {
+                tap_tx(io, &msg);
+            }
+        }
     }
 
     /// The station epoch frames are sealed in now.
@@ -156,7 +260,7 @@ impl NativeLink {
         Self::new(name, connect, key, swarm, epoch, opts)
     }
 
-    fn seal_tx(&mut self, tx: &RadioTx) -> Option<SendRequest> {
+    fn seal_tx(&mut self, tx: &RadioTx, wire_seq: u16) -> Option<SendRequest> {
         let (epoch, counter) = self.counter.take().ok()?;
         let header = Header {
             proto: mochi_proto::version::PROTO_BYTE,
@@ -176,26 +280,40 @@ impl NativeLink {
         Some(SendRequest {
             dst: tx.dest,
             priority: tx.priority,
-            seq: tx.tag,
+            seq: wire_seq,
             payload,
         })
     }
 
+    /// Open a received frame; `true` in the result when the station epoch changed (the
+    /// caller announces the dongle again in it).
     fn open_rx(
         &mut self,
         io: &LinkIo,
         src: Mac,
         rssi: i8,
         payload: &[u8],
-    ) -> Result<RadioRx, Reject> {
-        let before = self.windows.get(&src).and_then(ReplayWindow::newest);
-        let rx = open_frame(&self.key, self.swarm, &mut self.windows, src, rssi, payload)?;
+    ) -> (Result<RadioRx, Reject>, bool) {
+        let claimed = peek_header(payload).ok().map(|h| h.src);
+        let before = claimed.and_then(|id| self.windows.get(&id).and_then(ReplayWindow::newest));
+        let rx = match open_frame(&self.key, self.swarm, &mut self.windows, src, rssi, payload) {
+            Ok(rx) => rx,
+            Err(e) => return (Err(e), false),
+        };
+        if before.is_none_or(|(old, _)| rx.header.epoch > old) {
+            // A new blimp or a new blimp epoch: persist its floor now.
+            self.floors_dirty = true;
+            self.save_floors();
+        } else {
+            self.floors_dirty = true;
+        }
+        let mut bumped = false;
         if let Some((old, _)) = before
             && rx.header.epoch > old
         {
-            self.bump_epoch(io, src, old, rx.header.epoch);
+            bumped = self.bump_epoch(io, src, old, rx.header.epoch);
         }
-        Ok(rx)
+        (Ok(rx), bumped)
     }
 
     /// Blimp `src` rebooted (its epoch rose from `old` to `new`): start a new station epoch,
@@ -203,7 +321,7 @@ impl NativeLink {
     /// blimp's restored replay window would otherwise accept replays of frames of the
     /// current epoch recorded before its reboot (docs/protocol.md, "Residual risks"); the
     /// first frame it gets in the new epoch moves it past all of them.
-    fn bump_epoch(&mut self, io: &LinkIo, src: Mac, old: u32, new: u32) {
+    fn bump_epoch(&mut self, io: &LinkIo, src: Mac, old: u32, new: u32) -> bool {
         let cur = self.counter.epoch();
         let next = match &self.epoch_dir {
             Some(dir) => match crate::config::next_epoch(dir) {
@@ -212,7 +330,7 @@ impl NativeLink {
                     tracing::warn!(
                         "blimp {src} rebooted, but the station epoch cannot be persisted: {e}"
                     );
-                    return;
+                    return false;
                 }
             },
             None => {
@@ -223,7 +341,8 @@ impl NativeLink {
                 unix.max(cur.saturating_add(1))
             }
         };
-        let (level, text) = if self.counter.bump_epoch(next) {
+        let bumped = self.counter.bump_epoch(next);
+        let (level, text) = if bumped {
             (
                 LogLevel::Info,
                 format!("blimp {src} rebooted (epoch {old} → {new}): station epoch {cur} → {next}"),
@@ -248,6 +367,7 @@ impl NativeLink {
         {
             io.drops.rx.fetch_add(1, Ordering::Relaxed);
         }
+        bumped
     }
 
     async fn run_loop(mut self: Box<Self>, mut io: LinkIo) {
@@ -306,9 +426,16 @@ impl NativeLink {
                     name: self.name.clone(),
                 })
                 .await;
-            match self.session(&mut link, &mut io).await {
-                SessionEnd::Shutdown => return,
+            match self.session(&mut link, &mut io, hello.mac).await {
+                SessionEnd::Shutdown => {
+                    self.save_floors();
+                    return;
+                }
                 SessionEnd::Lost(reason) => {
+                    // Frames still waiting cannot be sent: dropped and counted, like the
+                    // frames that arrive while the link is down.
+                    let n = self.pacer.clear();
+                    io.drops.tx.fetch_add(n as u64, Ordering::Relaxed);
                     tracing::warn!("dongle link lost: {reason}");
                     reported_down = true;
                     report_down(&io, reason).await;
@@ -317,15 +444,26 @@ impl NativeLink {
         }
     }
 
-    async fn session(&mut self, link: &mut DongleLink, io: &mut LinkIo) -> SessionEnd {
+    async fn session(
+        &mut self,
+        link: &mut DongleLink,
+        io: &mut LinkIo,
+        mut dongle: Mac,
+    ) -> SessionEnd {
         if let Err(e) = pin_all(link, &self.pinned).await {
             return SessionEnd::Lost(e.to_string());
         }
+        // A fresh connection: nothing of ours is on the dongle.
+        self.pacer.reset();
         let mut stats = tokio::time::interval_at(
             Instant::now() + self.opts.stats_every,
             self.opts.stats_every,
         );
         stats.set_missed_tick_behavior(MissedTickBehavior::Delay);
+        // The first tick is at once: the blimps learn where to send their reports.
+        let mut announce =
+            tokio::time::interval(self.opts.announce_every.max(Duration::from_millis(10)));
+        announce.set_missed_tick_behavior(MissedTickBehavior::Delay);
         let mut last_uptime: Option<u32> = None;
         loop {
             tokio::select! {
@@ -333,10 +471,13 @@ impl NativeLink {
                 o = io.outbound.recv() => {
                     let Some(o) = o else { return SessionEnd::Shutdown };
                     let msg = match o {
-                        Outbound::Radio(tx) => match self.seal_tx(&tx) {
-                            Some(r) => HostToDongle::Send(r),
-                            None => continue,
-                        },
+                        Outbound::Radio(tx) => {
+                            self.pacer.push(tx.priority.index(), tx.tag, tx);
+                            if let Err(e) = self.drain(link, io).await {
+                                return SessionEnd::Lost(e.to_string());
+                            }
+                            continue;
+                        }
                         Outbound::Pin(mac) => {
                             self.pinned.insert(mac);
                             HostToDongle::PinPeer { mac }
@@ -359,16 +500,33 @@ impl NativeLink {
                         Ok(Incoming::Bad(_)) => Inbound::BadFrames { count: 1 },
                         Ok(Incoming::Frame(f)) => match f {
                             DongleToHost::Received { src, rssi, payload } => {
-                                let opened = self.open_rx(io, src, rssi, &payload);
+                                let (opened, bumped) = self.open_rx(io, src, rssi, &payload);
                                 if self.opts.tap_frames {
                                     tap_rx(io, src, rssi, &opened, &payload);
                                 }
+                                if bumped {
+                                    announce.reset_immediately();
+                                }
                                 match opened {
                                     Ok(rx) => Inbound::Radio(rx),
-                                    Err(why) => Inbound::Rejected { mac: src, why },
+                                    Err(why) => Inbound::Rejected {
+                                        link: io.link,
+                                        mac: src,
+                                        id: peek_header(&payload).ok().map(|h| h.src),
+                                        why,
+                                    },
                                 }
                             }
-                            DongleToHost::SendStatus { seq, status } => Inbound::SendStatus { tag: seq, status },
+                            DongleToHost::SendStatus { seq, status } => {
+                                let tag = self.pacer.on_status(seq);
+                                if let Err(e) = self.drain(link, io).await {
+                                    return SessionEnd::Lost(e.to_string());
+                                }
+                                match tag {
+                                    Some(tag) if tag != ANNOUNCE_TAG => Inbound::SendStatus { tag, status },
+                                    _ => continue,
+                                }
+                            }
                             DongleToHost::Stats(s) => {
                                 // An uptime that went backwards means the dongle rebooted:
                                 // its peer cache is empty again.
@@ -390,6 +548,9 @@ impl NativeLink {
                                 if let Err(e) = pin_all(link, &self.pinned).await {
                                     return SessionEnd::Lost(e.to_string());
                                 }
+                                dongle = h.mac;
+                                self.pacer.reset();
+                                announce.reset_immediately();
                                 Inbound::Up { link: io.link, hello: h, name: self.name.clone() }
                             }
                             DongleToHost::Log { level, text } => Inbound::Log { link: io.link, level, text: text.as_str().into() },
@@ -402,7 +563,19 @@ impl NativeLink {
                     }
                 }
                 _ = stats.tick() => {
+                    self.save_floors();
+                    let now = self.now_ms();
+                    self.pacer.expire(now);
                     if let Err(e) = link.send(&HostToDongle::StatsRequest).await {
+                        return SessionEnd::Lost(e.to_string());
+                    }
+                    if let Err(e) = self.drain(link, io).await {
+                        return SessionEnd::Lost(e.to_string());
+                    }
+                }
+                _ = announce.tick() => {
+                    self.announce(dongle);
+                    if let Err(e) = self.drain(link, io).await {
                         return SessionEnd::Lost(e.to_string());
                     }
                 }
@@ -412,11 +585,12 @@ impl NativeLink {
 }
 
 /// Authenticate and decode one received radio frame as the driver does: version and swarm
-/// checks, tag, replay window of the sender, body.
+/// checks, tag, sender id (the station's own id 0 and the broadcast id 255 are refused as
+/// reflected), the replay window of the sender's radio id (whatever MAC carried it), body.
 pub fn open_frame(
     key: &AuthKey,
     swarm: SwarmId,
-    windows: &mut HashMap<Mac, ReplayWindow>,
+    windows: &mut Windows,
     src: Mac,
     rssi: i8,
     payload: &[u8],
@@ -435,11 +609,19 @@ pub fn open_frame(
         OpenError::Version(_) => Reject::Version,
         _ => Reject::Malformed,
     })?;
+    // An authentic frame claiming the station (or everyone) as its sender is one of the
+    // station's own frames sent back: no blimp has id 0 or 255.
+    if header.src == STATION_ID || header.src == BROADCAST_ID {
+        return Err(Reject::Reflected);
+    }
     windows
-        .entry(src)
+        .entry(header.src)
         .or_default()
         .accept(header.epoch, header.counter)
-        .map_err(|_| Reject::Replay)?;
+        .map_err(|e| match e {
+            ReplayError::OldEpoch => Reject::StaleEpoch,
+            ReplayError::TooOld | ReplayError::Duplicate => Reject::Replay,
+        })?;
     let body = Body::decode(header.kind, body).map_err(|_| Reject::Malformed)?;
     Ok(RadioRx {
         mac: src,
@@ -489,6 +671,69 @@ fn tap_tx(io: &LinkIo, msg: &HostToDongle) {
 enum SessionEnd {
     Shutdown,
     Lost(String),
+}
+
+/// Read `replay.floors` of `dir`: lines `id epoch next` (`#` comments); a missing file is
+/// empty.
+pub fn load_floors(dir: &std::path::Path) -> Result<HashMap<RadioId, (u32, u32)>, String> {
+    let path = dir.join(FLOORS_FILE);
+    let text = match std::fs::read_to_string(&path) {
+        Ok(t) => t,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(HashMap::new()),
+        Err(e) => return Err(format!("{}: {e}", path.display())),
+    };
+    let mut out = HashMap::new();
+    for (n, line) in text.lines().enumerate() {
+        let line = line.trim();
+        if line.is_empty() || line.starts_with('#') {
+            continue;
+        }
+        let mut f = line.split_whitespace();
+        let parsed = (|| {
+            let id = f.next()?.parse::<RadioId>().ok()?;
+            let epoch = f.next()?.parse::<u32>().ok()?;
+            let next = f.next()?.parse::<u32>().ok()?;
+            Some((id, (epoch, next)))
+        })();
+        let Some((id, floor)) = parsed else {
+            return Err(format!(
+                "{}:{}: expected `id epoch next`, found {line:?}",
+                path.display(),
+                n + 1
+            ));
+        };
+        out.insert(id, floor);
+    }
+    Ok(out)
+}
+
+/// Merge `floors` into `replay.floors` of `dir` (the higher floor of each id wins), written
+/// atomically.
+fn merge_floors(
+    dir: &std::path::Path,
+    floors: impl Iterator<Item = (RadioId, (u32, u32))>,
+) -> Result<(), String> {
+    static LOCK: std::sync::Mutex<()> = std::sync::Mutex::new(());
+    let _guard = LOCK
+        .lock()
+        .unwrap_or_else(std::sync::PoisonError::into_inner);
+    let mut all: std::collections::BTreeMap<RadioId, (u32, u32)> =
+        load_floors(dir).unwrap_or_default().into_iter().collect();
+    for (id, f) in floors {
+        let e = all.entry(id).or_insert(f);
+        *e = (*e).max(f);
+    }
+    let mut text = String::from("# blimp radio id, epoch, next counter: replay floors\n");
+    for (id, (epoch, next)) in all {
+        text.push_str(&format!("{id} {epoch} {next}\n"));
+    }
+    let path = dir.join(FLOORS_FILE);
+    std::fs::create_dir_all(dir)
+        .and_then(|_| {
+            let tmp = path.with_extension("tmp");
+            std::fs::write(&tmp, text).and_then(|_| std::fs::rename(&tmp, &path))
+        })
+        .map_err(|e| format!("{}: {e}", path.display()))
 }
 
 /// Tell the station the link is down, and why.

@@ -439,6 +439,10 @@ fn verdict(v: FrameVerdict) -> mochi_record::FrameVerdict {
         FrameVerdict::Rejected(Reject::Version) => V::Version,
         FrameVerdict::Rejected(Reject::OtherSwarm) => V::OtherSwarm,
         FrameVerdict::Rejected(Reject::Malformed) => V::Malformed,
+        // The recording's verdicts are coarser: these are replays of authentic frames.
+        FrameVerdict::Rejected(
+            Reject::StaleEpoch | Reject::Reflected | Reject::WrongMac | Reject::UnknownSender,
+        ) => V::Replay,
     }
 }
 

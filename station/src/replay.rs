@@ -451,7 +451,14 @@ fn frame_inbound(data: &[u8]) -> Option<Inbound> {
         FrameVerdict::Malformed => Reject::Malformed,
         FrameVerdict::Sent => return None,
     };
-    Some(Inbound::Rejected { mac, why })
+    Some(Inbound::Rejected {
+        link: 0,
+        mac,
+        id: mochi_proto::auth::peek_header(&f.payload)
+            .ok()
+            .map(|h| h.src),
+        why,
+    })
 }
 
 /// A recorded link event as the live driver delivered it.

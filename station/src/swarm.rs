@@ -424,6 +424,10 @@ struct Blimp {
     telem_cmd_at: Millis,
     /// Battery voltage reported outside a heartbeat (legacy link), V.
     battery_v: Option<f32>,
+    /// Its authentic frames that were dropped, by cause.
+    rejects: api::RejectCounts,
+    /// Rate limit of the event about its frames arriving from another MAC.
+    mac_alarm: crate::security::MacAlarm,
 }
 
 impl Blimp {
@@ -466,6 +470,8 @@ impl Blimp {
             telem_cmd: None,
             telem_cmd_at: 0,
             battery_v: None,
+            rejects: api::RejectCounts::default(),
+            mac_alarm: crate::security::MacAlarm::default(),
         }
     }
 
@@ -487,6 +493,9 @@ struct LinkView {
     connects: u32,
     queue_drops: u64,
     caps: Capabilities,
+    /// Dropped frames that are no blimp's own figures (see [`api::LinkStatus::rejects`]).
+    rejects: api::RejectCounts,
+    rejects_by_id: BTreeMap<u8, api::RejectCounts>,
 }
 
 #[derive(Debug, Clone)]
@@ -930,16 +939,9 @@ impl SwarmState {
                 };
                 self.event(now, lvl, None, "dongle_log", text, out);
             }
-            Inbound::Rejected { mac, why } => {
+            Inbound::Rejected { link, mac, id, why } => {
                 self.auth_failed += 1;
-                if let Some(&i) = self.index.get(&mac) {
-                    if why == Reject::Replay {
-                        self.blimps[i].rx.dups += 1;
-                    }
-                    if why == Reject::Version {
-                        self.blimps[i].proto_major = Some(u8::MAX);
-                    }
-                }
+                self.on_rejected(link, mac, id, why, now, out);
             }
             Inbound::BadFrames { count } => self.bad_frames += u64::from(count),
             Inbound::Battery { mac, volts } => {
@@ -954,6 +956,75 @@ impl SwarmState {
         }
     }
 
+    /// The roster blimp whose radio id is `id`.
+    fn owner_of(&self, id: RadioId) -> Option<usize> {
+        self.blimps.iter().position(|b| b.id == Some(id))
+    }
+
+    /// A frame dropped for `why` on link `link`, from `mac` claiming sender `id`: causes
+    /// known before authentication (anyone can claim any id) and frames of no known blimp
+    /// count on the link and its claimed id; authentic frames of a blimp on the blimp.
+    fn on_rejected(
+        &mut self,
+        link: usize,
+        mac: Mac,
+        id: Option<RadioId>,
+        why: Reject,
+        now: Millis,
+        out: &mut Vec<Output>,
+    ) {
+        let blimp = if why.pre_auth() {
+            None
+        } else {
+            match id.and_then(|id| self.owner_of(id)) {
+                Some(o) if self.blimps[o].mac != mac => {
+                    self.wrong_mac(o, mac, now, out);
+                    return;
+                }
+                Some(o) => Some(o),
+                None => self.index.get(&mac).copied(),
+            }
+        };
+        if let Some(i) = blimp {
+            let b = &mut self.blimps[i];
+            crate::security::count(&mut b.rejects, why);
+            if why == Reject::Replay {
+                b.rx.dups += 1;
+            }
+            return;
+        }
+        if why == Reject::Version
+            && let Some(&i) = self.index.get(&mac)
+        {
+            self.blimps[i].proto_major = Some(u8::MAX);
+        }
+        if let Some(l) = self.links.get_mut(link) {
+            crate::security::count(&mut l.rejects, why);
+            if let Some(id) = id {
+                crate::security::count(l.rejects_by_id.entry(id).or_default(), why);
+            }
+        }
+    }
+
+    /// An authentic frame of roster blimp `i` arrived from `mac`, which is not its own: a
+    /// relay. Refused and counted on the blimp; a security event at most every 10 s.
+    fn wrong_mac(&mut self, i: usize, mac: Mac, now: Millis, out: &mut Vec<Output>) {
+        let b = &mut self.blimps[i];
+        crate::security::count(&mut b.rejects, Reject::WrongMac);
+        let Some(n) = b.mac_alarm.note(now) else {
+            return;
+        };
+        let own = b.mac;
+        self.blimp_event(
+            i,
+            now,
+            "warn",
+            "wrong_sender_mac",
+            |l| format!("{l}: {n} authentic frame(s) arrived from {mac}, not from its own MAC {own} (a relay): refused"),
+            out,
+        );
+    }
+
     fn on_radio(&mut self, from: usize, rx: RadioRx, now: Millis, out: &mut Vec<Output>) {
         let RadioRx {
             mac,
@@ -961,11 +1032,26 @@ impl SwarmState {
             header,
             body,
         } = rx;
+        // The roster says which MAC owns a radio id: its frames carried by any other MAC are
+        // relays, never a blimp of their own.
+        if let Some(o) = self.owner_of(header.src)
+            && self.blimps[o].mac != mac
+        {
+            self.wrong_mac(o, mac, now, out);
+            return;
+        }
         let i = match self.index.get(&mac) {
             Some(&i) => i,
             None => {
                 // Only a valid heartbeat makes an unknown blimp appear.
                 if !matches!(body, Body::Heartbeat(_)) {
+                    if let Some(l) = self.links.get_mut(from) {
+                        crate::security::count(&mut l.rejects, Reject::UnknownSender);
+                        crate::security::count(
+                            l.rejects_by_id.entry(header.src).or_default(),
+                            Reject::UnknownSender,
+                        );
+                    }
                     return;
                 }
                 let i = self.insert_blimp(mac, None);
@@ -2978,6 +3064,8 @@ impl SwarmState {
                     }),
                     connects: l.connects,
                     capabilities: l.caps,
+                    rejects: l.rejects,
+                    rejects_by_id: l.rejects_by_id.clone(),
                 })
                 .collect(),
             blimps,
@@ -3071,6 +3159,7 @@ impl SwarmState {
                 tx_frames: b.tx_frames,
                 age_ms: b.last_heard.map(|h| now.saturating_sub(h)),
                 duplicates: b.rx.dups,
+                rejects: b.rejects,
             },
             params: api::ParamState {
                 schema_hash: b.hb.map(|h| format!("{:08x}", h.schema_hash)),

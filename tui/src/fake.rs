@@ -113,6 +113,7 @@ pub fn fake_blimp(i: usize, t_ms: u64) -> BlimpView {
                 4200
             }),
             duplicates: 0,
+            ..Default::default()
         },
         params: ParamState {
             schema_hash: Some("5ca1ab1e".into()),
@@ -154,6 +155,7 @@ pub fn fake_snapshot(n: usize, t_ms: u64) -> SwarmSnapshot {
             firmware: Some("0.1.0".into()),
             connects: 1,
             capabilities: Capabilities::FULL_LINK,
+            ..Default::default()
         }],
         blimps: (0..n).map(|i| fake_blimp(i, t_ms)).collect(),
         drops: Drops {

@@ -138,6 +138,53 @@ pub struct LinkStatus {
     pub connects: u32,
     /// Capabilities of the driver.
     pub capabilities: Capabilities,
+    /// Received frames this link dropped, by cause, that are not any blimp's own figures:
+    /// causes known before authentication (the sender id is only a claim), reflected frames
+    /// and authentic frames of unknown senders.
+    #[serde(default)]
+    pub rejects: RejectCounts,
+    /// The same, by the radio id the dropped frames claimed as their sender.
+    #[serde(default, skip_serializing_if = "std::collections::BTreeMap::is_empty")]
+    pub rejects_by_id: std::collections::BTreeMap<u8, RejectCounts>,
+}
+
+/// Received radio frames dropped, by cause (docs/protocol.md §7.1).
+#[derive(Debug, Clone, Copy, Default, Serialize, Deserialize, PartialEq, Eq)]
+#[serde(default)]
+pub struct RejectCounts {
+    /// Tag mismatch: forged, damaged or sealed with another key.
+    pub bad_tag: u64,
+    /// A counter already accepted or too far behind (same epoch).
+    pub replayed: u64,
+    /// An epoch older than the newest accepted from the sender.
+    pub stale_epoch: u64,
+    /// Truncated, too long or undecodable.
+    pub malformed: u64,
+    /// Another protocol major version.
+    pub version: u64,
+    /// Another swarm id.
+    pub other_swarm: u64,
+    /// Authentic, from a sender the station does not know.
+    pub unknown_sender: u64,
+    /// Authentic station frames sent back to the station.
+    pub reflected: u64,
+    /// Authentic frames of a roster blimp carried by a MAC that is not the blimp's.
+    pub wrong_mac: u64,
+}
+
+impl RejectCounts {
+    /// All causes together.
+    pub fn total(&self) -> u64 {
+        self.bad_tag
+            + self.replayed
+            + self.stale_epoch
+            + self.malformed
+            + self.version
+            + self.other_swarm
+            + self.unknown_sender
+            + self.reflected
+            + self.wrong_mac
+    }
 }
 
 /// What a link driver can do; clients grey out what it cannot.
@@ -311,6 +358,11 @@ pub struct LinkHealth {
     pub age_ms: Option<u64>,
     /// Frames rejected as replays or duplicates.
     pub duplicates: u64,
+    /// Authentic frames of this blimp that were dropped, by cause (replayed, stale epoch,
+    /// wrong sender MAC). Causes known before authentication are counted per link, never
+    /// here: anyone can claim this blimp's id.
+    #[serde(default)]
+    pub rejects: RejectCounts,
 }
 
 /// Parameter state of one blimp: the hashes it reports against the expected ones.

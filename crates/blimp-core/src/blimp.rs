@@ -7,6 +7,8 @@
 //! epoch floor persisted in flash), and run through the station [`PeerLink`] (seq/ack) when
 //! unicast. Duplicates are acknowledged, never acted on. Every frame sent carries the current
 //! acks; a unicast command that gets no reply in the same step is answered with an `Ack`.
+//! Reports go to the dongle MAC named by the station's latest authentic `StationHello`
+//! (broadcast until one is heard), never to the MAC a frame arrived from.
 //! Frames that fail are counted by reason ([`DropStats`]); the heartbeat carries the total.
 //! The blimp's own boot epoch comes from the flash store, which bumps and persists it at
 //! boot; if that failed the blimp seals nothing (and reports the `FLASH` fault).
@@ -58,7 +60,8 @@ pub struct RadioRx {
 /// A radio frame to send.
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct RadioTx {
-    /// Destination MAC: the dongle the station spoke through, or broadcast if none yet.
+    /// Destination MAC: the station's dongle named by its latest authentic
+    /// [`Body::StationHello`], or broadcast if none yet.
     pub dst: Mac,
     /// The sealed frame (≤ 250 bytes).
     pub data: heapless::Vec<u8, MAX_RADIO_FRAME>,
@@ -714,7 +717,6 @@ impl<F: Flash> Blimp<F> {
             }
         };
         if unicast {
-            self.station_mac = Some(rx.src_mac);
             let verdict = self.peer.receive(&h).verdict;
             if verdict != RxVerdict::New {
                 self.drops.duplicates = self.drops.duplicates.wrapping_add(1);
@@ -723,8 +725,6 @@ impl<F: Flash> Blimp<F> {
                 }
                 return;
             }
-        } else if self.station_mac.is_none() {
-            self.station_mac = Some(rx.src_mac);
         }
         self.rx_count = self.rx_count.wrapping_add(1);
         let sent_before = out.radio_out.len();
@@ -839,6 +839,11 @@ impl<F: Flash> Blimp<F> {
                 }
             }
             Body::TelemetryRate { hz } => self.telem.set_hz(hz),
+            // Where reports go is decided by this authentic announcement only, never by the
+            // MAC a frame arrived from (a relay of a fresh station frame must not move it).
+            Body::StationHello { dongle } if dongle != Mac::BROADCAST && dongle != Mac([0; 6]) => {
+                self.station_mac = Some(dongle);
+            }
             _ => {}
         }
     }

@@ -338,7 +338,7 @@ pub const REPLAY_WINDOW: u32 = 64;
 pub enum ReplayError {
     /// From an epoch older than the newest seen (or the persisted floor).
     OldEpoch,
-    /// More than 64 counters behind the newest seen.
+    /// 64 or more counters behind the newest seen (or below a restored floor).
     TooOld,
     /// This (epoch, counter) was already accepted.
     Duplicate,
@@ -380,6 +380,9 @@ pub struct ReplayWindow {
     bits: u64,
     seen: bool,
     restored: bool,
+    /// Restored windows: counters below this in the floor epoch are refused until the first
+    /// frame is accepted.
+    floor_counter: u32,
 }
 
 impl Default for ReplayWindow {
@@ -397,6 +400,7 @@ impl ReplayWindow {
             bits: 0,
             seen: false,
             restored: false,
+            floor_counter: 0,
         }
     }
 
@@ -409,12 +413,37 @@ impl ReplayWindow {
             bits: 0,
             seen: false,
             restored: true,
+            floor_counter: 0,
+        }
+    }
+
+    /// A window restored from a persisted [`floor`](Self::floor) `(epoch, next)`: refuses
+    /// epochs below `epoch` and, in `epoch`, counters below `next`; the first frame accepted
+    /// in `epoch` marks every lower counter as already seen (as [`with_floor`](Self::with_floor)).
+    pub const fn resume_at(epoch: u32, next: u32) -> Self {
+        Self {
+            epoch,
+            top: 0,
+            bits: 0,
+            seen: false,
+            restored: true,
+            floor_counter: next,
         }
     }
 
     /// The epoch to persist: the newest epoch of the peer accepted (or the floor).
     pub const fn floor_epoch(&self) -> u32 {
         self.epoch
+    }
+
+    /// The floor to persist for [`resume_at`](Self::resume_at): the newest epoch accepted
+    /// and the counter after the newest one accepted in it.
+    pub const fn floor(&self) -> (u32, u32) {
+        if self.seen {
+            (self.epoch, self.top.saturating_add(1))
+        } else {
+            (self.epoch, self.floor_counter)
+        }
     }
 
     /// The newest (epoch, counter) accepted, if any.
@@ -430,6 +459,9 @@ impl ReplayWindow {
     pub fn check(&self, epoch: u32, counter: u32) -> Result<(), ReplayError> {
         if epoch < self.epoch {
             return Err(ReplayError::OldEpoch);
+        }
+        if !self.seen && epoch == self.epoch && counter < self.floor_counter {
+            return Err(ReplayError::TooOld);
         }
         if epoch > self.epoch || !self.seen || counter > self.top {
             return Ok(());

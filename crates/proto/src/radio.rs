@@ -10,7 +10,7 @@ use core::fmt;
 use serde::{Deserialize, Serialize};
 
 use crate::detection::Detection;
-use crate::ids::{RadioId, SwarmId};
+use crate::ids::{Mac, RadioId, SwarmId};
 use crate::version::PROTO_BYTE;
 
 /// Largest sealed radio frame (the ESP-NOW v1 payload limit).
@@ -143,11 +143,12 @@ pub enum Kind {
     ParamEntry = 0x27,
     TelemetryRate = 0x30,
     Ack = 0x31,
+    StationHello = 0x32,
 }
 
 impl Kind {
     /// Every kind this build knows.
-    pub const ALL: [Kind; 20] = [
+    pub const ALL: [Kind; 21] = [
         Kind::Heartbeat,
         Kind::Telemetry,
         Kind::CameraGrid,
@@ -168,6 +169,7 @@ impl Kind {
         Kind::ParamEntry,
         Kind::TelemetryRate,
         Kind::Ack,
+        Kind::StationHello,
     ];
 
     /// The kind for a byte, if this build knows it.
@@ -623,6 +625,14 @@ pub enum Body {
     },
     /// Either way: nothing but the header's seq/ack fields.
     Ack,
+    /// Station → every blimp (broadcast): the MAC of the dongle the station speaks through
+    /// on this channel. A blimp sends its reports to the dongle named by the latest
+    /// authentic announcement (never to the MAC a frame happened to arrive from), and to
+    /// broadcast until it has heard one.
+    StationHello {
+        /// The station's dongle on the receiver's channel.
+        dongle: Mac,
+    },
 }
 
 /// Why a body could not be encoded.
@@ -698,6 +708,7 @@ impl Body {
             Body::ParamEntry(_) => Kind::ParamEntry,
             Body::TelemetryRate { .. } => Kind::TelemetryRate,
             Body::Ack => Kind::Ack,
+            Body::StationHello { .. } => Kind::StationHello,
         }
     }
 
@@ -728,6 +739,7 @@ impl Body {
             Body::ParamTable { page } => put(page, out),
             Body::ParamEntry(v) => put(v, out),
             Body::TelemetryRate { hz } => put(hz, out),
+            Body::StationHello { dongle } => put(dongle, out),
             Body::Stop | Body::ParamCommit | Body::ParamRevert | Body::Ack => Ok(0),
         }
     }
@@ -777,6 +789,7 @@ impl Body {
             Kind::ParamEntry => Body::ParamEntry(take(b)?),
             Kind::TelemetryRate => Body::TelemetryRate { hz: take(b)? },
             Kind::Ack => Body::Ack,
+            Kind::StationHello => Body::StationHello { dongle: take(b)? },
         })
     }
 
@@ -810,7 +823,11 @@ impl Body {
         match self {
             Body::EStop(_) | Body::Stop => Priority::EStop,
             Body::Control(_) => Priority::Manual,
-            Body::SetMode(_) | Body::Land(_) | Body::Service(_) | Body::Ack => Priority::Command,
+            Body::SetMode(_)
+            | Body::Land(_)
+            | Body::Service(_)
+            | Body::Ack
+            | Body::StationHello { .. } => Priority::Command,
             Body::ParamGet { .. }
             | Body::ParamSet { .. }
             | Body::ParamCommit

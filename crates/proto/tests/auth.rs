@@ -150,6 +150,9 @@ fn largest_bodies() -> Vec<Body> {
         }),
         Body::TelemetryRate { hz: u8::MAX },
         Body::Ack,
+        Body::StationHello {
+            dongle: mochi_proto::ids::Mac([0xff; 6]),
+        },
     ]
 }
 

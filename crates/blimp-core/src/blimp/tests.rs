@@ -241,9 +241,43 @@ fn duplicate_seq_is_acked_not_acted_on() {
     assert_eq!(r.b.flight_state(), FlightState::Disarmed);
     assert_eq!(r.b.drops().duplicates, 1);
     assert_eq!(
-        out.radio_out[0].dst, DONGLE,
-        "replies go to the dongle that spoke"
+        out.radio_out[0].dst,
+        Mac::BROADCAST,
+        "no station announcement heard yet: replies are broadcast"
     );
+}
+
+#[test]
+fn replies_go_where_the_station_announced_never_to_a_relay() {
+    const ATTACKER: Mac = Mac([0xa7, 0, 0, 0, 0, 1]);
+    let mut r = Rig::armed();
+    // A fresh, authentic station frame relayed by another dongle is obeyed (it is the
+    // station's), but does not move where replies go.
+    let mut f = r.st.unicast(Body::SetMode(Mode::AutoBalloon));
+    f.src_mac = ATTACKER;
+    let out = r.step(&[f]);
+    assert_eq!(r.b.flight_state(), FlightState::RandomWalk);
+    assert!(out.radio_out.iter().all(|t| t.dst == Mac::BROADCAST));
+    // The station's announcement names its dongle: replies go there, whoever carried it.
+    let mut hello =
+        r.st.frame(BROADCAST_ID, &Body::StationHello { dongle: DONGLE });
+    hello.src_mac = ATTACKER;
+    r.step(&[hello]);
+    let mut f = r.st.unicast(Body::Stop);
+    f.src_mac = ATTACKER;
+    let out = r.step(&[f]);
+    assert!(!out.radio_out.is_empty());
+    assert!(out.radio_out.iter().all(|t| t.dst == DONGLE), "{out:?}");
+    // A forged announcement naming the attacker is refused.
+    let mut other = Station::new(1);
+    other.key = Key::new([9; 32]);
+    let mut forged = other.frame(BROADCAST_ID, &Body::StationHello { dongle: ATTACKER });
+    forged.src_mac = ATTACKER;
+    r.step(&[forged]);
+    assert_eq!(r.b.drops().bad_tag, 1);
+    let f = r.st.unicast(Body::Stop);
+    let out = r.step(&[f]);
+    assert!(out.radio_out.iter().all(|t| t.dst == DONGLE));
 }
 
 #[test]
