@@ -688,14 +688,7 @@ pub fn load_floors(dir: &std::path::Path) -> Result<HashMap<RadioId, (u32, u32)>
         if line.is_empty() || line.starts_with('#') {
             continue;
         }
-        let mut f = line.split_whitespace();
-        let parsed = (|| {
-            let id = f.next()?.parse::<RadioId>().ok()?;
-            let epoch = f.next()?.parse::<u32>().ok()?;
-            let next = f.next()?.parse::<u32>().ok()?;
-            Some((id, (epoch, next)))
-        })();
-        let Some((id, floor)) = parsed else {
+        let Some((id, floor)) = parse_floor(line) else {
             return Err(format!(
                 "{}:{}: expected `id epoch next`, found {line:?}",
                 path.display(),
@@ -705,6 +698,15 @@ pub fn load_floors(dir: &std::path::Path) -> Result<HashMap<RadioId, (u32, u32)>
         out.insert(id, floor);
     }
     Ok(out)
+}
+
+/// One `id epoch next` line of `replay.floors`.
+fn parse_floor(line: &str) -> Option<(RadioId, (u32, u32))> {
+    let mut f = line.split_whitespace();
+    let id = f.next()?.parse::<RadioId>().ok()?;
+    let epoch = f.next()?.parse::<u32>().ok()?;
+    let next = f.next()?.parse::<u32>().ok()?;
+    f.next().is_none().then_some((id, (epoch, next)))
 }
 
 /// Merge `floors` into `replay.floors` of `dir` (the higher floor of each id wins), written

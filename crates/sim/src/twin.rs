@@ -131,6 +131,8 @@ pub struct SimDongle {
     pending: Option<(u64, bool)>,
     /// When the last transmission ended, µs.
     free_at: u64,
+    /// Monitor mode: it also hears unicasts between other nodes of its channel.
+    sniffing: bool,
 }
 
 /// Ground truth of one blimp.
@@ -320,6 +322,7 @@ impl Twin {
                     host_out: Vec::new(),
                     pending: None,
                     free_at: 0,
+                    sniffing: false,
                 }
             })
             .collect();
@@ -459,6 +462,15 @@ impl Twin {
         });
     }
 
+    /// Puts dongle `d` in monitor mode (`on`) or back: in monitor mode it also hears every
+    /// unicast between other nodes of its channel, as an ESP32 in promiscuous mode does (an
+    /// attacker's receiver; the bridge firmware never does this).
+    pub fn set_sniffing(&mut self, d: usize, on: bool) {
+        if let Some(x) = self.dongles.get_mut(d) {
+            x.sniffing = on;
+        }
+    }
+
     /// Runs until simulated time `t_us` (in whole 5 ms steps).
     pub fn step_until(&mut self, t_us: u64) {
         while self.t_us + STEP_US <= t_us {
@@ -572,6 +584,8 @@ impl Twin {
                     };
                     let r = self.air.transmit(start, ch, &f, &l);
                     self.listening = l;
+                    let src = self.dongles[d].mac;
+                    sniffed(&mut self.dongles, ch, src, tx.dst, &tx.payload);
                     self.dongles[d].pending = Some((r.end_us, r.acked));
                 }
             }
@@ -631,6 +645,7 @@ impl Twin {
                         payload: &tx.data,
                     };
                     self.air.transmit(now, ch, &f, &l);
+                    sniffed(&mut self.dongles, ch, src, tx.dst, &tx.data);
                 }
                 self.listening = l;
             }
@@ -644,6 +659,19 @@ impl Twin {
         if let Some(p) = &mut self.profile {
             pt.steps = 1;
             p.add(&pt);
+        }
+    }
+}
+
+/// Hand a copy of a unicast on `channel` from `src` to `dst` to every sniffing dongle of
+/// the channel (other than the two ends).
+fn sniffed(dongles: &mut [SimDongle], channel: u8, src: Mac, dst: Mac, payload: &[u8]) {
+    if dst == Mac::BROADCAST {
+        return;
+    }
+    for x in dongles {
+        if x.sniffing && x.core.channel() == channel && x.mac != src && x.mac != dst {
+            x.core.on_radio_rx(src, -50, payload);
         }
     }
 }
