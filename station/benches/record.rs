@@ -112,7 +112,7 @@ impl<'a> Ingest<'a> {
     /// was accepted.
     fn ingest(
         &mut self,
-        windows: &mut HashMap<Mac, mochi_proto::auth::ReplayWindow>,
+        windows: &mut mochi_station::native::Windows,
         src: Mac,
         rssi: i8,
         payload: &[u8],

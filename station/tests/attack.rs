@@ -16,7 +16,7 @@ use mochi_api::SwarmSnapshot;
 use mochi_link::{FramedLink, Incoming};
 use mochi_proto::auth::{Key, open, seal};
 use mochi_proto::ids::Mac;
-use mochi_proto::radio::{Body, MAX_RADIO_FRAME};
+use mochi_proto::radio::MAX_RADIO_FRAME;
 use mochi_proto::serial::{DongleToHost, Hello, HostToDongle, Payload};
 use mochi_station::fake::FakeBlimp;
 use mochi_station::link::RadioRx;
