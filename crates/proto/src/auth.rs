@@ -407,14 +407,7 @@ impl ReplayWindow {
     /// A window restored after the receiver's reboot from the persisted
     /// [`floor_epoch`](Self::floor_epoch): refuses epochs below `epoch`.
     pub const fn with_floor(epoch: u32) -> Self {
-        Self {
-            epoch,
-            top: 0,
-            bits: 0,
-            seen: false,
-            restored: true,
-            floor_counter: 0,
-        }
+        Self::resume_at(epoch, 0)
     }
 
     /// A window restored from a persisted [`floor`](Self::floor) `(epoch, next)`: refuses

@@ -604,3 +604,25 @@ fn prekeyed_state_gives_the_same_tags_and_frames_as_the_key() {
     let s = format!("{ak:?}");
     assert!(s.contains("redacted") && !s.contains("1f"), "{s}");
 }
+
+#[test]
+fn a_window_resumed_from_its_floor_refuses_what_came_before_it() {
+    let mut w = ReplayWindow::new();
+    for c in 0..10 {
+        w.accept(5, c).unwrap();
+    }
+    let (epoch, next) = w.floor();
+    assert_eq!((epoch, next), (5, 10));
+    let mut r = ReplayWindow::resume_at(epoch, next);
+    // Everything accepted before the restart is refused, older epochs too.
+    for c in 0..10 {
+        assert_eq!(r.accept(5, c), Err(ReplayError::TooOld), "counter {c}");
+    }
+    assert_eq!(r.accept(4, 99), Err(ReplayError::OldEpoch));
+    // The next fresh frame is accepted and closes the gap below it.
+    r.accept(5, 12).unwrap();
+    assert_eq!(r.accept(5, 11), Err(ReplayError::Duplicate));
+    assert_eq!(r.floor(), (5, 13));
+    // A newer epoch is accepted as usual.
+    r.accept(6, 0).unwrap();
+}
