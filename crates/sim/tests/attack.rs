@@ -225,6 +225,8 @@ fn a_relayed_station_frame_does_not_redirect_a_blimps_reports() {
     // A station command blimp 1 missed (out of reach of the station's dongle) but the
     // attacker heard: it relays it from its own dongle. It is the station's, so the blimp
     // obeys it; where the blimp reports must not move.
+    // No announcement in the meantime: nothing but the relay could move the reports.
+    st.next_announce_us = t.now_us() + 5_000_000;
     let f = st.seal(1, &Body::SetMode(Mode::AutoBalloon));
     atk.inject(&mut t, Dest::Unicast(blimp_mac(0)), &f);
     run(&mut t, &mut st, 7_200_000);
