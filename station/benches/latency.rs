@@ -69,7 +69,7 @@ async fn run() {
     let h = station.handle.clone();
     let dir = tempfile::tempdir().expect("tempdir");
     let sock = dir.path().join("s.sock");
-    let listener = server::bind(&sock).await.expect("bind");
+    let listener = mochi_station::socket::bind(&sock).await.expect("bind");
     let _srv = server::serve(h.clone(), listener, sock.clone());
     let (tx, mut rx) = mpsc::unbounded_channel();
     if let Ok(mut g) = swarm.controls_seen.lock() {

@@ -10,7 +10,8 @@ use crate::config::{ConfigError, Roster, StationConfig, default_state_dir, next_
 use crate::link::Link;
 use crate::native::{NativeLink, NativeOptions};
 use crate::recorder::RecordConfig;
-use crate::server::{self, ServeError};
+use crate::server;
+use crate::socket::{self, BindError};
 use crate::station::{Station, StationOptions};
 
 /// Errors starting a station.
@@ -24,7 +25,7 @@ pub enum AppError {
     Key(String),
     /// The API socket could not be served.
     #[error(transparent)]
-    Serve(#[from] ServeError),
+    Serve(#[from] BindError),
     /// Nothing to talk to.
     #[error("no dongle: pass --port PATH (or --sim N), or set `port` in the settings file")]
     NoPort,
@@ -153,7 +154,7 @@ pub async fn serve_links_with(
     opts.record = r.record.clone();
     let station = Station::spawn_links(opts, links);
     on_start(&station.handle);
-    let listener = server::bind(&r.socket).await?;
+    let listener = socket::bind(&r.socket).await?;
     tracing::info!(socket = %r.socket.display(), epoch = r.epoch, blimps = r.roster.members.len(), "station serving");
     let srv = server::serve(station.handle.clone(), listener, r.socket.clone());
     shutdown.await;

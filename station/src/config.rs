@@ -27,26 +27,107 @@ pub enum ConfigError {
         /// What is wrong.
         message: String,
     },
-    /// The roster is inconsistent (duplicate id, MAC or name; bad id).
-    #[error("{path}: {message}")]
+    /// A value is outside its documented range (`config/station.example.toml`).
+    #[error("{path}:{line}: {key}: {message}")]
+    Range {
+        /// File.
+        path: String,
+        /// 1-based line of the value.
+        line: usize,
+        /// The key, e.g. `timing.estop_burst`.
+        key: String,
+        /// What is wrong and the range.
+        message: String,
+    },
+    /// The roster is inconsistent (duplicate id, MAC or name; bad id, name or channel).
+    #[error("{path}:{line}: {message}")]
     Roster {
         /// File.
         path: String,
+        /// 1-based line of the offending value.
+        line: usize,
         /// What is wrong.
         message: String,
     },
 }
 
+/// 1-based line of byte `offset` in `text`.
+fn line_at(text: &str, offset: usize) -> usize {
+    let end = offset.min(text.len());
+    text.as_bytes()[..end]
+        .iter()
+        .filter(|&&b| b == b'\n')
+        .count()
+        + 1
+}
+
 fn toml_error(path: &str, text: &str, e: &toml::de::Error) -> ConfigError {
-    let line = e
-        .span()
-        .map(|s| text[..s.start.min(text.len())].matches('\n').count() + 1)
-        .unwrap_or(1);
+    let line = e.span().map_or(1, |s| line_at(text, s.start));
     ConfigError::Parse {
         path: path.into(),
         line,
         message: e.message().to_string(),
     }
+}
+
+/// One step of a path into a TOML document.
+#[derive(Debug, Clone, Copy)]
+enum Seg<'a> {
+    /// A key of a table.
+    Key(&'a str),
+    /// An element of an array (`[[blimp]]` number `n`, 0-based).
+    Index(usize),
+}
+
+/// 1-based line of the value at `path` in TOML `text`: of the deepest part of the path
+/// present (line 1 when none is).
+fn line_of(text: &str, path: &[Seg<'_>]) -> usize {
+    use toml::de::{DeTable, DeValue};
+    let Ok(doc) = DeTable::parse(text) else {
+        return 1;
+    };
+    let mut start = None;
+    let mut here: Option<&DeValue<'_>> = None;
+    for seg in path {
+        let next = match (seg, here) {
+            (Seg::Key(k), None) => doc.get_ref().get(*k),
+            (Seg::Key(k), Some(DeValue::Table(t))) => t.get(*k),
+            (Seg::Index(i), Some(DeValue::Array(a))) => a.get(*i),
+            _ => None,
+        };
+        let Some(v) = next else { break };
+        start = Some(v.span().start);
+        here = Some(v.get_ref());
+    }
+    start.map_or(1, |o| line_at(text, o))
+}
+
+/// An inclusive range of an integer setting.
+type IntRange = (&'static str, u64, u64, u64);
+
+/// An inclusive range of a real setting.
+type RealRange = (&'static str, f64, f64, f64);
+
+/// The first value outside its range, as (key, message).
+fn first_outside(ints: &[IntRange], reals: &[RealRange]) -> Result<(), (&'static str, String)> {
+    for &(key, v, lo, hi) in ints {
+        if !(lo..=hi).contains(&v) {
+            return Err((key, format!("{v} is outside {lo}..={hi}")));
+        }
+    }
+    for &(key, v, lo, hi) in reals {
+        if v.is_nan() {
+            return Err((key, format!("NaN is not a number (range {lo}..={hi})")));
+        }
+        if !(lo..=hi).contains(&v) {
+            return Err((key, format!("{v} is outside {lo}..={hi}")));
+        }
+    }
+    Ok(())
+}
+
+fn wide(v: usize) -> u64 {
+    u64::try_from(v).unwrap_or(u64::MAX)
 }
 
 /// Timing and sizing of the station core (all in milliseconds unless said otherwise).
@@ -104,6 +185,84 @@ impl Default for Timing {
     }
 }
 
+impl Timing {
+    /// Every value against its range (listed in `config/station.example.toml`): the first
+    /// one outside, as (key, message). Outside them the station misbehaves: a huge
+    /// `estop_burst` never ends, a zero `estop_deadline_ms` gives up on every blimp at once,
+    /// a `lease_renew_ms` at or above `lease_ms` lets the lease lapse between renewals.
+    pub fn check(&self) -> Result<(), (&'static str, String)> {
+        first_outside(
+            &[
+                ("offline_ms", self.offline_ms, 200, 60_000),
+                ("lease_renew_ms", self.lease_renew_ms, 10, 1000),
+                // What a blimp accepts (its `lease_ms` parameter).
+                ("lease_ms", u64::from(self.lease_ms), 50, 10_000),
+                ("retry_ms", self.retry_ms, 10, 10_000),
+                ("retry_max_ms", self.retry_max_ms, 10, 60_000),
+                (
+                    "command_deadline_ms",
+                    self.command_deadline_ms,
+                    100,
+                    600_000,
+                ),
+                ("estop_burst", u64::from(self.estop_burst), 1, 100),
+                ("estop_deadline_ms", self.estop_deadline_ms, 500, 600_000),
+                ("param_timeout_ms", self.param_timeout_ms, 10, 10_000),
+                ("param_attempts", u64::from(self.param_attempts), 1, 100),
+                ("param_confirm_ms", self.param_confirm_ms, 100, 600_000),
+                ("series_len", wide(self.series_len), 1, 36_000),
+                ("events_len", wide(self.events_len), 1, 100_000),
+                ("stats_ms", self.stats_ms, 100, 60_000),
+            ],
+            &[],
+        )?;
+        if self.lease_renew_ms >= u64::from(self.lease_ms) {
+            return Err((
+                "lease_renew_ms",
+                format!(
+                    "{} must be below lease_ms ({}): the lease would lapse between renewals",
+                    self.lease_renew_ms, self.lease_ms
+                ),
+            ));
+        }
+        if self.retry_max_ms < self.retry_ms {
+            return Err((
+                "retry_max_ms",
+                format!(
+                    "{} is below retry_ms ({}): the backoff cap must not be below its start",
+                    self.retry_max_ms, self.retry_ms
+                ),
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// The `[airtime]` values against their ranges (`config/station.example.toml`).
+fn check_airtime(a: &crate::airtime::AirtimeConfig) -> Result<(), (&'static str, String)> {
+    first_outside(
+        &[("period_ms", a.period_ms, 100, 60_000)],
+        &[
+            ("capacity_fps", f64::from(a.capacity_fps), 10.0, 100_000.0),
+            ("threshold", f64::from(a.threshold), 0.05, 1.0),
+            ("restore_below", f64::from(a.restore_below), 0.0, 1.0),
+            ("floor_hz", f64::from(a.floor_hz), 0.1, 50.0),
+            ("raise_margin", f64::from(a.raise_margin), 0.0, 0.5),
+        ],
+    )?;
+    if a.restore_below > a.threshold {
+        return Err((
+            "restore_below",
+            format!(
+                "{} must not be above threshold ({}): the plan would throttle and restore a \
+                 channel in turn",
+                a.restore_below, a.threshold
+            ),
+        ));
+    }
+    Ok(())
+}
+
 /// The station's settings file. Every field is optional; see `config/station.example.toml`.
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq, Default)]
 #[serde(default, deny_unknown_fields)]
@@ -148,9 +307,30 @@ impl StationConfig {
         Self::parse(&p, &text)
     }
 
-    /// Parse settings text (`path` is used in errors).
+    /// Parse settings text (`path` is used in errors); every value with a range is checked
+    /// ([`Timing::check`], `[airtime]`, `reconnect_max_ms`).
     pub fn parse(path: &str, text: &str) -> Result<Self, ConfigError> {
-        toml::from_str(text).map_err(|e| toml_error(path, text, &e))
+        let c: StationConfig = toml::from_str(text).map_err(|e| toml_error(path, text, &e))?;
+        let range = |section: Option<&str>, (key, message): (&str, String)| {
+            let at: Vec<Seg<'_>> = section
+                .map(Seg::Key)
+                .into_iter()
+                .chain([Seg::Key(key)])
+                .collect();
+            ConfigError::Range {
+                path: path.into(),
+                line: line_of(text, &at),
+                key: section.map_or_else(|| key.to_string(), |s| format!("{s}.{key}")),
+                message,
+            }
+        };
+        if let Some(ms) = c.reconnect_max_ms {
+            first_outside(&[("reconnect_max_ms", ms, 50, 600_000)], &[])
+                .map_err(|e| range(None, e))?;
+        }
+        c.timing.check().map_err(|e| range(Some("timing"), e))?;
+        check_airtime(&c.airtime).map_err(|e| range(Some("airtime"), e))?;
+        Ok(c)
     }
 }
 
@@ -164,13 +344,49 @@ pub struct RosterBlimp {
     pub id: RadioId,
     /// MAC (`aa:bb:cc:dd:ee:ff`).
     pub mac: String,
-    /// Wi-Fi channel of the dongle serving it.
+    /// Wi-Fi channel of the dongle serving it ([`CHANNELS`]).
     #[serde(default = "default_channel")]
     pub channel: u8,
 }
 
 fn default_channel() -> u8 {
     1
+}
+
+/// The Wi-Fi channels a dongle can serve (its `SetChannel` accepts 1–13).
+pub const CHANNELS: std::ops::RangeInclusive<u8> = 1..=13;
+
+/// The longest blimp name, bytes: what a blimp's flash holds (`mochi provision`).
+pub const MAX_NAME: usize = mochi_proto::usb::MAX_NAME;
+
+/// The rule for a blimp's name, in the roster file and in `roster.add`: 1 to [`MAX_NAME`]
+/// bytes of printable characters without spaces, `,` (it separates selectors) or `/` (it
+/// separates topic and path parts); not `all` (which selects every blimp), not a number
+/// (a radio id) and not a MAC, so that a selector always means one thing. `Err` says why.
+pub fn check_name(name: &str) -> Result<(), String> {
+    let bad = |why: &str| Err(format!("name {name:?} {why}"));
+    if name.is_empty() {
+        return Err("a blimp needs a name".into());
+    }
+    if name.len() > MAX_NAME {
+        return bad(&format!("is longer than {MAX_NAME} bytes"));
+    }
+    if let Some(c) = name.chars().find(|c| c.is_control() || c.is_whitespace()) {
+        return bad(&format!("holds {c:?}: names are printable, without spaces"));
+    }
+    if let Some(c) = name.chars().find(|c| matches!(c, ',' | '/')) {
+        return bad(&format!("holds {c:?}, which separates selectors or topics"));
+    }
+    if name.eq_ignore_ascii_case("all") {
+        return bad("is the selector of every blimp");
+    }
+    if name.bytes().all(|b| b.is_ascii_digit()) {
+        return bad("is a number, which selects a blimp by radio id");
+    }
+    if name.parse::<Mac>().is_ok() {
+        return bad("is a MAC, which selects a blimp by MAC");
+    }
+    Ok(())
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -223,51 +439,78 @@ impl Roster {
         Self::parse(&p, &text)
     }
 
-    /// Parse roster text (`path` is used in errors).
+    /// Parse roster text (`path` is used in errors, each with the line of the value).
     pub fn parse(path: &str, text: &str) -> Result<Self, ConfigError> {
         let f: RosterFile = toml::from_str(text).map_err(|e| toml_error(path, text, &e))?;
         let mut r = Roster::empty(f.swarm);
-        for b in f.blimps {
-            let mac: Mac = b.mac.parse().map_err(|e| ConfigError::Roster {
+        for (n, b) in f.blimps.into_iter().enumerate() {
+            let wrong = |key: &str, message: String| ConfigError::Roster {
                 path: path.into(),
-                message: format!("blimp {:?}: MAC {:?}: {e}", b.name, b.mac),
-            })?;
-            r.add(Member {
+                line: line_of(text, &[Seg::Key("blimp"), Seg::Index(n), Seg::Key(key)]),
+                message,
+            };
+            let mac: Mac = b
+                .mac
+                .parse()
+                .map_err(|e| wrong("mac", format!("blimp {:?}: MAC {:?}: {e}", b.name, b.mac)))?;
+            let m = Member {
                 name: b.name,
                 id: b.id,
                 mac,
                 channel: b.channel,
-            })
-            .map_err(|message| ConfigError::Roster {
-                path: path.into(),
-                message,
-            })?;
+            };
+            r.check(&m).map_err(|(key, message)| wrong(key, message))?;
+            r.members.push(m);
         }
         Ok(r)
     }
 
-    /// Add a member, checking uniqueness.
-    pub fn add(&mut self, m: Member) -> Result<(), String> {
+    /// Whether `m` may join: its name ([`check_name`]), id and channel valid, name, id and
+    /// MAC unused. `Err` names the offending key (`name`, `id`, `mac`, `channel`).
+    fn check(&self, m: &Member) -> Result<(), (&'static str, String)> {
+        check_name(&m.name).map_err(|e| ("name", e))?;
         if !is_blimp_id(m.id) {
-            return Err(format!("blimp {:?}: id {} is not in 1..=254", m.name, m.id));
+            return Err((
+                "id",
+                format!("blimp {:?}: id {} is not in 1..=254", m.name, m.id),
+            ));
         }
-        if m.name.is_empty() {
-            return Err("a blimp needs a name".into());
+        if !CHANNELS.contains(&m.channel) {
+            return Err((
+                "channel",
+                format!(
+                    "blimp {:?}: channel {} is not in {}..={} (the channels a dongle serves)",
+                    m.name,
+                    m.channel,
+                    CHANNELS.start(),
+                    CHANNELS.end()
+                ),
+            ));
         }
         for o in &self.members {
             if o.name == m.name {
-                return Err(format!("name {:?} used twice", m.name));
+                return Err(("name", format!("name {:?} used twice", m.name)));
             }
             if o.id == m.id {
-                return Err(format!("id {} used by {:?} and {:?}", m.id, o.name, m.name));
+                return Err((
+                    "id",
+                    format!("id {} used by {:?} and {:?}", m.id, o.name, m.name),
+                ));
             }
             if o.mac == m.mac {
-                return Err(format!(
-                    "MAC {} used by {:?} and {:?}",
-                    m.mac, o.name, m.name
+                return Err((
+                    "mac",
+                    format!("MAC {} used by {:?} and {:?}", m.mac, o.name, m.name),
                 ));
             }
         }
+        Ok(())
+    }
+
+    /// Add a member, checked as the roster file is ([`check_name`], id, channel, unique
+    /// name, id and MAC).
+    pub fn add(&mut self, m: Member) -> Result<(), String> {
+        self.check(&m).map_err(|(_, message)| message)?;
         self.members.push(m);
         Ok(())
     }
@@ -344,10 +587,19 @@ pub fn next_epoch(dir: &Path) -> Result<u32, ConfigError> {
         .unwrap_or_else(std::sync::PoisonError::into_inner);
     let path = dir.join("station.epoch");
     let p = path.display().to_string();
-    std::fs::create_dir_all(dir).map_err(|source| ConfigError::Io {
-        path: p.clone(),
-        source,
-    })?;
+    // Private (0700), like the socket folder it may share a parent with
+    // (`<tmp>/mochi-<user>`, which the socket's checks require to be 0700).
+    {
+        use std::os::unix::fs::DirBuilderExt;
+        std::fs::DirBuilder::new()
+            .recursive(true)
+            .mode(0o700)
+            .create(dir)
+            .map_err(|source| ConfigError::Io {
+                path: p.clone(),
+                source,
+            })?;
+    }
     let old = match std::fs::read_to_string(&path) {
         Ok(t) => t.trim().parse::<u32>().map_err(|_| ConfigError::Parse {
             path: p.clone(),
@@ -491,13 +743,159 @@ mac = "02:00:00:00:00:02"
     #[test]
     fn settings_reject_unknown_keys_with_line() {
         let ok =
-            StationConfig::parse("s.toml", "baud = 115200\n[timing]\noffline_ms = 5\n").unwrap();
-        assert_eq!(ok.timing.offline_ms, 5);
+            StationConfig::parse("s.toml", "baud = 115200\n[timing]\noffline_ms = 5000\n").unwrap();
+        assert_eq!(ok.timing.offline_ms, 5000);
         assert_eq!(ok.timing.lease_ms, 500);
         match StationConfig::parse("s.toml", "baud = 1\nbogus = 2\n").unwrap_err() {
             ConfigError::Parse { line, .. } => assert_eq!(line, 2),
             e => panic!("{e}"),
         }
+    }
+
+    /// The line and key of a range error, or a panic naming what came back.
+    fn range_error(text: &str) -> (usize, String, String) {
+        match StationConfig::parse("s.toml", text) {
+            Err(ConfigError::Range {
+                line, key, message, ..
+            }) => (line, key, message),
+            other => panic!("{text}: {other:?}"),
+        }
+    }
+
+    #[test]
+    fn timing_values_outside_their_ranges_are_refused_with_their_line() {
+        // The values that hung the station (a burst of four billion frames) or made every
+        // blimp unreachable (a zero deadline).
+        let (line, key, msg) = range_error("baud = 9600\n[timing]\nestop_burst = 4000000000\n");
+        assert_eq!((line, key.as_str()), (3, "timing.estop_burst"), "{msg}");
+        assert!(msg.contains("1..=100"), "{msg}");
+        let (line, key, _) = range_error("[timing]\noffline_ms = 3000\nestop_deadline_ms = 0\n");
+        assert_eq!((line, key.as_str()), (3, "timing.estop_deadline_ms"));
+        for bad in [
+            "offline_ms = 0",
+            "lease_ms = 10",
+            "retry_ms = 0",
+            "command_deadline_ms = 0",
+            "param_timeout_ms = 0",
+            "param_attempts = 0",
+            "param_confirm_ms = 0",
+            "series_len = 0",
+            "series_len = 100000000",
+            "events_len = 0",
+            "stats_ms = 0",
+            // Renewals slower than the lease: it lapses between them.
+            "lease_renew_ms = 500",
+            // A backoff cap below its start.
+            "retry_max_ms = 20",
+        ] {
+            let key = bad.split(' ').next().unwrap();
+            let (line, k, msg) = range_error(&format!("[timing]\n{bad}\n"));
+            assert_eq!((line, k), (2, format!("timing.{key}")), "{bad}: {msg}");
+        }
+        let (line, key, _) = range_error("reconnect_max_ms = 0\n");
+        assert_eq!((line, key.as_str()), (1, "reconnect_max_ms"));
+        // NaN is named as NaN.
+        let (line, key, msg) = range_error("[airtime]\n\nthreshold = nan\n");
+        assert_eq!((line, key.as_str()), (3, "airtime.threshold"));
+        assert!(msg.starts_with("NaN"), "{msg}");
+        let (_, key, _) = range_error("[airtime]\nrestore_below = 0.7\n");
+        assert_eq!(key, "airtime.restore_below");
+        // Positive control: the ends of every range load.
+        let ok = StationConfig::parse(
+            "s.toml",
+            "reconnect_max_ms = 50\n[timing]\nestop_burst = 100\nestop_deadline_ms = 500\n\
+             lease_renew_ms = 10\nlease_ms = 10000\nseries_len = 36000\n\
+             [airtime]\nthreshold = 1.0\nrestore_below = 0.0\n",
+        )
+        .unwrap();
+        assert_eq!(ok.timing.estop_burst, 100);
+        assert_eq!(ok.timing.estop_deadline_ms, 500);
+        assert_eq!(Timing::default().check(), Ok(()));
+    }
+
+    /// The line and message of a roster error.
+    fn roster_error(text: &str) -> (usize, String) {
+        match Roster::parse("swarm.toml", text) {
+            Err(ConfigError::Roster { line, message, .. }) => (line, message),
+            other => panic!("{text}: {other:?}"),
+        }
+    }
+
+    #[test]
+    fn names_that_selectors_cannot_tell_apart_are_refused() {
+        for bad in [
+            "",
+            "all",
+            "ALL",
+            "3",
+            "254",
+            "a,b",
+            "a b",
+            "a/b",
+            "tab\there",
+            "bell\u{7}",
+            "new\nline",
+            "02:00:00:00:00:09",
+            "sixteen-bytes-xx",
+        ] {
+            assert!(check_name(bad).is_err(), "{bad:?} accepted");
+        }
+        for good in [
+            "mochi-01", "b1", "3a", "alpha_2", "ballon", "größe", "all-1",
+        ] {
+            assert_eq!(check_name(good), Ok(()), "{good:?}");
+        }
+        // The same rule when a member is added (what `roster.add` does).
+        let mut r = Roster::parse("swarm.toml", ROSTER).unwrap();
+        let m = |name: &str| Member {
+            name: name.into(),
+            id: 9,
+            mac: "02:00:00:00:00:09".parse().unwrap(),
+            channel: 1,
+        };
+        assert!(r.add(m("all")).unwrap_err().contains("every blimp"));
+        assert!(r.add(m("a,b")).is_err());
+        r.add(m("gamma")).unwrap();
+    }
+
+    #[test]
+    fn roster_errors_name_the_line_of_the_value() {
+        // ROSTER: alpha's id on line 5, its channel on line 7; beta's id on 11, MAC on 12.
+        let (line, msg) = roster_error(&ROSTER.replace("name = \"beta\"", "name = \"all\""));
+        assert_eq!(line, 10, "{msg}");
+        let (line, msg) = roster_error(&ROSTER.replace("name = \"beta\"", "name = \"7\""));
+        assert_eq!(line, 10, "{msg}");
+        let (line, msg) = roster_error(&ROSTER.replace("name = \"beta\"", "name = \"a,b\""));
+        assert_eq!(line, 10, "{msg}");
+        let (line, msg) = roster_error(&ROSTER.replace("id = 2", "id = 1"));
+        assert_eq!(line, 11, "{msg}");
+        assert!(msg.contains("id 1 used by"), "{msg}");
+        let (line, msg) = roster_error(&ROSTER.replace("id = 2", "id = 0"));
+        assert_eq!(line, 11, "{msg}");
+        let (line, msg) = roster_error(&ROSTER.replace("id = 1", "id = 255"));
+        assert_eq!(line, 5, "{msg}");
+        let (line, msg) = roster_error(&ROSTER.replace("02:00:00:00:00:02", "02:00:00:00:02"));
+        assert_eq!(line, 12, "{msg}");
+        assert!(msg.contains("beta"), "{msg}");
+        let (line, msg) = roster_error(&ROSTER.replace("02:00:00:00:00:02", "02:00:00:00:00:01"));
+        assert_eq!(line, 12, "{msg}");
+        for ch in ["0", "14", "99"] {
+            let (line, msg) =
+                roster_error(&ROSTER.replace("channel = 6", &format!("channel = {ch}")));
+            assert_eq!(line, 7, "{msg}");
+            assert!(msg.contains("1..=13"), "{msg}");
+        }
+        // Positive control: the ends of the channel range.
+        for ch in ["1", "13"] {
+            let r = Roster::parse(
+                "s",
+                &ROSTER.replace("channel = 6", &format!("channel = {ch}")),
+            );
+            assert!(r.is_ok(), "{ch}: {r:?}");
+        }
+        let text = ROSTER.replace("name = \"beta\"", "name = \"all\"");
+        let shown = Roster::parse("swarm.toml", &text).unwrap_err().to_string();
+        assert!(shown.starts_with("swarm.toml:10: "), "{shown}");
     }
 
     #[test]

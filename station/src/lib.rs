@@ -3,10 +3,12 @@
 //! Actors with bounded channels (DESIGN.md decision 8): one task owns each link driver
 //! ([`link::Link`], e.g. [`native::NativeLink`] over a serial port, a pty or an in-memory
 //! duplex), one owns the swarm state ([`swarm::SwarmState`], sans-IO: `handle(input, now)`),
-//! and one serves each API client of the Unix socket ([`server`]). [`Station`] wires them.
+//! and one serves each API client of the Unix socket ([`server`], bound by [`socket`]).
+//! [`Station`] wires them.
 //!
 //! May depend on mochi-proto, mochi-params, mochi-link, mochi-api, mochi-record, tokio, serde, toml,
-//! tracing, thiserror. Never on the twin (mochi-sim), the console or the cli.
+//! tracing, thiserror, nix (the user's id, for the socket's checks). Never on the twin
+//! (mochi-sim), the console or the cli.
 
 pub mod airtime;
 pub mod app;
@@ -17,6 +19,7 @@ pub mod native;
 pub mod recorder;
 pub mod replay;
 pub mod server;
+pub mod socket;
 pub mod station;
 pub mod swarm;
 

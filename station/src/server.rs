@@ -1,8 +1,7 @@
 //! The local API: newline-delimited JSON-RPC 2.0 on a Unix socket (mode 0600), one task per
 //! client. Methods are listed in `mochi_api::methods` and documented in `docs/api.md`.
 
-use std::os::unix::fs::PermissionsExt;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::sync::Arc;
 use std::sync::atomic::Ordering;
 use std::time::Duration;
@@ -21,47 +20,6 @@ use tokio::task::JoinHandle;
 
 use crate::station::StationHandle;
 use crate::swarm::{ClientId, Command, ParamPlan, parse_mode, value_json};
-
-/// Errors starting the server.
-#[derive(Debug, thiserror::Error)]
-pub enum ServeError {
-    /// Another station answers on this socket.
-    #[error("a station is already running on {0}")]
-    InUse(String),
-    /// The socket could not be created.
-    #[error("cannot create the API socket {path}: {source}")]
-    Io {
-        /// Path.
-        path: String,
-        /// Cause.
-        source: std::io::Error,
-    },
-}
-
-/// Bind the API socket at `path`: create its folder (0700), remove a stale socket, set the
-/// socket's mode to 0600.
-pub async fn bind(path: &Path) -> Result<UnixListener, ServeError> {
-    let err = |source| ServeError::Io {
-        path: path.display().to_string(),
-        source,
-    };
-    if let Some(dir) = path.parent()
-        && !dir.as_os_str().is_empty()
-        && !dir.exists()
-    {
-        std::fs::create_dir_all(dir).map_err(err)?;
-        std::fs::set_permissions(dir, std::fs::Permissions::from_mode(0o700)).map_err(err)?;
-    }
-    if path.exists() {
-        if UnixStream::connect(path).await.is_ok() {
-            return Err(ServeError::InUse(path.display().to_string()));
-        }
-        std::fs::remove_file(path).map_err(err)?;
-    }
-    let l = UnixListener::bind(path).map_err(err)?;
-    std::fs::set_permissions(path, std::fs::Permissions::from_mode(0o600)).map_err(err)?;
-    Ok(l)
-}
 
 /// Serve clients on `listener` until the returned task is aborted.
 pub fn serve(handle: StationHandle, listener: UnixListener, socket: PathBuf) -> JoinHandle<()> {
@@ -658,6 +616,9 @@ async fn call(ctx: &Ctx, method: &str, params: Value) -> Result<Value, RpcError>
         name::ROSTER_LIST => h.request(c, Command::RosterList).await,
         name::ROSTER_ADD => {
             let a: m::RosterAddParams = p(params)?;
+            if let Some(n) = &a.name {
+                crate::config::check_name(n).map_err(RpcError::invalid_params)?;
+            }
             let mac: Mac = a
                 .mac
                 .parse()

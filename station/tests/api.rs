@@ -51,7 +51,7 @@ async fn rig(n: u8, fopts: FakeOptions) -> Rig {
         StationOptions::new(common::roster(n, common::short_name), 5),
         Box::new(link),
     );
-    let listener = server::bind(&socket).await.unwrap();
+    let listener = mochi_station::socket::bind(&socket).await.unwrap();
     let server = server::serve(station.handle.clone(), listener, socket.clone());
     Rig {
         _dir: dir,

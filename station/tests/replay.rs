@@ -444,7 +444,7 @@ async fn transmitting_commands_are_refused_on_a_replay_and_replay_methods_work_o
     let st = replay_station(&fx.file, ReplayOptions::default());
     let dir = tempfile::tempdir().unwrap();
     let sock = dir.path().join("s.sock");
-    let listener = server::bind(&sock).await.unwrap();
+    let listener = mochi_station::socket::bind(&sock).await.unwrap();
     let srv = server::serve(st.handle.clone(), listener, sock.clone());
     let (c, _n) = Client::connect(&sock).await.unwrap();
     c.hello("test").await.unwrap();
@@ -512,7 +512,7 @@ async fn replay_methods_are_refused_on_a_live_station() {
     let st = Station::spawn(StationOptions::new(roster(), 5), Box::new(link));
     let dir = tempfile::tempdir().unwrap();
     let sock = dir.path().join("s.sock");
-    let listener = server::bind(&sock).await.unwrap();
+    let listener = mochi_station::socket::bind(&sock).await.unwrap();
     let srv = server::serve(st.handle.clone(), listener, sock.clone());
     let (c, _n) = Client::connect(&sock).await.unwrap();
     let e = c

@@ -224,7 +224,7 @@ async fn run() {
     let station = Station::spawn(StationOptions::new(roster, 1), Box::new(native));
     let h = station.handle.clone();
     let sock = dir.path().join("s.sock");
-    let listener = server::bind(&sock).await.expect("bind");
+    let listener = mochi_station::socket::bind(&sock).await.expect("bind");
     let _srv = server::serve(h.clone(), listener, sock.clone());
     let (notes, _keep) = mpsc::channel(16);
     let me = h.register(notes).await;

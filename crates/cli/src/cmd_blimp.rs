@@ -51,16 +51,16 @@ pub enum BlimpCmd {
         /// Blimp.
         blimp: String,
         /// Height setpoint, m (default: where it is).
-        #[arg(long)]
+        #[arg(long, value_parser = parse_finite)]
         height: Option<f32>,
         /// Yaw setpoint, rad (default: where it is).
-        #[arg(long)]
+        #[arg(long, allow_hyphen_values = true, value_parser = parse_finite)]
         yaw: Option<f32>,
         /// Forward thrust, -1..1.
-        #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
+        #[arg(long, default_value_t = 0.0, allow_hyphen_values = true, value_parser = parse_forward)]
         forward: f32,
-        /// How long to hold it, s.
-        #[arg(long, default_value_t = 5.0)]
+        /// How long to hold it, s: 0 to 600.
+        #[arg(long, default_value_t = 5.0, allow_hyphen_values = true, value_parser = parse_seconds)]
         seconds: f32,
         /// Mode to hand back to.
         #[arg(long, default_value = "auto")]
@@ -109,6 +109,42 @@ pub enum BlimpCmd {
         #[arg(long)]
         yes: bool,
     },
+}
+
+/// The longest `mochi blimp manual` hold, s.
+pub const MAX_HOLD_S: f32 = 600.0;
+
+/// A finite number (NaN and infinities are refused by name).
+fn parse_finite(s: &str) -> Result<f32, String> {
+    let v: f32 = s
+        .trim()
+        .parse()
+        .map_err(|_| format!("{s:?} is not a number"))?;
+    if v.is_nan() {
+        return Err("NaN is not a number".into());
+    }
+    if v.is_infinite() {
+        return Err(format!("{v} is not a finite number"));
+    }
+    Ok(v)
+}
+
+/// `--forward`: -1 to 1.
+fn parse_forward(s: &str) -> Result<f32, String> {
+    let v = parse_finite(s)?;
+    if !(-1.0..=1.0).contains(&v) {
+        return Err(format!("{v} is outside -1..=1"));
+    }
+    Ok(v)
+}
+
+/// `--seconds`: 0 to [`MAX_HOLD_S`].
+fn parse_seconds(s: &str) -> Result<f32, String> {
+    let v = parse_finite(s)?;
+    if !(0.0..=MAX_HOLD_S).contains(&v) {
+        return Err(format!("{v} s is outside 0..={MAX_HOLD_S} s"));
+    }
+    Ok(v)
 }
 
 fn print_results(rs: &[CommandResult]) -> bool {
@@ -258,7 +294,7 @@ pub fn run(args: BlimpArgs) -> anyhow::Result<ExitCode> {
                     forward,
                     aux: 0.0,
                 };
-                let until = tokio::time::Instant::now() + Duration::from_secs_f32(seconds.max(0.0));
+                let until = tokio::time::Instant::now() + Duration::from_secs_f32(seconds);
                 while tokio::time::Instant::now() < until {
                     c.manual_input(&input).await?;
                     tokio::time::sleep(Duration::from_millis(100)).await;

@@ -144,7 +144,7 @@ pub(crate) async fn serve_embedded(
             (d.join("station.sock"), Some(d))
         }
     };
-    let listener = mochi_station::server::bind(&socket)
+    let listener = mochi_station::socket::bind(&socket)
         .await
         .with_context(|| format!("serving the {what}'s station on {}", socket.display()))?;
     let server = mochi_station::server::serve(station.handle.clone(), listener, socket.clone());

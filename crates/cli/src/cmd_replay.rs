@@ -7,6 +7,7 @@ use std::process::ExitCode;
 use std::time::Duration;
 
 use anyhow::Context;
+use mochi_record::read::{Damage, Recording};
 use mochi_station::replay::{MAX_SPEED, MIN_SPEED, ReplayLink, ReplayOptions};
 use mochi_station::{Station, StationOptions, app};
 
@@ -34,6 +35,10 @@ pub struct ReplayArgs {
     /// exit at the end of the recording.
     #[arg(long)]
     pub print: bool,
+    /// Replay a damaged recording anyway (its damaged chunks skipped); without it a damaged
+    /// recording is listed and refused.
+    #[arg(long)]
+    pub allow_damaged: bool,
 }
 
 /// Export a recording as CSV: one file per blimp and channel.
@@ -48,6 +53,32 @@ pub struct ExportArgs {
     /// No progress on stderr.
     #[arg(long, short)]
     pub quiet: bool,
+    /// Exit 0 even when damaged chunks were skipped (their rows are missing).
+    #[arg(long)]
+    pub allow_damaged: bool,
+}
+
+/// Reports each damaged part of `file` on stderr, prefixed by `who`; `Err` when some were
+/// found and `allow` is not set.
+fn judge_damage(who: &str, file: &Path, damage: &[Damage], allow: bool) -> anyhow::Result<()> {
+    for d in damage {
+        eprintln!("{who}: {}: damaged, skipped: {d}", file.display());
+    }
+    if damage.is_empty() || allow {
+        return Ok(());
+    }
+    anyhow::bail!(
+        "{}: {} damaged part(s), their messages lost (pass --allow-damaged to accept)",
+        file.display(),
+        damage.len()
+    )
+}
+
+/// Reads all of `file` once and judges its damage (replays look before they start).
+fn check_recording(file: &Path, allow: bool) -> anyhow::Result<()> {
+    let mut rec = Recording::open(file).context("cannot replay")?;
+    let damage = rec.check().context("cannot replay")?.to_vec();
+    judge_damage("replay", file, &damage, allow)
 }
 
 fn parse_speed(s: &str) -> Result<f32, String> {
@@ -71,6 +102,7 @@ fn open(file: &Path, speed: f32, paused: bool) -> anyhow::Result<ReplayLink> {
 /// `mochi replay`.
 pub fn run_replay(args: ReplayArgs) -> anyhow::Result<()> {
     // Open first: a bad file is reported before anything takes the terminal.
+    check_recording(&args.file, args.allow_damaged)?;
     let link = open(&args.file, args.speed, args.paused)?;
     let log = args
         .log
@@ -157,7 +189,13 @@ async fn print_until_end(station: &Station) -> anyhow::Result<()> {
 
 /// `mochi station --replay FILE`: the replay served on the API socket until SIGINT/SIGTERM
 /// (never recorded again).
-pub fn serve_station(mut r: app::Resolved, file: &Path, speed: f32) -> anyhow::Result<ExitCode> {
+pub fn serve_station(
+    mut r: app::Resolved,
+    file: &Path,
+    speed: f32,
+    allow_damaged: bool,
+) -> anyhow::Result<ExitCode> {
+    check_recording(file, allow_damaged)?;
     let link = open(file, speed, false)?;
     if let Some(roster) = link.roster() {
         r.roster = roster;
@@ -212,5 +250,5 @@ pub fn run_export(args: ExportArgs) -> anyhow::Result<()> {
             args.file.display()
         );
     }
-    Ok(())
+    judge_damage("export", &args.file, &r.damaged, args.allow_damaged)
 }

@@ -28,10 +28,16 @@ pub enum RosterCmd {
     Add {
         /// Its MAC (as `mochi roster list` shows it).
         mac: String,
-        /// Name (default blimp-<id>).
-        #[arg(long)]
+        /// Name (default blimp-<id>): up to 15 bytes, printable, no spaces, `,` or `/`; not
+        /// `all`, a number or a MAC.
+        #[arg(long, value_parser = parse_name)]
         name: Option<String>,
     },
+}
+
+/// `--name`: the roster's rule for names (the station applies it too).
+fn parse_name(s: &str) -> Result<String, String> {
+    mochi_station::config::check_name(s).map(|()| s.to_string())
 }
 
 /// `mochi roster …`.

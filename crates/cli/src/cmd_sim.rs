@@ -40,8 +40,8 @@ pub struct SimArgs {
     /// Swarm key file (default `$XDG_CONFIG_HOME/mochi/swarm.key`; created 0600 if missing).
     #[arg(long, value_name = "FILE")]
     pub key: Option<PathBuf>,
-    /// Simulated seconds per real second.
-    #[arg(long, default_value_t = 1.0)]
+    /// Simulated seconds per real second, above 0 and at most 100.
+    #[arg(long, default_value_t = 1.0, value_parser = crate::cmd_station::parse_sim_speed)]
     pub speed: f64,
     /// Blimp cameras: `geometric` (projected geometry, fast) or `rendered` (each image
     /// rasterised and run through the real mochi-perception detectors).
@@ -102,9 +102,6 @@ pub fn run(args: SimArgs) -> anyhow::Result<()> {
             args.links.len(),
             args.dongles
         );
-    }
-    if !(args.speed > 0.0 && args.speed.is_finite()) {
-        bail!("--speed must be a positive number");
     }
     let key_path = match args.key.clone() {
         Some(p) => p,

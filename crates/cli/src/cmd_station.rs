@@ -15,23 +15,23 @@ pub struct StationArgs {
     /// several dongles: each blimp is reached through the dongle on its roster channel.
     #[arg(long, value_name = "PATH")]
     pub port: Vec<PathBuf>,
-    /// Run on the digital twin with N blimps, in-process (an in-memory duplex to the twin's
-    /// simulated dongle: the real serial framing and authenticated radio frames).
-    #[arg(long, value_name = "N", conflicts_with = "port")]
+    /// Run on the digital twin with N blimps (1-254), in-process (an in-memory duplex to the
+    /// twin's simulated dongle: the real serial framing and authenticated radio frames).
+    #[arg(long, value_name = "N", conflicts_with = "port", value_parser = clap::value_parser!(u8).range(1..=254))]
     pub sim: Option<u8>,
-    /// With --sim: D simulated dongles on channels 1, 6, 11, 2, 7, … (blimp i on the channel
-    /// of dongle i mod D).
-    #[arg(long, value_name = "D", default_value_t = 1, requires = "sim")]
+    /// With --sim: D simulated dongles (1-13) on channels 1, 6, 11, 2, 7, … (blimp i on the
+    /// channel of dongle i mod D).
+    #[arg(long, value_name = "D", default_value_t = 1, requires = "sim", value_parser = parse_dongles)]
     pub dongles: usize,
     /// With --sim: how the simulated cameras see (geometric projection, or rendered images
     /// run through the real detectors).
     #[arg(long, value_name = "KIND", default_value = "geometric")]
     pub camera: mochi_sim::CameraKind,
-    /// With --sim: simulated-time speed factor (1 = real time).
-    #[arg(long, default_value_t = 1.0, requires = "sim")]
+    /// With --sim: simulated-time speed factor, above 0 and at most 100 (1 = real time).
+    #[arg(long, default_value_t = 1.0, requires = "sim", allow_hyphen_values = true, value_parser = parse_sim_speed)]
     pub speed: f64,
-    /// Run on N fake blimps in-process (a protocol-exact test double without physics).
-    #[arg(long, value_name = "N", conflicts_with_all = ["port", "sim"])]
+    /// Run on N fake blimps (1-254) in-process (a protocol-exact test double without physics).
+    #[arg(long, value_name = "N", conflicts_with_all = ["port", "sim"], value_parser = clap::value_parser!(u8).range(1..=254))]
     pub fake: Option<u8>,
     /// The dongle on --port is an original MochiSwarm transceiver (BaseTranseiver sketch,
     /// 115200 baud) driving blimps with the original Arduino firmware (docs/legacy.md).
@@ -69,6 +69,43 @@ pub struct StationArgs {
     /// through the API's `replay.*` methods; nothing is transmitted, nothing recorded).
     #[arg(long, value_name = "FILE.mcap", conflicts_with_all = ["port", "sim", "fake", "legacy"])]
     pub replay: Option<PathBuf>,
+    /// With --replay: serve a damaged recording anyway (its damaged chunks skipped).
+    #[arg(long, requires = "replay")]
+    pub allow_damaged: bool,
+}
+
+/// Fastest simulated-time factor of the twin (`--speed`). The twin is stepped every 5 ms of
+/// wall time up to `elapsed × factor`: a factor beyond what the machine computes leaves a
+/// growing backlog, and a step that never ends keeps the station from stopping on SIGINT.
+pub const MAX_SIM_SPEED: f64 = 100.0;
+
+/// `--speed` of the twin: a finite number above 0, at most [`MAX_SIM_SPEED`].
+pub(crate) fn parse_sim_speed(s: &str) -> Result<f64, String> {
+    let v: f64 = s
+        .trim()
+        .parse()
+        .map_err(|_| format!("{s:?} is not a number"))?;
+    if v.is_nan() {
+        return Err("NaN is not a speed".into());
+    }
+    if !(v > 0.0 && v <= MAX_SIM_SPEED) {
+        return Err(format!(
+            "{v} is not a speed: above 0 and at most {MAX_SIM_SPEED} (1 = real time)"
+        ));
+    }
+    Ok(v)
+}
+
+/// `--dongles`: 1 to 13, one Wi-Fi channel each.
+fn parse_dongles(s: &str) -> Result<usize, String> {
+    let channels = mochi_station::config::CHANNELS;
+    match s.trim().parse::<usize>() {
+        Ok(n) if (1..=usize::from(*channels.end())).contains(&n) => Ok(n),
+        _ => Err(format!(
+            "{s:?} dongles: give 1 to {} (one Wi-Fi channel each)",
+            channels.end()
+        )),
+    }
 }
 
 /// A multi-threaded runtime for a command.
@@ -158,7 +195,7 @@ pub fn run(args: StationArgs) -> anyhow::Result<ExitCode> {
         .unwrap_or_else(|| r.state_dir.join("station.log"));
     init_logs(r.config.log_filter.as_deref().unwrap_or("info"), &log)?;
     if let Some(file) = &args.replay {
-        return crate::cmd_replay::serve_station(r, file, 1.0);
+        return crate::cmd_replay::serve_station(r, file, 1.0, args.allow_damaged);
     }
     if !args.no_record {
         let dir = args
@@ -174,10 +211,9 @@ pub fn run(args: StationArgs) -> anyhow::Result<ExitCode> {
             // In-process only: the key never leaves this process.
             let key = [0x5a; 32];
             let mut r2 = r.clone();
-            let dongles = args.dongles.clamp(1, 13);
             let mut cfg = mochi_sim::TwinConfig {
                 blimps: usize::from(n),
-                dongles,
+                dongles: args.dongles,
                 key: Some(key),
                 camera_kind: args.camera,
                 ..Default::default()

@@ -89,3 +89,116 @@ fn main() -> std::process::ExitCode {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+    use super::*;
+
+    /// The clap error for `args`, or a panic when they parse.
+    fn refused(args: &[&str]) -> String {
+        let mut all = vec!["mochi"];
+        all.extend_from_slice(args);
+        match Cli::try_parse_from(&all) {
+            Ok(c) => panic!("{args:?} accepted: {c:?}"),
+            Err(e) => e.to_string(),
+        }
+    }
+
+    fn accepted(args: &[&str]) -> Cli {
+        let mut all = vec!["mochi"];
+        all.extend_from_slice(args);
+        Cli::try_parse_from(&all).unwrap_or_else(|e| panic!("{args:?}: {e}"))
+    }
+
+    #[test]
+    fn the_twins_speed_must_be_finite_positive_and_at_most_the_maximum() {
+        for bad in ["inf", "1e6", "0", "-1", "nan", "101", "fast"] {
+            let e = refused(&["station", "--sim", "2", "--speed", bad]);
+            assert!(e.contains("--speed"), "{bad}: {e}");
+            assert!(!e.contains("panicked"), "{bad}: {e}");
+            refused(&["sim", "--speed", bad]);
+        }
+        assert!(refused(&["station", "--sim", "2", "--speed", "nan"]).contains("NaN"));
+        // Positive control: the ends of the range.
+        for ok in ["0.01", "1", "100"] {
+            match accepted(&["station", "--sim", "2", "--speed", ok]).command {
+                Some(Command::Station(a)) => assert_eq!(a.speed, ok.parse::<f64>().unwrap()),
+                other => panic!("{other:?}"),
+            }
+        }
+        // Counts: blimps 1-254, dongles 1-13 (no longer clamped silently).
+        refused(&["station", "--sim", "0"]);
+        refused(&["station", "--sim", "255"]);
+        refused(&["station", "--fake", "0"]);
+        refused(&["station", "--sim", "2", "--dongles", "0"]);
+        refused(&["station", "--sim", "2", "--dongles", "14"]);
+        accepted(&["station", "--sim", "254", "--dongles", "13"]);
+    }
+
+    #[test]
+    fn manual_holds_are_finite_and_bounded_and_nan_is_named() {
+        for bad in ["inf", "1e30", "nan", "-1", "601"] {
+            let e = refused(&["blimp", "manual", "b1", "--seconds", bad]);
+            assert!(e.contains("--seconds"), "{bad}: {e}");
+        }
+        let e = refused(&["blimp", "manual", "b1", "--height", "nan"]);
+        assert!(e.contains("NaN"), "{e}");
+        assert!(!e.contains("null"), "{e}");
+        refused(&["blimp", "manual", "b1", "--height", "inf"]);
+        refused(&["blimp", "manual", "b1", "--yaw", "nan"]);
+        refused(&["blimp", "manual", "b1", "--forward", "5"]);
+        refused(&["blimp", "manual", "b1", "--forward", "nan"]);
+        // Positive control.
+        match accepted(&[
+            "blimp",
+            "manual",
+            "b1",
+            "--seconds",
+            "600",
+            "--height",
+            "1.5",
+            "--yaw",
+            "-3",
+            "--forward",
+            "-1",
+        ])
+        .command
+        {
+            Some(Command::Blimp(b)) => match b.cmd {
+                cmd_blimp::BlimpCmd::Manual {
+                    seconds,
+                    height,
+                    yaw,
+                    forward,
+                    ..
+                } => {
+                    assert_eq!(
+                        (seconds, height, yaw, forward),
+                        (600.0, Some(1.5), Some(-3.0), -1.0)
+                    )
+                }
+                other => panic!("{other:?}"),
+            },
+            other => panic!("{other:?}"),
+        }
+        accepted(&["blimp", "manual", "b1", "--seconds", "0"]);
+    }
+
+    #[test]
+    fn roster_names_follow_the_rosters_rule() {
+        for bad in ["all", "3", "a,b", "bell\u{7}", "a b"] {
+            let e = refused(&["roster", "add", "02:00:00:00:00:09", "--name", bad]);
+            assert!(e.contains("--name"), "{bad}: {e}");
+        }
+        accepted(&["roster", "add", "02:00:00:00:00:09", "--name", "mochi-09"]);
+    }
+
+    #[test]
+    fn damaged_recordings_are_accepted_only_when_asked() {
+        accepted(&["replay", "x.mcap", "--allow-damaged"]);
+        accepted(&["export", "x.mcap", "--csv", "out", "--allow-damaged"]);
+        accepted(&["station", "--replay", "x.mcap", "--allow-damaged"]);
+        refused(&["station", "--allow-damaged"]);
+    }
+}

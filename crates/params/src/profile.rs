@@ -7,6 +7,9 @@
 //! is turned into a value set ([`Profile::to_params`]) or keep their current value when it
 //! is applied on top of one ([`Profile::apply`]).
 //!
+//! A parameter line below the `[meta]` header belongs to `[meta]` in TOML, where it would
+//! set nothing: it is refused ([`ProfileErrorKind::InMeta`]).
+//!
 //! Every error carries the file and 1-based line, the offending name or value, and for
 //! unknown names a "did you mean" suggestion. All errors of a file are reported at once.
 
@@ -51,6 +54,13 @@ pub enum ProfileErrorKind {
         /// The closest parameter name, if one is close.
         suggestion: Option<&'static str>,
     },
+    /// A parameter line below the `[meta]` header: TOML puts it inside `[meta]`, where it
+    /// would set nothing.
+    #[error(
+        "`{0}` is a parameter, but this line is inside `[meta]`: parameters go above the \
+         `[meta]` header"
+    )]
+    InMeta(String),
     /// A table other than `[meta]`.
     #[error("unknown table `[{0}]` (only `[meta]` is allowed; parameters go at top level)")]
     UnknownTable(String),
@@ -264,6 +274,28 @@ fn convert(d: &'static ParamDef, v: &toml::Value, raw: &str) -> Result<Value, Pr
     d.check(value).map_err(|_| out_of_range())
 }
 
+/// The keys of `[meta]` that name a parameter (by its name or its original MochiSwarm
+/// key), with their lines.
+fn params_in_meta(text: &str) -> Vec<(usize, String)> {
+    use toml::de::{DeTable, DeValue};
+    let Ok(doc) = DeTable::parse(text) else {
+        return Vec::new();
+    };
+    let Some(DeValue::Table(meta)) = doc.get_ref().get("meta").map(|v| v.get_ref()) else {
+        return Vec::new();
+    };
+    meta.keys()
+        .filter(|k| {
+            let k: &str = k.get_ref();
+            def_by_name(k).is_some()
+                || TABLE
+                    .iter()
+                    .any(|d| !d.legacy.is_empty() && d.legacy.eq_ignore_ascii_case(k))
+        })
+        .map(|k| (line_of(text, k.span().start), k.get_ref().to_string()))
+        .collect()
+}
+
 /// Parses and validates a profile. `file` is only used in error messages.
 pub fn parse_profile(file: &str, text: &str) -> Result<Profile, ProfileErrors> {
     let err = |line: usize, kind: ProfileErrorKind| ProfileError {
@@ -291,6 +323,11 @@ pub fn parse_profile(file: &str, text: &str) -> Result<Profile, ProfileErrors> {
         if let toml::Value::Table(t) = value.get_ref() {
             if name == "meta" {
                 meta = t.clone();
+                errors.extend(
+                    params_in_meta(text)
+                        .into_iter()
+                        .map(|(line, name)| err(line, ProfileErrorKind::InMeta(name))),
+                );
             } else if def_by_name(name).is_some() {
                 errors.push(err(
                     line,
@@ -542,4 +579,37 @@ pub fn diff_lines(left: &Params, right: &Params) -> Vec<String> {
             )
         })
         .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+    use super::*;
+
+    #[test]
+    fn a_parameter_below_the_meta_header_is_refused_with_its_line() {
+        // `lease_ms` after `[meta]` is inside it in TOML: it used to be dropped silently,
+        // even out of range.
+        let text = "kpz = 1.5\n\n[meta]\nname = \"x\"\nlease_ms = 99999\nServoBeta = 3\n";
+        let e = parse_profile("p.toml", text).unwrap_err();
+        let got: Vec<_> = e.0.iter().map(|e| (e.line, e.kind.clone())).collect();
+        assert_eq!(
+            got,
+            [
+                (5, ProfileErrorKind::InMeta("lease_ms".into())),
+                (6, ProfileErrorKind::InMeta("ServoBeta".into())),
+            ]
+        );
+        assert!(
+            e.to_string()
+                .starts_with("p.toml:5: `lease_ms` is a parameter"),
+            "{e}"
+        );
+        // Positive control: the same line above the header is a setting; free-form meta
+        // keys stay free.
+        let ok = "kpz = 1.5\nlease_ms = 800\n\n[meta]\nname = \"x\"\nauthor = \"me\"\n";
+        let p = parse_profile("p.toml", ok).unwrap();
+        assert_eq!(p.settings.len(), 2);
+        assert_eq!(p.meta.get("author").and_then(|v| v.as_str()), Some("me"));
+    }
 }

@@ -11,7 +11,8 @@
 //! a message leaves its cell empty; strings are quoted when they need it.
 //!
 //! The file is read twice (once for the columns, once for the rows): memory stays flat
-//! whatever the length of the recording.
+//! whatever the length of the recording. Damaged chunks are skipped (the rest is exported)
+//! and listed in [`ExportReport::damaged`], as [`Recording::damage`] has them.
 
 use std::collections::{BTreeMap, HashMap};
 use std::fs::File;
@@ -21,7 +22,7 @@ use std::path::{Path, PathBuf};
 use serde_json::Value;
 use thiserror::Error;
 
-use crate::read::{ReadError, Recording};
+use crate::read::{Damage, ReadError, Recording};
 use crate::topics;
 
 /// Why an export failed.
@@ -62,6 +63,20 @@ pub struct ExportReport {
     pub skipped: u64,
     /// For a recording that was never finished: where its readable part ends.
     pub torn: Option<String>,
+    /// Damaged parts of the recording, skipped (their messages are missing).
+    pub damaged: Vec<Damage>,
+}
+
+/// A message, `None` for one lost in a damaged chunk (noted by the recording), or the error
+/// that stops the export.
+fn readable(
+    m: Result<crate::read::Message, ReadError>,
+) -> Result<Option<crate::read::Message>, ReadError> {
+    match m {
+        Ok(m) => Ok(Some(m)),
+        Err(ReadError::Damaged { .. }) => Ok(None),
+        Err(e) => Err(e),
+    }
 }
 
 /// Progress of an export, for a progress bar.
@@ -188,7 +203,9 @@ pub fn export_csv(
         let mut ticker = Ticker::new(1, total);
         let mut it = rec.messages_from(0);
         while let Some(m) = it.next() {
-            let m = m?;
+            let Some(m) = readable(m)? else {
+                continue;
+            };
             let done = m.log_time.saturating_sub(start);
             ticker.at(done, progress);
             if let std::collections::btree_map::Entry::Vacant(slot) = tables.entry(m.channel) {
@@ -240,7 +257,9 @@ pub fn export_csv(
         let mut row: Vec<String> = Vec::new();
         let wanted: Vec<u16> = tables.keys().copied().collect();
         for m in rec.messages_from(0).only(wanted) {
-            let m = m?;
+            let Some(m) = readable(m)? else {
+                continue;
+            };
             let done = m.log_time.saturating_sub(start);
             ticker.at(done, progress);
             let Some(t) = tables.get_mut(&m.channel) else {
@@ -287,6 +306,7 @@ pub fn export_csv(
         files,
         skipped,
         torn: rec.torn().map(str::to_string),
+        damaged: rec.damage().to_vec(),
     })
 }
 

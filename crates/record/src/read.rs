@@ -12,6 +12,16 @@
 //! a message of a channel not seen yet makes the reader look through the earlier chunks (in
 //! file order) until the channel's record is found.
 //!
+//! A file that is not a recording is refused at [`Recording::open`]: it must start with the
+//! MCAP magic followed by a complete header record ([`ReadError::NotMcap`],
+//! [`ReadError::NotRecording`]).
+//!
+//! Damage inside the readable part (a chunk that does not decompress or parse, an invalid
+//! record in the middle of an unfinished file) is skipped, never hidden: every damaged part
+//! met while reading is kept in [`Recording::damage`] with its offset, size and time span,
+//! and [`Recording::check`] reads every chunk once to list them all up front. Replay and
+//! export report the same list.
+//!
 //! Reads are positional (`pread`), so a [`Recording`] never holds the whole file in memory:
 //! at most one decompressed chunk per chunk that overlaps the current read position.
 
@@ -42,6 +52,14 @@ pub enum ReadError {
     /// The file does not start with the MCAP magic.
     #[error("{0}: not an MCAP file (no MCAP magic at the start)")]
     NotMcap(String),
+    /// The file starts with the MCAP magic but no complete header record follows it.
+    #[error("{path}: not an MCAP recording: {why}")]
+    NotRecording {
+        /// The file.
+        path: String,
+        /// What is missing.
+        why: String,
+    },
     /// A record inside the readable part is damaged.
     #[error("{path}: {what}")]
     Damaged {
@@ -104,6 +122,35 @@ pub struct ChunkInfo {
     pub end_ns: u64,
 }
 
+/// A damaged part of a recording, skipped by every reader.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Damage {
+    /// Offset of the damaged record, bytes.
+    pub offset: u64,
+    /// Bytes lost from there.
+    pub length: u64,
+    /// The log times it covers, ns from the start of the recording (from the chunk index;
+    /// `None` when the damage is outside any indexed chunk).
+    pub span_ns: Option<(u64, u64)>,
+    /// What is wrong.
+    pub what: String,
+}
+
+impl std::fmt::Display for Damage {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "offset {}: {} bytes skipped", self.offset, self.length)?;
+        if let Some((a, b)) = self.span_ns {
+            write!(
+                f,
+                " (messages {:.3} s to {:.3} s)",
+                a as f64 / 1e9,
+                b as f64 / 1e9
+            )?;
+        }
+        write!(f, ": {}", self.what)
+    }
+}
+
 /// How the chunk index of a recording was obtained.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub enum IndexSource {
@@ -130,6 +177,8 @@ pub struct Recording {
     metadata: Vec<MetadataRecord>,
     source: IndexSource,
     torn: Option<String>,
+    /// Damaged parts met so far, in the order found.
+    damage: Vec<Damage>,
     message_count: Option<u64>,
     start_ns: u64,
     end_ns: u64,
@@ -200,6 +249,12 @@ impl Recording {
         if file_len < 8 || file.read_exact_at(&mut magic, 0).is_err() || magic != MAGIC {
             return Err(ReadError::NotMcap(path.display().to_string()));
         }
+        if let Err(why) = header_after_magic(&file, file_len) {
+            return Err(ReadError::NotRecording {
+                path: path.display().to_string(),
+                why,
+            });
+        }
         let mut rec = Recording {
             path,
             file,
@@ -212,6 +267,7 @@ impl Recording {
             metadata: Vec::new(),
             source: IndexSource::Summary,
             torn: None,
+            damage: Vec::new(),
             message_count: None,
             start_ns: 0,
             end_ns: 0,
@@ -371,6 +427,21 @@ impl Recording {
             };
             let opcode = h[0];
             let len = le_u64(&h[1..9]);
+            // No writer writes opcode 0: bytes overwritten (e.g. zeroed) in the middle.
+            if opcode == 0 {
+                let what = format!(
+                    "invalid record (opcode 0x00) at offset {off}: the rest of the file cannot \
+                     be read"
+                );
+                self.damage.push(Damage {
+                    offset: off,
+                    length: self.file_len - off,
+                    span_ns: None,
+                    what: what.clone(),
+                });
+                self.torn = Some(what);
+                break;
+            }
             let total = match len.checked_add(9) {
                 Some(t) if off.checked_add(t).is_some_and(|e| e <= self.file_len) => t,
                 _ => {
@@ -508,14 +579,50 @@ impl Recording {
         Ok(out)
     }
 
+    /// [`Self::load_chunk`], keeping a damaged chunk in [`Self::damage`].
+    fn load_chunk_noting(&mut self, i: usize) -> Result<Vec<Message>, ReadError> {
+        let r = self.load_chunk(i);
+        if let Err(ReadError::Damaged { what, .. }) = &r {
+            let c = self.chunks[i];
+            if !self.damage.iter().any(|d| d.offset == c.offset) {
+                let rel = |t: u64| t.saturating_sub(self.start_ns);
+                self.damage.push(Damage {
+                    offset: c.offset,
+                    length: c.length,
+                    span_ns: Some((rel(c.start_ns), rel(c.end_ns))),
+                    what: what.clone(),
+                });
+            }
+        }
+        r
+    }
+
+    /// Reads every chunk once and returns every damaged part of the file: what any full
+    /// read skips. `Err` only when the file cannot be read at all (I/O).
+    pub fn check(&mut self) -> Result<&[Damage], ReadError> {
+        for i in 0..self.chunks.len() {
+            match self.load_chunk_noting(i) {
+                Ok(_) | Err(ReadError::Damaged { .. }) => {}
+                Err(e) => return Err(e),
+            }
+        }
+        self.channel_scan = self.chunks.len();
+        Ok(&self.damage)
+    }
+
+    /// The damaged parts met so far (all of them after [`Self::check`]), in the order found.
+    pub fn damage(&self) -> &[Damage] {
+        &self.damage
+    }
+
     /// Looks for channel `id` in the chunks not searched yet (file order, up to `before`).
     fn discover_channel(&mut self, id: u16, before: usize) {
         while !self.channels.contains_key(&id) && self.channel_scan < before.min(self.chunks.len())
         {
             let i = self.channel_scan;
             self.channel_scan += 1;
-            // Only the channel and schema records matter here; a damaged chunk has none.
-            let _ = self.load_chunk(i);
+            // Only the channel and schema records matter here; a damaged chunk is noted.
+            let _ = self.load_chunk_noting(i);
         }
     }
 
@@ -581,7 +688,7 @@ impl Recording {
         while self.channel_scan < n {
             let i = self.channel_scan;
             self.channel_scan += 1;
-            let _ = self.load_chunk(i);
+            let _ = self.load_chunk_noting(i);
         }
         self.channels.values().cloned().collect()
     }
@@ -619,6 +726,39 @@ impl Recording {
     /// side by side, like the replay driver).
     pub fn cursor(&self, from_ns: u64) -> Cursor {
         Cursor::new(self, from_ns)
+    }
+}
+
+/// `Ok` when a complete, parseable header record follows the magic (the first record of
+/// every MCAP file); else what is wrong.
+fn header_after_magic(file: &File, file_len: u64) -> Result<(), String> {
+    let at = MAGIC.len() as u64;
+    let mut h = [0u8; 9];
+    if file_len < at + 9 || file.read_exact_at(&mut h, at).is_err() {
+        return Err(format!(
+            "the file ends ({file_len} bytes) before its header record"
+        ));
+    }
+    if h[0] != op::HEADER {
+        return Err(format!(
+            "the first record (offset {at}) is 0x{:02x}, not a header",
+            h[0]
+        ));
+    }
+    let len = le_u64(&h[1..9]);
+    let body_at = at + 9;
+    // A header is two short strings: anything longer than the file is cut or damaged.
+    if len > file_len.saturating_sub(body_at) {
+        return Err(format!(
+            "the header record ({len} bytes) is cut by the end of the file ({file_len} bytes)"
+        ));
+    }
+    let mut body = vec![0u8; len as usize];
+    file.read_exact_at(&mut body, body_at)
+        .map_err(|e| format!("cannot read the header record: {e}"))?;
+    match mcap::parse_record(op::HEADER, &body) {
+        Ok(Record::Header(_)) => Ok(()),
+        _ => Err(format!("the header record at offset {at} does not parse")),
     }
 }
 
@@ -732,7 +872,7 @@ impl Cursor {
                 break;
             }
             self.next += 1;
-            match rec.load_chunk(ci) {
+            match rec.load_chunk_noting(ci) {
                 Ok(msgs) => {
                     let unknown: HashSet<u16> = msgs
                         .iter()
@@ -1092,10 +1232,112 @@ mod tests {
         let e = Recording::open(d.path().join("missing.mcap")).unwrap_err();
         assert!(matches!(e, ReadError::Io { .. }), "{e}");
         assert!(e.to_string().contains("missing.mcap"));
-        // Only the magic: an empty unfinished file.
-        std::fs::write(&p, MAGIC).unwrap();
+    }
+
+    #[test]
+    fn a_file_with_the_magic_but_no_header_record_is_not_a_recording() {
+        let d = tempfile::tempdir().unwrap();
+        let full = d.path().join("full.mcap");
+        write(&full, 2, true, T0);
+        let bytes = std::fs::read(&full).unwrap();
+        let p = d.path().join("x.mcap");
+        // The first 16 bytes of a recording, the magic alone, the magic twice, the magic
+        // and zeros: each used to open as a 0 s recording.
+        let mut zeros = MAGIC.to_vec();
+        zeros.extend([0u8; 64]);
+        for (what, b) in [
+            ("16 bytes", bytes[..16].to_vec()),
+            ("the magic", MAGIC.to_vec()),
+            ("two magics", [MAGIC, MAGIC].concat()),
+            ("zeros", zeros),
+        ] {
+            std::fs::write(&p, &b).unwrap();
+            let e = Recording::open(&p).unwrap_err();
+            assert!(matches!(e, ReadError::NotRecording { .. }), "{what}: {e}");
+            assert!(e.to_string().contains("not an MCAP recording"), "{e}");
+        }
+        // Positive control: the file cut just after its header is a recording (unfinished,
+        // empty), and so is the whole file.
+        let header_end = 8 + 9 + le_u64(&bytes[9..17]) as usize;
+        std::fs::write(&p, &bytes[..header_end]).unwrap();
         let rec = Recording::open(&p).unwrap();
         assert!(!rec.indexed());
         assert_eq!(rec.duration_ns(), 0);
+        assert!(Recording::open(&full).unwrap().indexed());
+    }
+
+    /// `path` with `n` zero bytes written at `at`.
+    fn zero(path: &Path, at: u64, n: usize) {
+        let f = std::fs::OpenOptions::new().write(true).open(path).unwrap();
+        f.write_all_at(&vec![0u8; n], at).unwrap();
+    }
+
+    #[test]
+    fn zeroed_bytes_in_a_chunk_are_skipped_and_reported_where() {
+        let d = tempfile::tempdir().unwrap();
+        let p = d.path().join("a.mcap");
+        let n = write(&p, 5, true, T0);
+        let chunks = Recording::open(&p).unwrap().chunks().to_vec();
+        let hit = chunks[2];
+        zero(&p, hit.offset + hit.length / 2, 64);
+        let mut rec = Recording::open(&p).unwrap();
+        // Reading everything skips the damaged chunk, says so, and keeps the rest.
+        let mut ok = 0u64;
+        let mut errors = 0;
+        for m in rec.messages_from(0) {
+            match m {
+                Ok(_) => ok += 1,
+                Err(ReadError::Damaged { .. }) => errors += 1,
+                Err(e) => panic!("{e}"),
+            }
+        }
+        assert_eq!(errors, 1);
+        assert!(ok > 0 && ok < n, "{ok} of {n}");
+        let found = rec.damage().to_vec();
+        assert_eq!(found.len(), 1);
+        assert_eq!((found[0].offset, found[0].length), (hit.offset, hit.length));
+        let (a, b) = found[0].span_ns.unwrap();
+        assert_eq!((a, b), (hit.start_ns - T0, hit.end_ns - T0));
+        assert!(
+            found[0]
+                .to_string()
+                .starts_with(&format!("offset {}", hit.offset))
+        );
+        // A check finds the same part up front.
+        let mut fresh = Recording::open(&p).unwrap();
+        assert_eq!(fresh.check().unwrap(), &found[..]);
+        // Positive control: an intact file has no damage.
+        let q = d.path().join("b.mcap");
+        write(&q, 5, true, T0);
+        let mut intact = Recording::open(&q).unwrap();
+        assert!(intact.check().unwrap().is_empty());
+        assert_eq!(all(&mut intact, 0).len() as u64, n);
+    }
+
+    #[test]
+    fn zeroed_bytes_in_an_unfinished_file_are_damage_not_its_end() {
+        let d = tempfile::tempdir().unwrap();
+        let p = d.path().join("a.mcap");
+        write(&p, 5, true, T0);
+        let chunks = Recording::open(&p).unwrap().chunks().to_vec();
+        let bytes = std::fs::read(&p).unwrap();
+        // Unfinished (cut in the last chunk), with the start of the 3rd chunk zeroed.
+        let last = chunks[chunks.len() - 1];
+        let q = d.path().join("cut.mcap");
+        std::fs::write(&q, &bytes[..(last.offset + last.length / 2) as usize]).unwrap();
+        zero(&q, chunks[2].offset, 32);
+        let rec = Recording::open(&q).unwrap();
+        assert!(!rec.indexed());
+        assert_eq!(rec.chunks().len(), 2, "read up to the damage");
+        let dmg = rec.damage();
+        assert_eq!(dmg.len(), 1);
+        assert_eq!(dmg[0].offset, chunks[2].offset);
+        assert!(dmg[0].what.contains("opcode 0x00"), "{}", dmg[0]);
+        // Positive control: the same cut without zeros is an ordinary torn end.
+        std::fs::write(&q, &bytes[..(last.offset + last.length / 2) as usize]).unwrap();
+        let rec = Recording::open(&q).unwrap();
+        assert!(rec.damage().is_empty());
+        assert!(rec.torn().is_some());
+        assert_eq!(rec.chunks().len(), chunks.len() - 1);
     }
 }
