@@ -51,18 +51,10 @@ pub enum ConfigError {
     },
 }
 
-/// 1-based line of byte `offset` in `text`.
-fn line_at(text: &str, offset: usize) -> usize {
-    let end = offset.min(text.len());
-    text.as_bytes()[..end]
-        .iter()
-        .filter(|&&b| b == b'\n')
-        .count()
-        + 1
-}
-
 fn toml_error(path: &str, text: &str, e: &toml::de::Error) -> ConfigError {
-    let line = e.span().map_or(1, |s| line_at(text, s.start));
+    let line = e
+        .span()
+        .map_or(1, |s| mochi_params::profile::line_of(text, s.start));
     ConfigError::Parse {
         path: path.into(),
         line,
@@ -99,7 +91,7 @@ fn line_of(text: &str, path: &[Seg<'_>]) -> usize {
         start = Some(v.span().start);
         here = Some(v.get_ref());
     }
-    start.map_or(1, |o| line_at(text, o))
+    start.map_or(1, |o| mochi_params::profile::line_of(text, o))
 }
 
 /// An inclusive range of an integer setting.

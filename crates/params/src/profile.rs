@@ -169,7 +169,8 @@ impl Profile {
     }
 }
 
-fn line_of(text: &str, offset: usize) -> usize {
+/// 1-based line of byte `offset` in `text` (for `file:line` errors of TOML files).
+pub fn line_of(text: &str, offset: usize) -> usize {
     let end = offset.min(text.len());
     text.as_bytes()[..end]
         .iter()
