@@ -188,12 +188,14 @@ pub(crate) enum Msg {
         t_ns: u64,
         ev: Inbound,
     },
+    /// One API request, as the client sent it (`docs/recording.md`).
     Command {
         t_ns: u64,
         id: u64,
         client: u64,
+        client_name: String,
         method: String,
-        params: String,
+        params: Value,
     },
     CommandResult {
         t_ns: u64,
@@ -354,7 +356,7 @@ impl Recorder {
         let shared = Arc::new(Shared {
             status: Mutex::new(RecordingStatus {
                 path: label,
-                state: "recording".into(),
+                state: api::RecordingState::Recording,
                 ..Default::default()
             }),
             dropped: AtomicU64::new(0),
@@ -636,7 +638,7 @@ impl Worker {
         }
         self.shared.recording.store(false, Ordering::Relaxed);
         if let Ok(mut s) = self.shared.status.lock() {
-            s.state = "error".into();
+            s.state = api::RecordingState::Error;
             s.error = Some(error);
             s.bytes = bytes;
             s.messages = messages;
@@ -739,7 +741,7 @@ impl Worker {
             match w.finish() {
                 Ok((_, fin)) => {
                     if let Ok(mut s) = self.shared.status.lock() {
-                        s.state = "stopped".into();
+                        s.state = api::RecordingState::Stopped;
                         s.bytes = fin.bytes;
                         s.messages = fin.messages;
                     }
@@ -795,14 +797,15 @@ impl Worker {
                 t_ns,
                 id,
                 client,
+                client_name,
                 method,
                 params,
-            } => self.command(t_ns, id, client, method, params),
+            } => self.command(t_ns, id, client, client_name, method, params),
             Msg::CommandResult { t_ns, id, result } => self.command_result(t_ns, id, result),
             Msg::Event { t_ns, event } => {
                 let v = json!({
                     "timestamp": { "sec": t_ns / 1_000_000_000, "nsec": t_ns % 1_000_000_000 },
-                    "level": log_level(&event.level),
+                    "level": log_level(event.level.as_str()),
                     "message": event.message,
                     "name": match &event.blimp {
                         Some(b) => format!("{}/{b}", event.kind),
@@ -875,17 +878,20 @@ impl Worker {
         self.frame_buf = buf;
     }
 
-    fn command(&mut self, t_ns: u64, id: u64, client: u64, method: String, params: String) {
-        if method == "Hello"
-            && let Some(name) = params.split('"').nth(1)
-        {
-            self.clients.insert(client, name.to_string());
-        }
+    fn command(
+        &mut self,
+        t_ns: u64,
+        id: u64,
+        client: u64,
+        client_name: String,
+        method: String,
+        params: Value,
+    ) {
         let v = json!({
-            "id": id, "client": client,
-            "client_name": self.clients.get(&client).cloned().unwrap_or_default(),
+            "id": id, "client": client, "client_name": client_name,
             "phase": "request", "method": method, "params": params,
         });
+        self.clients.insert(client, client_name);
         self.methods.insert(id, (client, method));
         if let Some(c) = self.fixed_channel(topics::COMMANDS, topics::SCHEMA_COMMAND) {
             self.with(|w| w.write_json(c, t_ns, u32::try_from(id).ok(), &v));
@@ -896,7 +902,7 @@ impl Worker {
         let Some((client, method)) = self.methods.remove(&id) else {
             return;
         };
-        if method == "Params"
+        if method.starts_with("param.")
             && let Ok(r) = &result
         {
             self.params_metadata(r);
@@ -955,7 +961,7 @@ impl InlineRecorder {
         let w = Writer::new(sink, writer)?;
         let shared = Arc::new(Shared {
             status: Mutex::new(RecordingStatus {
-                state: "recording".into(),
+                state: api::RecordingState::Recording,
                 ..Default::default()
             }),
             dropped: AtomicU64::new(0),
@@ -1026,25 +1032,6 @@ fn collect_blimp_params(v: &Value, out: &mut Vec<(String, Vec<Value>)>, depth: u
         }
         _ => {}
     }
-}
-
-/// The audit-trail method name and parameters of a command (`None`: a read-only query that
-/// is not recorded).
-pub(crate) fn command_audit(cmd: &crate::swarm::Command) -> Option<(String, String)> {
-    use crate::swarm::Command as C;
-    if matches!(
-        cmd,
-        C::Snapshot | C::Series { .. } | C::Events { .. } | C::RosterList
-    ) {
-        return None;
-    }
-    let params = format!("{cmd:?}");
-    let method = params
-        .split(|c: char| !c.is_alphanumeric())
-        .next()
-        .unwrap_or_default()
-        .to_string();
-    Some((method, params))
 }
 
 #[cfg(test)]

@@ -457,10 +457,7 @@ fn frame_inbound(data: &[u8]) -> Option<Inbound> {
 /// A recorded link event as the live driver delivered it.
 fn link_inbound(link: usize, data: &[u8]) -> Option<Inbound> {
     let v: Value = serde_json::from_slice(data).ok()?;
-    let kind = v
-        .get("kind")
-        .or_else(|| v.get("event"))
-        .and_then(Value::as_str)?;
+    let kind = v.get("event").and_then(Value::as_str)?;
     match kind {
         "up" => {
             let hello = hello_of(v.get("hello")?)?;

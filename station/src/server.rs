@@ -1,26 +1,29 @@
 //! The local API: newline-delimited JSON-RPC 2.0 on a Unix socket (mode 0600), one task per
-//! client. Methods are listed in `mochi_api::methods` and documented in `docs/api.md`.
+//! client. Requests are routed by the method table (`mochi_api::methods`, documented in
+//! `docs/api.md`): each method's params are decoded and checked before its handler
+//! ([`Serve`]) runs, and each request that acts is recorded in the command audit as sent.
 
 use std::os::unix::fs::PermissionsExt;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
-use std::sync::atomic::Ordering;
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::Duration;
 
-use mochi_api::methods::{self as m, name};
+use mochi_api::client::decode_field;
+use mochi_api::methods::{self as m, Check, Method};
 use mochi_api::rpc::{JSONRPC, MAX_LINE, Notification, Request, Response};
 use mochi_api::{self as api, RpcError, codes};
 use mochi_proto::ids::Mac;
 use mochi_proto::radio::{ManualInputs, ServiceRequest, Value as PValue};
-use serde::de::DeserializeOwned;
 use serde_json::{Value, json};
 use tokio::io::{AsyncBufRead, AsyncBufReadExt, AsyncWriteExt, BufReader};
 use tokio::net::{UnixListener, UnixStream};
 use tokio::sync::{Mutex, mpsc};
 use tokio::task::JoinHandle;
 
+use crate::recorder::{self, Msg as RecMsg};
 use crate::station::StationHandle;
-use crate::swarm::{ClientId, Command, ParamPlan, parse_mode, value_json};
+use crate::swarm::{ClientId, Command, ParamPlan, proto_mode, value_json};
 
 /// Errors starting the server.
 #[derive(Debug, thiserror::Error)]
@@ -252,7 +255,7 @@ async fn handle_line(ctx: &Ctx, text: &str) -> Option<Response> {
         ));
     }
     let params = req.params.unwrap_or_else(|| json!({}));
-    let result = call(ctx, &req.method, params).await;
+    let result = audited(ctx, &req.method, params).await;
     // A notification (no id) gets no answer.
     let id = req.id?;
     Some(match result {
@@ -261,17 +264,501 @@ async fn handle_line(ctx: &Ctx, text: &str) -> Option<Response> {
     })
 }
 
-fn p<T: DeserializeOwned>(v: Value) -> Result<T, RpcError> {
-    let v = if v.is_null() { json!({}) } else { v };
-    serde_json::from_value(v).map_err(|e| RpcError::invalid_params(format!("invalid params: {e}")))
+/// Requests that only read: not recorded in the command audit (`docs/recording.md`).
+const READ_ONLY: &[&str] = &[
+    m::name::STATION_INFO,
+    m::name::SNAPSHOT,
+    m::name::SUBSCRIBE,
+    m::name::UNSUBSCRIBE,
+    m::name::SERIES,
+    m::name::EVENTS,
+    m::name::PARAM_LIST,
+    m::name::ROSTER_LIST,
+    m::name::REPLAY_STATUS,
+];
+
+/// Audit ids, unique across the station's clients.
+static AUDIT_ID: AtomicU64 = AtomicU64::new(1);
+
+/// Run one request, recording it and its result in the command audit (`/mochi/commands`)
+/// as the client sent it: the method, the params JSON, the client.
+async fn audited(ctx: &Ctx, method: &str, params: Value) -> Result<Value, RpcError> {
+    let rec = ctx
+        .handle
+        .recorder
+        .as_ref()
+        .filter(|_| !READ_ONLY.contains(&method));
+    let Some(rec) = rec else {
+        return route(ctx, method, params).await;
+    };
+    let id = AUDIT_ID.fetch_add(1, Ordering::Relaxed);
+    rec.send(RecMsg::Command {
+        t_ns: recorder::now_ns(),
+        id,
+        client: ctx.client,
+        client_name: ctx.name.lock().await.clone(),
+        method: method.to_string(),
+        params: params.clone(),
+    });
+    let result = route(ctx, method, params).await;
+    rec.send(RecMsg::CommandResult {
+        t_ns: recorder::now_ns(),
+        id,
+        result: result.clone(),
+    });
+    result
 }
 
-fn mode_arg(s: &str) -> Result<mochi_proto::radio::Mode, RpcError> {
-    parse_mode(s).ok_or_else(|| {
-        RpcError::invalid_params(format!(
-            "unknown mode {s:?} (stop, auto, auto_balloon, auto_goal, land)"
+/// A method the server answers.
+trait Serve: Method {
+    /// Answer `p` (already decoded and checked) for the client of `ctx`.
+    fn serve(
+        ctx: &Ctx,
+        p: Self::Params,
+    ) -> impl Future<Output = Result<Self::Result, RpcError>> + Send;
+}
+
+/// Decode `params` as `M`'s params (a wrong type or a missing field is -32602 naming the
+/// field), check them (ranges, selectors: -32602 naming the field), serve them.
+async fn typed<M: Serve>(ctx: &Ctx, params: Value) -> Result<Value, RpcError> {
+    let params = if params.is_null() { json!({}) } else { params };
+    let p: M::Params = decode_field(params).map_err(|(field, message)| {
+        RpcError::with_data(
+            codes::INVALID_PARAMS,
+            format!("invalid params: {message}"),
+            json!({ "field": field }),
+        )
+    })?;
+    p.check().map_err(|e| {
+        RpcError::with_data(
+            codes::INVALID_PARAMS,
+            format!("invalid params: {e}"),
+            json!({ "field": e.field }),
+        )
+    })?;
+    let r = M::serve(ctx, p).await?;
+    serde_json::to_value(r).map_err(|e| internal(M::NAME, e))
+}
+
+fn internal(method: &str, e: impl std::fmt::Display) -> RpcError {
+    RpcError::new(codes::INTERNAL_ERROR, format!("{method}: {e}"))
+}
+
+/// The swarm state's answer as `M`'s result.
+fn answer<M: Method>(v: Value) -> Result<M::Result, RpcError> {
+    decode_field(v).map_err(|(_, message)| internal(M::NAME, message))
+}
+
+/// Ask the swarm state and decode its answer as `M`'s result.
+async fn ask<M: Method>(ctx: &Ctx, cmd: Command) -> Result<M::Result, RpcError> {
+    answer::<M>(ctx.handle.request(ctx.client, cmd).await?)
+}
+
+macro_rules! route {
+    ($ctx:expr, $method:expr, $params:expr; $($m:ty),* $(,)?) => {{
+        $(
+            if $method == <$m as Method>::NAME {
+                return typed::<$m>($ctx, $params).await;
+            }
+        )*
+        Err(RpcError::new(
+            codes::METHOD_NOT_FOUND,
+            format!("method not found: {}", $method),
         ))
+    }};
+}
+
+/// Route `method` by the method table.
+async fn route(ctx: &Ctx, method: &str, params: Value) -> Result<Value, RpcError> {
+    route!(ctx, method, params;
+        m::StationInfo, m::Hello, m::Snapshot, m::Subscribe, m::Unsubscribe, m::Series,
+        m::Events, m::SetMode, m::Stop, m::Land, m::ServiceCall, m::ManualTake,
+        m::ManualInput, m::ManualRelease, m::EstopAll, m::EstopRelease, m::ParamList,
+        m::ParamGet, m::ParamSet, m::ParamPush, m::ParamDiff, m::ParamRevert, m::RosterList,
+        m::RosterAdd, m::ReplayStatus, m::ReplayPause, m::ReplaySpeed, m::ReplaySeek,
+    )
+}
+
+/// The radio protocol's mode for a checked API mode.
+fn mode_arg(field: &str, mode: api::Mode) -> Result<mochi_proto::radio::Mode, RpcError> {
+    proto_mode(mode).ok_or_else(|| {
+        RpcError::with_data(
+            codes::INVALID_PARAMS,
+            format!("invalid params: {field}: {mode} cannot be asked for"),
+            json!({ "field": field }),
+        )
     })
+}
+
+fn wall_ms() -> u64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.as_millis() as u64)
+        .unwrap_or(0)
+}
+
+impl Serve for m::StationInfo {
+    async fn serve(ctx: &Ctx, _: m::NoParams) -> Result<api::StationInfo, RpcError> {
+        let mut i = (*ctx.handle.info).clone();
+        i.api_version = api::API_VERSION;
+        i.socket = (*ctx.socket).clone();
+        i.client = ctx.name.lock().await.clone();
+        Ok(i)
+    }
+}
+
+impl Serve for m::Hello {
+    async fn serve(ctx: &Ctx, a: m::HelloParams) -> Result<m::HelloResult, RpcError> {
+        let r = ask::<Self>(ctx, Command::Hello { name: a.name }).await?;
+        *ctx.name.lock().await = r.client.clone();
+        Ok(r)
+    }
+}
+
+impl Serve for m::Snapshot {
+    async fn serve(ctx: &Ctx, _: m::NoParams) -> Result<api::SwarmSnapshot, RpcError> {
+        let mut s = ask::<Self>(ctx, Command::Snapshot).await?;
+        s.wall_ms = wall_ms();
+        Ok(s)
+    }
+}
+
+impl Serve for m::Subscribe {
+    async fn serve(ctx: &Ctx, a: m::SubscribeParams) -> Result<m::Subscription, RpcError> {
+        let subscription = subscribe(ctx, a.rate_hz.min(50.0), a.events).await;
+        Ok(m::Subscription { subscription })
+    }
+}
+
+impl Serve for m::Unsubscribe {
+    async fn serve(ctx: &Ctx, a: m::UnsubscribeParams) -> Result<bool, RpcError> {
+        let mut subs = ctx.subs.lock().await;
+        let before = subs.len();
+        subs.retain(|(id, t)| {
+            if *id == a.subscription {
+                t.abort();
+                false
+            } else {
+                true
+            }
+        });
+        Ok(subs.len() < before)
+    }
+}
+
+impl Serve for m::Series {
+    async fn serve(ctx: &Ctx, a: m::SeriesParams) -> Result<Vec<api::SeriesPoint>, RpcError> {
+        let cmd = Command::Series {
+            blimp: a.blimp,
+            since_ms: a.since_ms,
+        };
+        ask::<Self>(ctx, cmd).await
+    }
+}
+
+impl Serve for m::Events {
+    async fn serve(ctx: &Ctx, a: m::EventsParams) -> Result<Vec<api::Event>, RpcError> {
+        let cmd = Command::Events {
+            since_ms: a.since_ms,
+        };
+        ask::<Self>(ctx, cmd).await
+    }
+}
+
+impl Serve for m::SetMode {
+    async fn serve(ctx: &Ctx, a: m::SetModeParams) -> Result<Vec<api::CommandResult>, RpcError> {
+        let mode = mode_arg("mode", a.mode)?;
+        ask::<Self>(
+            ctx,
+            Command::SetMode {
+                blimp: a.blimp,
+                mode,
+            },
+        )
+        .await
+    }
+}
+
+impl Serve for m::Stop {
+    async fn serve(ctx: &Ctx, a: m::BlimpParam) -> Result<Vec<api::CommandResult>, RpcError> {
+        ask::<Self>(ctx, Command::Stop { blimp: a.blimp }).await
+    }
+}
+
+impl Serve for m::Land {
+    async fn serve(ctx: &Ctx, a: m::BlimpParam) -> Result<Vec<api::CommandResult>, RpcError> {
+        ask::<Self>(ctx, Command::Land { blimp: a.blimp }).await
+    }
+}
+
+impl Serve for m::ServiceCall {
+    async fn serve(ctx: &Ctx, a: m::ServiceParams) -> Result<Vec<api::CommandResult>, RpcError> {
+        if !a.confirm {
+            return Err(RpcError::new(
+                codes::NEEDS_CONFIRM,
+                "service commands move actuators: pass \"confirm\": true",
+            ));
+        }
+        let req = match (a.service, a.index, a.level, a.ms) {
+            (m::Service::EscCalibrate, ..) => ServiceRequest::CalibrateEsc,
+            (m::Service::ActuatorTest, Some(index), Some(level), Some(ms)) => {
+                ServiceRequest::TestActuator { index, level, ms }
+            }
+            // `check` refused these already.
+            (m::Service::ActuatorTest, ..) => {
+                return Err(RpcError::invalid_params(
+                    "invalid params: actuator_test needs index, level and ms",
+                ));
+            }
+        };
+        ask::<Self>(
+            ctx,
+            Command::Service {
+                blimp: a.blimp,
+                req,
+            },
+        )
+        .await
+    }
+}
+
+impl Serve for m::ManualTake {
+    async fn serve(ctx: &Ctx, a: m::OneBlimpParam) -> Result<api::CommandResult, RpcError> {
+        ask::<Self>(ctx, Command::ManualTake { blimp: a.blimp }).await
+    }
+}
+
+impl Serve for m::ManualInput {
+    async fn serve(ctx: &Ctx, a: m::ManualInputParams) -> Result<bool, RpcError> {
+        let inputs = ManualInputs {
+            height_sp: a.height,
+            yaw_sp: a.yaw,
+            fx: a.forward,
+            aux: a.aux,
+        };
+        ask::<Self>(
+            ctx,
+            Command::ManualInput {
+                blimp: a.blimp,
+                inputs,
+            },
+        )
+        .await
+    }
+}
+
+impl Serve for m::ManualRelease {
+    async fn serve(ctx: &Ctx, a: m::ReleaseParams) -> Result<api::CommandResult, RpcError> {
+        let mode = mode_arg("mode", a.mode.unwrap_or(api::Mode::Auto))?;
+        ask::<Self>(
+            ctx,
+            Command::ManualRelease {
+                blimp: a.blimp,
+                mode,
+            },
+        )
+        .await
+    }
+}
+
+impl Serve for m::EstopAll {
+    async fn serve(ctx: &Ctx, _: m::NoParams) -> Result<api::EstopReport, RpcError> {
+        ask::<Self>(ctx, Command::EstopAll).await
+    }
+}
+
+impl Serve for m::EstopRelease {
+    async fn serve(ctx: &Ctx, a: m::ConfirmParams) -> Result<Vec<api::CommandResult>, RpcError> {
+        if !a.confirm {
+            return Err(RpcError::new(
+                codes::NEEDS_CONFIRM,
+                "releasing the e-stop needs \"confirm\": true",
+            ));
+        }
+        ask::<Self>(ctx, Command::EstopRelease).await
+    }
+}
+
+impl Serve for m::ParamList {
+    async fn serve(_: &Ctx, _: m::NoParams) -> Result<Vec<api::ParamInfo>, RpcError> {
+        Ok(mochi_params::TABLE.iter().map(param_info).collect())
+    }
+}
+
+impl Serve for m::ParamGet {
+    async fn serve(ctx: &Ctx, a: m::ParamGetParams) -> Result<Vec<api::BlimpParams>, RpcError> {
+        let ids = ids_of(&a.names)?;
+        let cmd = Command::Params {
+            blimps: a.blimps,
+            plan: ParamPlan::Get { ids },
+        };
+        ask::<Self>(ctx, cmd).await
+    }
+}
+
+impl Serve for m::ParamSet {
+    async fn serve(ctx: &Ctx, a: m::ParamSetParams) -> Result<api::PushReport, RpcError> {
+        let mut values = Vec::new();
+        let mut errors = Vec::new();
+        for (k, v) in &a.values {
+            match mochi_params::def_by_name(k) {
+                None => errors.push(format!("unknown parameter {k:?}")),
+                Some(d) => match param_value(d, v) {
+                    Ok(x) => values.push((d.id, x)),
+                    Err(e) => errors.push(e),
+                },
+            }
+        }
+        if !errors.is_empty() {
+            return Err(RpcError::with_data(
+                codes::BAD_PROFILE,
+                format!("invalid values (nothing was sent): {}", errors.join("; ")),
+                json!({ "errors": errors }),
+            ));
+        }
+        values.sort_by_key(|(id, _)| *id);
+        ask::<Self>(ctx, set_params(a.blimps, values, a.commit)).await
+    }
+}
+
+impl Serve for m::ParamPush {
+    async fn serve(ctx: &Ctx, a: m::ParamPushParams) -> Result<api::PushReport, RpcError> {
+        let values = profile_values(a.path.as_deref(), &a.profile)?;
+        if values.is_empty() {
+            return Err(RpcError::with_data(
+                codes::BAD_PROFILE,
+                "the profile sets no parameter",
+                json!({ "errors": [] }),
+            ));
+        }
+        ask::<Self>(ctx, set_params(a.blimps, values, a.commit)).await
+    }
+}
+
+impl Serve for m::ParamDiff {
+    async fn serve(ctx: &Ctx, a: m::ParamDiffParams) -> Result<Vec<api::ParamDiff>, RpcError> {
+        let reference: Vec<(u16, PValue)> = match &a.profile {
+            Some(t) => profile_values(a.path.as_deref(), t)?,
+            None => table_defaults(),
+        };
+        let ids = reference.iter().map(|(id, _)| *id).collect();
+        let got = ask::<m::ParamGet>(
+            ctx,
+            Command::Params {
+                blimps: a.blimps,
+                plan: ParamPlan::Get { ids },
+            },
+        )
+        .await?;
+        let mut diffs = Vec::new();
+        for b in got {
+            if let Some(e) = &b.error {
+                return Err(RpcError::with_data(
+                    codes::TIMEOUT,
+                    format!("{}: {e}", b.blimp),
+                    json!({ "blimp": b.blimp }),
+                ));
+            }
+            for e in b.entries {
+                let Some(d) = mochi_params::def_by_name(&e.name) else {
+                    continue;
+                };
+                let Some((_, want)) = reference.iter().find(|(id, _)| *id == d.id) else {
+                    continue;
+                };
+                let want = value_json(*want);
+                if e.active.as_ref() != Some(&want) || e.stored.as_ref() != Some(&want) {
+                    diffs.push(api::ParamDiff {
+                        blimp: b.blimp.clone(),
+                        name: e.name,
+                        expected: want,
+                        active: e.active,
+                        stored: e.stored,
+                    });
+                }
+            }
+        }
+        Ok(diffs)
+    }
+}
+
+impl Serve for m::ParamRevert {
+    async fn serve(ctx: &Ctx, a: m::ParamRevertParams) -> Result<api::PushReport, RpcError> {
+        let plan = match a.to {
+            m::RevertTo::Stored => ParamPlan::RevertStored,
+            m::RevertTo::Default => ParamPlan::Set {
+                values: table_defaults(),
+                commit: a.commit,
+            },
+        };
+        let cmd = Command::Params {
+            blimps: a.blimps,
+            plan,
+        };
+        ask::<Self>(ctx, cmd).await
+    }
+}
+
+impl Serve for m::RosterList {
+    async fn serve(ctx: &Ctx, _: m::NoParams) -> Result<Vec<api::RosterEntry>, RpcError> {
+        ask::<Self>(ctx, Command::RosterList).await
+    }
+}
+
+impl Serve for m::RosterAdd {
+    async fn serve(ctx: &Ctx, a: m::RosterAddParams) -> Result<api::RosterEntry, RpcError> {
+        let mac: Mac = a.mac.parse().map_err(|e| {
+            RpcError::with_data(
+                codes::INVALID_PARAMS,
+                format!("invalid params: mac: {:?}: {e}", a.mac),
+                json!({ "field": "mac" }),
+            )
+        })?;
+        ask::<Self>(ctx, Command::RosterAdd { mac, name: a.name }).await
+    }
+}
+
+/// The replay's controls, or -32006 on a live link.
+fn replay_ctl(h: &StationHandle) -> Result<&crate::replay::ReplayControl, RpcError> {
+    h.replay.as_ref().ok_or_else(|| {
+        RpcError::new(
+            codes::UNSUPPORTED,
+            "this station serves a live link, not a replay",
+        )
+    })
+}
+
+fn replay_status(
+    s: Result<api::ReplayStatus, crate::replay::ReplayError>,
+) -> Result<api::ReplayStatus, RpcError> {
+    s.map_err(|e| match e {
+        crate::replay::ReplayError::BadSpeed(_) => RpcError::invalid_params(e.to_string()),
+        crate::replay::ReplayError::Stopped => RpcError::new(codes::INTERNAL_ERROR, e.to_string()),
+    })
+}
+
+impl Serve for m::ReplayStatus {
+    async fn serve(ctx: &Ctx, _: m::NoParams) -> Result<api::ReplayStatus, RpcError> {
+        Ok(replay_ctl(&ctx.handle)?.status())
+    }
+}
+
+impl Serve for m::ReplayPause {
+    async fn serve(ctx: &Ctx, a: m::ReplayPauseParams) -> Result<api::ReplayStatus, RpcError> {
+        replay_status(replay_ctl(&ctx.handle)?.pause(a.paused).await)
+    }
+}
+
+impl Serve for m::ReplaySpeed {
+    async fn serve(ctx: &Ctx, a: m::ReplaySpeedParams) -> Result<api::ReplayStatus, RpcError> {
+        replay_status(replay_ctl(&ctx.handle)?.speed(a.speed).await)
+    }
+}
+
+impl Serve for m::ReplaySeek {
+    async fn serve(ctx: &Ctx, a: m::ReplaySeekParams) -> Result<api::ReplayStatus, RpcError> {
+        replay_status(replay_ctl(&ctx.handle)?.seek(a.t_ms).await)
+    }
 }
 
 /// A JSON value as a parameter value of `def`'s type, checked against its range.
@@ -284,7 +771,7 @@ pub fn param_value(def: &mochi_params::ParamDef, v: &Value) -> Result<PValue, St
             .map(PValue::I32),
         mochi_params::Kind::F32 => v.as_f64().map(|f| PValue::F32(f as f32)),
     }
-    .ok_or_else(|| format!("{} is {}, not {v}", def.name, kind_name(def)))?;
+    .ok_or_else(|| format!("{} is {}, not {v}", def.name, kind_of(def)))?;
     def.check(raw).map_err(|_| {
         format!(
             "{} = {v} is out of range [{}, {}]",
@@ -295,11 +782,11 @@ pub fn param_value(def: &mochi_params::ParamDef, v: &Value) -> Result<PValue, St
     })
 }
 
-fn kind_name(d: &mochi_params::ParamDef) -> &'static str {
+fn kind_of(d: &mochi_params::ParamDef) -> api::ParamKind {
     match d.default {
-        PValue::Bool(_) => "bool",
-        PValue::I32(_) => "i32",
-        PValue::F32(_) => "f32",
+        PValue::Bool(_) => api::ParamKind::Bool,
+        PValue::I32(_) => api::ParamKind::I32,
+        PValue::F32(_) => api::ParamKind::F32,
     }
 }
 
@@ -307,7 +794,7 @@ fn param_info(d: &mochi_params::ParamDef) -> api::ParamInfo {
     api::ParamInfo {
         id: d.id,
         name: d.name.into(),
-        ty: kind_name(d).into(),
+        ty: kind_of(d),
         default: value_json(d.default),
         min: Some(value_json(d.min)),
         max: Some(value_json(d.max)),
@@ -361,316 +848,6 @@ fn set_params(blimps: Vec<String>, values: Vec<(u16, PValue)>, commit: bool) -> 
     Command::Params {
         blimps,
         plan: ParamPlan::Set { values, commit },
-    }
-}
-
-async fn call(ctx: &Ctx, method: &str, params: Value) -> Result<Value, RpcError> {
-    let h = &ctx.handle;
-    let c = ctx.client;
-    match method {
-        name::STATION_INFO => {
-            let mut i = (*h.info).clone();
-            i.socket = (*ctx.socket).clone();
-            i.client = ctx.name.lock().await.clone();
-            serde_json::to_value(i).map_err(|e| RpcError::new(codes::INTERNAL_ERROR, e.to_string()))
-        }
-        name::CLIENT_HELLO => {
-            let a: m::HelloParams = p(params)?;
-            let v = h.request(c, Command::Hello { name: a.name }).await?;
-            if let Some(n) = v.get("client").and_then(|x| x.as_str()) {
-                *ctx.name.lock().await = n.to_string();
-            }
-            Ok(v)
-        }
-        name::SNAPSHOT => h.request(c, Command::Snapshot).await,
-        name::SUBSCRIBE => {
-            let a: m::SubscribeParams = p(params)?;
-            if !(a.rate_hz.is_finite() && a.rate_hz >= 0.0) {
-                return Err(RpcError::invalid_params("rate_hz must be >= 0"));
-            }
-            Ok(json!({ "subscription": subscribe(ctx, a.rate_hz.min(50.0), a.events).await }))
-        }
-        name::UNSUBSCRIBE => {
-            let a: m::UnsubscribeParams = p(params)?;
-            let mut subs = ctx.subs.lock().await;
-            let before = subs.len();
-            subs.retain(|(id, t)| {
-                if *id == a.subscription {
-                    t.abort();
-                    false
-                } else {
-                    true
-                }
-            });
-            Ok(json!(subs.len() < before))
-        }
-        name::SERIES => {
-            let a: m::SeriesParams = p(params)?;
-            h.request(
-                c,
-                Command::Series {
-                    blimp: a.blimp,
-                    since_ms: a.since_ms,
-                },
-            )
-            .await
-        }
-        name::EVENTS => {
-            let a: m::EventsParams = p(params)?;
-            h.request(
-                c,
-                Command::Events {
-                    since_ms: a.since_ms,
-                },
-            )
-            .await
-        }
-        name::SET_MODE => {
-            let a: m::SetModeParams = p(params)?;
-            let mode = mode_arg(&a.mode)?;
-            h.request(
-                c,
-                Command::SetMode {
-                    blimp: a.blimp,
-                    mode,
-                },
-            )
-            .await
-        }
-        name::STOP => {
-            let a: m::BlimpParam = p(params)?;
-            h.request(c, Command::Stop { blimp: a.blimp }).await
-        }
-        name::LAND => {
-            let a: m::BlimpParam = p(params)?;
-            h.request(c, Command::Land { blimp: a.blimp }).await
-        }
-        name::SERVICE => {
-            let a: m::ServiceParams = p(params.clone())?;
-            if !a.confirm {
-                return Err(RpcError::new(
-                    codes::NEEDS_CONFIRM,
-                    "service commands move actuators: pass \"confirm\": true",
-                ));
-            }
-            let req = match a.service.as_str() {
-                "esc_calibrate" => ServiceRequest::CalibrateEsc,
-                "actuator_test" => {
-                    let index = params.get("index").and_then(Value::as_u64).unwrap_or(0);
-                    let level = params.get("level").and_then(Value::as_f64).unwrap_or(0.2);
-                    let ms = params.get("ms").and_then(Value::as_u64).unwrap_or(1000);
-                    if index > 3 || !(0.0..=1.0).contains(&level) || ms > 10_000 {
-                        return Err(RpcError::invalid_params(
-                            "actuator_test: index 0-3, level 0-1, ms <= 10000",
-                        ));
-                    }
-                    ServiceRequest::TestActuator {
-                        index: index as u8,
-                        level: level as f32,
-                        ms: ms as u16,
-                    }
-                }
-                s => {
-                    return Err(RpcError::invalid_params(format!(
-                        "unknown service {s:?} (esc_calibrate, actuator_test)"
-                    )));
-                }
-            };
-            h.request(
-                c,
-                Command::Service {
-                    blimp: a.blimp,
-                    req,
-                },
-            )
-            .await
-        }
-        name::MANUAL_TAKE => {
-            let a: m::BlimpParam = p(params)?;
-            h.request(c, Command::ManualTake { blimp: a.blimp }).await
-        }
-        name::MANUAL_INPUT => {
-            let a: m::ManualInputParams = p(params)?;
-            let inputs = ManualInputs {
-                height_sp: a.height,
-                yaw_sp: a.yaw,
-                fx: a.forward,
-                aux: a.aux,
-            };
-            h.request(
-                c,
-                Command::ManualInput {
-                    blimp: a.blimp,
-                    inputs,
-                },
-            )
-            .await
-        }
-        name::MANUAL_RELEASE => {
-            let a: m::ReleaseParams = p(params)?;
-            let mode = mode_arg(a.mode.as_deref().unwrap_or("auto"))?;
-            h.request(
-                c,
-                Command::ManualRelease {
-                    blimp: a.blimp,
-                    mode,
-                },
-            )
-            .await
-        }
-        name::ESTOP_ALL => h.request(c, Command::EstopAll).await,
-        name::ESTOP_RELEASE => {
-            let a: m::ConfirmParams = p(params)?;
-            if !a.confirm {
-                return Err(RpcError::new(
-                    codes::NEEDS_CONFIRM,
-                    "releasing the e-stop needs \"confirm\": true",
-                ));
-            }
-            h.request(c, Command::EstopRelease).await
-        }
-        name::PARAM_LIST => {
-            let v: Vec<api::ParamInfo> = mochi_params::TABLE.iter().map(param_info).collect();
-            serde_json::to_value(v).map_err(|e| RpcError::new(codes::INTERNAL_ERROR, e.to_string()))
-        }
-        name::PARAM_GET => {
-            let a: m::ParamGetParams = p(params)?;
-            let ids = ids_of(&a.names)?;
-            h.request(
-                c,
-                Command::Params {
-                    blimps: a.blimps,
-                    plan: ParamPlan::Get { ids },
-                },
-            )
-            .await
-        }
-        name::PARAM_SET => {
-            let a: m::ParamSetParams = p(params)?;
-            if a.values.is_empty() {
-                return Err(RpcError::invalid_params("no values given"));
-            }
-            let mut values = Vec::new();
-            let mut errors = Vec::new();
-            for (k, v) in &a.values {
-                match mochi_params::def_by_name(k) {
-                    None => errors.push(format!("unknown parameter {k:?}")),
-                    Some(d) => match param_value(d, v) {
-                        Ok(x) => values.push((d.id, x)),
-                        Err(e) => errors.push(e),
-                    },
-                }
-            }
-            if !errors.is_empty() {
-                return Err(RpcError::with_data(
-                    codes::BAD_PROFILE,
-                    format!("invalid values (nothing was sent): {}", errors.join("; ")),
-                    json!({ "errors": errors }),
-                ));
-            }
-            values.sort_by_key(|(id, _)| *id);
-            h.request(c, set_params(a.blimps, values, a.commit)).await
-        }
-        name::PARAM_PUSH => {
-            let a: m::ParamPushParams = p(params)?;
-            let values = profile_values(a.path.as_deref(), &a.profile)?;
-            if values.is_empty() {
-                return Err(RpcError::with_data(
-                    codes::BAD_PROFILE,
-                    "the profile sets no parameter",
-                    json!({ "errors": [] }),
-                ));
-            }
-            h.request(c, set_params(a.blimps, values, a.commit)).await
-        }
-        name::PARAM_DIFF => {
-            let a: m::ParamDiffParams = p(params)?;
-            let reference: Vec<(u16, PValue)> = match &a.profile {
-                Some(t) => profile_values(a.path.as_deref(), t)?,
-                None => table_defaults(),
-            };
-            let ids = reference.iter().map(|(id, _)| *id).collect();
-            let got = h
-                .request(
-                    c,
-                    Command::Params {
-                        blimps: a.blimps,
-                        plan: ParamPlan::Get { ids },
-                    },
-                )
-                .await?;
-            let got: Vec<api::BlimpParams> = serde_json::from_value(got)
-                .map_err(|e| RpcError::new(codes::INTERNAL_ERROR, e.to_string()))?;
-            let mut diffs = Vec::new();
-            for b in got {
-                if let Some(e) = &b.error {
-                    return Err(RpcError::with_data(
-                        codes::TIMEOUT,
-                        format!("{}: {e}", b.blimp),
-                        json!({ "blimp": b.blimp }),
-                    ));
-                }
-                for e in b.entries {
-                    let Some(d) = mochi_params::def_by_name(&e.name) else {
-                        continue;
-                    };
-                    let Some((_, want)) = reference.iter().find(|(id, _)| *id == d.id) else {
-                        continue;
-                    };
-                    let want = value_json(*want);
-                    if e.active.as_ref() != Some(&want) || e.stored.as_ref() != Some(&want) {
-                        diffs.push(api::ParamDiff {
-                            blimp: b.blimp.clone(),
-                            name: e.name,
-                            expected: want,
-                            active: e.active,
-                            stored: e.stored,
-                        });
-                    }
-                }
-            }
-            serde_json::to_value(diffs)
-                .map_err(|e| RpcError::new(codes::INTERNAL_ERROR, e.to_string()))
-        }
-        name::PARAM_REVERT => {
-            let a: m::ParamRevertParams = p(params)?;
-            let plan = match a.to.as_str() {
-                "stored" => ParamPlan::RevertStored,
-                "default" => ParamPlan::Set {
-                    values: table_defaults(),
-                    commit: a.commit,
-                },
-                s => {
-                    return Err(RpcError::invalid_params(format!(
-                        "revert to {s:?}? (stored or default)"
-                    )));
-                }
-            };
-            h.request(
-                c,
-                Command::Params {
-                    blimps: a.blimps,
-                    plan,
-                },
-            )
-            .await
-        }
-        name::ROSTER_LIST => h.request(c, Command::RosterList).await,
-        name::ROSTER_ADD => {
-            let a: m::RosterAddParams = p(params)?;
-            let mac: Mac = a
-                .mac
-                .parse()
-                .map_err(|e| RpcError::invalid_params(format!("{:?}: {e}", a.mac)))?;
-            h.request(c, Command::RosterAdd { mac, name: a.name }).await
-        }
-        name::REPLAY_STATUS | name::REPLAY_PAUSE | name::REPLAY_SPEED | name::REPLAY_SEEK => {
-            replay_call(h, method, params).await
-        }
-        other => Err(RpcError::new(
-            codes::METHOD_NOT_FOUND,
-            format!("method not found: {other}"),
-        )),
     }
 }
 
@@ -728,34 +905,4 @@ fn push(out: &mpsc::Sender<String>, n: &Notification, h: &StationHandle) -> bool
         }
         Err(mpsc::error::TrySendError::Closed(_)) => false,
     }
-}
-
-/// The `replay.*` methods: refused on a live link, else passed to the replay's controls.
-async fn replay_call(h: &StationHandle, method: &str, params: Value) -> Result<Value, RpcError> {
-    let Some(ctl) = h.replay.as_ref() else {
-        return Err(RpcError::new(
-            codes::UNSUPPORTED,
-            "this station serves a live link, not a replay",
-        ));
-    };
-    let status = match method {
-        name::REPLAY_PAUSE => {
-            let a: m::ReplayPauseParams = p(params)?;
-            ctl.pause(a.paused).await
-        }
-        name::REPLAY_SPEED => {
-            let a: m::ReplaySpeedParams = p(params)?;
-            ctl.speed(a.speed).await
-        }
-        name::REPLAY_SEEK => {
-            let a: m::ReplaySeekParams = p(params)?;
-            ctl.seek(a.t_ms).await
-        }
-        _ => Ok(ctl.status()),
-    };
-    let status = status.map_err(|e| match e {
-        crate::replay::ReplayError::BadSpeed(_) => RpcError::invalid_params(e.to_string()),
-        crate::replay::ReplayError::Stopped => RpcError::new(codes::INTERNAL_ERROR, e.to_string()),
-    })?;
-    serde_json::to_value(status).map_err(|e| RpcError::new(codes::INTERNAL_ERROR, e.to_string()))
 }

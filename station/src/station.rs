@@ -152,6 +152,7 @@ impl Station {
             out_txs.push(out_tx);
         }
         let info = Arc::new(api::StationInfo {
+            api_version: api::API_VERSION,
             version: env!("CARGO_PKG_VERSION").into(),
             proto_major: u16::from(mochi_proto::version::PROTO_MAJOR),
             epoch: opts.epoch,
@@ -367,25 +368,11 @@ impl Actor {
         self.state.handle(Input::LinkAt(k, ev), now, out);
     }
 
-    fn record_request(&self, req: u64, client: ClientId, cmd: &Command) {
-        if let Some(r) = &self.rec
-            && let Some((method, params)) = recorder::command_audit(cmd)
-        {
-            r.send(RecMsg::Command {
-                t_ns: recorder::now_ns(),
-                id: req,
-                client,
-                method,
-                params,
-            });
-        }
-    }
-
     /// The 2 Hz snapshot of the recording; logs an error event once if the recording failed.
     fn record_snapshot(&mut self, out: &mut Vec<Output>) {
         let Some(r) = self.rec.clone() else { return };
         let status = r.status();
-        if status.state == "error" && !self.rec_error_noted {
+        if status.state == api::RecordingState::Error && !self.rec_error_noted {
             self.rec_error_noted = true;
             let now = self.now();
             let msg = format!(
@@ -431,7 +418,6 @@ impl Actor {
                             let req = self.next_req;
                             self.next_req += 1;
                             self.pending.insert(req, reply);
-                            self.record_request(req, client, &cmd);
                             if self.rec.is_some() && matches!(cmd, Command::Snapshot) {
                                 self.snapshot_reqs.push(req);
                             }
@@ -528,13 +514,6 @@ impl Actor {
                                 serde_json::to_value(r.status()).unwrap_or(Value::Null),
                             );
                         }
-                    }
-                    if let Some(r) = &self.rec {
-                        r.send(RecMsg::CommandResult {
-                            t_ns: recorder::now_ns(),
-                            id: req,
-                            result: result.clone(),
-                        });
                     }
                     if let Some(tx) = self.pending.remove(&req) {
                         let _ = tx.send(result);

@@ -481,7 +481,7 @@ impl Blimp {
 #[derive(Debug, Clone, Default)]
 struct LinkView {
     name: String,
-    state: &'static str,
+    state: api::LinkState,
     error: Option<String>,
     hello: Option<Hello>,
     connects: u32,
@@ -562,46 +562,54 @@ struct AirPlanView {
 
 const TAG_RING: usize = 1024;
 
-fn mode_name(m: Mode) -> &'static str {
+/// The API's word for a radio mode.
+pub fn api_mode(m: Mode) -> api::Mode {
     match m {
-        Mode::Stop => "stop",
-        Mode::Manual => "manual",
-        Mode::Auto => "auto",
-        Mode::AutoBalloon => "auto_balloon",
-        Mode::AutoGoal => "auto_goal",
-        Mode::Land => "land",
+        Mode::Stop => api::Mode::Stop,
+        Mode::Manual => api::Mode::Manual,
+        Mode::Auto => api::Mode::Auto,
+        Mode::AutoBalloon => api::Mode::AutoBalloon,
+        Mode::AutoGoal => api::Mode::AutoGoal,
+        Mode::Land => api::Mode::Land,
     }
 }
 
-/// Parse an API mode name.
-pub fn parse_mode(s: &str) -> Option<Mode> {
-    Some(match s {
-        "stop" => Mode::Stop,
-        "manual" => Mode::Manual,
-        "auto" => Mode::Auto,
-        "auto_balloon" => Mode::AutoBalloon,
-        "auto_goal" => Mode::AutoGoal,
-        "land" => Mode::Land,
-        _ => return None,
+/// The radio mode of an API mode (`None` for [`api::Mode::Unknown`]).
+pub fn proto_mode(m: api::Mode) -> Option<Mode> {
+    Some(match m {
+        api::Mode::Stop => Mode::Stop,
+        api::Mode::Manual => Mode::Manual,
+        api::Mode::Auto => Mode::Auto,
+        api::Mode::AutoBalloon => Mode::AutoBalloon,
+        api::Mode::AutoGoal => Mode::AutoGoal,
+        api::Mode::Land => Mode::Land,
+        api::Mode::Unknown => return None,
     })
 }
 
-fn state_name(s: FlightState) -> &'static str {
+/// Parse an API mode word.
+pub fn parse_mode(s: &str) -> Option<Mode> {
+    api::Mode::parse(s).and_then(proto_mode)
+}
+
+/// The API's word for a radio flight state.
+pub fn api_state(s: FlightState) -> api::FlightState {
+    use api::FlightState as A;
     match s {
-        FlightState::Booting => "booting",
-        FlightState::Arming => "arming",
-        FlightState::CalibratingEsc => "calibrating_esc",
-        FlightState::Disarmed => "disarmed",
-        FlightState::Manual => "manual",
-        FlightState::LeaseHold => "lease_hold",
-        FlightState::RandomWalk => "random_walk",
-        FlightState::MoveToGoal => "move_to_goal",
-        FlightState::PassThroughGoal => "pass_through_goal",
-        FlightState::Landing => "landing",
-        FlightState::Landed => "landed",
-        FlightState::EStopped => "estopped",
-        FlightState::LowBattery => "low_battery",
-        FlightState::Service => "service",
+        FlightState::Booting => A::Booting,
+        FlightState::Arming => A::Arming,
+        FlightState::CalibratingEsc => A::CalibratingEsc,
+        FlightState::Disarmed => A::Disarmed,
+        FlightState::Manual => A::Manual,
+        FlightState::LeaseHold => A::LeaseHold,
+        FlightState::RandomWalk => A::RandomWalk,
+        FlightState::MoveToGoal => A::MoveToGoal,
+        FlightState::PassThroughGoal => A::PassThroughGoal,
+        FlightState::Landing => A::Landing,
+        FlightState::Landed => A::Landed,
+        FlightState::EStopped => A::Estopped,
+        FlightState::LowBattery => A::LowBattery,
+        FlightState::Service => A::Service,
     }
 }
 
@@ -692,7 +700,7 @@ impl SwarmState {
         }
         self.links.push(LinkView {
             name,
-            state: "connecting",
+            state: api::LinkState::Connecting,
             caps,
             ..Default::default()
         });
@@ -713,7 +721,11 @@ impl SwarmState {
         let b = &self.blimps[i];
         if let Some(ch) = b.channel {
             let on = |l: &LinkView| l.hello.is_some_and(|h| h.channel == ch);
-            if let Some(k) = self.links.iter().position(|l| on(l) && l.state == "up") {
+            if let Some(k) = self
+                .links
+                .iter()
+                .position(|l| on(l) && l.state == api::LinkState::Up)
+            {
                 return Some(k);
             }
             if let Some(k) = self.links.iter().position(on) {
@@ -796,7 +808,8 @@ impl SwarmState {
     ) {
         let e = api::Event {
             t_ms: now,
-            level: level.into(),
+            // The state's own levels are the literals `info`, `warn`, `error`.
+            level: api::EventLevel::parse(level).unwrap_or_default(),
             blimp,
             kind: kind.into(),
             message,
@@ -864,10 +877,10 @@ impl SwarmState {
             Inbound::Up { link, hello, name } => {
                 if let Some(l) = self.links.get_mut(link) {
                     // A Hello while up is the dongle rebooting behind the same stream.
-                    if l.state != "up" {
+                    if l.state != api::LinkState::Up {
                         l.connects += 1;
                     }
-                    l.state = "up";
+                    l.state = api::LinkState::Up;
                     l.error = None;
                     l.hello = Some(hello);
                     l.name = name;
@@ -898,7 +911,7 @@ impl SwarmState {
             }
             Inbound::Down { link, reason } => {
                 if let Some(l) = self.links.get_mut(link) {
-                    l.state = "down";
+                    l.state = api::LinkState::Down;
                     l.error = Some(reason.clone());
                 }
                 self.event(
@@ -912,7 +925,7 @@ impl SwarmState {
             }
             Inbound::Incompatible { link, error } => {
                 if let Some(l) = self.links.get_mut(link) {
-                    l.state = "incompatible";
+                    l.state = api::LinkState::Incompatible;
                     l.error = Some(error.clone());
                 }
                 self.event(now, "error", None, "link_incompatible", error, out);
@@ -1309,7 +1322,12 @@ impl SwarmState {
         }
         let mut v = Vec::new();
         for s in sels {
-            for part in s.split(',').map(str::trim).filter(|p| !p.is_empty()) {
+            for part in s.split(',').map(str::trim) {
+                if part.is_empty() {
+                    return Err(RpcError::invalid_params(
+                        "empty blimp name in the selection (use names, ids, MACs or \"all\")",
+                    ));
+                }
                 if part == "all" {
                     v.extend(0..self.blimps.len());
                 } else {
@@ -1329,7 +1347,7 @@ impl SwarmState {
                 "this link cannot transmit (replay)",
             ));
         }
-        if !self.links.iter().any(|l| l.state == "up") {
+        if !self.links.iter().any(|l| l.state == api::LinkState::Up) {
             return Err(RpcError::new(codes::LINK_DOWN, "no dongle link is up"));
         }
         Ok(())
@@ -1496,28 +1514,38 @@ impl SwarmState {
                 if mode == Mode::Manual {
                     return Err(RpcError::invalid_params("use manual.take to enter Manual"));
                 }
-                let i = self.commandable(&blimp, client)?;
-                self.start_mode(i, req, mode, now, out);
+                let targets = self.commandable_many(&blimp, client)?;
+                if targets.is_empty() {
+                    return Ok(Some(json!([])));
+                }
+                let g = self.new_group(Some(req), false, targets.len());
+                for i in targets {
+                    self.start_cmd(i, g, Body::SetMode(mode), Expect::Mode(mode), now, out);
+                }
                 Ok(None)
             }
             Command::Stop { blimp } => {
                 self.can_transmit()?;
-                let i = self.resolve(&blimp)?;
-                self.can_reach(i)?;
-                if let Some(l) = self.blimps[i].lease.take() {
-                    self.lease_ended(i, &l, "stopped", now, out);
+                let targets = self.resolve_many(std::slice::from_ref(&blimp))?;
+                for &i in &targets {
+                    self.can_reach(i)?;
                 }
-                self.start_one(i, Some(req), Body::Stop, Expect::Stopped, now, out);
+                if targets.is_empty() {
+                    return Ok(Some(json!([])));
+                }
+                let g = self.new_group(Some(req), false, targets.len());
+                for i in targets {
+                    if let Some(l) = self.blimps[i].lease.take() {
+                        self.lease_ended(i, &l, "stopped", now, out);
+                    }
+                    self.start_cmd(i, g, Body::Stop, Expect::Stopped, now, out);
+                }
                 Ok(None)
             }
             Command::Land { blimp } => {
                 self.can_transmit()?;
                 let all = blimp.trim() == "all";
-                let targets = if all {
-                    (0..self.blimps.len()).collect()
-                } else {
-                    vec![self.resolve(&blimp)?]
-                };
+                let targets = self.resolve_many(std::slice::from_ref(&blimp))?;
                 if all {
                     self.send_broadcast(Body::Land(LandScope::All), now, out);
                 }
@@ -1541,8 +1569,14 @@ impl SwarmState {
                 Ok(None)
             }
             Command::Service { blimp, req: sreq } => {
-                let i = self.commandable(&blimp, client)?;
-                self.start_one(i, Some(req), Body::Service(sreq), Expect::Service, now, out);
+                let targets = self.commandable_many(&blimp, client)?;
+                if targets.is_empty() {
+                    return Ok(Some(json!([])));
+                }
+                let g = self.new_group(Some(req), false, targets.len());
+                for i in targets {
+                    self.start_cmd(i, g, Body::Service(sreq), Expect::Service, now, out);
+                }
                 Ok(None)
             }
             Command::ManualTake { blimp } => {
@@ -1791,6 +1825,19 @@ impl SwarmState {
         self.can_reach(i)?;
         self.refuse_if_leased_by_other(i, client)?;
         Ok(i)
+    }
+
+    /// The blimps `sel` selects (one, a comma list or `"all"`), when `client` may command
+    /// every one of them now (see [`Self::commandable`]); nothing is sent otherwise.
+    fn commandable_many(&self, sel: &str, client: ClientId) -> Result<Vec<usize>, RpcError> {
+        self.can_transmit()?;
+        self.refuse_if_latched()?;
+        let targets = self.resolve_many(std::slice::from_ref(&sel.to_string()))?;
+        for &i in &targets {
+            self.can_reach(i)?;
+            self.refuse_if_leased_by_other(i, client)?;
+        }
+        Ok(targets)
     }
 
     fn roster_entries(&self) -> Vec<api::RosterEntry> {
@@ -2542,8 +2589,8 @@ impl SwarmState {
             ParamResult::NotSafe => {
                 let st = self.blimps[i]
                     .hb
-                    .map(|h| state_name(h.state))
-                    .unwrap_or("unknown");
+                    .map(|h| api_state(h.state))
+                    .unwrap_or_default();
                 self.end_job(i, api::Outcome::NotCommitted, stage, Some(format!("not in a safe state ({st}): values are active but not stored; land it and push again")), now, out);
             }
             r => self.end_job(
@@ -2861,7 +2908,7 @@ impl SwarmState {
                 );
             }
             let steerable = link.and_then(|k| self.links.get(k)).is_some_and(|l| {
-                l.caps.transmit && l.caps.telemetry_slots.is_none() && l.state == "up"
+                l.caps.transmit && l.caps.telemetry_slots.is_none() && l.state == api::LinkState::Up
             });
             if steerable && !idx.is_empty() {
                 // Tell a few blimps per period, round-robin: a burst of unicasts to more
@@ -2969,7 +3016,7 @@ impl SwarmState {
                 .iter()
                 .map(|l| api::LinkStatus {
                     name: l.name.clone(),
-                    state: l.state.into(),
+                    state: l.state,
                     error: l.error.clone(),
                     dongle_mac: l.hello.map(|h| h.mac.to_string()),
                     channel: l.hello.map(|h| h.channel),
@@ -3010,8 +3057,8 @@ impl SwarmState {
             link_index: self.index.get(&b.mac).and_then(|&i| self.link_of(i)),
             known: b.name.is_some(),
             online: b.online,
-            mode: b.hb.map(|h| mode_name(h.mode).into()),
-            state: b.hb.map(|h| state_name(h.state).into()),
+            mode: b.hb.map(|h| api_mode(h.mode)),
+            state: b.hb.map(|h| api_state(h.state)),
             proto: b.proto_major.map(u16::from),
             proto_mismatch: b.proto_major.is_some_and(|p| p != PROTO_MAJOR),
             battery_v: b
@@ -3090,13 +3137,12 @@ impl SwarmState {
                 confirmed: l.confirmed,
             }),
             estop: match b.estop {
-                EstopMark::None => "none",
-                EstopMark::Pending { .. } => "pending",
-                EstopMark::Confirmed => "confirmed",
-                EstopMark::Unreachable => "unreachable",
-                EstopMark::Unconfirmable => "sent",
-            }
-            .into(),
+                EstopMark::None => api::EstopState::None,
+                EstopMark::Pending { .. } => api::EstopState::Pending,
+                EstopMark::Confirmed => api::EstopState::Confirmed,
+                EstopMark::Unreachable => api::EstopState::Unreachable,
+                EstopMark::Unconfirmable => api::EstopState::Sent,
+            },
         }
     }
 

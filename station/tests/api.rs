@@ -299,7 +299,7 @@ async fn a_push_commits_everywhere_and_a_bad_profile_sends_nothing() {
             .all(|b| b.stored.f32(kpz) == 1.5)
     );
     let got = c
-        .param_get(&mochi_api::methods::ParamGetParams {
+        .call::<mochi_api::methods::ParamGet>(&mochi_api::methods::ParamGetParams {
             blimps: vec!["b4".into()],
             names: Some(vec!["kpz".into()]),
         })
@@ -351,7 +351,7 @@ async fn unplugs_reconnect_and_keep_state() {
         "lease renewals resume"
     );
     let ev: Vec<mochi_api::Event> = c
-        .call("swarm.events", &serde_json::json!({}))
+        .call::<mochi_api::methods::Events>(&mochi_api::methods::EventsParams { since_ms: 0 })
         .await
         .unwrap();
     assert!(ev.iter().filter(|e| e.kind == "link_down").count() >= 3);

@@ -189,7 +189,7 @@ async fn replay_reproduces_the_recorded_swarm_states() {
             for b in &s.blimps {
                 let name = b.name.clone().unwrap();
                 if let Some(m) = &b.mode {
-                    modes_seen.insert((name.clone(), m.clone()));
+                    modes_seen.insert((name.clone(), m.to_string()));
                 }
                 let ok = near.iter().any(|n| {
                     let rb = view(n, &name);
@@ -232,7 +232,7 @@ async fn replay_reproduces_the_recorded_swarm_states() {
         .flat_map(|(_, s)| {
             s.blimps
                 .iter()
-                .filter_map(|b| Some((b.name.clone()?, b.mode.clone()?)))
+                .filter_map(|b| Some((b.name.clone()?, b.mode?.to_string())))
                 .collect::<Vec<_>>()
         })
         .collect();

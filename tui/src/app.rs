@@ -4,6 +4,7 @@
 
 use std::collections::{BTreeMap, BTreeSet, VecDeque};
 
+use mochi_api::ParamKind;
 use mochi_api::methods::ManualInputParams;
 use mochi_api::types::*;
 use mochi_api::{codes, rpc::Notification};
@@ -731,7 +732,7 @@ impl App {
                 match self.manual.take() {
                     Some(m) => vec![Request::Release {
                         blimp: m.mac,
-                        mode: "auto".into(),
+                        mode: mochi_api::Mode::Auto,
                     }],
                     None => Vec::new(),
                 }
@@ -979,7 +980,7 @@ impl App {
             }
             out.push(Request::Release {
                 blimp: old.mac,
-                mode: "auto".into(),
+                mode: mochi_api::Mode::Auto,
             });
         }
         self.manual = Some(Manual {
@@ -1011,12 +1012,12 @@ impl App {
             self.manual = None;
             vec![Request::Release {
                 blimp: mac,
-                mode: "auto".into(),
+                mode: mochi_api::Mode::Auto,
             }]
         } else {
             vec![Request::SetMode {
                 blimp: mac,
-                mode: "auto".into(),
+                mode: mochi_api::Mode::Auto,
             }]
         }
     }
@@ -1197,7 +1198,13 @@ impl App {
     fn on_reply(&mut self, req: Request, result: Result<Value, CallError>) -> Vec<Request> {
         match (req, result) {
             (Request::TakeManual { blimp }, Ok(v)) => {
-                let r: CommandResult = serde_json::from_value(v).unwrap_or_default();
+                let r: CommandResult = match decoded(&v) {
+                    Ok(x) => x,
+                    Err(e) => {
+                        self.set_status(Level::Error, e);
+                        return Vec::new();
+                    }
+                };
                 if let Some(m) = self.manual.as_mut().filter(|m| m.mac == blimp) {
                     m.granted = true;
                     let label = m.label.clone();
@@ -1264,7 +1271,13 @@ impl App {
                 Vec::new()
             }
             (Request::LandAll, Ok(v)) => {
-                let rs: Vec<CommandResult> = serde_json::from_value(v).unwrap_or_default();
+                let rs: Vec<CommandResult> = match decoded(&v) {
+                    Ok(x) => x,
+                    Err(e) => {
+                        self.set_status(Level::Error, e);
+                        return Vec::new();
+                    }
+                };
                 let ok = rs.iter().filter(|r| r.confirmed).count();
                 self.set_status(
                     if ok == rs.len() {
@@ -1278,7 +1291,13 @@ impl App {
             }
             (Request::EstopAll, Ok(v)) => {
                 self.estop_pending = false;
-                let r: EstopReport = serde_json::from_value(v).unwrap_or_default();
+                let r: EstopReport = match decoded(&v) {
+                    Ok(x) => x,
+                    Err(e) => {
+                        self.set_status(Level::Error, e);
+                        return Vec::new();
+                    }
+                };
                 self.set_status(
                     if r.unreachable.is_empty() {
                         Level::Ok
@@ -1302,7 +1321,13 @@ impl App {
             (Request::EstopRelease, r) => {
                 match r {
                     Ok(v) => {
-                        let rs: Vec<CommandResult> = serde_json::from_value(v).unwrap_or_default();
+                        let rs: Vec<CommandResult> = match decoded(&v) {
+                            Ok(x) => x,
+                            Err(e) => {
+                                self.set_status(Level::Error, e);
+                                return Vec::new();
+                            }
+                        };
                         let ok = rs.iter().filter(|r| r.confirmed).count();
                         self.set_status(
                             Level::Ok,
@@ -1317,11 +1342,20 @@ impl App {
                 Vec::new()
             }
             (Request::ParamList, Ok(v)) => {
-                self.param_info = serde_json::from_value(v).unwrap_or_default();
+                match decoded(&v) {
+                    Ok(x) => self.param_info = x,
+                    Err(e) => self.set_status(Level::Error, e),
+                }
                 Vec::new()
             }
             (Request::ParamGet { blimp }, Ok(v)) => {
-                let mut list: Vec<BlimpParams> = serde_json::from_value(v).unwrap_or_default();
+                let mut list: Vec<BlimpParams> = match decoded(&v) {
+                    Ok(x) => x,
+                    Err(e) => {
+                        self.set_status(Level::Error, e);
+                        return Vec::new();
+                    }
+                };
                 if self.selected_mac.as_deref() == Some(blimp.as_str()) && !list.is_empty() {
                     self.params = Some((blimp, list.remove(0)));
                 }
@@ -1346,7 +1380,13 @@ impl App {
             }
             (Request::Series { blimp, .. }, Ok(v)) => {
                 if self.series_mac.as_deref() == Some(blimp.as_str()) {
-                    let pts: Vec<SeriesPoint> = serde_json::from_value(v).unwrap_or_default();
+                    let pts: Vec<SeriesPoint> = match decoded(&v) {
+                        Ok(x) => x,
+                        Err(e) => {
+                            self.set_status(Level::Error, e);
+                            return Vec::new();
+                        }
+                    };
                     let mut merged: Vec<SeriesPoint> = pts;
                     let last = merged.last().map(|p| p.t_ms).unwrap_or(0);
                     merged.extend(self.series.iter().filter(|p| p.t_ms > last).copied());
@@ -1356,7 +1396,13 @@ impl App {
                 Vec::new()
             }
             (Request::Events { .. }, Ok(v)) => {
-                let evs: Vec<Event> = serde_json::from_value(v).unwrap_or_default();
+                let evs: Vec<Event> = match decoded(&v) {
+                    Ok(x) => x,
+                    Err(e) => {
+                        self.set_status(Level::Error, e);
+                        return Vec::new();
+                    }
+                };
                 for e in evs {
                     if !self.events.contains(&e) {
                         self.push_event(e);
@@ -1409,7 +1455,13 @@ impl App {
         let job = self.push.get_or_insert_with(PushJob::default);
         match r {
             Ok(v) => {
-                let rep: PushReport = serde_json::from_value(v).unwrap_or_default();
+                let rep: PushReport = match decoded(&v) {
+                    Ok(x) => x,
+                    Err(e) => {
+                        self.set_status(Level::Error, e);
+                        return;
+                    }
+                };
                 job.done = rep.results.len();
                 let ok = rep.all_ok();
                 let text = format!(
@@ -1450,7 +1502,19 @@ impl App {
     ) {
         match r {
             Ok(v) => {
-                let c: CommandResult = serde_json::from_value(v).unwrap_or_default();
+                // `blimp.set_mode` and `blimp.stop` answer a list (one blimp here).
+                let c: CommandResult = match decoded::<CommandResult>(&v).or_else(|_| {
+                    decoded::<Vec<CommandResult>>(&v)?
+                        .into_iter()
+                        .next()
+                        .ok_or_else(|| "the station answered no result".to_string())
+                }) {
+                    Ok(x) => x,
+                    Err(e) => {
+                        self.set_status(Level::Error, e);
+                        return;
+                    }
+                };
                 if !c.confirmed && !confirmable {
                     // Nothing more can be known: say it was sent, not that it failed.
                     self.set_status(
@@ -1632,22 +1696,25 @@ pub fn value_text(v: &Value) -> String {
 /// Check a typed value against the parameter's type and bounds.
 pub fn validate(info: &ParamInfo, text: &str) -> Result<Value, String> {
     let t = text.trim();
-    let v: Value = match info.ty.as_str() {
-        "bool" => match t {
+    let v: Value = match info.ty {
+        ParamKind::Bool => match t {
             "true" | "1" | "on" | "yes" => Value::Bool(true),
             "false" | "0" | "off" | "no" => Value::Bool(false),
             _ => return Err(format!("{}: expected true or false", info.name)),
         },
-        "i32" | "u32" | "i16" | "u16" | "i8" | "u8" => {
+        ParamKind::I32 => {
             let i: i64 = t
                 .parse()
                 .map_err(|_| format!("{}: expected a whole number", info.name))?;
-            if info.ty.starts_with('u') && i < 0 {
-                return Err(format!("{}: must not be negative", info.name));
-            }
             Value::from(i)
         }
-        _ => {
+        ParamKind::Unknown => {
+            return Err(format!(
+                "{}: this console does not know the parameter's type",
+                info.name
+            ));
+        }
+        ParamKind::F32 => {
             let f: f64 = t
                 .parse()
                 .map_err(|_| format!("{}: expected a number", info.name))?;
@@ -1696,4 +1763,10 @@ pub fn wrap_pi(a: f32) -> f32 {
 
 fn round2(x: f32) -> f32 {
     (x * 100.0).round() / 100.0
+}
+
+/// An answer the connection decoded already (`Request::call`), as its type; an error text
+/// when it does not fit (a console bug: shown, never replaced by a default).
+fn decoded<T: serde::de::DeserializeOwned>(v: &Value) -> Result<T, String> {
+    serde_json::from_value(v.clone()).map_err(|e| format!("the console cannot read an answer: {e}"))
 }

@@ -161,7 +161,7 @@ async fn run(
                             let c = client.clone();
                             let tx = to_app.clone();
                             tokio::spawn(async move {
-                                let result = c.call_raw(req.method(), req.params()).await.map_err(CallError::from);
+                                let result = req.call(&c).await;
                                 let _ = tx.send(StationMsg::Reply { req, result }).await;
                             });
                         }

@@ -398,7 +398,7 @@ pub fn fake_param_info() -> Vec<ParamInfo> {
         p(
             4,
             "lease_ms",
-            "u32",
+            "i32",
             json!(500),
             Some(json!(100)),
             Some(json!(5000)),

@@ -2,7 +2,23 @@
 //! connection sends it and hands the answer back as a [`crate::StationMsg::Reply`].
 
 use mochi_api::methods::{self, name};
-use serde_json::{Value, json};
+use mochi_api::{Client, ClientError, Method, Mode};
+use serde::Serialize;
+use serde_json::Value;
+
+fn enc<T: Serialize>(p: &T) -> Value {
+    serde_json::to_value(p).unwrap_or(Value::Null)
+}
+
+/// `M` with the params `p` (built by [`Request::params`]), its typed answer as JSON.
+async fn go<M: Method>(c: &Client, p: Value) -> Result<Value, ClientError> {
+    let p: M::Params = mochi_api::client::decode(M::NAME, p)?;
+    let r = c.call::<M>(&p).await?;
+    serde_json::to_value(r).map_err(|e| ClientError::Decode {
+        method: M::NAME.into(),
+        error: e.to_string(),
+    })
+}
 
 /// One request to the station.
 #[derive(Debug, Clone, PartialEq)]
@@ -19,14 +35,14 @@ pub enum Request {
         /// Blimp MAC.
         blimp: String,
         /// Mode to hand back to.
-        mode: String,
+        mode: Mode,
     },
     /// `blimp.set_mode {blimp, mode}`.
     SetMode {
         /// Blimp MAC.
         blimp: String,
-        /// Mode name.
-        mode: String,
+        /// Mode.
+        mode: Mode,
     },
     /// `blimp.stop {blimp}`.
     Stop {
@@ -117,37 +133,135 @@ impl Request {
         }
     }
 
-    /// The JSON-RPC params object.
+    /// The params object, built from the method's typed params.
     pub fn params(&self) -> Value {
+        use methods as m;
+        fn one(blimp: &str) -> m::OneBlimpParam {
+            m::OneBlimpParam {
+                blimp: blimp.into(),
+            }
+        }
+        fn list(blimp: &str) -> Vec<String> {
+            vec![blimp.to_string()]
+        }
         match self {
-            Request::TakeManual { blimp } | Request::Stop { blimp } => json!({ "blimp": blimp }),
-            Request::ManualInput(p) => serde_json::to_value(p).unwrap_or(Value::Null),
-            Request::Release { blimp, mode } => json!({ "blimp": blimp, "mode": mode }),
-            Request::SetMode { blimp, mode } => json!({ "blimp": blimp, "mode": mode }),
-            Request::LandAll => json!({ "blimp": "all" }),
-            Request::EstopAll | Request::ParamList => json!({}),
-            Request::EstopRelease => json!({ "confirm": true }),
-            Request::ParamGet { blimp } => json!({ "blimps": [blimp] }),
+            Request::TakeManual { blimp } => enc(&one(blimp)),
+            Request::ManualInput(p) => enc(p),
+            Request::Release { blimp, mode } => {
+                let p = m::ReleaseParams {
+                    blimp: blimp.clone(),
+                    mode: Some(*mode),
+                };
+                enc(&p)
+            }
+            Request::SetMode { blimp, mode } => {
+                let p = m::SetModeParams {
+                    blimp: blimp.clone(),
+                    mode: *mode,
+                };
+                enc(&p)
+            }
+            Request::Stop { blimp } => {
+                let p = m::BlimpParam {
+                    blimp: blimp.clone(),
+                };
+                enc(&p)
+            }
+            Request::LandAll => {
+                let p = m::BlimpParam {
+                    blimp: m::ALL.into(),
+                };
+                enc(&p)
+            }
+            Request::EstopAll => enc(&m::NoParams {}),
+            Request::EstopRelease => enc(&m::ConfirmParams { confirm: true }),
+            Request::ParamList => enc(&m::NoParams {}),
+            Request::ParamGet { blimp } => {
+                let p = m::ParamGetParams {
+                    blimps: list(blimp),
+                    names: None,
+                };
+                enc(&p)
+            }
             Request::ParamSet {
                 blimp,
                 values,
                 commit,
             } => {
-                json!({ "blimps": [blimp], "values": values, "commit": commit })
+                let p = m::ParamSetParams {
+                    blimps: list(blimp),
+                    values: values.clone(),
+                    commit: *commit,
+                };
+                enc(&p)
             }
             Request::ParamPush {
                 blimps,
                 profile,
                 path,
             } => {
-                json!({ "blimps": blimps, "profile": profile, "path": path, "commit": true })
+                let p = m::ParamPushParams {
+                    blimps: blimps.clone(),
+                    profile: profile.clone(),
+                    path: Some(path.clone()),
+                    commit: true,
+                };
+                enc(&p)
             }
-            Request::Series { blimp, since_ms } => json!({ "blimp": blimp, "since_ms": since_ms }),
-            Request::Events { since_ms } => json!({ "since_ms": since_ms }),
-            Request::ReplayPause { paused } => json!({ "paused": paused }),
-            Request::ReplaySpeed { speed } => json!({ "speed": speed }),
-            Request::ReplaySeek { t_ms } => json!({ "t_ms": t_ms }),
+            Request::Series { blimp, since_ms } => {
+                let p = m::SeriesParams {
+                    blimp: blimp.clone(),
+                    since_ms: *since_ms,
+                };
+                enc(&p)
+            }
+            Request::Events { since_ms } => {
+                let p = m::EventsParams {
+                    since_ms: *since_ms,
+                };
+                enc(&p)
+            }
+            Request::ReplayPause { paused } => {
+                let p = m::ReplayPauseParams { paused: *paused };
+                enc(&p)
+            }
+            Request::ReplaySpeed { speed } => {
+                let p = m::ReplaySpeedParams { speed: *speed };
+                enc(&p)
+            }
+            Request::ReplaySeek { t_ms } => {
+                let p = m::ReplaySeekParams { t_ms: *t_ms };
+                enc(&p)
+            }
         }
+    }
+
+    /// Send this request on `c` through the method table (`Client::call::<M>`): its typed
+    /// params, and an answer that decodes as the method's result (else an error naming the
+    /// method), handed to the app as JSON.
+    pub async fn call(&self, c: &Client) -> Result<Value, CallError> {
+        use methods as m;
+        let p = self.params();
+        let r = match self {
+            Request::TakeManual { .. } => go::<m::ManualTake>(c, p).await,
+            Request::ManualInput(_) => go::<m::ManualInput>(c, p).await,
+            Request::Release { .. } => go::<m::ManualRelease>(c, p).await,
+            Request::SetMode { .. } => go::<m::SetMode>(c, p).await,
+            Request::Stop { .. } => go::<m::Stop>(c, p).await,
+            Request::LandAll => go::<m::Land>(c, p).await,
+            Request::EstopAll => go::<m::EstopAll>(c, p).await,
+            Request::EstopRelease => go::<m::EstopRelease>(c, p).await,
+            Request::ParamList => go::<m::ParamList>(c, p).await,
+            Request::ParamGet { .. } => go::<m::ParamGet>(c, p).await,
+            Request::ParamSet { .. } => go::<m::ParamSet>(c, p).await,
+            Request::ParamPush { .. } => go::<m::ParamPush>(c, p).await,
+            Request::Series { .. } => go::<m::Series>(c, p).await,
+            Request::Events { .. } => go::<m::Events>(c, p).await,
+            Request::ReplayPause { .. } => go::<m::ReplayPause>(c, p).await,
+            Request::ReplaySpeed { .. } => go::<m::ReplaySpeed>(c, p).await,
+            Request::ReplaySeek { .. } => go::<m::ReplaySeek>(c, p).await,
+        };
+        r.map_err(CallError::from)
     }
 
     /// True for commands that need a link able to transmit (shown unavailable in replay).

@@ -264,7 +264,7 @@ fn header_spans(
             short(&link_label(&l.name), 22)
         };
         spans.push(Span::raw(format!("{name} ")));
-        spans.push(Span::styled(l.state.clone(), st));
+        spans.push(Span::styled(l.state.as_str(), st));
         if let Some(ch) = l.channel {
             spans.push(Span::raw(format!(" ch{ch}")));
         }
@@ -466,8 +466,8 @@ fn state_short(s: &str) -> &str {
 }
 
 fn mode_cell(app: &App, b: &BlimpView, wide: bool) -> Cell<'static> {
-    let mode = b.mode.clone().unwrap_or_else(|| "?".into());
-    let state = b.state.as_deref().unwrap_or("");
+    let mode = b.mode.map(|m| m.to_string()).unwrap_or_else(|| "?".into());
+    let state = b.state.map(|s| s.as_str()).unwrap_or("");
     let requested = app.manual.as_ref().is_some_and(|m| m.mac == b.mac);
     let confirmed = b.lease.as_ref().is_some_and(|l| l.confirmed) && mode == "manual";
     if requested && !confirmed {
@@ -485,7 +485,6 @@ fn mode_cell(app: &App, b: &BlimpView, wide: bool) -> Cell<'static> {
     };
     let style = match mode.as_str() {
         "manual" => Style::new().fg(Color::Cyan).bold(),
-        "estop" => BAD.bold(),
         "stop" | "land" => WARN,
         _ => Style::new(),
     };
@@ -675,7 +674,10 @@ fn swarm_table(f: &mut Frame, area: Rect, app: &App) {
             if wide {
                 cells.push(Cell::from(mac_suffix(mac, 8)));
                 cells.push(mode_cell(app, b, true));
-                cells.push(Cell::from(short(b.state.as_deref().unwrap_or("—"), 12)));
+                cells.push(Cell::from(short(
+                    b.state.map(|s| s.as_str()).unwrap_or("—"),
+                    12,
+                )));
                 cells.push(Cell::from(h));
                 cells.push(Cell::from(hs));
                 cells.push(Cell::from(yaw));

@@ -260,7 +260,7 @@ fn every_request_names_an_api_method_with_params_it_accepts() {
         mode: "auto".into(),
     };
     let p: methods::ReleaseParams = serde_json::from_value(r.params()).unwrap();
-    assert_eq!(p.mode.as_deref(), Some("auto"));
+    assert_eq!(p.mode, Some(mochi_api::Mode::Auto));
     let p: methods::ConfirmParams = serde_json::from_value(Request::EstopRelease.params()).unwrap();
     assert!(p.confirm);
     let p: methods::SeriesParams = serde_json::from_value(

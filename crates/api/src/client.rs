@@ -5,39 +5,51 @@ use std::path::Path;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 
-use serde::Serialize;
 use serde::de::DeserializeOwned;
 use serde_json::Value;
 use tokio::io::{AsyncBufReadExt, AsyncWriteExt, BufReader};
 use tokio::net::UnixStream;
 use tokio::sync::{mpsc, oneshot};
 
-use crate::methods::{self, name};
+use crate::methods::{self, Method};
 use crate::rpc::{JSONRPC, Notification, Request, RpcError, ServerMessage};
 use crate::types::*;
+use crate::vocab::Mode;
 
-/// Errors of the client.
+/// Errors of the client. Each prints its cause once (no `source` chain repeats it).
 #[derive(Debug, thiserror::Error)]
 pub enum ClientError {
     /// Could not connect to the socket.
-    #[error("cannot connect to the station at {path}: {source} (is `mochi station` running?)")]
+    #[error("cannot connect to the station at {path}: {error} (is `mochi station` running?)")]
     Connect {
         /// Socket path.
         path: String,
         /// Cause.
-        source: std::io::Error,
+        error: std::io::Error,
     },
     /// The connection closed.
     #[error("the station closed the connection")]
     Closed,
     /// The station answered with an error.
-    #[error("{0}")]
+    #[error(transparent)]
     Rpc(#[from] RpcError),
-    /// The answer did not have the expected shape.
-    #[error("unexpected answer from the station: {0}")]
-    Decode(#[from] serde_json::Error),
+    /// The params could not be encoded.
+    #[error("cannot encode the params of {method}: {error}")]
+    Encode {
+        /// The method.
+        method: String,
+        /// Cause.
+        error: serde_json::Error,
+    },
+    /// The answer did not have the shape the method's result has.
+    #[error("the station's answer to {method} does not decode: {error}")]
+    Decode {
+        /// The method.
+        method: String,
+        /// What did not fit, with the field's path.
+        error: String,
+    },
 }
-
 type Pending = Arc<Mutex<HashMap<u64, oneshot::Sender<Result<Value, RpcError>>>>>;
 
 /// A connection to the station. Cheap to clone; all clones share one socket.
@@ -71,9 +83,9 @@ impl Client {
     pub async fn connect(path: &Path) -> Result<(Client, Notifications), ClientError> {
         let stream = UnixStream::connect(path)
             .await
-            .map_err(|source| ClientError::Connect {
+            .map_err(|error| ClientError::Connect {
                 path: path.display().to_string(),
-                source,
+                error,
             })?;
         Ok(Self::from_stream(stream))
     }
@@ -149,7 +161,10 @@ impl Client {
             method: method.into(),
             params: Some(params),
         };
-        let mut line = serde_json::to_string(&req)?;
+        let mut line = serde_json::to_string(&req).map_err(|error| ClientError::Encode {
+            method: method.to_string(),
+            error,
+        })?;
         line.push('\n');
         let (tx, rx) = oneshot::channel();
         if let Ok(mut p) = self.pending.lock() {
@@ -168,41 +183,39 @@ impl Client {
         }
     }
 
-    /// Call `method` with typed params and a typed answer.
-    pub async fn call<P: Serialize, R: DeserializeOwned>(
-        &self,
-        method: &str,
-        params: &P,
-    ) -> Result<R, ClientError> {
-        let v = self.call_raw(method, serde_json::to_value(params)?).await?;
-        Ok(serde_json::from_value(v)?)
+    /// Call method `M` with its params; its answer decoded as its result (an answer that does
+    /// not decode is [`ClientError::Decode`] naming the method).
+    pub async fn call<M: Method>(&self, params: &M::Params) -> Result<M::Result, ClientError> {
+        let p = serde_json::to_value(params).map_err(|error| ClientError::Encode {
+            method: M::NAME.into(),
+            error,
+        })?;
+        let v = self.call_raw(M::NAME, p).await?;
+        decode::<M::Result>(M::NAME, v)
     }
 
     /// `client.hello`: name this client.
-    pub async fn hello(&self, name: &str) -> Result<Value, ClientError> {
-        self.call(
-            name::CLIENT_HELLO,
-            &methods::HelloParams { name: name.into() },
-        )
-        .await
+    pub async fn hello(&self, name: &str) -> Result<methods::HelloResult, ClientError> {
+        self.call::<methods::Hello>(&methods::HelloParams { name: name.into() })
+            .await
     }
     /// `station.info`.
     pub async fn info(&self) -> Result<StationInfo, ClientError> {
-        self.call(name::STATION_INFO, &serde_json::json!({})).await
+        self.call::<methods::StationInfo>(&methods::NoParams {})
+            .await
     }
     /// `swarm.snapshot`.
     pub async fn snapshot(&self) -> Result<SwarmSnapshot, ClientError> {
-        self.call(name::SNAPSHOT, &serde_json::json!({})).await
+        self.call::<methods::Snapshot>(&methods::NoParams {}).await
     }
-    /// `swarm.subscribe`.
+    /// `estop.all`.
+    pub async fn estop_all(&self) -> Result<EstopReport, ClientError> {
+        self.call::<methods::EstopAll>(&methods::NoParams {}).await
+    }
+    /// `swarm.subscribe` (shorthand for `call::<methods::Subscribe>`).
     pub async fn subscribe(&self, rate_hz: f32, events: bool) -> Result<u64, ClientError> {
-        let s: methods::Subscription = self
-            .call(
-                name::SUBSCRIBE,
-                &methods::SubscribeParams { rate_hz, events },
-            )
-            .await?;
-        Ok(s.subscription)
+        let p = methods::SubscribeParams { rate_hz, events };
+        Ok(self.call::<methods::Subscribe>(&p).await?.subscription)
     }
     /// `swarm.series`.
     pub async fn series(
@@ -210,144 +223,141 @@ impl Client {
         blimp: &str,
         since_ms: u64,
     ) -> Result<Vec<SeriesPoint>, ClientError> {
-        self.call(
-            name::SERIES,
-            &methods::SeriesParams {
-                blimp: blimp.into(),
-                since_ms,
-            },
-        )
-        .await
+        let p = methods::SeriesParams {
+            blimp: blimp.into(),
+            since_ms,
+        };
+        self.call::<methods::Series>(&p).await
     }
-    /// `blimp.set_mode`.
-    pub async fn set_mode(&self, blimp: &str, mode: &str) -> Result<CommandResult, ClientError> {
-        self.call(
-            name::SET_MODE,
-            &methods::SetModeParams {
-                blimp: blimp.into(),
-                mode: mode.into(),
-            },
-        )
-        .await
+    /// `blimp.set_mode` (`"all"` for every blimp): one confirmation per blimp.
+    pub async fn set_mode(
+        &self,
+        blimp: &str,
+        mode: impl Into<Mode>,
+    ) -> Result<Vec<CommandResult>, ClientError> {
+        let p = methods::SetModeParams {
+            blimp: blimp.into(),
+            mode: mode.into(),
+        };
+        self.call::<methods::SetMode>(&p).await
     }
-    /// `blimp.stop`.
-    pub async fn stop(&self, blimp: &str) -> Result<CommandResult, ClientError> {
-        self.call(
-            name::STOP,
-            &methods::BlimpParam {
-                blimp: blimp.into(),
-            },
-        )
-        .await
+    /// `blimp.stop` (`"all"` for every blimp): one confirmation per blimp.
+    pub async fn stop(&self, blimp: &str) -> Result<Vec<CommandResult>, ClientError> {
+        let p = methods::BlimpParam {
+            blimp: blimp.into(),
+        };
+        self.call::<methods::Stop>(&p).await
     }
-    /// `blimp.land` (`"all"` lands every blimp).
+    /// `blimp.land` (`"all"` for every blimp): one confirmation per blimp.
     pub async fn land(&self, blimp: &str) -> Result<Vec<CommandResult>, ClientError> {
-        self.call(
-            name::LAND,
-            &methods::BlimpParam {
-                blimp: blimp.into(),
-            },
-        )
-        .await
+        let p = methods::BlimpParam {
+            blimp: blimp.into(),
+        };
+        self.call::<methods::Land>(&p).await
     }
     /// `manual.take`.
     pub async fn take_manual(&self, blimp: &str) -> Result<CommandResult, ClientError> {
-        self.call(
-            name::MANUAL_TAKE,
-            &methods::BlimpParam {
-                blimp: blimp.into(),
-            },
-        )
-        .await
+        let p = methods::OneBlimpParam {
+            blimp: blimp.into(),
+        };
+        self.call::<methods::ManualTake>(&p).await
     }
     /// `manual.input` (absolute setpoints).
     pub async fn manual_input(
         &self,
         input: &methods::ManualInputParams,
-    ) -> Result<(), ClientError> {
-        let _: Value = self.call(name::MANUAL_INPUT, input).await?;
-        Ok(())
+    ) -> Result<bool, ClientError> {
+        self.call::<methods::ManualInput>(input).await
     }
-    /// `manual.release`.
+    /// `manual.release` to `mode` (default `auto`).
     pub async fn release_manual(
         &self,
         blimp: &str,
-        mode: Option<&str>,
+        mode: Option<Mode>,
     ) -> Result<CommandResult, ClientError> {
-        self.call(
-            name::MANUAL_RELEASE,
-            &methods::ReleaseParams {
-                blimp: blimp.into(),
-                mode: mode.map(Into::into),
-            },
-        )
-        .await
+        let p = methods::ReleaseParams {
+            blimp: blimp.into(),
+            mode,
+        };
+        self.call::<methods::ManualRelease>(&p).await
     }
-    /// `estop.all`.
-    pub async fn estop_all(&self) -> Result<EstopReport, ClientError> {
-        self.call(name::ESTOP_ALL, &serde_json::json!({})).await
-    }
-    /// `estop.release`.
+    /// `estop.release {confirm: true}`.
     pub async fn estop_release(&self) -> Result<Vec<CommandResult>, ClientError> {
-        self.call(
-            name::ESTOP_RELEASE,
-            &methods::ConfirmParams { confirm: true },
-        )
-        .await
+        self.call::<methods::EstopRelease>(&methods::ConfirmParams { confirm: true })
+            .await
     }
     /// `param.push`.
     pub async fn param_push(
         &self,
         p: &methods::ParamPushParams,
     ) -> Result<PushReport, ClientError> {
-        self.call(name::PARAM_PUSH, p).await
+        self.call::<methods::ParamPush>(p).await
     }
     /// `param.set`.
     pub async fn param_set(&self, p: &methods::ParamSetParams) -> Result<PushReport, ClientError> {
-        self.call(name::PARAM_SET, p).await
+        self.call::<methods::ParamSet>(p).await
     }
-    /// `param.get`.
-    pub async fn param_get(
-        &self,
-        p: &methods::ParamGetParams,
-    ) -> Result<Vec<BlimpParams>, ClientError> {
-        self.call(name::PARAM_GET, p).await
+}
+
+/// `v` as a `T`, or [`ClientError::Decode`] naming `method` and the field that did not fit.
+pub fn decode<T: DeserializeOwned>(method: &str, v: Value) -> Result<T, ClientError> {
+    serde_path_to_error::deserialize(v).map_err(|e| ClientError::Decode {
+        method: method.to_string(),
+        error: field_message(&e),
+    })
+}
+
+/// `v` as a `T`; on failure the path of the field that does not fit (`.` for the whole
+/// value) and the message `path: why`.
+pub fn decode_field<T: DeserializeOwned>(v: Value) -> Result<T, (String, String)> {
+    serde_path_to_error::deserialize(v).map_err(|e| (e.path().to_string(), field_message(&e)))
+}
+
+/// `path: message` of a decode error (`message` alone at the top level).
+pub fn field_message<E: std::fmt::Display>(e: &serde_path_to_error::Error<E>) -> String {
+    let path = e.path().to_string();
+    if path == "." {
+        e.inner().to_string()
+    } else {
+        format!("{path}: {}", e.inner())
     }
-    /// `param.diff`.
-    pub async fn param_diff(
-        &self,
-        p: &methods::ParamDiffParams,
-    ) -> Result<Vec<ParamDiff>, ClientError> {
-        self.call(name::PARAM_DIFF, p).await
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Printed with its whole chain (anyhow's `{:#}`), an error says its cause once.
+    fn chain(e: &dyn std::error::Error) -> String {
+        let mut s = e.to_string();
+        let mut c = e.source();
+        while let Some(x) = c {
+            s.push_str(": ");
+            s.push_str(&x.to_string());
+            c = x.source();
+        }
+        s
     }
-    /// `param.revert`.
-    pub async fn param_revert(
-        &self,
-        p: &methods::ParamRevertParams,
-    ) -> Result<PushReport, ClientError> {
-        self.call(name::PARAM_REVERT, p).await
-    }
-    /// `param.list`.
-    pub async fn param_list(&self) -> Result<Vec<ParamInfo>, ClientError> {
-        self.call(name::PARAM_LIST, &serde_json::json!({})).await
-    }
-    /// `roster.list`.
-    pub async fn roster(&self) -> Result<Vec<RosterEntry>, ClientError> {
-        self.call(name::ROSTER_LIST, &serde_json::json!({})).await
-    }
-    /// `roster.add`.
-    pub async fn roster_add(
-        &self,
-        mac: &str,
-        name: Option<&str>,
-    ) -> Result<RosterEntry, ClientError> {
-        self.call(
-            name::ROSTER_ADD,
-            &methods::RosterAddParams {
-                mac: mac.into(),
-                name: name.map(Into::into),
-            },
-        )
-        .await
+
+    #[test]
+    fn every_error_says_its_cause_once() {
+        let rpc = ClientError::Rpc(RpcError::new(-32001, "no blimp \"x\""));
+        assert_eq!(chain(&rpc), "no blimp \"x\" (code -32001)");
+        let conn = ClientError::Connect {
+            path: "/tmp/s.sock".into(),
+            error: std::io::Error::from(std::io::ErrorKind::NotFound),
+        };
+        assert_eq!(
+            chain(&conn).matches("not found").count(),
+            1,
+            "{}",
+            chain(&conn)
+        );
+        let bad: Result<StationInfo, _> = decode("station.info", serde_json::json!({"epoch": "x"}));
+        let msg = chain(&bad.unwrap_err());
+        assert!(
+            msg.contains("station.info") && msg.contains("epoch"),
+            "{msg}"
+        );
     }
 }

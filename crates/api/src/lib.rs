@@ -5,17 +5,24 @@
 //! ([`default_socket_path`]) and an async [`Client`]; the station, the console and the CLI all
 //! use it, and any other language can speak the same lines (see `docs/api.md`).
 //!
-//! It may depend only on serde, serde_json, tokio and thiserror: never on the station's
-//! internals nor on the protocol crates.
+//! [`methods`] is the contract's method table (one type per method, with its params and
+//! result), [`vocab`] its closed vocabularies; [`methods::schema`] emits both as JSON Schema
+//! (`docs/api.schema.json`).
+//!
+//! It may depend only on serde, serde_json, schemars, serde_path_to_error, tokio and
+//! thiserror: never on the station's internals nor on the protocol crates.
 
 pub mod client;
 pub mod methods;
 pub mod rpc;
 pub mod types;
+pub mod vocab;
 
 pub use client::{Client, ClientError, Notifications};
+pub use methods::{API_VERSION, Method};
 pub use rpc::{RpcError, codes};
 pub use types::*;
+pub use vocab::*;
 
 use std::path::PathBuf;
 

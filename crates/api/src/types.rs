@@ -4,11 +4,16 @@
 //! client (console, CLI, scripts). Blimps are referred to by name, radio id or MAC
 //! (`"aa:bb:cc:dd:ee:ff"`); `"all"` selects every blimp where a list is taken.
 
+use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
+
+use crate::vocab::{
+    EstopState, EventLevel, FlightState, LinkState, Mode, ParamKind, RecordingState,
+};
 use serde_json::Value;
 
 /// The station's view of the whole swarm at one instant.
-#[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq, JsonSchema)]
 pub struct SwarmSnapshot {
     /// Station time, ms since the station started.
     pub t_ms: u64,
@@ -34,7 +39,7 @@ pub struct SwarmSnapshot {
 }
 
 /// The station's recording of this run (`docs/recording.md`).
-#[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq, JsonSchema)]
 pub struct RecordingStatus {
     /// The MCAP file.
     pub path: String,
@@ -44,7 +49,7 @@ pub struct RecordingStatus {
     pub messages: u64,
     /// `recording`, `stopped` (finished, summary written) or `error` (a write failed: the
     /// recording stopped, flying goes on).
-    pub state: String,
+    pub state: RecordingState,
     /// The write error, when `state` is `error`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub error: Option<String>,
@@ -54,7 +59,7 @@ pub struct RecordingStatus {
 }
 
 /// A replay's clock and controls (`replay.status`, and `SwarmSnapshot.replay`).
-#[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq, JsonSchema)]
 pub struct ReplayStatus {
     /// The recording file.
     pub file: String,
@@ -77,7 +82,7 @@ pub struct ReplayStatus {
 
 /// The airtime budget of one radio channel: what the station sends and hears on it, against
 /// the channel's capacity, and the telemetry rate it plans per blimp (`docs/airtime.md`).
-#[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq, JsonSchema)]
 pub struct ChannelAirtime {
     /// Wi-Fi channel.
     pub channel: u8,
@@ -99,7 +104,7 @@ pub struct ChannelAirtime {
 }
 
 /// Drop counters of the station's bounded channels.
-#[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq, JsonSchema)]
 pub struct Drops {
     /// Inbound radio frames dropped between link and swarm state.
     pub link_rx: u64,
@@ -116,12 +121,12 @@ pub struct Drops {
 }
 
 /// State of one link (dongle).
-#[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq, JsonSchema)]
 pub struct LinkStatus {
     /// Driver name and target, e.g. `native:/dev/ttyACM0`.
     pub name: String,
     /// `up`, `connecting`, `down` or `incompatible`.
-    pub state: String,
+    pub state: LinkState,
     /// Last problem, shown to the operator (e.g. a protocol-version mismatch).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub error: Option<String>,
@@ -141,7 +146,7 @@ pub struct LinkStatus {
 }
 
 /// What a link driver can do; clients grey out what it cannot.
-#[derive(Debug, Clone, Copy, Default, Serialize, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Copy, Default, Serialize, Deserialize, PartialEq, JsonSchema)]
 pub struct Capabilities {
     /// It can transmit at all (a replay cannot).
     pub transmit: bool,
@@ -183,7 +188,7 @@ impl Capabilities {
 }
 
 /// One blimp as the station sees it.
-#[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq, JsonSchema)]
 pub struct BlimpView {
     /// Its MAC, the identity.
     pub mac: String,
@@ -205,12 +210,12 @@ pub struct BlimpView {
     pub known: bool,
     /// Heard within the offline timeout.
     pub online: bool,
-    /// Mode the blimp reports (`stop`, `manual`, `auto`, `land`, `estop`…).
+    /// Mode the blimp reports.
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub mode: Option<String>,
+    pub mode: Option<Mode>,
     /// Flight state the blimp reports.
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub state: Option<String>,
+    pub state: Option<FlightState>,
     /// Protocol major version the blimp reports; a mismatch sets `proto_mismatch`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub proto: Option<u16>,
@@ -232,8 +237,9 @@ pub struct BlimpView {
     /// The Manual lease, when a client holds the blimp.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub lease: Option<LeaseView>,
-    /// E-stop confirmation state: `none`, `pending`, `confirmed`, `unreachable`.
-    pub estop: String,
+    /// E-stop state: `none`, `pending`, `confirmed`, `unreachable`, or `sent` (on a link that
+    /// cannot confirm).
+    pub estop: EstopState,
 }
 
 impl BlimpView {
@@ -244,7 +250,7 @@ impl BlimpView {
 }
 
 /// Last telemetry of a blimp.
-#[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq, JsonSchema)]
 pub struct TelemetryView {
     /// Blimp time, ms since its boot.
     pub t_ms: u32,
@@ -272,7 +278,7 @@ pub struct TelemetryView {
 }
 
 /// The last camera grid of a blimp.
-#[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq, JsonSchema)]
 pub struct CameraView {
     /// Station time of reception, ms.
     pub rx_ms: u64,
@@ -291,7 +297,7 @@ pub struct CameraView {
 }
 
 /// Link health of one blimp.
-#[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq, JsonSchema)]
 pub struct LinkHealth {
     /// Fraction of the blimp's frames lost on the way down (from sequence gaps), 0…1.
     pub rx_loss: f32,
@@ -314,7 +320,7 @@ pub struct LinkHealth {
 }
 
 /// Parameter state of one blimp: the hashes it reports against the expected ones.
-#[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq, JsonSchema)]
 pub struct ParamState {
     /// Schema hash the blimp reports (hex).
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -337,7 +343,7 @@ pub struct ParamState {
 }
 
 /// A Manual lease.
-#[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq, JsonSchema)]
 pub struct LeaseView {
     /// The client holding the blimp.
     pub holder: String,
@@ -348,12 +354,12 @@ pub struct LeaseView {
 }
 
 /// Something that happened (for the event log).
-#[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq, JsonSchema)]
 pub struct Event {
     /// Station time, ms.
     pub t_ms: u64,
     /// `info`, `warn` or `error`.
-    pub level: String,
+    pub level: EventLevel,
     /// The blimp concerned (label), if any.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub blimp: Option<String>,
@@ -364,7 +370,7 @@ pub struct Event {
 }
 
 /// One sample of a blimp's time series.
-#[derive(Debug, Clone, Copy, Default, Serialize, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Copy, Default, Serialize, Deserialize, PartialEq, JsonSchema)]
 pub struct SeriesPoint {
     /// Station time, ms.
     pub t_ms: u64,
@@ -385,15 +391,15 @@ pub struct SeriesPoint {
 }
 
 /// Description of one parameter (from the parameter table).
-#[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq, JsonSchema)]
 pub struct ParamInfo {
     /// Numeric id.
     pub id: u16,
     /// Name (≤ 15 characters).
     pub name: String,
-    /// Type: `bool`, `i32`, `u32`, `f32`…
+    /// Type: `bool`, `i32` or `f32`.
     #[serde(rename = "type")]
-    pub ty: String,
+    pub ty: ParamKind,
     /// Default value.
     pub default: Value,
     /// Minimum, if bounded.
@@ -409,7 +415,7 @@ pub struct ParamInfo {
 }
 
 /// One parameter's banks on one blimp.
-#[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq, JsonSchema)]
 pub struct ParamEntry {
     /// Name.
     pub name: String,
@@ -424,7 +430,7 @@ pub struct ParamEntry {
 }
 
 /// Parameter values of one blimp (answer of `param.get`).
-#[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq, JsonSchema)]
 pub struct BlimpParams {
     /// Blimp label.
     pub blimp: String,
@@ -436,7 +442,7 @@ pub struct BlimpParams {
 }
 
 /// One difference between a blimp and a reference (answer of `param.diff`).
-#[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq, JsonSchema)]
 pub struct ParamDiff {
     /// Blimp label.
     pub blimp: String,
@@ -453,7 +459,7 @@ pub struct ParamDiff {
 }
 
 /// How a per-blimp parameter transaction ended.
-#[derive(Debug, Clone, Copy, Default, Serialize, Deserialize, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, Default, Serialize, Deserialize, PartialEq, JsonSchema, Eq)]
 #[serde(rename_all = "snake_case")]
 pub enum Outcome {
     /// Values active, verified, stored and the stored hash confirmed.
@@ -468,7 +474,7 @@ pub enum Outcome {
 }
 
 /// The result of a parameter transaction on one blimp.
-#[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq, JsonSchema)]
 pub struct BlimpResult {
     /// Blimp label.
     pub blimp: String,
@@ -491,7 +497,7 @@ pub struct BlimpResult {
 }
 
 /// Report of a push (`param.push`, `param.set`, `param.revert`).
-#[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq, JsonSchema)]
 pub struct PushReport {
     /// One result per selected blimp.
     pub results: Vec<BlimpResult>,
@@ -507,7 +513,7 @@ impl PushReport {
 }
 
 /// Progress of a parameter transaction (notification `param.progress`).
-#[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq, JsonSchema)]
 pub struct PushProgress {
     /// Operation id (the request's `op` or a station-chosen number).
     pub op: u64,
@@ -522,7 +528,7 @@ pub struct PushProgress {
 }
 
 /// Result of `estop.all`: each blimp's confirmation.
-#[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq, JsonSchema)]
 pub struct EstopReport {
     /// Blimps that confirmed.
     pub confirmed: Vec<String>,
@@ -537,7 +543,7 @@ pub struct EstopReport {
 }
 
 /// Result of a command that the blimp confirms.
-#[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq, JsonSchema)]
 pub struct CommandResult {
     /// Blimp label.
     pub blimp: String,
@@ -553,7 +559,7 @@ pub struct CommandResult {
 }
 
 /// A roster entry (answer of `roster.list`, `roster.add`).
-#[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq, JsonSchema)]
 pub struct RosterEntry {
     /// Name.
     pub name: String,
@@ -566,8 +572,12 @@ pub struct RosterEntry {
 }
 
 /// Answer of `station.info`.
-#[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq, JsonSchema)]
 pub struct StationInfo {
+    /// Version of the API contract ([`crate::methods::API_VERSION`]; 0 from a station that
+    /// predates it).
+    #[serde(default)]
+    pub api_version: u32,
     /// Station version.
     pub version: String,
     /// Radio protocol major version.

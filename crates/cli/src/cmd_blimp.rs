@@ -5,8 +5,8 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::Duration;
 
-use mochi_api::CommandResult;
-use mochi_api::methods::ManualInputParams;
+use mochi_api::methods::{self as m, ManualInputParams};
+use mochi_api::{CommandResult, Mode};
 
 use crate::cmd_station::{connect, print_json, runtime};
 use crate::out::outln;
@@ -14,8 +14,9 @@ use crate::out::outln;
 /// Drive the swarm: status, modes, stop, land, Manual, e-stop, service.
 #[derive(clap::Args, Debug)]
 pub struct BlimpArgs {
-    /// API socket of the station.
-    #[arg(long, global = true, value_name = "PATH")]
+    /// API socket of the station (default: $MOCHI_SOCKET, else
+    /// $XDG_RUNTIME_DIR/mochi/station.sock).
+    #[arg(long, global = true, env = "MOCHI_SOCKET", value_name = "PATH")]
     pub socket: Option<PathBuf>,
     /// Print JSON.
     #[arg(long, global = true)]
@@ -34,7 +35,8 @@ pub enum BlimpCmd {
         /// Blimp (name, id or MAC).
         blimp: String,
         /// Mode.
-        mode: String,
+        #[arg(value_parser = parse_mode)]
+        mode: Mode,
     },
     /// Stop one blimp's actuators.
     Stop {
@@ -63,8 +65,8 @@ pub enum BlimpCmd {
         #[arg(long, default_value_t = 5.0)]
         seconds: f32,
         /// Mode to hand back to.
-        #[arg(long, default_value = "auto")]
-        then: String,
+        #[arg(long, default_value = "auto", value_parser = parse_mode)]
+        then: Mode,
     },
     /// E-stop every blimp (broadcast burst, then per-blimp confirmation).
     Estop {
@@ -103,12 +105,34 @@ pub enum BlimpCmd {
     Service {
         /// Blimp.
         blimp: String,
-        /// Service.
-        service: String,
+        /// Service: `esc_calibrate` or `actuator_test`.
+        #[arg(value_parser = parse_service)]
+        service: m::Service,
+        /// `actuator_test`: the actuator, 0-3.
+        #[arg(long)]
+        index: Option<u8>,
+        /// `actuator_test`: the level, 0-1.
+        #[arg(long)]
+        level: Option<f32>,
+        /// `actuator_test`: how long, ms (1-10000).
+        #[arg(long)]
+        ms: Option<u16>,
         /// Confirm.
         #[arg(long)]
         yes: bool,
     },
+}
+
+/// A mode word (`stop`, `auto`, `auto_balloon`, `auto_goal`, `land`).
+fn parse_mode(s: &str) -> Result<Mode, String> {
+    Mode::parse(s)
+        .filter(|m| m.commandable())
+        .ok_or_else(|| format!("{s:?}: stop, auto, auto_balloon, auto_goal or land"))
+}
+
+fn parse_service(s: &str) -> Result<m::Service, String> {
+    serde_json::from_value(serde_json::Value::from(s))
+        .map_err(|_| format!("{s:?}: esc_calibrate or actuator_test"))
 }
 
 fn print_results(rs: &[CommandResult]) -> bool {
@@ -171,7 +195,7 @@ pub fn run(args: BlimpArgs) -> anyhow::Result<ExitCode> {
         };
         match args.cmd {
             BlimpCmd::Status => {
-                let s = c.snapshot().await?;
+                let s = c.call::<m::Snapshot>(&m::NoParams {}).await?;
                 if json {
                     print_json(&s)?;
                     return Ok(ExitCode::SUCCESS);
@@ -189,7 +213,15 @@ pub fn run(args: BlimpArgs) -> anyhow::Result<ExitCode> {
                 }
                 outln!(
                     "{:<12} {:<8} {:<14} {:>6} {:>6} {:>5} {:>6} {:>6} {:<10} flags",
-                    "blimp", "mode", "state", "height", "yaw", "batt", "rxloss", "rssi", "lease",
+                    "blimp",
+                    "mode",
+                    "state",
+                    "height",
+                    "yaw",
+                    "batt",
+                    "rxloss",
+                    "rssi",
+                    "lease",
                 );
                 for b in &s.blimps {
                     let t = b.telemetry.as_ref();
@@ -212,8 +244,8 @@ pub fn run(args: BlimpArgs) -> anyhow::Result<ExitCode> {
                     outln!(
                         "{:<12} {:<8} {:<14} {:>6} {:>6} {:>5} {:>5.0}% {:>6} {:<10} {}",
                         b.label(),
-                        b.mode.as_deref().unwrap_or("-"),
-                        b.state.as_deref().unwrap_or("-"),
+                        b.mode.map(Mode::as_str).unwrap_or("-"),
+                        b.state.map(mochi_api::FlightState::as_str).unwrap_or("-"),
                         t.map(|t| format!("{:.2}", t.height))
                             .unwrap_or_else(|| "-".into()),
                         t.map(|t| format!("{:.2}", t.yaw))
@@ -232,9 +264,12 @@ pub fn run(args: BlimpArgs) -> anyhow::Result<ExitCode> {
                 }
                 Ok(ExitCode::SUCCESS)
             }
-            BlimpCmd::Mode { blimp, mode } => results(vec![c.set_mode(&blimp, &mode).await?]),
-            BlimpCmd::Stop { blimp } => results(vec![c.stop(&blimp).await?]),
-            BlimpCmd::Land { blimp } => results(c.land(&blimp).await?),
+            BlimpCmd::Mode { blimp, mode } => results(
+                c.call::<m::SetMode>(&m::SetModeParams { blimp, mode })
+                    .await?,
+            ),
+            BlimpCmd::Stop { blimp } => results(c.call::<m::Stop>(&m::BlimpParam { blimp }).await?),
+            BlimpCmd::Land { blimp } => results(c.call::<m::Land>(&m::BlimpParam { blimp }).await?),
             BlimpCmd::Manual {
                 blimp,
                 height,
@@ -243,8 +278,12 @@ pub fn run(args: BlimpArgs) -> anyhow::Result<ExitCode> {
                 seconds,
                 then,
             } => {
-                let take = c.take_manual(&blimp).await?;
-                let snap = c.snapshot().await?;
+                let take = c
+                    .call::<m::ManualTake>(&m::OneBlimpParam {
+                        blimp: blimp.clone(),
+                    })
+                    .await?;
+                let snap = c.call::<m::Snapshot>(&m::NoParams {}).await?;
                 let here = snap.blimps.iter().find(|b| {
                     b.name.as_deref() == Some(&blimp)
                         || b.mac == blimp
@@ -260,10 +299,15 @@ pub fn run(args: BlimpArgs) -> anyhow::Result<ExitCode> {
                 };
                 let until = tokio::time::Instant::now() + Duration::from_secs_f32(seconds.max(0.0));
                 while tokio::time::Instant::now() < until {
-                    c.manual_input(&input).await?;
+                    c.call::<m::ManualInput>(&input).await?;
                     tokio::time::sleep(Duration::from_millis(100)).await;
                 }
-                let rel = c.release_manual(&blimp, Some(&then)).await?;
+                let rel = c
+                    .call::<m::ManualRelease>(&m::ReleaseParams {
+                        blimp,
+                        mode: Some(then),
+                    })
+                    .await?;
                 results(vec![take, rel])
             }
             BlimpCmd::Estop { release, yes } => {
@@ -271,9 +315,10 @@ pub fn run(args: BlimpArgs) -> anyhow::Result<ExitCode> {
                     if !yes {
                         anyhow::bail!("releasing the e-stop lets blimps fly again: add --yes");
                     }
-                    return results(c.estop_release().await?);
+                    let p = m::ConfirmParams { confirm: true };
+                    return results(c.call::<m::EstopRelease>(&p).await?);
                 }
-                let rep = c.estop_all().await?;
+                let rep = c.call::<m::EstopAll>(&m::NoParams {}).await?;
                 if json {
                     print_json(&rep)?;
                 } else {
@@ -312,15 +357,17 @@ pub fn run(args: BlimpArgs) -> anyhow::Result<ExitCode> {
                     if !json {
                         outln!("{what} …");
                     }
-                    let r: CommandResult = c
-                        .call(
-                            mochi_api::methods::name::SERVICE,
-                            &serde_json::json!({ "blimp": blimp, "service": "actuator_test",
-                                "confirm": true, "index": index, "level": level, "ms": ms }),
-                        )
-                        .await?;
-                    let ok = r.confirmed;
-                    all.push(r);
+                    let p = m::ServiceParams {
+                        blimp: blimp.clone(),
+                        service: m::Service::ActuatorTest,
+                        confirm: true,
+                        index: u8::try_from(index).ok(),
+                        level: Some(level as f32),
+                        ms: u16::try_from(ms).ok(),
+                    };
+                    let rs = c.call::<m::ServiceCall>(&p).await?;
+                    let ok = rs.iter().all(|r| r.confirmed);
+                    all.extend(rs);
                     if !ok {
                         break;
                     }
@@ -337,26 +384,33 @@ pub fn run(args: BlimpArgs) -> anyhow::Result<ExitCode> {
                     outln!("nothing sent");
                     return Ok(ExitCode::FAILURE);
                 }
-                let r: CommandResult = c
-                    .call(
-                        mochi_api::methods::name::SERVICE,
-                        &serde_json::json!({ "blimp": blimp, "service": "esc_calibrate", "confirm": true }),
-                    )
-                    .await?;
-                results(vec![r])
+                let p = m::ServiceParams {
+                    blimp,
+                    service: m::Service::EscCalibrate,
+                    confirm: true,
+                    index: None,
+                    level: None,
+                    ms: None,
+                };
+                results(c.call::<m::ServiceCall>(&p).await?)
             }
             BlimpCmd::Service {
                 blimp,
                 service,
+                index,
+                level,
+                ms,
                 yes,
             } => {
-                let r: CommandResult = c
-                    .call(
-                        mochi_api::methods::name::SERVICE,
-                        &serde_json::json!({ "blimp": blimp, "service": service, "confirm": yes }),
-                    )
-                    .await?;
-                results(vec![r])
+                let p = m::ServiceParams {
+                    blimp,
+                    service,
+                    confirm: yes,
+                    index,
+                    level,
+                    ms,
+                };
+                results(c.call::<m::ServiceCall>(&p).await?)
             }
         }
     })

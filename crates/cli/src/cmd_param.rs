@@ -6,7 +6,7 @@ use std::time::Duration;
 
 use anyhow::Context;
 use mochi_api::methods::{
-    ParamDiffParams, ParamGetParams, ParamPushParams, ParamRevertParams, ParamSetParams,
+    self as m, ParamDiffParams, ParamGetParams, ParamPushParams, ParamRevertParams, ParamSetParams,
 };
 use mochi_api::{ClientError, Outcome, PushReport};
 
@@ -16,8 +16,9 @@ use crate::out::outln;
 /// Parameters of the blimps: push a profile, read, set, compare, list, revert.
 #[derive(clap::Args, Debug)]
 pub struct ParamArgs {
-    /// API socket of the station.
-    #[arg(long, global = true, value_name = "PATH")]
+    /// API socket of the station (default: $MOCHI_SOCKET, else
+    /// $XDG_RUNTIME_DIR/mochi/station.sock).
+    #[arg(long, global = true, env = "MOCHI_SOCKET", value_name = "PATH")]
     pub socket: Option<PathBuf>,
     /// Print JSON instead of tables.
     #[arg(long, global = true)]
@@ -76,8 +77,8 @@ pub enum ParamCmd {
         #[arg(long, default_value = "all")]
         blimps: String,
         /// `stored` or `default`.
-        #[arg(long, default_value = "stored")]
-        to: String,
+        #[arg(long, default_value = "stored", value_parser = parse_revert)]
+        to: m::RevertTo,
         /// With `--to default`: also commit.
         #[arg(long)]
         commit: bool,
@@ -142,6 +143,11 @@ pub(crate) fn print_report(rep: &PushReport) -> bool {
     ok
 }
 
+fn parse_revert(s: &str) -> Result<m::RevertTo, String> {
+    serde_json::from_value(serde_json::Value::from(s))
+        .map_err(|_| format!("{s:?}: stored or default"))
+}
+
 fn rpc_exit(e: ClientError) -> anyhow::Error {
     anyhow::Error::new(e)
 }
@@ -169,7 +175,7 @@ pub fn run(args: ParamArgs) -> anyhow::Result<ExitCode> {
                     }
                     b
                 };
-                let call = c.param_push(&p);
+                let call = c.call::<m::ParamPush>(&p);
                 tokio::pin!(call);
                 let rep = loop {
                     tokio::select! {
@@ -206,7 +212,7 @@ pub fn run(args: ParamArgs) -> anyhow::Result<ExitCode> {
                     map.insert(k, val);
                 }
                 let p = ParamSetParams { blimps: blimp_list(&blimps), values: map, commit: !no_commit };
-                let rep = match c.param_set(&p).await {
+                let rep = match c.call::<m::ParamSet>(&p).await {
                     Ok(r) => r,
                     Err(ClientError::Rpc(e)) if e.code == mochi_api::codes::BAD_PROFILE => {
                         eprintln!("{}", e.message);
@@ -219,7 +225,7 @@ pub fn run(args: ParamArgs) -> anyhow::Result<ExitCode> {
             }
             ParamCmd::Get { blimps, names } => {
                 let p = ParamGetParams { blimps: blimp_list(&blimps), names: if names.is_empty() { None } else { Some(names) } };
-                let got = c.param_get(&p).await?;
+                let got = c.call::<m::ParamGet>(&p).await?;
                 if args.json {
                     print_json(&got)?;
                 } else {
@@ -240,7 +246,7 @@ pub fn run(args: ParamArgs) -> anyhow::Result<ExitCode> {
                     Some(p) => (Some(std::fs::read_to_string(p).with_context(|| format!("cannot read {}", p.display()))?), Some(p.display().to_string())),
                     None => (None, None),
                 };
-                let d = c.param_diff(&ParamDiffParams { blimps: blimp_list(&blimps), profile, path }).await?;
+                let d = c.call::<m::ParamDiff>(&ParamDiffParams { blimps: blimp_list(&blimps), profile, path }).await?;
                 if args.json {
                     print_json(&d)?;
                 } else if d.is_empty() {
@@ -255,7 +261,7 @@ pub fn run(args: ParamArgs) -> anyhow::Result<ExitCode> {
                 Ok(if d.is_empty() { ExitCode::SUCCESS } else { ExitCode::from(1) })
             }
             ParamCmd::List => {
-                let l = c.param_list().await?;
+                let l = c.call::<m::ParamList>(&m::NoParams {}).await?;
                 if args.json {
                     print_json(&l)?;
                 } else {
@@ -268,7 +274,7 @@ pub fn run(args: ParamArgs) -> anyhow::Result<ExitCode> {
                 Ok(ExitCode::SUCCESS)
             }
             ParamCmd::Revert { blimps, to, commit } => {
-                let rep = c.param_revert(&ParamRevertParams { blimps: blimp_list(&blimps), to, commit }).await?;
+                let rep = c.call::<m::ParamRevert>(&ParamRevertParams { blimps: blimp_list(&blimps), to, commit }).await?;
                 let ok = if args.json { print_json(&rep)?; rep.all_ok() } else { print_report(&rep) };
                 Ok(if ok { ExitCode::SUCCESS } else { ExitCode::FAILURE })
             }

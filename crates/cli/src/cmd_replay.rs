@@ -138,7 +138,7 @@ async fn print_until_end(station: &Station) -> anyhow::Result<()> {
                 format!(
                     "{}={}",
                     b.name.clone().unwrap_or_else(|| b.mac.clone()),
-                    b.mode.as_deref().unwrap_or("-")
+                    b.mode.map(|m| m.as_str()).unwrap_or("-")
                 )
             })
             .collect();

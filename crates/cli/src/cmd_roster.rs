@@ -3,14 +3,17 @@
 use std::path::PathBuf;
 use std::process::ExitCode;
 
+use mochi_api::methods as m;
+
 use crate::cmd_station::{connect, print_json, runtime};
 use crate::out::outln;
 
 /// The swarm roster (who is who).
 #[derive(clap::Args, Debug)]
 pub struct RosterArgs {
-    /// API socket of the station.
-    #[arg(long, global = true, value_name = "PATH")]
+    /// API socket of the station (default: $MOCHI_SOCKET, else
+    /// $XDG_RUNTIME_DIR/mochi/station.sock).
+    #[arg(long, global = true, env = "MOCHI_SOCKET", value_name = "PATH")]
     pub socket: Option<PathBuf>,
     /// Print JSON.
     #[arg(long, global = true)]
@@ -40,8 +43,8 @@ pub fn run(args: RosterArgs) -> anyhow::Result<ExitCode> {
         let (c, _n) = connect(args.socket.as_deref(), "mochi-roster").await?;
         match args.cmd {
             RosterCmd::List => {
-                let r = c.roster().await?;
-                let snap = c.snapshot().await?;
+                let r = c.call::<m::RosterList>(&m::NoParams {}).await?;
+                let snap = c.call::<m::Snapshot>(&m::NoParams {}).await?;
                 let unknown: Vec<_> = snap.blimps.iter().filter(|b| !b.known).collect();
                 if args.json {
                     print_json(&serde_json::json!({ "roster": r, "unknown": unknown.iter().map(|b| &b.mac).collect::<Vec<_>>() }))?;
@@ -56,7 +59,7 @@ pub fn run(args: RosterArgs) -> anyhow::Result<ExitCode> {
                 }
             }
             RosterCmd::Add { mac, name } => {
-                let e = c.roster_add(&mac, name.as_deref()).await?;
+                let e = c.call::<m::RosterAdd>(&m::RosterAddParams { mac, name }).await?;
                 if args.json {
                     print_json(&e)?;
                 } else {

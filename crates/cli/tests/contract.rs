@@ -319,7 +319,7 @@ async fn wait_online(c: &Client) {
                 b.online
                     && b.telemetry.is_some()
                     && b.params.active_hash.is_some()
-                    && b.state.as_deref() != Some("arming")
+                    && b.state.map(|w| w.as_str()) != Some("arming")
             })
         {
             return;
@@ -358,6 +358,9 @@ fn first_messages(path: &PathBuf, per_channel: usize) -> Value {
 async fn every_method_and_every_recorded_channel() {
     let r = rig().await;
     wait_online(&r.client).await;
+    // `swarm.snapshot` carries the wall-clock time (after 2020-09-13).
+    let s = r.client.snapshot().await.unwrap();
+    assert!(s.wall_ms > 1_600_000_000_000, "wall_ms {}", s.wall_ms);
     let answers = script(&r.client).await;
     insta::assert_snapshot!(
         "api_answers",

@@ -173,7 +173,7 @@ async fn a_hundred_blimps_fly_over_five_dongles_within_their_airtime_plan() {
         assert!(r.confirmed, "{name} on channel {ch}: {r:?}");
     }
     until(&h, "the five blimps report Stop", 10, |s| {
-        (0..5).all(|d| s.blimps[d].mode.as_deref() == Some("stop"))
+        (0..5).all(|d| s.blimps[d].mode.map(|w| w.as_str()) == Some("stop"))
     })
     .await;
 
@@ -226,7 +226,7 @@ async fn a_hundred_blimps_fly_over_five_dongles_within_their_airtime_plan() {
     let s = until(&h, "every blimp e-stopped", 10, |s| {
         s.blimps
             .iter()
-            .all(|b| b.state.as_deref() == Some("estopped"))
+            .all(|b| b.state.map(|w| w.as_str()) == Some("estopped"))
     })
     .await;
     assert!(s.estop_latched);

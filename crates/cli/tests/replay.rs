@@ -136,7 +136,7 @@ async fn a_twin_flight_replays_to_the_states_it_recorded() {
             for b in &s.blimps {
                 let name = b.name.clone().unwrap();
                 if let Some(x) = &b.state {
-                    states.insert(x.clone());
+                    states.insert(x.to_string());
                 }
                 // Mode and state as recorded around this time; the battery (it changes with
                 // every heartbeat, between two 2 Hz snapshots) within what was recorded around it.

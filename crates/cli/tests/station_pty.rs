@@ -32,7 +32,10 @@ fn ready(s: &SwarmSnapshot, n: usize) -> bool {
         && s.blimps.iter().all(|b| {
             b.online
                 && b.telemetry.is_some()
-                && !matches!(b.state.as_deref(), None | Some("booting") | Some("arming"))
+                && !matches!(
+                    b.state.map(|s| s.as_str()),
+                    None | Some("booting") | Some("arming")
+                )
         })
 }
 
@@ -60,16 +63,16 @@ async fn twelve_blimps_over_a_pty_push_manual_stop_and_estop_confirmed() {
     let take = c.take_manual("mochi-03").await.expect("take");
     assert!(take.confirmed, "{take:?}");
     wait_for(&c, 5, "mochi-03 reports manual", |s| {
-        s.blimps[2].mode.as_deref() == Some("manual")
+        s.blimps[2].mode == Some(mochi_api::Mode::Manual)
     })
     .await;
     let rel = c
-        .release_manual("mochi-03", Some("stop"))
+        .release_manual("mochi-03", Some(mochi_api::Mode::Stop))
         .await
         .expect("release");
     assert!(rel.confirmed);
     let stop = c.stop("mochi-04").await.expect("stop");
-    assert!(stop.confirmed);
+    assert!(stop.iter().all(|r| r.confirmed) && stop.len() == 1);
     let e = c.estop_all().await.expect("estop");
     assert_eq!(e.confirmed.len(), 12, "{e:?}");
     assert!(e.unreachable.is_empty());
@@ -95,7 +98,7 @@ async fn a_push_through_30_percent_loss_duplication_and_reordering_is_never_wron
         }
         // Committed: read it back (through the same lossy air) — it must be the pushed value.
         let got = c
-            .param_get(&ParamGetParams {
+            .call::<mochi_api::methods::ParamGet>(&ParamGetParams {
                 blimps: vec![x.blimp.clone()],
                 names: Some(vec!["kpz".into()]),
             })
@@ -149,11 +152,11 @@ async fn ten_unplugs_each_reconnect_with_state_kept() {
         "the lease survived"
     );
     wait_for(&c, 5, "mochi-02 still in manual", |s| {
-        s.blimps[1].mode.as_deref() == Some("manual")
+        s.blimps[1].mode == Some(mochi_api::Mode::Manual)
     })
     .await;
     let ev: Vec<mochi_api::Event> = c
-        .call("swarm.events", &serde_json::json!({}))
+        .call::<mochi_api::methods::Events>(&mochi_api::methods::EventsParams { since_ms: 0 })
         .await
         .expect("events");
     assert!(ev.iter().filter(|e| e.kind == "link_down").count() >= 10);

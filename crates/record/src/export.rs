@@ -120,6 +120,38 @@ pub fn csv_name(topic: &str) -> Option<String> {
     }
 }
 
+/// The columns of `mochi_commands.csv`, in order: the command audit as recorded, `params`
+/// and `result` as compact JSON (a recording made before the audit held the params as text:
+/// that text).
+pub const COMMAND_COLUMNS: [&str; 9] = [
+    "id",
+    "phase",
+    "client",
+    "client_name",
+    "method",
+    "params",
+    "ok",
+    "result",
+    "error",
+];
+
+/// The `(column, cell)` pairs of one message of `topic`: the command audit's fixed columns,
+/// else `v` flattened.
+fn cells_of(topic: &str, v: &Value, out: &mut Vec<(String, String)>) {
+    if topic != topics::COMMANDS {
+        flatten("", v, out);
+        return;
+    }
+    for k in COMMAND_COLUMNS {
+        let cell = match v.get(k) {
+            None | Some(Value::Null) => String::new(),
+            Some(Value::String(s)) => csv_cell(s),
+            Some(x) => csv_cell(&x.to_string()),
+        };
+        out.push((k.to_string(), cell));
+    }
+}
+
 /// Flattens `v` into `(column, cell)` pairs under `prefix`.
 pub fn flatten(prefix: &str, v: &Value, out: &mut Vec<(String, String)>) {
     let key = |k: &str| {
@@ -218,7 +250,7 @@ pub fn export_csv(
                 continue;
             };
             cells.clear();
-            flatten("", &v, &mut cells);
+            cells_of(&t.topic, &v, &mut cells);
             for (k, _) in cells.drain(..) {
                 if let std::collections::hash_map::Entry::Vacant(e) = t.index.entry(k) {
                     t.columns.push(e.key().clone());
@@ -250,7 +282,7 @@ pub fn export_csv(
                 continue;
             };
             cells.clear();
-            flatten("", &v, &mut cells);
+            cells_of(&t.topic, &v, &mut cells);
             row.clear();
             row.resize(t.columns.len(), String::new());
             row[0] = format!("{:.6}", done as f64 / 1e9);
@@ -349,6 +381,59 @@ mod tests {
         }
         put(ev, 3, r#"{"level":2,"message":"hello"}"#.into());
         w.finish().unwrap();
+    }
+
+    #[test]
+    fn the_command_audit_exports_its_own_columns_for_old_and_new_recordings() {
+        let d = tempfile::tempdir().unwrap();
+        let p = d.path().join("c.mcap");
+        {
+            let f = File::create(&p).unwrap();
+            let mut w = mcap::WriteOptions::new().create(f).unwrap();
+            let ch = w
+                .add_channel(0, topics::COMMANDS, "json", &BTreeMap::new())
+                .unwrap();
+            let msgs = [
+                // As recorded before the audit was taken at the API edge: Rust text.
+                r#"{"id":1,"client":2,"client_name":"c","phase":"request","method":"Stop","params":"Stop { blimp: \"all\" }"}"#,
+                // At the API edge: the method and the params JSON the client sent.
+                r#"{"id":2,"client":2,"client_name":"c","phase":"request","method":"blimp.stop","params":{"blimp":"all"}}"#,
+                r#"{"id":2,"client":2,"client_name":"c","phase":"result","method":"blimp.stop","ok":true,"result":[{"blimp":"b1"}],"error":null}"#,
+            ];
+            for (k, m) in msgs.iter().enumerate() {
+                let header = mcap::records::MessageHeader {
+                    channel_id: ch,
+                    sequence: k as u32,
+                    log_time: 1_000_000_000 + k as u64,
+                    publish_time: 0,
+                };
+                w.write_to_known_channel(&header, m.as_bytes()).unwrap();
+            }
+            w.finish().unwrap();
+        }
+        let out = d.path().join("csv");
+        export_csv(&p, &out, &mut |_| {}).unwrap();
+        let csv = std::fs::read_to_string(out.join("mochi_commands.csv")).unwrap();
+        let lines: Vec<_> = csv.lines().collect();
+        assert_eq!(
+            lines[0],
+            "t_s,id,phase,client,client_name,method,params,ok,result,error"
+        );
+        assert!(
+            lines[1].contains(r#",Stop,"Stop { blimp: ""all"" }","#),
+            "{}",
+            lines[1]
+        );
+        assert!(
+            lines[2].contains(r#",blimp.stop,"{""blimp"":""all""}","#),
+            "{}",
+            lines[2]
+        );
+        assert!(
+            lines[3].contains(r#",true,"[{""blimp"":""b1""}]","#),
+            "{}",
+            lines[3]
+        );
     }
 
     #[test]

@@ -160,7 +160,7 @@ pub fn command() -> String {
             "client_name": string(),
             "phase": { "type": "string", "enum": ["request", "result"] },
             "method": string(),
-            "params": { "description": "the request, as the station understood it" },
+            "params": { "description": "the params object exactly as the client sent it (JSON)" },
             "ok": boolean(),
             "result": { "description": "the answer (results only)" },
             "error": nullable(string()),

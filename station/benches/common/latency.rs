@@ -148,7 +148,7 @@ pub async fn switch_over_socket(
         async move { c.take_manual(&blimp).await.is_ok() }
     };
     let release = |blimp: String| async move {
-        let _ = c.release_manual(&blimp, Some("auto")).await;
+        let _ = c.release_manual(&blimp, Some(mochi_api::Mode::Auto)).await;
     };
     switches(blimps, samples, seen, within, take, release).await
 }

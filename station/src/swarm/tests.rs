@@ -255,7 +255,7 @@ fn roster_blimps_come_online_with_telemetry_and_go_offline() {
     h.run(600);
     let v = h.view("b2");
     assert!(v.online);
-    assert_eq!(v.mode.as_deref(), Some("auto"));
+    assert_eq!(v.mode.map(|w| w.as_str()), Some("auto"));
     assert_eq!(v.telemetry.as_ref().unwrap().height, 2.0);
     assert!(v.battery_v.unwrap() > 3.8);
     assert!(!v.params.schema_drift);
