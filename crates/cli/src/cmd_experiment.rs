@@ -7,6 +7,7 @@ use mochi_sim::experiment::{
     Kind, MAPD_CONFIGS, mapd_grid, pickup_grid, run_profiled_with_progress_bar,
     run_with_progress_bar, summary_table, write_outputs,
 };
+use mochi_sim::wind::WindModel;
 use std::path::PathBuf;
 
 /// Run the paper's experiments on the digital twin.
@@ -43,6 +44,14 @@ pub struct Common {
     /// camera/render, brains), summed over all runs.
     #[arg(long)]
     pub profile: bool,
+    /// The hall's air: `ac[:JET[:AMBIENT]]` (the AC units' jets at JET m/s over ambient
+    /// turbulence of AMBIENT m/s RMS; default 1.0 and 0.1), `hall[:RMS]` (turbulence of RMS
+    /// m/s everywhere, default 0.3) or `calm`.
+    #[arg(long, default_value = "ac", value_name = "MODEL")]
+    pub wind: WindModel,
+    /// Diameter of the blimps' net openings, m.
+    #[arg(long = "net", default_value_t = mochi_sim::world::NET_DIAMETER, value_name = "METRES")]
+    pub net_diameter: f64,
 }
 
 /// The experiments.
@@ -98,8 +107,10 @@ pub fn run(args: ExperimentArgs) -> anyhow::Result<()> {
     {
         bail!("--duration must be a non-negative number of seconds");
     }
+    let assumptions = crate::cmd_sim::assumptions(common.wind, common.net_diameter)?;
     for s in &mut specs {
         s.camera = common.camera;
+        s.assumptions = assumptions;
     }
     let started = std::time::Instant::now();
     let (results, profile) = if common.profile {

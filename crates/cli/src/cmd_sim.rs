@@ -2,7 +2,9 @@
 
 use anyhow::{Context, bail};
 use mochi_sim::air::AirConfig;
+use mochi_sim::experiment::Assumptions;
 use mochi_sim::pty::{PtyControl, PtyDevice, PtyServer};
+use mochi_sim::wind::WindModel;
 use mochi_sim::{CameraKind, Twin, TwinConfig};
 use std::path::PathBuf;
 
@@ -47,6 +49,22 @@ pub struct SimArgs {
     /// rasterised and run through the real mochi-perception detectors).
     #[arg(long, default_value = "geometric", value_name = "geometric|rendered")]
     pub camera: CameraKind,
+    /// The hall's air: `ac[:JET[:AMBIENT]]` (the AC units' jets at JET m/s over ambient
+    /// turbulence of AMBIENT m/s RMS; default 1.0 and 0.1), `hall[:RMS]` (turbulence of RMS
+    /// m/s everywhere, default 0.3) or `calm`.
+    #[arg(long, default_value = "ac", value_name = "MODEL")]
+    pub wind: WindModel,
+    /// Diameter of the blimps' net openings, m.
+    #[arg(long = "net", default_value_t = mochi_sim::world::NET_DIAMETER, value_name = "METRES")]
+    pub net_diameter: f64,
+}
+
+/// The hall assumptions of `--wind` and `--net`, checked.
+pub fn assumptions(wind: WindModel, net_diameter: f64) -> anyhow::Result<Assumptions> {
+    if !(net_diameter.is_finite() && net_diameter > 0.0 && net_diameter <= 3.0) {
+        bail!("--net must be a diameter between 0 and 3 m, got {net_diameter}");
+    }
+    Ok(Assumptions { wind, net_diameter })
 }
 
 /// Subcommands of `mochi sim`.
@@ -118,7 +136,10 @@ pub fn run(args: SimArgs) -> anyhow::Result<()> {
             key_path.display()
         );
     }
+    let mut arena = mochi_sim::world::ArenaConfig::default();
+    assumptions(args.wind, args.net_diameter)?.apply(&mut arena);
     let cfg = TwinConfig {
+        arena,
         seed: args.seed,
         blimps: args.blimps,
         dongles: args.dongles,
@@ -140,8 +161,8 @@ pub fn run(args: SimArgs) -> anyhow::Result<()> {
         let mut server = PtyServer::new(Twin::new(cfg), &args.links)?;
         server.speed = args.speed;
         println!(
-            "mochi sim: {} blimps, {} dongle(s), seed {}, {} camera; SIGUSR1 unplugs, Ctrl-C ends",
-            args.blimps, args.dongles, args.seed, args.camera
+            "mochi sim: {} blimps, {} dongle(s), seed {}, {} camera, wind {}, net {} m; SIGUSR1 unplugs, Ctrl-C ends",
+            args.blimps, args.dongles, args.seed, args.camera, args.wind, args.net_diameter
         );
         print_devices(&server.devices());
         let (ctl, rx) = tokio::sync::mpsc::channel(8);

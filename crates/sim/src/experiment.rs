@@ -20,7 +20,8 @@
 use crate::camera::CameraKind;
 use crate::rng::{RngExt, stream};
 use crate::twin::{PhaseTimes, STEP_US, Twin, TwinConfig, TwinEvent};
-use crate::world::{ArenaConfig, Event};
+use crate::wind::WindModel;
+use crate::world::{ArenaConfig, Event, NET_DIAMETER};
 use mochi_proto::auth::{Key, seal};
 use mochi_proto::frame::encode_to_array;
 use mochi_proto::ids::{BROADCAST_ID, STATION_ID};
@@ -57,6 +58,32 @@ impl Kind {
     }
 }
 
+/// The assumptions about the hall a run is made under (what the paper does not measure).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Assumptions {
+    /// The hall's air.
+    pub wind: WindModel,
+    /// Diameter of the nets' openings, m.
+    pub net_diameter: f64,
+}
+
+impl Default for Assumptions {
+    fn default() -> Self {
+        Self {
+            wind: WindModel::default(),
+            net_diameter: NET_DIAMETER,
+        }
+    }
+}
+
+impl Assumptions {
+    /// `arena` under these assumptions (the wind's strengths, the net's size).
+    pub fn apply(&self, arena: &mut ArenaConfig) {
+        self.wind.apply(&mut arena.wind);
+        arena.net.diameter = self.net_diameter;
+    }
+}
+
 /// One run to do.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct RunSpec {
@@ -72,6 +99,8 @@ pub struct RunSpec {
     pub duration_s: f64,
     /// Geometric or rendered cameras.
     pub camera: CameraKind,
+    /// Wind and net.
+    pub assumptions: Assumptions,
 }
 
 /// What one run measured.
@@ -95,14 +124,14 @@ pub struct RunResult {
 }
 
 /// CSV header matching [`RunResult::csv_row`].
-pub const CSV_HEADER: &str = "experiment,blimps,balloons,seed,duration_s,attempts,captures,deliveries,blimp_collisions,wall_collisions,wall_s,camera";
+pub const CSV_HEADER: &str = "experiment,blimps,balloons,seed,duration_s,attempts,captures,deliveries,blimp_collisions,wall_collisions,wall_s,camera,wind,net_m";
 
 impl RunResult {
     /// One CSV line (no newline).
     pub fn csv_row(&self) -> String {
         let s = &self.spec;
         format!(
-            "{},{},{},{},{},{},{},{},{},{},{:.3},{}",
+            "{},{},{},{},{},{},{},{},{},{},{:.3},{},{},{}",
             s.kind.name(),
             s.blimps,
             s.balloons,
@@ -114,7 +143,9 @@ impl RunResult {
             self.blimp_collisions,
             self.wall_collisions,
             self.wall_s,
-            s.camera.name()
+            s.camera.name(),
+            s.assumptions.wind,
+            s.assumptions.net_diameter
         )
     }
 }
@@ -148,6 +179,7 @@ pub fn pickup_grid(
                     seed: first_seed + k,
                     duration_s,
                     camera: CameraKind::Geometric,
+                    assumptions: Assumptions::default(),
                 });
             }
         }
@@ -178,6 +210,7 @@ pub fn mapd_grid(
                 seed: first_seed + k,
                 duration_s,
                 camera: CameraKind::Geometric,
+                assumptions: Assumptions::default(),
             });
         }
     }
@@ -248,10 +281,22 @@ pub fn experiment_twin(seed: u64, blimps: usize, balloons: usize) -> Twin {
 
 /// As [`experiment_twin`], with the given kind of camera.
 pub fn experiment_twin_with(seed: u64, blimps: usize, balloons: usize, camera: CameraKind) -> Twin {
+    experiment_twin_under(seed, blimps, balloons, camera, &Assumptions::default())
+}
+
+/// As [`experiment_twin_with`], under the given assumptions about the hall.
+pub fn experiment_twin_under(
+    seed: u64,
+    blimps: usize,
+    balloons: usize,
+    camera: CameraKind,
+    assumptions: &Assumptions,
+) -> Twin {
     let mut arena = ArenaConfig {
         balloons,
         ..ArenaConfig::default()
     };
+    assumptions.apply(&mut arena);
     arena.respawn_after = 5.0;
     Twin::new(TwinConfig {
         seed,
@@ -282,7 +327,13 @@ pub fn run_one_profiled(spec: &RunSpec, profile: bool) -> (RunResult, Option<Pha
     let started = std::time::Instant::now();
     // The paper's operator puts a captured balloon back at once (it is at its weight 5 s
     // later); delivered ones too.
-    let mut t = experiment_twin_with(spec.seed, spec.blimps, spec.balloons, spec.camera);
+    let mut t = experiment_twin_under(
+        spec.seed,
+        spec.blimps,
+        spec.balloons,
+        spec.camera,
+        &spec.assumptions,
+    );
     let mut op_rng = stream(spec.seed, 9_000);
     let mode = match spec.kind {
         Kind::Pickup => Mode::AutoBalloon,
@@ -650,6 +701,7 @@ mod tests {
             seed: 3,
             duration_s: 20.0,
             camera: CameraKind::Geometric,
+            assumptions: Assumptions::default(),
         };
         let a = run_one(&spec);
         let b = run_one(&spec);

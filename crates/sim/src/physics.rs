@@ -1,15 +1,20 @@
 //! Rigid-body dynamics of one Mochi blimp: the paper's Newton–Euler model.
 //!
 //! ```text
-//! m_t r̈      = R f + f_e − D_f (ṙ − w)              (newton; w = local wind)
-//! J ω̇ + ω×Jω = τ + τ_e − D_τ ω                      (euler)
+//! m_t r̈      = R f + f_e − k |ṙ − w| (ṙ − w)        (newton; w = local wind)
+//! J ω̇ + ω×Jω = τ + τ_e − D_τ ω − τ_yaw(ω_z) ẑ       (euler)
 //! f = Σ f_i [cos α_i, 0, sin α_i]ᵀ                   (forceB)
 //! τ = Σ f_i p_i × [cos α_i, 0, sin α_i]ᵀ             (torqueB)
 //! f_e = [0, 0, f_b − m g]ᵀ,  τ_e = (R [0,0,l]ᵀ) × [0, 0, f_b]ᵀ
 //! ```
 //!
-//! `m_t` is the moving mass plus the added mass of a sphere (½ ρ V). Every constant is derived
-//! from the paper's numbers in [`BlimpParams::derive`]; `docs/sim.md` shows the arithmetic.
+//! `m_t` is the moving mass plus the added mass of a sphere (½ ρ V). The paper's damping
+//! `D_f`, `D_τ` is written here as the drag laws it stands for at the speeds the blimps fly
+//! (0.2–0.8 m/s: envelope Reynolds numbers 1.7·10⁴–6.7·10⁴, where a sphere's drag is
+//! quadratic): the sphere's pressure drag `k = ½ ρ C_d A` for translation and, for yaw,
+//! `τ_yaw = c_s |ω|^½ ω + c_n |ω| ω` (laminar skin friction of the rotating envelope and the
+//! net's plate drag). Every constant is derived from the paper's numbers in
+//! [`BlimpParams::derive`]; `docs/sim.md` shows the arithmetic and a speed-against-thrust table.
 //! Integration: semi-implicit Euler at a fixed step (200 Hz by default), inputs held over the
 //! step, checked against classic RK4 in the tests.
 
@@ -48,7 +53,7 @@ pub struct PhysicalSpec {
     pub net_lever: f64,
     /// Maximum thrust of one rotor, N (original ESC model: 35 g).
     pub max_thrust: f64,
-    /// Reference yaw rate for linearising rotational drag, rad/s.
+    /// Reference rate for linearising roll and pitch drag, rad/s.
     pub omega_ref: f64,
     /// First-order time constant of a rotor's thrust, s.
     pub motor_tau: f64,
@@ -100,10 +105,14 @@ pub struct BlimpParams {
     pub arm_drop: f64,
     /// Half arm length d, m.
     pub arm_half: f64,
-    /// Translational damping D_f (diagonal), N·s/m.
-    pub drag_lin: Vector3<f64>,
-    /// Rotational damping D_τ (diagonal), N·m·s.
+    /// Translational drag k = ½ ρ C_d A: the drag force is k |v| v, N·s²/m².
+    pub drag_quad: f64,
+    /// Linear rotational damping D_τ (diagonal: roll and pitch; yaw's is in `yaw_drag`),
+    /// N·m·s.
     pub drag_rot: Vector3<f64>,
+    /// Yaw drag: the torque is (c_s |ω_z|^½ + c_n |ω_z|) ω_z with `[c_s, c_n]` in N·m·s^1.5
+    /// and N·m·s².
+    pub yaw_drag: [f64; 2],
     /// Inertia J (diagonal, about the centre of mass), kg·m².
     pub inertia: Vector3<f64>,
     /// Maximum thrust per rotor, N.
@@ -145,21 +154,20 @@ impl BlimpParams {
         let j_zz = shell + s.motor_stack_mass * s.arm_half * s.arm_half;
         let j_xx = shell + shift + m_g * arm_drop * arm_drop;
         let j_yy = j_xx;
-        // Linear drag: least-squares fit of ½ρC_dA v² over [0, v_t], v_t the quadratic
-        // terminal speed at full thrust: D = ¾ · ½ρC_dA · v_t.
+        // Translational drag: the sphere's pressure drag ½ρC_dA v² (C_d of the sub-critical
+        // range, which holds from 0.01 m/s to 3 m/s for this sphere).
         let area = PI * r * r;
         let k_quad = 0.5 * s.rho_air * s.sphere_cd * area;
-        let v_t = (2.0 * s.max_thrust / k_quad).sqrt();
-        let d_f = 0.75 * k_quad * v_t;
-        // Rotational drag: laminar boundary layer on a rotating sphere, C_M = 6.8/√Re,
-        // T = C_M ½ρω²r⁵, plus the net's pressure drag, both linearised at ω_ref; roll and
-        // pitch also feel the sphere's drag acting l above the centre of mass (D_f l²).
+        // Yaw drag: laminar boundary layer on a rotating sphere, C_M = 6.8/√Re with
+        // Re = ω r²/ν, T = C_M ½ρω²r⁵ = 6.8 √ν ½ρ r⁴ ω^1.5, plus the net's plate drag
+        // ½ρ·1.2·A_net·lever³ ω².
+        let c_skin = 6.8 * s.nu_air.sqrt() * 0.5 * s.rho_air * r.powi(4);
+        let c_net = 0.5 * s.rho_air * 1.2 * s.net_area * s.net_lever.powi(3);
+        // Roll and pitch swing by a few degrees at most: the same two laws linearised at
+        // ω_ref, plus the sphere's drag acting l above the centre of mass, linearised at the
+        // middle of the flown speeds (k · 0.5 m/s · l²).
         let w = s.omega_ref;
-        let re = w * r * r / s.nu_air;
-        let skin = 6.8 / re.sqrt() * 0.5 * s.rho_air * w * w * r.powi(5) / w;
-        let net = 0.5 * s.rho_air * 1.2 * s.net_area * s.net_lever.powi(3) * w;
-        let d_yaw = skin + net;
-        let d_tilt = skin + net + d_f * z_c * z_c;
+        let d_tilt = c_skin * w.sqrt() + c_net * w + k_quad * 0.5 * z_c * z_c;
         Self {
             radius: r,
             mass,
@@ -169,8 +177,9 @@ impl BlimpParams {
             cob_height: z_c,
             arm_drop,
             arm_half: s.arm_half,
-            drag_lin: Vector3::new(d_f, d_f, d_f),
-            drag_rot: Vector3::new(d_tilt, d_tilt, d_yaw),
+            drag_quad: k_quad,
+            drag_rot: Vector3::new(d_tilt, d_tilt, 0.0),
+            yaw_drag: [c_skin, c_net],
             inertia: Vector3::new(j_xx, j_yy, j_zz),
             max_thrust: s.max_thrust,
             motor_tau: s.motor_tau,
@@ -277,13 +286,16 @@ struct Deriv {
 struct Held {
     f_b: Vector3<f64>,
     tau_b: Vector3<f64>,
-    /// Gravity, buoyancy, the wind's drag term (D_f w) and the external force, {W}, N.
+    /// Gravity, buoyancy and the external force, {W}, N.
     f_w: Vector3<f64>,
+    /// Local wind, {W}, m/s.
+    wind: Vector3<f64>,
     /// l f_b: the righting torque's scale, N·m.
     lfb: f64,
     inv_mt: f64,
-    drag_lin: Vector3<f64>,
+    drag_quad: f64,
     drag_rot: Vector3<f64>,
+    yaw_drag: [f64; 2],
     inertia: Vector3<f64>,
     inv_inertia: Vector3<f64>,
 }
@@ -300,15 +312,19 @@ fn derivative(
     let inv_n = 1.0 / q.norm();
     let r = UnitQuaternion::new_unchecked(*q * inv_n).to_rotation_matrix();
     let r = r.matrix();
-    // Newton: R f_B + f_e − D_f (v − w) + f_ext, over the moving mass.
-    let dvel = (r * u.f_b + u.f_w - u.drag_lin.component_mul(vel)) * u.inv_mt;
+    // Newton: R f_B + f_e − k |v − w| (v − w) + f_ext, over the moving mass.
+    let rel = vel - u.wind;
+    let dvel = (r * u.f_b + u.f_w - rel * (u.drag_quad * rel.norm())) * u.inv_mt;
     // Righting torque τ_e = Rᵀ((R l ẑ) × f_b ẑ) = l f_b (ẑ × Rᵀẑ) in {B}: with
     // g = Rᵀẑ (the third row of R), ẑ × g = (−g_y, g_x, 0).
     let (gx, gy) = (r[(2, 0)], r[(2, 1)]);
     let tau_e = Vector3::new(-gy * u.lfb, gx * u.lfb, 0.0);
     // Euler, diagonal J: J ω̇ = τ + τ_e − D_τ ω − ω × Jω.
     let gyro = omega.cross(&u.inertia.component_mul(omega));
-    let rhs = u.tau_b + tau_e - u.drag_rot.component_mul(omega) - gyro;
+    let wz = omega.z.abs();
+    let yaw = (u.yaw_drag[0] * wz.sqrt() + u.yaw_drag[1] * wz) * omega.z;
+    let rhs =
+        u.tau_b + tau_e - u.drag_rot.component_mul(omega) - Vector3::new(0.0, 0.0, yaw) - gyro;
     let domega = rhs.component_mul(&u.inv_inertia);
     Deriv { dvel, domega }
 }
@@ -356,11 +372,13 @@ fn actuate(
     Held {
         f_b,
         tau_b,
-        f_w: f_e + p.drag_lin.component_mul(wind) + *f_ext,
+        f_w: f_e + *f_ext,
+        wind: *wind,
         lfb: p.cob_height * p.buoyancy,
         inv_mt: 1.0 / p.translational_mass(),
-        drag_lin: p.drag_lin,
+        drag_quad: p.drag_quad,
         drag_rot: p.drag_rot,
+        yaw_drag: p.yaw_drag,
         inertia: p.inertia,
         inv_inertia: p.inertia.map(|j| 1.0 / j),
     }
@@ -463,13 +481,22 @@ mod tests {
         assert!((3.0..10.0).contains(&tau), "height time constant {tau}");
     }
 
-    /// Yaw time constant (open loop, differential thrust step): lightly damped, band 20–200 s,
-    /// and the spin-up under 20 % differential thrust is a few tenths of a rad/s after 5 s.
+    /// Yaw time constant J_zz / (dτ/dω) at the yaw rates the autonomy turns at (0.3–1 rad/s):
+    /// lightly damped, band 20–200 s, and the spin-up under 20 % differential thrust is a few
+    /// tenths of a rad/s after 5 s.
     #[test]
     fn yaw_time_constant_is_in_band() {
         let p = BlimpParams::default();
-        let tau = p.inertia.z / p.drag_rot.z;
-        assert!((20.0..200.0).contains(&tau), "yaw time constant {tau}");
+        for w in [0.3, 1.0] {
+            let [c_s, c_n] = p.yaw_drag;
+            // d/dω of (c_s ω^1.5 + c_n ω²).
+            let slope = 1.5 * c_s * f64::sqrt(w) + 2.0 * c_n * w;
+            let tau = p.inertia.z / slope;
+            assert!(
+                (20.0..200.0).contains(&tau),
+                "yaw time constant {tau} at {w}"
+            );
+        }
         let mut s = BlimpState::at_rest(Vector3::new(0.0, 0.0, 5.0), 0.0);
         let cmd = Actuation {
             thrust: [0.2, 0.0],
@@ -481,8 +508,9 @@ mod tests {
         assert!(r > 0.05 && r < 1.0, "yaw rate after 5 s {r}");
     }
 
-    /// In a steady 1 m/s gust, an unpowered blimp drifts: after 10 s it moves at 0.7–1.0 m/s
-    /// and has drifted 3–8 m.
+    /// In a steady 1 m/s gust, an unpowered blimp drifts: after 10 s it moves at 0.55–1.0 m/s
+    /// and has drifted 3–8 m (quadratic drag: the relative speed decays as 1/(1 + k t/m_t),
+    /// 0.65 m/s and 4.3 m).
     #[test]
     fn drift_in_a_one_metre_per_second_gust() {
         let p = BlimpParams::default();
@@ -494,7 +522,7 @@ mod tests {
             Vector3::new(0.0, 1.0, 0.0),
             10.0,
         );
-        assert!((0.7..1.0).contains(&s.vel.y), "drift speed {}", s.vel.y);
+        assert!((0.55..1.0).contains(&s.vel.y), "drift speed {}", s.vel.y);
         assert!((3.0..8.0).contains(&s.pos.y), "drift {}", s.pos.y);
     }
 
@@ -617,5 +645,28 @@ mod tests {
             worst.1
         );
         assert!(worst.2 < 0.005, "velocity apart by {} m/s", worst.2);
+    }
+
+    /// The speed-against-thrust table of `docs/sim.md` (both rotors forward at a fraction of
+    /// full thrust; the speeds computed there by hand from ½ρC_dA v² = 2 u F_max with
+    /// ρ = 1.204, C_d = 0.47, A = π·0.635², F_max = 35 g): the blimp's steady speed matches
+    /// it within 3 % at three thrusts, climbing and pitching included.
+    #[test]
+    fn speeds_at_three_thrusts_match_the_table() {
+        const TABLE: [(f64, f64); 3] = [(0.1, 0.438), (0.2, 0.619), (0.3, 0.758)];
+        let p = BlimpParams::default();
+        for (thrust, speed) in TABLE {
+            let mut s = BlimpState::at_rest(Vector3::new(0.0, 0.0, 5.0), 0.0);
+            let cmd = Actuation {
+                thrust: [thrust; 2],
+                tilt: [0.0; 2],
+            };
+            run(&p, &mut s, &cmd, Vector3::zeros(), 120.0);
+            let v = s.vel.x;
+            assert!(
+                (v - speed).abs() < 0.03 * speed,
+                "thrust {thrust}: {v} m/s, table {speed}"
+            );
+        }
     }
 }

@@ -697,7 +697,7 @@ mod tests {
             ..TwinConfig::default()
         });
         let bpos = t.balloons()[0].pos;
-        let cam_off = t.world().cfg.net.0; // roughly the gondola front, below the COM
+        let cam_off = t.world().cfg.net.mouth; // roughly the gondola front, below the COM
         let place = |t: &mut Twin, yaw: f64| {
             let back = Vector3::new(-1.5 * yaw.cos(), -1.5 * yaw.sin(), 0.0);
             let p = bpos + back - Vector3::new(0.0, 0.0, cam_off.z);

@@ -1,21 +1,81 @@
-//! Indoor wind: turbulence correlated in space and time, bounded by a maximum speed.
+//! The hall's air: the air-conditioning units' jets over a weak ambient turbulence, or a
+//! turbulence everywhere in the hall, or calm air ([`WindModel`]).
 //!
-//! The field is a sum of `modes` random Fourier modes, `w(x, t) = Σ a_k(t) cos(k_k·x + φ_k)`,
-//! with wave lengths between 3 m and 20 m (spatial correlation of a few metres, the size of
-//! the draughts of a highbay's air handling) and amplitudes `a_k(t)` that are independent
-//! Ornstein–Uhlenbeck processes with correlation time `tau` (temporal correlation). Vertical
+//! **Jets** ([`Jet`]): each AC unit throws a round turbulent free jet from its outlet (Pope,
+//! *Turbulent Flows*, 2000, §5.1): a potential core of the outlet speed `U₀` for
+//! `B·D` metres (`B` = [`JET_DECAY`], `D` the outlet diameter), then a centre-line speed
+//! `U₀·B·D/s` falling as the inverse of the distance `s` from the outlet; across the jet a
+//! Gaussian profile `exp(−ln 2·(r/r½)²)` whose half width `r½ = max(D/2, S·s)` grows
+//! linearly (`S` = [`JET_SPREAD`]). The air moves along the jet's axis.
+//!
+//! **Turbulence**: a sum of `modes` random Fourier modes, `w(x, t) = Σ a_k(t) cos(k_k·x +
+//! φ_k)`, with wave lengths between 3 m and 20 m (spatial correlation of a few metres, the
+//! size of a highbay's draughts) and amplitudes `a_k(t)` that are independent
+//! Ornstein–Uhlenbeck processes with correlation time `tau`, smoothed by a 2 s lag. Vertical
 //! components are a third of horizontal ones. The sum is scaled to the configured RMS speed
-//! and saturated smoothly at `max_speed` (1 m/s in the paper's arena).
+//! and saturated smoothly at `max_speed`; the jets add to it. `docs/sim.md` gives every
+//! constant's source.
 
 use crate::rng::{Rng, RngExt, normal};
 use nalgebra::Vector3;
 
+/// Round-jet decay constant `B` (Pope 2000, table 5.1: 5.8 for the round jet; Hussein,
+/// Capp & George 1994 measured 5.8): the centre-line speed is `U₀·B·D/s`.
+pub const JET_DECAY: f64 = 5.8;
+
+/// Round-jet spreading rate `S = dr½/ds` (Pope 2000, table 5.1: 0.094).
+pub const JET_SPREAD: f64 = 0.094;
+
+/// Beyond this many half widths from its axis a jet is taken as still air (its profile is
+/// down to 0.2 % there).
+const JET_REACH: f64 = 3.0;
+
+/// The jet of one AC unit's outlet.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Jet {
+    /// Centre of the outlet, m ({W}).
+    pub outlet: Vector3<f64>,
+    /// Direction the air leaves in (unit vector, {W}).
+    pub dir: Vector3<f64>,
+    /// Outlet diameter D, m.
+    pub diameter: f64,
+}
+
+impl Jet {
+    /// A jet from `outlet` along `dir` (normalised here) of outlet diameter `diameter`.
+    pub fn new(outlet: Vector3<f64>, dir: Vector3<f64>, diameter: f64) -> Self {
+        Self {
+            outlet,
+            dir: dir.try_normalize(1e-12).unwrap_or_else(Vector3::x),
+            diameter,
+        }
+    }
+
+    /// Air velocity of this jet at `pos` for outlet speed `speed`, m/s.
+    pub fn velocity(&self, pos: &Vector3<f64>, speed: f64) -> Vector3<f64> {
+        let d = pos - self.outlet;
+        let s = d.dot(&self.dir);
+        if s <= 0.0 || speed <= 0.0 {
+            return Vector3::zeros();
+        }
+        let r2 = (d.norm_squared() - s * s).max(0.0);
+        let half = (0.5 * self.diameter).max(JET_SPREAD * s);
+        let eta2 = r2 / (half * half);
+        if eta2 > JET_REACH * JET_REACH {
+            return Vector3::zeros();
+        }
+        let core = JET_DECAY * self.diameter;
+        let centre = if s < core { speed } else { speed * core / s };
+        self.dir * (centre * (-core::f64::consts::LN_2 * eta2).exp())
+    }
+}
+
 /// Wind configuration.
 #[derive(Clone, Debug, PartialEq)]
 pub struct WindConfig {
-    /// RMS horizontal speed, m/s.
+    /// RMS horizontal speed of the turbulence, m/s.
     pub rms: f64,
-    /// Hard bound on the speed, m/s.
+    /// Bound on the turbulence's speed (smooth saturation), m/s.
     pub max_speed: f64,
     /// Correlation time of the gusts, s.
     pub tau: f64,
@@ -23,16 +83,30 @@ pub struct WindConfig {
     pub modes: usize,
     /// A steady component added to the turbulence, m/s (test gusts, a door left open).
     pub steady: Vector3<f64>,
+    /// The AC units' jets (their geometry; the arena places them).
+    pub jets: Vec<Jet>,
+    /// Outlet speed of every jet, m/s (0: the units are off).
+    pub jet_speed: f64,
 }
 
+/// Ambient turbulence in the hall when the AC units blow, RMS m/s (see `docs/sim.md`).
+pub const AMBIENT_RMS: f64 = 0.1;
+/// Outlet speed of the AC units' jets, m/s: the paper's "up to 1 m/s".
+pub const JET_SPEED: f64 = 1.0;
+/// RMS of the hall-wide turbulence of [`WindModel::Hall`], m/s.
+pub const HALL_RMS: f64 = 0.3;
+
 impl Default for WindConfig {
+    /// Ambient turbulence and jets at [`JET_SPEED`] (no jets until the arena places them).
     fn default() -> Self {
         Self {
-            rms: 0.3,
+            rms: AMBIENT_RMS,
             max_speed: 1.0,
             tau: 8.0,
             modes: 8,
             steady: Vector3::zeros(),
+            jets: Vec::new(),
+            jet_speed: JET_SPEED,
         }
     }
 }
@@ -42,7 +116,103 @@ impl WindConfig {
     pub fn calm() -> Self {
         Self {
             rms: 0.0,
+            jet_speed: 0.0,
             ..Self::default()
+        }
+    }
+}
+
+/// Which air the hall has, and how strong: what `mochi sim --wind` chooses.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum WindModel {
+    /// Still air.
+    Calm,
+    /// Turbulence of this RMS (m/s) everywhere in the hall; the AC units off.
+    Hall {
+        /// RMS horizontal speed, m/s.
+        rms: f64,
+    },
+    /// The AC units' jets at this outlet speed over an ambient turbulence of this RMS.
+    Ac {
+        /// Outlet speed of the jets, m/s.
+        jet: f64,
+        /// RMS of the ambient turbulence, m/s.
+        ambient: f64,
+    },
+}
+
+impl Default for WindModel {
+    fn default() -> Self {
+        WindModel::Ac {
+            jet: JET_SPEED,
+            ambient: AMBIENT_RMS,
+        }
+    }
+}
+
+impl WindModel {
+    /// Sets the strengths of `cfg` (keeping the jets' geometry) to this model's.
+    pub fn apply(&self, cfg: &mut WindConfig) {
+        let (rms, jet) = match *self {
+            WindModel::Calm => (0.0, 0.0),
+            WindModel::Hall { rms } => (rms, 0.0),
+            WindModel::Ac { jet, ambient } => (ambient, jet),
+        };
+        cfg.rms = rms;
+        cfg.jet_speed = jet;
+    }
+}
+
+impl core::fmt::Display for WindModel {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match *self {
+            WindModel::Calm => f.write_str("calm"),
+            WindModel::Hall { rms } => write!(f, "hall:{rms}"),
+            WindModel::Ac { jet, ambient } => write!(f, "ac:{jet}:{ambient}"),
+        }
+    }
+}
+
+impl core::str::FromStr for WindModel {
+    type Err = String;
+    /// `calm`, `hall[:RMS]` or `ac[:JET[:AMBIENT]]` (m/s; defaults [`HALL_RMS`],
+    /// [`JET_SPEED`], [`AMBIENT_RMS`]).
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        let mut parts = s.split(':');
+        let name = parts.next().unwrap_or_default();
+        let mut nums = Vec::new();
+        for p in parts {
+            let v: f64 = p
+                .parse()
+                .map_err(|e| format!("wind model {s:?}: speed {p:?}: {e}"))?;
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(format!(
+                    "wind model {s:?}: speed {p:?} must be a non-negative number of m/s"
+                ));
+            }
+            nums.push(v);
+        }
+        let arity = |n: usize| {
+            if nums.len() > n {
+                Err(format!(
+                    "wind model {s:?}: {name} takes at most {n} speed(s)"
+                ))
+            } else {
+                Ok(())
+            }
+        };
+        match name {
+            "calm" => arity(0).map(|()| WindModel::Calm),
+            "hall" => arity(1).map(|()| WindModel::Hall {
+                rms: nums.first().copied().unwrap_or(HALL_RMS),
+            }),
+            "ac" => arity(2).map(|()| WindModel::Ac {
+                jet: nums.first().copied().unwrap_or(JET_SPEED),
+                ambient: nums.get(1).copied().unwrap_or(AMBIENT_RMS),
+            }),
+            other => Err(format!(
+                "unknown wind model {other:?} (calm, hall[:RMS] or ac[:JET[:AMBIENT]])"
+            )),
         }
     }
 }
@@ -108,8 +278,12 @@ impl Wind {
         &self.cfg
     }
 
-    /// Advances the gust amplitudes by `dt` seconds (exact OU update).
+    /// Advances the gust amplitudes by `dt` seconds (exact OU update; nothing to do without
+    /// turbulence).
     pub fn advance(&mut self, dt: f64) {
+        if self.cfg.rms <= 0.0 {
+            return;
+        }
         let (a, b, lag) = match self.factors {
             Some((d, a, b, lag)) if d == dt => (a, b, lag),
             _ => {
@@ -149,6 +323,11 @@ impl Wind {
                 let span = self.cfg.max_speed - knee;
                 let out = knee + span * ((s - knee) / span.max(1e-9)).tanh();
                 w *= out / s;
+            }
+        }
+        if self.cfg.jet_speed > 0.0 {
+            for j in &self.cfg.jets {
+                w += j.velocity(pos, self.cfg.jet_speed);
             }
         }
         w

@@ -5,11 +5,70 @@
 
 use crate::physics::{self, Actuation, BlimpParams, BlimpState};
 use crate::rng::{Rng, RngExt, stream};
-use crate::wind::{Wind, WindConfig};
+use crate::wind::{Jet, Wind, WindConfig};
 use nalgebra::{UnitQuaternion, Vector3};
 
 /// Restitution of blimp collisions (soft foil envelopes bounce little).
 const RESTITUTION: f64 = 0.3;
+
+/// Radius of a hoop's frame tube, m (a contact is the envelope or the net's balloon within
+/// this of the hoop's outline).
+pub const HOOP_TUBE: f64 = 0.02;
+
+/// Diameter of the net's opening, m (see `docs/sim.md`: twice the target balloon's diameter).
+pub const NET_DIAMETER: f64 = 0.6;
+
+/// Outlet diameter of an AC unit's jet, m (see `docs/sim.md`).
+pub const AC_OUTLET: f64 = 0.8;
+
+/// The capture net under the gondola: a round opening facing forward (+x_B), the direction a
+/// blimp charges in, with a bag behind it.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Net {
+    /// Centre of the opening, body frame, m.
+    pub mouth: Vector3<f64>,
+    /// Diameter of the opening, m.
+    pub diameter: f64,
+    /// Depth of the bag behind the opening, m.
+    pub depth: f64,
+}
+
+impl Default for Net {
+    fn default() -> Self {
+        Self {
+            mouth: Vector3::new(0.55, 0.0, -0.62),
+            diameter: NET_DIAMETER,
+            depth: 0.3,
+        }
+    }
+}
+
+impl Net {
+    /// Where a caught balloon sits, body frame: in the middle of the bag.
+    pub fn pocket(&self) -> Vector3<f64> {
+        self.mouth - Vector3::x() * (0.5 * self.depth)
+    }
+
+    /// Whether a balloon of `radius` centred at `pos` is in a net whose opening is centred
+    /// at `mouth` facing `axis` (unit; both {W}): the whole balloon fits through the
+    /// opening (its centre within `diameter/2 − radius` of the axis) and its centre is past
+    /// the opening, inside the bag.
+    pub fn holds(
+        &self,
+        mouth: &Vector3<f64>,
+        axis: &Vector3<f64>,
+        pos: &Vector3<f64>,
+        radius: f64,
+    ) -> bool {
+        let d = pos - mouth;
+        let s = d.dot(axis);
+        let slack = 0.5 * self.diameter - radius;
+        if s > 0.0 || s < -self.depth || slack <= 0.0 {
+            return false;
+        }
+        d.norm_squared() - s * s <= slack * slack
+    }
+}
 
 /// An axis-aligned box obstacle (a column, an AC unit, a cable tray).
 #[derive(Clone, Debug, PartialEq)]
@@ -54,6 +113,43 @@ impl HoopShape {
         }
     }
 
+    /// Whether the point (u, v) of the hoop's plane (relative to the centre) is inside the
+    /// outline.
+    pub fn contains(&self, u: f64, v: f64) -> bool {
+        match *self {
+            HoopShape::Circle { radius } => u * u + v * v < radius * radius,
+            HoopShape::Rectangle { half_w, half_h } => u.abs() < half_w && v.abs() < half_h,
+            HoopShape::Triangle { side } => {
+                let p = triangle(side);
+                (0..3).all(|k| {
+                    let (a, b) = (p[k], p[(k + 1) % 3]);
+                    (b.0 - a.0) * (v - a.1) - (b.1 - a.1) * (u - a.0) > 0.0
+                })
+            }
+        }
+    }
+
+    /// Distance in the hoop's plane from (u, v) to the outline (the frame), m.
+    pub fn rim_distance(&self, u: f64, v: f64) -> f64 {
+        match *self {
+            HoopShape::Circle { radius } => ((u * u + v * v).sqrt() - radius).abs(),
+            HoopShape::Rectangle { half_w, half_h } => {
+                let (du, dv) = (u.abs() - half_w, v.abs() - half_h);
+                if du < 0.0 && dv < 0.0 {
+                    (-du).min(-dv)
+                } else {
+                    (du.max(0.0).powi(2) + dv.max(0.0).powi(2)).sqrt()
+                }
+            }
+            HoopShape::Triangle { side } => {
+                let p = triangle(side);
+                (0..3)
+                    .map(|k| segment_distance((u, v), p[k], p[(k + 1) % 3]))
+                    .fold(f64::INFINITY, f64::min)
+            }
+        }
+    }
+
     /// Outline in the hoop's plane (u horizontal, v up), relative to the centre, m.
     pub fn outline(&self) -> Vec<(f64, f64)> {
         match *self {
@@ -69,18 +165,30 @@ impl HoopShape {
                     (-half_w, half_h),
                 ]
             }
-            HoopShape::Triangle { side } => {
-                let r = side / 3f64.sqrt();
-                (0..3)
-                    .map(|k| {
-                        let a =
-                            core::f64::consts::FRAC_PI_2 + core::f64::consts::TAU * k as f64 / 3.0;
-                        (r * a.cos(), r * a.sin())
-                    })
-                    .collect()
-            }
+            HoopShape::Triangle { side } => triangle(side).to_vec(),
         }
     }
+}
+
+/// Vertices of the apex-up equilateral triangle of `side`, counter-clockwise.
+fn triangle(side: f64) -> [(f64, f64); 3] {
+    let r = side / 3f64.sqrt();
+    core::array::from_fn(|k| {
+        let a = core::f64::consts::FRAC_PI_2 + core::f64::consts::TAU * k as f64 / 3.0;
+        (r * a.cos(), r * a.sin())
+    })
+}
+
+/// Distance from `p` to the segment `a`–`b` (plane points).
+fn segment_distance(p: (f64, f64), a: (f64, f64), b: (f64, f64)) -> f64 {
+    let (ex, ey) = (b.0 - a.0, b.1 - a.1);
+    let len2 = ex * ex + ey * ey;
+    let t = if len2 > 0.0 {
+        (((p.0 - a.0) * ex + (p.1 - a.1) * ey) / len2).clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
+    ((p.0 - a.0 - t * ex).powi(2) + (p.1 - a.1 - t * ey).powi(2)).sqrt()
 }
 
 /// The 16 vertices of the unit circle's 16-gon, (cos, sin), computed once (the cameras ask
@@ -126,6 +234,21 @@ impl Hoop {
     pub fn u_axis(&self) -> Vector3<f64> {
         Vector3::new(-self.facing.sin(), self.facing.cos(), 0.0)
     }
+    /// Whether a sphere at `c` of radius `r` touches this hoop's frame (within
+    /// [`HOOP_TUBE`]) or passes through it (its centre inside the outline, the sphere across
+    /// the hoop's plane).
+    pub fn touched_or_passed(&self, c: &Vector3<f64>, r: f64) -> bool {
+        let d = c - self.centre;
+        let along = d.dot(&self.normal());
+        if along.abs() > r + HOOP_TUBE {
+            return false;
+        }
+        let (u, v) = (d.dot(&self.u_axis()), d.z);
+        let reach = r + HOOP_TUBE;
+        let rim = self.shape.rim_distance(u, v);
+        along * along + rim * rim < reach * reach || (along.abs() < r && self.shape.contains(u, v))
+    }
+
     /// Outline points in {W}.
     pub fn outline_world(&self) -> Vec<Vector3<f64>> {
         let u = self.u_axis();
@@ -267,9 +390,9 @@ pub struct ArenaConfig {
     pub start_heights: (f64, f64),
     /// Seconds before a delivered balloon reappears at its anchor (the paper's human reset).
     pub respawn_after: f64,
-    /// Capture net: centre in the body frame, m, and radius, m.
-    pub net: (Vector3<f64>, f64),
-    /// Wind.
+    /// The capture net every blimp carries.
+    pub net: Net,
+    /// The hall's air (the AC units' jets are placed with their boxes in `obstacles`).
     pub wind: WindConfig,
 }
 
@@ -297,6 +420,11 @@ impl Default for ArenaConfig {
                     min: Vector3::new(1.0, 12.5, ceiling - 1.2),
                     max: Vector3::new(3.0, 15.0, ceiling),
                 },
+                Obstacle {
+                    name: "ac-unit-wall".into(),
+                    min: Vector3::new(0.0, 1.5, 2.4),
+                    max: Vector3::new(0.6, 3.0, 3.6),
+                },
             ],
             hoops: vec![
                 Hoop {
@@ -316,7 +444,7 @@ impl Default for ArenaConfig {
                 },
                 Hoop {
                     shape: HoopShape::Triangle { side: 1.7 },
-                    colour: HoopColour::Orange,
+                    colour: HoopColour::Yellow,
                     centre: Vector3::new(18.0, 11.0, hz),
                     facing: core::f64::consts::PI,
                 },
@@ -328,8 +456,20 @@ impl Default for ArenaConfig {
             start_area: 10.0,
             start_heights: (1.5, 3.0),
             respawn_after: 5.0,
-            net: (Vector3::new(0.55, 0.0, -0.62), 0.3),
-            wind: WindConfig::default(),
+            net: Net::default(),
+            // The ceiling unit throws its air south and 30° down into the hall, the wall unit
+            // east across it at 3 m (docs/sim.md: positions assumed, the paper gives none).
+            wind: WindConfig {
+                jets: vec![
+                    Jet::new(
+                        Vector3::new(2.0, 12.5, ceiling - 0.6),
+                        Vector3::new(0.0, -(30f64.to_radians().cos()), -0.5),
+                        AC_OUTLET,
+                    ),
+                    Jet::new(Vector3::new(0.6, 2.25, 3.0), Vector3::x(), AC_OUTLET),
+                ],
+                ..WindConfig::default()
+            },
         }
     }
 }
@@ -364,8 +504,9 @@ pub struct World {
     contacts: Contacts,
     /// Envelope centres, current after the collision pass.
     centres: Vec<Vector3<f64>>,
-    /// Net centres of this step (after the collision pass).
-    nets: Vec<Vector3<f64>>,
+    /// Each blimp's net opening of this step (after the collision pass): centre and axis,
+    /// {W}.
+    nets: Vec<(Vector3<f64>, Vector3<f64>)>,
     /// Wind held at each blimp's envelope and at each balloon since the last sample.
     wind_bodies: Vec<Vector3<f64>>,
     wind_balloons: Vec<Vector3<f64>>,
@@ -521,10 +662,19 @@ impl World {
         std::mem::take(&mut self.events)
     }
 
-    /// Net centre of blimp `i` in {W}.
+    /// Centre of blimp `i`'s net opening and the direction it faces, {W}.
+    pub fn net_mouth(&self, i: usize) -> (Vector3<f64>, Vector3<f64>) {
+        let b = &self.bodies[i];
+        (
+            b.state.pos + b.state.att * self.cfg.net.mouth,
+            b.state.att * Vector3::x(),
+        )
+    }
+
+    /// Where blimp `i` holds a caught balloon, {W}.
     pub fn net_centre(&self, i: usize) -> Vector3<f64> {
         let b = &self.bodies[i];
-        b.state.pos + b.state.att * self.cfg.net.0
+        b.state.pos + b.state.att * self.cfg.net.pocket()
     }
 
     /// Advances the whole arena by `dt` seconds.
@@ -725,11 +875,12 @@ impl World {
     fn move_balloons(&mut self, dt: f64) {
         let t = self.t;
         let follow = 1.0 - (-dt).exp();
-        // Net centres: computed once per step, used by `task_events` too (nothing moves the
+        // Net openings: computed once per step, used by `task_events` too (nothing moves the
         // blimps in between).
         let mut nets = std::mem::take(&mut self.nets);
         nets.clear();
-        nets.extend((0..self.bodies.len()).map(|i| self.net_centre(i)));
+        nets.extend((0..self.bodies.len()).map(|i| self.net_mouth(i)));
+        let back = 0.5 * self.cfg.net.depth;
         // Envelope centres: `collide` leaves them current.
         let centres = &self.centres;
         // Tethered balloons only lean with the wind (through a 1 s lag): every fourth wind
@@ -752,7 +903,8 @@ impl World {
                 continue;
             }
             if let Some(i) = bl.captured_by {
-                bl.pos = nets[i];
+                let (mouth, axis) = nets[i];
+                bl.pos = mouth - axis * back;
                 continue;
             }
             // Tethered: the balloon leans with the wind (drag against net lift, ~1:10) and
@@ -783,12 +935,12 @@ impl World {
             if self.bodies[i].carrying.is_some() {
                 continue;
             }
-            let net = self.nets[i];
-            let r_net = self.cfg.net.1;
+            let (mouth, axis) = self.nets[i];
+            let net = &self.cfg.net;
             let found = self
                 .balloons
                 .iter()
-                .position(|bl| bl.in_play() && (bl.pos - net).norm_squared() < r_net * r_net);
+                .position(|bl| bl.in_play() && net.holds(&mouth, &axis, &bl.pos, bl.radius));
             if let Some(k) = found {
                 self.balloons[k].captured_by = Some(i);
                 self.bodies[i].carrying = Some(k);
@@ -799,20 +951,20 @@ impl World {
                 });
             }
         }
-        // Deliveries: the envelope sphere of a carrying blimp reaches the hoop's plane within
-        // the hoop's outline grown by a quarter radius (touching the ring or passing through).
+        // Deliveries (the paper's rule): a blimp with a balloon in its net makes contact with
+        // a hoop or passes through it; the blimp is its envelope and the balloon it carries.
         for i in 0..self.bodies.len() {
             let Some(k) = self.bodies[i].carrying else {
                 continue;
             };
             let c = self.bodies[i].state.balloon_centre(&self.bodies[i].params);
             let r = self.bodies[i].params.radius;
-            let hoop = self.cfg.hoops.iter().position(|h| {
-                let d = c - h.centre;
-                let along = d.dot(&h.normal());
-                let in_plane = (d - h.normal() * along).norm();
-                along.abs() < r && in_plane < h.shape.outer_radius() + 0.25 * r
-            });
+            let (held, held_r) = (self.balloons[k].pos, self.balloons[k].radius);
+            let hoop = self
+                .cfg
+                .hoops
+                .iter()
+                .position(|h| h.touched_or_passed(&c, r) || h.touched_or_passed(&held, held_r));
             if let Some(h) = hoop {
                 self.bodies[i].carrying = None;
                 let bl = &mut self.balloons[k];
@@ -986,6 +1138,8 @@ mod tests {
         assert!(shapes[0] != shapes[1] && shapes[1] != shapes[2] && shapes[0] != shapes[2]);
         for h in &w.cfg.hoops {
             assert!(h.centre.z > w.cfg.ceiling - 4.0);
+            // The paper: "three yellow retroreflective hoops".
+            assert_eq!(h.colour, HoopColour::Yellow);
         }
     }
 
@@ -1073,7 +1227,7 @@ mod tests {
         let target = w.balloons[0].pos;
         let p = BlimpParams::default();
         // Place the blimp so its net is 1 m behind the balloon, nose toward it.
-        let net = w.cfg.net.0;
+        let net = w.cfg.net.mouth;
         let start = target - Vector3::new(1.0 + net.x, 0.0, net.z);
         let i = w.add_blimp(p, BlimpState::at_rest(start, 0.0));
         w.bodies[i].state.vel.x = 0.5;
@@ -1130,5 +1284,164 @@ mod tests {
         );
         let r = w.raycast(&o, &Vector3::x(), 50.0, None);
         assert_eq!(r.map(|x| x.1), Some(Hit::Blimp(0)));
+    }
+
+    /// A blimp trimmed neutral (so that only the air moves it), its envelope centred at `c`,
+    /// heading `yaw`.
+    fn neutral_blimp_at(w: &mut World, c: Vector3<f64>, yaw: f64) -> usize {
+        let p = neutral();
+        let pos = c - Vector3::new(0.0, 0.0, p.cob_height);
+        w.add_blimp(p, BlimpState::at_rest(pos, yaw))
+    }
+
+    fn neutral() -> BlimpParams {
+        BlimpParams::derive(&physics::PhysicalSpec {
+            trim_heavy: 0.0,
+            ..physics::PhysicalSpec::default()
+        })
+    }
+
+    fn horizontal(v: Vector3<f64>) -> f64 {
+        v.xy().norm()
+    }
+
+    /// The figures: a blimp with its motors off in the core of a plume blowing
+    /// 1 m/s is carried at least 3 m in 10 s; one 5 m beside the plume less than 0.5 m.
+    #[test]
+    fn a_plume_carries_a_blimp_with_motors_off_and_not_one_beside_it() {
+        let cfg = ArenaConfig {
+            balloons: 0,
+            obstacles: vec![],
+            wind: WindConfig {
+                jets: vec![Jet::new(
+                    Vector3::new(1.0, 5.0, 5.0),
+                    Vector3::x(),
+                    AC_OUTLET,
+                )],
+                jet_speed: 1.0,
+                ..WindConfig::calm()
+            },
+            ..ArenaConfig::default()
+        };
+        let mut w = World::new(cfg, 5);
+        let start_in = Vector3::new(2.0, 5.0, 5.0);
+        let start_out = Vector3::new(2.0, 10.0, 5.0);
+        // The air the blimp in the core meets: the outlet speed.
+        assert!((w.wind.at(&start_in).x - 1.0).abs() < 1e-9);
+        let a = neutral_blimp_at(&mut w, start_in, 0.0);
+        let b = neutral_blimp_at(&mut w, start_out, 0.0);
+        let (pa, pb) = (w.bodies[a].state.pos, w.bodies[b].state.pos);
+        run(&mut w, 10.0);
+        let carried = horizontal(w.bodies[a].state.pos - pa);
+        let beside = horizontal(w.bodies[b].state.pos - pb);
+        assert!(carried >= 3.0, "carried {carried} m");
+        assert!(beside < 0.5, "beside the plume {beside} m");
+    }
+
+    /// The default hall: near its units the air reaches the paper's 1 m/s; in the middle of
+    /// the hall, where the balloons are, it is the ambient turbulence's.
+    #[test]
+    fn the_default_hall_blows_near_its_units_and_little_elsewhere() {
+        let cfg = ArenaConfig::default();
+        let jets = cfg.wind.jets.clone();
+        assert_eq!(jets.len(), 2);
+        let w = World::new(cfg, 5);
+        for j in &jets {
+            let near = w.wind.at(&(j.outlet + j.dir * 1.5));
+            assert!(
+                near.norm() > 0.8 && near.norm() < 1.3,
+                "near a unit {near:?}"
+            );
+        }
+        let centre = w.wind.at(&Vector3::new(10.0, 7.5, 3.0));
+        assert!(centre.norm() < 0.4, "hall centre {centre:?}");
+    }
+
+    /// A blimp heading +x with its net opening `lateral` m beside a balloon's centre, 0.5 m
+    /// short of it, flies on at 0.4 m/s for 3 s: whether it caught the balloon.
+    fn charge_past_a_balloon(lateral: f64) -> bool {
+        let cfg = ArenaConfig {
+            balloons: 0,
+            obstacles: vec![],
+            wind: WindConfig::calm(),
+            ..ArenaConfig::default()
+        };
+        let mut w = World::new(cfg, 6);
+        let target = Vector3::new(10.0, 7.5, 3.0);
+        let r = w.cfg.balloon_radius;
+        w.balloons.push(Balloon {
+            anchor: Vector3::new(target.x, target.y, 0.0),
+            tether: target.z,
+            radius: r,
+            pos: target,
+            captured_by: None,
+            respawn_in: None,
+        });
+        let mouth = w.cfg.net.mouth;
+        let start = target - Vector3::new(0.5 + mouth.x, lateral, mouth.z);
+        let i = w.add_blimp(neutral(), BlimpState::at_rest(start, 0.0));
+        w.bodies[i].state.vel.x = 0.4;
+        let ev = run(&mut w, 3.0);
+        ev.iter()
+            .any(|e| matches!(e, Event::Capture { balloon: 0, .. }))
+    }
+
+    /// The net is an opening: a balloon that fits through it is caught; one whose centre
+    /// passes 0.25 m off the axis (its side on the 0.3 m rim) is not, though its centre
+    /// comes within 0.3 m of the opening's centre.
+    #[test]
+    fn a_balloon_through_the_opening_is_caught_and_one_beside_it_is_not() {
+        assert!(charge_past_a_balloon(0.0));
+        assert!(charge_past_a_balloon(0.1));
+        assert!(!charge_past_a_balloon(0.25));
+        assert!(!charge_past_a_balloon(0.6));
+    }
+
+    /// A calm world with a blimp carrying balloon 0, its envelope centred at `c` moving at
+    /// `v`, heading `yaw`; the events of `secs` seconds.
+    fn carry(c: Vector3<f64>, v: Vector3<f64>, yaw: f64, secs: f64) -> Vec<Event> {
+        let cfg = ArenaConfig {
+            balloons: 1,
+            wind: WindConfig::calm(),
+            ..ArenaConfig::default()
+        };
+        let mut w = World::new(cfg, 7);
+        let i = neutral_blimp_at(&mut w, c, yaw);
+        w.bodies[i].state.vel = v;
+        w.bodies[i].carrying = Some(0);
+        w.balloons[0].captured_by = Some(i);
+        w.balloons[0].pos = w.net_centre(i);
+        run(&mut w, secs)
+    }
+
+    /// The paper's delivery rule: contact with a hoop's frame counts; passing 15 cm beside
+    /// it, through its plane, does not.
+    #[test]
+    fn contact_with_a_hoops_frame_counts_a_near_miss_does_not() {
+        let hoop = ArenaConfig::default().hoops[0].clone();
+        let HoopShape::Circle { radius } = hoop.shape else {
+            panic!("hoop 0 is the circle");
+        };
+        let r_env = BlimpParams::default().radius;
+        // Sideways onto the ring, in its plane: the envelope's side touches the frame.
+        let c = hoop.centre - hoop.u_axis() * (radius + r_env + 0.2);
+        let ev = carry(c, hoop.u_axis() * 0.3, 0.0, 3.0);
+        assert!(
+            ev.iter()
+                .any(|e| matches!(e, Event::Delivery { hoop: 0, .. })),
+            "{ev:?}"
+        );
+        // Through the hoop's plane with the envelope's side 15 cm outside the ring.
+        let c = hoop.centre - hoop.u_axis() * (radius + r_env + 0.15) + hoop.normal() * 1.5;
+        let ev = carry(
+            c,
+            -hoop.normal() * 0.4,
+            hoop.facing + core::f64::consts::PI,
+            8.0,
+        );
+        assert!(
+            !ev.iter().any(|e| matches!(e, Event::Delivery { .. })),
+            "{ev:?}"
+        );
     }
 }
