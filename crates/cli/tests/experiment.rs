@@ -45,10 +45,11 @@ fn pickup_at_a_tiny_size_writes_csv_and_figure() {
     ]);
     let r = rows(&dir.path().join("pickup.csv"));
     assert_eq!(r.len(), 2 * 2 * 2, "{r:?}");
-    assert!(
-        r.iter()
-            .all(|c| c[0] == "pickup" && c.len() == 12 && c[11] == "geometric")
-    );
+    assert!(r.iter().all(|c| c[0] == "pickup"
+        && c.len() == 14
+        && c[11] == "geometric"
+        && c[12] == "ac:1:0.1"
+        && c[13] == "0.6"));
     let cells: std::collections::BTreeSet<(String, String, String)> = r
         .iter()
         .map(|c| (c[1].clone(), c[2].clone(), c[3].clone()))

@@ -382,4 +382,40 @@ mod tests {
         let v = w.at(&Vector3::zeros());
         assert!((v.y - 1.0).abs() < 1e-12);
     }
+
+    /// `--wind` values: the three models with and without strengths; malformed ones are
+    /// refused with a message naming the value.
+    #[test]
+    fn wind_models_parse_and_bad_ones_are_refused() {
+        let ok = |s: &str| s.parse::<WindModel>();
+        assert_eq!(ok("calm"), Ok(WindModel::Calm));
+        assert_eq!(ok("hall"), Ok(WindModel::Hall { rms: HALL_RMS }));
+        assert_eq!(ok("hall:0.45"), Ok(WindModel::Hall { rms: 0.45 }));
+        assert_eq!(ok("ac"), Ok(WindModel::default()));
+        assert_eq!(
+            ok("ac:0.8:0.05"),
+            Ok(WindModel::Ac {
+                jet: 0.8,
+                ambient: 0.05
+            })
+        );
+        for bad in [
+            "breeze",
+            "ac:x",
+            "hall:-1",
+            "hall:NaN",
+            "calm:1",
+            "ac:1:0.1:2",
+            "",
+        ] {
+            let e = ok(bad).expect_err(bad);
+            assert!(e.contains("wind model"), "{bad}: {e}");
+        }
+        // Display gives back what parses to the same model.
+        let m = WindModel::Ac {
+            jet: 0.8,
+            ambient: 0.05,
+        };
+        assert_eq!(ok(&m.to_string()), Ok(m));
+    }
 }
