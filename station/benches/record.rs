@@ -8,6 +8,7 @@
 //! |---|---|
 //! | `bytes_to_state_and_recording_100_blimps` | the whole path, recorder on |
 //! | `recording_only_100_blimps` | the recorder's share alone (frames already opened) |
+//! | `live_view/{0,1,5}_clients` | the whole path with the live Foxglove view on and 0, 1 or 5 WebSocket clients subscribed to every channel (they read on other threads; the bench thread pays the fan-out) |
 //!
 //! Times are on-CPU time of the benchmark thread (`/proc/thread-self/schedstat`), as in the
 //! ingest bench. Before the benches it prints the **recording size per blimp-hour**: ten
@@ -30,9 +31,10 @@ use mochi_proto::ids::Mac;
 use mochi_proto::radio::Body;
 use mochi_record::WriterOptions;
 use mochi_station::config::Timing;
+use mochi_station::foxglove::{FoxgloveServer, ServerOptions};
 use mochi_station::link::{FrameDir, FrameVerdict, Inbound, RadioRx, RawFrame};
 use mochi_station::native::open_frame;
-use mochi_station::recorder::{InlineRecorder, StartInfo};
+use mochi_station::recorder::{InlineRecorder, Live, StartInfo};
 use mochi_station::swarm::{Input, SwarmState};
 
 const BLIMPS: u8 = 100;
@@ -80,13 +82,55 @@ impl Write for Count {
 }
 
 fn recorder(n: u8, sink: Count) -> InlineRecorder {
+    recorder_live(n, sink, None)
+}
+
+fn recorder_live(n: u8, sink: Count, live: Option<Live>) -> InlineRecorder {
     let info = StartInfo {
         version: "bench".into(),
         epoch: 1,
         links: vec!["native:bench".into()],
         roster: roster(n),
     };
-    InlineRecorder::new(Box::new(sink), WriterOptions::default(), info, T0).expect("recorder")
+    InlineRecorder::with_live(Box::new(sink), WriterOptions::default(), info, T0, live)
+        .expect("recorder")
+}
+
+/// A Foxglove client that subscribes to every channel advertised and reads everything.
+async fn reading_client(addr: std::net::SocketAddr) {
+    use futures_util::{SinkExt, StreamExt};
+    use tokio_tungstenite::tungstenite::{Message, client::IntoClientRequest, http::HeaderValue};
+    let Ok(mut req) = format!("ws://{addr}").into_client_request() else {
+        return;
+    };
+    req.headers_mut().insert(
+        "Sec-WebSocket-Protocol",
+        HeaderValue::from_static("foxglove.websocket.v1"),
+    );
+    let Ok((mut ws, _)) = tokio_tungstenite::connect_async(req).await else {
+        return;
+    };
+    let mut next_sub = 1u64;
+    while let Some(Ok(m)) = ws.next().await {
+        if let Message::Text(t) = m {
+            let v: serde_json::Value = serde_json::from_str(t.as_str()).unwrap_or_default();
+            if v["op"] == "advertise" {
+                let subs: Vec<serde_json::Value> = v["channels"]
+                    .as_array()
+                    .into_iter()
+                    .flatten()
+                    .map(|c| {
+                        next_sub += 1;
+                        serde_json::json!({ "id": next_sub, "channelId": c["id"] })
+                    })
+                    .collect();
+                let m = serde_json::json!({ "op": "subscribe", "subscriptions": subs });
+                if ws.send(Message::text(m.to_string())).await.is_err() {
+                    return;
+                }
+            }
+        }
+    }
 }
 
 /// The station's receive path with the recorder on: the swarm state and the recorder of `n`
@@ -100,10 +144,14 @@ struct Ingest<'a> {
 
 impl<'a> Ingest<'a> {
     fn new(akey: &'a AuthKey, n: u8, sink: Count) -> Self {
+        Self::with_live(akey, n, sink, None)
+    }
+
+    fn with_live(akey: &'a AuthKey, n: u8, sink: Count, live: Option<Live>) -> Self {
         Ingest {
             akey,
             state: SwarmState::new(roster(n), Timing::default(), 1),
-            rec: recorder(n, sink),
+            rec: recorder_live(n, sink, live),
             out: Vec::with_capacity(64),
         }
     }
@@ -245,6 +293,48 @@ fn bench(c: &mut Criterion<OnCpu>) {
             BatchSize::LargeInput,
         )
     });
+    // The live view: a server and 0, 1 or 5 reading clients on a runtime of their own.
+    let rt = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(1)
+        .enable_all()
+        .build()
+        .expect("runtime");
+    for clients in [0usize, 1, 5] {
+        let srv = rt
+            .block_on(FoxgloveServer::start(
+                "127.0.0.1:0".parse().expect("addr"),
+                ServerOptions::default(),
+            ))
+            .expect("server");
+        let mut st = Ingest::with_live(&akey, BLIMPS, Count::default(), Some(srv.live()));
+        for _ in 0..clients {
+            rt.spawn(reading_client(srv.local_addr()));
+        }
+        let live = srv.live();
+        while live.0.status().clients < clients as u64 {
+            std::thread::sleep(std::time::Duration::from_millis(10));
+        }
+        let mut k = 0u64;
+        g.bench_function(format!("live_view/{clients}_clients"), |bch| {
+            bch.iter_batched(
+                HashMap::new,
+                |mut windows| {
+                    common::each_received(&bytes, |src, rssi, payload| {
+                        k += 1;
+                        let t = T0 + k * 833_333;
+                        st.ingest(&mut windows, src, rssi, &payload, k / 100, t);
+                        st.rec.tick(t);
+                    });
+                },
+                BatchSize::LargeInput,
+            )
+        });
+        let s = live.0.status();
+        println!(
+            "live view, {clients} clients: {} subscriptions, {} sent, {} dropped",
+            s.subscriptions, s.sent, s.dropped
+        );
+    }
     g.finish();
 }
 

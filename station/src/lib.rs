@@ -6,12 +6,14 @@
 //! and one serves each API client of the Unix socket ([`server`]). [`Station`] wires them.
 //!
 //! May depend on mochi-proto, mochi-params, mochi-link, mochi-api, mochi-record, tokio, serde, toml,
-//! tracing, thiserror. Never on the twin (mochi-sim), the console or the cli.
+//! tracing, thiserror, schemars, base64, and tokio-tungstenite with futures-util (the live
+//! Foxglove view, [`foxglove`]). Never on the twin (mochi-sim), the console or the cli.
 
 pub mod airtime;
 pub mod app;
 pub mod config;
 pub mod fake;
+pub mod foxglove;
 pub mod link;
 pub mod native;
 pub mod recorder;

@@ -12,6 +12,12 @@
 //! (the station logs an error event), messages are then discarded, and flying goes on.
 //! Embedders add their own channels with [`RecorderHandle::add_channel`] (the cli adds the
 //! twin's ground truth as a `foxglove.SceneUpdate`). [`Recorder::finish`] writes the summary.
+//!
+//! The recorder's channel registry is the one source of channels, schemas and messages for
+//! every sink: the MCAP file and, with [`RecordConfig::live`], a live view
+//! ([`LiveSink`], the Foxglove WebSocket server of [`crate::foxglove`]). Each message is
+//! serialised once and handed to both; a live sink must never block. A live view works
+//! without a file too ([`RecordTarget::Off`], e.g. on a replay).
 
 use std::collections::{BTreeMap, HashMap};
 use std::fmt;
@@ -25,7 +31,9 @@ use std::time::{Duration, SystemTime, UNIX_EPOCH};
 use mochi_api::{self as api, RecordingStatus, RpcError};
 use mochi_proto::ids::Mac;
 use mochi_proto::radio::Body;
-use mochi_record::{ChannelId, Writer, WriterOptions, schemas, topics};
+use mochi_record::{ChannelId, ChannelSpec, Writer, WriterOptions, schemas, topics};
+use schemars::JsonSchema;
+use serde::Serialize;
 use serde_json::{Value, json};
 use tokio::sync::oneshot;
 
@@ -91,6 +99,8 @@ pub enum RecordTarget {
         /// The sink.
         sink: Arc<Mutex<Option<Sink>>>,
     },
+    /// No file: only the live view ([`RecordConfig::live`]) is fed.
+    Off,
 }
 
 impl fmt::Debug for RecordTarget {
@@ -99,6 +109,7 @@ impl fmt::Debug for RecordTarget {
             RecordTarget::Dir(p) => f.debug_tuple("Dir").field(p).finish(),
             RecordTarget::File(p) => f.debug_tuple("File").field(p).finish(),
             RecordTarget::Sink { label, .. } => f.debug_tuple("Sink").field(label).finish(),
+            RecordTarget::Off => f.write_str("Off"),
         }
     }
 }
@@ -114,6 +125,29 @@ pub struct RecordConfig {
     pub snapshot_every: Duration,
     /// Channel capacity, messages.
     pub queue: usize,
+    /// A live view fed the same channels and messages as the file (`None`: file only).
+    pub live: Option<Live>,
+}
+
+/// A live view of the recorder's channels: the second sink of its registry.
+pub trait LiveSink: Send + Sync {
+    /// Channel `id` (unique for the run) was added.
+    fn add_channel(&self, id: ChannelId, spec: &ChannelSpec);
+    /// A message on channel `id` at `t_ns` (ns since the Unix epoch). Must never block:
+    /// what a client cannot take is dropped and counted.
+    fn log(&self, id: ChannelId, t_ns: u64, data: &[u8]);
+    /// Clients, messages sent and dropped, for the station's status.
+    fn status(&self) -> api::FoxgloveStatus;
+}
+
+/// A shared [`LiveSink`].
+#[derive(Clone)]
+pub struct Live(pub Arc<dyn LiveSink>);
+
+impl fmt::Debug for Live {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.debug_tuple("Live").field(&self.0.status().addr).finish()
+    }
 }
 
 impl RecordConfig {
@@ -124,6 +158,16 @@ impl RecordConfig {
             writer: WriterOptions::default(),
             snapshot_every: Duration::from_millis(500),
             queue: QUEUE_CAP,
+            live: None,
+        }
+    }
+
+    /// No file, only `live` (a live view of a replay).
+    pub fn live_only(live: Live) -> Self {
+        RecordConfig {
+            target: RecordTarget::Off,
+            live: Some(live),
+            ..Self::in_dir(DEFAULT_DIR)
         }
     }
 
@@ -226,7 +270,34 @@ pub(crate) enum Msg {
 struct Shared {
     status: Mutex<RecordingStatus>,
     dropped: AtomicU64,
+    /// The file is being written.
     recording: AtomicBool,
+    /// The worker runs for a live view (until finished).
+    live: AtomicBool,
+    live_sink: Option<Live>,
+    /// A file was asked for (not [`RecordTarget::Off`]).
+    has_file: bool,
+}
+
+impl Shared {
+    fn new(label: String, has_file: bool, live: Option<Live>) -> Arc<Shared> {
+        Arc::new(Shared {
+            status: Mutex::new(RecordingStatus {
+                path: label,
+                state: if has_file { "recording" } else { "off" }.into(),
+                ..Default::default()
+            }),
+            dropped: AtomicU64::new(0),
+            recording: AtomicBool::new(has_file),
+            live: AtomicBool::new(live.is_some()),
+            live_sink: live,
+            has_file,
+        })
+    }
+
+    fn accepting(&self) -> bool {
+        self.recording.load(Ordering::Relaxed) || self.live.load(Ordering::Relaxed)
+    }
 }
 
 /// A cheap, cloneable handle to feed a running recorder.
@@ -240,7 +311,7 @@ pub struct RecorderHandle {
 impl RecorderHandle {
     /// Queue a message; counts a drop when the recorder is behind. False when dropped.
     pub(crate) fn send(&self, m: Msg) -> bool {
-        if !self.shared.recording.load(Ordering::Relaxed) {
+        if !self.shared.accepting() {
             return false;
         }
         match self.tx.try_send(m) {
@@ -263,13 +334,28 @@ impl RecorderHandle {
         s
     }
 
-    /// Whether the recorder is still writing.
+    /// Whether the recorder is still writing its file.
     pub fn is_recording(&self) -> bool {
         self.shared.recording.load(Ordering::Relaxed)
     }
 
+    /// Whether it still takes messages (for its file or its live view).
+    pub fn is_open(&self) -> bool {
+        self.shared.accepting()
+    }
+
+    /// Whether this run has a file (the status is then the station's `recording`).
+    pub fn has_file(&self) -> bool {
+        self.shared.has_file
+    }
+
+    /// The live view's counters, when there is one.
+    pub fn live_status(&self) -> Option<api::FoxgloveStatus> {
+        self.shared.live_sink.as_ref().map(|l| l.0.status())
+    }
+
     /// A channel of the embedder's own, JSON with a JSON Schema (e.g. [`topics::SIM_SCENE`]
-    /// as [`topics::SCHEMA_SCENE_UPDATE`] with [`schemas::scene_update`]).
+    /// as [`topics::SCHEMA_SCENE_UPDATE`] with [`schemas::SCENE_UPDATE`]).
     pub fn add_channel(&self, topic: &str, schema_name: &str, schema_json: &str) -> ExtraChannel {
         let key = self.next_extra.fetch_add(1, Ordering::Relaxed);
         let m = Msg::AddExtra {
@@ -279,7 +365,7 @@ impl RecorderHandle {
             schema_json: schema_json.into(),
         };
         // Registration must not be lost: wait for room (the queue drains continuously).
-        if self.shared.recording.load(Ordering::Relaxed) {
+        if self.shared.accepting() {
             let _ = self.tx.send(m);
         }
         ExtraChannel {
@@ -299,7 +385,7 @@ pub struct ExtraChannel {
 impl ExtraChannel {
     /// Record `value` at `t_ns` (ns since the Unix epoch). False when it was dropped (the
     /// recorder is behind or stopped).
-    pub fn log(&self, t_ns: u64, value: &Value) -> bool {
+    pub fn log<T: Serialize + ?Sized>(&self, t_ns: u64, value: &T) -> bool {
         let Ok(data) = serde_json::to_vec(value) else {
             return false;
         };
@@ -310,9 +396,10 @@ impl ExtraChannel {
         })
     }
 
-    /// Whether the recorder still writes (an embedder's publisher may stop when it does not).
-    pub fn is_recording(&self) -> bool {
-        self.handle.is_recording()
+    /// Whether the recorder still takes messages (an embedder's publisher may stop when it
+    /// does not).
+    pub fn is_open(&self) -> bool {
+        self.handle.is_open()
     }
 }
 
@@ -326,11 +413,11 @@ impl Recorder {
     /// Open the target and start the recorder thread.
     pub fn start(cfg: &RecordConfig, info: StartInfo) -> Result<Recorder, RecorderError> {
         let start = now_ns();
-        let (label, sink): (String, Sink) = match &cfg.target {
+        let (label, sink): (String, Option<Sink>) = match &cfg.target {
             RecordTarget::Dir(dir) => {
                 let path = fresh_path(dir, start / 1_000_000_000)?;
                 let f = create(&path)?;
-                (path.display().to_string(), f)
+                (path.display().to_string(), Some(f))
             }
             RecordTarget::File(path) => {
                 if let Some(d) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
@@ -339,27 +426,23 @@ impl Recorder {
                         source: e,
                     })?;
                 }
-                (path.display().to_string(), create(path)?)
+                (path.display().to_string(), Some(create(path)?))
             }
             RecordTarget::Sink { label, sink } => {
                 let s = match sink.lock() {
                     Ok(mut g) => g.take(),
                     Err(p) => p.into_inner().take(),
                 };
-                (label.clone(), s.ok_or(RecorderError::SinkTaken)?)
+                (label.clone(), Some(s.ok_or(RecorderError::SinkTaken)?))
             }
+            RecordTarget::Off => (String::new(), None),
         };
-        let writer = Writer::new(sink, cfg.writer.clone())?;
+        let writer = match sink {
+            Some(s) => Some(Writer::new(s, cfg.writer.clone())?),
+            None => None,
+        };
         let (tx, rx) = sync_channel(cfg.queue.max(16));
-        let shared = Arc::new(Shared {
-            status: Mutex::new(RecordingStatus {
-                path: label,
-                state: "recording".into(),
-                ..Default::default()
-            }),
-            dropped: AtomicU64::new(0),
-            recording: AtomicBool::new(true),
-        });
+        let shared = Shared::new(label, writer.is_some(), cfg.live.clone());
         let mut worker = Worker::new(writer, shared.clone(), info.roster.clone());
         worker.begin(start, &info);
         let thread = std::thread::Builder::new()
@@ -422,11 +505,34 @@ fn fresh_path(dir: &Path, unix_secs: u64) -> Result<PathBuf, RecorderError> {
     Ok(p)
 }
 
-/// Radio sequence number of a sealed frame, when its header reads.
-fn frame_seq(bytes: &[u8]) -> Option<u32> {
-    mochi_proto::auth::peek_header(bytes)
-        .ok()
-        .map(|h| u32::from(h.seq))
+/// The channels every run opens up front: (topic, schema name).
+const FIXED: [(&str, &str); 7] = [
+    (topics::FRAMES, topics::SCHEMA_FRAME),
+    (topics::LINK, topics::SCHEMA_LINK_EVENT),
+    (topics::COMMANDS, topics::SCHEMA_COMMAND),
+    (topics::EVENTS, topics::SCHEMA_LOG),
+    (topics::SNAPSHOT, topics::SCHEMA_SNAPSHOT),
+    (topics::SCENE, topics::SCHEMA_SCENE_UPDATE),
+    (topics::TRANSFORMS, topics::SCHEMA_FRAME_TRANSFORM),
+];
+
+/// The recorded form of a radio header (read without the key).
+fn radio_header(h: &mochi_proto::radio::Header) -> mochi_record::RadioHeader {
+    mochi_record::RadioHeader {
+        proto: h.proto,
+        kind: match mochi_proto::radio::Kind::from_u8(h.kind) {
+            Some(k) => format!("{k:?}"),
+            None => h.kind.to_string(),
+        },
+        swarm: h.swarm,
+        src: h.src,
+        dst: h.dst,
+        epoch: h.epoch,
+        counter: h.counter,
+        seq: h.seq,
+        ack: h.ack,
+        ack_bits: h.ack_bits,
+    }
 }
 
 fn verdict(v: FrameVerdict) -> mochi_record::FrameVerdict {
@@ -454,37 +560,125 @@ pub fn log_level(level: &str) -> u8 {
     }
 }
 
+/// What happened on a link (`/mochi/link`, `event`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, JsonSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum LinkEventKind {
+    /// The dongle answered its Hello.
+    Up,
+    /// The link went down.
+    Down,
+    /// The dongle speaks another protocol.
+    Incompatible,
+    /// Dongle counters.
+    Stats,
+    /// A dongle log line.
+    Log,
+    /// The dongle's answer to a send.
+    SendStatus,
+    /// Serial frames that did not decode.
+    BadFrames,
+}
+
+/// `mochi.LinkEvent` (`/mochi/link`): one link event; the fields beside `link` and `event`
+/// are those of its kind.
+#[derive(Debug, Clone, Serialize, JsonSchema)]
+pub struct LinkEventJson {
+    /// Link index (`None` for events of no one link).
+    pub link: Option<usize>,
+    /// What happened.
+    pub event: LinkEventKind,
+    /// `up`: the link's driver name.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub name: Option<String>,
+    /// `up`: the dongle's Hello (mac, channel, protocol, firmware, peer slots).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub hello: Option<Value>,
+    /// `down`: why.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub reason: Option<String>,
+    /// `incompatible`: the version error.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub error: Option<String>,
+    /// `stats`: the dongle's counters.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub stats: Option<Value>,
+    /// `log`: level.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub level: Option<String>,
+    /// `log`: text.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub text: Option<String>,
+    /// `send_status`: the send's tag.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub tag: Option<u16>,
+    /// `send_status`: its status.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub status: Option<String>,
+    /// `bad_frames`: how many.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub count: Option<u32>,
+}
+
+impl LinkEventJson {
+    fn new(link: Option<usize>, event: LinkEventKind) -> Self {
+        LinkEventJson {
+            link,
+            event,
+            name: None,
+            hello: None,
+            reason: None,
+            error: None,
+            stats: None,
+            level: None,
+            text: None,
+            tag: None,
+            status: None,
+            count: None,
+        }
+    }
+}
+
 /// The `/mochi/link` JSON of a link event (`None` for what is not one).
-pub fn link_event_json(ev: &Inbound) -> Option<Value> {
+pub fn link_event_json(ev: &Inbound) -> Option<LinkEventJson> {
+    use LinkEventKind as K;
     Some(match ev {
-        Inbound::Up { link, hello, name } => json!({
-            "link": link, "event": "up", "name": name,
-            "hello": {
+        Inbound::Up { link, hello, name } => LinkEventJson {
+            name: Some(name.clone()),
+            hello: Some(json!({
                 "mac": hello.mac.to_string(), "channel": hello.channel,
                 "proto_major": hello.proto_major, "proto_minor": hello.proto_minor,
                 "fw_version": [hello.fw_version.0, hello.fw_version.1, hello.fw_version.2],
                 "peer_slots": hello.peer_slots,
-            },
-        }),
-        Inbound::Down { link, reason } => {
-            json!({ "link": link, "event": "down", "reason": reason })
-        }
-        Inbound::Incompatible { link, error } => {
-            json!({ "link": link, "event": "incompatible", "error": error })
-        }
-        Inbound::Stats { link, stats } => json!({
-            "link": link, "event": "stats",
-            "stats": serde_json::to_value(stats).unwrap_or(Value::Null),
-        }),
-        Inbound::Log { link, level, text } => json!({
-            "link": link, "event": "log", "level": format!("{level:?}").to_lowercase(), "text": text,
-        }),
-        Inbound::SendStatus { tag, status } => json!({
-            "link": null, "event": "send_status", "tag": tag, "status": format!("{status:?}"),
-        }),
-        Inbound::BadFrames { count } => {
-            json!({ "link": null, "event": "bad_frames", "count": count })
-        }
+            })),
+            ..LinkEventJson::new(Some(*link), K::Up)
+        },
+        Inbound::Down { link, reason } => LinkEventJson {
+            reason: Some(reason.clone()),
+            ..LinkEventJson::new(Some(*link), K::Down)
+        },
+        Inbound::Incompatible { link, error } => LinkEventJson {
+            error: Some(error.clone()),
+            ..LinkEventJson::new(Some(*link), K::Incompatible)
+        },
+        Inbound::Stats { link, stats } => LinkEventJson {
+            stats: Some(serde_json::to_value(stats).unwrap_or(Value::Null)),
+            ..LinkEventJson::new(Some(*link), K::Stats)
+        },
+        Inbound::Log { link, level, text } => LinkEventJson {
+            level: Some(format!("{level:?}").to_lowercase()),
+            text: Some(text.clone()),
+            ..LinkEventJson::new(Some(*link), K::Log)
+        },
+        Inbound::SendStatus { tag, status } => LinkEventJson {
+            tag: Some(*tag),
+            status: Some(format!("{status:?}")),
+            ..LinkEventJson::new(None, K::SendStatus)
+        },
+        Inbound::BadFrames { count } => LinkEventJson {
+            count: Some(*count),
+            ..LinkEventJson::new(None, K::BadFrames)
+        },
         _ => return None,
     })
 }
@@ -500,29 +694,84 @@ pub fn body_json(body: &Body) -> Option<(&'static str, Value)> {
     r.1.ok().map(|v| (r.0, v))
 }
 
+/// `mochi.BlimpLink` (`/blimp/<b>/link`): a blimp's link health, at the snapshot rate.
+#[derive(Debug, Clone, Serialize, JsonSchema)]
+pub struct BlimpLinkJson {
+    /// Heard within the offline timeout.
+    pub online: bool,
+    /// Index of the link that reaches it.
+    pub link: Option<usize>,
+    /// Received-frame loss, 0..1.
+    pub rx_loss: f32,
+    /// Sent-frame loss, 0..1.
+    pub tx_loss: f32,
+    /// Last RSSI, dBm.
+    pub rssi: Option<i8>,
+    /// Frames that failed authentication.
+    pub mac_fail: u32,
+    /// Frames received.
+    pub rx_frames: u64,
+    /// Frames sent.
+    pub tx_frames: u64,
+    /// Age of the last frame, ms.
+    pub age_ms: Option<u64>,
+    /// Duplicates received.
+    pub duplicates: u64,
+}
+
 /// The `/blimp/<b>/link` JSON of a blimp view.
-pub fn blimp_link_json(b: &api::BlimpView) -> Value {
-    json!({
-        "online": b.online,
-        "link": b.link_index,
-        "rx_loss": b.link.rx_loss,
-        "tx_loss": b.link.tx_loss,
-        "rssi": b.link.rssi,
-        "mac_fail": b.link.mac_fail,
-        "rx_frames": b.link.rx_frames,
-        "tx_frames": b.link.tx_frames,
-        "age_ms": b.link.age_ms,
-        "duplicates": b.link.duplicates,
+pub fn blimp_link_json(b: &api::BlimpView) -> BlimpLinkJson {
+    BlimpLinkJson {
+        online: b.online,
+        link: b.link_index,
+        rx_loss: b.link.rx_loss,
+        tx_loss: b.link.tx_loss,
+        rssi: b.link.rssi,
+        mac_fail: b.link.mac_fail,
+        rx_frames: b.link.rx_frames,
+        tx_frames: b.link.tx_frames,
+        age_ms: b.link.age_ms,
+        duplicates: b.link.duplicates,
+    }
+}
+
+/// The schema text of a channel's schema name: Foxglove's official schema, or the one derived
+/// from the Rust type of a mochi channel; `None` for an unknown name.
+pub fn schema_text(name: &str) -> Option<String> {
+    use mochi_proto::radio::{CameraGrid, Heartbeat, Telemetry};
+    if let Some(s) = schemas::foxglove(name) {
+        return Some(s.to_string());
+    }
+    Some(match name {
+        topics::SCHEMA_FRAME => schemas::frame(),
+        topics::SCHEMA_LINK_EVENT => schemas::derived::<LinkEventJson>(name),
+        topics::SCHEMA_BLIMP_LINK => schemas::derived::<BlimpLinkJson>(name),
+        topics::SCHEMA_TELEMETRY => schemas::derived::<Telemetry>(name),
+        topics::SCHEMA_HEARTBEAT => schemas::derived::<Heartbeat>(name),
+        topics::SCHEMA_CAMERA => schemas::derived::<CameraGrid>(name),
+        topics::SCHEMA_COMMAND => schemas::command(),
+        topics::SCHEMA_SNAPSHOT => schemas::snapshot(),
+        _ => return None,
     })
+}
+
+/// The channel registry: every channel of the run, by id, as every sink sees it.
+#[derive(Default)]
+struct Registry {
+    specs: Vec<ChannelSpec>,
+    by_topic: HashMap<String, ChannelId>,
+    /// The MCAP writer's channel of each registry channel (`None`: not in the file).
+    mcap: Vec<Option<ChannelId>>,
 }
 
 struct Worker {
     writer: Option<Writer<Sink>>,
+    live: Option<Live>,
+    registry: Registry,
     shared: Arc<Shared>,
     names: HashMap<Mac, String>,
     blimp_channels: HashMap<(Mac, &'static str), ChannelId>,
     label_channels: HashMap<(String, &'static str), ChannelId>,
-    fixed: HashMap<&'static str, ChannelId>,
     extras: HashMap<u16, ChannelId>,
     clients: HashMap<u64, String>,
     methods: HashMap<u64, (u64, String)>,
@@ -531,14 +780,15 @@ struct Worker {
 }
 
 impl Worker {
-    fn new(writer: Writer<Sink>, shared: Arc<Shared>, roster: Roster) -> Self {
+    fn new(writer: Option<Writer<Sink>>, shared: Arc<Shared>, roster: Roster) -> Self {
         let mut w = Worker {
-            writer: Some(writer),
+            writer,
+            live: shared.live_sink.clone(),
+            registry: Registry::default(),
             shared,
             names: HashMap::new(),
             blimp_channels: HashMap::new(),
             label_channels: HashMap::new(),
-            fixed: HashMap::new(),
             extras: HashMap::new(),
             clients: HashMap::new(),
             methods: HashMap::new(),
@@ -575,22 +825,11 @@ impl Worker {
                 .to_string(),
         );
         station.insert("links".to_string(), info.links.join(", "));
-        station.insert("layout".to_string(), "mochi.recording.v1".to_string());
-        let r = self.with(|w| {
-            w.metadata(topics::META_STATION, station)?;
-            // Open the fixed channels up front so every file lists them.
-            w.frame_channel()
-        });
-        if let Some(frames) = r {
-            self.fixed.insert(topics::FRAMES, frames);
-            for (topic, schema) in [
-                (topics::LINK, topics::SCHEMA_LINK_EVENT),
-                (topics::COMMANDS, topics::SCHEMA_COMMAND),
-                (topics::EVENTS, topics::SCHEMA_LOG),
-                (topics::SNAPSHOT, topics::SCHEMA_SNAPSHOT),
-            ] {
-                self.fixed_channel(topic, schema);
-            }
+        station.insert("layout".to_string(), topics::LAYOUT.to_string());
+        self.with(|w| w.metadata(topics::META_STATION, station));
+        // Open the fixed channels up front so every file (and every live client) lists them.
+        for (topic, schema) in FIXED {
+            self.fixed_channel(topic, schema);
         }
         self.write_roster(&info.roster);
         self.with(|w| w.tick(start_ns));
@@ -653,25 +892,66 @@ impl Worker {
         }
     }
 
-    fn fixed_channel(&mut self, topic: &'static str, schema: &'static str) -> Option<ChannelId> {
-        if let Some(&c) = self.fixed.get(topic) {
+    /// The registry channel of `spec.topic`, added to every sink on first use (`None` when
+    /// the registry is full).
+    fn channel(&mut self, spec: ChannelSpec) -> Option<ChannelId> {
+        if let Some(&c) = self.registry.by_topic.get(&spec.topic) {
             return Some(c);
         }
-        let text = schemas::by_name(schema).unwrap_or_default();
-        let c = self.with(|w| w.json_channel(topic, schema, &text))?;
-        self.fixed.insert(topic, c);
-        Some(c)
+        let id = ChannelId::try_from(self.registry.specs.len()).ok()?;
+        let m = self.with(|w| w.add(&spec));
+        if let Some(l) = &self.live {
+            l.0.add_channel(id, &spec);
+        }
+        self.registry.by_topic.insert(spec.topic.clone(), id);
+        self.registry.mcap.push(m);
+        self.registry.specs.push(spec);
+        Some(id)
+    }
+
+    fn fixed_channel(&mut self, topic: &'static str, schema: &'static str) -> Option<ChannelId> {
+        if let Some(&c) = self.registry.by_topic.get(topic) {
+            return Some(c);
+        }
+        let text = schema_text(schema).unwrap_or_default();
+        self.channel(ChannelSpec::json(topic, schema, text))
+    }
+
+    /// One message on registry channel `c`, to every sink.
+    fn emit(&mut self, c: ChannelId, t_ns: u64, seq: Option<u32>, data: &[u8]) {
+        if let Some(Some(m)) = self.registry.mcap.get(usize::from(c)).copied() {
+            self.with(|w| w.write(m, t_ns, seq, data));
+        }
+        if let Some(l) = &self.live {
+            l.0.log(c, t_ns, data);
+        }
+    }
+
+    /// `v` as JSON on registry channel `c`, serialised once for every sink.
+    fn emit_json<T: Serialize + ?Sized>(
+        &mut self,
+        c: ChannelId,
+        t_ns: u64,
+        seq: Option<u32>,
+        v: &T,
+    ) {
+        let mut buf = std::mem::take(&mut self.frame_buf);
+        buf.clear();
+        if serde_json::to_writer(&mut buf, v).is_ok() {
+            self.emit(c, t_ns, seq, &buf);
+        }
+        self.frame_buf = buf;
+    }
+
+    fn sinks_open(&self) -> bool {
+        self.writer.is_some() || self.live.is_some()
     }
 
     fn blimp_channel(&mut self, mac: Mac, kind: &'static str) -> Option<ChannelId> {
         if let Some(&c) = self.blimp_channels.get(&(mac, kind)) {
             return Some(c);
         }
-        let label = self
-            .names
-            .get(&mac)
-            .cloned()
-            .unwrap_or_else(|| mac.to_string());
+        let label = self.label_of(mac);
         let c = self.label_channel(&label, kind)?;
         self.blimp_channels.insert((mac, kind), c);
         Some(c)
@@ -682,9 +962,9 @@ impl Worker {
             return Some(c);
         }
         let schema = topics::blimp_schema(kind)?;
-        let text = schemas::by_name(schema).unwrap_or_default();
+        let text = schema_text(schema).unwrap_or_default();
         let topic = topics::blimp_topic(label, kind);
-        let c = self.with(|w| w.json_channel(&topic, schema, &text))?;
+        let c = self.channel(ChannelSpec::json(&topic, schema, text))?;
         self.label_channels.insert((label.to_string(), kind), c);
         Some(c)
     }
@@ -735,6 +1015,8 @@ impl Worker {
     /// Writes the summary; the final status.
     fn close(&mut self) -> RecordingStatus {
         self.shared.recording.store(false, Ordering::Relaxed);
+        self.shared.live.store(false, Ordering::Relaxed);
+        self.live = None;
         if let Some(w) = self.writer.take() {
             match w.finish() {
                 Ok((_, fin)) => {
@@ -759,7 +1041,7 @@ impl Worker {
     }
 
     fn handle(&mut self, m: Msg) {
-        if self.writer.is_none() {
+        if !self.sinks_open() {
             return; // stopped after an error: discard
         }
         self.since_status += 1;
@@ -776,19 +1058,27 @@ impl Worker {
                 };
                 if let Some(c) = self.blimp_channel(rx.mac, kind) {
                     let seq = Some(u32::from(rx.header.seq));
-                    self.with(|w| match &rx.body {
-                        Body::Telemetry(t) => w.write_json(c, t_ns, seq, t),
-                        Body::Heartbeat(h) => w.write_json(c, t_ns, seq, h),
-                        Body::CameraGrid(g) => w.write_json(c, t_ns, seq, g),
-                        _ => Ok(()),
-                    });
+                    match &rx.body {
+                        Body::Telemetry(t) => self.emit_json(c, t_ns, seq, t),
+                        Body::Heartbeat(h) => self.emit_json(c, t_ns, seq, h),
+                        Body::CameraGrid(g) => {
+                            self.emit_json(c, t_ns, seq, g);
+                            if let Some(c) = self.blimp_channel(rx.mac, topics::BLIMP_CAMERA_IMAGE)
+                            {
+                                let label = self.label_of(rx.mac);
+                                let img = crate::foxglove::camera_image(t_ns, &label, g);
+                                self.emit_json(c, t_ns, seq, &img);
+                            }
+                        }
+                        _ => {}
+                    }
                 }
             }
             Msg::Link { t_ns, ev } => {
                 if let Some(v) = link_event_json(&ev)
                     && let Some(c) = self.fixed_channel(topics::LINK, topics::SCHEMA_LINK_EVENT)
                 {
-                    self.with(|w| w.write_json(c, t_ns, None, &v));
+                    self.emit_json(c, t_ns, None, &v);
                 }
             }
             Msg::Command {
@@ -800,29 +1090,40 @@ impl Worker {
             } => self.command(t_ns, id, client, method, params),
             Msg::CommandResult { t_ns, id, result } => self.command_result(t_ns, id, result),
             Msg::Event { t_ns, event } => {
-                let v = json!({
-                    "timestamp": { "sec": t_ns / 1_000_000_000, "nsec": t_ns % 1_000_000_000 },
-                    "level": log_level(&event.level),
-                    "message": event.message,
-                    "name": match &event.blimp {
+                let v = mochi_record::foxglove::Log {
+                    timestamp: mochi_record::foxglove::Time::from_ns(t_ns),
+                    level: log_level(&event.level),
+                    message: event.message,
+                    name: match &event.blimp {
                         Some(b) => format!("{}/{b}", event.kind),
                         None => event.kind.clone(),
                     },
-                    "file": "",
-                    "line": 0,
-                });
+                    file: String::new(),
+                    line: 0,
+                };
                 if let Some(c) = self.fixed_channel(topics::EVENTS, topics::SCHEMA_LOG) {
-                    self.with(|w| w.write_json(c, t_ns, None, &v));
+                    self.emit_json(c, t_ns, None, &v);
                 }
             }
             Msg::Snapshot { t_ns, snap } => {
                 if let Some(c) = self.fixed_channel(topics::SNAPSHOT, topics::SCHEMA_SNAPSHOT) {
-                    self.with(|w| w.write_json(c, t_ns, None, &*snap));
+                    self.emit_json(c, t_ns, None, &*snap);
                 }
                 for b in &snap.blimps {
                     if let Some(c) = self.label_channel(b.label(), topics::BLIMP_LINK) {
                         let v = blimp_link_json(b);
-                        self.with(|w| w.write_json(c, t_ns, None, &v));
+                        self.emit_json(c, t_ns, None, &v);
+                    }
+                }
+                let (scene, transforms) = crate::foxglove::swarm_scene(t_ns, &snap);
+                if let Some(c) = self.fixed_channel(topics::SCENE, topics::SCHEMA_SCENE_UPDATE) {
+                    self.emit_json(c, t_ns, None, &scene);
+                }
+                if let Some(c) =
+                    self.fixed_channel(topics::TRANSFORMS, topics::SCHEMA_FRAME_TRANSFORM)
+                {
+                    for t in &transforms {
+                        self.emit_json(c, t_ns, None, t);
                     }
                 }
             }
@@ -836,13 +1137,14 @@ impl Worker {
                 schema_name,
                 schema_json,
             } => {
-                if let Some(c) = self.with(|w| w.json_channel(&topic, &schema_name, &schema_json)) {
+                if let Some(c) = self.channel(ChannelSpec::json(&topic, &schema_name, schema_json))
+                {
                     self.extras.insert(key, c);
                 }
             }
             Msg::Extra { key, t_ns, data } => {
                 if let Some(&c) = self.extras.get(&key) {
-                    self.with(|w| w.write(c, t_ns, None, &data));
+                    self.emit(c, t_ns, None, &data);
                 }
             }
             Msg::Finish(_) => {}
@@ -853,12 +1155,13 @@ impl Worker {
     }
 
     fn frame(&mut self, t_ns: u64, f: &RawFrame) {
-        let Some(&c) = self.fixed.get(topics::FRAMES) else {
+        let Some(&c) = self.registry.by_topic.get(topics::FRAMES) else {
             return;
         };
+        let header = mochi_proto::auth::peek_header(&f.bytes).ok();
         let mut buf = std::mem::take(&mut self.frame_buf);
         buf.clear();
-        mochi_record::frame::encode_parts(
+        let ok = mochi_record::frame::encode_json_parts(
             &mut buf,
             match f.dir {
                 FrameDir::Rx => mochi_record::FrameDir::Rx,
@@ -868,11 +1171,21 @@ impl Worker {
             f.mac.0,
             f.rssi,
             verdict(f.verdict),
+            header.as_ref().map(radio_header),
             &f.bytes,
         );
-        let seq = frame_seq(&f.bytes);
-        self.with(|w| w.write(c, t_ns, seq, &buf));
+        if ok.is_ok() {
+            self.emit(c, t_ns, header.map(|h| u32::from(h.seq)), &buf);
+        }
         self.frame_buf = buf;
+    }
+
+    /// The roster name of `mac`, else its MAC.
+    fn label_of(&self, mac: Mac) -> String {
+        self.names
+            .get(&mac)
+            .cloned()
+            .unwrap_or_else(|| mac.to_string())
     }
 
     fn command(&mut self, t_ns: u64, id: u64, client: u64, method: String, params: String) {
@@ -888,7 +1201,7 @@ impl Worker {
         });
         self.methods.insert(id, (client, method));
         if let Some(c) = self.fixed_channel(topics::COMMANDS, topics::SCHEMA_COMMAND) {
-            self.with(|w| w.write_json(c, t_ns, u32::try_from(id).ok(), &v));
+            self.emit_json(c, t_ns, u32::try_from(id).ok(), &v);
         }
     }
 
@@ -911,7 +1224,7 @@ impl Worker {
             "phase": "result", "method": method, "ok": ok, "result": result, "error": error,
         });
         if let Some(c) = self.fixed_channel(topics::COMMANDS, topics::SCHEMA_COMMAND) {
-            self.with(|w| w.write_json(c, t_ns, u32::try_from(id).ok(), &v));
+            self.emit_json(c, t_ns, u32::try_from(id).ok(), &v);
         }
     }
 
@@ -952,16 +1265,20 @@ impl InlineRecorder {
         info: StartInfo,
         start_ns: u64,
     ) -> Result<Self, RecorderError> {
+        Self::with_live(sink, writer, info, start_ns, None)
+    }
+
+    /// As [`InlineRecorder::new`], also feeding `live` (benchmarks of the live view).
+    pub fn with_live(
+        sink: Sink,
+        writer: WriterOptions,
+        info: StartInfo,
+        start_ns: u64,
+        live: Option<Live>,
+    ) -> Result<Self, RecorderError> {
         let w = Writer::new(sink, writer)?;
-        let shared = Arc::new(Shared {
-            status: Mutex::new(RecordingStatus {
-                state: "recording".into(),
-                ..Default::default()
-            }),
-            dropped: AtomicU64::new(0),
-            recording: AtomicBool::new(true),
-        });
-        let mut worker = Worker::new(w, shared, info.roster.clone());
+        let shared = Shared::new(String::new(), true, live);
+        let mut worker = Worker::new(Some(w), shared, info.roster.clone());
         worker.begin(start_ns, &info);
         Ok(InlineRecorder { worker })
     }
@@ -1069,7 +1386,7 @@ mod tests {
     }
 
     #[test]
-    fn blimp_bodies_are_covered_by_their_schemas() {
+    fn blimp_bodies_and_views_validate_against_their_derived_schemas() {
         use mochi_proto::radio::{CameraGrid, Heartbeat, Telemetry};
         let mut grid = CameraGrid::empty(77);
         grid.centre = Some((3, 4));
@@ -1103,23 +1420,44 @@ mod tests {
             uptime_ms: 7,
             faults: 0,
         };
+        let valid = |schema_name: &str, v: &Value| {
+            let schema: Value = serde_json::from_str(&schema_text(schema_name).unwrap()).unwrap();
+            let validator = jsonschema::validator_for(&schema).unwrap();
+            let errors: Vec<String> = validator.iter_errors(v).map(|e| e.to_string()).collect();
+            assert!(errors.is_empty(), "{schema_name}: {errors:?} in {v}");
+        };
+        let image = serde_json::to_value(crate::foxglove::camera_image(5, "b", &grid)).unwrap();
+        valid(topics::SCHEMA_RAW_IMAGE, &image);
         for body in [
             Body::CameraGrid(grid),
             Body::Telemetry(tele),
             Body::Heartbeat(hb),
         ] {
             let (kind, v) = body_json(&body).unwrap();
-            let schema: Value = serde_json::from_str(
-                &schemas::by_name(topics::blimp_schema(kind).unwrap()).unwrap(),
-            )
-            .unwrap();
-            let missing = schemas::uncovered_fields(&v, &schema);
-            assert!(missing.is_empty(), "{kind}: {missing:?} in {v}");
+            valid(topics::blimp_schema(kind).unwrap(), &v);
+            // A field the type does not have is not in its schema either.
+            let schema: Value =
+                serde_json::from_str(&schema_text(topics::blimp_schema(kind).unwrap()).unwrap())
+                    .unwrap();
+            assert!(schema["properties"].get("t_ms").is_some() || kind == "heartbeat");
+            assert!(schema["properties"].get("nope").is_none());
         }
+        // A wrong type fails: the schema is not a catch-all.
+        let bad = json!({"mode": 3});
+        let schema: Value =
+            serde_json::from_str(&schema_text(topics::SCHEMA_HEARTBEAT).unwrap()).unwrap();
+        assert!(!jsonschema::validator_for(&schema).unwrap().is_valid(&bad));
         assert!(body_json(&Body::Stop).is_none());
         let view = api::BlimpView::default();
-        let schema: Value = serde_json::from_str(&schemas::blimp_link()).unwrap();
-        assert!(schemas::uncovered_fields(&blimp_link_json(&view), &schema).is_empty());
+        valid(
+            topics::SCHEMA_BLIMP_LINK,
+            &serde_json::to_value(blimp_link_json(&view)).unwrap(),
+        );
+        let ev = link_event_json(&Inbound::BadFrames { count: 3 }).unwrap();
+        valid(
+            topics::SCHEMA_LINK_EVENT,
+            &serde_json::to_value(ev).unwrap(),
+        );
     }
 
     #[test]

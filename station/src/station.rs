@@ -395,7 +395,7 @@ impl Actor {
             );
             self.state.note(now, "error", "recording_error", msg, out);
         }
-        if !r.is_recording() {
+        if !r.is_open() {
             return;
         }
         self.state.drops.link_rx = self.link_drops.rx.load(Ordering::Relaxed);
@@ -405,7 +405,8 @@ impl Actor {
         let t_ns = recorder::now_ns();
         let mut s = self.state.snapshot(self.now());
         s.wall_ms = t_ns / 1_000_000;
-        s.recording = Some(status);
+        s.recording = r.has_file().then_some(status);
+        s.foxglove = r.live_status();
         r.send(RecMsg::Snapshot {
             t_ns,
             snap: Arc::new(s),
@@ -493,7 +494,12 @@ impl Actor {
             .duration_since(UNIX_EPOCH)
             .map(|d| d.as_millis() as u64)
             .unwrap_or(0);
-        s.recording = self.rec.as_ref().map(RecorderHandle::status);
+        s.recording = self
+            .rec
+            .as_ref()
+            .filter(|r| r.has_file())
+            .map(RecorderHandle::status);
+        s.foxglove = self.rec.as_ref().and_then(RecorderHandle::live_status);
         let _ = self.snap_tx.send(Arc::new(s));
     }
 
@@ -522,7 +528,9 @@ impl Actor {
                     // `swarm.snapshot` answers carry the recording status too.
                     if let Some(i) = self.snapshot_reqs.iter().position(|&q| q == req) {
                         self.snapshot_reqs.swap_remove(i);
-                        if let (Some(r), Ok(Value::Object(o))) = (&self.rec, &mut result) {
+                        if let (Some(r), Ok(Value::Object(o))) =
+                            (self.rec.as_ref().filter(|r| r.has_file()), &mut result)
+                        {
                             o.insert(
                                 "recording".into(),
                                 serde_json::to_value(r.status()).unwrap_or(Value::Null),

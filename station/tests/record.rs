@@ -1,8 +1,9 @@
 #![allow(clippy::unwrap_used)]
 //! The recorder end to end in-process: a station on the fake swarm (native driver ↔ fake
 //! dongle, sealed frames over a duplex) records a run; the file is read back with the mcap
-//! crate: documented channels and schemas, frames bit-exact, no key; and a full disk stops
-//! the recording with an event while commands go on.
+//! crate: documented channels and schemas, frames bit-exact, every JSON message valid
+//! against the schema its channel embeds (Foxglove's official files verbatim for foxglove.*),
+//! no key; and a full disk stops the recording with an event while commands go on.
 
 mod common;
 
@@ -127,9 +128,13 @@ async fn a_run_records_every_documented_channel_and_never_the_key() {
     for t in topics::STATION_TOPICS {
         assert!(chans.contains_key(t), "missing {t}: {:?}", chans.keys());
     }
-    assert_eq!(chans[topics::FRAMES].message_encoding, "mochi.frame.v1");
-    assert!(chans[topics::FRAMES].schema.is_none());
     let expect_schema = [
+        (topics::FRAMES.to_string(), topics::SCHEMA_FRAME),
+        (topics::SCENE.to_string(), topics::SCHEMA_SCENE_UPDATE),
+        (
+            topics::TRANSFORMS.to_string(),
+            topics::SCHEMA_FRAME_TRANSFORM,
+        ),
         (topics::LINK.to_string(), topics::SCHEMA_LINK_EVENT),
         (topics::COMMANDS.to_string(), topics::SCHEMA_COMMAND),
         (topics::EVENTS.to_string(), topics::SCHEMA_LOG),
@@ -167,6 +172,8 @@ async fn a_run_records_every_documented_channel_and_never_the_key() {
     let mut tele = 0;
     let mut cmds = Vec::new();
     let mut last_t = HashMap::new();
+    let mut validators: HashMap<String, jsonschema::Validator> = HashMap::new();
+    let mut valid: HashMap<String, usize> = HashMap::new();
     for m in mcap::MessageStream::new(&bytes).unwrap() {
         let m = m.unwrap();
         assert!(
@@ -175,6 +182,28 @@ async fn a_run_records_every_documented_channel_and_never_the_key() {
         );
         let prev = last_t.insert(m.channel.topic.clone(), m.log_time);
         assert!(prev.is_none_or(|p| p <= m.log_time), "time goes back");
+        let v: Value = serde_json::from_slice(&m.data).unwrap();
+        let sc = m.channel.schema.as_ref().unwrap();
+        if sc.name.starts_with("foxglove.") {
+            assert_eq!(
+                Some(std::str::from_utf8(&sc.data).unwrap()),
+                schemas::foxglove(&sc.name),
+                "{} embeds the official schema verbatim",
+                sc.name
+            );
+        }
+        let validator = validators.entry(sc.name.clone()).or_insert_with(|| {
+            let schema: Value = serde_json::from_slice(&sc.data).unwrap();
+            jsonschema::validator_for(&schema).unwrap()
+        });
+        let errors: Vec<String> = validator.iter_errors(&v).map(|e| e.to_string()).collect();
+        assert!(
+            errors.is_empty(),
+            "{} ({}): {errors:?} in {v}",
+            m.channel.topic,
+            sc.name
+        );
+        *valid.entry(sc.name.clone()).or_insert(0usize) += 1;
         if m.channel.topic == topics::FRAMES {
             let f = FrameRecord::decode(&m.data).unwrap();
             let h = mochi_proto::auth::peek_header(&f.payload).unwrap();
@@ -191,15 +220,6 @@ async fn a_run_records_every_documented_channel_and_never_the_key() {
             }
             continue;
         }
-        let v: Value = serde_json::from_slice(&m.data).unwrap();
-        let schema: Value =
-            serde_json::from_slice(&m.channel.schema.as_ref().unwrap().data).unwrap();
-        let missing = schemas::uncovered_fields(&v, &schema);
-        assert!(
-            missing.is_empty(),
-            "{}: {missing:?} in {v}",
-            m.channel.topic
-        );
         if m.channel.topic.ends_with("/telemetry") {
             tele += 1;
             assert!(v["height"].is_number());
@@ -207,6 +227,23 @@ async fn a_run_records_every_documented_channel_and_never_the_key() {
         if m.channel.topic == topics::COMMANDS {
             cmds.push(v);
         }
+    }
+    for name in [
+        topics::SCHEMA_FRAME,
+        topics::SCHEMA_LINK_EVENT,
+        topics::SCHEMA_COMMAND,
+        topics::SCHEMA_LOG,
+        topics::SCHEMA_SNAPSHOT,
+        topics::SCHEMA_TELEMETRY,
+        topics::SCHEMA_HEARTBEAT,
+        topics::SCHEMA_BLIMP_LINK,
+        topics::SCHEMA_SCENE_UPDATE,
+        topics::SCHEMA_FRAME_TRANSFORM,
+    ] {
+        assert!(
+            valid.get(name).is_some_and(|n| *n > 0),
+            "no valid {name}: {valid:?}"
+        );
     }
     assert!(rx_ok > 20, "{rx_ok}");
     assert!(tx_sent > 0, "{tx_sent}");

@@ -31,6 +31,24 @@ pub struct SwarmSnapshot {
     /// The recording of this run (`None`: not recording, e.g. `--no-record`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub recording: Option<RecordingStatus>,
+    /// The live Foxglove view (`--foxglove`; `None` when not served).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub foxglove: Option<FoxgloveStatus>,
+}
+
+/// The live Foxglove WebSocket view of the station's channels (`docs/recording.md`).
+#[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]
+pub struct FoxgloveStatus {
+    /// Where it listens, `host:port`.
+    pub addr: String,
+    /// Clients connected now.
+    pub clients: u64,
+    /// Channel subscriptions of those clients.
+    pub subscriptions: u64,
+    /// Messages sent to clients (all clients together).
+    pub sent: u64,
+    /// Messages dropped because a client did not keep up (all clients together).
+    pub dropped: u64,
 }
 
 /// The station's recording of this run (`docs/recording.md`).

@@ -34,6 +34,11 @@ pub struct ReplayArgs {
     /// exit at the end of the recording.
     #[arg(long)]
     pub print: bool,
+    /// Serve the replay to Foxglove (WebSocket, read-only) on ADDR (default 127.0.0.1:8765),
+    /// at the replay's speed, following pause and seek.
+    #[arg(long, value_name = "ADDR", num_args = 0..=1,
+          default_missing_value = mochi_station::foxglove::DEFAULT_ADDR)]
+    pub foxglove: Option<std::net::SocketAddr>,
 }
 
 /// Export a recording as CSV: one file per blimp and channel.
@@ -83,7 +88,12 @@ pub fn run_replay(args: ReplayArgs) -> anyhow::Result<()> {
             .roster()
             .unwrap_or_else(|| mochi_station::config::Roster::empty(1));
         let status = link.status();
-        let station = Station::spawn(StationOptions::new(roster, 1), Box::new(link));
+        let mut opts = StationOptions::new(roster, 1);
+        let _foxglove = match args.foxglove {
+            Some(addr) => Some(crate::cmd_station::start_foxglove(addr, &mut opts.record).await?),
+            None => None,
+        };
+        let station = Station::spawn(opts, Box::new(link));
         let (socket, dir, srv) =
             crate::cmd_console::serve_embedded(&station, args.socket.as_deref(), "replay").await?;
         tracing::info!(file = %status.file, socket = %socket.display(), "replay serving");
@@ -155,9 +165,14 @@ async fn print_until_end(station: &Station) -> anyhow::Result<()> {
     }
 }
 
-/// `mochi station --replay FILE`: the replay served on the API socket until SIGINT/SIGTERM
-/// (never recorded again).
-pub fn serve_station(mut r: app::Resolved, file: &Path, speed: f32) -> anyhow::Result<ExitCode> {
+/// `mochi station --replay FILE`: the replay served on the API socket (and with `foxglove`
+/// to Foxglove) until SIGINT/SIGTERM (never recorded again).
+pub fn serve_station(
+    mut r: app::Resolved,
+    file: &Path,
+    speed: f32,
+    foxglove: Option<std::net::SocketAddr>,
+) -> anyhow::Result<ExitCode> {
     let link = open(file, speed, false)?;
     if let Some(roster) = link.roster() {
         r.roster = roster;
@@ -166,6 +181,10 @@ pub fn serve_station(mut r: app::Resolved, file: &Path, speed: f32) -> anyhow::R
     r.record = None;
     let rt = crate::cmd_station::runtime()?;
     rt.block_on(async move {
+        let _foxglove = match foxglove {
+            Some(addr) => Some(crate::cmd_station::start_foxglove(addr, &mut r.record).await?),
+            None => None,
+        };
         app::serve(r, Box::new(link), crate::cmd_station::shutdown_signal())
             .await
             .map_err(anyhow::Error::from)

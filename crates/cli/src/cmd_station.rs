@@ -1,6 +1,7 @@
 //! `mochi station`: the ground station daemon in the foreground; and the helpers every
 //! station client command shares (runtime, socket connection, output).
 
+use std::net::SocketAddr;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
@@ -69,6 +70,37 @@ pub struct StationArgs {
     /// through the API's `replay.*` methods; nothing is transmitted, nothing recorded).
     #[arg(long, value_name = "FILE.mcap", conflicts_with_all = ["port", "sim", "fake", "legacy"])]
     pub replay: Option<PathBuf>,
+    /// Serve the live view to Foxglove (its WebSocket protocol, read-only) on ADDR (default
+    /// 127.0.0.1:8765): the channels and messages of the recording (docs/recording.md).
+    #[arg(long, value_name = "ADDR", num_args = 0..=1,
+          default_missing_value = mochi_station::foxglove::DEFAULT_ADDR)]
+    pub foxglove: Option<SocketAddr>,
+}
+
+/// Start the live Foxglove view on `addr` and make it a sink of the recorder (`record`
+/// becomes a live-only recorder when there is no file). Warns when `addr` is not loopback.
+pub(crate) async fn start_foxglove(
+    addr: SocketAddr,
+    record: &mut Option<mochi_station::recorder::RecordConfig>,
+) -> anyhow::Result<mochi_station::foxglove::FoxgloveServer> {
+    use mochi_station::foxglove::{FoxgloveServer, ServerOptions};
+    if !addr.ip().is_loopback() {
+        let msg = format!(
+            "the Foxglove view listens on {addr}, not loopback: anyone who reaches it sees the \
+             swarm's telemetry, events and commands (it is read-only)"
+        );
+        eprintln!("warning: {msg}");
+        tracing::warn!("{msg}");
+    }
+    let srv = FoxgloveServer::start(addr, ServerOptions::default())
+        .await
+        .with_context(|| format!("cannot serve the Foxglove view on {addr}"))?;
+    tracing::info!(addr = %srv.local_addr(), "foxglove live view serving");
+    match record {
+        Some(c) => c.live = Some(srv.live()),
+        None => *record = Some(mochi_station::recorder::RecordConfig::live_only(srv.live())),
+    }
+    Ok(srv)
 }
 
 /// A multi-threaded runtime for a command.
@@ -158,7 +190,7 @@ pub fn run(args: StationArgs) -> anyhow::Result<ExitCode> {
         .unwrap_or_else(|| r.state_dir.join("station.log"));
     init_logs(r.config.log_filter.as_deref().unwrap_or("info"), &log)?;
     if let Some(file) = &args.replay {
-        return crate::cmd_replay::serve_station(r, file, 1.0);
+        return crate::cmd_replay::serve_station(r, file, 1.0, args.foxglove);
     }
     if !args.no_record {
         let dir = args
@@ -167,9 +199,14 @@ pub fn run(args: StationArgs) -> anyhow::Result<ExitCode> {
             .unwrap_or_else(|| PathBuf::from(mochi_station::recorder::DEFAULT_DIR));
         r.record = Some(mochi_station::recorder::RecordConfig::in_dir(dir));
     }
-    let tap = r.record.is_some();
+    let tap = r.record.is_some() || args.foxglove.is_some();
     let rt = runtime()?;
     rt.block_on(async move {
+        let mut r = r;
+        let _foxglove = match args.foxglove {
+            Some(addr) => Some(start_foxglove(addr, &mut r.record).await?),
+            None => None,
+        };
         if let Some(n) = args.sim {
             // In-process only: the key never leaves this process.
             let key = [0x5a; 32];

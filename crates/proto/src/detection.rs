@@ -4,6 +4,7 @@ use serde::{Deserialize, Serialize};
 
 /// What a detection is of.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[cfg_attr(feature = "schemars", derive(schemars::JsonSchema))]
 pub enum DetectionKind {
     /// Nothing tracked.
     #[default]
@@ -21,6 +22,7 @@ pub enum DetectionKind {
 /// `size` is the object's apparent size: for balloons the number of activated grid cells
 /// scaled to pixels, for goals the larger side of the bounding box, in pixels.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize, Default)]
+#[cfg_attr(feature = "schemars", derive(schemars::JsonSchema))]
 pub struct Detection {
     /// What was detected.
     pub kind: DetectionKind,

@@ -2,7 +2,8 @@
 //!
 //! Every process of mochi (station, console, twin, bridge firmware, blimp firmware) shares
 //! the types of this crate. It is `no_std` and allocation-free and may depend only on
-//! `serde`, `postcard`, `heapless`, `cobs`, `crc`, `hmac` and `sha2`. The byte layouts are
+//! `serde`, `postcard`, `heapless`, `cobs`, `crc`, `hmac` and `sha2` (and, behind the host-only
+//! feature `schemars`, `schemars`: JSON Schemas of the radio bodies). The byte layouts are
 //! documented in `docs/protocol.md`, whose hex examples are golden tests.
 //!
 //! * [`ids`] — MAC, radio id, swarm id.

@@ -178,6 +178,7 @@ impl Kind {
 
 /// Requested flight mode.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[cfg_attr(feature = "schemars", derive(schemars::JsonSchema))]
 pub enum Mode {
     /// Motors off, hold nothing.
     Stop,
@@ -195,6 +196,7 @@ pub enum Mode {
 
 /// What the blimp is actually doing.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[cfg_attr(feature = "schemars", derive(schemars::JsonSchema))]
 #[allow(missing_docs)]
 pub enum FlightState {
     Booting,
@@ -236,6 +238,7 @@ pub mod faults {
 
 /// Periodic status of a blimp (about 2 Hz).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schemars", derive(schemars::JsonSchema))]
 pub struct Heartbeat {
     /// Requested mode.
     pub mode: Mode,
@@ -263,6 +266,7 @@ pub struct Heartbeat {
 
 /// Flight telemetry (10 Hz or as set by `TelemetryRate`).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schemars", derive(schemars::JsonSchema))]
 pub struct Telemetry {
     /// Blimp time, ms since boot.
     pub t_ms: u32,
@@ -305,6 +309,7 @@ pub const GRID_BYTES: usize = 37;
 
 /// Activated cells of the balloon detector, for the console (about 1 Hz).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schemars", derive(schemars::JsonSchema))]
 pub struct CameraGrid {
     /// Blimp time, ms.
     pub t_ms: u32,
@@ -314,6 +319,7 @@ pub struct CameraGrid {
     pub cols: u8,
     /// Cell (r, c) is bit `i = r·cols + c`: byte `i / 8`, bit `i % 8` (LSB first).
     #[serde(with = "fixed_bytes")]
+    #[cfg_attr(feature = "schemars", schemars(with = "std::vec::Vec<u8>"))]
     pub bits: [u8; GRID_BYTES],
     /// Cell (row, col) of the tracked centre, if any.
     pub centre: Option<(u8, u8)>,

@@ -109,6 +109,10 @@ impl Ticker {
 /// The CSV file name (without the folder) of a topic, `None` when it is not exported.
 pub fn csv_name(topic: &str) -> Option<String> {
     if let Some((blimp, kind)) = topics::parse_blimp_topic(topic) {
+        // The camera image is the camera grid again, as pixels: not tabular.
+        if kind == topics::BLIMP_CAMERA_IMAGE {
+            return None;
+        }
         return Some(format!("{blimp}_{kind}.csv"));
     }
     match topic {
@@ -406,6 +410,8 @@ mod tests {
         );
         assert_eq!(csv_name("/mochi/snapshot"), None);
         assert_eq!(csv_name("/mochi/frames"), None);
+        assert_eq!(csv_name("/blimp/mochi-01/camera_image"), None);
+        assert_eq!(csv_name(topics::SCENE), None);
     }
 
     #[test]

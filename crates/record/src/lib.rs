@@ -6,22 +6,26 @@
 //! the embedder adds (the twin's ground truth as a `foxglove.SceneUpdate`).
 //!
 //! - [`topics`]: topic, schema and metadata names of the layout (the contract with readers).
-//! - [`frame`]: the binary `mochi.frame.v1` record of one raw radio frame.
-//! - [`schemas`]: the JSON Schemas of the JSON channels.
+//! - [`frame`]: the record of one raw radio frame (`mochi.Frame` JSON; `mochi.frame.v1`
+//!   binary in older files).
+//! - [`schemas`]: the JSON Schemas of the JSON channels (Foxglove's official files verbatim;
+//!   mochi's derived from the Rust types).
+//! - [`foxglove`]: the Foxglove message types the recording writes.
 //! - [`writer`]: the MCAP writer (zstd chunks, periodic flush, time as a parameter).
 //! - [`read`], [`export`]: reading, seeking and CSV export.
 //!
-//! It may depend only on mcap, serde, serde_json and thiserror: never on the station, the
+//! It may depend only on mcap, serde, serde_json, schemars, base64 and thiserror: never on the station, the
 //! protocol crates or the twin (the station depends on it, not the other way round).
 
 pub mod export;
+pub mod foxglove;
 pub mod frame;
 pub mod read;
 pub mod schemas;
 pub mod topics;
 pub mod writer;
 
-pub use frame::{FrameDir, FrameRecord, FrameRecordError, FrameVerdict};
+pub use frame::{FrameDir, FrameJson, FrameRecord, FrameRecordError, FrameVerdict, RadioHeader};
 /// The mcap crate this layout is written with, for readers and tests.
 pub use mcap;
-pub use writer::{ChannelId, Finished, RecordError, Writer, WriterOptions};
+pub use writer::{ChannelId, ChannelSpec, Finished, RecordError, Writer, WriterOptions};

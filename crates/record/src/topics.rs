@@ -6,6 +6,10 @@
 
 /// Raw radio frames, rx and tx, bit-exact ([`crate::frame::FrameRecord`]).
 pub const FRAMES: &str = "/mochi/frames";
+/// The swarm in 3D from what the blimps report (no twin needed): `foxglove.SceneUpdate`.
+pub const SCENE: &str = "/mochi/scene";
+/// Where each blimp is drawn: one `foxglove.FrameTransform` per blimp and snapshot.
+pub const TRANSFORMS: &str = "/mochi/tf";
 /// Link events as JSON: up, down, incompatible, dongle stats, dongle log, send status.
 pub const LINK: &str = "/mochi/link";
 /// The command audit trail as JSON: client, method, params, result.
@@ -25,13 +29,25 @@ pub const BLIMP_TELEMETRY: &str = "telemetry";
 pub const BLIMP_HEARTBEAT: &str = "heartbeat";
 /// Per-blimp topic kind: decoded camera grid.
 pub const BLIMP_CAMERA: &str = "camera";
+/// Per-blimp topic kind: the camera grid as a `foxglove.RawImage` (mono8, a pixel a cell).
+pub const BLIMP_CAMERA_IMAGE: &str = "camera_image";
 /// Per-blimp topic kind: the blimp's link view (rssi, loss, last seen).
 pub const BLIMP_LINK: &str = "link";
 /// Every per-blimp topic kind, in the documented order.
-pub const BLIMP_KINDS: [&str; 4] = [BLIMP_TELEMETRY, BLIMP_HEARTBEAT, BLIMP_CAMERA, BLIMP_LINK];
+pub const BLIMP_KINDS: [&str; 5] = [
+    BLIMP_TELEMETRY,
+    BLIMP_HEARTBEAT,
+    BLIMP_CAMERA,
+    BLIMP_CAMERA_IMAGE,
+    BLIMP_LINK,
+];
 
 /// The fixed station topics, in the documented order.
-pub const STATION_TOPICS: [&str; 5] = [FRAMES, LINK, COMMANDS, EVENTS, SNAPSHOT];
+pub const STATION_TOPICS: [&str; 7] = [FRAMES, LINK, COMMANDS, EVENTS, SNAPSHOT, SCENE, TRANSFORMS];
+
+/// The `layout` entry of the `station` metadata: this layout (raw frames as `mochi.Frame`
+/// JSON). Files of the `mochi.recording.v1` layout hold them as `mochi.frame.v1`.
+pub const LAYOUT: &str = "mochi.recording.v2";
 
 /// The per-blimp topic `/blimp/<blimp>/<kind>`. `blimp` is the roster name, or the MAC as
 /// `aa:bb:cc:dd:ee:ff` for a blimp without a name; `/` in a name becomes `_`.
@@ -53,8 +69,11 @@ pub fn parse_blimp_topic(topic: &str) -> Option<(&str, &str)> {
     Some((blimp, kind))
 }
 
-/// Message encoding of [`FRAMES`]: the binary frame record, schema-less.
+/// Message encoding of [`FRAMES`] in `mochi.recording.v1` files: the binary frame record,
+/// schema-less (still read: [`crate::FrameRecord::decode`]).
 pub const ENCODING_FRAME: &str = "mochi.frame.v1";
+/// Schema name of [`FRAMES`] (JSON, [`crate::frame::FrameJson`]).
+pub const SCHEMA_FRAME: &str = "mochi.Frame";
 /// Message encoding of every JSON channel.
 pub const ENCODING_JSON: &str = "json";
 /// Schema encoding of every JSON channel.
@@ -76,8 +95,12 @@ pub const SCHEMA_HEARTBEAT: &str = "mochi.Heartbeat";
 pub const SCHEMA_CAMERA: &str = "mochi.CameraGrid";
 /// Schema name of the per-blimp link topics.
 pub const SCHEMA_BLIMP_LINK: &str = "mochi.BlimpLink";
-/// Schema name of [`SIM_SCENE`] (Foxglove's own).
+/// Schema name of [`SIM_SCENE`] and [`SCENE`] (Foxglove's own).
 pub const SCHEMA_SCENE_UPDATE: &str = "foxglove.SceneUpdate";
+/// Schema name of [`TRANSFORMS`] (Foxglove's own).
+pub const SCHEMA_FRAME_TRANSFORM: &str = "foxglove.FrameTransform";
+/// Schema name of the per-blimp camera image topics (Foxglove's own).
+pub const SCHEMA_RAW_IMAGE: &str = "foxglove.RawImage";
 
 /// Metadata record: station version, epoch, start time, links.
 pub const META_STATION: &str = "station";
@@ -92,6 +115,7 @@ pub fn blimp_schema(kind: &str) -> Option<&'static str> {
         BLIMP_TELEMETRY => Some(SCHEMA_TELEMETRY),
         BLIMP_HEARTBEAT => Some(SCHEMA_HEARTBEAT),
         BLIMP_CAMERA => Some(SCHEMA_CAMERA),
+        BLIMP_CAMERA_IMAGE => Some(SCHEMA_RAW_IMAGE),
         BLIMP_LINK => Some(SCHEMA_BLIMP_LINK),
         _ => None,
     }

@@ -90,6 +90,43 @@ impl<W: Write> Write for Counting<W> {
     }
 }
 
+/// A channel as every sink of a recording sees it: topic, message encoding and schema.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct ChannelSpec {
+    /// Topic.
+    pub topic: String,
+    /// Message encoding (`json`).
+    pub message_encoding: String,
+    /// Schema name (`foxglove.Log`, `mochi.Telemetry`, …).
+    pub schema_name: String,
+    /// Schema encoding (`jsonschema`).
+    pub schema_encoding: String,
+    /// Schema text.
+    pub schema: String,
+}
+
+impl ChannelSpec {
+    /// A JSON channel with its JSON Schema.
+    pub fn json(topic: &str, schema_name: &str, schema: impl Into<String>) -> ChannelSpec {
+        ChannelSpec {
+            topic: topic.into(),
+            message_encoding: topics::ENCODING_JSON.into(),
+            schema_name: schema_name.into(),
+            schema_encoding: topics::SCHEMA_ENCODING_JSONSCHEMA.into(),
+            schema: schema.into(),
+        }
+    }
+
+    /// [`topics::FRAMES`]: `mochi.Frame` JSON.
+    pub fn frames() -> ChannelSpec {
+        Self::json(
+            topics::FRAMES,
+            topics::SCHEMA_FRAME,
+            crate::schemas::frame(),
+        )
+    }
+}
+
 /// What [`Writer::finish`] reports.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Finished {
@@ -207,9 +244,20 @@ impl<W: Write> Writer<W> {
         )
     }
 
-    /// The raw-frame channel [`topics::FRAMES`] (`mochi.frame.v1`, schema-less).
+    /// The channel of a [`ChannelSpec`].
+    pub fn add(&mut self, spec: &ChannelSpec) -> Result<ChannelId, RecordError> {
+        self.channel(
+            &spec.topic,
+            &spec.message_encoding,
+            &spec.schema_name,
+            &spec.schema_encoding,
+            spec.schema.as_bytes(),
+        )
+    }
+
+    /// The raw-frame channel [`topics::FRAMES`] (`mochi.Frame` JSON).
     pub fn frame_channel(&mut self) -> Result<ChannelId, RecordError> {
-        self.channel(topics::FRAMES, topics::ENCODING_FRAME, "", "", &[])
+        self.add(&ChannelSpec::frames())
     }
 
     /// The channel already added for `topic`.
@@ -400,13 +448,18 @@ mod tests {
         let mut w = Writer::new(Vec::new(), WriterOptions::default()).unwrap();
         let f = w.frame_channel().unwrap();
         let log = w
-            .json_channel(topics::EVENTS, topics::SCHEMA_LOG, &crate::schemas::log())
+            .json_channel(topics::EVENTS, topics::SCHEMA_LOG, crate::schemas::LOG)
             .unwrap();
         assert_eq!(w.frame_channel().unwrap(), f);
         for i in 0..100u8 {
             let t = 1_700_000_000_000_000_000 + u64::from(i) * 50_000_000;
-            w.write(f, t, Some(u32::from(i) + 7), &frame(i).encode())
-                .unwrap();
+            w.write(
+                f,
+                t,
+                Some(u32::from(i) + 7),
+                &serde_json::to_vec(&frame(i).to_json(None)).unwrap(),
+            )
+            .unwrap();
         }
         w.write_json(
             log,
@@ -429,7 +482,11 @@ mod tests {
         for m in mcap::MessageStream::new(&bytes).unwrap() {
             let m = m.unwrap();
             if m.channel.topic == topics::FRAMES {
-                assert_eq!(m.channel.message_encoding, topics::ENCODING_FRAME);
+                assert_eq!(m.channel.message_encoding, topics::ENCODING_JSON);
+                assert_eq!(
+                    m.channel.schema.as_ref().map(|s| s.name.as_str()),
+                    Some(topics::SCHEMA_FRAME)
+                );
                 let rec = FrameRecord::decode(&m.data).unwrap();
                 assert_eq!(rec, frame(n));
                 assert_eq!(m.sequence, u32::from(n) + 7);

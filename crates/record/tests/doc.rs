@@ -62,6 +62,10 @@ fn every_schema_and_encoding_name_is_documented() {
         topics::SCHEMA_CAMERA,
         topics::SCHEMA_BLIMP_LINK,
         topics::SCHEMA_SCENE_UPDATE,
+        topics::SCHEMA_FRAME,
+        topics::SCHEMA_FRAME_TRANSFORM,
+        topics::SCHEMA_RAW_IMAGE,
+        topics::LAYOUT,
         topics::META_STATION,
         topics::META_ROSTER,
     ] {
