@@ -96,10 +96,14 @@ pub(crate) async fn start_foxglove(
         .await
         .with_context(|| format!("cannot serve the Foxglove view on {addr}"))?;
     tracing::info!(addr = %srv.local_addr(), "foxglove live view serving");
-    match record {
-        Some(c) => c.live = Some(srv.live()),
-        None => *record = Some(mochi_station::recorder::RecordConfig::live_only(srv.live())),
-    }
+    let live = srv.live();
+    *record = Some(match record.take() {
+        Some(mut c) => {
+            c.live = Some(live);
+            c
+        }
+        None => mochi_station::recorder::RecordConfig::live_only(live),
+    });
     Ok(srv)
 }
 

@@ -176,12 +176,19 @@ fn camera_image(t: &str) -> bool {
     topics::parse_blimp_topic(t).is_some_and(|(_, k)| k == topics::BLIMP_CAMERA_IMAGE)
 }
 
-/// Sets every blimp to `auto` through the API (a mode change is an event).
-async fn make_events(socket: &Path) {
+/// Makes the station log events through the API: on a live station every blimp is taken
+/// into Manual (`manual_take`); on a replay a seek to the start makes every blimp join again
+/// (`joined`).
+async fn make_events(socket: &Path, replay: bool) {
     let c = station_common::connect(socket, "foxglove-test").await;
+    if replay {
+        let _ = c.call_raw("replay.seek", json!({ "t_ms": 0 })).await;
+        return;
+    }
     let s = c.snapshot().await.expect("snapshot");
     for b in &s.blimps {
         let _ = c.set_mode(b.label(), "auto").await;
+        let _ = c.take_manual(b.label()).await;
     }
 }
 
@@ -203,7 +210,7 @@ async fn a_station_on_the_twin_serves_its_channels_to_foxglove() {
         if !triggered && s.any(telemetry) {
             triggered = true;
             let socket = socket.clone();
-            tokio::spawn(async move { make_events(&socket).await });
+            tokio::spawn(async move { make_events(&socket, false).await });
         }
         s.any(telemetry)
             && s.any(camera_image)
@@ -248,7 +255,10 @@ async fn a_replaying_station_serves_the_recording_to_foxglove() {
         "mochi station",
     );
     wait_socket(&live.join("station.sock"), Duration::from_secs(30));
-    make_events(&live.join("station.sock")).await;
+    let c = station_common::connect(&live.join("station.sock"), "foxglove-test").await;
+    for b in &c.snapshot().await.expect("snapshot").blimps {
+        let _ = c.set_mode(b.label(), "auto").await;
+    }
     let file = recording(&rec, Duration::from_secs(30));
     station_common::wait_flushes(&file, 4, Duration::from_secs(30));
     st.signal(Signal::SIGINT);
@@ -262,8 +272,16 @@ async fn a_replaying_station_serves_the_recording_to_foxglove() {
             .arg(addr.to_string()),
         "mochi station --replay --foxglove",
     );
+    let socket = dir.path().join("station.sock");
+    wait_socket(&socket, Duration::from_secs(30));
     let mut ws = connect(addr).await;
+    let mut triggered = false;
     let seen = watch(&mut ws, Duration::from_secs(60), |s| {
+        if !triggered && s.any(telemetry) {
+            triggered = true;
+            let socket = socket.clone();
+            tokio::spawn(async move { make_events(&socket, true).await });
+        }
         s.any(telemetry)
             && [
                 topics::EVENTS,
