@@ -266,10 +266,15 @@ async fn a_replaying_station_serves_the_recording_to_foxglove() {
 
     let addr = free_addr();
     let _replay = Proc::spawn(
-        station_common::station(dir.path(), ["--replay"])
-            .arg(&file)
-            .arg("--foxglove")
-            .arg(addr.to_string()),
+        station_common::station(
+            dir.path(),
+            [
+                std::ffi::OsString::from("--replay"),
+                file.clone().into_os_string(),
+            ],
+        )
+        .arg("--foxglove")
+        .arg(addr.to_string()),
         "mochi station --replay --foxglove",
     );
     let socket = dir.path().join("station.sock");
