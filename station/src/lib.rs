@@ -7,13 +7,15 @@
 //! [`Station`] wires them.
 //!
 //! May depend on mochi-proto, mochi-params, mochi-link, mochi-api, mochi-record, tokio, serde, toml,
-//! tracing, thiserror, nix (the user's id, for the socket's checks). Never on the twin
+//! tracing, thiserror, nix (the user's id, for the socket's checks), schemars, base64, and
+//! tokio-tungstenite with futures-util (the live Foxglove view, [`foxglove`]). Never on the twin
 //! (mochi-sim), the console or the cli.
 
 pub mod airtime;
 pub mod app;
 pub mod config;
 pub mod fake;
+pub mod foxglove;
 pub mod link;
 pub mod native;
 pub mod recorder;
