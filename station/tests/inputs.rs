@@ -55,7 +55,13 @@ async fn roster_add_refuses_names_selectors_cannot_tell_apart() {
         "b1",
         "02:00:00:00:00:07",
     ] {
-        match c.call::<m::RosterAdd>(&m::RosterAddParams { mac: mac.clone(), name: Some(bad.into()) }).await {
+        match c
+            .call::<m::RosterAdd>(&m::RosterAddParams {
+                mac: mac.clone(),
+                name: Some(bad.into()),
+            })
+            .await
+        {
             Err(ClientError::Rpc(e)) => {
                 assert_eq!(e.code, codes::INVALID_PARAMS, "{bad:?}: {e}");
                 assert!(e.message.contains("name"), "{bad:?}: {}", e.message);
@@ -63,11 +69,30 @@ async fn roster_add_refuses_names_selectors_cannot_tell_apart() {
             other => panic!("{bad:?} accepted: {other:?}"),
         }
     }
-    assert_eq!(c.call::<m::RosterList>(&m::NoParams {}).await.unwrap().len(), 2, "nothing was added");
+    assert_eq!(
+        c.call::<m::RosterList>(&m::NoParams {})
+            .await
+            .unwrap()
+            .len(),
+        2,
+        "nothing was added"
+    );
     // Positive control: a valid name adopts the blimp, which is then selectable by it.
-    let e = c.call::<m::RosterAdd>(&m::RosterAddParams { mac: mac.clone(), name: Some("newbie".into()) }).await.unwrap();
+    let e = c
+        .call::<m::RosterAdd>(&m::RosterAddParams {
+            mac: mac.clone(),
+            name: Some("newbie".into()),
+        })
+        .await
+        .unwrap();
     assert_eq!(e.name, "newbie");
-    assert_eq!(c.call::<m::RosterList>(&m::NoParams {}).await.unwrap().len(), 3);
+    assert_eq!(
+        c.call::<m::RosterList>(&m::NoParams {})
+            .await
+            .unwrap()
+            .len(),
+        3
+    );
     srv.abort();
     station.shutdown();
 }
