@@ -755,8 +755,8 @@ pub fn schema_text(name: &str) -> Option<String> {
         topics::SCHEMA_TELEMETRY => schemas::derived::<Telemetry>(name),
         topics::SCHEMA_HEARTBEAT => schemas::derived::<Heartbeat>(name),
         topics::SCHEMA_CAMERA => schemas::derived::<CameraGrid>(name),
-        topics::SCHEMA_COMMAND => schemas::command(),
-        topics::SCHEMA_SNAPSHOT => schemas::snapshot(),
+        topics::SCHEMA_COMMAND => schemas::derived::<api::CommandAudit>(name),
+        topics::SCHEMA_SNAPSHOT => schemas::derived::<api::SwarmSnapshot>(name),
         _ => return None,
     })
 }
@@ -1204,12 +1204,15 @@ impl Worker {
         method: String,
         params: Value,
     ) {
-        let v = json!({
-            "id": id, "client": client, "client_name": client_name,
-            "phase": "request", "method": method, "params": params,
-        });
-        self.clients.insert(client, client_name);
-        self.methods.insert(id, (client, method));
+        self.clients.insert(client, client_name.clone());
+        self.methods.insert(id, (client, method.clone()));
+        let v = api::CommandAudit::Request {
+            id,
+            client,
+            client_name,
+            method,
+            params,
+        };
         if let Some(c) = self.fixed_channel(topics::COMMANDS, topics::SCHEMA_COMMAND) {
             self.emit_json(c, t_ns, u32::try_from(id).ok(), &v);
         }
@@ -1228,11 +1231,15 @@ impl Worker {
             Ok(v) => (true, v, None),
             Err(e) => (false, Value::Null, Some(e.message)),
         };
-        let v = json!({
-            "id": id, "client": client,
-            "client_name": self.clients.get(&client).cloned().unwrap_or_default(),
-            "phase": "result", "method": method, "ok": ok, "result": result, "error": error,
-        });
+        let v = api::CommandAudit::Result {
+            id,
+            client,
+            client_name: self.clients.get(&client).cloned().unwrap_or_default(),
+            method,
+            ok,
+            result,
+            error,
+        };
         if let Some(c) = self.fixed_channel(topics::COMMANDS, topics::SCHEMA_COMMAND) {
             self.emit_json(c, t_ns, u32::try_from(id).ok(), &v);
         }
@@ -1374,6 +1381,61 @@ mod tests {
         assert_eq!(log_level("warn"), 3);
         assert_eq!(log_level("error"), 4);
         assert_eq!(log_level("what"), 0);
+    }
+
+    #[test]
+    fn the_recorded_snapshot_and_audit_schemas_are_the_api_tables_types() {
+        let table = mochi_api::methods::schema();
+        let keys = |v: &Value| -> Vec<String> {
+            let mut k: Vec<String> = v
+                .as_object()
+                .map(|o| o.keys().cloned().collect())
+                .unwrap_or_default();
+            k.sort();
+            k
+        };
+        // The snapshot channel carries what `swarm.snapshot` answers: the same fields, the
+        // same required ones.
+        let snap: Value =
+            serde_json::from_str(&schema_text(topics::SCHEMA_SNAPSHOT).unwrap()).unwrap();
+        let answer = &table["methods"]["swarm.snapshot"]["result"];
+        assert_eq!(snap["title"], topics::SCHEMA_SNAPSHOT);
+        assert!(!keys(&snap["properties"]).is_empty());
+        assert_eq!(keys(&snap["properties"]), keys(&answer["properties"]));
+        assert_eq!(snap["required"], answer["required"]);
+        // The audit: a request and a result validate, a message of another phase does not.
+        let audit: Value =
+            serde_json::from_str(&schema_text(topics::SCHEMA_COMMAND).unwrap()).unwrap();
+        let validator = jsonschema::validator_for(&audit).unwrap();
+        let req = serde_json::to_value(api::CommandAudit::Request {
+            id: 1,
+            client: 2,
+            client_name: "ops".into(),
+            method: "blimp.stop".into(),
+            params: json!({ "blimp": "all" }),
+        })
+        .unwrap();
+        let res = serde_json::to_value(api::CommandAudit::Result {
+            id: 1,
+            client: 2,
+            client_name: "ops".into(),
+            method: "blimp.stop".into(),
+            ok: false,
+            result: Value::Null,
+            error: Some("no blimp".into()),
+        })
+        .unwrap();
+        assert_eq!(req["phase"], "request");
+        assert!(validator.is_valid(&req), "{req}");
+        assert!(validator.is_valid(&res), "{res}");
+        let mut odd = req.clone();
+        odd["phase"] = json!("replayed");
+        assert!(!validator.is_valid(&odd));
+        let mut no_method = res.clone();
+        if let Some(o) = no_method.as_object_mut() {
+            o.remove("method");
+        }
+        assert!(!validator.is_valid(&no_method));
     }
 
     #[test]

@@ -661,3 +661,41 @@ pub struct StationInfo {
     /// This client's name as the station knows it.
     pub client: String,
 }
+
+/// One message of the command audit (`/mochi/commands`, schema `mochi.Command`, docs/recording.md):
+/// the station records every state-changing API request at the server edge as the client sent
+/// it, and then its answer, both under the same `id`.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq, JsonSchema)]
+#[serde(tag = "phase", rename_all = "snake_case")]
+pub enum CommandAudit {
+    /// The request, with `params` exactly as the client sent them.
+    Request {
+        /// The audit's own station-wide id, shared by the request and its result.
+        id: u64,
+        /// The client's connection number.
+        client: u64,
+        /// The name the client gave in `client.hello` (empty without one).
+        client_name: String,
+        /// The API method.
+        method: String,
+        /// The params object as the client sent it.
+        params: serde_json::Value,
+    },
+    /// The answer to the request of the same `id`.
+    Result {
+        /// The id of the request.
+        id: u64,
+        /// The client's connection number.
+        client: u64,
+        /// The name the client gave in `client.hello`.
+        client_name: String,
+        /// The API method.
+        method: String,
+        /// Whether the request succeeded.
+        ok: bool,
+        /// The result (`null` on an error).
+        result: serde_json::Value,
+        /// The error message, `null` on success.
+        error: Option<String>,
+    },
+}

@@ -5,11 +5,12 @@
 //!   `crates/record/schemas/foxglove/` (published by Foxglove under the MIT licence, see the
 //!   `LICENSE` there). [`crate::foxglove`] has the Rust types that write them.
 //! - mochi's own types derive theirs from the Rust type with `schemars` ([`derived`]): the
-//!   raw-frame record ([`crate::frame::FrameJson`]) here, the station's bodies and views in
-//!   the station. No schema is written by hand.
+//!   raw-frame record ([`crate::frame::FrameJson`]) here; the station's bodies, its snapshot
+//!   (`mochi_api::SwarmSnapshot`) and the command audit (`mochi_api::CommandAudit`) in the
+//!   station, from the API crate's types. No schema is written by hand.
 
 use schemars::JsonSchema;
-use serde_json::{Value, json};
+use serde_json::Value;
 
 use crate::topics;
 
@@ -47,66 +48,6 @@ pub fn derived<T: JsonSchema>(name: &str) -> String {
 /// `mochi.Frame` ([`topics::FRAMES`]): the raw-frame record.
 pub fn frame() -> String {
     derived::<crate::frame::FrameJson>(topics::SCHEMA_FRAME)
-}
-
-// `mochi.Command` and `mochi.SwarmSnapshot` describe the API crate's types, which derive no
-// schema: these two are written out here.
-fn int() -> Value {
-    json!({ "type": "integer" })
-}
-fn string() -> Value {
-    json!({ "type": "string" })
-}
-fn boolean() -> Value {
-    json!({ "type": "boolean" })
-}
-fn obj(title: &str, props: Value) -> Value {
-    json!({ "title": title, "type": "object", "properties": props })
-}
-fn array(items: Value) -> Value {
-    json!({ "type": "array", "items": items })
-}
-fn nullable(t: Value) -> Value {
-    json!({ "anyOf": [t, { "type": "null" }] })
-}
-
-/// `mochi.Command` (`/mochi/commands`): one request of an API client and, in a second
-/// message with the same `id`, its result.
-pub fn command() -> String {
-    obj(
-        "mochi.Command",
-        json!({
-            "id": int(),
-            "client": int(),
-            "client_name": string(),
-            "phase": { "type": "string", "enum": ["request", "result"] },
-            "method": string(),
-            "params": { "description": "the params object exactly as the client sent it (JSON)" },
-            "ok": boolean(),
-            "result": { "description": "the answer (results only)" },
-            "error": nullable(string()),
-        }),
-    )
-    .to_string()
-}
-
-/// `mochi.SwarmSnapshot` (`/mochi/snapshot`): the station's snapshot, as the API serves it
-/// (`docs/api.md` documents its fields).
-pub fn snapshot() -> String {
-    obj(
-        "mochi.SwarmSnapshot",
-        json!({
-            "t_ms": int(), "wall_ms": int(),
-            "links": array(json!({ "type": "object" })),
-            "blimps": array(json!({ "type": "object" })),
-            "drops": { "type": "object" },
-            "estop_latched": boolean(),
-            "airtime": array(json!({ "type": "object" })),
-            "replay": { "type": ["object", "null"] },
-            "recording": { "type": ["object", "null"] },
-        }),
-    )
-    .to_string()
 }
 
 #[cfg(test)]
