@@ -83,7 +83,9 @@ def test_a_killed_recording_opens_with_a_warning_naming_what_was_recovered(kille
 def test_a_truncated_copy_of_a_finished_recording_keeps_its_whole_chunks(finished_recording, tmp_path):
     data = finished_recording.read_bytes()
     cut = tmp_path / "cut.mcap"
-    cut.write_bytes(data[: len(data) * 2 // 3])
+    # A third: the end of a file is its summary (schemas, indexes), so the cut must reach
+    # into the chunks.
+    cut.write_bytes(data[: len(data) // 3])
     with pytest.warns(IncompleteRecording):
         rec = open_recording(cut)
     full = open_recording(finished_recording)

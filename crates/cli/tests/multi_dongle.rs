@@ -169,7 +169,8 @@ async fn a_hundred_blimps_fly_over_five_dongles_within_their_airtime_plan() {
             )
             .await
             .unwrap_or_else(|e| panic!("{name}: {e:?}"));
-        let r: api::CommandResult = serde_json::from_value(r).unwrap();
+        let r: Vec<api::CommandResult> = serde_json::from_value(r).unwrap();
+        let r = &r[0];
         assert!(r.confirmed, "{name} on channel {ch}: {r:?}");
     }
     until(&h, "the five blimps report Stop", 10, |s| {

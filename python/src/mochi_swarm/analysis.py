@@ -24,6 +24,7 @@ The layout is docs/recording.md's (``mochi.recording.v1``).
 
 from __future__ import annotations
 
+import base64
 import json
 import os
 import warnings
@@ -268,6 +269,20 @@ class Recording:
             raw = self._raw.get("/mochi/frames", _Raw())
             rows = []
             for d in raw.data:
+                if d[:1] == b"{":
+                    # The JSON form (schema mochi.Frame): header fields and base64 bytes.
+                    j = _json(d, "/mochi/frames")
+                    rows.append(
+                        {
+                            "dir": j.get("dir", "malformed"),
+                            "link": j.get("link"),
+                            "mac": j.get("mac"),
+                            "rssi": j.get("rssi"),
+                            "verdict": j.get("verdict"),
+                            "size": len(base64.b64decode(j.get("data", ""))),
+                        }
+                    )
+                    continue
                 if len(d) < 10:
                     rows.append({"dir": "malformed", "size": len(d)})
                     continue

@@ -190,6 +190,34 @@ class Capabilities:
 
 
 @dataclass
+class RejectCounts:
+    """Received radio frames dropped, by cause (docs/protocol.md §7)."""
+
+    bad_tag: int = 0
+    replayed: int = 0
+    stale_epoch: int = 0
+    malformed: int = 0
+    version: int = 0
+    other_swarm: int = 0
+    unknown_sender: int = 0
+    reflected: int = 0
+    wrong_mac: int = 0
+    unknown_fields: Dict[str, Any] = _extra()
+
+
+@dataclass
+class FoxgloveStatus:
+    """The live Foxglove view (`--foxglove`)."""
+
+    addr: str = ""
+    clients: int = 0
+    subscriptions: int = 0
+    sent: int = 0
+    dropped: int = 0
+    unknown_fields: Dict[str, Any] = _extra()
+
+
+@dataclass
 class LinkStatus:
     """One link (dongle)."""
 
@@ -201,6 +229,8 @@ class LinkStatus:
     firmware: Optional[str] = None
     connects: int = 0
     capabilities: Capabilities = field(default_factory=Capabilities)
+    rejects: RejectCounts = field(default_factory=RejectCounts)
+    rejects_by_id: Dict[str, RejectCounts] = field(default_factory=dict)
     unknown_fields: Dict[str, Any] = _extra()
 
 
@@ -261,6 +291,7 @@ class LinkHealth:
     tx_frames: int = 0
     age_ms: Optional[int] = None
     duplicates: int = 0
+    rejects: RejectCounts = field(default_factory=RejectCounts)
     unknown_fields: Dict[str, Any] = _extra()
 
 
@@ -374,6 +405,7 @@ class SwarmSnapshot:
     airtime: List[ChannelAirtime] = field(default_factory=list)
     replay: Optional[ReplayStatus] = None
     recording: Optional[RecordingStatus] = None
+    foxglove: Optional[FoxgloveStatus] = None
     unknown_fields: Dict[str, Any] = _extra()
 
     def blimp(self, name: str) -> Optional[BlimpView]:
