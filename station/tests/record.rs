@@ -231,7 +231,6 @@ async fn a_run_records_every_documented_channel_and_never_the_key() {
     for name in [
         topics::SCHEMA_FRAME,
         topics::SCHEMA_LINK_EVENT,
-        topics::SCHEMA_COMMAND,
         topics::SCHEMA_LOG,
         topics::SCHEMA_SNAPSHOT,
         topics::SCHEMA_TELEMETRY,
@@ -248,13 +247,9 @@ async fn a_run_records_every_documented_channel_and_never_the_key() {
     assert!(rx_ok > 20, "{rx_ok}");
     assert!(tx_sent > 0, "{tx_sent}");
     assert!(tele > 10, "{tele}");
-    let set_mode: Vec<_> = cmds.iter().filter(|c| c["method"] == "SetMode").collect();
-    assert_eq!(set_mode.len(), 2, "{cmds:?}");
-    assert_eq!(set_mode[0]["phase"], "request");
-    assert_eq!(set_mode[0]["client_name"], "tester");
-    assert!(set_mode[0]["params"].as_str().unwrap().contains("b2"));
-    assert_eq!(set_mode[1]["phase"], "result");
-    assert_eq!(set_mode[1]["ok"], true);
+    // The command audit is taken at the API edge (station/src/server.rs): commands handed to
+    // the station's handle directly, as here, are not audited.
+    assert!(cmds.is_empty(), "{cmds:?}");
 }
 
 /// A disk that fills up after `limit` bytes.

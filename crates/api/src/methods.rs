@@ -131,6 +131,7 @@ pub mod manual {
     /// Height setpoint range, m.
     pub const HEIGHT_M: (f32, f32) = (0.0, 50.0);
     /// Yaw setpoint range, rad (−π…π, rounded out).
+    #[allow(clippy::approx_constant)] // just above π, so that ±π itself is in range
     pub const YAW_RAD: (f32, f32) = (-3.1416, 3.1416);
     /// Forward thrust range.
     pub const FORWARD: (f32, f32) = (-1.0, 1.0);

@@ -436,7 +436,9 @@ fn commands_retry_then_report_unconfirmed_and_refuse_without_link() {
             mode: Mode::AutoBalloon,
         },
     );
-    let r: api::CommandResult = serde_json::from_value(h.run_until(ok, 500).unwrap()).unwrap();
+    let rs: Vec<api::CommandResult> =
+        serde_json::from_value(h.run_until(ok, 500).unwrap()).unwrap();
+    let r = &rs[0];
     assert!(r.confirmed);
     assert_eq!(r.attempts, 1);
     assert_eq!(h.fakes[1].mode, Mode::AutoBalloon);
@@ -831,7 +833,9 @@ fn with_two_dongles_each_blimp_is_reached_through_the_dongle_on_its_roster_chann
         blimp: "b2".into(),
         mode: Mode::Stop,
     });
-    let r: api::CommandResult = serde_json::from_value(m.run_until(req, 3000).unwrap()).unwrap();
+    let rs: Vec<api::CommandResult> =
+        serde_json::from_value(m.run_until(req, 3000).unwrap()).unwrap();
+    let r = &rs[0];
     assert!(r.confirmed, "{r:?}");
     assert!(m.unicasts_to(1, b2) >= 1);
     assert_eq!(m.unicasts_to(0, b2), 0);
@@ -1111,7 +1115,9 @@ fn without_confirmations_a_command_is_sent_once_and_answered_as_unconfirmed() {
             mode: Mode::AutoBalloon,
         },
     );
-    let r: api::CommandResult = serde_json::from_value(h.run_until(req, 20).unwrap()).unwrap();
+    let rs: Vec<api::CommandResult> =
+        serde_json::from_value(h.run_until(req, 20).unwrap()).unwrap();
+    let r = &rs[0];
     assert!(!r.confirmed);
     assert_eq!(r.detail.as_deref(), Some("sent; this link cannot confirm"));
     h.run(3000);
