@@ -383,8 +383,13 @@ pub fn slot(i: usize, n: usize) -> (f64, f64) {
 /// The colour of a blimp: red when e-stopped, else by its reported mode (grey stop, blue
 /// manual, green autonomy, orange land); faded when offline.
 pub fn blimp_color(b: &api::BlimpView) -> Color {
-    let estopped = !matches!(b.estop, api::EstopState::None)
-        || b.state.map(|s| s.as_str()) == Some("estopped");
+    let estopped = matches!(
+        b.estop,
+        api::EstopState::Pending
+            | api::EstopState::Confirmed
+            | api::EstopState::Unreachable
+            | api::EstopState::Sent
+    ) || b.state.map(|s| s.as_str()) == Some("estopped");
     let c = match b.mode.map(|m| m.as_str()).unwrap_or("") {
         _ if estopped => rgba(1.0, 0.1, 0.1, 1.0),
         "manual" => rgba(0.2, 0.5, 1.0, 1.0),

@@ -101,7 +101,7 @@ async fn until(
             s.blimps.iter().filter(|b| b.online).count(),
             s.links
                 .iter()
-                .map(|l| (l.name.clone(), l.state.clone(), l.channel))
+                .map(|l| (l.name.clone(), l.state, l.channel))
                 .collect::<Vec<_>>(),
             s.airtime
         );

@@ -446,7 +446,9 @@ fn commands_retry_then_report_unconfirmed_and_refuse_without_link() {
     h.fakes[0].dead = true;
     let sent_before = h.sent.len();
     let bad = h.request(1, Command::Stop { blimp: "b1".into() });
-    let r: api::CommandResult = serde_json::from_value(h.run_until(bad, 5000).unwrap()).unwrap();
+    let rs: Vec<api::CommandResult> =
+        serde_json::from_value(h.run_until(bad, 5000).unwrap()).unwrap();
+    let r = &rs[0];
     assert!(!r.confirmed);
     let tries = h.sent[sent_before..]
         .iter()
