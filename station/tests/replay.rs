@@ -200,9 +200,7 @@ async fn replay_reproduces_the_recorded_swarm_states() {
                     "{name} at {p} ms: replayed {:?}/{:?}, recorded {:?}",
                     b.mode,
                     b.state,
-                    near.iter()
-                        .map(|n| view(n, &name).mode.clone())
-                        .collect::<Vec<_>>()
+                    near.iter().map(|n| view(n, &name).mode).collect::<Vec<_>>()
                 );
                 // The same telemetry sample (blimp clock) carries the same values.
                 if let Some(t) = &b.telemetry
@@ -291,10 +289,10 @@ async fn check_seek(file: &Path, target_ms: u64, indexed: bool) {
         let after = recorded
             .iter()
             .find(|(t, _)| *t > target_ms)
-            .map(|(_, s)| view(s, &name).mode.clone());
-        let at = view(before, &name).mode.clone();
+            .map(|(_, s)| view(s, &name).mode);
+        let at = view(before, &name).mode;
         assert!(
-            b.mode == at || Some(b.mode.clone()) == after,
+            b.mode == at || Some(b.mode) == after,
             "{name}: {:?} vs {at:?}",
             b.mode
         );

@@ -160,7 +160,7 @@ async fn a_twin_flight_replays_to_the_states_it_recorded() {
                     near.iter()
                         .map(|n| {
                             let v = view(n, &name);
-                            (v.mode.clone(), v.state.clone(), v.battery_v)
+                            (v.mode, v.state, v.battery_v)
                         })
                         .collect::<Vec<_>>()
                 );
