@@ -147,12 +147,37 @@ pub async fn serve_links_with(
     shutdown: impl Future<Output = ()>,
     on_start: impl FnOnce(&crate::StationHandle),
 ) -> Result<(), AppError> {
+    let station = Station::spawn_links(options(&r), links);
+    serve_station(r, station, shutdown, on_start).await
+}
+
+/// Serve the API on `r.socket` with a replay driver (its controls serve `replay.*`) until
+/// `shutdown` resolves.
+pub async fn serve_replay(
+    r: Resolved,
+    link: crate::replay::ReplayLink,
+    shutdown: impl Future<Output = ()>,
+) -> Result<(), AppError> {
+    let station = Station::spawn_replay(options(&r), link);
+    serve_station(r, station, shutdown, |_| {}).await
+}
+
+/// The station's options out of the resolved settings.
+fn options(r: &Resolved) -> StationOptions {
     let mut opts = StationOptions::new(r.roster.clone(), r.epoch);
     opts.roster_path = r.roster_path.clone();
     opts.timing = r.config.timing.clone();
     opts.airtime = r.config.airtime;
     opts.record = r.record.clone();
-    let station = Station::spawn_links(opts, links);
+    opts
+}
+
+async fn serve_station(
+    r: Resolved,
+    station: Station,
+    shutdown: impl Future<Output = ()>,
+    on_start: impl FnOnce(&crate::StationHandle),
+) -> Result<(), AppError> {
     on_start(&station.handle);
     let listener = socket::bind(&r.socket).await?;
     tracing::info!(socket = %r.socket.display(), epoch = r.epoch, blimps = r.roster.members.len(), "station serving");

@@ -1,9 +1,12 @@
-//! Station settings (`config/station.example.toml`) and the swarm roster (`config/swarm.toml`).
+//! Station settings (`config/station.example.toml`); the swarm roster (`config/swarm.toml`)
+//! is the driver contract's ([`mochi_link::roster`], re-exported here).
 
-use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-use mochi_proto::ids::{Mac, RadioId, SwarmId, is_blimp_id};
+use mochi_link::roster::{Seg, line_of};
+pub use mochi_link::roster::{
+    CHANNELS, MAX_NAME, Member, Roster, RosterBlimp, RosterError, check_name,
+};
 use serde::{Deserialize, Serialize};
 
 /// Errors reading or writing configuration files.
@@ -52,46 +55,38 @@ pub enum ConfigError {
 }
 
 fn toml_error(path: &str, text: &str, e: &toml::de::Error) -> ConfigError {
-    let line = e
-        .span()
-        .map_or(1, |s| mochi_params::profile::line_of(text, s.start));
+    let (path, line, message) = mochi_link::roster::toml_error(path, text, e);
     ConfigError::Parse {
-        path: path.into(),
+        path,
         line,
-        message: e.message().to_string(),
+        message,
     }
 }
 
-/// One step of a path into a TOML document.
-#[derive(Debug, Clone, Copy)]
-enum Seg<'a> {
-    /// A key of a table.
-    Key(&'a str),
-    /// An element of an array (`[[blimp]]` number `n`, 0-based).
-    Index(usize),
-}
-
-/// 1-based line of the value at `path` in TOML `text`: of the deepest part of the path
-/// present (line 1 when none is).
-fn line_of(text: &str, path: &[Seg<'_>]) -> usize {
-    use toml::de::{DeTable, DeValue};
-    let Ok(doc) = DeTable::parse(text) else {
-        return 1;
-    };
-    let mut start = None;
-    let mut here: Option<&DeValue<'_>> = None;
-    for seg in path {
-        let next = match (seg, here) {
-            (Seg::Key(k), None) => doc.get_ref().get(*k),
-            (Seg::Key(k), Some(DeValue::Table(t))) => t.get(*k),
-            (Seg::Index(i), Some(DeValue::Array(a))) => a.get(*i),
-            _ => None,
-        };
-        let Some(v) = next else { break };
-        start = Some(v.span().start);
-        here = Some(v.get_ref());
+impl From<RosterError> for ConfigError {
+    fn from(e: RosterError) -> Self {
+        match e {
+            RosterError::Io { path, source } => ConfigError::Io { path, source },
+            RosterError::Parse {
+                path,
+                line,
+                message,
+            } => ConfigError::Parse {
+                path,
+                line,
+                message,
+            },
+            RosterError::Roster {
+                path,
+                line,
+                message,
+            } => ConfigError::Roster {
+                path,
+                line,
+                message,
+            },
+        }
     }
-    start.map_or(1, |o| mochi_params::profile::line_of(text, o))
 }
 
 /// An inclusive range of an integer setting.
@@ -326,231 +321,6 @@ impl StationConfig {
     }
 }
 
-/// One blimp of the roster.
-#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct RosterBlimp {
-    /// Name shown to the operator.
-    pub name: String,
-    /// Radio id (1–254).
-    pub id: RadioId,
-    /// MAC (`aa:bb:cc:dd:ee:ff`).
-    pub mac: String,
-    /// Wi-Fi channel of the dongle serving it ([`CHANNELS`]).
-    #[serde(default = "default_channel")]
-    pub channel: u8,
-}
-
-fn default_channel() -> u8 {
-    1
-}
-
-/// The Wi-Fi channels a dongle can serve (its `SetChannel` accepts 1–13).
-pub const CHANNELS: std::ops::RangeInclusive<u8> = 1..=13;
-
-/// The longest blimp name, bytes: what a blimp's flash holds (`mochi provision`).
-pub const MAX_NAME: usize = mochi_proto::usb::MAX_NAME;
-
-/// The rule for a blimp's name, in the roster file and in `roster.add`: 1 to [`MAX_NAME`]
-/// bytes of printable characters without spaces, `,` (it separates selectors) or `/` (it
-/// separates topic and path parts); not `all` (which selects every blimp), not a number
-/// (a radio id) and not a MAC, so that a selector always means one thing. `Err` says why.
-pub fn check_name(name: &str) -> Result<(), String> {
-    let bad = |why: &str| Err(format!("name {name:?} {why}"));
-    if name.is_empty() {
-        return Err("a blimp needs a name".into());
-    }
-    if name.len() > MAX_NAME {
-        return bad(&format!("is longer than {MAX_NAME} bytes"));
-    }
-    if let Some(c) = name.chars().find(|c| c.is_control() || c.is_whitespace()) {
-        return bad(&format!("holds {c:?}: names are printable, without spaces"));
-    }
-    if let Some(c) = name.chars().find(|c| matches!(c, ',' | '/')) {
-        return bad(&format!("holds {c:?}, which separates selectors or topics"));
-    }
-    if name.eq_ignore_ascii_case("all") {
-        return bad("is the selector of every blimp");
-    }
-    if name.bytes().all(|b| b.is_ascii_digit()) {
-        return bad("is a number, which selects a blimp by radio id");
-    }
-    if name.parse::<Mac>().is_ok() {
-        return bad("is a MAC, which selects a blimp by MAC");
-    }
-    Ok(())
-}
-
-#[derive(Debug, Clone, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-struct RosterFile {
-    #[serde(default = "default_swarm")]
-    swarm: SwarmId,
-    #[serde(default, rename = "blimp")]
-    blimps: Vec<RosterBlimp>,
-}
-
-fn default_swarm() -> SwarmId {
-    1
-}
-
-/// A checked roster entry.
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub struct Member {
-    /// Name.
-    pub name: String,
-    /// Radio id.
-    pub id: RadioId,
-    /// MAC.
-    pub mac: Mac,
-    /// Channel.
-    pub channel: u8,
-}
-
-/// The swarm roster: who is who. Names, ids and MACs are unique.
-#[derive(Debug, Clone, PartialEq, Eq, Default)]
-pub struct Roster {
-    /// Swarm id carried in every radio header.
-    pub swarm: SwarmId,
-    /// Members in file order.
-    pub members: Vec<Member>,
-}
-
-impl Roster {
-    /// An empty roster of swarm `swarm`.
-    pub fn empty(swarm: SwarmId) -> Self {
-        Self {
-            swarm,
-            members: Vec::new(),
-        }
-    }
-
-    /// Read a roster file.
-    pub fn load(path: &Path) -> Result<Self, ConfigError> {
-        let (p, text) = read_text(path)?;
-        Self::parse(&p, &text)
-    }
-
-    /// Parse roster text (`path` is used in errors, each with the line of the value).
-    pub fn parse(path: &str, text: &str) -> Result<Self, ConfigError> {
-        let f: RosterFile = toml::from_str(text).map_err(|e| toml_error(path, text, &e))?;
-        let mut r = Roster::empty(f.swarm);
-        for (n, b) in f.blimps.into_iter().enumerate() {
-            let wrong = |key: &str, message: String| ConfigError::Roster {
-                path: path.into(),
-                line: line_of(text, &[Seg::Key("blimp"), Seg::Index(n), Seg::Key(key)]),
-                message,
-            };
-            let mac: Mac = b
-                .mac
-                .parse()
-                .map_err(|e| wrong("mac", format!("blimp {:?}: MAC {:?}: {e}", b.name, b.mac)))?;
-            let m = Member {
-                name: b.name,
-                id: b.id,
-                mac,
-                channel: b.channel,
-            };
-            r.check(&m).map_err(|(key, message)| wrong(key, message))?;
-            r.members.push(m);
-        }
-        Ok(r)
-    }
-
-    /// Whether `m` may join: its name ([`check_name`]), id and channel valid, name, id and
-    /// MAC unused. `Err` names the offending key (`name`, `id`, `mac`, `channel`).
-    fn check(&self, m: &Member) -> Result<(), (&'static str, String)> {
-        check_name(&m.name).map_err(|e| ("name", e))?;
-        if !is_blimp_id(m.id) {
-            return Err((
-                "id",
-                format!("blimp {:?}: id {} is not in 1..=254", m.name, m.id),
-            ));
-        }
-        if !CHANNELS.contains(&m.channel) {
-            return Err((
-                "channel",
-                format!(
-                    "blimp {:?}: channel {} is not in {}..={} (the channels a dongle serves)",
-                    m.name,
-                    m.channel,
-                    CHANNELS.start(),
-                    CHANNELS.end()
-                ),
-            ));
-        }
-        for o in &self.members {
-            if o.name == m.name {
-                return Err(("name", format!("name {:?} used twice", m.name)));
-            }
-            if o.id == m.id {
-                return Err((
-                    "id",
-                    format!("id {} used by {:?} and {:?}", m.id, o.name, m.name),
-                ));
-            }
-            if o.mac == m.mac {
-                return Err((
-                    "mac",
-                    format!("MAC {} used by {:?} and {:?}", m.mac, o.name, m.name),
-                ));
-            }
-        }
-        Ok(())
-    }
-
-    /// Add a member, checked as the roster file is ([`check_name`], id, channel, unique
-    /// name, id and MAC).
-    pub fn add(&mut self, m: Member) -> Result<(), String> {
-        self.check(&m).map_err(|(_, message)| message)?;
-        self.members.push(m);
-        Ok(())
-    }
-
-    /// The lowest radio id not in use.
-    pub fn free_id(&self) -> Option<RadioId> {
-        (1..=254u8).find(|id| self.members.iter().all(|m| m.id != *id))
-    }
-
-    /// Member by MAC.
-    pub fn by_mac(&self, mac: &Mac) -> Option<&Member> {
-        self.members.iter().find(|m| m.mac == *mac)
-    }
-
-    /// The roster as TOML text.
-    pub fn to_toml(&self) -> String {
-        let mut s = String::from(
-            "# mochi swarm roster: one [[blimp]] per blimp (name, radio id 1-254, MAC, channel).\n",
-        );
-        s.push_str(&format!("swarm = {}\n", self.swarm));
-        for m in &self.members {
-            s.push_str(&format!(
-                "\n[[blimp]]\nname = {:?}\nid = {}\nmac = \"{}\"\nchannel = {}\n",
-                m.name, m.id, m.mac, m.channel
-            ));
-        }
-        s
-    }
-
-    /// Write the roster to `path` (atomically: a temp file renamed over it).
-    pub fn save(&self, path: &Path) -> Result<(), ConfigError> {
-        let p = path.display().to_string();
-        let tmp = path.with_extension("toml.tmp");
-        std::fs::write(&tmp, self.to_toml())
-            .and_then(|_| std::fs::rename(&tmp, path))
-            .map_err(|source| ConfigError::Io { path: p, source })
-    }
-
-    /// Channels in use, with their members' count.
-    pub fn channels(&self) -> BTreeMap<u8, usize> {
-        let mut m = BTreeMap::new();
-        for b in &self.members {
-            *m.entry(b.channel).or_insert(0) += 1;
-        }
-        m
-    }
-}
-
 /// Where the station keeps its state: `$XDG_STATE_HOME/mochi`, else `~/.local/state/mochi`,
 /// else a folder under the temp dir.
 pub fn default_state_dir() -> PathBuf {
@@ -623,51 +393,6 @@ pub fn next_epoch(dir: &Path) -> Result<u32, ConfigError> {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    const ROSTER: &str = r#"
-swarm = 7
-[[blimp]]
-name = "alpha"
-id = 1
-mac = "02:00:00:00:00:01"
-channel = 6
-
-[[blimp]]
-name = "beta"
-id = 2
-mac = "02:00:00:00:00:02"
-"#;
-
-    #[test]
-    fn roster_parses_and_round_trips() {
-        let r = Roster::parse("swarm.toml", ROSTER).unwrap();
-        assert_eq!(r.swarm, 7);
-        assert_eq!(r.members.len(), 2);
-        assert_eq!(r.members[0].channel, 6);
-        assert_eq!(r.members[1].channel, 1);
-        assert_eq!(r.free_id(), Some(3));
-        let again = Roster::parse("x", &r.to_toml()).unwrap();
-        assert_eq!(again, r);
-    }
-
-    #[test]
-    fn roster_refuses_duplicates_and_reports_the_line_of_a_typo() {
-        let dup = ROSTER.replace("id = 2", "id = 1");
-        let e = Roster::parse("swarm.toml", &dup).unwrap_err().to_string();
-        assert!(e.contains("id 1 used by"), "{e}");
-        let typo = ROSTER.replace("channel = 6", "chanel = 6");
-        match Roster::parse("swarm.toml", &typo).unwrap_err() {
-            ConfigError::Parse { line, .. } => assert_eq!(line, 7),
-            e => panic!("{e}"),
-        }
-        let bad = ROSTER.replace("02:00:00:00:00:02", "02:00:00:00:02");
-        assert!(
-            Roster::parse("s", &bad)
-                .unwrap_err()
-                .to_string()
-                .contains("beta")
-        );
-    }
 
     #[test]
     fn epoch_grows_across_starts() {
@@ -803,91 +528,6 @@ mac = "02:00:00:00:00:02"
         assert_eq!(ok.timing.estop_burst, 100);
         assert_eq!(ok.timing.estop_deadline_ms, 500);
         assert_eq!(Timing::default().check(), Ok(()));
-    }
-
-    /// The line and message of a roster error.
-    fn roster_error(text: &str) -> (usize, String) {
-        match Roster::parse("swarm.toml", text) {
-            Err(ConfigError::Roster { line, message, .. }) => (line, message),
-            other => panic!("{text}: {other:?}"),
-        }
-    }
-
-    #[test]
-    fn names_that_selectors_cannot_tell_apart_are_refused() {
-        for bad in [
-            "",
-            "all",
-            "ALL",
-            "3",
-            "254",
-            "a,b",
-            "a b",
-            "a/b",
-            "tab\there",
-            "bell\u{7}",
-            "new\nline",
-            "02:00:00:00:00:09",
-            "sixteen-bytes-xx",
-        ] {
-            assert!(check_name(bad).is_err(), "{bad:?} accepted");
-        }
-        for good in [
-            "mochi-01", "b1", "3a", "alpha_2", "ballon", "größe", "all-1",
-        ] {
-            assert_eq!(check_name(good), Ok(()), "{good:?}");
-        }
-        // The same rule when a member is added (what `roster.add` does).
-        let mut r = Roster::parse("swarm.toml", ROSTER).unwrap();
-        let m = |name: &str| Member {
-            name: name.into(),
-            id: 9,
-            mac: "02:00:00:00:00:09".parse().unwrap(),
-            channel: 1,
-        };
-        assert!(r.add(m("all")).unwrap_err().contains("every blimp"));
-        assert!(r.add(m("a,b")).is_err());
-        r.add(m("gamma")).unwrap();
-    }
-
-    #[test]
-    fn roster_errors_name_the_line_of_the_value() {
-        // ROSTER: alpha's id on line 5, its channel on line 7; beta's id on 11, MAC on 12.
-        let (line, msg) = roster_error(&ROSTER.replace("name = \"beta\"", "name = \"all\""));
-        assert_eq!(line, 10, "{msg}");
-        let (line, msg) = roster_error(&ROSTER.replace("name = \"beta\"", "name = \"7\""));
-        assert_eq!(line, 10, "{msg}");
-        let (line, msg) = roster_error(&ROSTER.replace("name = \"beta\"", "name = \"a,b\""));
-        assert_eq!(line, 10, "{msg}");
-        let (line, msg) = roster_error(&ROSTER.replace("id = 2", "id = 1"));
-        assert_eq!(line, 11, "{msg}");
-        assert!(msg.contains("id 1 used by"), "{msg}");
-        let (line, msg) = roster_error(&ROSTER.replace("id = 2", "id = 0"));
-        assert_eq!(line, 11, "{msg}");
-        let (line, msg) = roster_error(&ROSTER.replace("id = 1", "id = 255"));
-        assert_eq!(line, 5, "{msg}");
-        let (line, msg) = roster_error(&ROSTER.replace("02:00:00:00:00:02", "02:00:00:00:02"));
-        assert_eq!(line, 12, "{msg}");
-        assert!(msg.contains("beta"), "{msg}");
-        let (line, msg) = roster_error(&ROSTER.replace("02:00:00:00:00:02", "02:00:00:00:00:01"));
-        assert_eq!(line, 12, "{msg}");
-        for ch in ["0", "14", "99"] {
-            let (line, msg) =
-                roster_error(&ROSTER.replace("channel = 6", &format!("channel = {ch}")));
-            assert_eq!(line, 7, "{msg}");
-            assert!(msg.contains("1..=13"), "{msg}");
-        }
-        // Positive control: the ends of the channel range.
-        for ch in ["1", "13"] {
-            let r = Roster::parse(
-                "s",
-                &ROSTER.replace("channel = 6", &format!("channel = {ch}")),
-            );
-            assert!(r.is_ok(), "{ch}: {r:?}");
-        }
-        let text = ROSTER.replace("name = \"beta\"", "name = \"all\"");
-        let shown = Roster::parse("swarm.toml", &text).unwrap_err().to_string();
-        assert!(shown.starts_with("swarm.toml:10: "), "{shown}");
     }
 
     #[test]

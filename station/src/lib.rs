@@ -1,8 +1,8 @@
 //! # mochi-station — the ground station daemon, as a library
 //!
 //! Actors with bounded channels (DESIGN.md decision 8): one task owns each link driver
-//! ([`link::Link`], e.g. [`native::NativeLink`] over a serial port, a pty or an in-memory
-//! duplex), one owns the swarm state ([`swarm::SwarmState`], sans-IO: `handle(input, now)`),
+//! ([`link::Link`], the contract of `mochi_link::driver`, e.g. [`native::NativeLink`] over a
+//! serial port, a pty or an in-memory duplex), one owns the swarm state ([`swarm::SwarmState`], sans-IO: `handle(input, now)`),
 //! and one serves each API client of the Unix socket ([`server`], bound by [`socket`]).
 //! [`Station`] wires them.
 //!
@@ -16,7 +16,8 @@ pub mod app;
 pub mod config;
 pub mod fake;
 pub mod foxglove;
-pub mod link;
+/// The driver contract ([`mochi_link::driver`]), by the name the station's modules use.
+pub use mochi_link::driver as link;
 pub mod native;
 pub mod recorder;
 pub mod replay;

@@ -38,7 +38,7 @@ use tokio::sync::{mpsc, oneshot, watch};
 use tokio::time::{Instant, MissedTickBehavior};
 
 use crate::config::{Member, Roster};
-use crate::link::{BoxFuture, Capabilities, Inbound, Link, LinkIo, RadioRx, Reject};
+use crate::link::{BoxFuture, Capabilities, Inbound, Link, LinkIo, RadioRx, Reject, ReplayClock};
 
 /// Slowest replay speed.
 pub const MIN_SPEED: f32 = 0.1;
@@ -305,11 +305,11 @@ impl ReplayLink {
                 st.position_ms = pos.saturating_sub(start) / 1_000_000;
                 tx.send_replace(st.clone());
                 // The clock matters more than a frame: never dropped silently, but never blocking.
-                if io.inbound.try_send(Inbound::Replay(st.clone())).is_err() {
+                if io.inbound.try_send(Inbound::Replay(clock_of(st))).is_err() {
                     io.drops.rx.fetch_add(1, Ordering::Relaxed);
                 }
             };
-        let _ = io.inbound.send(Inbound::Replay(st.clone())).await;
+        let _ = io.inbound.send(Inbound::Replay(clock_of(&st))).await;
         loop {
             if pending.is_none() && !st.ended {
                 pending = self.next_message(&mut cursor);
@@ -420,6 +420,17 @@ impl ReplayLink {
                 }
             }
         }
+    }
+}
+
+/// The clock the swarm state runs on, out of a status.
+fn clock_of(st: &ReplayStatus) -> ReplayClock {
+    ReplayClock {
+        duration_ms: st.duration_ms,
+        position_ms: st.position_ms,
+        speed: st.speed,
+        paused: st.paused,
+        ended: st.ended,
     }
 }
 
@@ -603,9 +614,5 @@ impl Link for ReplayLink {
 
     fn run(self: Box<Self>, io: LinkIo) -> BoxFuture<'static, ()> {
         Box::pin(self.run_loop(io))
-    }
-
-    fn replay_control(&self) -> Option<ReplayControl> {
-        Some(self.control.clone())
     }
 }

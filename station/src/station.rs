@@ -125,6 +125,22 @@ impl Station {
     /// through the link whose dongle is on its roster channel). Must be called inside a
     /// tokio runtime.
     pub fn spawn_links(opts: StationOptions, links: Vec<Box<dyn Link>>) -> Station {
+        Self::start(opts, links, None)
+    }
+
+    /// Start the state task and a replay driver's task; the replay's own controls (pause,
+    /// speed, seek) serve the API's `replay.*` methods ([`StationHandle::replay`]). Must be
+    /// called inside a tokio runtime.
+    pub fn spawn_replay(opts: StationOptions, link: crate::replay::ReplayLink) -> Station {
+        let control = link.control();
+        Self::start(opts, vec![Box::new(link)], Some(control))
+    }
+
+    fn start(
+        opts: StationOptions,
+        links: Vec<Box<dyn Link>>,
+        replay: Option<crate::replay::ReplayControl>,
+    ) -> Station {
         let (cmd_tx, cmd_rx) = mpsc::channel(CMD_CAP);
         let (snap_tx, snap_rx) = watch::channel(Arc::new(api::SwarmSnapshot::default()));
         let (ev_tx, _) = broadcast::channel(1024);
@@ -136,7 +152,9 @@ impl Station {
         let mut in_rxs = Vec::with_capacity(links.len());
         let mut out_txs = Vec::with_capacity(links.len());
         let mut link_tasks = Vec::with_capacity(links.len());
-        let replay = links.iter().find_map(|l| l.replay_control());
+        if let Some(c) = &replay {
+            state.set_replay_source(c.status());
+        }
         for link in links {
             let (in_tx, in_rx) = mpsc::channel(LINK_RX_CAP);
             let (out_tx, out_rx) = mpsc::channel(LINK_TX_CAP);

@@ -20,7 +20,7 @@ use serde_json::json;
 
 use crate::airtime::{AirtimeConfig, BlimpLoad, ChannelLoad, ChannelPlan, Planner, RateMeter};
 use crate::config::{Member, Roster, Timing};
-use crate::link::{Capabilities, Inbound, Outbound, RadioRx, RadioTx, Reject};
+use crate::link::{Capabilities, Inbound, Outbound, RadioRx, RadioTx, Reject, ReplayClock};
 
 /// Milliseconds since the station started.
 pub type Millis = u64;
@@ -541,7 +541,9 @@ pub struct SwarmState {
     pub drops: ChannelDrops,
     epoch: u32,
     /// The replay clock (`None` on a live link).
-    replay: Option<ReplayClock>,
+    replay: Option<ReplayTime>,
+    /// What the replay serves (file, start, index), for the snapshot's `replay`.
+    replay_source: Option<api::ReplayStatus>,
     planner: Planner,
     plans: Vec<AirPlanView>,
     next_plan_at: Millis,
@@ -688,6 +690,7 @@ impl SwarmState {
             drops: ChannelDrops::default(),
             epoch,
             replay: None,
+            replay_source: None,
             planner: Planner::new(AirtimeConfig::default()),
             plans: Vec::new(),
             next_plan_at: 0,
@@ -3110,7 +3113,7 @@ impl SwarmState {
                         format!("{}.{}.{}", h.fw_version.0, h.fw_version.1, h.fw_version.2)
                     }),
                     connects: l.connects,
-                    capabilities: l.caps,
+                    capabilities: api_capabilities(l.caps),
                     rejects: l.rejects,
                     rejects_by_id: l.rejects_by_id.clone(),
                 })
@@ -3127,8 +3130,12 @@ impl SwarmState {
             estop_latched: self.estop_latched,
             airtime: self.airtime(),
             replay: self.replay.as_ref().map(|r| api::ReplayStatus {
+                duration_ms: r.clock.duration_ms,
                 position_ms: now,
-                ..r.status.clone()
+                speed: r.clock.speed,
+                paused: r.clock.paused,
+                ended: r.clock.ended,
+                ..self.replay_source.clone().unwrap_or_default()
             }),
             ..Default::default()
         }
@@ -3245,12 +3252,38 @@ impl SwarmState {
     }
 }
 
+/// A driver's capabilities as the API reports them (`LinkStatus.capabilities`).
+pub fn api_capabilities(c: Capabilities) -> api::Capabilities {
+    let Capabilities {
+        transmit,
+        leases,
+        confirmations,
+        read_back,
+        commit,
+        seek,
+        authenticated,
+        max_telemetry_hz,
+        telemetry_slots,
+    } = c;
+    api::Capabilities {
+        transmit,
+        leases,
+        confirmations,
+        read_back,
+        commit,
+        seek,
+        authenticated,
+        max_telemetry_hz,
+        telemetry_slots,
+    }
+}
+
 // ---- replay (helper "replay"): the recording's clock, and the reset of a seek ---------------
 
 /// The clock of a replay: its last status, when it came, and the latest time handed out.
 #[derive(Debug, Clone)]
-struct ReplayClock {
-    status: api::ReplayStatus,
+struct ReplayTime {
+    clock: ReplayClock,
     /// The caller's time when `status` came.
     at: Millis,
     /// Time never goes back between two resets.
@@ -3258,16 +3291,22 @@ struct ReplayClock {
 }
 
 impl SwarmState {
+    /// What the replay driver serves (its file, start time and index), shown with its clock
+    /// in the snapshot's `replay`.
+    pub fn set_replay_source(&mut self, source: api::ReplayStatus) {
+        self.replay_source = Some(source);
+    }
+
     /// Takes a replay driver's clock and resets into account; returns the time this input
     /// runs at: the caller's `now` on a live link, the recording's time (ms since its start)
     /// on a replay.
     fn replay_input(&mut self, input: &Input, now: Millis) -> Millis {
         if let Input::Link(ev) | Input::LinkAt(_, ev) = input {
             match ev {
-                Inbound::Replay(status) => {
+                Inbound::Replay(clock) => {
                     let floor = self.replay.as_ref().map_or(0, |r| r.floor);
-                    self.replay = Some(ReplayClock {
-                        status: status.clone(),
+                    self.replay = Some(ReplayTime {
+                        clock: *clock,
                         at: now,
                         floor,
                     });
@@ -3286,7 +3325,7 @@ impl SwarmState {
     /// The replay's time at the caller's `now` (the caller's `now` on a live link).
     fn replay_now(&self, now: Millis) -> Millis {
         let Some(r) = &self.replay else { return now };
-        let s = &r.status;
+        let s = &r.clock;
         if s.paused || s.ended {
             // Exactly where the driver stands (it may be a few ms behind our estimate).
             return s.position_ms;
@@ -3311,8 +3350,8 @@ impl SwarmState {
         self.bad_frames = 0;
         if let Some(r) = self.replay.as_mut() {
             // Until the driver's next status: time stands at 0.
-            r.status.position_ms = 0;
-            r.status.paused = true;
+            r.clock.position_ms = 0;
+            r.clock.paused = true;
             r.floor = 0;
         }
     }

@@ -68,7 +68,7 @@ async fn record_flight() -> Fixture {
     let (link, _swarm) = common::fake_link(BLIMPS, &key, 5, FakeOptions::default(), nopts);
     let mut opts = StationOptions::new(roster(), 5);
     opts.record = Some(RecordConfig::in_dir(dir.join("rec")));
-    let station = Station::spawn(opts, Box::new(link));
+    let station = Station::spawn_replay(opts, link);
     let h = station.handle.clone();
     let (notes, _n) = tokio::sync::mpsc::channel(8);
     let me = h.register(notes).await;
@@ -146,7 +146,7 @@ fn telemetry_frames(path: &Path, k: u8) -> Vec<(u32, u64)> {
 fn replay_station(path: &Path, opts: ReplayOptions) -> Station {
     let link = ReplayLink::open(path, opts).unwrap();
     let roster = link.roster().unwrap();
-    Station::spawn(StationOptions::new(roster, 1), Box::new(link))
+    Station::spawn_replay(StationOptions::new(roster, 1), link)
 }
 
 async fn wait_until(
@@ -507,7 +507,7 @@ async fn replay_methods_are_refused_on_a_live_station() {
     let key = Key::new([7; 32]);
     let (link, _swarm) =
         common::fake_link(1, &key, 5, FakeOptions::default(), NativeOptions::default());
-    let st = Station::spawn(StationOptions::new(roster(), 5), Box::new(link));
+    let st = Station::spawn_replay(StationOptions::new(roster(), 5), link);
     let dir = tempfile::tempdir().unwrap();
     let sock = dir.path().join("s.sock");
     let listener = mochi_station::socket::bind(&sock).await.unwrap();
@@ -561,19 +561,22 @@ fn export_writes_one_csv_per_blimp_and_channel_with_every_message() {
 fn the_swarm_state_runs_on_the_replay_clock_and_a_reset_keeps_only_the_roster() {
     use mochi_station::config::Timing;
     use mochi_station::fake::FakeBlimp;
-    use mochi_station::link::Inbound;
+    use mochi_station::link::{Inbound, ReplayClock};
     use mochi_station::swarm::{Input, SwarmState};
     let mut s = SwarmState::new(roster(), Timing::default(), 1);
-    let mut out = Vec::new();
-    let status = mochi_api::ReplayStatus {
+    s.set_replay_source(mochi_api::ReplayStatus {
         file: "f.mcap".into(),
+        ..Default::default()
+    });
+    let mut out = Vec::new();
+    let status = ReplayClock {
         duration_ms: 60_000,
         position_ms: 10_000,
         speed: 2.0,
         ..Default::default()
     };
     // The caller's clock says 100 ms; the replay says 10 s at 2×.
-    s.handle(Input::Link(Inbound::Replay(status.clone())), 100, &mut out);
+    s.handle(Input::Link(Inbound::Replay(status)), 100, &mut out);
     assert_eq!(s.snapshot(100).t_ms, 10_000);
     assert_eq!(s.snapshot(600).t_ms, 11_000);
     let mut b = FakeBlimp::new(1);
@@ -591,11 +594,12 @@ fn the_swarm_state_runs_on_the_replay_clock_and_a_reset_keeps_only_the_roster() 
         "stamped on the replay clock"
     );
     assert_eq!(snap.replay.as_ref().unwrap().position_ms, 11_000);
+    assert_eq!(snap.replay.as_ref().unwrap().file, "f.mcap", "the source is shown");
     // Paused: the clock stands, whatever the caller's says; nobody goes offline.
-    let paused = mochi_api::ReplayStatus {
+    let paused = ReplayClock {
         position_ms: 11_000,
         paused: true,
-        ..status.clone()
+        ..status
     };
     s.handle(Input::Link(Inbound::Replay(paused)), 700, &mut out);
     s.handle(Input::Tick, 60_000, &mut out);
@@ -609,7 +613,7 @@ fn the_swarm_state_runs_on_the_replay_clock_and_a_reset_keeps_only_the_roster() 
     assert!(v.online && v.telemetry.is_some());
     // A seek: frames' knowledge goes, the roster stays, time restarts at the target.
     s.handle(Input::Link(Inbound::Reset), 800, &mut out);
-    let back = mochi_api::ReplayStatus {
+    let back = ReplayClock {
         position_ms: 2_000,
         ..status
     };

@@ -16,6 +16,10 @@ pub struct ConsoleArgs {
     /// Start an embedded station on N simulated blimps (1-254) and open the console on it.
     #[arg(long, value_name = "N", value_parser = clap::value_parser!(u8).range(1..=254))]
     pub sim: Option<u8>,
+    /// With --sim: the swarm key file the twin and the embedded station use (default: a fresh
+    /// random key for the run).
+    #[arg(long, value_name = "FILE", requires = "sim")]
+    pub key: Option<PathBuf>,
     /// With --sim: folder of the run's MCAP recording (default `recordings/`; see
     /// docs/recording.md). Replay it with `mochi replay FILE`.
     #[arg(long, value_name = "DIR", requires = "sim")]
@@ -79,7 +83,13 @@ pub fn run(args: ConsoleArgs) -> anyhow::Result<()> {
                         .clone()
                         .unwrap_or_else(|| PathBuf::from(mochi_station::recorder::DEFAULT_DIR))
                 });
-                let s = embedded::start(n, args.socket.as_deref(), record, args.camera).await?;
+                let key = crate::twin_station::twin_key(args.key.as_deref())?;
+                let spec = crate::twin_station::TwinSpec {
+                    camera: args.camera,
+                    tap_frames: record.is_some(),
+                    ..crate::twin_station::TwinSpec::new(n)
+                };
+                let s = embedded::start(&spec, &key, args.socket.as_deref(), record).await?;
                 let path = s.socket.clone();
                 sim = Some(s);
                 path
@@ -176,10 +186,9 @@ mod embedded {
     use std::path::{Path, PathBuf};
 
     use mochi_proto::auth::Key;
-    use mochi_station::config::{Member, Roster};
-    use mochi_station::fake::fake_mac;
-    use mochi_station::native::{NativeLink, NativeOptions};
     use mochi_station::{Station, StationOptions};
+
+    use crate::twin_station::{TwinSpec, TwinStation};
 
     /// A running embedded station.
     pub struct Embedded {
@@ -217,64 +226,26 @@ mod embedded {
         }
     }
 
-    fn session_key() -> Key {
-        // A key for this run only: the simulated blimps live in this process.
-        use std::io::Read;
-        let mut k = [0u8; 32];
-        if let Ok(mut f) = std::fs::File::open("/dev/urandom") {
-            let _ = f.read_exact(&mut k);
-        }
-        Key::new(k)
-    }
-
-    /// Start a station on `n` blimps of the digital twin: the twin's simulated dongle speaks
-    /// the real serial protocol to the station's native driver over an in-memory stream, and
-    /// each blimp runs the real brain on simulated physics in real time.
+    /// Start a station on the blimps of the digital twin of `spec` ([`crate::twin_station`]):
+    /// the twin's simulated dongle speaks the real serial protocol to the station's native
+    /// driver over an in-memory stream, and each blimp runs the real brain on simulated
+    /// physics in real time.
     pub async fn start(
-        n: u8,
+        spec: &TwinSpec,
+        key: &Key,
         socket: Option<&Path>,
         record: Option<PathBuf>,
-        camera: mochi_sim::CameraKind,
     ) -> anyhow::Result<Embedded> {
-        let key = session_key();
-        let mut roster = Roster::empty(1);
-        for i in 1..=n {
-            roster
-                .add(Member {
-                    name: format!("blimp-{i:02}"),
-                    id: i,
-                    mac: fake_mac(i),
-                    channel: 1,
-                })
-                .map_err(|e| anyhow::anyhow!(e))?;
-        }
-        let cfg = mochi_sim::TwinConfig {
-            blimps: usize::from(n),
-            key: Some(key.0),
-            swarm: roster.swarm,
-            camera_kind: camera,
-            ..Default::default()
-        };
-        let mut twin = mochi_sim::stream::TwinHandle::spawn(
-            mochi_sim::Twin::new(cfg),
-            mochi_sim::stream::Pace::RealTime(1.0),
-        );
-        let mut stream = twin.take_stream(0);
-        let link = NativeLink::from_streams(
-            format!("sim:{n}"),
-            move || stream.take(),
-            key,
-            roster.swarm,
-            1,
-            NativeOptions {
-                tap_frames: record.is_some(),
-                ..Default::default()
-            },
-        );
+        let n = spec.blimps;
+        let TwinStation {
+            twin,
+            links,
+            roster,
+        } = crate::twin_station::start(spec, key, None, 1)?;
         let names: Vec<String> = roster.members.iter().map(|m| m.name.clone()).collect();
         let mut so = StationOptions::new(roster, 1);
         so.record = record.map(mochi_station::recorder::RecordConfig::in_dir);
-        let station = Station::spawn(so, Box::new(link));
+        let station = Station::spawn_links(so, links);
         let scene = station.handle.recorder.as_ref().map(crate::scene::channel);
         // Like an operator's first command: every simulated blimp goes autonomous (it enters
         // its random walk as soon as it has calibrated and armed).
@@ -308,5 +279,55 @@ mod embedded {
             scene,
             dir,
         })
+    }
+}
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used)]
+mod tests {
+    use super::*;
+    use clap::Parser;
+
+    #[derive(Parser)]
+    struct Station {
+        #[command(flatten)]
+        args: crate::cmd_station::StationArgs,
+    }
+
+    #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+    async fn the_console_and_the_station_name_twin_blimps_alike() {
+        let dir = tempfile::tempdir().unwrap();
+        // `mochi console --sim 3`, as clients of its socket see it.
+        let socket = dir.path().join("console.sock");
+        let key = crate::twin_station::twin_key(None).unwrap();
+        let spec = crate::twin_station::TwinSpec::new(3);
+        let console = embedded::start(&spec, &key, Some(&socket), None)
+            .await
+            .unwrap();
+        let (c, _n) = crate::cmd_station::connect(Some(&socket), "test")
+            .await
+            .unwrap();
+        let listed = c
+            .call::<mochi_api::methods::RosterList>(&mochi_api::methods::NoParams {})
+            .await
+            .unwrap();
+        let console_names: Vec<String> = listed.into_iter().map(|e| e.name).collect();
+        drop(c);
+        console.stop().await;
+        // `mochi station --sim 3` without a roster file.
+        let args = Station::try_parse_from(["station", "--sim", "3"]).unwrap().args;
+        let r = mochi_station::app::resolve(
+            None,
+            None,
+            Some(&dir.path().join("station.sock")),
+            Some(&dir.path().join("state")),
+        )
+        .unwrap();
+        assert!(r.roster.members.is_empty(), "no roster file here");
+        let (twin, r2) = crate::cmd_station::sim_station(&args, &r, false).unwrap();
+        twin.twin.stop().await;
+        let station_names: Vec<String> = r2.roster.members.iter().map(|m| m.name.clone()).collect();
+        assert_eq!(console_names, ["mochi-01", "mochi-02", "mochi-03"]);
+        assert_eq!(station_names, console_names);
     }
 }

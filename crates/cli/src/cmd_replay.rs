@@ -125,7 +125,7 @@ pub fn run_replay(args: ReplayArgs) -> anyhow::Result<()> {
             Some(addr) => Some(crate::cmd_station::start_foxglove(addr, &mut opts.record).await?),
             None => None,
         };
-        let station = Station::spawn(opts, Box::new(link));
+        let station = Station::spawn_replay(opts, link);
         let (socket, dir, srv) =
             crate::cmd_console::serve_embedded(&station, args.socket.as_deref(), "replay").await?;
         tracing::info!(file = %status.file, socket = %socket.display(), "replay serving");
@@ -218,7 +218,7 @@ pub fn serve_station(
             Some(addr) => Some(crate::cmd_station::start_foxglove(addr, &mut r.record).await?),
             None => None,
         };
-        app::serve(r, Box::new(link), crate::cmd_station::shutdown_signal())
+        app::serve_replay(r, link, crate::cmd_station::shutdown_signal())
             .await
             .map_err(anyhow::Error::from)
     })?;

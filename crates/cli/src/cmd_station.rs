@@ -50,7 +50,8 @@ pub struct StationArgs {
     /// Roster file (default config/swarm.toml when it exists).
     #[arg(long, value_name = "FILE")]
     pub roster: Option<PathBuf>,
-    /// Swarm key file (default ~/.config/mochi/swarm.key; `mochi keygen` makes one).
+    /// Swarm key file (default ~/.config/mochi/swarm.key; `mochi keygen` makes one). With
+    /// --sim: the twin's key (default: a fresh random key for the run).
     #[arg(long, value_name = "FILE")]
     pub key: Option<PathBuf>,
     /// State directory for the epoch and the log (default $XDG_STATE_HOME/mochi).
@@ -248,27 +249,13 @@ pub fn run(args: StationArgs) -> anyhow::Result<ExitCode> {
             Some(addr) => Some(start_foxglove(addr, &mut r.record).await?),
             None => None,
         };
-        if let Some(n) = args.sim {
-            // In-process only: the key never leaves this process.
-            let key = [0x5a; 32];
-            let mut r2 = r.clone();
-            let mut cfg = mochi_sim::TwinConfig {
-                blimps: usize::from(n),
-                dongles: args.dongles,
-                key: Some(key),
-                camera_kind: args.camera,
-                ..Default::default()
-            };
-            if r2.roster.members.is_empty() {
-                r2.roster = sim_roster(n, &cfg);
-            }
-            cfg.swarm = r2.roster.swarm;
-            let twin = mochi_sim::Twin::new(cfg);
-            let mut handle = mochi_sim::stream::TwinHandle::spawn(
-                twin,
-                mochi_sim::stream::Pace::RealTime(args.speed),
-            );
-            let links = sim_links(&mut handle, n, key, r2.roster.swarm, r2.epoch, tap);
+        if args.sim.is_some() {
+            let (twin, r2) = sim_station(&args, &r, tap)?;
+            let crate::twin_station::TwinStation {
+                twin: handle,
+                links,
+                ..
+            } = twin;
             // The twin's ground truth goes into the recording as a 3D scene.
             let (scene_tx, scene_rx) = tokio::sync::oneshot::channel();
             let serve = app::serve_links_with(r2, links, shutdown_signal(), move |h| {
@@ -295,14 +282,14 @@ pub fn run(args: StationArgs) -> anyhow::Result<ExitCode> {
             Some(n) => {
                 // In-process only: the key never leaves this process.
                 let key = mochi_proto::auth::Key::new([0x5a; 32]);
-                let (make, _swarm) = mochi_station::fake::fake_dongle_factory(
+                let (make, swarm) = mochi_station::fake::fake_dongle_factory(
                     n,
                     key.clone(),
                     mochi_station::fake::FakeOptions::default(),
                 );
                 let mut r2 = r.clone();
                 if r2.roster.members.is_empty() {
-                    r2.roster = fake_roster(n);
+                    r2.roster = fake_roster(&swarm);
                 }
                 let link = mochi_station::native::NativeLink::from_streams(
                     format!("fake:{n}"),
@@ -364,87 +351,43 @@ pub fn run(args: StationArgs) -> anyhow::Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
-/// A roster for the twin's `n` blimps: blimp k (1-based) on the channel of dongle
-/// (k − 1) mod D, as the twin places them.
-pub fn sim_roster(n: u8, cfg: &mochi_sim::TwinConfig) -> mochi_station::config::Roster {
-    let mut r = fake_roster(n);
-    let d = cfg.dongles.max(1);
-    for (k, m) in r.members.iter_mut().enumerate() {
-        let c = k % d % cfg.channels.len().max(1);
-        m.channel = cfg.channels.get(c).copied().unwrap_or(1);
-    }
-    r
+/// The twin of `mochi station --sim N` ([`crate::twin_station`]): the key file of `--key`
+/// (else a fresh key), the configured roster when it has members (else the twin's), and the
+/// settings `r` with that roster.
+pub(crate) fn sim_station(
+    args: &StationArgs,
+    r: &app::Resolved,
+    tap: bool,
+) -> anyhow::Result<(crate::twin_station::TwinStation, app::Resolved)> {
+    let n = args.sim.context("--sim N")?;
+    let key = crate::twin_station::twin_key(args.key.as_deref())?;
+    let spec = crate::twin_station::TwinSpec {
+        dongles: args.dongles,
+        camera: args.camera,
+        speed: args.speed,
+        tap_frames: tap,
+        ..crate::twin_station::TwinSpec::new(n)
+    };
+    let twin = crate::twin_station::start(&spec, &key, Some(r.roster.clone()), r.epoch)?;
+    let mut r2 = r.clone();
+    r2.roster = twin.roster.clone();
+    Ok((twin, r2))
 }
 
-/// One native link per dongle of a running twin (in-memory duplexes), named `sim:N/d`.
-pub fn sim_links(
-    handle: &mut mochi_sim::stream::TwinHandle,
-    n: u8,
-    key: [u8; 32],
-    swarm: mochi_proto::ids::SwarmId,
-    epoch: u32,
-    tap_frames: bool,
-) -> Vec<Box<dyn mochi_station::Link>> {
-    let streams = handle.dongle_streams();
-    let many = streams.len() > 1;
-    streams
-        .into_iter()
-        .enumerate()
-        .map(|(d, s)| {
-            let mut s = Some(s);
-            let name = if many {
-                format!("sim:{n}/{d}")
-            } else {
-                format!("sim:{n}")
-            };
-            Box::new(mochi_station::native::NativeLink::from_streams(
-                name,
-                move || s.take(),
-                mochi_proto::auth::Key::new(key),
-                swarm,
-                epoch,
-                mochi_station::native::NativeOptions {
-                    tap_frames,
-                    ..Default::default()
-                },
-            )) as Box<dyn mochi_station::Link>
-        })
-        .collect()
-}
-
-/// A roster for `n` blimps with the MACs of the fake swarm and the twin (`02:00:00:00:00:nn`).
-pub(crate) fn fake_roster(n: u8) -> mochi_station::config::Roster {
+/// A roster for the fake swarm's blimps (`mochi-kk`, radio id k, the fake blimp's MAC).
+fn fake_roster(swarm: &mochi_station::fake::FakeSwarm) -> mochi_station::config::Roster {
     let mut r = mochi_station::config::Roster::empty(1);
-    for k in 1..=n {
+    let blimps = swarm
+        .blimps
+        .lock()
+        .unwrap_or_else(std::sync::PoisonError::into_inner);
+    for (k, b) in (1u8..).zip(blimps.iter()) {
         let _ = r.add(mochi_station::config::Member {
             name: format!("mochi-{k:02}"),
             id: k,
-            mac: mochi_station::fake::fake_mac(k),
+            mac: b.mac,
             channel: 1,
         });
     }
     r
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn the_sim_roster_puts_each_blimp_on_its_twins_dongle_channel() {
-        let cfg = mochi_sim::TwinConfig {
-            blimps: 12,
-            dongles: 5,
-            ..Default::default()
-        };
-        let r = sim_roster(12, &cfg);
-        let twin = mochi_sim::Twin::new(cfg);
-        assert_eq!(r.members.len(), 12);
-        for (m, b) in r.members.iter().zip(twin.blimps()) {
-            assert_eq!(m.mac, b.mac, "{}", m.name);
-            assert_eq!(m.channel, b.channel, "{}", m.name);
-        }
-        let chans: Vec<u8> = r.members.iter().take(6).map(|m| m.channel).collect();
-        assert_eq!(chans, vec![1, 6, 11, 2, 7, 1]);
-    }
 }

@@ -18,6 +18,7 @@ mod cmd_sim;
 mod cmd_station;
 mod out;
 mod scene;
+mod twin_station;
 
 use clap::{Parser, Subcommand};
 

@@ -33,39 +33,39 @@ fn take_drive_and_hand_back_blimp_2_under_tmux() {
     });
 
     // The embedded swarm goes autonomous once each blimp has calibrated and armed.
-    t.wait("blimp-02 flying autonomously", 40, |s| {
-        let r = row(s, "blimp-02");
+    t.wait("mochi-02 flying autonomously", 40, |s| {
+        let r = row(s, "mochi-02");
         r.contains("auto") && !r.contains("boot") && !r.contains("arm")
     });
 
     // Select blimp 2 by number.
     t.keys(&["2", "Enter"]);
-    t.wait("blimp-02 in the focus pane", 10, |s| {
-        s.contains(" blimp-02 02:4d")
+    t.wait("mochi-02 in the focus pane", 10, |s| {
+        s.contains(" mochi-02 02:4d")
     });
 
     // Take it into Manual: the row shows the blimp's confirmation.
     t.keys(&["m"]);
-    let s = t.wait("blimp-02 confirmed in Manual", 10, |s| {
-        row(s, "blimp-02").contains("you ✓")
-            && row(s, "blimp-02").contains("manual")
+    let s = t.wait("mochi-02 confirmed in Manual", 10, |s| {
+        row(s, "mochi-02").contains("you ✓")
+            && row(s, "mochi-02").contains("manual")
             && h_sp(s).is_some()
     });
     let h0 = h_sp(&s).expect("the height setpoint on screen");
-    assert!(!row(&s, "blimp-01").contains("you"), "only blimp 2 is held");
+    assert!(!row(&s, "mochi-01").contains("you"), "only blimp 2 is held");
 
     // Drive: two height steps and one thrust step, each shown on screen.
     t.keys(&["+", "+", "f"]);
     t.wait("the setpoint two steps up, still held", 10, |s| {
         h_sp(s).is_some_and(|h| (h - (h0 + 0.2)).abs() < 0.011)
             && s.contains("thrust +0.10")
-            && row(s, "blimp-02").contains("you ✓")
+            && row(s, "mochi-02").contains("you ✓")
     });
 
     // Hand it back to autonomy: the blimp confirms and the lease ends.
     t.keys(&["a"]);
-    t.wait("blimp-02 back in autonomy, its lease gone", 10, |s| {
-        let r = row(s, "blimp-02");
+    t.wait("mochi-02 back in autonomy, its lease gone", 10, |s| {
+        let r = row(s, "mochi-02");
         s.contains("mode auto confirmed")
             && r.contains("auto")
             && !r.contains("you")

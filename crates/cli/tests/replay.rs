@@ -73,7 +73,7 @@ async fn record_twin() -> PathBuf {
     );
     let mut opts = StationOptions::new(roster, 1);
     opts.record = Some(RecordConfig::in_dir(dir.join("rec")));
-    let station = Station::spawn(opts, Box::new(link));
+    let station = Station::spawn_replay(opts, link);
     let h = station.handle.clone();
     let (notes, _n) = tokio::sync::mpsc::channel(4);
     let me = h.register(notes).await;
@@ -123,7 +123,7 @@ async fn a_twin_flight_replays_to_the_states_it_recorded() {
     .unwrap();
     let roster = link.roster().unwrap();
     assert_eq!(roster.members.len(), usize::from(BLIMPS));
-    let st = Station::spawn(StationOptions::new(roster, 1), Box::new(link));
+    let st = Station::spawn_replay(StationOptions::new(roster, 1), link);
     let mut compared = 0;
     let mut heights = 0;
     let mut states: BTreeSet<String> = BTreeSet::new();

@@ -36,7 +36,7 @@ use mochi_proto::radio::{
     Body, EStopAction, Header, ManualInputs, Mode, ServiceRequest, Telemetry,
 };
 use mochi_proto::serial::{Dest, Hello, LogLevel};
-use mochi_station::link::{BoxFuture, Capabilities, Inbound, Link, LinkIo, Outbound, RadioRx};
+use mochi_link::driver::{BoxFuture, Capabilities, Inbound, Link, LinkIo, Outbound, RadioRx};
 use std::sync::atomic::Ordering;
 use tokio::io::{AsyncRead, AsyncReadExt, AsyncWrite, AsyncWriteExt};
 use tokio::time::Instant;
@@ -81,7 +81,7 @@ pub struct LegacyBlimp {
 }
 
 /// The roster's blimps, in roster order.
-pub fn blimps_from_roster(roster: &mochi_station::config::Roster) -> Vec<LegacyBlimp> {
+pub fn blimps_from_roster(roster: &mochi_link::roster::Roster) -> Vec<LegacyBlimp> {
     roster
         .members
         .iter()

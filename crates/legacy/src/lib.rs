@@ -14,11 +14,12 @@
 //!   increments, and the original ground station's canned sequences;
 //! - [`params`]: `config/legacy.toml`, mochi parameter names → the original's keys and types;
 //! - [`fake`]: a byte-exact fake transceiver and fake original blimps, for tests;
-//! - [`driver`]: [`LegacyLink`], mochi-station's `Link` over any byte stream (a serial port
+//! - [`driver`]: [`LegacyLink`], the driver contract's `Link` (mochi-link) over any byte stream (a serial port
 //!   or an in-memory duplex), with honest [`capabilities`](driver::legacy_capabilities).
 //!
-//! May depend on mochi-proto, mochi-params, mochi-api, mochi-station, tokio, tokio-serial,
-//! serde, toml, thiserror. Nothing in mochi depends on it except the cli.
+//! May depend on mochi-proto, mochi-params, mochi-link (the driver contract and the roster),
+//! tokio, tokio-serial, serde, toml, thiserror; never on the station. Nothing in mochi depends
+//! on it except the cli (and the station's tests, which run it under the station).
 
 pub mod codec;
 pub mod control;

@@ -1,10 +1,14 @@
-//! The message-level link: what a driver (native dongle, replay, legacy) delivers to the
-//! swarm state and takes from it.
+//! The driver contract: what a link driver (native dongle, replay, legacy transceiver)
+//! delivers to the station's swarm state and takes from it.
 //!
 //! A driver is a [`Link`]: it declares its [`Capabilities`] and runs as one task that owns
 //! its I/O, reading [`Outbound`] messages and writing [`Inbound`] ones over bounded channels
 //! ([`LinkIo`]). Frames reaching the swarm state are already authenticated and decoded; the
-//! driver counts what it rejected.
+//! driver counts what it rejected. Blimps are named by the [`crate::roster`] types.
+//!
+//! Nothing here knows the station: a driver depends on this module, the station consumes
+//! it. Controls only one kind of driver has (a replay's pause, speed and seek) are that
+//! driver's own API, not part of [`Link`].
 
 use std::future::Future;
 use std::pin::Pin;
@@ -17,7 +21,62 @@ use std::sync::atomic::AtomicU64;
 
 use tokio::sync::mpsc;
 
-pub use mochi_api::Capabilities;
+/// What a link driver can do; the station refuses what it cannot, and reports it to its
+/// clients (the API's `LinkStatus.capabilities`).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Capabilities {
+    /// It can transmit at all (a replay cannot).
+    pub transmit: bool,
+    /// Blimps honour a Manual lease.
+    pub leases: bool,
+    /// Blimps confirm commands (mode switches, stop, e-stop).
+    pub confirmations: bool,
+    /// Parameter values can be read back, hashes are reported.
+    pub read_back: bool,
+    /// Parameters can be committed to flash.
+    pub commit: bool,
+    /// Time can be paused and sought (replay).
+    pub seek: bool,
+    /// Frames are authenticated.
+    pub authenticated: bool,
+    /// Highest telemetry rate per blimp the link can carry, Hz (`None`: no limit of its own).
+    pub max_telemetry_hz: Option<f32>,
+    /// How many blimps' telemetry the link can carry at once (`None`: every blimp).
+    pub telemetry_slots: Option<u16>,
+}
+
+impl Capabilities {
+    /// A link that speaks the whole protocol (a mochi dongle): every capability but seeking
+    /// — leases, confirmations, read-back, commits, authenticated frames — and no telemetry
+    /// limit of its own.
+    pub const FULL_LINK: Capabilities = Capabilities {
+        transmit: true,
+        leases: true,
+        confirmations: true,
+        read_back: true,
+        commit: true,
+        seek: false,
+        authenticated: true,
+        max_telemetry_hz: None,
+        telemetry_slots: None,
+    };
+}
+
+/// The clock of a driver that plays recorded time (a replay): where it stands and how fast
+/// it runs. From the first one on, the swarm state runs on this time.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct ReplayClock {
+    /// Length of the recording, ms (first to last message).
+    pub duration_ms: u64,
+    /// Where the driver stands, ms from the start of the recording.
+    pub position_ms: u64,
+    /// Speed factor.
+    pub speed: f32,
+    /// Paused.
+    pub paused: bool,
+    /// Past the last message.
+    pub ended: bool,
+}
 
 /// A boxed future, for object-safe drivers.
 pub type BoxFuture<'a, T> = Pin<Box<dyn Future<Output = T> + Send + 'a>>;
@@ -31,11 +90,6 @@ pub trait Link: Send + 'static {
     /// Run until `io.outbound` closes (the station shut down). Reconnecting, pacing and
     /// version checks are the driver's business; it reports them as [`Inbound`] events.
     fn run(self: Box<Self>, io: LinkIo) -> BoxFuture<'static, ()>;
-    /// The controls of a replay driver (pause, speed, seek), kept by the station for the API's
-    /// `replay.*` methods; `None` for every live link.
-    fn replay_control(&self) -> Option<crate::replay::ReplayControl> {
-        None
-    }
 }
 
 /// The channels between a driver and the swarm state.
@@ -225,10 +279,10 @@ pub enum Inbound {
         /// Volts.
         volts: f32,
     },
-    /// A replay driver's clock and controls, sent on every change and about every 100 ms
-    /// while playing. From the first one on, the swarm state runs on the recording's time
-    /// (ms since its start) instead of the station's.
-    Replay(mochi_api::ReplayStatus),
+    /// A replay driver's clock, sent on every change and about every 100 ms while playing.
+    /// From the first one on, the swarm state runs on the recording's time (ms since its
+    /// start) instead of the station's.
+    Replay(ReplayClock),
     /// A replay driver jumped (seek): the swarm state forgets what it learnt from the frames
     /// (telemetry, series, heartbeats, link health, events) and keeps the roster and links.
     Reset,

@@ -91,9 +91,24 @@ fn parse(hex_text: &str) -> Option<Key> {
 /// Creates a new random key at `path` (mode 0600; parent folders 0700). Refuses to replace an
 /// existing file unless `force`.
 pub fn generate(path: &Path, force: bool) -> Result<Key, KeyError> {
+    let key = fresh()?;
+    write(path, &key.0, force)?;
+    Ok(key)
+}
+
+/// A fresh random key from the operating system's random source (a key for one run, e.g.
+/// an embedded twin's). A source that fails is an error, never a weak key.
+pub fn fresh() -> Result<Key, KeyError> {
+    fresh_from(getrandom::fill)
+}
+
+/// A fresh key from `fill` (a random source writing 32 bytes); its failure is
+/// [`KeyError::Random`].
+pub fn fresh_from<E: std::fmt::Display>(
+    fill: impl FnOnce(&mut [u8]) -> Result<(), E>,
+) -> Result<Key, KeyError> {
     let mut bytes = [0u8; 32];
-    getrandom::fill(&mut bytes).map_err(|e| KeyError::Random(e.to_string()))?;
-    write(path, &bytes, force)?;
+    fill(&mut bytes).map_err(|e| KeyError::Random(e.to_string()))?;
     Ok(Key(bytes))
 }
 
