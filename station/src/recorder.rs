@@ -31,6 +31,7 @@ use std::time::{Duration, SystemTime, UNIX_EPOCH};
 use mochi_api::{self as api, RecordingStatus, RpcError};
 use mochi_proto::ids::Mac;
 use mochi_proto::radio::Body;
+use mochi_record::link::{HelloRecord, LinkEventJson, LinkEventKind, RosterMemberRecord};
 use mochi_record::{ChannelId, ChannelSpec, Writer, WriterOptions, schemas, topics};
 use schemars::JsonSchema;
 use serde::Serialize;
@@ -566,97 +567,20 @@ pub fn log_level(level: &str) -> u8 {
     }
 }
 
-/// What happened on a link (`/mochi/link`, `event`).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, JsonSchema)]
-#[serde(rename_all = "snake_case")]
-pub enum LinkEventKind {
-    /// The dongle answered its Hello.
-    Up,
-    /// The link went down.
-    Down,
-    /// The dongle speaks another protocol.
-    Incompatible,
-    /// Dongle counters.
-    Stats,
-    /// A dongle log line.
-    Log,
-    /// The dongle's answer to a send.
-    SendStatus,
-    /// Serial frames that did not decode.
-    BadFrames,
-}
-
-/// `mochi.LinkEvent` (`/mochi/link`): one link event; the fields beside `link` and `event`
-/// are those of its kind.
-#[derive(Debug, Clone, Serialize, JsonSchema)]
-pub struct LinkEventJson {
-    /// Link index (`None` for events of no one link).
-    pub link: Option<usize>,
-    /// What happened.
-    pub event: LinkEventKind,
-    /// `up`: the link's driver name.
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub name: Option<String>,
-    /// `up`: the dongle's Hello (mac, channel, protocol, firmware, peer slots).
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub hello: Option<Value>,
-    /// `down`: why.
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub reason: Option<String>,
-    /// `incompatible`: the version error.
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub error: Option<String>,
-    /// `stats`: the dongle's counters.
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub stats: Option<Value>,
-    /// `log`: level.
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub level: Option<String>,
-    /// `log`: text.
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub text: Option<String>,
-    /// `send_status`: the send's tag.
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub tag: Option<u16>,
-    /// `send_status`: its status.
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub status: Option<String>,
-    /// `bad_frames`: how many.
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub count: Option<u32>,
-}
-
-impl LinkEventJson {
-    fn new(link: Option<usize>, event: LinkEventKind) -> Self {
-        LinkEventJson {
-            link,
-            event,
-            name: None,
-            hello: None,
-            reason: None,
-            error: None,
-            stats: None,
-            level: None,
-            text: None,
-            tag: None,
-            status: None,
-            count: None,
-        }
-    }
-}
-
 /// The `/mochi/link` JSON of a link event (`None` for what is not one).
 pub fn link_event_json(ev: &Inbound) -> Option<LinkEventJson> {
     use LinkEventKind as K;
     Some(match ev {
         Inbound::Up { link, hello, name } => LinkEventJson {
             name: Some(name.clone()),
-            hello: Some(json!({
-                "mac": hello.mac.to_string(), "channel": hello.channel,
-                "proto_major": hello.proto_major, "proto_minor": hello.proto_minor,
-                "fw_version": [hello.fw_version.0, hello.fw_version.1, hello.fw_version.2],
-                "peer_slots": hello.peer_slots,
-            })),
+            hello: Some(HelloRecord {
+                mac: hello.mac.to_string(),
+                channel: hello.channel,
+                proto_major: hello.proto_major,
+                proto_minor: hello.proto_minor,
+                fw_version: [hello.fw_version.0, hello.fw_version.1, hello.fw_version.2],
+                peer_slots: hello.peer_slots,
+            }),
             ..LinkEventJson::new(Some(*link), K::Up)
         },
         Inbound::Down { link, reason } => LinkEventJson {
@@ -846,9 +770,15 @@ impl Worker {
         let mut m = BTreeMap::new();
         m.insert("swarm".to_string(), roster.swarm.to_string());
         for b in &roster.members {
+            let record = RosterMemberRecord {
+                name: None,
+                mac: b.mac.to_string(),
+                id: b.id,
+                channel: b.channel,
+            };
             m.insert(
                 b.name.clone(),
-                json!({ "mac": b.mac.to_string(), "id": b.id, "channel": b.channel }).to_string(),
+                serde_json::to_string(&record).unwrap_or_default(),
             );
         }
         self.with(|w| w.metadata(topics::META_ROSTER, m));

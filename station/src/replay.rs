@@ -32,6 +32,7 @@ use mochi_proto::ids::Mac;
 use mochi_proto::radio::{Body, HEADER_LEN, Header, Kind, TAG_LEN};
 use mochi_proto::serial::Hello;
 use mochi_record::read::{Cursor, Message, ReadError, Recording};
+use mochi_record::link::{HelloRecord, LinkEventJson, LinkEventKind, RosterMemberRecord};
 use mochi_record::{FrameDir, FrameRecord, FrameVerdict, topics};
 use serde_json::Value;
 use tokio::sync::{mpsc, oneshot, watch};
@@ -474,63 +475,39 @@ fn frame_inbound(data: &[u8]) -> Option<Inbound> {
 
 /// A recorded link event as the live driver delivered it.
 fn link_inbound(link: usize, data: &[u8]) -> Option<Inbound> {
-    let v: Value = serde_json::from_slice(data).ok()?;
-    let kind = v.get("event").and_then(Value::as_str)?;
-    match kind {
-        "up" => {
-            let hello = hello_of(v.get("hello")?)?;
-            let name = v
-                .get("name")
-                .and_then(Value::as_str)
-                .unwrap_or("replay")
-                .to_string();
+    let ev = LinkEventJson::decode(data).ok()?;
+    match ev.event {
+        LinkEventKind::Up => {
+            let hello = hello_of(&ev.hello?)?;
+            let name = ev.name.unwrap_or_else(|| "replay".into());
             Some(Inbound::Up { link, hello, name })
         }
-        "down" => Some(Inbound::Down {
+        LinkEventKind::Down => Some(Inbound::Down {
             link,
-            reason: v
-                .get("reason")
-                .and_then(Value::as_str)
-                .unwrap_or("")
-                .to_string(),
+            reason: ev.reason.unwrap_or_default(),
         }),
-        "incompatible" => Some(Inbound::Incompatible {
+        LinkEventKind::Incompatible => Some(Inbound::Incompatible {
             link,
-            error: v
-                .get("error")
-                .and_then(Value::as_str)
-                .unwrap_or("")
-                .to_string(),
+            error: ev.error.unwrap_or_default(),
         }),
-        "stats" => {
-            let stats = serde_json::from_value(v.get("stats")?.clone()).ok()?;
+        LinkEventKind::Stats => {
+            let stats = serde_json::from_value(ev.stats?).ok()?;
             Some(Inbound::Stats { link, stats })
         }
-        _ => None,
+        LinkEventKind::Log | LinkEventKind::SendStatus | LinkEventKind::BadFrames => None,
     }
 }
 
-/// A dongle's Hello as the recorder writes it (`mac` as text, `fw_version` as an array).
-fn hello_of(h: &Value) -> Option<Hello> {
-    let u8_of = |k: &str| {
-        h.get(k)
-            .and_then(Value::as_u64)
-            .and_then(|x| u8::try_from(x).ok())
-    };
-    let fw = h.get("fw_version").and_then(Value::as_array);
-    let fw_at = |i: usize| {
-        fw.and_then(|a| a.get(i))
-            .and_then(Value::as_u64)
-            .and_then(|x| u8::try_from(x).ok())
-            .unwrap_or(0)
-    };
+/// A dongle's Hello out of its record.
+fn hello_of(h: &HelloRecord) -> Option<Hello> {
+    let [a, b, c] = h.fw_version;
     Some(Hello {
-        proto_major: u8_of("proto_major")?,
-        proto_minor: u8_of("proto_minor").unwrap_or(0),
-        fw_version: (fw_at(0), fw_at(1), fw_at(2)),
-        mac: h.get("mac").and_then(Value::as_str)?.parse().ok()?,
-        channel: u8_of("channel").unwrap_or(1),
-        peer_slots: u8_of("peer_slots").unwrap_or(0),
+        proto_major: h.proto_major,
+        proto_minor: h.proto_minor,
+        fw_version: (a, b, c),
+        mac: h.mac.parse().ok()?,
+        channel: h.channel,
+        peer_slots: h.peer_slots,
     })
 }
 
@@ -559,30 +536,14 @@ pub fn roster_from_metadata(rec: &Recording) -> Option<Roster> {
             _ => continue,
         };
         for mv in members {
-            let name = mv
-                .get("name")
-                .and_then(Value::as_str)
-                .map(str::to_string)
-                .unwrap_or_else(|| k.clone());
-            let Some(mac) = mv
-                .get("mac")
-                .and_then(Value::as_str)
-                .and_then(|s| s.parse().ok())
-            else {
+            let Ok(rec) = serde_json::from_value::<RosterMemberRecord>(mv) else {
                 continue;
             };
-            let Some(id) = mv
-                .get("id")
-                .and_then(Value::as_u64)
-                .and_then(|i| u8::try_from(i).ok())
-            else {
+            let name = rec.name.unwrap_or_else(|| k.clone());
+            let Ok(mac) = rec.mac.parse() else {
                 continue;
             };
-            let channel = mv
-                .get("channel")
-                .and_then(Value::as_u64)
-                .and_then(|c| u8::try_from(c).ok())
-                .unwrap_or(1);
+            let (id, channel) = (rec.id, rec.channel);
             let _ = roster.add(Member {
                 name,
                 id,

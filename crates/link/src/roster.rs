@@ -529,4 +529,101 @@ mac = "02:00:00:00:00:02"
         assert!(shown.starts_with("swarm.toml:10: "), "{shown}");
     }
 
+
+    fn shipped() -> String {
+        std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../../config/swarm.toml"))
+            .unwrap()
+    }
+
+    fn member(name: &str, id: RadioId) -> Member {
+        Member {
+            name: name.into(),
+            id,
+            mac: Mac([0x02, 0x4d, 0x42, 0, 0, id]),
+            channel: 6,
+        }
+    }
+
+    #[test]
+    fn adding_a_blimp_to_the_shipped_roster_appends_one_table_and_keeps_the_rest() {
+        let old = shipped();
+        let mut r = Roster::parse("swarm.toml", &old).unwrap();
+        r.add(member("gamma", 9)).unwrap();
+        let new = r.edit_toml_of("swarm.toml", &old).unwrap();
+        // Every line of the file, comments included, stays as it was, in its place.
+        let added = new.strip_prefix(old.as_str()).unwrap_or_else(|| {
+            panic!("the file's text is not kept:\n{new}");
+        });
+        let added = added.trim_start_matches('\n');
+        assert_eq!(
+            added,
+            "\n[[blimp]]\nname = \"gamma\"\nid = 9\nmac = \"02:4d:42:00:00:09\"\nchannel = 6\n"
+                .trim_start_matches('\n'),
+            "{new}"
+        );
+        assert!(new.contains("\n\n[[blimp]]\nname = \"gamma\""), "a blank line before it");
+        assert_eq!(Roster::parse("swarm.toml", &new).unwrap(), r);
+        // Nothing changed: the file comes back byte for byte.
+        let same = Roster::parse("swarm.toml", &old).unwrap();
+        assert_eq!(same.edit_toml_of("swarm.toml", &old).unwrap(), old);
+    }
+
+    #[test]
+    fn edits_keep_comments_order_and_layout_of_a_hand_written_file() {
+        let text = "# lab roster\nswarm = 3 # the lab's\n\n[[blimp]]\nmac = \"02:00:00:00:00:01\"   # taped on\nname = \"alpha\"\nid = 1\n\n# the spare\n[[blimp]]\nname = \"beta\"\nid = 2\nmac = \"02:00:00:00:00:02\"\n";
+        let mut r = Roster::parse("lab.toml", text).unwrap();
+        r.members[1].channel = 11;
+        r.members.remove(0);
+        r.add(member("gamma", 9)).unwrap();
+        let new = r.edit_toml_of("lab.toml", text).unwrap();
+        assert!(new.starts_with("# lab roster\nswarm = 3 # the lab's\n"), "{new}");
+        assert!(!new.contains("alpha"), "a member gone from the roster leaves the file: {new}");
+        assert!(new.contains("# the spare\n[[blimp]]\nname = \"beta\"\nid = 2\nmac = \"02:00:00:00:00:02\"\nchannel = 11\n"), "{new}");
+        assert!(new.find("beta") < new.find("gamma"), "order kept, additions last: {new}");
+        assert_eq!(Roster::parse("lab.toml", &new).unwrap(), r);
+    }
+
+    #[test]
+    fn names_are_written_as_toml_strings_and_the_next_start_reads_them() {
+        // Characters the name rule allows but Rust's `{:?}` writes as `\u{..}`, which TOML
+        // refuses ("too few unicode value digits"): a soft hyphen, a combining accent.
+        let mut r = Roster::parse("swarm.toml", &shipped()).unwrap();
+        for (name, id) in [("soft\u{ad}hy", 20), ("cafe\u{301}", 21), ("q\"t\\", 22)] {
+            assert_eq!(check_name(name), Ok(()), "{name:?}");
+            r.add(member(name, id)).unwrap();
+        }
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("swarm.toml");
+        std::fs::write(&path, shipped()).unwrap();
+        r.save(&path).unwrap();
+        assert_eq!(Roster::load(&path).unwrap(), r);
+        let fresh = dir.path().join("fresh.toml");
+        r.save(&fresh).unwrap();
+        assert_eq!(Roster::load(&fresh).unwrap(), r);
+        // Control characters (refused in names) are escaped as TOML escapes them.
+        let mut doc = toml_edit::DocumentMut::new();
+        doc["s"] = toml_edit::value("bell\u{7}\ttab\u{1b}");
+        #[derive(Deserialize)]
+        struct S {
+            s: String,
+        }
+        let back: S = toml::from_str(&doc.to_string()).unwrap();
+        assert_eq!(back.s, "bell\u{7}\ttab\u{1b}");
+    }
+
+    #[test]
+    fn a_roster_file_that_no_longer_parses_is_left_as_it_is() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("swarm.toml");
+        let broken = "swarm = 1\n[[blimp]\nname = \"alpha\"\n";
+        std::fs::write(&path, broken).unwrap();
+        let r = Roster::parse("swarm.toml", ROSTER).unwrap();
+        match r.save(&path).unwrap_err() {
+            RosterError::Parse { line, .. } => assert_eq!(line, 2),
+            e => panic!("{e}"),
+        }
+        assert_eq!(std::fs::read_to_string(&path).unwrap(), broken);
+        let names: Vec<_> = std::fs::read_dir(dir.path()).unwrap().collect();
+        assert_eq!(names.len(), 1, "no temporary file left behind");
+    }
 }

@@ -8,6 +8,7 @@
 //! - [`topics`]: topic, schema and metadata names of the layout (the contract with readers).
 //! - [`frame`]: the record of one raw radio frame (`mochi.Frame` JSON; `mochi.frame.v1`
 //!   binary in older files).
+//! - [`link`]: the `/mochi/link` link events and the `roster` metadata records.
 //! - [`schemas`]: the JSON Schemas of the JSON channels (Foxglove's official files verbatim;
 //!   mochi's derived from the Rust types).
 //! - [`foxglove`]: the Foxglove message types the recording writes.
@@ -20,6 +21,7 @@
 pub mod export;
 pub mod foxglove;
 pub mod frame;
+pub mod link;
 pub mod read;
 pub mod schemas;
 pub mod topics;
