@@ -67,7 +67,7 @@ pub fn resolve(
         .or_else(|| config.roster.clone())
         .or_else(|| Some(PathBuf::from("config/swarm.toml")).filter(|p| p.exists()));
     let roster = match &roster_path {
-        Some(p) => Roster::load(p)?,
+        Some(p) => Roster::load(p).map_err(ConfigError::from)?,
         None => Roster::empty(1),
     };
     let socket = socket_override

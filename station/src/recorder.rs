@@ -35,7 +35,7 @@ use mochi_record::link::{HelloRecord, LinkEventJson, LinkEventKind, RosterMember
 use mochi_record::{ChannelId, ChannelSpec, Writer, WriterOptions, schemas, topics};
 use schemars::JsonSchema;
 use serde::Serialize;
-use serde_json::{Value, json};
+use serde_json::Value;
 use tokio::sync::oneshot;
 
 use crate::config::Roster;
@@ -1295,6 +1295,7 @@ fn collect_blimp_params(v: &Value, out: &mut Vec<(String, Vec<Value>)>, depth: u
 #[cfg(test)]
 mod tests {
     use super::*;
+    use serde_json::json;
 
     #[test]
     fn file_names_are_utc_dates() {

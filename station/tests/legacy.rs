@@ -6,12 +6,12 @@
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
-use mochi_legacy::codec::{Frame, LegacyTelemetry, PrefValue};
+use mochi_legacy::codec::{LegacyTelemetry, PrefValue};
 use mochi_legacy::driver::{LegacyLink, LegacyOptions, blimps_from_roster};
 use mochi_legacy::fake::{FakeBlimp, FakeRig, FakeTransceiver, serve};
 use mochi_params::ids;
 use mochi_proto::ids::Mac;
-use mochi_proto::radio::{Body, Control, ManualInputs, Mode, Value};
+use mochi_proto::radio::{ManualInputs, Mode, Value};
 use mochi_station::config::{Member, Roster};
 use mochi_station::swarm::{Command, ParamPlan};
 use mochi_station::{Station, StationOptions};

@@ -68,7 +68,7 @@ async fn record_flight() -> Fixture {
     let (link, _swarm) = common::fake_link(BLIMPS, &key, 5, FakeOptions::default(), nopts);
     let mut opts = StationOptions::new(roster(), 5);
     opts.record = Some(RecordConfig::in_dir(dir.join("rec")));
-    let station = Station::spawn_replay(opts, link);
+    let station = Station::spawn(opts, Box::new(link));
     let h = station.handle.clone();
     let (notes, _n) = tokio::sync::mpsc::channel(8);
     let me = h.register(notes).await;
@@ -507,7 +507,7 @@ async fn replay_methods_are_refused_on_a_live_station() {
     let key = Key::new([7; 32]);
     let (link, _swarm) =
         common::fake_link(1, &key, 5, FakeOptions::default(), NativeOptions::default());
-    let st = Station::spawn_replay(StationOptions::new(roster(), 5), link);
+    let st = Station::spawn(StationOptions::new(roster(), 5), Box::new(link));
     let dir = tempfile::tempdir().unwrap();
     let sock = dir.path().join("s.sock");
     let listener = mochi_station::socket::bind(&sock).await.unwrap();

@@ -73,7 +73,7 @@ async fn record_twin() -> PathBuf {
     );
     let mut opts = StationOptions::new(roster, 1);
     opts.record = Some(RecordConfig::in_dir(dir.join("rec")));
-    let station = Station::spawn_replay(opts, link);
+    let station = Station::spawn(opts, Box::new(link));
     let h = station.handle.clone();
     let (notes, _n) = tokio::sync::mpsc::channel(4);
     let me = h.register(notes).await;
