@@ -3,10 +3,10 @@
 
 use std::path::{Path, PathBuf};
 
-use mochi_link::roster::{Seg, line_of};
 pub use mochi_link::roster::{
     CHANNELS, MAX_NAME, Member, Roster, RosterBlimp, RosterError, check_name,
 };
+use mochi_link::roster::{Seg, line_of};
 use serde::{Deserialize, Serialize};
 
 /// Errors reading or writing configuration files.

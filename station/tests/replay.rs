@@ -594,7 +594,11 @@ fn the_swarm_state_runs_on_the_replay_clock_and_a_reset_keeps_only_the_roster() 
         "stamped on the replay clock"
     );
     assert_eq!(snap.replay.as_ref().unwrap().position_ms, 11_000);
-    assert_eq!(snap.replay.as_ref().unwrap().file, "f.mcap", "the source is shown");
+    assert_eq!(
+        snap.replay.as_ref().unwrap().file,
+        "f.mcap",
+        "the source is shown"
+    );
     // Paused: the clock stands, whatever the caller's says; nobody goes offline.
     let paused = ReplayClock {
         position_ms: 11_000,

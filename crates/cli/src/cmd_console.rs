@@ -315,7 +315,9 @@ mod tests {
         drop(c);
         console.stop().await;
         // `mochi station --sim 3` without a roster file.
-        let args = Station::try_parse_from(["station", "--sim", "3"]).unwrap().args;
+        let args = Station::try_parse_from(["station", "--sim", "3"])
+            .unwrap()
+            .args;
         let r = mochi_station::app::resolve(
             None,
             None,

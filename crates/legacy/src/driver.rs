@@ -30,13 +30,13 @@ use std::collections::HashMap;
 use std::path::PathBuf;
 use std::time::Duration;
 
+use mochi_link::driver::{BoxFuture, Capabilities, Inbound, Link, LinkIo, Outbound, RadioRx};
 use mochi_proto::detection::{Detection, DetectionKind};
 use mochi_proto::ids::{Mac, RadioId, STATION_ID, SwarmId};
 use mochi_proto::radio::{
     Body, EStopAction, Header, ManualInputs, Mode, ServiceRequest, Telemetry,
 };
 use mochi_proto::serial::{Dest, Hello, LogLevel};
-use mochi_link::driver::{BoxFuture, Capabilities, Inbound, Link, LinkIo, Outbound, RadioRx};
 use std::sync::atomic::Ordering;
 use tokio::io::{AsyncRead, AsyncReadExt, AsyncWrite, AsyncWriteExt};
 use tokio::time::Instant;

@@ -5,11 +5,11 @@ use mochi_legacy::control::{ControlVector, LegacyMode};
 use mochi_legacy::driver::{LegacyBlimp, LegacyCore};
 use mochi_legacy::fake::{FakeBlimp, FakeRig, FakeTransceiver};
 use mochi_legacy::params::LegacyConfig;
+use mochi_link::driver::{Inbound, Outbound, RadioTx};
 use mochi_params::ids;
 use mochi_proto::ids::Mac;
 use mochi_proto::radio::{Body, Control, ManualInputs, Mode, Value};
 use mochi_proto::serial::{Dest, LogLevel, Priority};
-use mochi_link::driver::{Inbound, Outbound, RadioTx};
 
 const T: Mac = Mac([0x34, 0x85, 0x18, 0, 0, 0x99]);
 const B1: Mac = Mac([0xdc, 0xda, 0x0c, 0, 0, 1]);

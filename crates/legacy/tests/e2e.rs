@@ -8,11 +8,11 @@ use std::time::Duration;
 use mochi_legacy::codec::{Frame, LegacyTelemetry, PrefValue};
 use mochi_legacy::driver::{LegacyBlimp, LegacyLink, LegacyOptions, legacy_capabilities};
 use mochi_legacy::fake::{FakeBlimp, FakeRig, FakeTransceiver, serve};
+use mochi_link::driver::{Inbound, Link, LinkDrops, LinkIo, Outbound, RadioTx};
 use mochi_params::ids;
 use mochi_proto::ids::Mac;
 use mochi_proto::radio::{Body, Control, ManualInputs, Mode, Value};
 use mochi_proto::serial::{Dest, Priority};
-use mochi_link::driver::{Inbound, Link, LinkDrops, LinkIo, Outbound, RadioTx};
 use tokio::sync::mpsc;
 
 const T: Mac = Mac([0x34, 0x85, 0x18, 0, 0, 0x99]);

@@ -51,7 +51,11 @@ const NEW_FILE_HEADER: &str =
 /// 1-based line of byte `offset` of `text`.
 pub fn line_at(text: &str, offset: usize) -> usize {
     let end = offset.min(text.len());
-    text.as_bytes()[..end].iter().filter(|&&b| b == b'\n').count() + 1
+    text.as_bytes()[..end]
+        .iter()
+        .filter(|&&b| b == b'\n')
+        .count()
+        + 1
 }
 
 /// One step of a path into a TOML document.
@@ -210,7 +214,11 @@ impl Roster {
     pub fn parse(path: &str, text: &str) -> Result<Self, RosterError> {
         let f: RosterFile = toml::from_str(text).map_err(|e| {
             let (path, line, message) = toml_error(path, text, &e);
-            RosterError::Parse { path, line, message }
+            RosterError::Parse {
+                path,
+                line,
+                message,
+            }
         })?;
         let mut r = Roster::empty(f.swarm);
         for (n, b) in f.blimps.into_iter().enumerate() {
@@ -529,10 +537,12 @@ mac = "02:00:00:00:00:02"
         assert!(shown.starts_with("swarm.toml:10: "), "{shown}");
     }
 
-
     fn shipped() -> String {
-        std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../../config/swarm.toml"))
-            .unwrap()
+        std::fs::read_to_string(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../../config/swarm.toml"
+        ))
+        .unwrap()
     }
 
     fn member(name: &str, id: RadioId) -> Member {
@@ -561,7 +571,10 @@ mac = "02:00:00:00:00:02"
                 .trim_start_matches('\n'),
             "{new}"
         );
-        assert!(new.contains("\n\n[[blimp]]\nname = \"gamma\""), "a blank line before it");
+        assert!(
+            new.contains("\n\n[[blimp]]\nname = \"gamma\""),
+            "a blank line before it"
+        );
         assert_eq!(Roster::parse("swarm.toml", &new).unwrap(), r);
         // Nothing changed: the file comes back byte for byte.
         let same = Roster::parse("swarm.toml", &old).unwrap();
@@ -576,10 +589,19 @@ mac = "02:00:00:00:00:02"
         r.members.remove(0);
         r.add(member("gamma", 9)).unwrap();
         let new = r.edit_toml_of("lab.toml", text).unwrap();
-        assert!(new.starts_with("# lab roster\nswarm = 3 # the lab's\n"), "{new}");
-        assert!(!new.contains("alpha"), "a member gone from the roster leaves the file: {new}");
+        assert!(
+            new.starts_with("# lab roster\nswarm = 3 # the lab's\n"),
+            "{new}"
+        );
+        assert!(
+            !new.contains("alpha"),
+            "a member gone from the roster leaves the file: {new}"
+        );
         assert!(new.contains("# the spare\n[[blimp]]\nname = \"beta\"\nid = 2\nmac = \"02:00:00:00:00:02\"\nchannel = 11\n"), "{new}");
-        assert!(new.find("beta") < new.find("gamma"), "order kept, additions last: {new}");
+        assert!(
+            new.find("beta") < new.find("gamma"),
+            "order kept, additions last: {new}"
+        );
         assert_eq!(Roster::parse("lab.toml", &new).unwrap(), r);
     }
 

@@ -137,7 +137,6 @@ impl LinkEventJson {
     }
 }
 
-
 #[cfg(test)]
 #[allow(clippy::unwrap_used)]
 mod tests {
