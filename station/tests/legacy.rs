@@ -67,7 +67,7 @@ async fn under_the_station_blimps_are_listed_with_telemetry_and_honest_capabilit
     let opts = LegacyOptions::load(
         Some(std::path::Path::new(concat!(
             env!("CARGO_MANIFEST_DIR"),
-            "/../../config/legacy.toml"
+            "/../config/legacy.toml"
         ))),
         roster.swarm,
     )
