@@ -332,4 +332,38 @@ mod tests {
         assert_eq!(console_names, ["mochi-01", "mochi-02", "mochi-03"]);
         assert_eq!(station_names, console_names);
     }
+
+    #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+    async fn station_sim_seals_with_the_key_file_given() {
+        let dir = tempfile::tempdir().unwrap();
+        let key = dir.path().join("swarm.key");
+        mochi_link::keyfile::write(&key, &[7; 32], false).unwrap();
+        let r = mochi_station::app::resolve(
+            None,
+            None,
+            Some(&dir.path().join("station.sock")),
+            Some(&dir.path().join("state")),
+        )
+        .unwrap();
+        let key_arg = key.to_str().unwrap();
+        let args = Station::try_parse_from(["station", "--sim", "2", "--key", key_arg])
+            .unwrap()
+            .args;
+        let (twin, _) = crate::cmd_station::sim_station(&args, &r, false).unwrap();
+        let used = twin.twin.twin().config().key;
+        twin.twin.stop().await;
+        assert_eq!(used, Some([7; 32]), "--key FILE is the twin's key");
+        // Without --key: a fresh key for each run, never a fixed or zero one.
+        let args = Station::try_parse_from(["station", "--sim", "2"])
+            .unwrap()
+            .args;
+        let mut keys = Vec::new();
+        for _ in 0..2 {
+            let (twin, _) = crate::cmd_station::sim_station(&args, &r, false).unwrap();
+            keys.push(twin.twin.twin().config().key.unwrap());
+            twin.twin.stop().await;
+        }
+        assert_ne!(keys[0], keys[1]);
+        assert!(keys.iter().all(|k| *k != [0; 32] && *k != [0x5a; 32]));
+    }
 }
