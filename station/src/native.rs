@@ -4,7 +4,8 @@
 //! stream), opens every received one (a replay window per blimp radio id, whatever MAC
 //! carries the frame, its floor persisted next to the station epoch), refuses the station's
 //! own frames sent back to it, announces the dongle's MAC to the blimps in an authentic
-//! `StationHello` broadcast (where blimps send their reports), asks `HelloRequest` and
+//! `StationHello` broadcast (where blimps send their reports; a blimp whose protocol minor
+//! predates it is named in a warning), asks `HelloRequest` and
 //! checks the protocol major version on every (re)connection, reconnects with capped
 //! exponential backoff when the port vanishes, re-pins peers after a reconnect or a dongle
 //! reboot, and polls `Stats`.
@@ -87,6 +88,8 @@ pub struct NativeLink {
     /// The driver's clock origin (the pacer's milliseconds).
     t0: Instant,
     pinned: BTreeSet<Mac>,
+    /// Blimps already named in the warning about a protocol minor without `StationHello`.
+    before_hello: BTreeSet<RadioId>,
     opts: NativeOptions,
     /// Where the station epoch is persisted (`station.epoch`), for the bump after a blimp
     /// reboot, and the replay floors (`replay.floors`); `None`: in memory only.
@@ -131,6 +134,7 @@ impl NativeLink {
             pacer: Pacer::new(DONGLE_QUEUE_DEPTH, PACER_EXPIRE_MS),
             t0: Instant::now(),
             pinned: BTreeSet::new(),
+            before_hello: BTreeSet::new(),
             opts,
             epoch_dir: None,
         }
@@ -307,6 +311,7 @@ impl NativeLink {
         } else {
             self.floors_dirty = true;
         }
+        self.warn_before_hello(io, &rx);
         let mut bumped = false;
         if let Some((old, _)) = before
             && rx.header.epoch > old
@@ -314,6 +319,35 @@ impl NativeLink {
             bumped = self.bump_epoch(io, src, old, rx.header.epoch);
         }
         (Ok(rx), bumped)
+    }
+
+    /// A blimp whose frames carry a minor version older than `StationHello` replies to the
+    /// MAC of the last station frame it accepted, which a relay can redirect: warn once per
+    /// blimp (docs/protocol.md §3).
+    fn warn_before_hello(&mut self, io: &LinkIo, rx: &RadioRx) {
+        let (major, minor) = mochi_proto::version::split_proto_byte(rx.header.proto);
+        if minor >= mochi_proto::version::STATION_HELLO_SINCE
+            || !self.before_hello.insert(rx.header.src)
+        {
+            return;
+        }
+        let text = format!(
+            "blimp {} ({}) speaks protocol {major}.{minor}: it sends its reports to the MAC of the \
+             last station frame it accepted, which a relay can redirect; update its firmware",
+            rx.header.src, rx.mac
+        );
+        tracing::warn!("{text}");
+        if io
+            .inbound
+            .try_send(Inbound::Log {
+                link: io.link,
+                level: LogLevel::Warn,
+                text,
+            })
+            .is_err()
+        {
+            io.drops.rx.fetch_add(1, Ordering::Relaxed);
+        }
     }
 
     /// Blimp `src` rebooted (its epoch rose from `old` to `new`): start a new station epoch,

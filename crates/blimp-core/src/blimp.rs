@@ -8,7 +8,9 @@
 //! unicast. Duplicates are acknowledged, never acted on. Every frame sent carries the current
 //! acks; a unicast command that gets no reply in the same step is answered with an `Ack`.
 //! Reports go to the dongle MAC named by the station's latest authentic `StationHello`
-//! (broadcast until one is heard), never to the MAC a frame arrived from.
+//! (broadcast until one is heard), never to the MAC a frame arrived from (except in a brain
+//! configured to speak protocol 1.0, [`BlimpConfig::proto_minor`], for the twin's
+//! mixed-version swarms).
 //! Frames that fail are counted by reason ([`DropStats`]); the heartbeat carries the total.
 //! The blimp's own boot epoch comes from the flash store, which bumps and persists it at
 //! boot; if that failed the blimp seals nothing (and reports the `FLASH` fault).
@@ -186,6 +188,8 @@ pub struct Blimp<F: Flash> {
     swarm: SwarmId,
     id: RadioId,
     station_mac: Option<Mac>,
+    /// Version byte of the frames this brain seals ([`BlimpConfig::proto_minor`]).
+    proto: u8,
     peer: PeerLink,
     tx: TxCounter,
     win_unicast: ReplayWindow,
@@ -242,6 +246,7 @@ impl<F: Flash> Blimp<F> {
             sup,
             cam: CameraLink::new(CameraMode::Balloon),
             station_mac: None,
+            proto: (mochi_proto::PROTO_MAJOR << 4) | (config.proto_minor & 0x0f),
             peer: PeerLink::new(),
             tx: TxCounter::new(report.epoch),
             epoch_ok: report.epoch_saved.is_ok(),
@@ -624,7 +629,8 @@ impl<F: Flash> Blimp<F> {
             return false;
         }
         let mut buf = [0u8; MAX_RADIO_FRAME];
-        let sealed = self.peer.seal_new(
+        let sealed = self.peer.seal_new_as(
+            self.proto,
             key,
             &mut self.tx,
             self.swarm,
@@ -668,8 +674,10 @@ impl<F: Flash> Blimp<F> {
     fn receive(&mut self, now: u64, boot: u64, rx: &RadioRx, out: &mut StepOutput) {
         let d = &mut self.drops;
         let data = rx.data.as_slice();
-        if data.first() != Some(&mochi_proto::version::PROTO_BYTE) && Self::refused_provision(data)
-        {
+        let radio_major = data
+            .first()
+            .map(|&b| mochi_proto::version::split_proto_byte(b).0);
+        if radio_major != Some(mochi_proto::PROTO_MAJOR) && Self::refused_provision(data) {
             d.provision_by_radio = d.provision_by_radio.wrapping_add(1);
             return;
         }
@@ -705,7 +713,16 @@ impl<F: Flash> Blimp<F> {
             return;
         }
         self.store.note_station_epoch(h.epoch);
+        let speaks_1_0 = self.proto & 0x0f == 0;
+        if speaks_1_0 {
+            // A 1.0 blimp replies to whoever delivered the last authentic frame.
+            self.station_mac = Some(rx.src_mac);
+        }
         let body = match Body::decode(h.kind, raw) {
+            Ok(Body::StationHello { .. }) if speaks_1_0 => {
+                d.unknown_kind = d.unknown_kind.wrapping_add(1);
+                return;
+            }
             Ok(b) => b,
             Err(mochi_proto::radio::BodyDecodeError::UnknownKind(_)) => {
                 d.unknown_kind = d.unknown_kind.wrapping_add(1);

@@ -67,6 +67,11 @@ pub struct BlimpConfig {
     pub mixer: Option<MixerKind>,
     /// Airframe model.
     pub airframe: Airframe,
+    /// The protocol minor version this brain speaks ([`mochi_proto::PROTO_MINOR`]). For the
+    /// twin's mixed-version swarms only: `0` makes the brain behave as a 1.0 blimp, which
+    /// seals its frames as 1.0, skips `StationHello` as an unknown kind and sends its
+    /// reports to the MAC of the last authentic station frame it accepted.
+    pub proto_minor: u8,
 }
 
 impl BlimpConfig {
@@ -80,6 +85,7 @@ impl BlimpConfig {
             seed: 0,
             mixer: None,
             airframe: Airframe::default(),
+            proto_minor: mochi_proto::PROTO_MINOR,
         }
     }
 }

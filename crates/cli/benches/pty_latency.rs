@@ -2,14 +2,11 @@
 //! with the twin's 100 blimps streaming telemetry (a bench binary, not a timed test; it
 //! lives in the cli crate because the station must not depend on the twin).
 //!
-//! - The twin (`mochi_sim::Twin`, 100 blimps, one dongle) is served on a pty the way
-//!   `mochi_sim::pty::PtyServer` serves it (raw mode, a stable symlink, an unplug closes
-//!   the pty, reboots the dongle and opens a new one behind the same symlink), but by a
-//!   loop of this bench that looks at the pty master every 100 µs: `PtyServer` pumps
-//!   every 5 ms, which would be most of what is measured. The loop timestamps every
+//! - The twin (`mochi_sim::Twin`, 100 blimps, one dongle) is served on a pty by
+//!   [`twin_pty`] (a 100 µs loop, not `PtyServer`'s 5 ms pump), which timestamps every
 //!   `Send` of a Control frame the moment its bytes are read from the pty master, i.e.
 //!   when they have crossed the pty: that is the "bytes written" end of the latency
-//!   (resolution: the 100 µs look plus the sleep's overshoot, about 0.15 ms).
+//!   (resolution about 0.15 ms).
 //! - The station is the real `Station` with `NativeLink::serial` on the pty's symlink.
 //! - Latency = from the `manual.take` request (through `StationHandle::request`, and
 //!   through the Unix socket with the async client) to the first Control frame for that
@@ -22,25 +19,22 @@
 #[path = "../../../station/benches/common/latency.rs"]
 mod latency;
 
-use std::os::fd::OwnedFd;
-use std::path::{Path, PathBuf};
-use std::sync::mpsc as std_mpsc;
+mod twin_pty;
+
 use std::time::{Duration, Instant};
 
 use latency::{pct, reconnects, switch_in_process, switch_over_socket, wait_online};
 use mochi_api::Client;
 use mochi_proto::auth::Key;
-use mochi_proto::frame::FrameDecoder;
 use mochi_proto::ids::Mac;
 use mochi_proto::radio::Kind;
-use mochi_proto::serial::{Dest, HostToDongle};
+use mochi_proto::serial::{Dest, SendRequest};
 use mochi_sim::twin::{Twin, TwinConfig, blimp_mac};
 use mochi_station::config::{Member, Roster};
 use mochi_station::native::{NativeLink, NativeOptions};
 use mochi_station::{Station, StationOptions, server};
-use nix::fcntl::{FcntlArg, OFlag, fcntl};
-use nix::sys::termios::{SetArg, cfmakeraw, tcgetattr, tcsetattr};
 use tokio::sync::mpsc;
+use twin_pty::TwinPty;
 
 const BLIMPS: usize = 100;
 /// Samples per latency measurement (`MOCHI_PTY_SAMPLES` overrides). Each takes a few
@@ -65,108 +59,12 @@ fn row(name: &str, v: &mut [Duration]) {
     );
 }
 
-/// One pty pair in raw mode, master non-blocking, the slave behind `link`.
-struct Pty {
-    master: OwnedFd,
-    _slave: OwnedFd,
-}
-
-fn open_pty(link: &Path) -> Pty {
-    let pair = nix::pty::openpty(None, None).expect("openpty");
-    let mut t = tcgetattr(&pair.slave).expect("tcgetattr");
-    cfmakeraw(&mut t);
-    tcsetattr(&pair.slave, SetArg::TCSANOW, &t).expect("tcsetattr");
-    let flags = fcntl(&pair.master, FcntlArg::F_GETFL).expect("fcntl");
-    let flags = OFlag::from_bits_truncate(flags) | OFlag::O_NONBLOCK;
-    fcntl(&pair.master, FcntlArg::F_SETFL(flags)).expect("fcntl");
-    let path = nix::unistd::ttyname(&pair.slave).expect("ttyname");
-    let mut tmp = link.as_os_str().to_owned();
-    tmp.push(".new");
-    let tmp = PathBuf::from(tmp);
-    let _ = std::fs::remove_file(&tmp);
-    std::os::unix::fs::symlink(&path, &tmp).expect("symlink");
-    std::fs::rename(&tmp, link).expect("rename");
-    Pty {
-        master: pair.master,
-        _slave: pair.slave,
+/// Control frames on their way to a blimp, under the blimp's MAC.
+fn control_to(req: &SendRequest) -> Option<Mac> {
+    match req.dst {
+        Dest::Unicast(mac) if req.payload.get(1) == Some(&(Kind::Control as u8)) => Some(mac),
+        _ => None,
     }
-}
-
-enum Ctl {
-    Unplug,
-    Stop,
-}
-
-/// Serves the twin on a pty until told to stop (see the module docs). Control frames
-/// seen on their way to the dongle go to `seen` with the time they were read.
-fn serve_twin(
-    mut twin: Twin,
-    link: PathBuf,
-    ctl: std_mpsc::Receiver<Ctl>,
-    seen: mpsc::UnboundedSender<(Mac, Instant)>,
-    rx_frames: std::sync::Arc<std::sync::atomic::AtomicU64>,
-) {
-    let mut pty = open_pty(&link);
-    let mut dec: FrameDecoder<HostToDongle> = FrameDecoder::new();
-    let mut out: Vec<u8> = Vec::new();
-    let start = Instant::now();
-    let sim0 = twin.now_us();
-    let mut buf = [0u8; 4096];
-    loop {
-        match ctl.try_recv() {
-            Ok(Ctl::Unplug) => {
-                drop(pty);
-                twin.unplug(0);
-                out.clear();
-                dec.reset();
-                pty = open_pty(&link);
-            }
-            Ok(Ctl::Stop) | Err(std_mpsc::TryRecvError::Disconnected) => break,
-            Err(std_mpsc::TryRecvError::Empty) => {}
-        }
-        std::thread::sleep(Duration::from_micros(100));
-        // Station → dongle.
-        loop {
-            match nix::unistd::read(&pty.master, &mut buf) {
-                Ok(0) | Err(_) => break,
-                Ok(n) => {
-                    let at = Instant::now();
-                    dec.feed_slice(&buf[..n], |m| {
-                        if let Ok(HostToDongle::Send(req)) = m
-                            && req.payload.get(1) == Some(&(Kind::Control as u8))
-                            && let Dest::Unicast(mac) = req.dst
-                        {
-                            let _ = seen.send((mac, at));
-                        }
-                    });
-                    twin.write_serial(0, &buf[..n]);
-                }
-            }
-        }
-        // Real time.
-        let target = sim0 + start.elapsed().as_micros() as u64;
-        twin.step_until(target);
-        // Dongle → station.
-        let fresh = twin.take_serial(0);
-        rx_frames.fetch_add(
-            fresh.iter().filter(|&&b| b == 0).count() as u64,
-            std::sync::atomic::Ordering::Relaxed,
-        );
-        out.extend_from_slice(&fresh);
-        if out.len() > 1 << 20 {
-            let excess = out.len() - (1 << 20);
-            out.drain(..excess);
-        }
-        while !out.is_empty() {
-            match nix::unistd::write(&pty.master, &out) {
-                Ok(0) | Err(_) => break,
-                Ok(n) => {
-                    out.drain(..n);
-                }
-            }
-        }
-    }
-    let _ = std::fs::remove_file(&link);
 }
 
 fn main() {
@@ -179,24 +77,16 @@ async fn run() {
         .and_then(|v| v.parse().ok())
         .unwrap_or(SAMPLES);
     let dir = tempfile::tempdir().expect("tempdir");
-    let link = dir.path().join("dongle");
     let twin = Twin::new(TwinConfig {
         blimps: BLIMPS,
         key: Some(KEY),
         seed: 5,
         ..Default::default()
     });
-    let (ctl_tx, ctl_rx) = std_mpsc::channel();
     let (seen_tx, mut seen) = mpsc::unbounded_channel();
-    let rx_frames = std::sync::Arc::new(std::sync::atomic::AtomicU64::new(0));
-    let rxf = rx_frames.clone();
-    let l2 = link.clone();
-    let twin_thread = std::thread::spawn(move || serve_twin(twin, l2, ctl_rx, seen_tx, rxf));
-    let t = Instant::now();
-    while std::fs::read_link(&link).is_err() {
-        assert!(t.elapsed() < Duration::from_secs(10), "no pty");
-        std::thread::sleep(Duration::from_millis(5));
-    }
+    let pty = TwinPty::serve(twin, dir.path(), control_to, seen_tx);
+    let link = pty.links[0].clone();
+    let rx_frames = pty.rx_frames.clone();
 
     let mut roster = Roster::empty(1);
     for i in 0..BLIMPS {
@@ -272,7 +162,7 @@ async fn run() {
         Duration::from_secs(10),
         Duration::from_millis(200),
         || {
-            ctl_tx.send(Ctl::Unplug).expect("twin thread");
+            pty.unplug(0);
             std::future::ready(())
         },
     )
@@ -295,6 +185,5 @@ async fn run() {
     row("reconnect: unplug → new pty → Hello → link_up", &mut rec);
     println!("goal: manual switch p99 < 3 ms over the pty");
     station.shutdown();
-    let _ = ctl_tx.send(Ctl::Stop);
-    let _ = twin_thread.join();
+    drop(pty);
 }

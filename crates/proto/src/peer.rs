@@ -384,8 +384,35 @@ impl PeerLink {
         body: &Body,
         out: &mut [u8],
     ) -> Result<(usize, u16), SealError> {
+        self.seal_new_as(
+            crate::version::PROTO_BYTE,
+            key,
+            counter,
+            swarm,
+            src,
+            dst,
+            body,
+            out,
+        )
+    }
+
+    /// [`PeerLink::seal_new`] with the header's version byte `proto` (a peer that speaks
+    /// another minor version of the same major, e.g. the twin's mixed-version swarms).
+    #[allow(clippy::too_many_arguments)]
+    pub fn seal_new_as(
+        &mut self,
+        proto: u8,
+        key: &AuthKey,
+        counter: &mut TxCounter,
+        swarm: SwarmId,
+        src: RadioId,
+        dst: RadioId,
+        body: &Body,
+        out: &mut [u8],
+    ) -> Result<(usize, u16), SealError> {
         let (epoch, c) = counter.take()?;
         let mut h = Header::new(swarm, src, dst, epoch, c);
+        h.proto = proto;
         let seq = self.fill_header(&mut h);
         let n = seal_with(key, &h, body, out)?;
         Ok((n, seq))

@@ -53,6 +53,9 @@ pub struct TwinConfig {
     pub physical: PhysicalSpec,
     /// Blimps power on at random times in [0, boot_spread) s.
     pub boot_spread: f64,
+    /// Indices of blimps whose brains speak the previous minor protocol version (a swarm
+    /// of mixed firmware; `BlimpConfig::proto_minor`).
+    pub previous_minor: Vec<usize>,
 }
 
 impl Default for TwinConfig {
@@ -71,6 +74,7 @@ impl Default for TwinConfig {
             camera_kind: CameraKind::Geometric,
             physical: PhysicalSpec::default(),
             boot_spread: 1.0,
+            previous_minor: Vec::new(),
         }
     }
 }
@@ -291,6 +295,9 @@ impl Twin {
             bc.key = cfg.key.map(Key::new);
             bc.seed = cfg.seed.wrapping_mul(1000).wrapping_add(i as u64);
             bc.airframe = airframe(&params);
+            if cfg.previous_minor.contains(&i) {
+                bc.proto_minor = mochi_proto::PROTO_MINOR.saturating_sub(1);
+            }
             let brain = Blimp::new(bc, RamFlash::new());
             let id = 100 + 10 * i as u64;
             blimps.push(SimBlimp {

@@ -898,3 +898,114 @@ fn a_failed_provisioning_write_is_reported_and_keeps_the_old_identity() {
         assert!(!answered(&mut b, NEW, 10), "k={k}");
     }
 }
+
+/// A flash image in the store's documented layout (`store` module docs), laid out by hand:
+/// parameter slot 0 (generation 3, boot epoch 20, station floor 9, two records) and
+/// identity slot 0 (generation 1). Protocol 1.1 (the dongle binding) changed nothing in
+/// flash, so this is also what a 1.0 firmware left behind.
+fn flash_in_the_documented_layout(key: [u8; 32], id: RadioId, name: &str) -> RamFlash {
+    use crc::{CRC_32_ISCSI, Crc};
+    let crc = Crc::<u32>::new(&CRC_32_ISCSI);
+    let mut f = RamFlash::new();
+    // Parameter slot 0.
+    let recs: [(u16, u8, u32); 2] = [
+        (mochi_params::ids::KPZ.id(), 2, 1.25f32.to_bits()),
+        (mochi_params::ids::LEASE_MS.id(), 1, 650),
+    ];
+    let mut slot = std::vec![0xFFu8; 32 + 8 * recs.len()];
+    slot[0..4].copy_from_slice(b"MOCH");
+    slot[4] = 1;
+    slot[5] = 32;
+    slot[6..8].copy_from_slice(&(recs.len() as u16).to_le_bytes());
+    slot[8..12].copy_from_slice(&3u32.to_le_bytes());
+    slot[12..16].copy_from_slice(&mochi_params::SCHEMA_HASH.to_le_bytes());
+    slot[16..20].copy_from_slice(&20u32.to_le_bytes());
+    slot[20..24].copy_from_slice(&9u32.to_le_bytes());
+    for (k, (pid, ty, v)) in recs.iter().enumerate() {
+        let r = &mut slot[32 + 8 * k..40 + 8 * k];
+        r[0..2].copy_from_slice(&pid.to_le_bytes());
+        r[2] = *ty;
+        r[3] = 0xFF;
+        r[4..8].copy_from_slice(&v.to_le_bytes());
+    }
+    let mut d = crc.digest();
+    d.update(&slot[0..24]);
+    d.update(&slot[32..]);
+    let c = d.finalize();
+    slot[24..28].copy_from_slice(&c.to_le_bytes());
+    slot[28..32].copy_from_slice(&0x600D_5E7Cu32.to_le_bytes());
+    f.data_mut()[..slot.len()].copy_from_slice(&slot);
+    // Identity slot 0 (sector 2).
+    let mut rec = [0xFFu8; 72];
+    rec[0..4].copy_from_slice(b"MOID");
+    rec[4] = 1;
+    rec[5] = name.len() as u8;
+    rec[6..8].copy_from_slice(&SWARM.to_le_bytes());
+    rec[8] = id;
+    rec[12..16].copy_from_slice(&1u32.to_le_bytes());
+    rec[16..48].copy_from_slice(&key);
+    rec[48..48 + name.len()].copy_from_slice(name.as_bytes());
+    let c = crc.checksum(&rec[..64]);
+    rec[64..68].copy_from_slice(&c.to_le_bytes());
+    rec[68..72].copy_from_slice(&0x1DC0_FFEEu32.to_le_bytes());
+    let at = 2 * crate::store::SECTOR_SIZE;
+    f.data_mut()[at..at + 72].copy_from_slice(&rec);
+    f
+}
+
+#[test]
+fn a_flash_store_in_the_documented_layout_boots_with_its_key_identity_and_parameters() {
+    const STORED: [u8; 32] = [0x5c; 32];
+    let f = flash_in_the_documented_layout(STORED, ID, "b05");
+    let mut b = Blimp::new(unprovisioned_config(), f);
+    assert_eq!(
+        (b.radio_id(), b.swarm(), b.name()),
+        (ID, SWARM, Some("b05"))
+    );
+    assert_eq!(b.stored_identity().map(|p| p.swarm_key), Some(STORED));
+    assert_eq!(b.params().f32(mochi_params::ids::KPZ), 1.25);
+    assert_eq!(b.params().i32(mochi_params::ids::LEASE_MS), 650);
+    assert_eq!(b.boot_epoch(), 21, "the stored boot epoch is bumped");
+    // The provisioned key answers the station; another key does not.
+    assert!(answered(&mut b, STORED, 5));
+    assert!(!answered(&mut b, KEY, 10));
+    // A station frame of an epoch below the stored floor (9) is a replay.
+    let mut old = Station::with_key(8, STORED);
+    let replayed = b.drops().replayed;
+    b.step(15, &level(), &[], &[old.unicast(Body::Stop)]);
+    assert_eq!(b.drops().replayed, replayed + 1);
+}
+
+#[test]
+fn a_blimp_that_speaks_1_0_replies_to_the_last_sender_and_skips_station_hello() {
+    let mut c = config();
+    c.proto_minor = 0;
+    let mut b = Blimp::new(c, RamFlash::new());
+    let mut st = Station::new(1);
+    let other = Mac([2, 9, 9, 9, 9, 9]);
+    // StationHello is an unknown kind to it.
+    let unknown = b.drops().unknown_kind;
+    let hello = st.frame(BROADCAST_ID, &Body::StationHello { dongle: other });
+    b.step(0, &level(), &[], &[hello]);
+    assert_eq!(b.drops().unknown_kind, unknown + 1);
+    // It answers the MAC the frame came from, sealed as 1.0.
+    let mut q = st.unicast(Body::ParamGet {
+        id: mochi_params::ids::KPZ.id(),
+        bank: Bank::Active,
+    });
+    q.src_mac = Mac([2, 7, 7, 7, 7, 7]);
+    let out = b.step(5, &level(), &[], &[q]);
+    let f = out.radio_out.first().expect("an answer");
+    assert_eq!(f.dst, Mac([2, 7, 7, 7, 7, 7]));
+    assert_eq!(f.data[0], 0x10);
+    assert!(open(&st.key, &f.data).is_ok());
+    // A current brain answers broadcast until a StationHello names the dongle.
+    let mut b = Blimp::new(config(), RamFlash::new());
+    let mut st = Station::new(1);
+    let out = b.step(0, &level(), &[], &[st.unicast(Body::Stop)]);
+    let f = out.radio_out.first().expect("an answer");
+    assert_eq!(
+        (f.dst, f.data[0]),
+        (Mac::BROADCAST, mochi_proto::version::PROTO_BYTE)
+    );
+}

@@ -1,0 +1,208 @@
+//! The twin served on real pseudo-terminals, one per dongle, for the benches that measure the
+//! station over a real serial line (`pty_latency`, `estop`).
+//!
+//! Each dongle of the twin gets a pty in raw mode behind a stable symlink; an unplug closes
+//! the pty, reboots that dongle and opens a new pty behind the same symlink, as
+//! `mochi_sim::pty::PtyServer` does. The loop here looks at every pty master every 100 µs
+//! (`PtyServer` pumps every 5 ms, which would be most of what the benches measure) and
+//! timestamps every `Send` the `watch` function picks the moment its bytes are read from the
+//! master, i.e. when they have crossed the pty (resolution: the 100 µs look plus the sleep's
+//! overshoot, about 0.15 ms). The twin is stepped to real time.
+#![allow(dead_code)]
+
+use std::os::fd::OwnedFd;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::mpsc as std_mpsc;
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
+
+use mochi_proto::frame::FrameDecoder;
+use mochi_proto::ids::Mac;
+use mochi_proto::serial::{HostToDongle, SendRequest};
+use mochi_sim::twin::Twin;
+use nix::fcntl::{FcntlArg, OFlag, fcntl};
+use nix::sys::termios::{SetArg, cfmakeraw, tcgetattr, tcsetattr};
+use tokio::sync::mpsc;
+
+/// One pty pair in raw mode, master non-blocking, the slave behind `link`.
+struct Pty {
+    master: OwnedFd,
+    _slave: OwnedFd,
+}
+
+fn open_pty(link: &Path) -> Pty {
+    let pair = nix::pty::openpty(None, None).expect("openpty");
+    let mut t = tcgetattr(&pair.slave).expect("tcgetattr");
+    cfmakeraw(&mut t);
+    tcsetattr(&pair.slave, SetArg::TCSANOW, &t).expect("tcsetattr");
+    let flags = fcntl(&pair.master, FcntlArg::F_GETFL).expect("fcntl");
+    let flags = OFlag::from_bits_truncate(flags) | OFlag::O_NONBLOCK;
+    fcntl(&pair.master, FcntlArg::F_SETFL(flags)).expect("fcntl");
+    let path = nix::unistd::ttyname(&pair.slave).expect("ttyname");
+    let mut tmp = link.as_os_str().to_owned();
+    tmp.push(".new");
+    let tmp = PathBuf::from(tmp);
+    let _ = std::fs::remove_file(&tmp);
+    std::os::unix::fs::symlink(&path, &tmp).expect("symlink");
+    std::fs::rename(&tmp, link).expect("rename");
+    Pty {
+        master: pair.master,
+        _slave: pair.slave,
+    }
+}
+
+enum Ctl {
+    Unplug(usize),
+    Stop,
+}
+
+/// Which `Send` requests on their way to a dongle are timestamped, and under which MAC.
+pub type Watch = fn(&SendRequest) -> Option<Mac>;
+
+/// The twin on its ptys (see the module docs), served by a thread of its own.
+pub struct TwinPty {
+    ctl: std_mpsc::Sender<Ctl>,
+    thread: Option<JoinHandle<()>>,
+    /// The symlink of each dongle's pty.
+    pub links: Vec<PathBuf>,
+    /// Serial frames the dongles sent to the station.
+    pub rx_frames: Arc<AtomicU64>,
+    /// Twin time (µs) and wall time at the start, and the twin time now.
+    clock: Arc<(Instant, AtomicU64)>,
+}
+
+impl TwinPty {
+    /// Serves `twin` on one pty per dongle, symlinked as `dir/dongle0`, `dir/dongle1`…, and
+    /// waits until every symlink exists. `Send`s picked by `watch` go to `seen` as
+    /// (the MAC it returned, when they were read).
+    pub fn serve(
+        twin: Twin,
+        dir: &Path,
+        watch: Watch,
+        seen: mpsc::UnboundedSender<(Mac, Instant)>,
+    ) -> TwinPty {
+        let links: Vec<PathBuf> = (0..twin.dongle_count())
+            .map(|d| dir.join(format!("dongle{d}")))
+            .collect();
+        let (ctl, ctl_rx) = std_mpsc::channel();
+        let rx_frames = Arc::new(AtomicU64::new(0));
+        let clock = Arc::new((Instant::now(), AtomicU64::new(0)));
+        let (l2, f2, c2) = (links.clone(), rx_frames.clone(), clock.clone());
+        let thread = std::thread::spawn(move || run(twin, l2, ctl_rx, watch, seen, f2, c2));
+        let t = Instant::now();
+        while links.iter().any(|l| std::fs::read_link(l).is_err()) {
+            assert!(t.elapsed() < Duration::from_secs(10), "no pty");
+            std::thread::sleep(Duration::from_millis(5));
+        }
+        TwinPty {
+            ctl,
+            thread: Some(thread),
+            links,
+            rx_frames,
+            clock,
+        }
+    }
+
+    /// Unplug dongle `d` (its pty closes, the dongle reboots, a new pty appears).
+    pub fn unplug(&self, d: usize) {
+        self.ctl.send(Ctl::Unplug(d)).expect("twin thread");
+    }
+
+    /// Simulated seconds per wall second since the start.
+    pub fn pace(&self) -> f64 {
+        let (t0, sim) = &*self.clock;
+        sim.load(Ordering::Relaxed) as f64 * 1e-6 / t0.elapsed().as_secs_f64().max(1e-9)
+    }
+}
+
+impl Drop for TwinPty {
+    fn drop(&mut self) {
+        let _ = self.ctl.send(Ctl::Stop);
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
+        }
+        for l in &self.links {
+            let _ = std::fs::remove_file(l);
+        }
+    }
+}
+
+fn run(
+    mut twin: Twin,
+    links: Vec<PathBuf>,
+    ctl: std_mpsc::Receiver<Ctl>,
+    watch: Watch,
+    seen: mpsc::UnboundedSender<(Mac, Instant)>,
+    rx_frames: Arc<AtomicU64>,
+    clock: Arc<(Instant, AtomicU64)>,
+) {
+    let n = links.len();
+    let mut ptys: Vec<Pty> = links.iter().map(|l| open_pty(l)).collect();
+    let mut decs: Vec<FrameDecoder<HostToDongle>> = (0..n).map(|_| FrameDecoder::new()).collect();
+    let mut outs: Vec<Vec<u8>> = vec![Vec::new(); n];
+    let start = Instant::now();
+    let sim0 = twin.now_us();
+    let mut buf = [0u8; 4096];
+    loop {
+        match ctl.try_recv() {
+            Ok(Ctl::Unplug(d)) if d < n => {
+                twin.unplug(d);
+                outs[d].clear();
+                decs[d].reset();
+                // The old pty closes once the new one is in place.
+                ptys[d] = open_pty(&links[d]);
+            }
+            Ok(Ctl::Unplug(_)) => {}
+            Ok(Ctl::Stop) | Err(std_mpsc::TryRecvError::Disconnected) => break,
+            Err(std_mpsc::TryRecvError::Empty) => {}
+        }
+        std::thread::sleep(Duration::from_micros(100));
+        // Station → dongles.
+        for d in 0..n {
+            loop {
+                match nix::unistd::read(&ptys[d].master, &mut buf) {
+                    Ok(0) | Err(_) => break,
+                    Ok(k) => {
+                        let at = Instant::now();
+                        decs[d].feed_slice(&buf[..k], |m| {
+                            if let Ok(HostToDongle::Send(req)) = m
+                                && let Some(mac) = watch(&req)
+                            {
+                                let _ = seen.send((mac, at));
+                            }
+                        });
+                        twin.write_serial(d, &buf[..k]);
+                    }
+                }
+            }
+        }
+        // Real time.
+        let target = sim0 + start.elapsed().as_micros() as u64;
+        twin.step_until(target);
+        clock.1.store(twin.now_us() - sim0, Ordering::Relaxed);
+        // Dongles → station.
+        for d in 0..n {
+            let fresh = twin.take_serial(d);
+            rx_frames.fetch_add(
+                fresh.iter().filter(|&&b| b == 0).count() as u64,
+                Ordering::Relaxed,
+            );
+            let out = &mut outs[d];
+            out.extend_from_slice(&fresh);
+            if out.len() > 1 << 20 {
+                let excess = out.len() - (1 << 20);
+                out.drain(..excess);
+            }
+            while !out.is_empty() {
+                match nix::unistd::write(&ptys[d].master, out) {
+                    Ok(0) | Err(_) => break,
+                    Ok(k) => {
+                        out.drain(..k);
+                    }
+                }
+            }
+        }
+    }
+}
