@@ -107,7 +107,7 @@ fn examples() -> Vec<(&'static str, Vec<u8>)> {
         "serial-hello",
         framed(&DongleToHost::Hello(Hello {
             proto_major: 1,
-            proto_minor: 0,
+            proto_minor: 1,
             fw_version: (0, 1, 0),
             mac: DONGLE_MAC,
             channel: 1,
