@@ -912,7 +912,7 @@ fn flash_in_the_documented_layout(key: [u8; 32], id: RadioId, name: &str) -> Ram
         (mochi_params::ids::KPZ.id(), 2, 1.25f32.to_bits()),
         (mochi_params::ids::LEASE_MS.id(), 1, 650),
     ];
-    let mut slot = std::vec![0xFFu8; 32 + 8 * recs.len()];
+    let mut slot = [0xFFu8; 32 + 8 * 2];
     slot[0..4].copy_from_slice(b"MOCH");
     slot[4] = 1;
     slot[5] = 32;
