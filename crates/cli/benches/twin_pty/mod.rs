@@ -3,11 +3,12 @@
 //!
 //! Each dongle of the twin gets a pty in raw mode behind a stable symlink; an unplug closes
 //! the pty, reboots that dongle and opens a new pty behind the same symlink, as
-//! `mochi_sim::pty::PtyServer` does. The loop here looks at every pty master every 100 µs
-//! (`PtyServer` pumps every 5 ms, which would be most of what the benches measure) and
-//! timestamps every `Send` the `watch` function picks the moment its bytes are read from the
-//! master, i.e. when they have crossed the pty (resolution: the 100 µs look plus the sleep's
-//! overshoot, about 0.15 ms). The twin is stepped to real time.
+//! `mochi_sim::pty::PtyServer` does. A reader thread per pty looks at its master every
+//! 100 µs (`PtyServer` pumps every 5 ms, which would be most of what the benches measure)
+//! and timestamps every `Send` the `watch` function picks the moment its bytes are read from
+//! the master, i.e. when they have crossed the pty (resolution: the 100 µs look plus the
+//! sleep's overshoot, about 0.15 ms, whatever the twin's steps cost). The twin's thread
+//! feeds those bytes to the dongles and steps the twin to real time.
 #![allow(dead_code)]
 
 use std::os::fd::OwnedFd;
@@ -129,6 +130,43 @@ impl Drop for TwinPty {
     }
 }
 
+/// The station's bytes to one dongle: read from the pty master by a thread of its own every
+/// 100 µs (so the timestamps do not wait for the twin's steps), timestamped and decoded
+/// there, handed to the twin's thread.
+fn reader(
+    master: Arc<std::sync::Mutex<Option<OwnedFd>>>,
+    stop: Arc<std::sync::atomic::AtomicBool>,
+    watch: Watch,
+    seen: mpsc::UnboundedSender<(Mac, Instant)>,
+    to_twin: std_mpsc::Sender<Vec<u8>>,
+) {
+    let mut dec: FrameDecoder<HostToDongle> = FrameDecoder::new();
+    let mut buf = [0u8; 4096];
+    while !stop.load(Ordering::Relaxed) {
+        std::thread::sleep(Duration::from_micros(100));
+        let Ok(guard) = master.lock() else { return };
+        let Some(fd) = guard.as_ref() else { continue };
+        loop {
+            match nix::unistd::read(fd, &mut buf) {
+                Ok(0) | Err(_) => break,
+                Ok(k) => {
+                    let at = Instant::now();
+                    dec.feed_slice(&buf[..k], |m| {
+                        if let Ok(HostToDongle::Send(req)) = m
+                            && let Some(mac) = watch(&req)
+                        {
+                            let _ = seen.send((mac, at));
+                        }
+                    });
+                    if to_twin.send(buf[..k].to_vec()).is_err() {
+                        return;
+                    }
+                }
+            }
+        }
+    }
+}
+
 fn run(
     mut twin: Twin,
     links: Vec<PathBuf>,
@@ -140,19 +178,32 @@ fn run(
 ) {
     let n = links.len();
     let mut ptys: Vec<Pty> = links.iter().map(|l| open_pty(l)).collect();
-    let mut decs: Vec<FrameDecoder<HostToDongle>> = (0..n).map(|_| FrameDecoder::new()).collect();
+    let stop = Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let mut masters = Vec::new();
+    let mut from_station = Vec::new();
+    let mut readers = Vec::new();
+    for p in &ptys {
+        let m = Arc::new(std::sync::Mutex::new(p.master.try_clone().ok()));
+        let (tx, rx) = std_mpsc::channel();
+        let (m2, s2, seen2) = (m.clone(), stop.clone(), seen.clone());
+        readers.push(std::thread::spawn(move || reader(m2, s2, watch, seen2, tx)));
+        masters.push(m);
+        from_station.push(rx);
+    }
     let mut outs: Vec<Vec<u8>> = vec![Vec::new(); n];
     let start = Instant::now();
     let sim0 = twin.now_us();
-    let mut buf = [0u8; 4096];
     loop {
         match ctl.try_recv() {
             Ok(Ctl::Unplug(d)) if d < n => {
-                twin.unplug(d);
-                outs[d].clear();
-                decs[d].reset();
                 // The old pty closes once the new one is in place.
                 ptys[d] = open_pty(&links[d]);
+                if let Ok(mut m) = masters[d].lock() {
+                    *m = ptys[d].master.try_clone().ok();
+                }
+                while from_station[d].try_recv().is_ok() {}
+                twin.unplug(d);
+                outs[d].clear();
             }
             Ok(Ctl::Unplug(_)) => {}
             Ok(Ctl::Stop) | Err(std_mpsc::TryRecvError::Disconnected) => break,
@@ -160,22 +211,9 @@ fn run(
         }
         std::thread::sleep(Duration::from_micros(100));
         // Station → dongles.
-        for d in 0..n {
-            loop {
-                match nix::unistd::read(&ptys[d].master, &mut buf) {
-                    Ok(0) | Err(_) => break,
-                    Ok(k) => {
-                        let at = Instant::now();
-                        decs[d].feed_slice(&buf[..k], |m| {
-                            if let Ok(HostToDongle::Send(req)) = m
-                                && let Some(mac) = watch(&req)
-                            {
-                                let _ = seen.send((mac, at));
-                            }
-                        });
-                        twin.write_serial(d, &buf[..k]);
-                    }
-                }
+        for (d, rx) in from_station.iter().enumerate() {
+            while let Ok(bytes) = rx.try_recv() {
+                twin.write_serial(d, &bytes);
             }
         }
         // Real time.
@@ -204,5 +242,9 @@ fn run(
                 }
             }
         }
+    }
+    stop.store(true, Ordering::Relaxed);
+    for r in readers {
+        let _ = r.join();
     }
 }
