@@ -1,9 +1,10 @@
 #![allow(clippy::unwrap_used)]
 //! A recording of the `mochi.recording.v1` layout (raw frames as binary `mochi.frame.v1`,
 //! the fixture `crates/record/tests/fixtures/f40ad7e-sim4.mcap` written by commit f40ad7e)
-//! still replays bit-exactly and exports: every raw frame decodes, its body decoded from the
-//! raw bytes equals the telemetry the station decoded live, the replay link feeds a station
-//! that shows its blimps, and the CSV export writes the per-blimp files.
+//! still replays bit-exactly and exports: every raw frame decodes, every body decoded from
+//! the raw bytes (telemetry, heartbeat, camera grid) is byte for byte the JSON the station
+//! wrote live for it, the replay link feeds a station that shows its blimps, and the CSV
+//! export writes the per-blimp files.
 //!
 //! Skipped with a message when the fixture file is not in the checkout (`*.mcap` files are
 //! added to the repository by hand).
@@ -13,6 +14,7 @@ use std::path::PathBuf;
 use std::time::Duration;
 
 use mochi_api::SwarmSnapshot;
+use mochi_proto::ids::Mac;
 use mochi_proto::radio::Body;
 use mochi_record::read::Recording;
 use mochi_record::{FrameRecord, FrameVerdict, topics};
@@ -34,26 +36,64 @@ fn fixture() -> Option<PathBuf> {
     }
 }
 
+/// The MCAP topic of a decoded body of the blimp named `name`, if the recorder writes it.
+fn body_topic(name: &str, body: &Body) -> Option<String> {
+    let kind = match body {
+        Body::Telemetry(_) => "telemetry",
+        Body::Heartbeat(_) => "heartbeat",
+        Body::CameraGrid(_) => "camera",
+        _ => return None,
+    };
+    Some(format!("/blimp/{name}/{kind}"))
+}
+
+/// The JSON the recorder writes for a decoded body (serialised straight from the body).
+fn body_json(body: &Body) -> Option<Vec<u8>> {
+    match body {
+        Body::Telemetry(t) => serde_json::to_vec(t).ok(),
+        Body::Heartbeat(h) => serde_json::to_vec(h).ok(),
+        Body::CameraGrid(g) => serde_json::to_vec(g).ok(),
+        _ => None,
+    }
+}
+
 #[test]
-#[ignore = "open in #26: of 909 telemetry bodies decoded from the f40ad7e raw frames, 1 equals the JSON recorded live then"]
-fn old_layout_frames_decode_and_match_the_live_decoded_telemetry() {
+fn old_layout_frames_decode_and_match_the_live_decoded_bodies() {
     let Some(path) = fixture() else { return };
     let mut rec = Recording::open(&path).unwrap();
     let layout = rec
         .metadata_named(topics::META_STATION)
         .and_then(|m| m.values.get("layout").cloned());
     assert_eq!(layout.as_deref(), Some("mochi.recording.v1"));
+    // Sender MAC → roster name, from the recording's own roster.
+    let names: HashMap<[u8; 6], String> = rec
+        .metadata_named(topics::META_ROSTER)
+        .unwrap()
+        .values
+        .iter()
+        .filter_map(|(name, v)| {
+            let v: Value = serde_json::from_str(v).ok()?;
+            let mac: Mac = v["mac"].as_str()?.parse().ok()?;
+            Some((mac.0, name.clone()))
+        })
+        .collect();
+    assert_eq!(names.len(), 8, "{names:?}");
     let chans = rec.all_channels();
     let frames = chans.iter().find(|c| c.topic == topics::FRAMES).unwrap();
     assert_eq!(frames.message_encoding, topics::ENCODING_FRAME);
-    let tele: HashMap<u16, String> = chans
+    let decoded: HashMap<u16, String> = chans
         .iter()
-        .filter(|c| c.topic.ends_with("/telemetry"))
+        .filter(|c| {
+            ["/telemetry", "/heartbeat", "/camera"]
+                .iter()
+                .any(|k| c.topic.ends_with(k))
+        })
         .map(|c| (c.id, c.topic.clone()))
         .collect();
-    // (blimp topic, seq) → the telemetry JSON the station wrote live.
-    let mut live: HashMap<(String, u32), Value> = HashMap::new();
-    let mut from_raw: Vec<(u32, Value)> = Vec::new();
+    // (topic, seq) → the JSON the station wrote live for that body, byte for byte.
+    let mut live: HashMap<(String, u32), Vec<u8>> = HashMap::new();
+    // (topic, seq) → the JSON of the body decoded from the recorded raw frame.
+    let mut from_raw: HashMap<(String, u32), Vec<u8>> = HashMap::new();
     let mut n = 0;
     for m in rec.messages_from(0) {
         let m = m.unwrap();
@@ -64,25 +104,43 @@ fn old_layout_frames_decode_and_match_the_live_decoded_telemetry() {
             let json = serde_json::to_vec(&f.to_json(None)).unwrap();
             assert_eq!(FrameRecord::decode(&json).unwrap(), f);
             if f.verdict == FrameVerdict::Accepted
-                && let Some((h, Body::Telemetry(t))) = open_unverified(&f.payload)
+                && let Some((h, body)) = open_unverified(&f.payload)
+                && let Some(name) = names.get(&f.mac)
+                && let Some(topic) = body_topic(name, &body)
             {
-                from_raw.push((u32::from(h.seq), serde_json::to_value(t).unwrap()));
+                assert_eq!(u32::from(h.seq), m.sequence, "{topic}");
+                let prev = from_raw.insert((topic, m.sequence), body_json(&body).unwrap());
+                assert!(prev.is_none(), "one accepted frame per sequence number");
             }
-        } else if let Some(topic) = tele.get(&m.channel) {
-            live.insert(
-                (topic.clone(), m.sequence),
-                serde_json::from_slice(&m.data).unwrap(),
-            );
+        } else if let Some(topic) = decoded.get(&m.channel) {
+            live.insert((topic.clone(), m.sequence), m.data.to_vec());
         }
     }
-    assert!(n > 100, "{n} frames");
-    assert!(from_raw.len() > 20, "{} telemetry frames", from_raw.len());
-    // Every telemetry body decoded from the raw bytes is one the station recorded live.
-    let matched = from_raw
-        .iter()
-        .filter(|(seq, v)| live.iter().any(|((_, s), lv)| s == seq && lv == v))
+    assert!(n > 1000, "{n} frames");
+    let telemetry = live
+        .keys()
+        .filter(|(t, _)| t.ends_with("/telemetry"))
         .count();
-    assert_eq!(matched, from_raw.len());
+    assert!(telemetry > 800, "{telemetry} telemetry messages");
+    // Every body decoded from the raw bytes is the one the station recorded live, and the
+    // station recorded no body that is not among the raw frames.
+    let mut missing: Vec<&(String, u32)> =
+        live.keys().filter(|k| !from_raw.contains_key(*k)).collect();
+    missing.sort();
+    assert!(
+        missing.is_empty(),
+        "live bodies with no raw frame: {missing:?}"
+    );
+    for (k, raw) in &from_raw {
+        let Some(lv) = live.get(k) else {
+            panic!("{k:?}: a raw frame the station did not record decoded");
+        };
+        assert_eq!(
+            String::from_utf8_lossy(raw),
+            String::from_utf8_lossy(lv),
+            "{k:?}"
+        );
+    }
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
