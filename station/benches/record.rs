@@ -9,11 +9,15 @@
 //! | `bytes_to_state_and_recording_100_blimps` | the whole path, recorder on |
 //! | `recording_only_100_blimps` | the recorder's share alone (frames already opened) |
 //! | `live_view/{0,1,5}_clients` | the whole path with the live Foxglove view on and 0, 1 or 5 WebSocket clients subscribed to every channel (they read on other threads; the bench thread pays the fan-out) |
+//! | `frames_channel/{json,binary}` | `/mochi/frames` alone through the MCAP writer: the `mochi.Frame` JSON the recorder writes (its encoding shared with the recorder, [`frame_json`]) against the `mochi.frame.v1` binary of `mochi.recording.v1` files; the difference is what the JSON form adds to each frame of the whole path |
 //!
 //! Times are on-CPU time of the benchmark thread (`/proc/thread-self/schedstat`), as in the
 //! ingest bench. Before the benches it prints the **recording size per blimp-hour**: ten
 //! simulated minutes of 12 blimps (telemetry 10 Hz with varying values, heartbeat 2 Hz,
-//! per-blimp link and the station snapshot at 2 Hz), written to memory and extrapolated.
+//! per-blimp link and the station snapshot at 2 Hz), written to memory and extrapolated;
+//! and the same file, and the fixture recording `crates/record/tests/fixtures/f40ad7e-sim4.mcap`
+//! (binary frames), each rewritten message by message through the writer with `/mochi/frames`
+//! in either form ([`rewrite`]), so the two sizes differ only by the frames' form.
 //!
 //! `cargo bench -p mochi-station --bench record -- --warm-up-time 1 --measurement-time 3`
 
@@ -29,12 +33,12 @@ use mochi_api as api;
 use mochi_proto::auth::{AuthKey, Key};
 use mochi_proto::ids::Mac;
 use mochi_proto::radio::Body;
-use mochi_record::WriterOptions;
+use mochi_record::{ChannelId, FrameRecord, Writer, WriterOptions, mcap, topics};
 use mochi_station::config::Timing;
 use mochi_station::foxglove::{FoxgloveServer, ServerOptions};
 use mochi_station::link::{FrameDir, FrameVerdict, Inbound, RadioRx, RawFrame};
 use mochi_station::native::open_frame;
-use mochi_station::recorder::{InlineRecorder, Live, StartInfo};
+use mochi_station::recorder::{InlineRecorder, Live, StartInfo, frame_json};
 use mochi_station::swarm::{Input, SwarmState};
 
 const BLIMPS: u8 = 100;
@@ -81,11 +85,26 @@ impl Write for Count {
     }
 }
 
+/// Keeps every byte (a file in memory).
+#[derive(Clone, Default)]
+struct Keep(Arc<Mutex<Vec<u8>>>);
+impl Write for Keep {
+    fn write(&mut self, b: &[u8]) -> std::io::Result<usize> {
+        if let Ok(mut g) = self.0.lock() {
+            g.extend_from_slice(b);
+        }
+        Ok(b.len())
+    }
+    fn flush(&mut self) -> std::io::Result<()> {
+        Ok(())
+    }
+}
+
 fn recorder(n: u8, sink: Count) -> InlineRecorder {
     recorder_live(n, sink, None)
 }
 
-fn recorder_live(n: u8, sink: Count, live: Option<Live>) -> InlineRecorder {
+fn recorder_live(n: u8, sink: impl Write + Send + 'static, live: Option<Live>) -> InlineRecorder {
     let info = StartInfo {
         version: "bench".into(),
         epoch: 1,
@@ -143,11 +162,16 @@ struct Ingest<'a> {
 }
 
 impl<'a> Ingest<'a> {
-    fn new(akey: &'a AuthKey, n: u8, sink: Count) -> Self {
+    fn new(akey: &'a AuthKey, n: u8, sink: impl Write + Send + 'static) -> Self {
         Self::with_live(akey, n, sink, None)
     }
 
-    fn with_live(akey: &'a AuthKey, n: u8, sink: Count, live: Option<Live>) -> Self {
+    fn with_live(
+        akey: &'a AuthKey,
+        n: u8,
+        sink: impl Write + Send + 'static,
+        live: Option<Live>,
+    ) -> Self {
         Ingest {
             akey,
             state: SwarmState::new(roster(n), Timing::default(), 1),
@@ -192,6 +216,114 @@ impl<'a> Ingest<'a> {
     }
 }
 
+/// The two forms `/mochi/frames` takes in a file.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Form {
+    /// `mochi.Frame` JSON: what the recorder writes.
+    Json,
+    /// `mochi.frame.v1` binary: files of the `mochi.recording.v1` layout.
+    Binary,
+}
+
+impl Form {
+    fn name(self) -> &'static str {
+        match self {
+            Form::Json => "json",
+            Form::Binary => "binary",
+        }
+    }
+
+    /// The `/mochi/frames` channel of this form in `w`.
+    fn channel<W: Write>(self, w: &mut Writer<W>) -> ChannelId {
+        match self {
+            Form::Json => w.frame_channel(),
+            Form::Binary => w.channel(topics::FRAMES, topics::ENCODING_FRAME, "", "", &[]),
+        }
+        .expect("frames channel")
+    }
+
+    /// Encodes `f` into `out` in this form; its MCAP sequence (the radio header's `seq`).
+    fn encode(self, out: &mut Vec<u8>, f: &FrameRecord) -> Option<u32> {
+        out.clear();
+        match self {
+            Form::Json => frame_json(out, f.dir, f.link, f.mac, f.rssi, f.verdict, &f.payload)
+                .expect("frame json"),
+            Form::Binary => {
+                f.encode_into(out);
+                mochi_proto::auth::peek_header(&f.payload)
+                    .ok()
+                    .map(|h| u32::from(h.seq))
+            }
+        }
+    }
+}
+
+/// The received `payload` from `src` as the frame record the recorder writes.
+fn received(src: Mac, rssi: i8, payload: &[u8]) -> FrameRecord {
+    FrameRecord {
+        dir: mochi_record::FrameDir::Rx,
+        link: 0,
+        mac: src.0,
+        rssi,
+        verdict: mochi_record::FrameVerdict::Accepted,
+        payload: payload.to_vec(),
+    }
+}
+
+/// The size of the MCAP file `file` rewritten through the writer (default options, as the
+/// recorder's), every message as it is except `/mochi/frames`, decoded from either form
+/// and written in `form`; its `/mochi/frames` message count. Metadata is not copied.
+fn rewrite(file: &[u8], form: Form) -> (u64, u64) {
+    let mut w = Writer::new(Count::default(), WriterOptions::default()).expect("writer");
+    let mut channels: HashMap<u16, ChannelId> = HashMap::new();
+    let mut buf = Vec::new();
+    let mut frames = 0;
+    for m in mcap::MessageStream::new(file).expect("mcap") {
+        let m = m.expect("message");
+        let t = m.log_time;
+        if m.channel.topic == topics::FRAMES {
+            let c = *channels
+                .entry(m.channel.id)
+                .or_insert_with(|| form.channel(&mut w));
+            let f = FrameRecord::decode(&m.data).expect("frame record");
+            let seq = form.encode(&mut buf, &f);
+            w.write(c, t, seq.or(Some(m.sequence)), &buf).expect("write");
+            frames += 1;
+        } else {
+            let c = *channels.entry(m.channel.id).or_insert_with(|| {
+                let (name, enc, data) = match &m.channel.schema {
+                    Some(s) => (s.name.as_str(), s.encoding.as_str(), &s.data[..]),
+                    None => ("", "", &[][..]),
+                };
+                w.channel(&m.channel.topic, &m.channel.message_encoding, name, enc, data)
+                    .expect("channel")
+            });
+            w.write(c, t, Some(m.sequence), &m.data).expect("write");
+        }
+    }
+    let (_, fin) = w.finish().expect("finish");
+    (fin.bytes, frames)
+}
+
+/// Prints the fixture recording's size with its frames in each form (see the module docs).
+fn fixture_sizes() {
+    let path = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../crates/record/tests/fixtures/f40ad7e-sim4.mcap"
+    );
+    let Ok(file) = std::fs::read(path) else {
+        println!("fixture sizes: no {path} in this checkout");
+        return;
+    };
+    let (binary, frames) = rewrite(&file, Form::Binary);
+    let (json, _) = rewrite(&file, Form::Json);
+    println!(
+        "fixture f40ad7e-sim4.mcap ({} bytes as recorded, {frames} frames): rewritten with binary frames {binary} bytes, with JSON frames {json} bytes (+{:.1} %)",
+        file.len(),
+        100.0 * (json as f64 / binary as f64 - 1.0)
+    );
+}
+
 /// Prints the recording size of a blimp-hour (see the module docs).
 fn size_per_blimp_hour() {
     const N: u8 = 12;
@@ -201,7 +333,7 @@ fn size_per_blimp_hour() {
     // 12 blimps × 12 frames/s (10 telemetry + 2 heartbeat) × 600 s.
     let frames = usize::from(N) * 12 * 60 * MINUTES as usize;
     let bytes = stream(&key, N, frames);
-    let sink = Count::default();
+    let sink = Keep::default();
     let mut st = Ingest::new(&akey, N, sink.clone());
     let mut windows = HashMap::new();
     let mut k = 0u64;
@@ -221,18 +353,29 @@ fn size_per_blimp_hour() {
         st.rec.tick(t);
     });
     let st = st.rec.finish();
-    let total = sink.0.lock().map(|g| *g).unwrap_or(0);
+    let file = sink.0.lock().map(|g| g.clone()).unwrap_or_default();
+    let total = file.len() as u64;
     let hours = MINUTES as f64 / 60.0 * f64::from(N);
+    let per_hour = |bytes: u64| bytes as f64 / hours / 1e6;
     println!(
         "recording size: {total} bytes for {N} blimps × {MINUTES} min ({} messages) = {:.1} MB per blimp-hour (state {})",
         st.messages,
-        total as f64 / hours / 1e6,
+        per_hour(total),
         st.state
+    );
+    let (json, _) = rewrite(&file, Form::Json);
+    let (binary, frames) = rewrite(&file, Form::Binary);
+    println!(
+        "the same messages rewritten ({frames} frames): JSON frames {:.2} MB per blimp-hour, binary frames {:.2} MB per blimp-hour (+{:.1} %)",
+        per_hour(json),
+        per_hour(binary),
+        100.0 * (json as f64 / binary as f64 - 1.0)
     );
 }
 
 fn bench(c: &mut Criterion<OnCpu>) {
     size_per_blimp_hour();
+    fixture_sizes();
     let key = Key::new([3; 32]);
     let akey: AuthKey = key.keyed();
     let bytes = stream(&key, BLIMPS, FRAMES);
@@ -293,6 +436,26 @@ fn bench(c: &mut Criterion<OnCpu>) {
             BatchSize::LargeInput,
         )
     });
+    // `/mochi/frames` alone, in each form.
+    let records: Vec<FrameRecord> = opened
+        .iter()
+        .map(|(raw, _)| received(raw.mac, raw.rssi, &raw.bytes))
+        .collect();
+    for form in [Form::Json, Form::Binary] {
+        let mut w = Writer::new(Count::default(), WriterOptions::default()).expect("writer");
+        let c = form.channel(&mut w);
+        let mut buf = Vec::with_capacity(512);
+        let mut k = 0u64;
+        g.bench_function(format!("frames_channel/{}", form.name()), |bch| {
+            bch.iter(|| {
+                for f in &records {
+                    k += 1;
+                    let seq = form.encode(&mut buf, f);
+                    w.write(c, T0 + k * 833_333, seq, &buf).expect("write");
+                }
+            })
+        });
+    }
     // The live view: a server and 0, 1 or 5 reading clients on a runtime of their own.
     let rt = tokio::runtime::Builder::new_multi_thread()
         .worker_threads(1)

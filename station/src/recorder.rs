@@ -537,6 +537,33 @@ fn radio_header(h: &mochi_proto::radio::Header) -> mochi_record::RadioHeader {
     }
 }
 
+/// Appends the `/mochi/frames` record of one raw frame to `out`: `mochi.Frame` JSON with the
+/// radio header as read without the key (absent when it does not read) and the sealed
+/// frame `bytes` base64. Returns the header's sequence number, the message's MCAP
+/// `sequence`, when the header reads.
+pub fn frame_json(
+    out: &mut Vec<u8>,
+    dir: mochi_record::FrameDir,
+    link: u8,
+    mac: [u8; 6],
+    rssi: i8,
+    verdict: mochi_record::FrameVerdict,
+    bytes: &[u8],
+) -> Result<Option<u32>, serde_json::Error> {
+    let header = mochi_proto::auth::peek_header(bytes).ok();
+    mochi_record::frame::encode_json_parts(
+        out,
+        dir,
+        link,
+        mac,
+        rssi,
+        verdict,
+        header.as_ref().map(radio_header),
+        bytes,
+    )?;
+    Ok(header.map(|h| u32::from(h.seq)))
+}
+
 fn verdict(v: FrameVerdict) -> mochi_record::FrameVerdict {
     use mochi_record::FrameVerdict as V;
     match v {
@@ -1165,10 +1192,9 @@ impl Worker {
         let Some(&c) = self.registry.by_topic.get(topics::FRAMES) else {
             return;
         };
-        let header = mochi_proto::auth::peek_header(&f.bytes).ok();
         let mut buf = std::mem::take(&mut self.frame_buf);
         buf.clear();
-        let ok = mochi_record::frame::encode_json_parts(
+        let seq = frame_json(
             &mut buf,
             match f.dir {
                 FrameDir::Rx => mochi_record::FrameDir::Rx,
@@ -1178,11 +1204,10 @@ impl Worker {
             f.mac.0,
             f.rssi,
             verdict(f.verdict),
-            header.as_ref().map(radio_header),
             &f.bytes,
         );
-        if ok.is_ok() {
-            self.emit(c, t_ns, header.map(|h| u32::from(h.seq)), &buf);
+        if let Ok(seq) = seq {
+            self.emit(c, t_ns, seq, &buf);
         }
         self.frame_buf = buf;
     }
