@@ -287,7 +287,8 @@ fn rewrite(file: &[u8], form: Form) -> (u64, u64) {
                 .or_insert_with(|| form.channel(&mut w));
             let f = FrameRecord::decode(&m.data).expect("frame record");
             let seq = form.encode(&mut buf, &f);
-            w.write(c, t, seq.or(Some(m.sequence)), &buf).expect("write");
+            w.write(c, t, seq.or(Some(m.sequence)), &buf)
+                .expect("write");
             frames += 1;
         } else {
             let c = *channels.entry(m.channel.id).or_insert_with(|| {
@@ -295,8 +296,14 @@ fn rewrite(file: &[u8], form: Form) -> (u64, u64) {
                     Some(s) => (s.name.as_str(), s.encoding.as_str(), &s.data[..]),
                     None => ("", "", &[][..]),
                 };
-                w.channel(&m.channel.topic, &m.channel.message_encoding, name, enc, data)
-                    .expect("channel")
+                w.channel(
+                    &m.channel.topic,
+                    &m.channel.message_encoding,
+                    name,
+                    enc,
+                    data,
+                )
+                .expect("channel")
             });
             w.write(c, t, Some(m.sequence), &m.data).expect("write");
         }
