@@ -4,7 +4,7 @@
 //! lease and failsafes, and the flash parameter store. `no_std`, no allocation, no IO:
 //! sensors, detections, radio frames and the time come in as arguments; actuator commands and
 //! radio frames go out. It runs unchanged in the firmware, in the twin and in host tests.
-//! May depend on mochi-proto, mochi-params, heapless, libm, serde, postcard and crc.
+//! May depend on mochi-proto, mochi-params, heapless, libm, postcard and crc.
 //!
 //! Entry point: [`Blimp`] (`new(config, flash)`, `step(now_ms, sensors, camera_in,
 //! radio_in) -> StepOutput`, `provision_usb`). The modules underneath are usable alone:

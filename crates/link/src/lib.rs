@@ -15,7 +15,7 @@
 //! implement it.
 //!
 //! May depend on mochi-proto (with `std`), tokio, tokio-serial, thiserror, serde, toml,
-//! toml_edit, hex, getrandom and tracing. It knows nothing about the station, its API, the
+//! toml_edit, hex and getrandom. It knows nothing about the station, its API, the
 //! twin or the recorder.
 
 pub mod driver;
