@@ -3200,6 +3200,17 @@ impl SwarmState {
                 } else {
                     0.0
                 },
+                rx_total: api::LossCounts {
+                    lost: b.rx.lost,
+                    expected: b.rx.received + b.rx.lost,
+                },
+                tx_total: api::LossCounts {
+                    lost: b.tx_lost,
+                    expected: tx_total,
+                },
+                window_s: 0.0,
+                rx_window: api::LossCounts::default(),
+                tx_window: api::LossCounts::default(),
                 rssi: b.rssi,
                 mac_fail: b.mac_fail,
                 rx_frames: b.rx.received,

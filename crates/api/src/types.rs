@@ -361,13 +361,54 @@ pub struct CameraView {
     pub detection: Option<String>,
 }
 
+/// Frames lost of frames expected, in one direction over one span of time.
+#[derive(Debug, Clone, Copy, Default, Serialize, Deserialize, PartialEq, Eq, JsonSchema)]
+#[serde(default)]
+pub struct LossCounts {
+    /// Frames expected but never received (receive side) or never acknowledged (send side).
+    pub lost: u64,
+    /// Frames expected: received plus lost (receive side) or sent (send side).
+    pub expected: u64,
+}
+
+impl LossCounts {
+    /// `lost / expected`, 0 when nothing was expected.
+    pub fn fraction(&self) -> f32 {
+        if self.expected == 0 {
+            0.0
+        } else {
+            (self.lost as f64 / self.expected as f64) as f32
+        }
+    }
+}
+
 /// Link health of one blimp.
 #[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq, JsonSchema)]
 pub struct LinkHealth {
-    /// Fraction of the blimp's frames lost on the way down (from sequence gaps), 0…1.
+    /// Fraction of the blimp's frames lost on the way down over the last `window_s`
+    /// seconds (`rx_window.lost / rx_window.expected`, 0 when nothing was expected), 0…1.
     pub rx_loss: f32,
-    /// Fraction of the station's frames the blimp did not acknowledge, 0…1.
+    /// Fraction of the station's reliable frames the blimp did not acknowledge over the
+    /// last `window_s` seconds (`tx_window.lost / tx_window.expected`), 0…1.
     pub tx_loss: f32,
+    /// Length of the sliding window behind `rx_loss`, `tx_loss`, `rx_window` and
+    /// `tx_window`, seconds (station timing config `timing.link_window_ms`).
+    #[serde(default)]
+    pub window_s: f32,
+    /// Blimp → station frames over the window: lost (sequence gaps) of expected.
+    #[serde(default)]
+    pub rx_window: LossCounts,
+    /// Station → blimp reliable frames over the window: unacknowledged of sent.
+    #[serde(default)]
+    pub tx_window: LossCounts,
+    /// Blimp → station frames since the station started: lost of expected. A blimp
+    /// reboot (new epoch or sequence restart) starts a new sequence and is never
+    /// counted as loss.
+    #[serde(default)]
+    pub rx_total: LossCounts,
+    /// Station → blimp reliable frames since the station started: unacknowledged of sent.
+    #[serde(default)]
+    pub tx_total: LossCounts,
     /// Last RSSI, dBm.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub rssi: Option<i8>,
