@@ -4,6 +4,7 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use mochi_proto::ids::{Mac, RadioId, SwarmId, is_blimp_id};
+use mochi_proto::peer::Backoff;
 use serde::{Deserialize, Serialize};
 
 /// Errors reading or writing configuration files.
@@ -154,6 +155,8 @@ pub struct Timing {
     pub events_len: usize,
     /// Dongle `Stats` poll period.
     pub stats_ms: u64,
+    /// Sliding window of the per-blimp link loss figures (`LinkHealth.rx_loss`, `tx_loss`).
+    pub link_window_ms: u64,
 }
 
 impl Default for Timing {
@@ -173,11 +176,39 @@ impl Default for Timing {
             series_len: 600,
             events_len: 500,
             stats_ms: 1000,
+            link_window_ms: 10_000,
         }
     }
 }
 
+/// A retry backoff of the station: `base_ms` doubling up to `max_ms`, attempts bounded by
+/// the caller's deadline ([`Backoff::max_attempts`] is not used).
+pub fn retry_backoff(base_ms: u64, max_ms: u64) -> Backoff {
+    Backoff {
+        base_ms: base_ms.max(1),
+        max_ms: max_ms.max(1),
+        max_attempts: u8::MAX,
+    }
+}
+
 impl Timing {
+    /// Retries of a confirmed command and of an e-stop: `retry_ms` doubling up to
+    /// `retry_max_ms`.
+    pub fn command_backoff(&self) -> Backoff {
+        retry_backoff(self.retry_ms, self.retry_max_ms)
+    }
+
+    /// Retries of a parameter request: `param_timeout_ms` doubling three times at most, and
+    /// never above `retry_max_ms` (or the timeout itself, when that is longer).
+    pub fn param_backoff(&self) -> Backoff {
+        let base = self.param_timeout_ms.max(1);
+        retry_backoff(
+            base,
+            base.saturating_mul(8)
+                .min(self.retry_max_ms.max(self.param_timeout_ms)),
+        )
+    }
+
     /// Every value against its range (listed in `config/station.example.toml`): the first
     /// one outside, as (key, message). Outside them the station misbehaves: a huge
     /// `estop_burst` never ends, a zero `estop_deadline_ms` gives up on every blimp at once,
@@ -205,6 +236,7 @@ impl Timing {
                 ("series_len", wide(self.series_len), 1, 36_000),
                 ("events_len", wide(self.events_len), 1, 100_000),
                 ("stats_ms", self.stats_ms, 100, 60_000),
+                ("link_window_ms", self.link_window_ms, 1000, 600_000),
             ],
             &[],
         )?;
@@ -775,6 +807,8 @@ mac = "02:00:00:00:00:02"
             "series_len = 100000000",
             "events_len = 0",
             "stats_ms = 0",
+            "link_window_ms = 999",
+            "link_window_ms = 600001",
             // Renewals slower than the lease: it lapses between them.
             "lease_renew_ms = 500",
             // A backoff cap below its start.
@@ -796,7 +830,7 @@ mac = "02:00:00:00:00:02"
         let ok = StationConfig::parse(
             "s.toml",
             "reconnect_max_ms = 50\n[timing]\nestop_burst = 100\nestop_deadline_ms = 500\n\
-             lease_renew_ms = 10\nlease_ms = 10000\nseries_len = 36000\n\
+             lease_renew_ms = 10\nlease_ms = 10000\nseries_len = 36000\nlink_window_ms = 1000\n\
              [airtime]\nthreshold = 1.0\nrestore_below = 0.0\n",
         )
         .unwrap();

@@ -86,6 +86,18 @@ enum Ctl {
     Seek(u64, oneshot::Sender<ReplayStatus>),
 }
 
+/// The replay clock, for the driver (in ns of the recording) and the swarm state (in ms of
+/// its position) alike: where a replay stands that stood at `anchor` and has run for
+/// `elapsed` (the same unit) at `speed`, never past `end`; while not `running` (paused or
+/// ended) it stands at `anchor`.
+pub fn clock(anchor: u64, elapsed: u64, speed: f32, running: bool, end: u64) -> u64 {
+    if !running {
+        return anchor;
+    }
+    let run = elapsed as f64 * f64::from(speed);
+    anchor.saturating_add(run as u64).min(end)
+}
+
 /// The controls of a running replay (pause, speed, seek, status); cheap to clone.
 #[derive(Clone, Debug)]
 pub struct ReplayControl {
@@ -292,13 +304,9 @@ impl ReplayLink {
         let mut tick = tokio::time::interval(self.opts.status_every);
         tick.set_missed_tick_behavior(MissedTickBehavior::Delay);
         let pos_at = |st: &ReplayStatus, anchor_ns: u64, anchor_at: Instant, now: Instant| -> u64 {
-            if st.paused || st.ended {
-                anchor_ns
-            } else {
-                let run =
-                    now.saturating_duration_since(anchor_at).as_secs_f64() * f64::from(st.speed);
-                (anchor_ns.saturating_add((run * 1e9) as u64)).min(end)
-            }
+            let run = u64::try_from(now.saturating_duration_since(anchor_at).as_nanos())
+                .unwrap_or(u64::MAX);
+            clock(anchor_ns, run, st.speed, !(st.paused || st.ended), end)
         };
         let publish =
             |st: &mut ReplayStatus, pos: u64, io: &LinkIo, tx: &watch::Sender<ReplayStatus>| {
@@ -607,5 +615,23 @@ impl Link for ReplayLink {
 
     fn replay_control(&self) -> Option<ReplayControl> {
         Some(self.control.clone())
+    }
+}
+
+#[cfg(test)]
+mod clock_tests {
+    use super::clock;
+
+    #[test]
+    fn the_replay_clock_runs_at_its_speed_stands_when_paused_and_stops_at_the_end() {
+        assert_eq!(clock(1_000, 500, 1.0, true, 10_000), 1_500);
+        assert_eq!(clock(1_000, 500, 4.0, true, 10_000), 3_000);
+        assert_eq!(clock(1_000, 500, 0.1, true, 10_000), 1_050);
+        assert_eq!(clock(1_000, 500, 4.0, false, 10_000), 1_000, "paused");
+        assert_eq!(clock(1_000, 60_000, 64.0, true, 10_000), 10_000, "the end");
+        assert_eq!(
+            clock(u64::MAX - 5, u64::MAX, 64.0, true, u64::MAX),
+            u64::MAX
+        );
     }
 }

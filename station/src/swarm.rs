@@ -10,6 +10,7 @@ use std::collections::{BTreeMap, HashMap, VecDeque};
 
 use mochi_api::{self as api, RpcError, codes};
 use mochi_proto::ids::{BROADCAST_ID, Mac, RadioId};
+use mochi_proto::peer::{Backoff, PeerLink, RxRestart};
 use mochi_proto::radio::{
     Bank, Body, CameraGrid, Control, EStopAction, FlightState, Header, Heartbeat, LandScope,
     ManualInputs, Mode, ParamResult, ServiceRequest, ServiceStatus, Telemetry, Value,
@@ -19,11 +20,17 @@ use mochi_proto::version::PROTO_MAJOR;
 use serde_json::json;
 
 use crate::airtime::{AirtimeConfig, BlimpLoad, ChannelLoad, ChannelPlan, Planner, RateMeter};
-use crate::config::{Member, Roster, Timing};
+use crate::config::{Member, Roster, Timing, retry_backoff};
 use crate::link::{Capabilities, Inbound, Outbound, RadioRx, RadioTx, Reject};
+use link_health::LinkHealth;
 
 /// Milliseconds since the station started.
 pub type Millis = u64;
+
+/// The transmission number of a retry counted in `attempts` (for [`Backoff::delay`]).
+fn sent(attempts: u32) -> u8 {
+    u8::try_from(attempts).unwrap_or(u8::MAX)
+}
 /// An API client (one connection).
 pub type ClientId = u64;
 /// A request awaiting its answer.
@@ -184,71 +191,6 @@ pub enum Output {
 
 // ------------------------------------------------------------------------------------------
 
-/// Receive-side sequence tracking of one blimp's stream (loss, duplicates, our acks).
-#[derive(Debug, Clone, Default)]
-struct RxSeq {
-    top: Option<u16>,
-    bits: u32,
-    received: u64,
-    lost: u64,
-    dups: u64,
-}
-
-impl RxSeq {
-    fn on_seq(&mut self, seq: u16) {
-        match self.top {
-            None => {
-                self.top = Some(seq);
-                self.bits = 1;
-                self.received += 1;
-            }
-            Some(top) => {
-                let ahead = seq.wrapping_sub(top);
-                if ahead == 0 {
-                    self.dups += 1;
-                } else if ahead < 0x8000 {
-                    // Newer: the gap is lost (for now; a late frame gives it back).
-                    self.lost += u64::from(ahead - 1);
-                    self.bits = if ahead >= 32 { 0 } else { self.bits << ahead } | 1;
-                    self.top = Some(seq);
-                    self.received += 1;
-                } else {
-                    let behind = top.wrapping_sub(seq);
-                    if behind < 32 && self.bits & (1 << behind) == 0 {
-                        self.bits |= 1 << behind;
-                        self.lost = self.lost.saturating_sub(1);
-                        self.received += 1;
-                    } else {
-                        self.dups += 1;
-                    }
-                }
-            }
-        }
-    }
-
-    fn loss(&self) -> f32 {
-        let total = self.received + self.lost;
-        if total == 0 {
-            0.0
-        } else {
-            self.lost as f32 / total as f32
-        }
-    }
-}
-
-/// Was our `seq` acknowledged by a header's ack fields?
-pub fn acked(h: &Header, seq: u16) -> bool {
-    let back = h.ack.wrapping_sub(seq);
-    h.ack_bits != 0 && back < 32 && h.ack_bits & (1 << back) != 0
-}
-
-#[derive(Debug, Clone)]
-struct SentSeq {
-    seq: u16,
-    at: Millis,
-    acked: bool,
-}
-
 #[derive(Debug, Clone)]
 enum Expect {
     /// The blimp acknowledged the frame, or its heartbeat shows this mode.
@@ -269,7 +211,7 @@ struct PendingCmd {
     body: Body,
     seq: u16,
     attempts: u32,
-    delay: Millis,
+    backoff: Backoff,
     next_at: Millis,
     started: Millis,
     deadline: Millis,
@@ -303,7 +245,6 @@ enum EstopMark {
     Pending {
         seq: u16,
         attempts: u32,
-        delay: Millis,
         next_at: Millis,
     },
     Confirmed,
@@ -385,7 +326,6 @@ struct Blimp {
     id: Option<RadioId>,
     heard_id: Option<RadioId>,
     channel: Option<u8>,
-    last_heard: Option<Millis>,
     online: bool,
     hb: Option<Heartbeat>,
     hb_mark: (u32, u32),
@@ -393,15 +333,8 @@ struct Blimp {
     telemetry: Option<(Telemetry, Millis)>,
     camera: Option<(CameraGrid, Millis)>,
     series: VecDeque<api::SeriesPoint>,
-    rssi: Option<i8>,
-    rx: RxSeq,
-    tx_seq: u16,
-    sent: VecDeque<SentSeq>,
-    tx_frames: u64,
-    tx_acked: u64,
-    tx_lost: u64,
-    acks_seen: bool,
-    mac_fail: u32,
+    /// Its link health: sequence and acknowledgement tracking, loss both ways.
+    link: LinkHealth,
     active: BTreeMap<u16, Value>,
     stored: BTreeMap<u16, Value>,
     expected_hash: Option<u32>,
@@ -431,14 +364,13 @@ struct Blimp {
 }
 
 impl Blimp {
-    fn new(mac: Mac, member: Option<&Member>) -> Self {
+    fn new(mac: Mac, member: Option<&Member>, link_window_ms: Millis) -> Self {
         Blimp {
             mac,
             name: member.map(|m| m.name.clone()),
             id: member.map(|m| m.id),
             heard_id: None,
             channel: member.map(|m| m.channel),
-            last_heard: None,
             online: false,
             hb: None,
             hb_mark: (0, 0),
@@ -446,15 +378,7 @@ impl Blimp {
             telemetry: None,
             camera: None,
             series: VecDeque::new(),
-            rssi: None,
-            rx: RxSeq::default(),
-            tx_seq: 0,
-            sent: VecDeque::new(),
-            tx_frames: 0,
-            tx_acked: 0,
-            tx_lost: 0,
-            acks_seen: false,
-            mac_fail: 0,
+            link: LinkHealth::new(link_window_ms),
             active: BTreeMap::new(),
             stored: BTreeMap::new(),
             expected_hash: None,
@@ -801,7 +725,8 @@ impl SwarmState {
 
     fn insert_blimp(&mut self, mac: Mac, member: Option<&Member>) -> usize {
         let i = self.blimps.len();
-        self.blimps.push(Blimp::new(mac, member));
+        self.blimps
+            .push(Blimp::new(mac, member, self.timing.link_window_ms));
         self.index.insert(mac, i);
         i
     }
@@ -880,7 +805,7 @@ impl SwarmState {
                     && let Some(&i) = self.index.get(mac)
                     && matches!(status, SendStatusCode::NoAck | SendStatusCode::RadioError)
                 {
-                    self.blimps[i].mac_fail += 1;
+                    self.blimps[i].link.handle(link_health::Input::MacFail, now);
                 }
             }
             Inbound::Up { link, hello, name } => {
@@ -1002,7 +927,7 @@ impl SwarmState {
             let b = &mut self.blimps[i];
             crate::security::count(&mut b.rejects, why);
             if why == Reject::Replay {
-                b.rx.dups += 1;
+                b.link.handle(link_health::Input::Replayed, now);
             }
             return;
         }
@@ -1079,27 +1004,37 @@ impl SwarmState {
                 i
             }
         };
-        {
+        let restarted = {
             let b = &mut self.blimps[i];
-            b.last_heard = Some(now);
             b.heard_link = Some(from);
             b.rx_meter.add(now, 1);
             if matches!(body, Body::Telemetry(_)) {
                 b.telem_meter.add(now, 1);
             }
-            b.rssi = Some(rssi);
             b.heard_id = Some(header.src);
             b.proto_major = Some(header.proto >> 4);
-            b.rx.on_seq(header.seq);
-            if header.ack_bits != 0 {
-                b.acks_seen = true;
-                for s in b.sent.iter_mut() {
-                    if !s.acked && acked(&header, s.seq) {
-                        s.acked = true;
-                    }
-                }
-            }
             b.online = true;
+            b.link.handle(
+                link_health::Input::Received {
+                    header: &header,
+                    rssi,
+                },
+                now,
+            )
+        };
+        if let Some(link_health::Output::Restarted(why)) = restarted {
+            let what = match why {
+                RxRestart::Epoch { from, to } => format!("epoch {from} → {to}"),
+                RxRestart::Sequence { from, to } => format!("seq {from} → {to}"),
+            };
+            self.blimp_event(
+                i,
+                now,
+                "info",
+                "rebooted",
+                |l| format!("{l} rebooted ({what}): its frame numbering starts again"),
+                out,
+            );
         }
         // Confirmations carried by any frame's ack fields.
         self.check_acks(i, &header, now, out);
@@ -1255,22 +1190,26 @@ impl SwarmState {
         let mut k = 0;
         while k < self.blimps[i].cmds.len() {
             let c = &self.blimps[i].cmds[k];
-            if !matches!(c.expect, Expect::Service) && acked(h, c.seq) {
+            if !matches!(c.expect, Expect::Service)
+                && PeerLink::is_acked_by(c.seq, h.ack, h.ack_bits)
+            {
                 self.finish_cmd(i, k, true, None, now, out);
             } else {
                 k += 1;
             }
         }
         if let EstopMark::Pending { seq, .. } = self.blimps[i].estop
-            && acked(h, seq)
+            && PeerLink::is_acked_by(seq, h.ack, h.ack_bits)
         {
             self.blimps[i].estop = EstopMark::Confirmed;
             self.estop_progress(now, out);
         }
-        let lease_acked = self.blimps[i]
-            .lease
-            .as_ref()
-            .is_some_and(|l| !l.confirmed && l.recent.iter().any(|&s| acked(h, s)));
+        let lease_acked = self.blimps[i].lease.as_ref().is_some_and(|l| {
+            !l.confirmed
+                && l.recent
+                    .iter()
+                    .any(|&s| PeerLink::is_acked_by(s, h.ack, h.ack_bits))
+        });
         if lease_acked && let Some(l) = self.blimps[i].lease.as_mut() {
             l.confirmed = true;
             let req = l.take_req.take();
@@ -1317,8 +1256,7 @@ impl SwarmState {
 
     /// A new message to blimp `i`: returns its seq.
     fn send_new(&mut self, i: usize, body: Body, now: Millis, out: &mut Vec<Output>) -> u16 {
-        let seq = self.blimps[i].tx_seq.wrapping_add(1);
-        self.blimps[i].tx_seq = seq;
+        let seq = self.blimps[i].link.next_seq();
         self.send_seq(i, body, seq, now, out);
         seq
     }
@@ -1328,30 +1266,17 @@ impl SwarmState {
         let mac = self.blimps[i].mac;
         let tag = self.next_tag(Some(mac));
         let b = &mut self.blimps[i];
-        b.tx_frames += 1;
         b.tx_meter.add(now, 1);
-        if b.sent.len() >= 64
-            && let Some(old) = b.sent.pop_front()
-        {
-            if old.acked {
-                b.tx_acked += 1
-            } else {
-                b.tx_lost += 1
-            }
-        }
-        b.sent.push_back(SentSeq {
-            seq,
-            at: now,
-            acked: false,
-        });
+        b.link.handle(link_health::Input::Sent { seq }, now);
+        let (ack, ack_bits) = b.link.ack_fields();
         let tx = RadioTx {
             dest: Dest::Unicast(mac),
             dst_id: b.radio_id(),
             swarm: self.roster.swarm,
             priority: body.priority(),
             seq,
-            ack: b.rx.top.unwrap_or(0),
-            ack_bits: b.rx.bits,
+            ack,
+            ack_bits,
             tag,
             body,
         };
@@ -2010,17 +1935,17 @@ impl SwarmState {
         let seq = self.send_new(i, body.clone(), now, out);
         // Rate changes are not urgent: retried slowly, so that on a crowded channel their
         // retries do not add to the load they are meant to relieve.
-        let delay = match expect {
-            Expect::Acked => self.timing.retry_ms.max(1) * 4,
-            _ => self.timing.retry_ms.max(1),
+        let backoff = match expect {
+            Expect::Acked => retry_backoff(self.timing.retry_ms * 4, self.timing.retry_max_ms),
+            _ => self.timing.command_backoff(),
         };
         self.blimps[i].cmds.push(PendingCmd {
             group,
             body,
             seq,
             attempts: 1,
-            delay,
-            next_at: now + delay,
+            backoff,
+            next_at: now + backoff.delay(1),
             started: now,
             deadline: now + self.timing.command_deadline_ms,
             expect,
@@ -2169,13 +2094,11 @@ impl SwarmState {
                 self.finish_cmd(i, 0, false, Some("e-stop".into()), now, out);
             }
             let seq = self.send_new(i, Body::EStop(EStopAction::Latch), now, out);
-            let delay = self.timing.retry_ms.max(1);
             self.blimps[i].estop = if self.caps_of(i).confirmations {
                 EstopMark::Pending {
                     seq,
                     attempts: 1,
-                    delay,
-                    next_at: now + delay,
+                    next_at: now + self.timing.command_backoff().delay(1),
                 }
             } else {
                 EstopMark::Unconfirmable
@@ -2730,7 +2653,7 @@ impl SwarmState {
         let t = self.timing.clone();
         for i in 0..self.blimps.len() {
             // Online / offline.
-            let heard = self.blimps[i].last_heard;
+            let heard = self.blimps[i].link.last_heard();
             let online = heard.is_some_and(|h| now.saturating_sub(h) < t.offline_ms);
             if self.blimps[i].online && !online {
                 self.blimps[i].online = false;
@@ -2743,23 +2666,8 @@ impl SwarmState {
                     out,
                 );
             }
-            // Resolve tx ack accounting of old frames.
-            {
-                let b = &mut self.blimps[i];
-                while b
-                    .sent
-                    .front()
-                    .is_some_and(|s| now.saturating_sub(s.at) > 1000)
-                {
-                    if let Some(s) = b.sent.pop_front() {
-                        if s.acked {
-                            b.tx_acked += 1
-                        } else {
-                            b.tx_lost += 1
-                        }
-                    }
-                }
-            }
+            // Resolve the acknowledgements of old transmissions.
+            self.blimps[i].link.handle(link_health::Input::Tick, now);
             // Lease renewal.
             let renew = self.blimps[i].lease.as_ref().map(|l| {
                 l.last_sent
@@ -2790,8 +2698,7 @@ impl SwarmState {
                     self.send_seq(i, body, seq, now, out);
                     let c = &mut self.blimps[i].cmds[k];
                     c.attempts += 1;
-                    c.delay = (c.delay * 2).min(t.retry_max_ms.max(1));
-                    c.next_at = now + c.delay;
+                    c.next_at = now + c.backoff.delay(sent(c.attempts));
                 }
                 k += 1;
             }
@@ -2799,19 +2706,16 @@ impl SwarmState {
             if let EstopMark::Pending {
                 seq,
                 attempts,
-                delay,
                 next_at,
             } = self.blimps[i].estop.clone()
                 && now >= next_at
                 && self.estop.is_some()
             {
                 self.send_seq(i, Body::EStop(EStopAction::Latch), seq, now, out);
-                let d = (delay * 2).min(t.retry_max_ms.max(1));
                 self.blimps[i].estop = EstopMark::Pending {
                     seq,
                     attempts: attempts + 1,
-                    delay: d,
-                    next_at: now + d,
+                    next_at: now + t.command_backoff().delay(sent(attempts + 1)),
                 };
             }
             // Parameter retries.
@@ -2858,8 +2762,7 @@ impl SwarmState {
                     {
                         let body = step.body().unwrap_or(Body::Ack);
                         self.send_seq(i, body, seq, now, out);
-                        let back = (t.param_timeout_ms.max(1) << attempts.min(3))
-                            .min(t.retry_max_ms.max(t.param_timeout_ms));
+                        let back = t.param_backoff().delay(sent(attempts + 1));
                         if let Some(job) = self.blimps[i].job.as_mut() {
                             job.attempts += 1;
                             if let Some(f) = job.inflight.as_mut() {
@@ -3136,7 +3039,6 @@ impl SwarmState {
 
     fn blimp_view(&self, b: &Blimp, now: Millis) -> api::BlimpView {
         let schema = mochi_params::schema_hash();
-        let tx_total = b.tx_acked + b.tx_lost;
         api::BlimpView {
             mac: b.mac.to_string(),
             name: b.name.clone(),
@@ -3193,32 +3095,7 @@ impl SwarmState {
                     detection: det,
                 }
             }),
-            link: api::LinkHealth {
-                rx_loss: b.rx.loss(),
-                tx_loss: if b.acks_seen && tx_total > 0 {
-                    b.tx_lost as f32 / tx_total as f32
-                } else {
-                    0.0
-                },
-                rx_total: api::LossCounts {
-                    lost: b.rx.lost,
-                    expected: b.rx.received + b.rx.lost,
-                },
-                tx_total: api::LossCounts {
-                    lost: b.tx_lost,
-                    expected: tx_total,
-                },
-                window_s: 0.0,
-                rx_window: api::LossCounts::default(),
-                tx_window: api::LossCounts::default(),
-                rssi: b.rssi,
-                mac_fail: b.mac_fail,
-                rx_frames: b.rx.received,
-                tx_frames: b.tx_frames,
-                age_ms: b.last_heard.map(|h| now.saturating_sub(h)),
-                duplicates: b.rx.dups,
-                rejects: b.rejects,
-            },
+            link: b.link.view(now, b.rejects),
             params: api::ParamState {
                 schema_hash: b.hb.map(|h| format!("{:08x}", h.schema_hash)),
                 active_hash: b.hb.map(|h| format!("{:08x}", h.active_hash)),
@@ -3258,7 +3135,8 @@ impl SwarmState {
 
 // ---- replay (helper "replay"): the recording's clock, and the reset of a seek ---------------
 
-/// The clock of a replay: its last status, when it came, and the latest time handed out.
+/// The swarm state's view of a replay's clock ([`crate::replay::clock`]): its last status,
+/// when it came, and the latest time handed out.
 #[derive(Debug, Clone)]
 struct ReplayClock {
     status: api::ReplayStatus,
@@ -3302,9 +3180,14 @@ impl SwarmState {
             // Exactly where the driver stands (it may be a few ms behind our estimate).
             return s.position_ms;
         }
-        let run = now.saturating_sub(r.at) as f64 * f64::from(s.speed);
-        let v = s.position_ms.saturating_add(run as u64);
-        v.min(s.duration_ms.max(s.position_ms)).max(r.floor)
+        crate::replay::clock(
+            s.position_ms,
+            now.saturating_sub(r.at),
+            s.speed,
+            true,
+            s.duration_ms.max(s.position_ms),
+        )
+        .max(r.floor)
     }
 
     /// A seek: forget what the frames told (telemetry, series, heartbeats, link health,
@@ -3328,6 +3211,8 @@ impl SwarmState {
         }
     }
 }
+
+mod link_health;
 
 #[cfg(test)]
 mod tests;

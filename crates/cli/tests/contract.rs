@@ -88,6 +88,9 @@ const MEASURED: &[&str] = &[
     "burst",
 ];
 
+/// Link loss counts (`{lost, expected}`): measured, like the fractions they give.
+const LOSS_COUNTS: &[&str] = &["rx_window", "tx_window", "rx_total", "tx_total"];
+
 fn redact(v: &mut Value) {
     match v {
         Value::Object(o) => {
@@ -96,6 +99,11 @@ fn redact(v: &mut Value) {
                     *x = json!("[timing]");
                 } else if MEASURED.contains(&k.as_str()) && !x.is_string() && !x.is_object() {
                     *x = json!("[measured]");
+                } else if LOSS_COUNTS.contains(&k.as_str())
+                    && let Value::Object(c) = x
+                {
+                    // Measured counts, under a shape that is pinned.
+                    c.values_mut().for_each(|n| *n = json!("[measured]"));
                 } else {
                     redact(x);
                 }

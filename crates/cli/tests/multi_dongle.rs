@@ -300,3 +300,47 @@ async fn forty_blimps_on_one_dongle_are_throttled_to_the_plan_and_really_slow_do
     station.shutdown();
     twin.stop().await;
 }
+
+/// A twin blimp whose brain is power-cycled in flight: the station sees a new stream (an
+/// event), its receive count keeps moving and its loss shows no spike; the other blimps'
+/// figures do not move.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_blimp_rebooted_in_flight_keeps_its_counts_moving_without_a_loss_spike() {
+    let (twin, station, _) = rig(3, 1);
+    let h = station.handle.clone();
+    let _watch = h.watch();
+    let mut events = h.events();
+    assert_twin_keeps_up(&twin).await;
+    until(&h, "3 blimps online", 30, all_online_with_telemetry(3)).await;
+    tokio::time::sleep(Duration::from_secs(3)).await;
+    let before = h.latest().blimps[0].link.clone();
+    assert!(before.rx_frames > 50, "{before:?}");
+    let epoch = twin.twin().blimps()[0].brain.boot_epoch();
+    twin.twin().reboot_blimp(0);
+    assert!(twin.twin().blimps()[0].brain.boot_epoch() > epoch);
+    let s = until(&h, "the rebooted blimp heard again", 10, |s| {
+        s.blimps[0].link.rx_frames > before.rx_frames + 50
+    })
+    .await;
+    let after = &s.blimps[0].link;
+    eprintln!("before {before:?}\nafter {after:?}");
+    assert!(
+        after.rx_total.lost <= before.rx_total.lost + 10,
+        "a reboot is no loss: {after:?}"
+    );
+    assert!(after.rx_loss < 0.2, "{after:?}");
+    assert!(
+        after.duplicates <= before.duplicates + 2,
+        "the new stream is not taken for duplicates: {after:?}"
+    );
+    let mut rebooted = Vec::new();
+    while let Ok(e) = events.try_recv() {
+        if e.kind == "rebooted" {
+            rebooted.push(e);
+        }
+    }
+    assert_eq!(rebooted.len(), 1, "{rebooted:?}");
+    assert_eq!(rebooted[0].blimp.as_deref(), Some("mochi-001"));
+    station.shutdown();
+    twin.stop().await;
+}

@@ -76,7 +76,35 @@ pub struct RxOutcome {
     pub verdict: RxVerdict,
     /// Outstanding seqs of mine that this header acknowledged (no longer tracked).
     pub acked: heapless::Vec<u16, MAX_OUTSTANDING>,
+    /// The peer's stream started again with this frame (it rebooted): the receive window
+    /// was reset first, so the jump is neither loss nor a duplicate.
+    pub restart: Option<RxRestart>,
 }
+
+/// Why [`PeerLink::receive`] reset the receive window.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum RxRestart {
+    /// A newer epoch: the peer rebooted (or restarted) and numbers from scratch.
+    Epoch {
+        /// The epoch heard until then.
+        from: u32,
+        /// The new epoch.
+        to: u32,
+    },
+    /// Same epoch, but the seq jumped further than the peer's frame counter moved (ahead),
+    /// or fell [`RESTART_BEHIND`] or more behind: its numbering started again.
+    Sequence {
+        /// The highest seq heard until then.
+        from: u16,
+        /// The seq that restarted the stream.
+        to: u16,
+    },
+}
+
+/// A seq this far behind the highest one received, in a frame with a newer counter, is a
+/// restarted stream, never a late retransmission (no sender keeps a frame unacknowledged
+/// that long).
+pub const RESTART_BEHIND: u16 = 256;
 
 /// A retransmission or give-up decision from [`PeerLink::poll`].
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -127,6 +155,7 @@ pub struct PeerLink {
     rx_bits: u32,
     rx_any: bool,
     rx_epoch: u32,
+    rx_counter: u32,
     outstanding: heapless::Vec<Outstanding, MAX_OUTSTANDING>,
     backoff: Backoff,
     stats: LinkStats,
@@ -169,6 +198,7 @@ impl PeerLink {
             rx_bits: 0,
             rx_any: false,
             rx_epoch: 0,
+            rx_counter: 0,
             outstanding: heapless::Vec::new(),
             backoff,
             stats: LinkStats {
@@ -329,14 +359,50 @@ impl PeerLink {
     /// Process a received, authenticated (and replay-checked) header: its acks and its seq.
     /// A newer epoch than the last one seen means the peer rebooted or restarted and began
     /// numbering again, so the receive-side state is reset first.
+    ///
+    /// Within an epoch, a seq that moved ahead further than the frame counter did (every
+    /// new seq takes a new counter), or that fell [`RESTART_BEHIND`] or more behind, means
+    /// the peer's numbering started again: reset too. Either reset is reported in
+    /// [`RxOutcome::restart`], and the frame counts as received, never as a gap.
     pub fn receive(&mut self, header: &Header) -> RxOutcome {
+        let mut restart = None;
         if header.epoch > self.rx_epoch {
+            if self.rx_any {
+                restart = Some(RxRestart::Epoch {
+                    from: self.rx_epoch,
+                    to: header.epoch,
+                });
+            }
             self.reset_rx();
             self.rx_epoch = header.epoch;
+        } else if self.rx_any && header.epoch == self.rx_epoch {
+            let moved = header.counter.wrapping_sub(self.rx_counter);
+            // A counter that did not move forward says nothing (a sender without counters).
+            let counted = moved != 0 && moved < 0x8000_0000;
+            let restarted = counted
+                && if seq_newer(header.seq, self.rx_top) {
+                    u32::from(header.seq.wrapping_sub(self.rx_top)) > moved
+                } else {
+                    self.rx_top.wrapping_sub(header.seq) >= RESTART_BEHIND
+                };
+            if restarted {
+                restart = Some(RxRestart::Sequence {
+                    from: self.rx_top,
+                    to: header.seq,
+                });
+                self.reset_rx();
+            }
+        }
+        if !self.rx_any || header.counter.wrapping_sub(self.rx_counter) < 0x8000_0000 {
+            self.rx_counter = header.counter;
         }
         let acked = self.on_acks(header.ack, header.ack_bits);
         let verdict = self.on_seq(header.seq);
-        RxOutcome { verdict, acked }
+        RxOutcome {
+            verdict,
+            acked,
+            restart,
+        }
     }
 
     /// The next time [`poll`](Self::poll) has something to do, if anything is outstanding.

@@ -243,3 +243,60 @@ proptest! {
         prop_assert_eq!(pages.len(), n_msgs);
     }
 }
+
+/// A header of a stream whose counter and seq move together (every new seq a new counter).
+fn counted(epoch: u32, counter: u32, seq: u16) -> Header {
+    let mut h = hdr(seq, 0, 0);
+    h.epoch = epoch;
+    h.counter = counter;
+    h
+}
+
+#[test]
+fn a_restart_resets_the_receive_window_and_says_why() {
+    // A new epoch.
+    let mut rx = PeerLink::new();
+    for s in 1..=1000u16 {
+        assert_eq!(rx.receive(&counted(4, u32::from(s), s)).restart, None);
+    }
+    let o = rx.receive(&counted(5, 1, 1));
+    assert_eq!(o.restart, Some(RxRestart::Epoch { from: 4, to: 5 }));
+    assert_eq!(o.verdict, RxVerdict::New);
+    assert_eq!(rx.stats().lost, 0, "a reboot is no loss");
+    // The same epoch, the seq far behind with a newer counter: the numbering started again.
+    let mut rx = PeerLink::new();
+    for s in 1..=1000u16 {
+        rx.receive(&counted(4, u32::from(s), s));
+    }
+    let o = rx.receive(&counted(4, 1001, 1));
+    assert_eq!(o.restart, Some(RxRestart::Sequence { from: 1000, to: 1 }));
+    assert_eq!(rx.stats().duplicates, 0);
+    // The seq far ahead of what the counter moved: also a restart, not 30 000 lost frames.
+    let mut rx = PeerLink::new();
+    for s in 1..=10u16 {
+        rx.receive(&counted(4, u32::from(s), s));
+    }
+    let o = rx.receive(&counted(4, 12, 30_000));
+    assert!(
+        matches!(o.restart, Some(RxRestart::Sequence { .. })),
+        "{o:?}"
+    );
+    assert_eq!(rx.stats().lost, 0);
+}
+
+#[test]
+fn gaps_and_retransmissions_are_no_restart() {
+    let mut rx = PeerLink::new();
+    for s in 1..=100u16 {
+        rx.receive(&counted(4, u32::from(s), s));
+    }
+    // 50 frames lost: the counter moved as far as the seq.
+    let o = rx.receive(&counted(4, 151, 151));
+    assert_eq!(o.restart, None);
+    assert_eq!(rx.stats().lost, 50);
+    // A retransmission of a seq a little behind, with a fresh counter: a duplicate.
+    let o = rx.receive(&counted(4, 152, 140));
+    assert_eq!((o.restart, o.verdict), (None, RxVerdict::New));
+    let o = rx.receive(&counted(4, 153, 140));
+    assert_eq!((o.restart, o.verdict), (None, RxVerdict::Duplicate));
+}

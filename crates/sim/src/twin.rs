@@ -97,6 +97,13 @@ pub enum TwinEvent {
         /// Dongle index.
         dongle: usize,
     },
+    /// A blimp's brain was power-cycled in flight.
+    BlimpReboot {
+        /// Time, s.
+        t: f64,
+        /// Blimp index.
+        blimp: usize,
+    },
 }
 
 /// One simulated blimp.
@@ -459,6 +466,28 @@ impl Twin {
         self.events.push(TwinEvent::DongleReboot {
             t: self.world.t,
             dongle: d,
+        });
+    }
+
+    /// Power-cycles blimp `i`'s brain where it floats: it boots again on its own flash (a
+    /// new epoch, its frame numbering from the start, its stored parameters), as a blimp
+    /// whose battery connector bounced. The body, sensors and camera keep their state.
+    pub fn reboot_blimp(&mut self, i: usize) {
+        let params = BlimpParams::derive(&self.cfg.physical);
+        let (swarm, key, seed) = (self.cfg.swarm, self.cfg.key, self.cfg.seed);
+        let Some(b) = self.blimps.get_mut(i) else {
+            return;
+        };
+        let mut bc = BlimpConfig::new(b.mac, b.radio_id, swarm);
+        bc.key = key.map(Key::new);
+        bc.seed = seed.wrapping_mul(1000).wrapping_add(i as u64);
+        bc.airframe = airframe(&params);
+        let old = std::mem::replace(&mut b.brain, Blimp::new(bc.clone(), RamFlash::new()));
+        b.brain = Blimp::new(bc, old.into_flash());
+        b.rx.clear();
+        self.events.push(TwinEvent::BlimpReboot {
+            t: self.world.t,
+            blimp: i,
         });
     }
 
