@@ -1022,17 +1022,15 @@ impl SwarmState {
                 now,
             )
         };
-        if let Some(link_health::Output::Restarted(why)) = restarted {
-            let what = match why {
-                RxRestart::Epoch { from, to } => format!("epoch {from} → {to}"),
-                RxRestart::Sequence { from, to } => format!("seq {from} → {to}"),
-            };
+        // A new epoch is told by the heartbeat that carries it (`on_heartbeat`); a stream
+        // that restarts its numbering within an epoch only here.
+        if let Some(link_health::Output::Restarted(RxRestart::Sequence { from, to })) = restarted {
             self.blimp_event(
                 i,
                 now,
                 "info",
                 "rebooted",
-                |l| format!("{l} rebooted ({what}): its frame numbering starts again"),
+                |l| format!("{l} restarted its frame numbering (seq {from} → {to})"),
                 out,
             );
         }
