@@ -371,7 +371,11 @@ impl NativeLink {
     }
 
     async fn run_loop(mut self: Box<Self>, mut io: LinkIo) {
-        let mut backoff = self.opts.backoff_min;
+        let ms = |d: Duration| u64::try_from(d.as_millis()).unwrap_or(u64::MAX);
+        let backoff =
+            crate::config::retry_backoff(ms(self.opts.backoff_min), ms(self.opts.backoff_max));
+        // Failed attempts since the link was last up.
+        let mut failed: u8 = 0;
         let mut reported_down = false;
         loop {
             // Open the port and read the dongle's Hello; a failure is reported once per outage.
@@ -389,10 +393,11 @@ impl NativeLink {
                         reported_down = true;
                         report_down(&io, reason).await;
                     }
-                    if !idle(&mut io, &mut self.pinned, backoff).await {
+                    failed = failed.saturating_add(1);
+                    let wait = Duration::from_millis(backoff.delay(failed));
+                    if !idle(&mut io, &mut self.pinned, wait).await {
                         return;
                     }
-                    backoff = (backoff * 2).min(self.opts.backoff_max);
                     continue;
                 }
             };
@@ -416,7 +421,7 @@ impl NativeLink {
                 }
                 continue;
             }
-            backoff = self.opts.backoff_min;
+            failed = 0;
             tracing::info!(dongle = %hello.mac, channel = hello.channel, "dongle link up");
             let _ = io
                 .inbound

@@ -35,31 +35,32 @@ pub enum ConnState {
     },
 }
 
-/// Capped exponential backoff: `first`, doubled each failure, never above `cap`.
+/// Reconnection backoff: `first`, doubled each failure, never above `cap`; the delays are
+/// `mochi_proto::peer::Backoff`'s, the one backoff of the project.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Backoff {
-    first: Duration,
-    cap: Duration,
-    next: Duration,
+    timing: mochi_proto::peer::Backoff,
     attempts: u32,
 }
 
 impl Backoff {
     /// A backoff from `first` up to `cap`.
     pub fn new(first: Duration, cap: Duration) -> Self {
+        let ms = |d: Duration| u64::try_from(d.as_millis()).unwrap_or(u64::MAX);
         Backoff {
-            first,
-            cap,
-            next: first,
+            timing: mochi_proto::peer::Backoff {
+                base_ms: ms(first),
+                max_ms: ms(cap),
+                max_attempts: u8::MAX,
+            },
             attempts: 0,
         }
     }
     /// The delay before the next attempt (and count a failure).
     pub fn fail(&mut self) -> Duration {
-        let d = self.next;
-        self.next = (self.next * 2).min(self.cap);
         self.attempts += 1;
-        d
+        let sent = u8::try_from(self.attempts).unwrap_or(u8::MAX);
+        Duration::from_millis(self.timing.delay(sent))
     }
     /// Failures since the last success.
     pub fn attempts(&self) -> u32 {
@@ -67,7 +68,6 @@ impl Backoff {
     }
     /// A success: start again from `first`.
     pub fn reset(&mut self) {
-        self.next = self.first;
         self.attempts = 0;
     }
 }
