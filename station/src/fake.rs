@@ -282,8 +282,8 @@ pub struct FakeSwarm {
     pub blimps: Arc<Mutex<Vec<FakeBlimp>>>,
     /// Unicast frames dropped on the air, fraction (each way).
     pub loss: Arc<Mutex<f64>>,
-    /// When set, the dongle reports here each Control frame it receives (MAC, time) — for
-    /// latency measurements.
+    /// When set, the dongle reports here each Control frame it receives (MAC, time) and each
+    /// broadcast EStop (as [`Mac::BROADCAST`]) — for latency measurements.
     pub controls_seen: ControlTap,
     unplug: mpsc::Sender<()>,
 }
@@ -442,7 +442,12 @@ async fn run_dongle(
                         outgoing.push(DongleToHost::SendStatus { seq: req.seq, status });
                         if delivered
                             && let Ok((h, body)) = open(&key, &req.payload) {
-                                if let (Body::Control(_), Dest::Unicast(m)) = (&body, req.dst)
+                                let tapped = match (&body, req.dst) {
+                                    (Body::Control(_), Dest::Unicast(m)) => Some(m),
+                                    (Body::EStop(_), Dest::Broadcast) => Some(Mac::BROADCAST),
+                                    _ => None,
+                                };
+                                if let Some(m) = tapped
                                     && let Ok(g) = seen.lock()
                                     && let Some(tx) = g.as_ref()
                                 {

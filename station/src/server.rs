@@ -14,18 +14,65 @@ use mochi_api::rpc::{JSONRPC, MAX_LINE, Notification, Request, Response};
 use mochi_api::{self as api, RpcError, codes};
 use mochi_proto::ids::Mac;
 use mochi_proto::radio::{ManualInputs, ServiceRequest, Value as PValue};
+use serde::{Deserialize, Serialize};
+use serde_json::value::RawValue;
 use serde_json::{Value, json};
 use tokio::io::{AsyncBufRead, AsyncBufReadExt, AsyncWriteExt, BufReader};
 use tokio::net::{UnixListener, UnixStream};
-use tokio::sync::{Mutex, mpsc};
-use tokio::task::JoinHandle;
+use tokio::sync::{Mutex, Semaphore, mpsc};
+use tokio::task::{JoinHandle, JoinSet};
 
 use crate::recorder::{self, Msg as RecMsg};
 use crate::station::StationHandle;
 use crate::swarm::{ClientId, Command, ParamPlan, proto_mode, value_json};
 
+/// Requests of one connection served at once. Further lines stay unread in the socket until
+/// one of them is answered, so a client that pipelines requests is slowed by the socket's own
+/// backpressure and never grows the station's memory.
+pub const MAX_IN_FLIGHT: usize = 16;
+/// Answers and notifications queued towards one connection. Answers wait for room (which holds
+/// the connection's requests in flight); notifications that find it full are dropped and
+/// counted in `drops.api`.
+pub const OUT_QUEUE: usize = 64;
+/// A connection that takes no bytes for this long while an answer waits for it (a client
+/// that does not read) is closed.
+pub const STALL_LIMIT: Duration = Duration::from_secs(10);
+/// Longest method name quoted in an error message; longer names are cut with `…`.
+pub const MAX_QUOTED: usize = 64;
+
+/// The bounds one connection is served with.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Limits {
+    /// Requests served at once ([`MAX_IN_FLIGHT`]).
+    pub in_flight: usize,
+    /// Lines queued towards the client ([`OUT_QUEUE`]).
+    pub out_queue: usize,
+    /// How long a write may wait for the client to read ([`STALL_LIMIT`]).
+    pub stall: Duration,
+}
+
+impl Default for Limits {
+    fn default() -> Self {
+        Limits {
+            in_flight: MAX_IN_FLIGHT,
+            out_queue: OUT_QUEUE,
+            stall: STALL_LIMIT,
+        }
+    }
+}
+
 /// Serve clients on `listener` until the returned task is aborted.
 pub fn serve(handle: StationHandle, listener: UnixListener, socket: PathBuf) -> JoinHandle<()> {
+    serve_with(handle, listener, socket, Limits::default())
+}
+
+/// [`serve`] with chosen per-connection bounds.
+pub fn serve_with(
+    handle: StationHandle,
+    listener: UnixListener,
+    socket: PathBuf,
+    limits: Limits,
+) -> JoinHandle<()> {
     let socket = Arc::new(socket.display().to_string());
     tokio::spawn(async move {
         loop {
@@ -33,7 +80,7 @@ pub fn serve(handle: StationHandle, listener: UnixListener, socket: PathBuf) -> 
                 Ok((stream, _)) => {
                     let h = handle.clone();
                     let s = socket.clone();
-                    tokio::spawn(async move { client(h, stream, s).await });
+                    tokio::spawn(async move { client_with(h, stream, s, limits).await });
                 }
                 Err(e) => {
                     tracing::warn!("API accept failed: {e}");
@@ -46,12 +93,33 @@ pub fn serve(handle: StationHandle, listener: UnixListener, socket: PathBuf) -> 
 
 /// Serve one connection: any stream speaking the line protocol (used by tests too).
 pub async fn client(handle: StationHandle, stream: UnixStream, socket: Arc<String>) {
+    client_with(handle, stream, socket, Limits::default()).await
+}
+
+/// [`client`] with chosen bounds. The connection ends when the client closes it, or when a
+/// write waits longer than `limits.stall`; then its requests still in flight are dropped, its
+/// leases end and its queued radio work is cancelled ([`StationHandle::gone`]).
+pub async fn client_with(
+    handle: StationHandle,
+    stream: UnixStream,
+    socket: Arc<String>,
+    limits: Limits,
+) {
     let (rd, mut wr) = stream.into_split();
-    let (out_tx, mut out_rx) = mpsc::channel::<String>(512);
-    let writer = tokio::spawn(async move {
+    let (out_tx, mut out_rx) = mpsc::channel::<String>(limits.out_queue.max(1));
+    let stall = limits.stall;
+    let mut writer = tokio::spawn(async move {
         while let Some(line) = out_rx.recv().await {
-            if wr.write_all(line.as_bytes()).await.is_err() {
-                break;
+            match tokio::time::timeout(stall, wr.write_all(line.as_bytes())).await {
+                Ok(Ok(())) => {}
+                Ok(Err(_)) => break,
+                Err(_) => {
+                    tracing::warn!(
+                        "API client read nothing for {} s: disconnected",
+                        stall.as_secs_f32()
+                    );
+                    break;
+                }
             }
         }
     });
@@ -77,10 +145,17 @@ pub async fn client(handle: StationHandle, stream: UnixStream, socket: Arc<Strin
         socket,
         name: Mutex::new(format!("client-{id}")),
     });
+    let permits = Arc::new(Semaphore::new(limits.in_flight.max(1)));
+    let mut tasks = JoinSet::new();
     let mut reader = BufReader::with_capacity(64 * 1024, rd);
     let mut buf = Vec::new();
     loop {
-        match read_line_limited(&mut reader, &mut buf, MAX_LINE).await {
+        while tasks.try_join_next().is_some() {}
+        let line = tokio::select! {
+            l = read_line_limited(&mut reader, &mut buf, MAX_LINE) => l,
+            _ = &mut writer => break,
+        };
+        match line {
             Ok(Line::Eof) | Err(_) => break,
             Ok(Line::TooLong) => {
                 let r = Response::err(
@@ -90,22 +165,30 @@ pub async fn client(handle: StationHandle, stream: UnixStream, socket: Arc<Strin
                         format!("request line longer than {MAX_LINE} bytes refused"),
                     ),
                 );
-                send_line(&ctx.out, &r).await;
+                send_line(&ctx.out, &Answer::from(r)).await;
             }
             Ok(Line::Complete) => {
                 let text = String::from_utf8_lossy(&buf).into_owned();
                 if text.trim().is_empty() {
                     continue;
                 }
+                // Wait for a free slot: until then the socket holds the client's next lines.
+                let permit = tokio::select! {
+                    p = permits.clone().acquire_owned() => p,
+                    _ = &mut writer => break,
+                };
+                let Ok(permit) = permit else { break };
                 let c = ctx.clone();
-                tokio::spawn(async move {
+                tasks.spawn(async move {
                     if let Some(r) = handle_line(&c, &text).await {
                         send_line(&c.out, &r).await;
                     }
+                    drop(permit);
                 });
             }
         }
     }
+    tasks.abort_all();
     for s in ctx.subs.lock().await.drain(..) {
         s.1.abort();
     }
@@ -113,7 +196,10 @@ pub async fn client(handle: StationHandle, stream: UnixStream, socket: Arc<Strin
     forwarder.abort();
     drop(ctx);
     drop(out_tx);
-    let _ = tokio::time::timeout(Duration::from_millis(200), writer).await;
+    if !writer.is_finished() {
+        let _ = tokio::time::timeout(Duration::from_millis(200), &mut writer).await;
+    }
+    writer.abort();
 }
 
 enum Line {
@@ -170,11 +256,86 @@ async fn read_line_limited<R: AsyncBufRead + Unpin>(
     }
 }
 
-async fn send_line(out: &mpsc::Sender<String>, r: &Response) {
+async fn send_line(out: &mpsc::Sender<String>, r: &Answer) {
     if let Ok(mut s) = serde_json::to_string(r) {
         s.push('\n');
         let _ = out.send(s).await;
     }
+}
+
+/// A response as sent: the request's `id` exactly as the client wrote it (a string, any
+/// integer however large, or `null`), then `result` or `error`.
+#[derive(Serialize)]
+struct Answer {
+    jsonrpc: &'static str,
+    id: Box<RawValue>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    result: Option<Value>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    error: Option<RpcError>,
+}
+
+impl Answer {
+    fn new(id: Option<Box<RawValue>>, result: Result<Value, RpcError>) -> Answer {
+        let id = id.unwrap_or_else(null_id);
+        match result {
+            Ok(v) => Answer {
+                jsonrpc: JSONRPC,
+                id,
+                result: Some(v),
+                error: None,
+            },
+            Err(e) => Answer {
+                jsonrpc: JSONRPC,
+                id,
+                result: None,
+                error: Some(e),
+            },
+        }
+    }
+
+    fn err(id: Option<Box<RawValue>>, e: RpcError) -> Answer {
+        Answer::new(id, Err(e))
+    }
+}
+
+impl From<Response> for Answer {
+    fn from(r: Response) -> Answer {
+        let id = serde_json::value::to_raw_value(&r.id).ok();
+        match (r.result, r.error) {
+            (_, Some(e)) => Answer::err(id, e),
+            (v, None) => Answer::new(id, Ok(v.unwrap_or(Value::Null))),
+        }
+    }
+}
+
+fn null_id() -> Box<RawValue> {
+    // `Box<RawValue>`'s default is the JSON `null`.
+    Box::<RawValue>::default()
+}
+
+/// The `id` member of a request, kept as written; `Some` also for `"id": null`.
+#[derive(Deserialize)]
+struct Envelope {
+    #[serde(default, deserialize_with = "present")]
+    id: Option<Box<RawValue>>,
+}
+
+fn present<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Option<Box<RawValue>>, D::Error> {
+    Box::<RawValue>::deserialize(d).map(Some)
+}
+
+/// `s` for an error message: at most [`MAX_QUOTED`] bytes, cut at a character boundary
+/// with `…` and the full length.
+pub fn quoted(s: &str) -> String {
+    if s.len() <= MAX_QUOTED {
+        return s.to_string();
+    }
+    let mut end = MAX_QUOTED;
+    while !s.is_char_boundary(end) {
+        end -= 1;
+    }
+    format!("{}… ({} bytes)", &s[..end], s.len())
 }
 
 struct Ctx {
@@ -186,40 +347,61 @@ struct Ctx {
     name: Mutex<String>,
 }
 
-async fn handle_line(ctx: &Ctx, text: &str) -> Option<Response> {
+async fn handle_line(ctx: &Ctx, text: &str) -> Option<Answer> {
     let v: Value = match serde_json::from_str(text) {
         Ok(v) => v,
         Err(e) => {
-            return Some(Response::err(
-                Value::Null,
+            return Some(Answer::err(
+                None,
                 RpcError::new(codes::PARSE_ERROR, format!("parse error: {e}")),
             ));
         }
     };
-    let id = v.get("id").cloned();
+    // A request has an `id` member (`null` included); a notification has none.
+    let raw_id = serde_json::from_str::<Envelope>(text)
+        .ok()
+        .and_then(|e| e.id);
+    if matches!(v.get("id"), Some(Value::Object(_) | Value::Array(_))) {
+        return Some(Answer::err(
+            None,
+            RpcError::new(
+                codes::INVALID_REQUEST,
+                "invalid request: id must be a string, a number or null",
+            ),
+        ));
+    }
     let req: Request = match serde_json::from_value(v) {
         Ok(r) => r,
         Err(e) => {
-            return Some(Response::err(
-                id.unwrap_or(Value::Null),
+            return Some(Answer::err(
+                raw_id,
                 RpcError::new(codes::INVALID_REQUEST, format!("invalid request: {e}")),
             ));
         }
     };
     if req.jsonrpc != JSONRPC {
-        return Some(Response::err(
-            req.id.unwrap_or(Value::Null),
+        return Some(Answer::err(
+            raw_id,
             RpcError::new(codes::INVALID_REQUEST, "jsonrpc must be \"2.0\""),
         ));
     }
-    let params = req.params.unwrap_or_else(|| json!({}));
-    let result = audited(ctx, &req.method, params).await;
-    // A notification (no id) gets no answer.
-    let id = req.id?;
-    Some(match result {
-        Ok(v) => Response::ok(id, v),
-        Err(e) => Response::err(id, e),
-    })
+    let result = if req.method.len() > MAX_QUOTED {
+        // No method has so long a name: refused before the audit, the name cut.
+        Err(not_found(&req.method))
+    } else {
+        let params = req.params.unwrap_or_else(|| json!({}));
+        audited(ctx, &req.method, params).await
+    };
+    // A notification (no `id` member) gets no answer.
+    let id = raw_id?;
+    Some(Answer::new(Some(id), result))
+}
+
+fn not_found(method: &str) -> RpcError {
+    RpcError::new(
+        codes::METHOD_NOT_FOUND,
+        format!("method not found: {}", quoted(method)),
+    )
 }
 
 /// Requests that only read: not recorded in the command audit (`docs/recording.md`).
@@ -319,10 +501,7 @@ macro_rules! route {
                 return typed::<$m>($ctx, $params).await;
             }
         )*
-        Err(RpcError::new(
-            codes::METHOD_NOT_FOUND,
-            format!("method not found: {}", $method),
-        ))
+        Err(not_found($method))
     }};
 }
 

@@ -25,6 +25,9 @@ pub const LINK_RX_CAP: usize = 4096;
 pub const LINK_TX_CAP: usize = 2048;
 /// Capacity of the API → state channel.
 pub const CMD_CAP: usize = 1024;
+/// Capacity of the operator's API → state channel (e-stop, stop, Manual), which the state
+/// task serves before any other request.
+pub const OPERATOR_CAP: usize = 256;
 
 /// How a station is set up.
 #[derive(Debug, Clone)]
@@ -91,6 +94,8 @@ pub struct Counters {
 #[derive(Clone)]
 pub struct StationHandle {
     cmd: mpsc::Sender<StateMsg>,
+    /// E-stop, stop and Manual requests: their own channel, served first.
+    operator: mpsc::Sender<StateMsg>,
     snapshots: watch::Receiver<Arc<api::SwarmSnapshot>>,
     events: broadcast::Sender<api::Event>,
     next_client: Arc<AtomicU64>,
@@ -126,6 +131,7 @@ impl Station {
     /// tokio runtime.
     pub fn spawn_links(opts: StationOptions, links: Vec<Box<dyn Link>>) -> Station {
         let (cmd_tx, cmd_rx) = mpsc::channel(CMD_CAP);
+        let (op_tx, op_rx) = mpsc::channel(OPERATOR_CAP);
         let (snap_tx, snap_rx) = watch::channel(Arc::new(api::SwarmSnapshot::default()));
         let (ev_tx, _) = broadcast::channel(1024);
         let counters = Arc::new(Counters::default());
@@ -178,6 +184,7 @@ impl Station {
             state,
             start: Instant::now(),
             cmd_rx,
+            op_rx,
             in_rxs,
             next_rx: 0,
             out_txs,
@@ -197,6 +204,7 @@ impl Station {
         Station {
             handle: StationHandle {
                 cmd: cmd_tx,
+                operator: op_tx,
                 snapshots: snap_rx,
                 events: ev_tx,
                 next_client: Arc::new(AtomicU64::new(1)),
@@ -243,7 +251,8 @@ impl StationHandle {
         id
     }
 
-    /// A client went away: its leases end.
+    /// A client went away: its leases end and its queued radio work (parameter reads, sets
+    /// and pushes) is cancelled.
     pub async fn gone(&self, client: ClientId) {
         let _ = self.cmd.send(StateMsg::Gone(client)).await;
     }
@@ -251,14 +260,18 @@ impl StationHandle {
     /// Ask the swarm state; resolves when it answers (confirmed commands take time).
     pub async fn request(&self, client: ClientId, cmd: Command) -> Result<Value, RpcError> {
         let (tx, rx) = oneshot::channel();
-        self.cmd
-            .send(StateMsg::Request {
-                client,
-                cmd,
-                reply: tx,
-            })
-            .await
-            .map_err(|_| RpcError::new(codes::INTERNAL_ERROR, "station is shutting down"))?;
+        let chan = if cmd.is_operator() {
+            &self.operator
+        } else {
+            &self.cmd
+        };
+        chan.send(StateMsg::Request {
+            client,
+            cmd,
+            reply: tx,
+        })
+        .await
+        .map_err(|_| RpcError::new(codes::INTERNAL_ERROR, "station is shutting down"))?;
         rx.await
             .map_err(|_| RpcError::new(codes::INTERNAL_ERROR, "station is shutting down"))?
     }
@@ -308,6 +321,8 @@ struct Actor {
     state: SwarmState,
     start: Instant,
     cmd_rx: mpsc::Receiver<StateMsg>,
+    /// The operator's requests, served before `cmd_rx`.
+    op_rx: mpsc::Receiver<StateMsg>,
     /// One receiver per link, by link index.
     in_rxs: Vec<mpsc::Receiver<Inbound>>,
     /// Where polling the links starts next (fairness between dongles).
@@ -411,27 +426,13 @@ impl Actor {
         loop {
             tokio::select! {
                 biased;
+                m = self.op_rx.recv() => {
+                    let Some(m) = m else { return };
+                    self.state_msg(m, &mut out);
+                }
                 m = self.cmd_rx.recv() => {
                     let Some(m) = m else { return };
-                    let now = self.now();
-                    match m {
-                        StateMsg::Request { client, cmd, reply } => {
-                            let req = self.next_req;
-                            self.next_req += 1;
-                            self.pending.insert(req, reply);
-                            if self.rec.is_some() && matches!(cmd, Command::Snapshot) {
-                                self.snapshot_reqs.push(req);
-                            }
-                            self.state.handle(Input::Request { client, req, cmd }, now, &mut out);
-                        }
-                        StateMsg::Register { client, notes } => {
-                            self.notes.insert(client, notes);
-                        }
-                        StateMsg::Gone(c) => {
-                            self.notes.remove(&c);
-                            self.state.handle(Input::ClientGone(c), now, &mut out);
-                        }
-                    }
+                    self.state_msg(m, &mut out);
                 }
                 got = recv_any(&mut self.in_rxs, self.next_rx) => {
                     let Some((k, ev)) = got else { return };
@@ -466,6 +467,30 @@ impl Actor {
             self.counters.inputs.fetch_add(1, Ordering::Relaxed);
             if !out.is_empty() {
                 self.dispatch(&mut out);
+            }
+        }
+    }
+
+    /// One message of an API client.
+    fn state_msg(&mut self, m: StateMsg, out: &mut Vec<Output>) {
+        let now = self.now();
+        match m {
+            StateMsg::Request { client, cmd, reply } => {
+                let req = self.next_req;
+                self.next_req += 1;
+                self.pending.insert(req, reply);
+                if self.rec.is_some() && matches!(cmd, Command::Snapshot) {
+                    self.snapshot_reqs.push(req);
+                }
+                self.state
+                    .handle(Input::Request { client, req, cmd }, now, out);
+            }
+            StateMsg::Register { client, notes } => {
+                self.notes.insert(client, notes);
+            }
+            StateMsg::Gone(c) => {
+                self.notes.remove(&c);
+                self.state.handle(Input::ClientGone(c), now, out);
             }
         }
     }

@@ -135,6 +135,36 @@ pub enum Command {
     },
 }
 
+impl Command {
+    /// E-stop, stop and Manual: the operator's requests, which go ahead of every other
+    /// request into the swarm state (and, as frames, ahead of other traffic in the dongle
+    /// pacer, by their radio priority).
+    pub fn is_operator(&self) -> bool {
+        matches!(
+            self,
+            Command::EstopAll
+                | Command::Stop { .. }
+                | Command::ManualTake { .. }
+                | Command::ManualInput { .. }
+                | Command::ManualRelease { .. }
+        )
+    }
+}
+
+/// The reason of a cancelled parameter job that ended at `stage` with `reason`.
+fn cancelled_reason(stage: &str, reason: Option<String>) -> String {
+    match (stage, reason) {
+        ("done", _) => "client disconnected; the values it changed were restored from the \
+                        stored bank (active hash = stored hash)"
+            .into(),
+        ("cancelled", Some(r)) => format!("client disconnected; {r}"),
+        (st, r) => format!(
+            "client disconnected; restoring failed at {st} ({}): active bank unverified",
+            r.unwrap_or_else(|| "no answer".into())
+        ),
+    }
+}
+
 /// An input of the swarm state.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Input {
@@ -151,7 +181,7 @@ pub enum Input {
         /// What it asks.
         cmd: Command,
     },
-    /// A client disconnected: its leases end.
+    /// A client disconnected: its leases end and its parameter work is cancelled.
     ClientGone(ClientId),
     /// Time passed (the caller ticks every few ms): retries, lease renewals, timeouts.
     Tick,
@@ -366,6 +396,8 @@ struct ParamJob {
     started: Millis,
     /// Read-only job: the plan is a Get.
     reading: bool,
+    /// Its client disconnected: the job only restores what it changed, then ends `failed`.
+    cancelled: bool,
 }
 
 #[derive(Debug, Clone)]
@@ -2127,6 +2159,7 @@ impl SwarmState {
     }
 
     fn on_client_gone(&mut self, c: ClientId, now: Millis, out: &mut Vec<Output>) {
+        self.cancel_params_of(c, now, out);
         self.clients.remove(&c);
         for i in 0..self.blimps.len() {
             if self.blimps[i].lease.as_ref().is_some_and(|l| l.client == c)
@@ -2141,6 +2174,96 @@ impl SwarmState {
                     out,
                 );
             }
+        }
+    }
+
+    /// Cancel the parameter work of client `c`, which disconnected. Queued jobs are
+    /// dropped (`failed` at `cancelled`, nothing was sent). A running read ends at once. A
+    /// running set that has sent a value restores the active bank from the stored bank
+    /// (`ParamRevert`) and waits for a heartbeat whose active hash equals the stored hash; if
+    /// that cannot be done, the blimp is reported "active bank unverified". A set whose commit
+    /// is already sent finishes (its values are stored). Each cancelled job is an event
+    /// (`param_cancelled`), so the recording says so.
+    fn cancel_params_of(&mut self, c: ClientId, now: Millis, out: &mut Vec<Output>) {
+        let ops: Vec<u64> = self
+            .ops
+            .iter()
+            .filter(|(_, o)| o.client == c)
+            .map(|(k, _)| *k)
+            .collect();
+        if ops.is_empty() {
+            return;
+        }
+        for i in 0..self.blimps.len() {
+            let queued: Vec<u64> = self.blimps[i]
+                .job_queue
+                .iter()
+                .copied()
+                .filter(|op| ops.contains(op))
+                .collect();
+            self.blimps[i].job_queue.retain(|op| !ops.contains(op));
+            for op in queued {
+                let b = &self.blimps[i];
+                let r = api::BlimpResult {
+                    blimp: b.label(),
+                    mac: b.mac.to_string(),
+                    outcome: api::Outcome::Failed,
+                    stage: "cancelled".into(),
+                    reason: Some("client disconnected before it started; nothing sent".into()),
+                    attempts: 0,
+                    stored_hash: None,
+                    elapsed_ms: 0,
+                };
+                let mac = b.mac;
+                if let Some(o) = self.ops.get_mut(&op) {
+                    o.results.insert(mac, r);
+                }
+                self.finish_op_if_done(op, out);
+            }
+            let Some(job) = self.blimps[i].job.as_mut() else {
+                continue;
+            };
+            if !ops.contains(&job.op) || job.cancelled {
+                continue;
+            }
+            job.cancelled = true;
+            let sets_left = job
+                .steps
+                .iter()
+                .filter(|s| matches!(s, Step::Set(..)))
+                .count();
+            let sets = match self.ops.get(&job.op).map(|o| &o.plan) {
+                Some(ParamPlan::Set { values, .. }) => values.len(),
+                _ => 0,
+            };
+            let set_in_flight =
+                job.inflight.is_some() && matches!(job.steps.front(), Some(Step::Set(..)));
+            let committing = !job
+                .steps
+                .iter()
+                .any(|s| matches!(s, Step::Set(..) | Step::Get(..)))
+                && sets > 0;
+            if committing {
+                // The commit is out: the values are stored; let it confirm.
+                job.cancelled = false;
+                continue;
+            }
+            let changed = sets > 0 && (sets_left < sets || set_in_flight);
+            if !changed {
+                self.end_job(
+                    i,
+                    api::Outcome::Failed,
+                    "cancelled",
+                    Some("nothing was changed".into()),
+                    now,
+                    out,
+                );
+                continue;
+            }
+            job.steps.clear();
+            job.steps.push_back(Step::Revert);
+            job.inflight = None;
+            self.advance_job(i, now, out);
         }
     }
 
@@ -2332,6 +2455,7 @@ impl SwarmState {
                 attempts: 0,
                 started: now,
                 reading,
+                cancelled: false,
             });
             self.progress(i, op, "set", out);
             if !self.caps_of(i).read_back {
@@ -2403,6 +2527,10 @@ impl SwarmState {
             return;
         }
         let Some(step) = job.steps.front().cloned() else {
+            if job.cancelled {
+                self.end_job(i, api::Outcome::Failed, "done", None, now, out);
+                return;
+            }
             let op = job.op;
             let outcome = match self.ops.get(&op).map(|o| &o.plan) {
                 Some(ParamPlan::Set { commit: true, .. }) | Some(ParamPlan::RevertStored) => {
@@ -2469,6 +2597,15 @@ impl SwarmState {
         let Some(job) = self.blimps[i].job.take() else {
             return;
         };
+        let (outcome, stage, reason) = if job.cancelled {
+            (
+                api::Outcome::Failed,
+                "cancelled",
+                Some(cancelled_reason(stage, reason)),
+            )
+        } else {
+            (outcome, stage, reason)
+        };
         let b = &self.blimps[i];
         let stored_hash = b.hb.map(|h| format!("{:08x}", h.stored_hash));
         if outcome == api::Outcome::Committed {
@@ -2490,7 +2627,17 @@ impl SwarmState {
         if let Some(o) = self.ops.get_mut(&job.op) {
             o.results.insert(mac, r);
         }
-        if outcome == api::Outcome::Failed || outcome == api::Outcome::NotCommitted {
+        if job.cancelled {
+            let why = reason.clone().unwrap_or_default();
+            self.blimp_event(
+                i,
+                now,
+                "warn",
+                "param_cancelled",
+                |label| format!("{label}: parameters cancelled: {why}"),
+                out,
+            );
+        } else if outcome == api::Outcome::Failed || outcome == api::Outcome::NotCommitted {
             self.blimp_event(
                 i,
                 now,

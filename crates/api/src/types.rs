@@ -2,7 +2,9 @@
 //!
 //! Every type here is plain data (serde), shared by the station (which fills it) and every
 //! client (console, CLI, scripts). Blimps are referred to by name, radio id or MAC
-//! (`"aa:bb:cc:dd:ee:ff"`); `"all"` selects every blimp where a list is taken.
+//! (`"aa:bb:cc:dd:ee:ff"`); `"all"` selects every blimp where a list is taken. Every field is
+//! always serialised: an optional one without a value is `null`, an empty list `[]`, never
+//! an absent key (`docs/api.md`, *Fields*); absent keys still decode, to their defaults.
 
 use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
@@ -28,16 +30,16 @@ pub struct SwarmSnapshot {
     /// Whether an e-stop is latched (until `estop.release`).
     pub estop_latched: bool,
     /// The airtime budget of each radio channel in use (see `docs/airtime.md`).
-    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    #[serde(default)]
     pub airtime: Vec<ChannelAirtime>,
     /// The replay being served (`None` on a live link): file, position, speed, pause.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[serde(default)]
     pub replay: Option<ReplayStatus>,
     /// The recording of this run (`None`: not recording, e.g. `--no-record`).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[serde(default)]
     pub recording: Option<RecordingStatus>,
     /// The live Foxglove view (`--foxglove`; `None` when not served).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[serde(default)]
     pub foxglove: Option<FoxgloveStatus>,
 }
 
@@ -69,7 +71,7 @@ pub struct RecordingStatus {
     /// recording stopped, flying goes on).
     pub state: RecordingState,
     /// The write error, when `state` is `error`.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[serde(default)]
     pub error: Option<String>,
     /// Messages the recorder dropped because it did not keep up.
     #[serde(default)]
@@ -105,7 +107,7 @@ pub struct ChannelAirtime {
     /// Wi-Fi channel.
     pub channel: u8,
     /// The link (dongle) on this channel, if one is up on it.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[serde(default)]
     pub link: Option<usize>,
     /// Blimps assigned to this channel.
     pub blimps: u32,
@@ -146,16 +148,16 @@ pub struct LinkStatus {
     /// `up`, `connecting`, `down` or `incompatible`.
     pub state: LinkState,
     /// Last problem, shown to the operator (e.g. a protocol-version mismatch).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[serde(default)]
     pub error: Option<String>,
     /// Dongle MAC, once it said Hello.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[serde(default)]
     pub dongle_mac: Option<String>,
     /// Dongle radio channel.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[serde(default)]
     pub channel: Option<u8>,
     /// Dongle firmware version string.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[serde(default)]
     pub firmware: Option<String>,
     /// How many times the link came up.
     pub connects: u32,
@@ -167,7 +169,7 @@ pub struct LinkStatus {
     #[serde(default)]
     pub rejects: RejectCounts,
     /// The same, by the radio id the dropped frames claimed as their sender.
-    #[serde(default, skip_serializing_if = "std::collections::BTreeMap::is_empty")]
+    #[serde(default)]
     pub rejects_by_id: std::collections::BTreeMap<u8, RejectCounts>,
 }
 
@@ -228,10 +230,10 @@ pub struct Capabilities {
     /// Frames are authenticated.
     pub authenticated: bool,
     /// Highest telemetry rate per blimp the link can carry, Hz (`None`: no limit of its own).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[serde(default)]
     pub max_telemetry_hz: Option<f32>,
     /// How many blimps' telemetry the link can carry at once (`None`: every blimp).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[serde(default)]
     pub telemetry_slots: Option<u16>,
 }
 
@@ -258,17 +260,17 @@ pub struct BlimpView {
     /// Its MAC, the identity.
     pub mac: String,
     /// Roster name (`None` for an unknown blimp).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[serde(default)]
     pub name: Option<String>,
     /// Radio id from the roster.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[serde(default)]
     pub id: Option<u8>,
     /// Channel from the roster.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[serde(default)]
     pub channel: Option<u8>,
     /// Index in `SwarmSnapshot.links` of the link this blimp is reached through (its
     /// capabilities say what can be done with it); `None` when no link serves its channel.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[serde(default)]
     pub link_index: Option<usize>,
     /// In the roster. An unknown blimp that sends valid heartbeats appears with `false`;
     /// `roster.add` adopts it.
@@ -276,31 +278,31 @@ pub struct BlimpView {
     /// Heard within the offline timeout.
     pub online: bool,
     /// Mode the blimp reports.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[serde(default)]
     pub mode: Option<Mode>,
     /// Flight state the blimp reports.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[serde(default)]
     pub state: Option<FlightState>,
     /// Protocol major version the blimp reports; a mismatch sets `proto_mismatch`.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[serde(default)]
     pub proto: Option<u16>,
     /// The blimp speaks another protocol major version than this station.
     pub proto_mismatch: bool,
     /// Battery voltage, V.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[serde(default)]
     pub battery_v: Option<f32>,
     /// Last telemetry.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[serde(default)]
     pub telemetry: Option<TelemetryView>,
     /// Last camera grid.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[serde(default)]
     pub camera: Option<CameraView>,
     /// Link health.
     pub link: LinkHealth,
     /// Parameter hashes and drift.
     pub params: ParamState,
     /// The Manual lease, when a client holds the blimp.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[serde(default)]
     pub lease: Option<LeaseView>,
     /// E-stop state: `none`, `pending`, `confirmed`, `unreachable`, or `sent` (on a link that
     /// cannot confirm).
@@ -338,7 +340,7 @@ pub struct TelemetryView {
     /// Actuator outputs (motors 0…1, servos in degrees), as the blimp reports them.
     pub actuators: Vec<f32>,
     /// Any further fields the blimp sends, by name.
-    #[serde(default, skip_serializing_if = "serde_json::Map::is_empty")]
+    #[serde(default)]
     pub extra: serde_json::Map<String, Value>,
 }
 
@@ -354,10 +356,10 @@ pub struct CameraView {
     /// Activated cells, `[row, col]`.
     pub cells: Vec<[u8; 2]>,
     /// Detected centre in grid coordinates (`[row, col]`, fractional), if any.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[serde(default)]
     pub centre: Option<[f32; 2]>,
     /// What was detected (`balloon`, `goal`…), if anything.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[serde(default)]
     pub detection: Option<String>,
 }
 
@@ -369,7 +371,7 @@ pub struct LinkHealth {
     /// Fraction of the station's frames the blimp did not acknowledge, 0…1.
     pub tx_loss: f32,
     /// Last RSSI, dBm.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[serde(default)]
     pub rssi: Option<i8>,
     /// Unicast sends the dongle reported as not MAC-acknowledged.
     pub mac_fail: u32,
@@ -378,7 +380,7 @@ pub struct LinkHealth {
     /// Frames sent to the blimp.
     pub tx_frames: u64,
     /// Milliseconds since the last valid frame (`None` when never heard).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[serde(default)]
     pub age_ms: Option<u64>,
     /// Frames rejected as replays or duplicates.
     pub duplicates: u64,
@@ -393,16 +395,16 @@ pub struct LinkHealth {
 #[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq, JsonSchema)]
 pub struct ParamState {
     /// Schema hash the blimp reports (hex).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[serde(default)]
     pub schema_hash: Option<String>,
     /// Active-bank value hash (hex).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[serde(default)]
     pub active_hash: Option<String>,
     /// Stored-bank value hash (hex).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[serde(default)]
     pub stored_hash: Option<String>,
     /// Expected value hash (last pushed profile), if the station knows one.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[serde(default)]
     pub expected_hash: Option<String>,
     /// The blimp's schema differs from this station's table.
     pub schema_drift: bool,
@@ -431,7 +433,7 @@ pub struct Event {
     /// `info`, `warn` or `error`.
     pub level: EventLevel,
     /// The blimp concerned (label), if any.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[serde(default)]
     pub blimp: Option<String>,
     /// Machine-readable kind, e.g. `joined`, `left`, `estop_confirmed`, `link_up`.
     pub kind: String,
@@ -473,10 +475,10 @@ pub struct ParamInfo {
     /// Default value.
     pub default: Value,
     /// Minimum, if bounded.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[serde(default)]
     pub min: Option<Value>,
     /// Maximum, if bounded.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[serde(default)]
     pub max: Option<Value>,
     /// Unit.
     pub unit: String,
@@ -490,10 +492,10 @@ pub struct ParamEntry {
     /// Name.
     pub name: String,
     /// Value in RAM, if read.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[serde(default)]
     pub active: Option<Value>,
     /// Value in flash, if read.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[serde(default)]
     pub stored: Option<Value>,
     /// Table default.
     pub default: Value,
@@ -507,7 +509,7 @@ pub struct BlimpParams {
     /// Entries, table order.
     pub entries: Vec<ParamEntry>,
     /// Why reading failed, if it did.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[serde(default)]
     pub error: Option<String>,
 }
 
@@ -521,10 +523,10 @@ pub struct ParamDiff {
     /// Reference value (profile, or default when no profile is given).
     pub expected: Value,
     /// Active value on the blimp.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[serde(default)]
     pub active: Option<Value>,
     /// Stored value on the blimp.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[serde(default)]
     pub stored: Option<Value>,
 }
 
@@ -555,12 +557,12 @@ pub struct BlimpResult {
     /// The stage reached: `set`, `verify`, `commit`, `confirm`, `done`.
     pub stage: String,
     /// Why it failed or was not committed.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[serde(default)]
     pub reason: Option<String>,
     /// Requests sent (retries included).
     pub attempts: u32,
     /// Stored hash confirmed at the end (hex).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[serde(default)]
     pub stored_hash: Option<String>,
     /// Time the transaction took on this blimp, ms.
     pub elapsed_ms: u64,
@@ -624,7 +626,7 @@ pub struct CommandResult {
     /// Time to confirmation, ms.
     pub elapsed_ms: u64,
     /// Detail (the blimp's refusal, for example).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[serde(default)]
     pub detail: Option<String>,
 }
 

@@ -1176,3 +1176,154 @@ fn on_a_link_that_cannot_confirm_an_estop_is_sent_and_reported_as_such_not_as_un
         "the event log says so"
     );
 }
+
+// ---- work of clients that left --------------------------------------------------------
+
+fn param_frames_since(h: &Harness, from: usize) -> Vec<Body> {
+    h.sent[from..]
+        .iter()
+        .map(|t| t.body.clone())
+        .filter(|b| b.priority() == mochi_proto::serial::Priority::Param)
+        .collect()
+}
+
+#[test]
+fn the_param_work_of_clients_that_left_is_dropped_and_a_live_set_goes_first() {
+    let mut h = Harness::new(3, 3);
+    h.run(600);
+    // Six clients read every parameter of every blimp; the blimps are silent, so the reads
+    // stay queued behind each other.
+    for f in &mut h.fakes {
+        f.dead = true;
+    }
+    let reads: Vec<ReqId> = (1..=6)
+        .map(|c| {
+            h.request(
+                c,
+                params(
+                    "all",
+                    ParamPlan::Get {
+                        ids: mochi_params::TABLE.iter().map(|d| d.id).collect(),
+                    },
+                ),
+            )
+        })
+        .collect();
+    h.run(100);
+    for c in 1..=6 {
+        h.input(Input::ClientGone(c));
+    }
+    for f in &mut h.fakes {
+        f.dead = false;
+    }
+    let mark = h.sent.len();
+    let kpz = mochi_params::ids::KPZ.id();
+    let set = h.request(7, set_params("b2", vec![(kpz, Value::F32(1.5))], false));
+    let rep: api::PushReport = serde_json::from_value(h.run_until(set, 2_000).unwrap()).unwrap();
+    assert_eq!(rep.results.len(), 1);
+    assert_eq!(rep.results[0].outcome, api::Outcome::Applied, "{rep:?}");
+    assert_eq!(h.fakes[1].active.f32(mochi_params::ids::KPZ), 1.5);
+    h.run(3_000);
+    // Nothing of the left clients' reads went out after they left: only the live set.
+    let after = param_frames_since(&h, mark);
+    assert!(
+        after.iter().all(|b| !matches!(
+            b,
+            Body::ParamGet {
+                bank: Bank::Stored,
+                ..
+            }
+        )),
+        "a cancelled read was sent: {after:?}"
+    );
+    assert!(after.iter().any(|b| matches!(b, Body::ParamSet { .. })));
+    // Each cancelled read is answered (to nobody) and logged for every blimp.
+    for r in reads {
+        let got: Vec<api::BlimpParams> =
+            serde_json::from_value(h.replies.remove(&r).unwrap().unwrap()).unwrap();
+        assert_eq!(got.len(), 3);
+    }
+    let cancelled = h
+        .events
+        .iter()
+        .filter(|e| e.kind == "param_cancelled")
+        .count();
+    // The clients leave one after the other: each one's read was running on every blimp
+    // when it left (the one before it had just been cancelled).
+    assert_eq!(cancelled, 6 * 3, "one event per client and blimp");
+}
+
+/// A push to b1 whose first value reached the blimp (its answer lost), then the client left.
+fn push_cut_after_first_value(h: &mut Harness) -> ReqId {
+    h.run(600);
+    h.fakes[0].dead = true;
+    let req = h.request(1, set_params("b1", push_values(), true));
+    // The first ParamSet reaches the blimp; its answer is lost.
+    let first = h.sent.last().unwrap().clone();
+    assert!(matches!(first.body, Body::ParamSet { .. }), "{first:?}");
+    h.fakes[0].dead = false;
+    let _lost = h.fakes[0].receive(first.dest, &header_of(&first), &first.body);
+    h.fakes[0].dead = true;
+    assert_eq!(h.fakes[0].active.f32(mochi_params::ids::KPZ), 1.25);
+    h.input(Input::ClientGone(1));
+    req
+}
+
+#[test]
+fn a_cancelled_push_restores_what_it_changed_and_the_events_say_so() {
+    let mut h = Harness::new(2, 2);
+    let req = push_cut_after_first_value(&mut h);
+    h.fakes[0].dead = false;
+    let rep: api::PushReport = serde_json::from_value(h.run_until(req, 10_000).unwrap()).unwrap();
+    let r = &rep.results[0];
+    assert_eq!(r.outcome, api::Outcome::Failed, "{r:?}");
+    assert_eq!(r.stage, "cancelled");
+    assert!(r.reason.as_ref().unwrap().contains("restored"), "{r:?}");
+    let default = Params::defaults().f32(mochi_params::ids::KPZ);
+    assert_eq!(h.fakes[0].active.f32(mochi_params::ids::KPZ), default);
+    assert_eq!(h.fakes[0].stored.f32(mochi_params::ids::KPZ), default);
+    // The rest of the push never went out.
+    assert!(
+        !h.sent.iter().any(|t| matches!(t.body, Body::ParamCommit)),
+        "a cancelled push was committed"
+    );
+    let e = h
+        .events
+        .iter()
+        .find(|e| e.kind == "param_cancelled")
+        .expect("an event for the cancelled push");
+    assert!(e.message.contains("restored"), "{e:?}");
+}
+
+#[test]
+fn a_cancelled_push_that_cannot_be_restored_reports_the_active_bank_unverified() {
+    let mut h = Harness::new(2, 2);
+    let req = push_cut_after_first_value(&mut h);
+    let rep: api::PushReport = serde_json::from_value(h.run_until(req, 60_000).unwrap()).unwrap();
+    let r = &rep.results[0];
+    assert_eq!(r.outcome, api::Outcome::Failed, "{r:?}");
+    assert!(
+        r.reason
+            .as_ref()
+            .unwrap()
+            .contains("active bank unverified"),
+        "{r:?}"
+    );
+    assert!(h.sent.iter().any(|t| matches!(t.body, Body::ParamRevert)));
+    assert!(
+        h.events
+            .iter()
+            .any(|e| e.kind == "param_cancelled" && e.message.contains("unverified"))
+    );
+}
+
+#[test]
+fn a_push_of_a_client_that_stays_is_not_cancelled_by_another_leaving() {
+    let mut h = Harness::new(2, 2);
+    h.run(600);
+    let req = h.request(1, set_params("b1", push_values(), true));
+    h.input(Input::ClientGone(2));
+    let rep: api::PushReport = serde_json::from_value(h.run_until(req, 10_000).unwrap()).unwrap();
+    assert_eq!(rep.results[0].outcome, api::Outcome::Committed, "{rep:?}");
+    assert!(!h.events.iter().any(|e| e.kind == "param_cancelled"));
+}
