@@ -173,7 +173,7 @@ async fn run() {
         let mut k = 0u64;
         loop {
             k += 1;
-            let line = if k % 8 == 0 {
+            let line = if k.is_multiple_of(8) {
                 format!(
                     "{{\"jsonrpc\":\"2.0\",\"id\":{k},\"method\":\"param.get\",\"params\":{{\"blimps\":[\"all\"],\"names\":[\"kpz\"]}}}}\n"
                 )
