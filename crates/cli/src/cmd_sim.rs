@@ -2,7 +2,7 @@
 
 use anyhow::{Context, bail};
 use mochi_sim::air::AirConfig;
-use mochi_sim::experiment::Assumptions;
+use mochi_sim::scenario::Assumptions;
 use mochi_sim::pty::{PtyControl, PtyDevice, PtyServer};
 use mochi_sim::wind::WindModel;
 use mochi_sim::{CameraKind, Twin, TwinConfig};
@@ -12,7 +12,7 @@ use std::path::PathBuf;
 #[derive(Debug, clap::Args)]
 #[command(args_conflicts_with_subcommands = true)]
 pub struct SimArgs {
-    /// Experiments on the twin instead of serving it (`mochi sim experiment pickup|mapd`).
+    /// Experiments on the twin instead of serving it (`mochi sim experiment pickup|mapd|sweep`).
     #[command(subcommand)]
     pub command: Option<SimCommand>,
     /// Serve each simulated dongle on a pseudo-terminal (the only mode for now).
@@ -70,7 +70,8 @@ pub fn assumptions(wind: WindModel, net_diameter: f64) -> anyhow::Result<Assumpt
 /// Subcommands of `mochi sim`.
 #[derive(Debug, clap::Subcommand)]
 pub enum SimCommand {
-    /// The paper's experiments (pickup; pickup and delivery) over many seeds: CSV and SVG plots.
+    /// The paper's experiments (pickup, pickup and delivery) and the sweep of the hall's
+    /// assumptions over many seeds: CSV and SVG plots.
     Experiment(crate::cmd_experiment::ExperimentArgs),
 }
 

@@ -14,7 +14,7 @@
 use criterion::{BatchSize, Criterion, criterion_group};
 use mochi_proto::radio::Mode;
 use mochi_sim::CameraKind;
-use mochi_sim::experiment::{experiment_twin_with, start};
+use mochi_sim::scenario::{experiment_twin_with, start};
 
 fn flying_twin(camera: CameraKind) -> mochi_sim::Twin {
     let mut t = experiment_twin_with(1, 12, 8, camera);

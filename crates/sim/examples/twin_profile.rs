@@ -5,7 +5,7 @@
 //! `cargo build --profile bench -p mochi-sim --example twin_profile`
 use mochi_proto::radio::Mode;
 use mochi_sim::CameraKind;
-use mochi_sim::experiment::{experiment_twin_with, start};
+use mochi_sim::scenario::{experiment_twin_with, start};
 
 fn main() {
     let secs: u64 = std::env::args()

@@ -11,11 +11,11 @@
 //! frames), [`air`] (ESP-NOW channels with airtime, loss, duplication, reordering), [`twin`]
 //! (everything together, the real brains and bridge cores), and two ways in: [`stream`]
 //! (tokio duplex streams, in process) and [`pty`] (pseudo-terminals). `docs/sim.md` has the
-//! derivations and figures. On top: [`experiment`] (the paper's pickup and MAPD tests, CSV),
-//! [`plot`] (their SVG figures) and [`render`] (the rendered camera: rasterised 240 × 160
-//! views through the real mochi-perception balloon and goal detectors, chosen per run with
-//! `TwinConfig::camera_kind`); `docs/experiments.md` has the results. `Twin::set_profiling`
-//! measures where the time goes ([`PhaseTimes`]).
+//! derivations and figures. [`render`] is the rendered camera (rasterised 240 × 160 views
+//! through the real mochi-perception balloon and goal detectors, chosen per run with
+//! `TwinConfig::camera_kind`); [`scenario`] builds, boots and commands a twin the way the
+//! paper's experiments do (the runner, its plots and progress bars are in
+//! `mochi-experiments`). `Twin::set_profiling` measures where the time goes ([`PhaseTimes`]).
 //!
 //! Embedding: `Twin::new(TwinConfig { .. })`, then `twin.step_until(t_us)` with
 //! `write_serial`/`take_serial`, or `stream::TwinHandle::spawn(twin, Pace::RealTime(1.0))`
@@ -23,16 +23,16 @@
 //! `drain_events()`.
 //!
 //! May depend on: mochi-proto, mochi-params, mochi-blimp, mochi-dongle, mochi-perception,
-//! nalgebra, rand/rand_chacha, tokio, nix. Nothing in the station or the CLI.
+//! nalgebra, rand/rand_chacha, tokio, nix. Nothing in the station or the CLI, and no
+//! plotting or terminal crates.
 
 pub mod air;
 pub mod camera;
-pub mod experiment;
 pub mod physics;
-pub mod plot;
 pub mod pty;
 pub mod render;
 pub mod rng;
+pub mod scenario;
 pub mod sensors;
 pub mod stream;
 pub mod twin;

@@ -822,7 +822,7 @@ mod tests {
     /// charges it (the charge is triggered only by camera detections).
     #[test]
     fn a_twin_in_rendered_mode_detects_and_charges_balloons() {
-        use crate::experiment::{experiment_twin_with, start};
+        use crate::scenario::{experiment_twin_with, start};
         use crate::twin::STEP_US;
         use mochi_proto::radio::{FlightState, Mode};
         let seed = 4;
