@@ -2,8 +2,8 @@
 
 use anyhow::{Context, bail};
 use mochi_sim::air::AirConfig;
-use mochi_sim::scenario::Assumptions;
 use mochi_sim::pty::{PtyControl, PtyDevice, PtyServer};
+use mochi_sim::scenario::Assumptions;
 use mochi_sim::wind::WindModel;
 use mochi_sim::{CameraKind, Twin, TwinConfig};
 use std::path::PathBuf;

@@ -38,7 +38,13 @@ fn table(path: &std::path::Path) -> Vec<std::collections::HashMap<String, String
         .map(str::to_string)
         .collect();
     lines
-        .map(|l| header.iter().cloned().zip(l.split(',').map(str::to_string)).collect())
+        .map(|l| {
+            header
+                .iter()
+                .cloned()
+                .zip(l.split(',').map(str::to_string))
+                .collect()
+        })
         .collect()
 }
 
@@ -155,8 +161,17 @@ fn a_two_by_two_sweep_has_every_cell_and_its_funnel_adds_up() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().to_str().unwrap();
     let o = mochi_sim_experiment(&[
-        "sweep", "--wind", "calm,ac:1:0.1", "--net", "0.5,0.6", "--seeds", "2", "--duration",
-        "60", "--out", out,
+        "sweep",
+        "--wind",
+        "calm,ac:1:0.1",
+        "--net",
+        "0.5,0.6",
+        "--seeds",
+        "2",
+        "--duration",
+        "60",
+        "--out",
+        out,
     ]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let stdout = String::from_utf8_lossy(&o.stdout);
@@ -208,9 +223,16 @@ fn a_two_by_two_sweep_has_every_cell_and_its_funnel_adds_up() {
         assert_eq!(mine.len(), 2);
         for col in ["approaches", "charges", "captures", "deliveries"] {
             let mean = mine.iter().map(|r| num(r, col)).sum::<f64>() / 2.0;
-            assert!((mean - num(c, &format!("{col}_mean"))).abs() < 1e-3, "{col}: {c:?}");
+            assert!(
+                (mean - num(c, &format!("{col}_mean"))).abs() < 1e-3,
+                "{col}: {c:?}"
+            );
         }
-        let share: f64 = c.keys().filter(|k| k.starts_with("share_")).map(|k| num(c, k)).sum();
+        let share: f64 = c
+            .keys()
+            .filter(|k| k.starts_with("share_"))
+            .map(|k| num(c, k))
+            .sum();
         assert!((share - 1.0).abs() < 1e-3, "{share}: {c:?}");
         if c["experiment"] == "mapd" {
             assert!(!c["paper_deliveries"].is_empty());

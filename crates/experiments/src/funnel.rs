@@ -194,7 +194,13 @@ mod tests {
     #[test]
     fn entries_are_counted_once_and_time_goes_to_the_state() {
         let mut t = FunnelTracker::new([SearchBalloon, Other]);
-        for s in [SearchBalloon, ApproachBalloon, ApproachBalloon, ChargeBalloon, SearchBalloon] {
+        for s in [
+            SearchBalloon,
+            ApproachBalloon,
+            ApproachBalloon,
+            ChargeBalloon,
+            SearchBalloon,
+        ] {
             t.observe(0, s, 0.5);
         }
         t.observe(0, ApproachBalloon, 0.5);

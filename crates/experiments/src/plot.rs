@@ -128,7 +128,11 @@ pub fn mapd_figure(cells: &[Cell], path: &Path) -> Result<(), PlotError> {
     let ymax = cells
         .iter()
         .map(|c| c.deliveries.max.max(c.deliveries.mean + c.deliveries.sd))
-        .chain(cells.iter().filter_map(|c| mapd_paper(c.blimps, c.balloons).map(f64::from)))
+        .chain(
+            cells
+                .iter()
+                .filter_map(|c| mapd_paper(c.blimps, c.balloons).map(f64::from)),
+        )
         .fold(1.0, f64::max)
         * 1.2;
     let mut chart = ChartBuilder::on(&root)
@@ -472,7 +476,10 @@ mod tests {
         let s = std::fs::read_to_string(&p).unwrap();
         assert!(s.starts_with("<svg"), "{}", &s[..40.min(s.len())]);
         assert!(s.contains("attempted pickups") && s.contains("2 blimps"));
-        let mapd = vec![cell(Kind::Mapd, 4, 8, 1.0, 2.0), cell(Kind::Mapd, 4, 12, 1.0, 3.0)];
+        let mapd = vec![
+            cell(Kind::Mapd, 4, 8, 1.0, 2.0),
+            cell(Kind::Mapd, 4, 12, 1.0, 3.0),
+        ];
         let p = dir.path().join("mapd.svg");
         mapd_figure(&mapd, &p).unwrap();
         let s = std::fs::read_to_string(&p).unwrap();
@@ -480,7 +487,13 @@ mod tests {
         let p = dir.path().join("funnel.svg");
         funnel_figure("mapd: capture funnel", &mapd, &p).unwrap();
         let s = std::fs::read_to_string(&p).unwrap();
-        for text in ["capture funnel", "approaches", "deliveries", "search_balloon", "mapd 4/12"] {
+        for text in [
+            "capture funnel",
+            "approaches",
+            "deliveries",
+            "search_balloon",
+            "mapd 4/12",
+        ] {
             assert!(s.contains(text), "{text} missing");
         }
         let mut sweep = mapd.clone();
@@ -491,7 +504,12 @@ mod tests {
         let p = dir.path().join("sweep.svg");
         sweep_figure(&sweep, &p).unwrap();
         let s = std::fs::read_to_string(&p).unwrap();
-        for text in ["MAPD deliveries", "pickup captures", "cell 2: wind calm", "4 blimps / 8 balloons"] {
+        for text in [
+            "MAPD deliveries",
+            "pickup captures",
+            "cell 2: wind calm",
+            "4 blimps / 8 balloons",
+        ] {
             assert!(s.contains(text), "{text} missing");
         }
     }

@@ -40,10 +40,8 @@ pub fn assumption_grid(winds: &[WindModel], nets: &[f64]) -> Vec<Assumptions> {
     winds
         .iter()
         .flat_map(|&wind| {
-            nets.iter().map(move |&net_diameter| Assumptions {
-                wind,
-                net_diameter,
-            })
+            nets.iter()
+                .map(move |&net_diameter| Assumptions { wind, net_diameter })
         })
         .collect()
 }

@@ -79,9 +79,18 @@ fn watch(kind: Kind, blimps: usize, balloons: usize, seed: u64, duration_s: f64)
         let t = &f.time_s;
         use AutonomyState::*;
         let pairs = [
-            (t[SearchBalloon as usize] + t[SearchGoal as usize], w.steps[0]),
-            (t[ApproachBalloon as usize] + t[ApproachGoal as usize], w.steps[1]),
-            (t[ChargeBalloon as usize] + t[ChargeGoal as usize], w.steps[2]),
+            (
+                t[SearchBalloon as usize] + t[SearchGoal as usize],
+                w.steps[0],
+            ),
+            (
+                t[ApproachBalloon as usize] + t[ApproachGoal as usize],
+                w.steps[1],
+            ),
+            (
+                t[ChargeBalloon as usize] + t[ChargeGoal as usize],
+                w.steps[2],
+            ),
             (t[Other as usize], w.steps[3]),
         ];
         for (k, (secs, steps)) in pairs.iter().enumerate() {
@@ -90,7 +99,11 @@ fn watch(kind: Kind, blimps: usize, balloons: usize, seed: u64, duration_s: f64)
                 "blimp {i} state {k}: {secs} s against {steps} steps"
             );
         }
-        assert!((f.total_s() - duration_s).abs() < 2.0 * dt, "{}", f.total_s());
+        assert!(
+            (f.total_s() - duration_s).abs() < 2.0 * dt,
+            "{}",
+            f.total_s()
+        );
         assert!((f.shares().iter().sum::<f64>() - 1.0).abs() < 1e-9);
     }
     // The run's totals are its blimps' sums, and the world's own counts.
@@ -99,9 +112,16 @@ fn watch(kind: Kind, blimps: usize, balloons: usize, seed: u64, duration_s: f64)
     assert_eq!(total.deliveries, r.deliveries);
     assert_eq!(total.charges + total.goal_charges, r.attempts);
     // Not vacuous: the run got through its funnel.
-    assert!(total.approaches > 0 && total.charges > 0 && total.captures > 0, "{total:?}");
+    assert!(
+        total.approaches > 0 && total.charges > 0 && total.captures > 0,
+        "{total:?}"
+    );
     if kind == Kind::Pickup {
-        assert_eq!(total.goal_approaches + total.goal_charges, 0, "AutoBalloon never seeks a goal");
+        assert_eq!(
+            total.goal_approaches + total.goal_charges,
+            0,
+            "AutoBalloon never seeks a goal"
+        );
         assert_eq!(total.deliveries, 0);
     }
     // The CSV files say the same: the per-blimp rows add up to the run's row.
@@ -113,7 +133,12 @@ fn watch(kind: Kind, blimps: usize, balloons: usize, seed: u64, duration_s: f64)
         let j = header.iter().position(|h| *h == name).unwrap();
         row[j].parse::<u32>().unwrap()
     };
-    let bh: Vec<&str> = blimp_rows.lines().next().unwrap_or_default().split(',').collect();
+    let bh: Vec<&str> = blimp_rows
+        .lines()
+        .next()
+        .unwrap_or_default()
+        .split(',')
+        .collect();
     let sum = |name: &str| -> u32 {
         let j = bh.iter().position(|h| *h == name).unwrap();
         blimp_rows

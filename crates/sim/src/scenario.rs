@@ -140,7 +140,9 @@ mod tests {
             assert!(
                 matches!(
                     b.brain.flight_state(),
-                    FlightState::RandomWalk | FlightState::MoveToGoal | FlightState::PassThroughGoal
+                    FlightState::RandomWalk
+                        | FlightState::MoveToGoal
+                        | FlightState::PassThroughGoal
                 ),
                 "{:?}",
                 b.brain.flight_state()

@@ -29,6 +29,9 @@ fn the_twin_depends_on_neither_plotters_nor_indicatif() {
     // Positive control: the tree is the twin's (its physics' maths is in it).
     assert!(names.contains(&"nalgebra"), "{tree}");
     for banned in ["plotters", "indicatif"] {
-        assert!(!names.contains(&banned), "{banned} in mochi-sim's tree:\n{tree}");
+        assert!(
+            !names.contains(&banned),
+            "{banned} in mochi-sim's tree:\n{tree}"
+        );
     }
 }
