@@ -207,6 +207,9 @@ pub fn mapd_figure(cells: &[Cell], path: &Path) -> Result<(), PlotError> {
     Ok(())
 }
 
+/// A funnel stage: its name and its mean per run.
+type Stage = (&'static str, fn(&Cell) -> f64);
+
 fn config_label(c: &Cell) -> String {
     format!("{} {}/{}", c.kind.name(), c.blimps, c.balloons)
 }
@@ -222,7 +225,7 @@ pub fn funnel_figure(title: &str, cells: &[Cell], path: &Path) -> Result<(), Plo
     let (left, right) = root.split_horizontally(640);
     let n = cells.len().max(1);
     let labels: Vec<String> = cells.iter().map(config_label).collect();
-    let stages: [(&str, fn(&Cell) -> f64); 4] = [
+    let stages: [Stage; 4] = [
         ("approaches", |c| c.approaches.mean),
         ("charges", |c| c.charges.mean),
         ("captures", |c| c.captures.mean),
@@ -449,8 +452,10 @@ mod tests {
     use mochi_sim::wind::WindModel;
 
     fn cell(kind: Kind, b: usize, n: usize, a: f64, c: f64) -> Cell {
-        let mut funnel = Funnel::default();
-        funnel.time_s = [3.0, 1.0, 0.5, 0.0, 0.0, 0.0, 0.5];
+        let funnel = Funnel {
+            time_s: [3.0, 1.0, 0.5, 0.0, 0.0, 0.0, 0.5],
+            ..Funnel::default()
+        };
         Cell {
             kind,
             assumptions: Assumptions::default(),

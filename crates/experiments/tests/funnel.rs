@@ -2,6 +2,7 @@
 //! from outside (the twin's events and every brain's flight state after each step), the
 //! watcher counts captures, deliveries, approaches, charges and time per flight state on its
 //! own, and the run's funnel must agree blimp by blimp; the CSV rows must add up to the run.
+#![allow(clippy::unwrap_used)]
 
 use mochi_experiments::funnel::AutonomyState;
 use mochi_experiments::output::{blimps_csv, runs_csv};
