@@ -155,7 +155,10 @@ pub fn map_key(key: KeyEvent, modal: Option<&Modal>, pane: Pane) -> Option<Actio
 /// The help overlay's lines: key, what it does.
 pub const HELP: &[(&str, &str)] = &[
     ("↑↓ j k", "select a blimp (parameters pane: a parameter)"),
-    ("1-9… Enter", "select blimp by number"),
+    (
+        "1-9… Enter",
+        "select blimp by number (one-blimp keys wait for Enter)",
+    ),
     ("Tab", "swarm view ↔ parameters pane"),
     ("m", "take the selected blimp into Manual"),
     ("+ / -", "height setpoint ± step"),

@@ -294,6 +294,26 @@ pub fn link_limits(c: &Capabilities) -> Vec<String> {
     v
 }
 
+/// The action acts on the selected blimp (its mode, its setpoints, its mark, its
+/// parameters), so it must wait while a blimp number is being typed.
+fn acts_on_selected(a: Action) -> bool {
+    matches!(
+        a,
+        Action::TakeManual
+            | Action::Autonomy
+            | Action::Stop
+            | Action::Height(_)
+            | Action::Yaw(_)
+            | Action::Thrust(_)
+            | Action::ZeroThrust
+            | Action::Mark
+            | Action::Push
+            | Action::ParamUnstage
+            | Action::ParamCommit
+            | Action::ParamRefresh
+    )
+}
+
 /// The whole console: state, view, manual session.
 #[derive(Debug, Clone)]
 pub struct App {
@@ -403,6 +423,21 @@ impl App {
         self.snapshot.blimps.get(self.selected)
     }
 
+    /// The blimp number being typed (1-based row number), before `Enter` selects it.
+    pub fn pending_number(&self) -> Option<usize> {
+        if self.digits.is_empty() {
+            return None;
+        }
+        Some(self.digits.parse().unwrap_or(0))
+    }
+
+    /// The row the number being typed points at (0-based), when there is such a row.
+    pub fn pending_row(&self) -> Option<usize> {
+        self.pending_number()
+            .filter(|n| (1..=self.snapshot.blimps.len()).contains(n))
+            .map(|n| n - 1)
+    }
+
     /// This console's name as the station knows it.
     pub fn me(&self) -> Option<&str> {
         self.info
@@ -499,6 +534,23 @@ impl App {
         if let Some(m) = self.modal.clone() {
             return self.modal_action(m, action);
         }
+        // A blimp number is being typed: a key that acts on one blimp would act on the one
+        // selected before, not on the number on screen, so it does nothing but say so.
+        let action = match (self.pending_number(), action) {
+            (Some(_), Action::ParamEdit) => Action::SelectTyped,
+            (Some(n), a) if acts_on_selected(a) => {
+                self.set_status(
+                    Level::Warn,
+                    format!("press Enter to select #{n} first, Esc to cancel"),
+                );
+                return Vec::new();
+            }
+            (Some(_), Action::SelectNext | Action::SelectPrev) => {
+                self.digits.clear();
+                action
+            }
+            (_, a) => a,
+        };
         match action {
             Action::Quit => {
                 if let Some(m) = &self.manual {
@@ -544,6 +596,8 @@ impl App {
                 if self.digits.len() < 4 {
                     self.digits.push(char::from(b'0' + d));
                 }
+                // Whatever the status line said was about the selection before this number.
+                self.status = None;
                 Vec::new()
             }
             Action::SelectTyped => {
@@ -1030,6 +1084,8 @@ impl App {
             return self.unavailable("e-stop");
         }
         self.modal = Some(Modal::EstopGrid);
+        // Whatever was being typed is moot once everything stops.
+        self.digits.clear();
         self.manual = None;
         self.estop_pending = true;
         self.estop_report = None;

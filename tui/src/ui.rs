@@ -21,6 +21,8 @@ const OK: Style = Style::new().fg(Color::Green);
 const WARN: Style = Style::new().fg(Color::Yellow);
 const BAD: Style = Style::new().fg(Color::Red);
 const SEL: Style = Style::new().bg(Color::Blue).fg(Color::White);
+/// The blimp a typed number points at, before `Enter` selects it.
+const PENDING: Style = Style::new().bg(Color::Yellow).fg(Color::Black);
 
 /// Draw the whole console.
 pub fn draw(f: &mut Frame, app: &App) {
@@ -120,19 +122,7 @@ fn conn_span(app: &App, short: bool) -> Span<'static> {
     }
 }
 
-/// A byte count as `845 B`, `12.3 kB`, `4.1 MB`, `1.20 GB`.
-pub fn human_bytes(b: u64) -> String {
-    let f = b as f64;
-    if b < 1_000 {
-        format!("{b} B")
-    } else if b < 1_000_000 {
-        format!("{:.1} kB", f / 1e3)
-    } else if b < 1_000_000_000 {
-        format!("{:.1} MB", f / 1e6)
-    } else {
-        format!("{:.2} GB", f / 1e9)
-    }
-}
+pub use mochi_api::text::human_bytes;
 
 /// The last `n` characters of `s`, with `…` in front when cut (a file name's end is the part
 /// that differs: its time stamp).
@@ -255,6 +245,19 @@ fn header_spans(
     ];
     if wide && let Some(me) = app.me() {
         spans.push(Span::styled(format!(" as {me}"), DIM));
+    }
+    if let Some(n) = app.pending_number() {
+        let who = app
+            .pending_row()
+            .and_then(|i| app.snapshot.blimps.get(i))
+            .map(|b| b.label().to_string());
+        let t = match (who, short_conn) {
+            (Some(l), false) => format!("▸ #{n} {l}? Enter selects "),
+            (Some(l), true) => format!("▸ #{n} {l}? Enter "),
+            (None, _) => format!("▸ #{n}: no such blimp "),
+        };
+        spans.push(Span::raw(" "));
+        spans.push(Span::styled(t, PENDING.bold()));
     }
     let links = &app.snapshot.links;
     if few_links && links.len() > 1 {
@@ -584,14 +587,22 @@ fn swarm_table(f: &mut Frame, area: Rect, app: &App) {
     let wide = area.width >= 120;
     let n = app.snapshot.blimps.len();
     let online = app.snapshot.blimps.iter().filter(|b| b.online).count();
-    let mut title = format!(" swarm {online}/{n} online ");
-    if !app.marked.is_empty() {
-        title.push_str(&format!("· {} marked ", app.marked.len()));
+    // What the heights are measured from: each blimp's launch point (its barometer's zero).
+    // It stays when the airtime needs the room; the word `online` gives way.
+    let air = airtime_line(app, wide);
+    let marked = if app.marked.is_empty() {
+        String::new()
+    } else {
+        format!("· {} marked ", app.marked.len())
+    };
+    let mut title = format!(" swarm {online}/{n} online · h above launch {marked}");
+    if title.chars().count() + air.width() + 2 > usize::from(area.width) {
+        title = format!(" swarm {online}/{n} · h above launch {marked}");
     }
     let block = Block::new()
         .borders(Borders::TOP)
         .title(title)
-        .title_top(airtime_line(app, wide).right_aligned())
+        .title_top(air.right_aligned())
         .border_style(DIM);
     let inner_h = area.height.saturating_sub(2) as usize;
     let offset = if app.selected < inner_h {
@@ -601,7 +612,7 @@ fn swarm_table(f: &mut Frame, area: Rect, app: &App) {
     };
     let (hdr, widths): (Vec<&str>, Vec<Constraint>) = if wide {
         let cols = [
-            ("#", 3),
+            ("#", 4),
             ("name", 12),
             ("mac", 8),
             ("mode", 8),
@@ -624,7 +635,7 @@ fn swarm_table(f: &mut Frame, area: Rect, app: &App) {
         )
     } else {
         let cols = [
-            ("#", 2),
+            ("#", 3),
             ("name", 8),
             ("mac", 5),
             ("mode·state", 13),
@@ -675,7 +686,14 @@ fn swarm_table(f: &mut Frame, area: Rect, app: &App) {
                 .map(|r| r.to_string())
                 .unwrap_or_else(|| "—".into());
             let mac = &b.mac;
-            let mark = if app.marked.contains(&b.mac) { "*" } else { "" };
+            let pending = app.pending_row() == Some(i);
+            let mark = if pending {
+                "▸"
+            } else if app.marked.contains(&b.mac) {
+                "*"
+            } else {
+                ""
+            };
             let num = format!("{mark}{}", i + 1);
             let name_st = if b.proto_mismatch {
                 BAD
@@ -734,7 +752,9 @@ fn swarm_table(f: &mut Frame, area: Rect, app: &App) {
                 cells.push(det_cell(b, 5));
             }
             let row = Row::new(cells);
-            if i == app.selected {
+            if pending {
+                row.style(PENDING)
+            } else if i == app.selected {
                 row.style(SEL)
             } else {
                 row
@@ -1239,12 +1259,17 @@ fn event_log(f: &mut Frame, area: Rect, app: &App) {
 }
 
 fn footer(f: &mut Frame, area: Rect, app: &App) {
-    if !app.digits.is_empty() {
-        let t = format!(
-            " select blimp #{}_  (Enter selects, Esc cancels)",
-            app.digits
-        );
-        f.render_widget(Paragraph::new(t).style(Style::new().bold()), area);
+    // While a number is typed the footer prompts for Enter, unless a key was refused since
+    // (typing a digit clears the status line), which the status line then says.
+    if let Some(n) = app.pending_number()
+        && app.current_status().is_none()
+    {
+        let who = match app.pending_row().and_then(|i| app.snapshot.blimps.get(i)) {
+            Some(b) => format!(" ({})", b.label()),
+            None => " (no such blimp)".to_string(),
+        };
+        let t = format!(" select blimp #{n}_{who}  Enter selects, Esc cancels");
+        f.render_widget(Paragraph::new(t).style(PENDING), area);
         return;
     }
     if let Some(s) = app.current_status() {

@@ -15,6 +15,7 @@
 pub mod client;
 pub mod methods;
 pub mod rpc;
+pub mod text;
 pub mod types;
 pub mod vocab;
 
