@@ -17,6 +17,7 @@ use mochi_dongle::{Dongle, DongleConfig, RadioOp, RadioResult};
 use mochi_proto::auth::Key;
 use mochi_proto::frame::MAX_FRAME;
 use mochi_proto::ids::{Mac, RadioId, SwarmId};
+use mochi_proto::radio::FlightState;
 use nalgebra::Vector3;
 use std::collections::VecDeque;
 use std::time::{Duration, Instant};
@@ -117,6 +118,8 @@ pub struct SimBlimp {
     prev_vel: Vector3<f64>,
     /// Power-on time, µs (blimps are switched on one after another).
     pub boot_us: u64,
+    /// Where it was switched on (its barometer's zero), {W}, m.
+    pub launch: Vector3<f64>,
 }
 
 /// One simulated dongle.
@@ -152,6 +155,15 @@ pub struct BlimpTruth {
     pub carrying: Option<usize>,
     /// Battery state of charge.
     pub soc: f64,
+    /// Where it was switched on, m: the point its height is measured from.
+    pub launch: Vector3<f64>,
+}
+
+impl BlimpTruth {
+    /// True height above the launch point, m (what the blimp's height estimate measures).
+    pub fn height_above_launch(&self) -> f64 {
+        self.pos.z - self.launch.z
+    }
 }
 
 /// The digital twin.
@@ -284,7 +296,8 @@ impl Twin {
         let mut blimps = Vec::new();
         let mut boot_rng = stream(cfg.seed, 4);
         for i in 0..cfg.blimps.min(254) {
-            world.spawn_blimp(params.clone());
+            let body = world.spawn_blimp(params.clone());
+            let launch = world.bodies[body].state.pos;
             let mac = blimp_mac(i);
             let radio_id = (i + 1) as RadioId;
             let mut bc = BlimpConfig::new(mac, radio_id, cfg.swarm);
@@ -308,6 +321,7 @@ impl Twin {
                 rx: Vec::new(),
                 prev_vel: Vector3::zeros(),
                 boot_us: (boot_rng.unit() * cfg.boot_spread * 1e6) as u64,
+                launch,
             });
         }
         let dongles = (0..ndongles)
@@ -414,6 +428,7 @@ impl Twin {
                 rpy: body.state.euler(),
                 carrying: body.carrying,
                 soc: b.sensors.soc(),
+                launch: b.launch,
             })
             .collect()
     }
@@ -628,8 +643,17 @@ impl Twin {
             laps.lap(&mut pt.brains);
             b.camera.receive(&self.out.camera_out);
             let a = self.out.actuators;
+            // ESC calibration runs the motors from full throttle down with the propellers
+            // off (the operator takes them off first, as the calibration requires): the
+            // motors push nothing.
+            let props_off = b.brain.flight_state() == FlightState::CalibratingEsc;
+            let thrust = if props_off {
+                [0.0; 2]
+            } else {
+                [f64::from(a.motors[0]), f64::from(a.motors[1])]
+            };
             self.world.bodies[i].cmd = Actuation {
-                thrust: [f64::from(a.motors[0]), f64::from(a.motors[1])],
+                thrust,
                 tilt: [f64::from(a.tilt[0]), f64::from(a.tilt[1])],
             };
             if !self.out.radio_out.is_empty() {

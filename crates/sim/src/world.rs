@@ -386,7 +386,8 @@ pub struct ArenaConfig {
     pub balloon_radius: f64,
     /// Side of the central square the blimps start in, m.
     pub start_area: f64,
-    /// Range of start heights, m.
+    /// Range of heights a blimp is put back at when it is redeployed during a run, m. A blimp
+    /// is launched on the floor ([`World::spawn_blimp`]).
     pub start_heights: (f64, f64),
     /// Seconds before a delivered balloon reappears at its anchor (the paper's human reset).
     pub respawn_after: f64,
@@ -579,6 +580,15 @@ pub enum Hit {
     Blimp(usize),
 }
 
+/// Height of the centre of mass of a blimp resting on the floor, m: its gondola's bottom
+/// (the contact point of the floor check in [`World::step`]) just touches the floor.
+pub fn launch_height(p: &BlimpParams) -> f64 {
+    p.arm_drop + GONDOLA_CLEARANCE
+}
+
+/// How far the gondola's bottom hangs below the motor arms, m.
+const GONDOLA_CLEARANCE: f64 = 0.05;
+
 impl World {
     /// A new arena; balloons and the wind field are drawn from `seed`.
     pub fn new(cfg: ArenaConfig, seed: u64) -> Self {
@@ -618,18 +628,16 @@ impl World {
         }
     }
 
-    /// Adds a blimp at a random free spot of the central start square; returns its index.
+    /// Adds a blimp at a random free spot of the central start square, resting on the floor
+    /// (where an operator switches it on, so its barometer is zeroed there and its heights
+    /// are heights above the floor); returns its index.
     pub fn spawn_blimp(&mut self, params: BlimpParams) -> usize {
         let h = self.cfg.start_area / 2.0;
         let (cx, cy) = (self.cfg.size_x / 2.0, self.cfg.size_y / 2.0);
+        let z = launch_height(&params);
         let mut best = None;
         for _ in 0..200 {
-            let p = Vector3::new(
-                cx + self.rng.range(-h, h),
-                cy + self.rng.range(-h, h),
-                self.rng
-                    .range(self.cfg.start_heights.0, self.cfg.start_heights.1),
-            );
+            let p = Vector3::new(cx + self.rng.range(-h, h), cy + self.rng.range(-h, h), z);
             let free = self
                 .bodies
                 .iter()
@@ -639,7 +647,7 @@ impl World {
                 break;
             }
         }
-        let pos = best.unwrap_or(Vector3::new(cx, cy, 2.0));
+        let pos = best.unwrap_or(Vector3::new(cx, cy, z));
         let yaw = self
             .rng
             .range(-core::f64::consts::PI, core::f64::consts::PI);
@@ -781,7 +789,7 @@ impl World {
             let r = b.params.radius;
             // Exact: the pair pass keeps `centres` current.
             let c = centres[i];
-            let bottom = b.state.pos.z - b.params.arm_drop - 0.05;
+            let bottom = b.state.pos.z - b.params.arm_drop - GONDOLA_CLEARANCE;
             let checks = [
                 (Wall::West, r - c.x, Vector3::x()),
                 (Wall::East, c.x + r - sx, -Vector3::x()),

@@ -4,7 +4,7 @@
 use mochi_proto::auth::{Key, open, seal};
 use mochi_proto::frame::{FrameDecoder, encode_to_array};
 use mochi_proto::ids::{BROADCAST_ID, STATION_ID};
-use mochi_proto::radio::{Body, Header, Mode};
+use mochi_proto::radio::{Body, FlightState, Header, Mode, ServiceRequest};
 use mochi_proto::serial::{Dest, DongleToHost, HostToDongle, Payload, Priority, SendRequest};
 use mochi_sim::{Twin, TwinConfig};
 
@@ -15,11 +15,15 @@ fn set_mode(t: &mut Twin, mode: Mode, counter: u32) {
 }
 
 fn send_mode(t: &mut Twin, mode: Mode, counter: u32, dst_id: u8, dst: Dest) {
+    send_body(t, &Body::SetMode(mode), counter, dst_id, dst);
+}
+
+fn send_body(t: &mut Twin, body: &Body, counter: u32, dst_id: u8, dst: Dest) {
     let key = Key::new(KEY);
     let mut h = Header::new(1, STATION_ID, dst_id, 1, counter);
     h.seq = 1;
     let mut buf = [0u8; 250];
-    let n = seal(&key, &h, &Body::SetMode(mode), &mut buf).expect("seal");
+    let n = seal(&key, &h, body, &mut buf).expect("seal");
     let mut payload = Payload::new();
     payload.extend_from_slice(&buf[..n]).expect("fits");
     let req = HostToDongle::Send(SendRequest {
@@ -153,4 +157,128 @@ fn more_blimps_than_peer_slots() {
         busy * 100.0
     );
     assert!(busy < 0.9, "airtime {busy}");
+}
+
+/// Blimps are switched on resting on the floor, so their barometer's zero is the floor; over
+/// a 5-minute autonomous flight the height each one reports by telemetry agrees with its true
+/// height above that launch point within 0.3 m at the 95th percentile (sim time).
+#[test]
+fn telemetry_heights_are_heights_above_the_launch_point_on_the_floor() {
+    let n = 3;
+    let mut t = Twin::new(TwinConfig {
+        blimps: n,
+        key: Some(KEY),
+        seed: 5,
+        ..TwinConfig::default()
+    });
+    let at_launch = t.blimp_truth();
+    let rest = mochi_sim::world::launch_height(&t.world().bodies[0].params);
+    for (i, b) in at_launch.iter().enumerate() {
+        assert!(
+            (b.pos.z - rest).abs() < 1e-9 && b.launch == b.pos,
+            "blimp {i} launched at {:?}, not resting on the floor (centre {rest:.3} m up)",
+            b.pos
+        );
+    }
+    t.step_until(7_000_000);
+    for k in 0..5 {
+        set_mode(&mut t, Mode::AutoBalloon, 10 + k);
+        t.step_until(7_000_000 + (k as u64 + 1) * 200_000);
+    }
+    t.take_serial(0);
+    let key = Key::new(KEY);
+    let mut dec = FrameDecoder::<DongleToHost>::new();
+    let mut errors = Vec::new();
+    let mut highest = 0.0f64;
+    let end_us = 8_000_000 + 300_000_000;
+    let mut now = t.now_us();
+    while now < end_us {
+        now += 100_000;
+        t.step_until(now);
+        let truth = t.blimp_truth();
+        dec.feed_slice(&t.take_serial(0), |m| {
+            if let Ok(DongleToHost::Received { payload, .. }) = m
+                && let Ok((h, Body::Telemetry(tm))) = open(&key, &payload)
+                && let Some(b) = truth.get(usize::from(h.src).wrapping_sub(1))
+            {
+                let above = b.height_above_launch();
+                highest = highest.max(above);
+                errors.push((f64::from(tm.height) - above).abs());
+            }
+        });
+    }
+    assert!(
+        errors.len() > 300 * n,
+        "telemetry over 5 minutes: {} frames",
+        errors.len()
+    );
+    assert!(highest > 1.0, "the blimps flew (highest {highest:.2} m)");
+    errors.sort_by(f64::total_cmp);
+    let p95 = errors[errors.len() * 95 / 100];
+    eprintln!(
+        "{} frames, |telemetry height - true height above launch|: p50 {:.3} m, p95 {p95:.3} m, max {:.3} m",
+        errors.len(),
+        errors[errors.len() / 2],
+        errors[errors.len() - 1]
+    );
+    assert!(p95 < 0.3, "p95 {p95:.3} m");
+}
+
+/// ESC calibration runs the motors at full throttle with the propellers off, as the operator
+/// guide asks: the twin's blimp stays where it stands on the floor while its ESCs learn the
+/// range (and a test of one motor, propellers on, does lift it a little).
+#[test]
+fn esc_calibration_on_the_floor_moves_nothing() {
+    let mut t = Twin::new(TwinConfig {
+        blimps: 1,
+        key: Some(KEY),
+        seed: 3,
+        ..TwinConfig::default()
+    });
+    t.step_until(7_000_000);
+    let mac = mochi_sim::twin::blimp_mac(0);
+    send_body(
+        &mut t,
+        &Body::Service(ServiceRequest::CalibrateEsc),
+        40,
+        1,
+        Dest::Unicast(mac),
+    );
+    let (mut calibrating, mut highest) = (false, 0.0f64);
+    let mut now = t.now_us();
+    while now < 90_000_000 {
+        now += 50_000;
+        t.step_until(now);
+        let esc = t.blimps()[0].brain.flight_state() == FlightState::CalibratingEsc;
+        highest = highest.max(t.blimp_truth()[0].height_above_launch());
+        if calibrating && !esc {
+            break;
+        }
+        calibrating |= esc;
+    }
+    assert!(calibrating, "the blimp ran the calibration");
+    assert_eq!(t.blimps()[0].brain.flight_state(), FlightState::Disarmed);
+    assert!(highest < 0.01, "rose {highest:.3} m during the calibration");
+
+    // Positive control: a motor test (propellers on) at full level pushes the blimp.
+    send_body(
+        &mut t,
+        &Body::Service(ServiceRequest::TestActuator {
+            index: 0,
+            level: 1.0,
+            ms: 2000,
+        }),
+        41,
+        1,
+        Dest::Unicast(mac),
+    );
+    let start = t.blimp_truth()[0].pos;
+    let mut moved = 0.0f64;
+    let until = now + 3_000_000;
+    while now < until {
+        now += 50_000;
+        t.step_until(now);
+        moved = moved.max((t.blimp_truth()[0].pos - start).norm());
+    }
+    assert!(moved > 0.02, "a motor test moves the blimp ({moved:.3} m)");
 }
