@@ -103,6 +103,23 @@ pub fn fake_blimp(i: usize, t_ms: u64) -> BlimpView {
         link: LinkHealth {
             rx_loss: ((i * 13) % 20) as f32 / 100.0,
             tx_loss: ((i * 7) % 10) as f32 / 100.0,
+            window_s: 10.0,
+            rx_window: LossCounts {
+                lost: ((i * 13) % 20) as u64,
+                expected: 100,
+            },
+            tx_window: LossCounts {
+                lost: ((i * 7) % 10) as u64,
+                expected: 100,
+            },
+            rx_total: LossCounts {
+                lost: ((i * 13) % 20) as u64 * 4 + 3,
+                expected: 4000,
+            },
+            tx_total: LossCounts {
+                lost: ((i * 7) % 10) as u64 * 2,
+                expected: 900,
+            },
             rssi: Some(-40 - ((i * 5) % 45) as i8),
             mac_fail: (i % 4) as u32,
             rx_frames: 1000 + i as u64 * 10,
@@ -284,6 +301,7 @@ pub fn fake_mixed_snapshot(n: usize, legacy: usize, t_ms: u64) -> SwarmSnapshot 
         b.camera = None;
         b.link.rssi = None;
         b.link.tx_loss = 0.0;
+        b.link.tx_window = LossCounts::default();
         if i != first {
             // One telemetry slot: the others are heard rarely.
             b.link.age_ms = Some(2_400 + 300 * (i - first) as u64);

@@ -541,19 +541,39 @@ fn lease_cell(app: &App, b: &BlimpView, n: usize) -> Cell<'static> {
     }
 }
 
-fn link_cell(b: &BlimpView) -> Cell<'static> {
-    if !b.online {
-        return Cell::from(Span::styled("lost", BAD.bold()));
-    }
-    let loss = b.link.rx_loss.max(b.link.tx_loss);
-    let st = if loss >= 0.2 {
+/// The colour of a loss fraction.
+fn loss_style(loss: f32) -> Style {
+    if loss >= 0.2 {
         BAD
     } else if loss >= 0.05 {
         WARN
     } else {
         OK
+    }
+}
+
+/// Lost of expected frames both ways, as the station counts them: `rx 2/100 tx 0/20`.
+pub fn loss_counts(rx: &LossCounts, tx: &LossCounts) -> String {
+    format!(
+        "rx {}/{} tx {}/{}",
+        rx.lost, rx.expected, tx.lost, tx.expected
+    )
+}
+
+/// The station's windowed loss, coloured by the worse direction of the window: counts both
+/// ways when `counts`, else that direction's percentage.
+fn link_cell(b: &BlimpView, counts: bool) -> Cell<'static> {
+    if !b.online {
+        return Cell::from(Span::styled("lost", BAD.bold()));
+    }
+    let l = &b.link;
+    let loss = l.rx_loss.max(l.tx_loss);
+    let text = if counts {
+        loss_counts(&l.rx_window, &l.tx_window)
+    } else {
+        format!("{:.0}%", loss * 100.0)
     };
-    Cell::from(Span::styled(format!("{:.0}%", loss * 100.0), st))
+    Cell::from(Span::styled(text, loss_style(loss)))
 }
 
 fn param_cell(app: &App, b: &BlimpView) -> Cell<'static> {
@@ -621,7 +641,7 @@ fn swarm_table(f: &mut Frame, area: Rect, app: &App) {
             ("h sp", 5),
             ("yaw°", 5),
             ("bat V", 5),
-            ("loss", 5),
+            ("loss (window)", 17),
             ("rssi", 5),
             ("age", 6),
             ("lease", 16),
@@ -720,7 +740,7 @@ fn swarm_table(f: &mut Frame, area: Rect, app: &App) {
                 cells.push(Cell::from(hs));
                 cells.push(Cell::from(yaw));
                 cells.push(Cell::from(Span::styled(bat, bat_st)));
-                cells.push(link_cell(b));
+                cells.push(link_cell(b, true));
                 cells.push(Cell::from(rssi));
                 cells.push(Cell::from(
                     b.link
@@ -745,7 +765,7 @@ fn swarm_table(f: &mut Frame, area: Rect, app: &App) {
                 cells.push(Cell::from(h));
                 cells.push(Cell::from(yaw));
                 cells.push(Cell::from(Span::styled(bat, bat_st)));
-                cells.push(link_cell(b));
+                cells.push(link_cell(b, false));
                 cells.push(Cell::from(rssi));
                 cells.push(lease_cell(app, b, 7));
                 cells.push(param_cell(app, b));
@@ -913,12 +933,25 @@ fn focus(f: &mut Frame, area: Rect, app: &App) {
         camera(f, cam, b);
     }
     let ev_h = if left.height >= 14 { 4 } else { 0 };
-    let [text, charts, evs] = Layout::vertical([
+    let [text, link, charts, evs] = Layout::vertical([
+        Constraint::Length(1),
         Constraint::Length(1),
         Constraint::Min(2),
         Constraint::Length(ev_h),
     ])
     .areas(left);
+    // The station's loss figures both ways: over its window (coloured by it) and in total.
+    let l = &b.link;
+    let win = l.rx_loss.max(l.tx_loss);
+    let link_line = Line::from(vec![
+        Span::raw(format!("loss {:.0} s ", l.window_s)),
+        Span::styled(loss_counts(&l.rx_window, &l.tx_window), loss_style(win)),
+        Span::styled(
+            format!("  total {}", loss_counts(&l.rx_total, &l.tx_total)),
+            DIM,
+        ),
+    ]);
+    f.render_widget(Paragraph::new(link_line), link);
     let t = b.telemetry.as_ref();
     let line = match t {
         Some(t) => {
