@@ -162,6 +162,8 @@ pub async fn serve_links_with(
     srv.abort();
     if let Some(st) = station.finish().await {
         tracing::info!(path = %st.path, bytes = st.bytes, messages = st.messages, state = %st.state, "recording closed");
+        // For the operator at the terminal, as `mochi console --sim` prints it.
+        eprintln!("{}", mochi_api::text::recording_closed(&st));
     }
     let _ = std::fs::remove_file(&r.socket);
     Ok(())

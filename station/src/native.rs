@@ -355,7 +355,8 @@ impl NativeLink {
                 ),
             )
         };
-        tracing::info!("{text}");
+        // Logged once, by the station's event log (`Inbound::Log`).
+        tracing::debug!("{text}");
         if io
             .inbound
             .try_send(Inbound::Log {
@@ -401,7 +402,8 @@ impl NativeLink {
                     "dongle {} speaks an incompatible protocol: {e}; update its firmware",
                     hello.mac
                 );
-                tracing::error!("{error}");
+                // Logged once, by the station's event log (`Inbound::Incompatible`).
+                tracing::debug!("{error}");
                 let _ = io
                     .inbound
                     .send(Inbound::Incompatible {
@@ -417,7 +419,8 @@ impl NativeLink {
                 continue;
             }
             backoff = self.opts.backoff_min;
-            tracing::info!(dongle = %hello.mac, channel = hello.channel, "dongle link up");
+            // Logged once, by the station's event log (`link_up`).
+            tracing::debug!(dongle = %hello.mac, channel = hello.channel, "dongle link up");
             let _ = io
                 .inbound
                 .send(Inbound::Up {
@@ -436,7 +439,8 @@ impl NativeLink {
                     // frames that arrive while the link is down.
                     let n = self.pacer.clear();
                     io.drops.tx.fetch_add(n as u64, Ordering::Relaxed);
-                    tracing::warn!("dongle link lost: {reason}");
+                    // Logged once, by the station's event log (`link_down`).
+                    tracing::debug!("dongle link lost: {reason}");
                     reported_down = true;
                     report_down(&io, reason).await;
                 }
@@ -465,6 +469,9 @@ impl NativeLink {
             tokio::time::interval(self.opts.announce_every.max(Duration::from_millis(10)));
         announce.set_missed_tick_behavior(MissedTickBehavior::Delay);
         let mut last_uptime: Option<u32> = None;
+        // Nothing but the handshake heard from the dongle yet: a `Hello` now is its boot
+        // `Hello` crossing our request, not a reboot (it is announced once).
+        let mut fresh = true;
         loop {
             tokio::select! {
                 biased;
@@ -495,6 +502,8 @@ impl NativeLink {
                     }
                 }
                 m = link.recv() => {
+                    let crossing = fresh && matches!(&m, Ok(Incoming::Frame(DongleToHost::Hello(h))) if h.mac == dongle);
+                    fresh = false;
                     let ev = match m {
                         Err(e) => return SessionEnd::Lost(e.to_string()),
                         Ok(Incoming::Bad(_)) => Inbound::BadFrames { count: 1 },
@@ -549,6 +558,9 @@ impl NativeLink {
                                     return SessionEnd::Lost(e.to_string());
                                 }
                                 dongle = h.mac;
+                                if crossing {
+                                    continue;
+                                }
                                 self.pacer.reset();
                                 announce.reset_immediately();
                                 Inbound::Up { link: io.link, hello: h, name: self.name.clone() }

@@ -28,7 +28,8 @@ pub struct BlimpArgs {
 /// A blimp subcommand.
 #[derive(clap::Subcommand, Debug)]
 pub enum BlimpCmd {
-    /// One line per blimp: mode, state, height, battery, link, lease, drift.
+    /// One line per blimp: mode, state, height above launch, yaw (degrees), battery, link,
+    /// lease, drift.
     Status,
     /// Ask a blimp for a mode: stop, auto, auto_balloon, auto_goal, land.
     Mode {
@@ -52,10 +53,10 @@ pub enum BlimpCmd {
     Manual {
         /// Blimp.
         blimp: String,
-        /// Height setpoint, m (default: where it is).
+        /// Height setpoint, m above the blimp's launch point (default: where it is).
         #[arg(long, value_parser = parse_finite)]
         height: Option<f32>,
-        /// Yaw setpoint, rad (default: where it is).
+        /// Yaw setpoint, degrees (default: where it is).
         #[arg(long, allow_hyphen_values = true, value_parser = parse_finite)]
         yaw: Option<f32>,
         /// Forward thrust, -1..1.
@@ -216,6 +217,70 @@ fn code(ok: bool) -> ExitCode {
     }
 }
 
+/// `mochi blimp status`'s table: one row per blimp. Heights are above the blimp's launch
+/// point (where its barometer was zeroed), yaw in degrees, link loss the station's counts
+/// both ways over its window and in total, as in the console.
+pub fn status_table(s: &mochi_api::SwarmSnapshot, width: Option<u16>) -> comfy_table::Table {
+    let mut t = crate::table::new(
+        &[
+            "blimp",
+            "mode",
+            "state",
+            "h above launch m",
+            "yaw°",
+            "batt V",
+            "loss (window)",
+            "loss (total)",
+            "rssi",
+            "lease",
+            "flags",
+        ],
+        &[3, 4, 5, 8],
+        width,
+    );
+    for b in &s.blimps {
+        let tm = b.telemetry.as_ref();
+        let mut flags = Vec::new();
+        if !b.known {
+            flags.push("unknown");
+        }
+        if !b.online {
+            flags.push("offline");
+        }
+        if b.params.drift {
+            flags.push("drift");
+        }
+        if b.params.uncommitted {
+            flags.push("uncommitted");
+        }
+        if b.proto_mismatch {
+            flags.push("proto-mismatch");
+        }
+        let dash = || "-".to_string();
+        t.add_row(vec![
+            b.label().to_string(),
+            b.mode.map(Mode::as_str).unwrap_or("-").to_string(),
+            b.state
+                .map(mochi_api::FlightState::as_str)
+                .unwrap_or("-")
+                .to_string(),
+            tm.map(|t| format!("{:.2}", t.height)).unwrap_or_else(dash),
+            tm.map(|t| format!("{:.0}", t.yaw.to_degrees()))
+                .unwrap_or_else(dash),
+            b.battery_v.map(|v| format!("{v:.2}")).unwrap_or_else(dash),
+            mochi_tui::ui::loss_counts(&b.link.rx_window, &b.link.tx_window),
+            mochi_tui::ui::loss_counts(&b.link.rx_total, &b.link.tx_total),
+            b.link.rssi.map(|r| r.to_string()).unwrap_or_else(dash),
+            b.lease
+                .as_ref()
+                .map(|l| l.holder.clone())
+                .unwrap_or_else(dash),
+            flags.join(","),
+        ]);
+    }
+    t
+}
+
 /// `mochi blimp …`.
 pub fn run(args: BlimpArgs) -> anyhow::Result<ExitCode> {
     runtime()?.block_on(async move {
@@ -247,57 +312,7 @@ pub fn run(args: BlimpArgs) -> anyhow::Result<ExitCode> {
                             .unwrap_or_default()
                     );
                 }
-                outln!(
-                    "{:<12} {:<8} {:<14} {:>6} {:>6} {:>5} {:>6} {:>6} {:<10} flags",
-                    "blimp",
-                    "mode",
-                    "state",
-                    "height",
-                    "yaw",
-                    "batt",
-                    "rxloss",
-                    "rssi",
-                    "lease",
-                );
-                for b in &s.blimps {
-                    let t = b.telemetry.as_ref();
-                    let mut flags = Vec::new();
-                    if !b.known {
-                        flags.push("unknown");
-                    }
-                    if !b.online {
-                        flags.push("offline");
-                    }
-                    if b.params.drift {
-                        flags.push("drift");
-                    }
-                    if b.params.uncommitted {
-                        flags.push("uncommitted");
-                    }
-                    if b.proto_mismatch {
-                        flags.push("proto-mismatch");
-                    }
-                    outln!(
-                        "{:<12} {:<8} {:<14} {:>6} {:>6} {:>5} {:>5.0}% {:>6} {:<10} {}",
-                        b.label(),
-                        b.mode.map(Mode::as_str).unwrap_or("-"),
-                        b.state.map(mochi_api::FlightState::as_str).unwrap_or("-"),
-                        t.map(|t| format!("{:.2}", t.height))
-                            .unwrap_or_else(|| "-".into()),
-                        t.map(|t| format!("{:.2}", t.yaw))
-                            .unwrap_or_else(|| "-".into()),
-                        b.battery_v
-                            .map(|v| format!("{v:.2}"))
-                            .unwrap_or_else(|| "-".into()),
-                        b.link.rx_loss * 100.0,
-                        b.link
-                            .rssi
-                            .map(|r| r.to_string())
-                            .unwrap_or_else(|| "-".into()),
-                        b.lease.as_ref().map(|l| l.holder.as_str()).unwrap_or("-"),
-                        flags.join(",")
-                    );
-                }
+                crate::table::print(&status_table(&s, None));
                 Ok(ExitCode::SUCCESS)
             }
             BlimpCmd::Mode { blimp, mode } => results(
@@ -329,7 +344,7 @@ pub fn run(args: BlimpArgs) -> anyhow::Result<ExitCode> {
                 let input = ManualInputParams {
                     blimp: blimp.clone(),
                     height: height.unwrap_or(t.height),
-                    yaw: yaw.unwrap_or(t.yaw),
+                    yaw: yaw.map(f32::to_radians).unwrap_or(t.yaw),
                     forward,
                     aux: 0.0,
                 };
@@ -450,4 +465,85 @@ pub fn run(args: BlimpArgs) -> anyhow::Result<ExitCode> {
             }
         }
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use mochi_api::{BlimpView, LossCounts, SwarmSnapshot, TelemetryView};
+
+    fn swarm() -> SwarmSnapshot {
+        let mut known = BlimpView {
+            mac: "02:4d:42:00:00:00".into(),
+            name: Some("mochi-01".into()),
+            known: true,
+            online: true,
+            mode: Some(Mode::Auto),
+            telemetry: Some(TelemetryView {
+                height: 1.5,
+                yaw: std::f32::consts::FRAC_PI_2,
+                ..Default::default()
+            }),
+            ..Default::default()
+        };
+        known.link.rx_window = LossCounts {
+            lost: 2,
+            expected: 100,
+        };
+        known.link.tx_window = LossCounts {
+            lost: 0,
+            expected: 20,
+        };
+        known.link.rx_total = LossCounts {
+            lost: 40,
+            expected: 3000,
+        };
+        // Not in the roster: its label is its MAC, longer than any name.
+        let unknown = BlimpView {
+            mac: "02:4d:42:00:00:63".into(),
+            online: true,
+            ..Default::default()
+        };
+        SwarmSnapshot {
+            blimps: vec![known, unknown],
+            ..Default::default()
+        }
+    }
+
+    #[test]
+    fn status_rows_line_up_at_every_width_with_heights_yaw_degrees_and_loss_counts() {
+        for width in [60u16, 80, 120, 200] {
+            let lines = crate::table::lines(&status_table(&swarm(), Some(width)));
+            let text = lines.join("\n");
+            for l in &lines {
+                assert!(l.chars().count() <= usize::from(width), "{width}:\n{text}");
+            }
+            // Each blimp's row starts its second column where the header's does.
+            let mode_at = lines[0].find("mode").expect("mode column");
+            // (A cell too long for its column wraps within it, so match the label's start.)
+            for label in ["moch", "02:4"] {
+                let row = lines
+                    .iter()
+                    .find(|l| l.starts_with(label))
+                    .unwrap_or_else(|| panic!("{label} at width {width}:\n{text}"));
+                let gap = row.find(' ').unwrap_or(row.len());
+                let second = row[gap..].find(|c: char| c != ' ').map(|i| i + gap);
+                assert_eq!(second, Some(mode_at), "{width}:\n{text}");
+            }
+        }
+        let wide = crate::table::lines(&status_table(&swarm(), None)).join("\n");
+        assert!(
+            wide.contains("h above launch m") && wide.contains("yaw°"),
+            "{wide}"
+        );
+        let row = wide
+            .lines()
+            .find(|l| l.starts_with("mochi-01"))
+            .unwrap_or("");
+        assert!(row.contains(" 1.50 ") && row.contains(" 90 "), "{row}");
+        assert!(
+            row.contains("rx 2/100 tx 0/20") && row.contains("rx 40/3000 tx 0/0"),
+            "{row}"
+        );
+    }
 }

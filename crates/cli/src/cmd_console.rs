@@ -103,10 +103,7 @@ pub fn run(args: ConsoleArgs) -> anyhow::Result<()> {
         if let Some(s) = sim
             && let Some(status) = s.stop().await
         {
-            eprintln!(
-                "recorded {} ({} messages, {} bytes); replay it with `mochi replay {}`",
-                status.path, status.messages, status.bytes, status.path
-            );
+            eprintln!("{}", mochi_api::text::recording_closed(&status));
         }
         r.map_err(anyhow::Error::from)
     })

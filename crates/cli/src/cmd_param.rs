@@ -106,15 +106,35 @@ fn parse_assignment(s: &str) -> anyhow::Result<(String, serde_json::Value)> {
     Ok((k.trim().to_string(), val))
 }
 
+/// `mochi param list`'s table: one row per parameter.
+pub(crate) fn param_table(l: &[mochi_api::ParamInfo], width: Option<u16>) -> comfy_table::Table {
+    let mut t = crate::table::new(
+        &["id", "name", "type", "default", "min", "max", "unit", "doc"],
+        &[0, 3, 4, 5],
+        width,
+    );
+    let s = |v: &Option<serde_json::Value>| v.as_ref().map(|x| x.to_string()).unwrap_or_default();
+    for p in l {
+        t.add_row(vec![
+            p.id.to_string(),
+            p.name.clone(),
+            p.ty.to_string(),
+            p.default.to_string(),
+            s(&p.min),
+            s(&p.max),
+            p.unit.clone(),
+            p.doc.clone(),
+        ]);
+    }
+    t
+}
+
 /// Print a per-blimp result table; true when every blimp succeeded.
 pub(crate) fn print_report(rep: &PushReport) -> bool {
-    outln!(
-        "{:<12} {:<14} {:<8} {:>8} {:>7}  reason",
-        "blimp",
-        "outcome",
-        "stage",
-        "attempts",
-        "ms"
+    let mut t = crate::table::new(
+        &["blimp", "outcome", "stage", "attempts", "ms", "reason"],
+        &[3, 4],
+        None,
     );
     for r in &rep.results {
         let o = match r.outcome {
@@ -123,16 +143,16 @@ pub(crate) fn print_report(rep: &PushReport) -> bool {
             Outcome::NotCommitted => "NOT COMMITTED",
             Outcome::Failed => "FAILED",
         };
-        outln!(
-            "{:<12} {:<14} {:<8} {:>8} {:>7}  {}",
-            r.blimp,
-            o,
-            r.stage,
-            r.attempts,
-            r.elapsed_ms,
-            r.reason.as_deref().unwrap_or("")
-        );
+        t.add_row(vec![
+            r.blimp.clone(),
+            o.to_string(),
+            r.stage.clone(),
+            r.attempts.to_string(),
+            r.elapsed_ms.to_string(),
+            r.reason.clone().unwrap_or_default(),
+        ]);
     }
+    crate::table::print(&t);
     let ok = rep.all_ok();
     let good = rep
         .results
@@ -231,11 +251,12 @@ pub fn run(args: ParamArgs) -> anyhow::Result<ExitCode> {
                 } else {
                     for b in &got {
                         outln!("== {}{}", b.blimp, b.error.as_ref().map(|e| format!("  (error: {e})")).unwrap_or_default());
-                        outln!("   {:<16} {:>12} {:>12} {:>12}", "name", "active", "stored", "default");
+                        let mut t = crate::table::new(&["name", "active", "stored", "default"], &[1, 2, 3], None);
                         for e in &b.entries {
                             let s = |v: &Option<serde_json::Value>| v.as_ref().map(|x| x.to_string()).unwrap_or_else(|| "?".into());
-                            outln!("   {:<16} {:>12} {:>12} {:>12}", e.name, s(&e.active), s(&e.stored), e.default);
+                            t.add_row(vec![e.name.clone(), s(&e.active), s(&e.stored), e.default.to_string()]);
                         }
+                        crate::table::print(&t);
                     }
                 }
                 let failed = got.iter().any(|b| b.error.is_some());
@@ -252,11 +273,12 @@ pub fn run(args: ParamArgs) -> anyhow::Result<ExitCode> {
                 } else if d.is_empty() {
                     outln!("no differences");
                 } else {
-                    outln!("{:<12} {:<16} {:>12} {:>12} {:>12}", "blimp", "name", "expected", "active", "stored");
+                    let mut t = crate::table::new(&["blimp", "name", "expected", "active", "stored"], &[2, 3, 4], None);
                     for x in &d {
                         let s = |v: &Option<serde_json::Value>| v.as_ref().map(|x| x.to_string()).unwrap_or_else(|| "?".into());
-                        outln!("{:<12} {:<16} {:>12} {:>12} {:>12}", x.blimp, x.name, x.expected, s(&x.active), s(&x.stored));
+                        t.add_row(vec![x.blimp.clone(), x.name.clone(), x.expected.to_string(), s(&x.active), s(&x.stored)]);
                     }
+                    crate::table::print(&t);
                 }
                 Ok(if d.is_empty() { ExitCode::SUCCESS } else { ExitCode::from(1) })
             }
@@ -265,11 +287,7 @@ pub fn run(args: ParamArgs) -> anyhow::Result<ExitCode> {
                 if args.json {
                     print_json(&l)?;
                 } else {
-                    outln!("{:>4} {:<16} {:<5} {:>10} {:>10} {:>10} {:<8} doc", "id", "name", "type", "default", "min", "max", "unit");
-                    for p in &l {
-                        let s = |v: &Option<serde_json::Value>| v.as_ref().map(|x| x.to_string()).unwrap_or_default();
-                        outln!("{:>4} {:<16} {:<5} {:>10} {:>10} {:>10} {:<8} {}", p.id, p.name, p.ty, p.default, s(&p.min), s(&p.max), p.unit, p.doc);
-                    }
+                    crate::table::print(&param_table(&l, None));
                 }
                 Ok(ExitCode::SUCCESS)
             }

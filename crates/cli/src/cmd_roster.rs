@@ -55,13 +55,14 @@ pub fn run(args: RosterArgs) -> anyhow::Result<ExitCode> {
                 if args.json {
                     print_json(&serde_json::json!({ "roster": r, "unknown": unknown.iter().map(|b| &b.mac).collect::<Vec<_>>() }))?;
                 } else {
-                    outln!("{:<14} {:>4} {:<18} {:>7}", "name", "id", "mac", "channel");
+                    let mut t = crate::table::new(&["name", "id", "mac", "channel", ""], &[1, 3], None);
                     for m in &r {
-                        outln!("{:<14} {:>4} {:<18} {:>7}", m.name, m.id, m.mac, m.channel);
+                        t.add_row(vec![m.name.clone(), m.id.to_string(), m.mac.clone(), m.channel.to_string(), String::new()]);
                     }
                     for b in unknown {
-                        outln!("{:<14} {:>4} {:<18} {:>7}   (unknown: `mochi roster add {}`)", "?", "?", b.mac, "?", b.mac);
+                        t.add_row(vec!["?".to_string(), "?".into(), b.mac.clone(), "?".into(), format!("(unknown: `mochi roster add {}`)", b.mac)]);
                     }
+                    crate::table::print(&t);
                 }
             }
             RosterCmd::Add { mac, name } => {

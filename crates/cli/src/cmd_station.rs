@@ -188,7 +188,12 @@ fn init_logs(filter: &str, file: &Path) -> anyhow::Result<()> {
         .with_context(|| format!("bad log filter {env:?}"))?;
     tracing_subscriber::registry()
         .with(filter)
-        .with(tracing_subscriber::fmt::layer().with_writer(std::io::stderr))
+        .with(
+            tracing_subscriber::fmt::layer()
+                // Colour only for a terminal: a pipe or a file gets plain text.
+                .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
+                .with_writer(std::io::stderr),
+        )
         .with(
             tracing_subscriber::fmt::layer()
                 .with_ansi(false)

@@ -18,6 +18,7 @@ mod cmd_sim;
 mod cmd_station;
 mod out;
 mod scene;
+mod table;
 
 use clap::{Parser, Subcommand};
 

@@ -1,5 +1,6 @@
-//! End to end under tmux: `mochi console --sim 4` in a real pseudo-terminal; take blimp 2
-//! into Manual, drive it, hand it back, quit, asserting the screen at each step. Every wait
+//! End to end under tmux: `mochi console --sim 4` in a real pseudo-terminal; a typed number
+//! that is not yet selected holds back `m`; take blimp 2 into Manual, drive it, hand it
+//! back, quit, asserting the screen at each step. Every wait
 //! polls `capture-pane` until a deadline; there are no fixed sleeps. Skips (with a message)
 //! when tmux is not installed; CI installs it.
 
@@ -37,6 +38,34 @@ fn take_drive_and_hand_back_blimp_2_under_tmux() {
         let r = row(s, "blimp-02");
         r.contains("auto") && !r.contains("boot") && !r.contains("arm")
     });
+
+    // Heights say what they are measured from, yaw its unit.
+    let s = t.screen();
+    assert!(
+        s.contains("h above launch") && s.contains("yaw°"),
+        "the table states the height's reference and the yaw unit:\n{s}"
+    );
+
+    // A number typed and not yet confirmed: the header and its row show it, and `m` does
+    // nothing but say so (it would otherwise take blimp-01, the blimp selected now).
+    t.keys(&["3"]);
+    t.wait("#3 pending in the header and on its row", 10, |s| {
+        s.lines().next().unwrap_or("").contains("▸ #3 blimp-03?")
+            && row(s, "blimp-03").trim_start().starts_with("▸3")
+    });
+    t.keys(&["m"]);
+    let s = t.wait("m refused while #3 is pending", 10, |s| {
+        s.contains("press Enter to select #3 first, Esc to cancel")
+    });
+    for b in ["blimp-01", "blimp-02", "blimp-03"] {
+        let r = row(&s, b);
+        assert!(
+            !r.contains("you") && !r.contains("→manual"),
+            "{b} not taken: {r}\n{s}"
+        );
+    }
+    t.keys(&["Escape"]);
+    t.wait("nothing pending after Esc", 10, |s| !s.contains("▸ #3"));
 
     // Select blimp 2 by number.
     t.keys(&["2", "Enter"]);

@@ -19,10 +19,13 @@ use station_common::{Proc, recording, wait_flushes};
 fn recording_run(flushes: usize) -> (tempfile::TempDir, Proc, PathBuf) {
     let dir = tempfile::tempdir().expect("tempdir");
     let rec = dir.path().join("recs");
+    // Its standard error goes to a file: not a terminal.
+    let err = std::fs::File::create(dir.path().join("stderr.txt")).expect("stderr file");
     let st = Proc::spawn(
         station_common::station(dir.path(), ["--sim", "4", "--speed", "2"])
             .arg("--record-dir")
-            .arg(&rec),
+            .arg(&rec)
+            .stderr(err),
         "mochi station",
     );
     let path = recording(&rec, Duration::from_secs(30));
@@ -121,10 +124,34 @@ fn sigkill_leaves_a_file_readable_up_to_its_last_flush_in_rust_and_python() {
 
 #[test]
 fn sigint_finishes_a_file_with_its_summary_and_the_twin_scene() {
-    let (_dir, mut st, path) = recording_run(2);
+    let (dir, mut st, path) = recording_run(2);
     st.signal(Signal::SIGINT);
     let status = st.wait_exit(Duration::from_secs(15), "the station stopping");
     assert!(status.success(), "{status:?}");
+    // What the operator's terminal (here a file) got: plain text, each event once, and the
+    // recording's path, size and replay command at the end.
+    let err = std::fs::read_to_string(dir.path().join("stderr.txt")).unwrap();
+    assert!(
+        !err.contains('\x1b'),
+        "no ANSI codes when not a terminal:\n{err}"
+    );
+    assert_eq!(
+        err.matches("up (firmware").count(),
+        1,
+        "the dongle's link-up event is logged once:\n{err}"
+    );
+    assert!(!err.contains("dongle link up"), "{err}");
+    let p = path.display().to_string();
+    let last = err.lines().last().unwrap_or("");
+    assert!(
+        last.starts_with(&format!("recorded {p} ("))
+            && last.contains(" messages); replay it with `mochi replay "),
+        "the recording's summary closes the output:\n{err}"
+    );
+    assert!(
+        last.contains(" MB, ") || last.contains(" kB, "),
+        "its size: {last}"
+    );
     let bytes = std::fs::read(&path).unwrap();
     let (n, frames, err) = rust_read(&bytes);
     assert_eq!(err, None, "a finished file reads to its end");

@@ -158,7 +158,13 @@ pub const COMMAND_COLUMNS: [&str; 9] = [
 /// else `v` flattened.
 fn cells_of(topic: &str, v: &Value, out: &mut Vec<(String, String)>) {
     if topic != topics::COMMANDS {
+        let from = out.len();
         flatten("", v, out);
+        if topics::parse_blimp_topic(topic).is_some_and(|(_, k)| k == topics::BLIMP_TELEMETRY) {
+            for cell in &mut out[from..] {
+                telemetry_cell(cell);
+            }
+        }
         return;
     }
     for k in COMMAND_COLUMNS {
@@ -168,6 +174,34 @@ fn cells_of(topic: &str, v: &Value, out: &mut Vec<(String, String)>) {
             Some(x) => csv_cell(&x.to_string()),
         };
         out.push((k.to_string(), cell));
+    }
+}
+
+/// Telemetry in the units the console and the CLI show: heights named for their reference
+/// (metres above the blimp's launch point, where its barometer was zeroed), angles in
+/// degrees (the blimp sends radians).
+pub fn telemetry_cell(cell: &mut (String, String)) {
+    let (name, value) = cell;
+    let renamed = match name.as_str() {
+        "height" => Some("h_above_launch_m".to_string()),
+        "height_sp" => Some("h_sp_above_launch_m".to_string()),
+        _ => None,
+    };
+    if let Some(r) = renamed {
+        *name = r;
+        return;
+    }
+    let angle = match name.as_str() {
+        "roll" | "pitch" | "yaw" | "yaw_sp" => Some(format!("{name}_deg")),
+        "yaw_rate" => Some("yaw_rate_deg_s".to_string()),
+        n => n.strip_prefix("servos.").map(|i| format!("servo_deg.{i}")),
+    };
+    if let Some(a) = angle {
+        *name = a;
+        if let Ok(rad) = value.parse::<f64>() {
+            // Four decimals of a degree: finer than any sensor the blimp carries.
+            *value = format!("{}", (rad.to_degrees() * 1e4).round() / 1e4);
+        }
     }
 }
 
@@ -389,7 +423,7 @@ mod tests {
                 tel,
                 k,
                 format!(
-                    r#"{{"height":{}.5,"pos":{{"x":1,"y":2}},"motors":[0.1,0.2]}}"#,
+                    r#"{{"height":{}.5,"pos":{{"x":1,"y":2}},"motors":[0.1,0.2],"yaw":-1.5707963}}"#,
                     k
                 ),
             );
@@ -488,9 +522,13 @@ mod tests {
         let tel = std::fs::read_to_string(out.join("mochi-01_telemetry.csv")).unwrap();
         let lines: Vec<_> = tel.lines().collect();
         assert_eq!(lines.len(), 21);
-        assert_eq!(lines[0], "t_s,height,motors.0,motors.1,pos.x,pos.y");
-        assert_eq!(lines[1], "0.000000,0.5,0.1,0.2,1,2");
-        assert_eq!(lines[20], "1.900000,19.5,0.1,0.2,1,2");
+        // Heights named for their reference, yaw in degrees (recorded in radians).
+        assert_eq!(
+            lines[0],
+            "t_s,h_above_launch_m,motors.0,motors.1,pos.x,pos.y,yaw_deg"
+        );
+        assert_eq!(lines[1], "0.000000,0.5,0.1,0.2,1,2,-90");
+        assert_eq!(lines[20], "1.900000,19.5,0.1,0.2,1,2,-90");
         let hb = std::fs::read_to_string(out.join("mochi-01_heartbeat.csv")).unwrap();
         let lines: Vec<_> = hb.lines().collect();
         assert_eq!(lines[0], "t_s,mode,note");
