@@ -21,6 +21,8 @@ const OK: Style = Style::new().fg(Color::Green);
 const WARN: Style = Style::new().fg(Color::Yellow);
 const BAD: Style = Style::new().fg(Color::Red);
 const SEL: Style = Style::new().bg(Color::Blue).fg(Color::White);
+/// The blimp a typed number points at, before `Enter` selects it.
+const PENDING: Style = Style::new().bg(Color::Yellow).fg(Color::Black);
 
 /// Draw the whole console.
 pub fn draw(f: &mut Frame, app: &App) {
@@ -120,19 +122,7 @@ fn conn_span(app: &App, short: bool) -> Span<'static> {
     }
 }
 
-/// A byte count as `845 B`, `12.3 kB`, `4.1 MB`, `1.20 GB`.
-pub fn human_bytes(b: u64) -> String {
-    let f = b as f64;
-    if b < 1_000 {
-        format!("{b} B")
-    } else if b < 1_000_000 {
-        format!("{:.1} kB", f / 1e3)
-    } else if b < 1_000_000_000 {
-        format!("{:.1} MB", f / 1e6)
-    } else {
-        format!("{:.2} GB", f / 1e9)
-    }
-}
+pub use mochi_api::text::human_bytes;
 
 /// The last `n` characters of `s`, with `…` in front when cut (a file name's end is the part
 /// that differs: its time stamp).
@@ -255,6 +245,19 @@ fn header_spans(
     ];
     if wide && let Some(me) = app.me() {
         spans.push(Span::styled(format!(" as {me}"), DIM));
+    }
+    if let Some(n) = app.pending_number() {
+        let who = app
+            .pending_row()
+            .and_then(|i| app.snapshot.blimps.get(i))
+            .map(|b| b.label().to_string());
+        let t = match (who, short_conn) {
+            (Some(l), false) => format!("▸ #{n} {l}? Enter selects "),
+            (Some(l), true) => format!("▸ #{n} {l}? Enter "),
+            (None, _) => format!("▸ #{n}: no such blimp "),
+        };
+        spans.push(Span::raw(" "));
+        spans.push(Span::styled(t, PENDING.bold()));
     }
     let links = &app.snapshot.links;
     if few_links && links.len() > 1 {
@@ -538,19 +541,39 @@ fn lease_cell(app: &App, b: &BlimpView, n: usize) -> Cell<'static> {
     }
 }
 
-fn link_cell(b: &BlimpView) -> Cell<'static> {
-    if !b.online {
-        return Cell::from(Span::styled("lost", BAD.bold()));
-    }
-    let loss = b.link.rx_loss.max(b.link.tx_loss);
-    let st = if loss >= 0.2 {
+/// The colour of a loss fraction.
+fn loss_style(loss: f32) -> Style {
+    if loss >= 0.2 {
         BAD
     } else if loss >= 0.05 {
         WARN
     } else {
         OK
+    }
+}
+
+/// Lost of expected frames both ways, as the station counts them: `rx 2/100 tx 0/20`.
+pub fn loss_counts(rx: &LossCounts, tx: &LossCounts) -> String {
+    format!(
+        "rx {}/{} tx {}/{}",
+        rx.lost, rx.expected, tx.lost, tx.expected
+    )
+}
+
+/// The station's windowed loss, coloured by the worse direction of the window: counts both
+/// ways when `counts`, else that direction's percentage.
+fn link_cell(b: &BlimpView, counts: bool) -> Cell<'static> {
+    if !b.online {
+        return Cell::from(Span::styled("lost", BAD.bold()));
+    }
+    let l = &b.link;
+    let loss = l.rx_loss.max(l.tx_loss);
+    let text = if counts {
+        loss_counts(&l.rx_window, &l.tx_window)
+    } else {
+        format!("{:.0}%", loss * 100.0)
     };
-    Cell::from(Span::styled(format!("{:.0}%", loss * 100.0), st))
+    Cell::from(Span::styled(text, loss_style(loss)))
 }
 
 fn param_cell(app: &App, b: &BlimpView) -> Cell<'static> {
@@ -584,14 +607,22 @@ fn swarm_table(f: &mut Frame, area: Rect, app: &App) {
     let wide = area.width >= 120;
     let n = app.snapshot.blimps.len();
     let online = app.snapshot.blimps.iter().filter(|b| b.online).count();
-    let mut title = format!(" swarm {online}/{n} online ");
-    if !app.marked.is_empty() {
-        title.push_str(&format!("· {} marked ", app.marked.len()));
+    // What the heights are measured from: each blimp's launch point (its barometer's zero).
+    // It stays when the airtime needs the room; the word `online` gives way.
+    let air = airtime_line(app, wide);
+    let marked = if app.marked.is_empty() {
+        String::new()
+    } else {
+        format!("· {} marked ", app.marked.len())
+    };
+    let mut title = format!(" swarm {online}/{n} online · h above launch {marked}");
+    if title.chars().count() + air.width() + 2 > usize::from(area.width) {
+        title = format!(" swarm {online}/{n} · h above launch {marked}");
     }
     let block = Block::new()
         .borders(Borders::TOP)
         .title(title)
-        .title_top(airtime_line(app, wide).right_aligned())
+        .title_top(air.right_aligned())
         .border_style(DIM);
     let inner_h = area.height.saturating_sub(2) as usize;
     let offset = if app.selected < inner_h {
@@ -601,7 +632,7 @@ fn swarm_table(f: &mut Frame, area: Rect, app: &App) {
     };
     let (hdr, widths): (Vec<&str>, Vec<Constraint>) = if wide {
         let cols = [
-            ("#", 3),
+            ("#", 4),
             ("name", 12),
             ("mac", 8),
             ("mode", 8),
@@ -610,7 +641,7 @@ fn swarm_table(f: &mut Frame, area: Rect, app: &App) {
             ("h sp", 5),
             ("yaw°", 5),
             ("bat V", 5),
-            ("loss", 5),
+            ("loss (window)", 17),
             ("rssi", 5),
             ("age", 6),
             ("lease", 16),
@@ -624,7 +655,7 @@ fn swarm_table(f: &mut Frame, area: Rect, app: &App) {
         )
     } else {
         let cols = [
-            ("#", 2),
+            ("#", 3),
             ("name", 8),
             ("mac", 5),
             ("mode·state", 13),
@@ -675,7 +706,14 @@ fn swarm_table(f: &mut Frame, area: Rect, app: &App) {
                 .map(|r| r.to_string())
                 .unwrap_or_else(|| "—".into());
             let mac = &b.mac;
-            let mark = if app.marked.contains(&b.mac) { "*" } else { "" };
+            let pending = app.pending_row() == Some(i);
+            let mark = if pending {
+                "▸"
+            } else if app.marked.contains(&b.mac) {
+                "*"
+            } else {
+                ""
+            };
             let num = format!("{mark}{}", i + 1);
             let name_st = if b.proto_mismatch {
                 BAD
@@ -702,7 +740,7 @@ fn swarm_table(f: &mut Frame, area: Rect, app: &App) {
                 cells.push(Cell::from(hs));
                 cells.push(Cell::from(yaw));
                 cells.push(Cell::from(Span::styled(bat, bat_st)));
-                cells.push(link_cell(b));
+                cells.push(link_cell(b, true));
                 cells.push(Cell::from(rssi));
                 cells.push(Cell::from(
                     b.link
@@ -727,14 +765,16 @@ fn swarm_table(f: &mut Frame, area: Rect, app: &App) {
                 cells.push(Cell::from(h));
                 cells.push(Cell::from(yaw));
                 cells.push(Cell::from(Span::styled(bat, bat_st)));
-                cells.push(link_cell(b));
+                cells.push(link_cell(b, false));
                 cells.push(Cell::from(rssi));
                 cells.push(lease_cell(app, b, 7));
                 cells.push(param_cell(app, b));
                 cells.push(det_cell(b, 5));
             }
             let row = Row::new(cells);
-            if i == app.selected {
+            if pending {
+                row.style(PENDING)
+            } else if i == app.selected {
                 row.style(SEL)
             } else {
                 row
@@ -893,12 +933,25 @@ fn focus(f: &mut Frame, area: Rect, app: &App) {
         camera(f, cam, b);
     }
     let ev_h = if left.height >= 14 { 4 } else { 0 };
-    let [text, charts, evs] = Layout::vertical([
+    let [text, link, charts, evs] = Layout::vertical([
+        Constraint::Length(1),
         Constraint::Length(1),
         Constraint::Min(2),
         Constraint::Length(ev_h),
     ])
     .areas(left);
+    // The station's loss figures both ways: over its window (coloured by it) and in total.
+    let l = &b.link;
+    let win = l.rx_loss.max(l.tx_loss);
+    let link_line = Line::from(vec![
+        Span::raw(format!("loss {:.0} s ", l.window_s)),
+        Span::styled(loss_counts(&l.rx_window, &l.tx_window), loss_style(win)),
+        Span::styled(
+            format!("  total {}", loss_counts(&l.rx_total, &l.tx_total)),
+            DIM,
+        ),
+    ]);
+    f.render_widget(Paragraph::new(link_line), link);
     let t = b.telemetry.as_ref();
     let line = match t {
         Some(t) => {
@@ -1239,12 +1292,17 @@ fn event_log(f: &mut Frame, area: Rect, app: &App) {
 }
 
 fn footer(f: &mut Frame, area: Rect, app: &App) {
-    if !app.digits.is_empty() {
-        let t = format!(
-            " select blimp #{}_  (Enter selects, Esc cancels)",
-            app.digits
-        );
-        f.render_widget(Paragraph::new(t).style(Style::new().bold()), area);
+    // While a number is typed the footer prompts for Enter, unless a key was refused since
+    // (typing a digit clears the status line), which the status line then says.
+    if let Some(n) = app.pending_number()
+        && app.current_status().is_none()
+    {
+        let who = match app.pending_row().and_then(|i| app.snapshot.blimps.get(i)) {
+            Some(b) => format!(" ({})", b.label()),
+            None => " (no such blimp)".to_string(),
+        };
+        let t = format!(" select blimp #{n}_{who}  Enter selects, Esc cancels");
+        f.render_widget(Paragraph::new(t).style(PENDING), area);
         return;
     }
     if let Some(s) = app.current_status() {
