@@ -551,7 +551,7 @@ fn export_writes_one_csv_per_blimp_and_channel_with_every_message() {
         .find(|f| f.path.file_name().unwrap() == "b1_telemetry.csv")
         .unwrap();
     assert!(
-        tel.columns.iter().any(|c| c == "height"),
+        tel.columns.iter().any(|c| c == "h_above_launch_m"),
         "{:?}",
         tel.columns
     );

@@ -47,17 +47,17 @@ fn take_drive_and_hand_back_blimp_2_under_tmux() {
     );
 
     // A number typed and not yet confirmed: the header and its row show it, and `m` does
-    // nothing but say so (it would otherwise take blimp-01, the blimp selected now).
+    // nothing but say so (it would otherwise take mochi-01, the blimp selected now).
     t.keys(&["3"]);
     t.wait("#3 pending in the header and on its row", 10, |s| {
-        s.lines().next().unwrap_or("").contains("▸ #3 blimp-03?")
-            && row(s, "blimp-03").trim_start().starts_with("▸3")
+        s.lines().next().unwrap_or("").contains("▸ #3 mochi-03?")
+            && row(s, "mochi-03").trim_start().starts_with("▸3")
     });
     t.keys(&["m"]);
     let s = t.wait("m refused while #3 is pending", 10, |s| {
         s.contains("press Enter to select #3 first, Esc to cancel")
     });
-    for b in ["blimp-01", "blimp-02", "blimp-03"] {
+    for b in ["mochi-01", "mochi-02", "mochi-03"] {
         let r = row(&s, b);
         assert!(
             !r.contains("you") && !r.contains("→manual"),

@@ -161,5 +161,5 @@ fn the_pickup_funnel_matches_the_runs_events() {
 
 #[test]
 fn the_mapd_funnel_matches_the_runs_events() {
-    watch(Kind::Mapd, 4, 8, 1, 150.0);
+    watch(Kind::Mapd, 4, 8, 2, 150.0);
 }

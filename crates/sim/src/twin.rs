@@ -851,7 +851,12 @@ mod more_tests {
         t.step_until(100_000);
         t.take_serial(0);
         t.unplug(0);
-        let ev = t.drain_events();
+        // The blimp rests on the floor at launch (a floor contact): only the dongle's events.
+        let ev: Vec<_> = t
+            .drain_events()
+            .into_iter()
+            .filter(|e| !matches!(e, TwinEvent::World(_)))
+            .collect();
         assert!(
             matches!(ev.as_slice(), [TwinEvent::DongleReboot { dongle: 0, .. }]),
             "{ev:?}"

@@ -280,11 +280,30 @@ class CameraView:
 
 
 @dataclass
+class LossCounts:
+    """Frames lost of those expected, over a window or since the station started."""
+
+    lost: int = 0
+    expected: int = 0
+    unknown_fields: Dict[str, Any] = _extra()
+
+    def fraction(self) -> float:
+        """lost / expected, 0 when nothing was expected."""
+        return self.lost / self.expected if self.expected else 0.0
+
+
+@dataclass
 class LinkHealth:
-    """A blimp's link health."""
+    """A blimp's link health: loss both ways over the last `window_s` seconds (`rx_loss`,
+    `tx_loss` and the counts behind them) beside the totals since the station started."""
 
     rx_loss: float = 0.0
     tx_loss: float = 0.0
+    window_s: float = 0.0
+    rx_window: LossCounts = field(default_factory=LossCounts)
+    tx_window: LossCounts = field(default_factory=LossCounts)
+    rx_total: LossCounts = field(default_factory=LossCounts)
+    tx_total: LossCounts = field(default_factory=LossCounts)
     rssi: Optional[int] = None
     mac_fail: int = 0
     rx_frames: int = 0
