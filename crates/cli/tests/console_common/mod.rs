@@ -133,6 +133,8 @@ pub fn have_tmux(test: &str) -> bool {
 pub fn row<'a>(screen: &'a str, name: &str) -> &'a str {
     screen
         .lines()
+        // Past the header (a pending number names its blimp there), outside the focus pane.
+        .skip(1)
         .find(|l| l.contains(name) && !l.contains(" 02:4d") && !l.contains(" dc:da"))
         .unwrap_or("")
 }
