@@ -58,22 +58,6 @@ fn report(name: &str, v: &mut [Duration], asked: usize) {
     );
 }
 
-/// When the first frame to `mac` is seen, waiting at most `within`.
-async fn first(seen: &mut Seen, mac: Mac, within: Duration) -> Option<Instant> {
-    tokio::time::timeout(within, async {
-        loop {
-            match seen.recv().await {
-                Some((m, t)) if m == mac => break Some(t),
-                Some(_) => continue,
-                None => break None,
-            }
-        }
-    })
-    .await
-    .ok()
-    .flatten()
-}
-
 /// `samples` operator actions: Manual take → Control frame, and every tenth an e-stop →
 /// EStop frame; (manual latencies, e-stop latencies).
 async fn operate(
@@ -89,7 +73,7 @@ async fn operate(
             let t0 = Instant::now();
             let c2 = c.clone();
             let task = tokio::spawn(async move { c2.estop_all().await });
-            if let Some(t) = first(seen, Mac::BROADCAST, WITHIN).await {
+            if let Some(t) = latency::control_to(seen, Mac::BROADCAST, WITHIN).await {
                 estop.push(t - t0);
             }
             let _ = task.await;
@@ -101,7 +85,7 @@ async fn operate(
         let c2 = c.clone();
         let n2 = name.clone();
         let task = tokio::spawn(async move { c2.take_manual(&n2).await });
-        if let Some(t) = first(seen, *mac, WITHIN).await {
+        if let Some(t) = latency::control_to(seen, *mac, WITHIN).await {
             manual.push(t - t0);
         }
         let _ = task.await;

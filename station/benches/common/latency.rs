@@ -66,8 +66,9 @@ pub async fn wait_online(
     }
 }
 
-/// When the first Control frame to `mac` is seen, waiting at most `within` (`None`: not seen).
-async fn control_to(seen: &mut Seen, mac: Mac, within: Duration) -> Option<Instant> {
+/// When the first frame the tap reports to `mac` (a Control or EStop frame) is seen, waiting
+/// at most `within` (`None`: not seen).
+pub async fn control_to(seen: &mut Seen, mac: Mac, within: Duration) -> Option<Instant> {
     tokio::time::timeout(within, async {
         loop {
             match seen.recv().await {
