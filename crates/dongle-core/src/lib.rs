@@ -247,10 +247,40 @@ impl Dongle {
         l
     }
 
+    /// Queues `m` for the host. On a full queue the least valuable message goes, the oldest of
+    /// its kind: a log line first, then a received radio frame (the radio loses frames anyway,
+    /// and the blimps send again, so the newest are the ones worth keeping); never a
+    /// `SendStatus`, `Hello`, `Stats` or `Pong`, which the host has no other way to learn (a
+    /// lost `SendStatus` holds a pacer slot until it expires).
     fn emit(&mut self, m: DongleToHost) {
-        if self.out.push_back(m).is_err() {
-            self.extra.serial_out_drops = self.extra.serial_out_drops.wrapping_add(1);
+        let Err(m) = self.out.push_back(m) else {
+            return;
+        };
+        self.extra.serial_out_drops = self.extra.serial_out_drops.wrapping_add(1);
+        let rank = |m: &DongleToHost| match m {
+            DongleToHost::Log { .. } => 0,
+            DongleToHost::Received { .. } => 1,
+            _ => 2,
+        };
+        let incoming = rank(&m);
+        // The lowest rank queued, not above the incoming one's; control messages are not evicted.
+        let Some(victim) = (0..=incoming.min(1)).find(|&r| self.out.iter().any(|q| rank(q) == r))
+        else {
+            return;
+        };
+        // Rotate the queue once, leaving the victim out: the order of the others is kept.
+        let mut dropped = false;
+        for _ in 0..self.out.len() {
+            let Some(q) = self.out.pop_front() else {
+                break;
+            };
+            if !dropped && rank(&q) == victim {
+                dropped = true;
+                continue;
+            }
+            let _ = self.out.push_back(q);
         }
+        let _ = self.out.push_back(m);
     }
 
     fn log(&mut self, level: LogLevel, text: &str) {

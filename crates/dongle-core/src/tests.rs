@@ -430,3 +430,69 @@ proptest::proptest! {
         while d.poll_serial(&mut buf).is_some() {}
     }
 }
+
+/// A host that falls behind while the channel is busy: the serial out queue fills with
+/// received frames. The outcome of every send still reaches the host (the station's pacer
+/// counts its frames in flight by them); a received frame makes room, the oldest first.
+#[test]
+fn a_full_serial_queue_drops_received_frames_never_send_outcomes() {
+    let mut d = dongle();
+    let mut h = Host::new();
+    let mut r = FakeRadio::new();
+    h.read(&mut d);
+    // Positive control: with room, a receive and an outcome both arrive, nothing is dropped.
+    d.on_radio_rx(mac(1), -40, &[0xAA; 30]);
+    h.write(&mut d, &send(Dest::Broadcast, Priority::Manual, 1), 0);
+    r.drain(&mut d, 0);
+    let m = h.read(&mut d);
+    assert!(matches!(m[0], DongleToHost::Received { .. }));
+    assert!(matches!(
+        m[1],
+        DongleToHost::SendStatus {
+            seq: 1,
+            status: SendStatusCode::Acked
+        }
+    ));
+    assert_eq!(d.extra_stats().serial_out_drops, 0);
+
+    // The flood: more received frames than the queue holds, a log line among them.
+    d.on_radio_rx(mac(1), -40, &[0u8; 300]); // too long: logged
+    for i in 0..(SERIAL_OUT_DEPTH as u8 + 4) {
+        d.on_radio_rx(mac(1), -40, &[i; 30]);
+    }
+    for seq in 10..14u16 {
+        h.write(&mut d, &send(Dest::Broadcast, Priority::Manual, seq), 0);
+        r.drain(&mut d, 0);
+    }
+    h.write(&mut d, &HostToDongle::Ping { nonce: 5 }, 0);
+    let m = h.read(&mut d);
+    assert_eq!(m.len(), SERIAL_OUT_DEPTH);
+    let acked: Vec<u16> = m
+        .iter()
+        .filter_map(|x| match x {
+            DongleToHost::SendStatus { seq, .. } => Some(*seq),
+            _ => None,
+        })
+        .collect();
+    assert_eq!(acked, [10, 11, 12, 13], "every outcome reaches the host");
+    assert_eq!(m.last(), Some(&DongleToHost::Pong { nonce: 5 }));
+    // The log line went first, then the oldest received frames; the newest are kept in order.
+    assert!(!m.iter().any(|x| matches!(x, DongleToHost::Log { .. })));
+    let firsts: Vec<u8> = m
+        .iter()
+        .filter_map(|x| match x {
+            DongleToHost::Received { payload, .. } => payload.first().copied(),
+            _ => None,
+        })
+        .collect();
+    let kept = SERIAL_OUT_DEPTH - 5; // 4 outcomes and the pong
+    let expected: Vec<u8> =
+        ((SERIAL_OUT_DEPTH + 4 - kept) as u8..(SERIAL_OUT_DEPTH as u8 + 4)).collect();
+    assert_eq!(firsts, expected);
+    // Every message that did not reach the host is counted.
+    let offered = 1 + (SERIAL_OUT_DEPTH + 4) + 4 + 1;
+    assert_eq!(
+        d.extra_stats().serial_out_drops as usize,
+        offered - SERIAL_OUT_DEPTH
+    );
+}
