@@ -28,6 +28,9 @@ pub const CMD_CAP: usize = 1024;
 /// Capacity of the operator's API → state channel (e-stop, stop, Manual), which the state
 /// task serves before any other request.
 pub const OPERATOR_CAP: usize = 256;
+/// Other clients' requests served after each batch of link input, so that they keep a share
+/// of the state task while the links are busy.
+const CMD_SHARE: usize = 16;
 
 /// How a station is set up.
 #[derive(Debug, Clone)]
@@ -441,16 +444,20 @@ impl Actor {
         let mut rec_tick = tokio::time::interval(self.rec_every);
         rec_tick.set_missed_tick_behavior(MissedTickBehavior::Delay);
         let mut out = Vec::with_capacity(256);
+        // Biased, in this order: the operator's requests; the links (bounded by the radio,
+        // and carrying the blimps' answers to the operator's commands); the timers (retries,
+        // lease expiry, e-stop progress, publication); last every other client's requests,
+        // which a script can send as fast as it likes and which must not hold back the rest.
         loop {
             tokio::select! {
                 biased;
                 m = self.op_rx.recv() => {
                     let Some(m) = m else { return };
                     self.state_msg(m, &mut out);
-                }
-                m = self.cmd_rx.recv() => {
-                    let Some(m) = m else { return };
-                    self.state_msg(m, &mut out);
+                    // The operator's frames go to the links now, and the link tasks get to
+                    // run before this task serves anything else.
+                    self.dispatch(&mut out);
+                    tokio::task::yield_now().await;
                 }
                 got = recv_any(&mut self.in_rxs, self.next_rx) => {
                     let Some((k, ev)) = got else { return };
@@ -468,6 +475,13 @@ impl Actor {
                             self.dispatch(&mut out);
                         }
                     }
+                    // Requests keep a share while the links are busy (a replay at full speed).
+                    for _ in 0..CMD_SHARE {
+                        match self.cmd_rx.try_recv() {
+                            Ok(m) => self.state_msg(m, &mut out),
+                            Err(_) => break,
+                        }
+                    }
                 }
                 _ = tick.tick() => {
                     let now = self.now();
@@ -480,6 +494,10 @@ impl Actor {
                 }
                 _ = rec_tick.tick(), if self.rec.is_some() => {
                     self.record_snapshot(&mut out);
+                }
+                m = self.cmd_rx.recv() => {
+                    let Some(m) = m else { return };
+                    self.state_msg(m, &mut out);
                 }
             }
             self.counters.inputs.fetch_add(1, Ordering::Relaxed);
