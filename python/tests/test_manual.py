@@ -9,6 +9,7 @@ import sys
 
 import pytest
 
+import mochi_swarm
 from mochi_swarm import LeaseHeld, Mode
 
 from conftest import PY, wait_until
@@ -77,3 +78,41 @@ def test_ctrl_c_in_a_script_hands_the_blimp_back(station, sim):
     # Released by the script (to stop), not merely lapsed with the connection.
     wait_until("mochi-04 in stop", 10, lambda: station.snapshot().blimp("mochi-04").mode is Mode.STOP)
     assert held_by(station, "mochi-04") is None
+
+
+def test_a_release_the_station_never_answers_does_not_hang_the_script(tmp_path):
+    """A station that takes the release and never answers: the block's exception goes on
+    after the bounded wait, with the timeout attached; without an exception it raises."""
+    import socket as so
+    import threading
+
+    from mochi_swarm.client import Manual
+
+    path = str(tmp_path / "silent.sock")
+    srv = so.socket(so.AF_UNIX, so.SOCK_STREAM)
+    srv.bind(path)
+    srv.listen(1)
+    got = []
+
+    def serve():
+        c, _ = srv.accept()
+        with c:
+            while True:
+                data = c.recv(1 << 16)
+                if not data:
+                    return
+                got.append(data)
+
+    threading.Thread(target=serve, daemon=True).start()
+    st = mochi_swarm.Station(path)
+    m = Manual(st, "mochi-04", "stop")
+    m.release_timeout = 0.3
+    ki = KeyboardInterrupt()
+    m.__exit__(KeyboardInterrupt, ki, None)
+    assert isinstance(ki.release_error, TimeoutError)
+    assert b"manual.release" in b"".join(got)
+    assert st._sock.gettimeout() is None, "the station's own timeout is restored"
+    with pytest.raises(TimeoutError):
+        m.__exit__(None, None, None)
+    st.close()
+    srv.close()

@@ -170,15 +170,37 @@ def deferred_sigint() -> Iterator[None]:
         raise KeyboardInterrupt
 
 
+@contextlib.contextmanager
+def _bounded_wait(station: Any, seconds: float) -> Iterator[None]:
+    """Each wait of ``station`` for the block lasts at most ``seconds`` (or its own shorter
+    timeout); its timeout is restored after."""
+    sock = getattr(station, "_sock", None)
+    if sock is None:
+        yield
+        return
+    old = sock.gettimeout()
+    if old is None or old > seconds:
+        sock.settimeout(seconds)
+    try:
+        yield
+    finally:
+        with contextlib.suppress(OSError):
+            sock.settimeout(old)
+
+
 class Manual:
     """``with station.manual("mochi-01") as m: m.input(height=2.0)``: Manual for a block.
 
     Entering takes the blimp (``manual.take``, refused with
     :class:`~mochi_swarm.errors.LeaseHeld` naming the holder); leaving hands it back with
     ``manual.release`` whatever ended the block, Ctrl-C held back until the release is done.
-    A release that fails while the block raised is attached to that exception as a note
-    (``release_error``); otherwise it raises.
+    The release waits at most ``release_timeout`` seconds for the station (10 s, or the
+    station's own ``timeout`` if shorter), so a Ctrl-C never leaves a script hanging: the
+    lease then lapses with the connection. A release that fails while the block raised is
+    attached to that exception as a note (``release_error``); otherwise it raises.
     """
+
+    release_timeout: float = 10.0
 
     def __init__(self, station: Any, blimp: str, release_to: Union[Mode, str]) -> None:
         self.station = station
@@ -215,7 +237,7 @@ class Manual:
 
     def __exit__(self, exc_type: Any, exc: Any, tb: Any) -> None:
         try:
-            with deferred_sigint():
+            with deferred_sigint(), _bounded_wait(self.station, self.release_timeout):
                 self.released = self.station.manual_release(self.blimp, self.release_to)
         except NotHolder:
             pass  # the lease is gone already: nothing to hand back
