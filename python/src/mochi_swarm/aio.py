@@ -143,7 +143,8 @@ class AsyncSubscription(SubscriptionView):
 
 class AsyncManual(Manual):
     """The asyncio form of :class:`~mochi_swarm.client.Manual`; the release is shielded from
-    a second cancellation (Ctrl-C under ``asyncio.run`` cancels the main task)."""
+    a second cancellation (Ctrl-C under ``asyncio.run`` cancels the main task) and bounded
+    by ``release_timeout``."""
 
     async def _aseed(self) -> None:
         snap = await self.station.snapshot()
@@ -155,11 +156,16 @@ class AsyncManual(Manual):
         return self
 
     async def __aexit__(self, exc_type: Any, exc: Any, tb: Any) -> None:
-        release = asyncio.ensure_future(self.station.manual_release(self.blimp, self.release_to))
+        release = asyncio.ensure_future(
+            asyncio.wait_for(self.station.manual_release(self.blimp, self.release_to), self.release_timeout)
+        )
         try:
             self.released = await asyncio.shield(release)
         except asyncio.CancelledError:
-            self.released = await release
+            try:
+                self.released = await release
+            except Exception:
+                pass  # the lease lapses with the connection
             raise
         except NotHolder:
             pass
