@@ -36,7 +36,7 @@ mod steering;
 mod tests;
 mod views;
 
-use commands::{Expect, Group, PendingCmd};
+use commands::{CmdInput, Commands, Expect, Groups};
 use estop::{EstopMark, EstopOp};
 use leases::{Lease, lease_held};
 pub use params::ParamPlan;
@@ -230,7 +230,7 @@ struct Blimp {
     stored: BTreeMap<u16, Value>,
     expected_hash: Option<u32>,
     lease: Option<Lease>,
-    cmds: Vec<PendingCmd>,
+    cmds: Commands,
     estop: EstopMark,
     job: Option<ParamJob>,
     job_queue: VecDeque<u64>,
@@ -274,7 +274,7 @@ impl Blimp {
             stored: BTreeMap::new(),
             expected_hash: None,
             lease: None,
-            cmds: Vec::new(),
+            cmds: Commands::default(),
             estop: EstopMark::None,
             job: None,
             job_queue: VecDeque::new(),
@@ -334,8 +334,7 @@ pub struct SwarmState {
     clients: HashMap<ClientId, String>,
     links: Vec<LinkView>,
     events: VecDeque<api::Event>,
-    groups: HashMap<u64, Group>,
-    next_group: u64,
+    groups: Groups,
     ops: HashMap<u64, ParamOp>,
     next_op: u64,
     estop: Option<EstopOp>,
@@ -388,8 +387,7 @@ impl SwarmState {
             clients: HashMap::new(),
             links: Vec::new(),
             events: VecDeque::new(),
-            groups: HashMap::new(),
-            next_group: 1,
+            groups: Groups::default(),
             ops: HashMap::new(),
             next_op: 1,
             estop: None,
@@ -846,15 +844,7 @@ impl SwarmState {
             }
             Body::CameraGrid(g) => self.blimps[i].camera = Some((g, now)),
             Body::ServiceResult(r) => {
-                let pos = self.blimps[i]
-                    .cmds
-                    .iter()
-                    .position(|c| matches!(c.expect, Expect::Service));
-                if let Some(p) = pos {
-                    let ok = matches!(r.status, ServiceStatus::Started | ServiceStatus::Done);
-                    let detail = format!("{:?}", r.status);
-                    self.finish_cmd(i, p, ok, Some(detail), now, out);
-                }
+                self.commands_input(i, CmdInput::ServiceResult(r.status), now, out);
             }
             Body::ParamValue {
                 id,
@@ -932,21 +922,7 @@ impl SwarmState {
             );
         }
         // Confirmation by evidence.
-        let mut k = 0;
-        while k < self.blimps[i].cmds.len() {
-            let c = &self.blimps[i].cmds[k];
-            let ok = match c.expect {
-                Expect::Mode(m) => hb.mode == m,
-                Expect::Released => hb.state != FlightState::EStopped,
-                Expect::Stopped => hb.mode == Mode::Stop,
-                Expect::Service | Expect::Acked => false,
-            };
-            if ok && c.attempts > 0 {
-                self.finish_cmd(i, k, true, None, now, out);
-            } else {
-                k += 1;
-            }
-        }
+        self.commands_input(i, CmdInput::Heartbeat(&hb), now, out);
         if hb.state == FlightState::EStopped
             && let EstopMark::Pending { .. } = self.blimps[i].estop
         {
@@ -969,17 +945,11 @@ impl SwarmState {
         if h.ack_bits == 0 {
             return;
         }
-        let mut k = 0;
-        while k < self.blimps[i].cmds.len() {
-            let c = &self.blimps[i].cmds[k];
-            if !matches!(c.expect, Expect::Service)
-                && PeerLink::is_acked_by(c.seq, h.ack, h.ack_bits)
-            {
-                self.finish_cmd(i, k, true, None, now, out);
-            } else {
-                k += 1;
-            }
-        }
+        let acks = CmdInput::Acks {
+            ack: h.ack,
+            bits: h.ack_bits,
+        };
+        self.commands_input(i, acks, now, out);
         if let EstopMark::Pending { seq, .. } = self.blimps[i].estop
             && PeerLink::is_acked_by(seq, h.ack, h.ack_bits)
         {

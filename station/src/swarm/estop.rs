@@ -45,9 +45,7 @@ impl SwarmState {
                 self.lease_ended(i, &l, "e-stop", now, out);
             }
             // Pending commands are moot now.
-            while !self.blimps[i].cmds.is_empty() {
-                self.finish_cmd(i, 0, false, Some("e-stop".into()), now, out);
-            }
+            self.commands_input(i, CmdInput::Abort("e-stop"), now, out);
             let seq = self.send_new(i, Body::EStop(EStopAction::Latch), now, out);
             self.blimps[i].estop = if self.caps_of(i).confirmations {
                 EstopMark::Pending {
