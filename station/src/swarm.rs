@@ -38,7 +38,7 @@ mod views;
 
 use commands::{CmdInput, Commands, Expect, Groups};
 use estop::{EstopMark, EstopOp};
-use leases::{Lease, lease_held};
+use leases::{Lease, LeaseInput, LeaseTiming, lease_held};
 pub use params::ParamPlan;
 use params::{ParamJob, ParamOp};
 use replay_time::ReplayTime;
@@ -929,15 +929,7 @@ impl SwarmState {
             self.blimps[i].estop = EstopMark::Confirmed;
             self.estop_progress(now, out);
         }
-        if let Some(l) = self.blimps[i].lease.as_mut()
-            && !l.confirmed
-            && hb.mode == Mode::Manual
-        {
-            l.confirmed = true;
-            let req = l.take_req.take();
-            let started = l.started;
-            self.reply_take(i, req, true, now - started, out);
-        }
+        self.lease_input(i, LeaseInput::Heartbeat(hb.mode), now, out);
         self.on_param_heartbeat(i, &hb, h, now, out);
     }
 
@@ -956,18 +948,11 @@ impl SwarmState {
             self.blimps[i].estop = EstopMark::Confirmed;
             self.estop_progress(now, out);
         }
-        let lease_acked = self.blimps[i].lease.as_ref().is_some_and(|l| {
-            !l.confirmed
-                && l.recent
-                    .iter()
-                    .any(|&s| PeerLink::is_acked_by(s, h.ack, h.ack_bits))
-        });
-        if lease_acked && let Some(l) = self.blimps[i].lease.as_mut() {
-            l.confirmed = true;
-            let req = l.take_req.take();
-            let started = l.started;
-            self.reply_take(i, req, true, now - started, out);
-        }
+        let acks = LeaseInput::Acks {
+            ack: h.ack,
+            bits: h.ack_bits,
+        };
+        self.lease_input(i, acks, now, out);
     }
 
     fn next_tag(&mut self, mac: Option<Mac>) -> u16 {
@@ -1027,20 +1012,7 @@ impl SwarmState {
     fn on_client_gone(&mut self, c: ClientId, now: Millis, out: &mut Vec<Output>) {
         self.cancel_params_of(c, now, out);
         self.clients.remove(&c);
-        for i in 0..self.blimps.len() {
-            if self.blimps[i].lease.as_ref().is_some_and(|l| l.client == c)
-                && let Some(mut l) = self.blimps[i].lease.take()
-            {
-                l.take_req = None;
-                self.lease_ended(
-                    i,
-                    &l,
-                    "client disconnected; the blimp holds height when its lease lapses",
-                    now,
-                    out,
-                );
-            }
-        }
+        self.end_leases_of(c, now, out);
     }
 
     fn on_tick(&mut self, now: Millis, out: &mut Vec<Output>) {

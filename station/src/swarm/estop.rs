@@ -41,9 +41,7 @@ impl SwarmState {
             self.send_broadcast(Body::EStop(EStopAction::Latch), now, out);
         }
         for i in 0..self.blimps.len() {
-            if let Some(l) = self.blimps[i].lease.take() {
-                self.lease_ended(i, &l, "e-stop", now, out);
-            }
+            self.end_lease(i, "e-stop", now, out);
             // Pending commands are moot now.
             self.commands_input(i, CmdInput::Abort("e-stop"), now, out);
             let seq = self.send_new(i, Body::EStop(EStopAction::Latch), now, out);

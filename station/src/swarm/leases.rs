@@ -1,19 +1,223 @@
 //! Manual leases: one client holds a blimp in Manual, its setpoints renewed at the lease rate;
 //! a lease ends on release, stop, landing, e-stop or when its client goes.
+//!
+//! [`Lease`] is one blimp's lease (`handle(input, now) -> outputs`): it says when to renew,
+//! when the take is confirmed (an acknowledgement of a recent renewal, or a heartbeat in
+//! Manual) and when it was not confirmed in time. The swarm state sends the frames, pins the
+//! peer and answers the take.
 
 use super::*;
 
+/// Renewals remembered for their acknowledgement.
+const RECENT: usize = 16;
+
+/// The lease's periods, from [`Timing`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(super) struct LeaseTiming {
+    /// Between two renewals.
+    pub(super) renew_ms: Millis,
+    /// How long the blimp holds each renewal.
+    pub(super) lease_ms: u16,
+    /// How long a take waits for the blimp's confirmation.
+    pub(super) take_deadline_ms: Millis,
+}
+
+impl LeaseTiming {
+    pub(super) fn of(t: &Timing) -> Self {
+        LeaseTiming {
+            renew_ms: t.lease_renew_ms,
+            lease_ms: t.lease_ms,
+            take_deadline_ms: t.command_deadline_ms,
+        }
+    }
+}
+
+/// One client's hold of one blimp in Manual.
 #[derive(Debug, Clone)]
 pub(super) struct Lease {
+    /// The holder.
     pub(super) client: ClientId,
+    /// The holder's name.
     pub(super) holder: String,
-    pub(super) inputs: ManualInputs,
-    pub(super) last_input: Millis,
-    pub(super) last_sent: Option<Millis>,
-    pub(super) recent: VecDeque<u16>,
-    pub(super) confirmed: bool,
-    pub(super) take_req: Option<ReqId>,
-    pub(super) started: Millis,
+    timing: LeaseTiming,
+    inputs: ManualInputs,
+    last_input: Millis,
+    last_sent: Option<Millis>,
+    recent: VecDeque<u16>,
+    confirmed: bool,
+    take_req: Option<ReqId>,
+    started: Millis,
+}
+
+/// An input of a lease.
+#[derive(Debug, Clone, Copy)]
+pub(super) enum LeaseInput {
+    /// A renewal left as `seq`.
+    Sent {
+        /// Its sequence number.
+        seq: u16,
+    },
+    /// The acknowledgement fields of a frame from the blimp.
+    Acks {
+        /// Newest sequence number acknowledged.
+        ack: u16,
+        /// The acknowledgement window below it.
+        bits: u32,
+    },
+    /// A heartbeat showing this mode.
+    Heartbeat(Mode),
+    /// Time passed.
+    Tick,
+}
+
+/// An output of a lease.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(super) enum LeaseOutput {
+    /// Send this renewal (then tell [`LeaseInput::Sent`]).
+    Renew(Control),
+    /// Answer the take `req`.
+    Answer {
+        /// The take request.
+        req: ReqId,
+        /// The blimp confirmed Manual.
+        confirmed: bool,
+        /// Since the take.
+        elapsed_ms: Millis,
+    },
+}
+
+impl Lease {
+    /// A lease taken by `client` (named `holder`) at `now`, starting from `inputs`; the take
+    /// `req` is answered when the blimp confirms or the take deadline passes (`None`: already
+    /// answered).
+    pub(super) fn new(
+        client: ClientId,
+        holder: String,
+        inputs: ManualInputs,
+        take_req: Option<ReqId>,
+        timing: LeaseTiming,
+        now: Millis,
+    ) -> Self {
+        Lease {
+            client,
+            holder,
+            timing,
+            inputs,
+            last_input: now,
+            last_sent: None,
+            recent: VecDeque::new(),
+            confirmed: false,
+            take_req,
+            started: now,
+        }
+    }
+
+    /// The blimp confirmed Manual.
+    pub(super) fn confirmed(&self) -> bool {
+        self.confirmed
+    }
+
+    /// The renewal frame: Manual with the holder's setpoints.
+    pub(super) fn control(&self) -> Control {
+        Control {
+            mode: Some(Mode::Manual),
+            manual: self.inputs,
+            lease_ms: self.timing.lease_ms,
+        }
+    }
+
+    /// New setpoints from the holder: thrusts clamped to ±1; refused unless finite.
+    pub(super) fn steer(&mut self, inputs: ManualInputs, now: Millis) -> Result<(), RpcError> {
+        if !(inputs.height_sp.is_finite()
+            && inputs.yaw_sp.is_finite()
+            && inputs.fx.is_finite()
+            && inputs.aux.is_finite())
+        {
+            return Err(RpcError::invalid_params("setpoints must be finite numbers"));
+        }
+        self.inputs = ManualInputs {
+            fx: inputs.fx.clamp(-1.0, 1.0),
+            aux: inputs.aux.clamp(-1.0, 1.0),
+            ..inputs
+        };
+        self.last_input = now;
+        Ok(())
+    }
+
+    /// The take still waiting for its answer, which the lease will no longer give (it ends).
+    pub(super) fn take_pending(&mut self) -> Option<ReqId> {
+        self.take_req.take()
+    }
+
+    /// The lease as the API shows it.
+    pub(super) fn view(&self, now: Millis) -> api::LeaseView {
+        api::LeaseView {
+            holder: self.holder.clone(),
+            input_age_ms: now.saturating_sub(self.last_input),
+            confirmed: self.confirmed,
+        }
+    }
+
+    /// Takes one input at `now`.
+    pub(super) fn handle(&mut self, input: LeaseInput, now: Millis) -> Vec<LeaseOutput> {
+        let mut out = Vec::new();
+        match input {
+            LeaseInput::Sent { seq } => {
+                self.last_sent = Some(now);
+                if self.recent.len() >= RECENT {
+                    self.recent.pop_front();
+                }
+                self.recent.push_back(seq);
+            }
+            LeaseInput::Acks { ack, bits } => {
+                if self
+                    .recent
+                    .iter()
+                    .any(|&s| PeerLink::is_acked_by(s, ack, bits))
+                {
+                    self.confirm(now, &mut out);
+                }
+            }
+            LeaseInput::Heartbeat(mode) => {
+                if mode == Mode::Manual {
+                    self.confirm(now, &mut out);
+                }
+            }
+            LeaseInput::Tick => {
+                if self
+                    .last_sent
+                    .is_none_or(|s| now.saturating_sub(s) >= self.timing.renew_ms)
+                {
+                    out.push(LeaseOutput::Renew(self.control()));
+                }
+                if self.take_req.is_some()
+                    && now.saturating_sub(self.started) >= self.timing.take_deadline_ms
+                    && let Some(req) = self.take_req.take()
+                {
+                    out.push(LeaseOutput::Answer {
+                        req,
+                        confirmed: false,
+                        elapsed_ms: now - self.started,
+                    });
+                }
+            }
+        }
+        out
+    }
+
+    fn confirm(&mut self, now: Millis, out: &mut Vec<LeaseOutput>) {
+        if self.confirmed {
+            return;
+        }
+        self.confirmed = true;
+        if let Some(req) = self.take_req.take() {
+            out.push(LeaseOutput::Answer {
+                req,
+                confirmed: true,
+                elapsed_ms: now - self.started,
+            });
+        }
+    }
 }
 
 /// The refusal of a command to `label` while `holder` holds it in Manual.
@@ -26,62 +230,74 @@ pub(super) fn lease_held(label: &str, holder: &str) -> RpcError {
 }
 
 impl SwarmState {
-    pub(super) fn reply_take(
+    /// Feed `input` to blimp `i`'s lease (if any) and carry out what it says.
+    pub(super) fn lease_input(
         &mut self,
         i: usize,
-        req: Option<ReqId>,
+        input: LeaseInput,
+        now: Millis,
+        out: &mut Vec<Output>,
+    ) {
+        let Some(l) = self.blimps[i].lease.as_mut() else {
+            return;
+        };
+        for o in l.handle(input, now) {
+            match o {
+                LeaseOutput::Renew(_) => self.renew_lease(i, now, out),
+                LeaseOutput::Answer {
+                    req,
+                    confirmed,
+                    elapsed_ms,
+                } => self.reply_take(i, req, confirmed, elapsed_ms, out),
+            }
+        }
+    }
+
+    fn reply_take(
+        &mut self,
+        i: usize,
+        req: ReqId,
         confirmed: bool,
         elapsed: Millis,
         out: &mut Vec<Output>,
     ) {
-        if let Some(req) = req {
-            let r = api::CommandResult {
-                blimp: self.blimps[i].label(),
-                confirmed,
-                attempts: 1,
-                elapsed_ms: elapsed,
-                detail: if confirmed {
-                    None
-                } else {
-                    Some("the blimp did not confirm Manual in time".into())
-                },
-            };
-            out.push(Output::Reply {
-                req,
-                result: to_json(&r),
-            });
-        }
+        let r = api::CommandResult {
+            blimp: self.blimps[i].label(),
+            confirmed,
+            attempts: 1,
+            elapsed_ms: elapsed,
+            detail: if confirmed {
+                None
+            } else {
+                Some("the blimp did not confirm Manual in time".into())
+            },
+        };
+        out.push(Output::Reply {
+            req,
+            result: to_json(&r),
+        });
     }
 
+    /// Send blimp `i`'s lease renewal now.
     pub(super) fn renew_lease(&mut self, i: usize, now: Millis, out: &mut Vec<Output>) {
         let Some(l) = &self.blimps[i].lease else {
             return;
         };
-        let body = Body::Control(Control {
-            mode: Some(Mode::Manual),
-            manual: l.inputs,
-            lease_ms: self.timing.lease_ms,
-        });
+        let body = Body::Control(l.control());
         let seq = self.send_new(i, body, now, out);
         if let Some(l) = self.blimps[i].lease.as_mut() {
-            l.last_sent = Some(now);
-            if l.recent.len() >= 16 {
-                l.recent.pop_front();
-            }
-            l.recent.push_back(seq);
+            l.handle(LeaseInput::Sent { seq }, now);
         }
     }
 
-    pub(super) fn lease_ended(
-        &mut self,
-        i: usize,
-        l: &Lease,
-        why: &str,
-        now: Millis,
-        out: &mut Vec<Output>,
-    ) {
+    /// End blimp `i`'s lease (if any) for `why`: unpin the peer, refuse a take not yet
+    /// confirmed, and say so in an event.
+    pub(super) fn end_lease(&mut self, i: usize, why: &str, now: Millis, out: &mut Vec<Output>) {
+        let Some(mut l) = self.blimps[i].lease.take() else {
+            return;
+        };
         out.push(Output::Link(Outbound::Unpin(self.blimps[i].mac)));
-        if let Some(req) = l.take_req {
+        if let Some(req) = l.take_pending() {
             out.push(Output::Reply {
                 req,
                 result: Err(RpcError::new(
@@ -98,6 +314,23 @@ impl SwarmState {
             |label| format!("{label}: Manual lease of {} ended ({why})", l.holder),
             out,
         );
+    }
+
+    /// The leases of client `c`, which disconnected, end (nobody is left to answer).
+    pub(super) fn end_leases_of(&mut self, c: ClientId, now: Millis, out: &mut Vec<Output>) {
+        for i in 0..self.blimps.len() {
+            if let Some(l) = self.blimps[i].lease.as_mut()
+                && l.client == c
+            {
+                l.take_pending();
+                self.end_lease(
+                    i,
+                    "client disconnected; the blimp holds height when its lease lapses",
+                    now,
+                    out,
+                );
+            }
+        }
     }
 
     pub(super) fn refuse_if_leased_by_other(
@@ -122,21 +355,150 @@ impl SwarmState {
 
     /// Renew blimp `i`'s lease when due; answer a take the blimp did not confirm in time.
     pub(super) fn lease_tick(&mut self, i: usize, now: Millis, out: &mut Vec<Output>) {
-        // Lease renewal.
-        let renew = self.blimps[i].lease.as_ref().map(|l| {
-            l.last_sent
-                .is_none_or(|s| now.saturating_sub(s) >= self.timing.lease_renew_ms)
-        });
-        if renew == Some(true) {
-            self.renew_lease(i, now, out);
+        self.lease_input(i, LeaseInput::Tick, now, out);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const T: LeaseTiming = LeaseTiming {
+        renew_ms: 40,
+        lease_ms: 500,
+        take_deadline_ms: 3000,
+    };
+
+    fn inputs() -> ManualInputs {
+        ManualInputs {
+            height_sp: 1.5,
+            yaw_sp: 0.5,
+            fx: 0.0,
+            aux: 0.0,
         }
-        let take_timeout = self.blimps[i].lease.as_ref().is_some_and(|l| {
-            l.take_req.is_some() && now.saturating_sub(l.started) >= self.timing.command_deadline_ms
-        });
-        if take_timeout && let Some(l) = self.blimps[i].lease.as_mut() {
-            let req = l.take_req.take();
-            let started = l.started;
-            self.reply_take(i, req, false, now - started, out);
+    }
+
+    /// Tick `l` from `from` to `to` every 10 ms, sending each renewal as the next seq from
+    /// `seq`; returns the times of the renewals and the answers.
+    fn run(
+        l: &mut Lease,
+        from: Millis,
+        to: Millis,
+        seq: &mut u16,
+    ) -> (Vec<Millis>, Vec<LeaseOutput>) {
+        let (mut renewals, mut answers) = (Vec::new(), Vec::new());
+        for now in (from..to).step_by(10) {
+            for o in l.handle(LeaseInput::Tick, now) {
+                match o {
+                    LeaseOutput::Renew(_) => {
+                        renewals.push(now);
+                        *seq = seq.wrapping_add(1);
+                        l.handle(LeaseInput::Sent { seq: *seq }, now);
+                    }
+                    a => answers.push(a),
+                }
+            }
         }
+        (renewals, answers)
+    }
+
+    #[test]
+    fn a_lease_is_renewed_every_period_with_the_holders_setpoints() {
+        let mut l = Lease::new(1, "pilot".into(), inputs(), Some(7), T, 0);
+        let mut seq = 0;
+        let (renewals, _) = run(&mut l, 0, 200, &mut seq);
+        assert_eq!(renewals, vec![0, 40, 80, 120, 160]);
+        l.steer(
+            ManualInputs {
+                fx: 3.0,
+                aux: -2.0,
+                ..inputs()
+            },
+            200,
+        )
+        .expect("finite setpoints");
+        let c = l.control();
+        assert_eq!((c.mode, c.lease_ms), (Some(Mode::Manual), 500));
+        assert_eq!((c.manual.fx, c.manual.aux), (1.0, -1.0), "thrusts clamped");
+        assert_eq!(l.view(260).input_age_ms, 60);
+        let nan = ManualInputs {
+            height_sp: f32::NAN,
+            ..inputs()
+        };
+        assert!(l.steer(nan, 270).is_err());
+        assert_eq!(
+            l.control().manual.height_sp,
+            1.5,
+            "a refused input changes nothing"
+        );
+    }
+
+    #[test]
+    fn a_take_nobody_confirms_expires_unconfirmed_once() {
+        let mut l = Lease::new(1, "pilot".into(), inputs(), Some(7), T, 100);
+        let mut seq = 0;
+        let (_, answers) = run(&mut l, 100, 3100, &mut seq);
+        assert!(answers.is_empty(), "still waiting before the deadline");
+        let (renewals, answers) = run(&mut l, 3100, 3500, &mut seq);
+        assert_eq!(
+            answers,
+            vec![LeaseOutput::Answer {
+                req: 7,
+                confirmed: false,
+                elapsed_ms: 3000
+            }]
+        );
+        assert!(
+            !renewals.is_empty(),
+            "the lease itself goes on being renewed"
+        );
+        assert!(!l.confirmed());
+    }
+
+    #[test]
+    fn an_acknowledged_renewal_confirms_the_take_and_an_unrelated_ack_does_not() {
+        let mut l = Lease::new(1, "pilot".into(), inputs(), Some(7), T, 0);
+        let mut seq = 100;
+        run(&mut l, 0, 50, &mut seq); // renewals 101 and 102
+        assert!(
+            l.handle(LeaseInput::Acks { ack: 99, bits: 1 }, 55)
+                .is_empty()
+        );
+        assert!(!l.confirmed());
+        let out = l.handle(
+            LeaseInput::Acks {
+                ack: 103,
+                bits: 0b10,
+            },
+            60,
+        );
+        assert_eq!(
+            out,
+            vec![LeaseOutput::Answer {
+                req: 7,
+                confirmed: true,
+                elapsed_ms: 60
+            }]
+        );
+        assert!(l.confirmed());
+        assert!(
+            l.handle(LeaseInput::Heartbeat(Mode::Manual), 70).is_empty(),
+            "answered once"
+        );
+    }
+
+    #[test]
+    fn a_heartbeat_in_manual_confirms_and_only_the_last_renewals_count() {
+        let mut l = Lease::new(1, "pilot".into(), inputs(), None, T, 0);
+        let mut seq = 0;
+        run(&mut l, 0, 800, &mut seq); // 20 renewals: seq 1..=20
+        assert!(l.handle(LeaseInput::Heartbeat(Mode::Auto), 800).is_empty());
+        l.handle(LeaseInput::Acks { ack: 2, bits: 1 }, 800);
+        assert!(
+            !l.confirmed(),
+            "seq 2 is older than the renewals remembered"
+        );
+        l.handle(LeaseInput::Heartbeat(Mode::Manual), 810);
+        assert!(l.confirmed());
     }
 }

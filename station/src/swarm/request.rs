@@ -247,9 +247,7 @@ impl SwarmState {
                 }
                 let g = self.new_group(Some(req), false, targets.len());
                 for i in targets {
-                    if let Some(l) = self.blimps[i].lease.take() {
-                        self.lease_ended(i, &l, "stopped", now, out);
-                    }
+                    self.end_lease(i, "stopped", now, out);
                     self.start_cmd(i, g, Body::Stop, Expect::Stopped, now, out);
                 }
                 Ok(None)
@@ -266,9 +264,7 @@ impl SwarmState {
                 }
                 let g = self.new_group(Some(req), false, targets.len());
                 for i in targets {
-                    if let Some(l) = self.blimps[i].lease.take() {
-                        self.lease_ended(i, &l, "landing", now, out);
-                    }
+                    self.end_lease(i, "landing", now, out);
                     self.start_cmd(
                         i,
                         g,
@@ -299,7 +295,7 @@ impl SwarmState {
                     // Already ours: answer at once.
                     let r = api::CommandResult {
                         blimp: self.blimps[i].label(),
-                        confirmed: l.confirmed,
+                        confirmed: l.confirmed(),
                         attempts: 0,
                         elapsed_ms: 0,
                         detail: Some("already held by this client".into()),
@@ -316,18 +312,15 @@ impl SwarmState {
                     },
                     None => ManualInputs::default(),
                 };
-                self.blimps[i].lease = Some(Lease {
+                self.blimps[i].lease = Some(Lease::new(
                     client,
-                    holder: holder.clone(),
+                    holder.clone(),
                     inputs,
-                    last_input: now,
-                    last_sent: None,
-                    recent: VecDeque::new(),
-                    confirmed: false,
                     // A link that cannot confirm (the legacy transceiver) answers at once.
-                    take_req: caps.confirmations.then_some(req),
-                    started: now,
-                });
+                    caps.confirmations.then_some(req),
+                    LeaseTiming::of(&self.timing),
+                    now,
+                ));
                 out.push(Output::Link(Outbound::Pin(self.blimps[i].mac)));
                 self.renew_lease(i, now, out);
                 self.blimp_event(
@@ -370,21 +363,7 @@ impl SwarmState {
                 let label = self.blimps[i].label();
                 match self.blimps[i].lease.as_mut() {
                     Some(l) if l.client == client => {
-                        if !(inputs.height_sp.is_finite()
-                            && inputs.yaw_sp.is_finite()
-                            && inputs.fx.is_finite()
-                            && inputs.aux.is_finite())
-                        {
-                            return Err(RpcError::invalid_params(
-                                "setpoints must be finite numbers",
-                            ));
-                        }
-                        l.inputs = ManualInputs {
-                            fx: inputs.fx.clamp(-1.0, 1.0),
-                            aux: inputs.aux.clamp(-1.0, 1.0),
-                            ..inputs
-                        };
-                        l.last_input = now;
+                        l.steer(inputs, now)?;
                         Ok(Some(json!(true)))
                     }
                     Some(l) => Err(lease_held(&label, &l.holder)),
@@ -407,9 +386,7 @@ impl SwarmState {
                         ));
                     }
                 }
-                if let Some(l) = self.blimps[i].lease.take() {
-                    self.lease_ended(i, &l, "released", now, out);
-                }
+                self.end_lease(i, "released", now, out);
                 self.can_transmit()?;
                 let mode = if mode == Mode::Manual {
                     Mode::Auto

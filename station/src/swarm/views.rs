@@ -238,11 +238,7 @@ impl SwarmState {
                     _ => false,
                 },
             },
-            lease: b.lease.as_ref().map(|l| api::LeaseView {
-                holder: l.holder.clone(),
-                input_age_ms: now.saturating_sub(l.last_input),
-                confirmed: l.confirmed,
-            }),
+            lease: b.lease.as_ref().map(|l| l.view(now)),
             estop: match b.estop {
                 EstopMark::None => api::EstopState::None,
                 EstopMark::Pending { .. } => api::EstopState::Pending,
