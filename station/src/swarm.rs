@@ -37,7 +37,7 @@ mod tests;
 mod views;
 
 use commands::{CmdInput, Commands, Expect, Groups};
-use estop::{EstopMark, EstopOp};
+use estop::{Estop, EstopMark, MarkInput};
 use leases::{Lease, LeaseInput, LeaseTiming, lease_held};
 pub use params::ParamPlan;
 use params::{ParamJob, ParamOp};
@@ -337,8 +337,7 @@ pub struct SwarmState {
     groups: Groups,
     ops: HashMap<u64, ParamOp>,
     next_op: u64,
-    estop: Option<EstopOp>,
-    estop_latched: bool,
+    estop: Estop,
     bcast_seq: u16,
     next_tag: u16,
     tags: Vec<Option<Mac>>,
@@ -390,8 +389,7 @@ impl SwarmState {
             groups: Groups::default(),
             ops: HashMap::new(),
             next_op: 1,
-            estop: None,
-            estop_latched: false,
+            estop: Estop::default(),
             bcast_seq: 0,
             next_tag: 0,
             tags: vec![None; TAG_RING],
@@ -923,12 +921,7 @@ impl SwarmState {
         }
         // Confirmation by evidence.
         self.commands_input(i, CmdInput::Heartbeat(&hb), now, out);
-        if hb.state == FlightState::EStopped
-            && let EstopMark::Pending { .. } = self.blimps[i].estop
-        {
-            self.blimps[i].estop = EstopMark::Confirmed;
-            self.estop_progress(now, out);
-        }
+        self.estop_input(i, MarkInput::Heartbeat(hb.state), now, out);
         self.lease_input(i, LeaseInput::Heartbeat(hb.mode), now, out);
         self.on_param_heartbeat(i, &hb, h, now, out);
     }
@@ -942,12 +935,11 @@ impl SwarmState {
             bits: h.ack_bits,
         };
         self.commands_input(i, acks, now, out);
-        if let EstopMark::Pending { seq, .. } = self.blimps[i].estop
-            && PeerLink::is_acked_by(seq, h.ack, h.ack_bits)
-        {
-            self.blimps[i].estop = EstopMark::Confirmed;
-            self.estop_progress(now, out);
-        }
+        let acks = MarkInput::Acks {
+            ack: h.ack,
+            bits: h.ack_bits,
+        };
+        self.estop_input(i, acks, now, out);
         let acks = LeaseInput::Acks {
             ack: h.ack,
             bits: h.ack_bits,
@@ -1039,7 +1031,7 @@ impl SwarmState {
             self.estop_tick(i, now, out);
             self.params_tick(i, now, out);
         }
-        if self.estop.is_some() {
+        if self.estop.waiting() {
             self.estop_progress(now, out);
         }
         if now >= self.next_plan_at {

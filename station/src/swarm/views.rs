@@ -153,7 +153,7 @@ impl SwarmState {
                 bad_frames: self.bad_frames,
                 dongle_queue: self.links.iter().map(|l| l.queue_drops).sum(),
             },
-            estop_latched: self.estop_latched,
+            estop_latched: self.estop.latched(),
             airtime: self.airtime(),
             replay: self.replay.as_ref().map(|r| api::ReplayStatus {
                 duration_ms: r.clock.duration_ms,
@@ -239,13 +239,7 @@ impl SwarmState {
                 },
             },
             lease: b.lease.as_ref().map(|l| l.view(now)),
-            estop: match b.estop {
-                EstopMark::None => api::EstopState::None,
-                EstopMark::Pending { .. } => api::EstopState::Pending,
-                EstopMark::Confirmed => api::EstopState::Confirmed,
-                EstopMark::Unreachable => api::EstopState::Unreachable,
-                EstopMark::Unconfirmable => api::EstopState::Sent,
-            },
+            estop: b.estop.view(),
         }
     }
 
