@@ -5,6 +5,14 @@
 //! decides every frame sent. It never blocks, never reads a clock and never does I/O: the
 //! caller passes the time (`now`, ms since the station started) and carries out the
 //! [`Output`]s. Tests drive it by hand.
+//!
+//! This module holds the state, its inputs and outputs, and the routing of each input to the
+//! machine that owns the concern, one concern per module under `swarm/`: `link_health` (a
+//! blimp's sequence, acknowledgements and loss), `commands` (confirmed commands and their
+//! groups), `leases` (Manual), `estop`, `params` (parameter transactions), `steering` (the
+//! airtime plan's telemetry rates), `links` (which dongle link reaches a blimp), `send`
+//! (frames out), `rejects` (dropped frames by cause), `request` (the API request dispatch),
+//! `views` (what the API shows) and `replay_time` (the clock of a replay).
 
 use std::collections::{BTreeMap, HashMap, VecDeque};
 
@@ -28,9 +36,12 @@ mod commands;
 mod estop;
 mod leases;
 mod link_health;
+mod links;
 mod params;
+mod rejects;
 mod replay_time;
 mod request;
+mod send;
 mod steering;
 #[cfg(test)]
 mod tests;
@@ -39,9 +50,11 @@ mod views;
 use commands::{CmdInput, Commands, Expect, Groups};
 use estop::{Estop, EstopMark, MarkInput};
 use leases::{Lease, LeaseInput, LeaseTiming, lease_held};
+use links::LinkView;
 pub use params::ParamPlan;
 use params::{ParamJob, ParamOp};
 use replay_time::ReplayTime;
+use send::TAG_RING;
 use steering::AirPlanView;
 pub use views::{api_capabilities, api_mode, api_state, parse_mode, proto_mode, value_json};
 
@@ -299,20 +312,6 @@ impl Blimp {
     }
 }
 
-#[derive(Debug, Clone, Default)]
-struct LinkView {
-    name: String,
-    state: api::LinkState,
-    error: Option<String>,
-    hello: Option<Hello>,
-    connects: u32,
-    queue_drops: u64,
-    caps: Capabilities,
-    /// Dropped frames that are no blimp's own figures (see [`api::LinkStatus::rejects`]).
-    rejects: api::RejectCounts,
-    rejects_by_id: BTreeMap<u8, api::RejectCounts>,
-}
-
 /// Counters of the station's own bounded channels, kept by the caller and shown here.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub struct ChannelDrops {
@@ -368,8 +367,6 @@ pub enum Route {
     Nowhere,
 }
 
-const TAG_RING: usize = 1024;
-
 fn to_json<T: serde::Serialize>(v: &T) -> Result<serde_json::Value, RpcError> {
     serde_json::to_value(v).map_err(|e| RpcError::new(codes::INTERNAL_ERROR, e.to_string()))
 }
@@ -410,79 +407,6 @@ impl SwarmState {
         }
         s.roster = roster;
         s
-    }
-
-    /// Declare a link (before its driver runs); returns its index. With several links, each
-    /// blimp is reached through the link whose dongle is on its roster channel.
-    pub fn add_link(&mut self, name: String, caps: Capabilities) -> usize {
-        if self.links.is_empty() {
-            self.caps = caps;
-        }
-        self.links.push(LinkView {
-            name,
-            state: api::LinkState::Connecting,
-            caps,
-            ..Default::default()
-        });
-        self.links.len() - 1
-    }
-
-    /// The link blimp `i` is reached through: the only link; else the link whose dongle is
-    /// on the blimp's roster channel (an up one first); else the link it was last heard on.
-    fn link_of(&self, i: usize) -> Option<usize> {
-        if self.links.len() <= 1 {
-            return (!self.links.is_empty()).then_some(0);
-        }
-        let b = &self.blimps[i];
-        if let Some(ch) = b.channel {
-            let on = |l: &LinkView| l.hello.is_some_and(|h| h.channel == ch);
-            if let Some(k) = self
-                .links
-                .iter()
-                .position(|l| on(l) && l.state == api::LinkState::Up)
-            {
-                return Some(k);
-            }
-            if let Some(k) = self.links.iter().position(on) {
-                return Some(k);
-            }
-        }
-        b.heard_link
-    }
-
-    /// Capabilities of the link serving blimp `i` (the first link's when none does).
-    fn caps_of(&self, i: usize) -> Capabilities {
-        self.link_of(i)
-            .and_then(|k| self.links.get(k))
-            .map(|l| l.caps)
-            .unwrap_or(self.caps)
-    }
-
-    /// The radio channel of blimp `i`: its link's dongle channel, else the roster's.
-    fn channel_of(&self, i: usize) -> Option<u8> {
-        self.link_of(i)
-            .and_then(|k| self.links.get(k))
-            .and_then(|l| l.hello.map(|h| h.channel))
-            .or(self.blimps[i].channel)
-    }
-
-    /// Which link an outbound message must go to: unicasts and pins to the link of their
-    /// blimp, broadcasts to every link.
-    pub fn route(&self, m: &Outbound) -> Route {
-        let mac = match m {
-            Outbound::Radio(tx) => match tx.dest {
-                Dest::Broadcast => return Route::All,
-                Dest::Unicast(mac) => mac,
-            },
-            Outbound::Pin(mac) | Outbound::Unpin(mac) => *mac,
-        };
-        if self.links.len() <= 1 {
-            return Route::Link(0);
-        }
-        match self.index.get(&mac) {
-            Some(&i) => self.link_of(i).map_or(Route::Nowhere, Route::Link),
-            None => Route::All,
-        }
     }
 
     /// The roster (after `roster.add`).
@@ -672,75 +596,6 @@ impl SwarmState {
             // Raw frames are for the recorder only.
             _ => {}
         }
-    }
-
-    /// The roster blimp whose radio id is `id`.
-    fn owner_of(&self, id: RadioId) -> Option<usize> {
-        self.blimps.iter().position(|b| b.id == Some(id))
-    }
-
-    /// A frame dropped for `why` on link `link`, from `mac` claiming sender `id`: causes
-    /// known before authentication (anyone can claim any id) and frames of no known blimp
-    /// count on the link and its claimed id; authentic frames of a blimp on the blimp.
-    fn on_rejected(
-        &mut self,
-        link: usize,
-        mac: Mac,
-        id: Option<RadioId>,
-        why: Reject,
-        now: Millis,
-        out: &mut Vec<Output>,
-    ) {
-        let blimp = if why.pre_auth() {
-            None
-        } else {
-            match id.and_then(|id| self.owner_of(id)) {
-                Some(o) if self.blimps[o].mac != mac => {
-                    self.wrong_mac(o, mac, now, out);
-                    return;
-                }
-                Some(o) => Some(o),
-                None => self.index.get(&mac).copied(),
-            }
-        };
-        if let Some(i) = blimp {
-            let b = &mut self.blimps[i];
-            crate::security::count(&mut b.rejects, why);
-            if why == Reject::Replay {
-                b.link.handle(link_health::Input::Replayed, now);
-            }
-            return;
-        }
-        if why == Reject::Version
-            && let Some(&i) = self.index.get(&mac)
-        {
-            self.blimps[i].proto_major = Some(u8::MAX);
-        }
-        if let Some(l) = self.links.get_mut(link) {
-            crate::security::count(&mut l.rejects, why);
-            if let Some(id) = id {
-                crate::security::count(l.rejects_by_id.entry(id).or_default(), why);
-            }
-        }
-    }
-
-    /// An authentic frame of roster blimp `i` arrived from `mac`, which is not its own: a
-    /// relay. Refused and counted on the blimp; a security event at most every 10 s.
-    fn wrong_mac(&mut self, i: usize, mac: Mac, now: Millis, out: &mut Vec<Output>) {
-        let b = &mut self.blimps[i];
-        crate::security::count(&mut b.rejects, Reject::WrongMac);
-        let Some(n) = b.mac_alarm.note(now) else {
-            return;
-        };
-        let own = b.mac;
-        self.blimp_event(
-            i,
-            now,
-            "warn",
-            "wrong_sender_mac",
-            |l| format!("{l}: {n} authentic frame(s) arrived from {mac}, not from its own MAC {own} (a relay): refused"),
-            out,
-        );
     }
 
     fn on_radio(&mut self, from: usize, rx: RadioRx, now: Millis, out: &mut Vec<Output>) {
@@ -945,60 +800,6 @@ impl SwarmState {
             bits: h.ack_bits,
         };
         self.lease_input(i, acks, now, out);
-    }
-
-    fn next_tag(&mut self, mac: Option<Mac>) -> u16 {
-        let t = self.next_tag;
-        self.next_tag = self.next_tag.wrapping_add(1);
-        self.tags[t as usize % TAG_RING] = mac;
-        t
-    }
-
-    /// A new message to blimp `i`: returns its seq.
-    fn send_new(&mut self, i: usize, body: Body, now: Millis, out: &mut Vec<Output>) -> u16 {
-        let seq = self.blimps[i].link.next_seq();
-        self.send_seq(i, body, seq, now, out);
-        seq
-    }
-
-    /// (Re)transmit `body` with `seq` to blimp `i`.
-    fn send_seq(&mut self, i: usize, body: Body, seq: u16, now: Millis, out: &mut Vec<Output>) {
-        let mac = self.blimps[i].mac;
-        let tag = self.next_tag(Some(mac));
-        let b = &mut self.blimps[i];
-        b.tx_meter.add(now, 1);
-        b.link.handle(link_health::Input::Sent { seq }, now);
-        let (ack, ack_bits) = b.link.ack_fields();
-        let tx = RadioTx {
-            dest: Dest::Unicast(mac),
-            dst_id: b.radio_id(),
-            swarm: self.roster.swarm,
-            priority: body.priority(),
-            seq,
-            ack,
-            ack_bits,
-            tag,
-            body,
-        };
-        out.push(Output::Link(Outbound::Radio(tx)));
-    }
-
-    fn send_broadcast(&mut self, body: Body, now: Millis, out: &mut Vec<Output>) {
-        self.bcast_seq = self.bcast_seq.wrapping_add(1);
-        self.bcast_meter.add(now, 1);
-        let tag = self.next_tag(None);
-        let tx = RadioTx {
-            dest: Dest::Broadcast,
-            dst_id: BROADCAST_ID,
-            swarm: self.roster.swarm,
-            priority: body.priority(),
-            seq: self.bcast_seq,
-            ack: 0,
-            ack_bits: 0,
-            tag,
-            body,
-        };
-        out.push(Output::Link(Outbound::Radio(tx)));
     }
 
     fn on_client_gone(&mut self, c: ClientId, now: Millis, out: &mut Vec<Output>) {

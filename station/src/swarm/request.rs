@@ -52,52 +52,6 @@ impl SwarmState {
         Ok(v)
     }
 
-    pub(super) fn can_transmit(&self) -> Result<(), RpcError> {
-        if !self.caps.transmit && !self.links.iter().any(|l| l.caps.transmit) {
-            return Err(RpcError::new(
-                codes::UNSUPPORTED,
-                "this link cannot transmit (replay)",
-            ));
-        }
-        if !self.links.iter().any(|l| l.state == api::LinkState::Up) {
-            return Err(RpcError::new(codes::LINK_DOWN, "no dongle link is up"));
-        }
-        Ok(())
-    }
-
-    /// With several links: blimp `i`'s own link must be up.
-    pub(super) fn can_reach(&self, i: usize) -> Result<(), RpcError> {
-        if self.links.len() <= 1 {
-            return Ok(());
-        }
-        let label = self.blimps[i].label();
-        match self.link_of(i) {
-            None => Err(RpcError::with_data(
-                codes::LINK_DOWN,
-                format!(
-                    "no dongle serves {label}'s channel {}",
-                    self.blimps[i]
-                        .channel
-                        .map_or_else(|| "?".to_string(), |c| c.to_string())
-                ),
-                json!({ "blimp": label }),
-            )),
-            Some(k) if self.links[k].state != "up" => Err(RpcError::with_data(
-                codes::LINK_DOWN,
-                format!(
-                    "the dongle link {} of {label} is {}",
-                    self.links[k].name, self.links[k].state
-                ),
-                json!({ "blimp": label, "link": k }),
-            )),
-            Some(k) if !self.links[k].caps.transmit => Err(RpcError::new(
-                codes::UNSUPPORTED,
-                format!("the link {} of {label} cannot transmit", self.links[k].name),
-            )),
-            Some(_) => Ok(()),
-        }
-    }
-
     pub(super) fn on_request(
         &mut self,
         client: ClientId,
