@@ -55,7 +55,7 @@ pub use params::ParamPlan;
 use params::{ParamJob, ParamOp};
 use replay_time::ReplayTime;
 use send::TAG_RING;
-use steering::AirPlanView;
+use steering::{RateSteer, Steering};
 pub use views::{api_capabilities, api_mode, api_state, parse_mode, proto_mode, value_json};
 
 /// Milliseconds since the station started.
@@ -255,10 +255,8 @@ struct Blimp {
     telem_meter: RateMeter,
     /// Every frame sent to it, retries included (airtime).
     tx_meter: RateMeter,
-    /// The telemetry rate last commanded by the airtime plan (`None`: never touched).
-    telem_cmd: Option<u8>,
-    /// When it was commanded.
-    telem_cmd_at: Millis,
+    /// The telemetry rate last commanded by the airtime plan.
+    rate: RateSteer,
     /// Battery voltage reported outside a heartbeat (legacy link), V.
     battery_v: Option<f32>,
     /// Its authentic frames that were dropped, by cause.
@@ -295,8 +293,7 @@ impl Blimp {
             rx_meter: RateMeter::default(),
             telem_meter: RateMeter::default(),
             tx_meter: RateMeter::default(),
-            telem_cmd: None,
-            telem_cmd_at: 0,
+            rate: RateSteer::default(),
             battery_v: None,
             rejects: api::RejectCounts::default(),
             mac_alarm: crate::security::MacAlarm::default(),
@@ -349,11 +346,7 @@ pub struct SwarmState {
     replay: Option<ReplayTime>,
     /// What the replay serves (file, start, index), for the snapshot's `replay`.
     replay_source: Option<api::ReplayStatus>,
-    planner: Planner,
-    plans: Vec<AirPlanView>,
-    next_plan_at: Millis,
-    bcast_meter: RateMeter,
-    steer_rot: usize,
+    steering: Steering,
 }
 
 /// Where an outbound message goes (see [`SwarmState::route`]).
@@ -396,11 +389,7 @@ impl SwarmState {
             epoch,
             replay: None,
             replay_source: None,
-            planner: Planner::new(AirtimeConfig::default()),
-            plans: Vec::new(),
-            next_plan_at: 0,
-            bcast_meter: RateMeter::default(),
-            steer_rot: 0,
+            steering: Steering::new(AirtimeConfig::default()),
         };
         for m in roster.members.iter() {
             s.insert_blimp(m.mac, Some(m));
@@ -835,8 +824,7 @@ impl SwarmState {
         if self.estop.waiting() {
             self.estop_progress(now, out);
         }
-        if now >= self.next_plan_at {
-            self.next_plan_at = now + self.planner.cfg.period_ms.max(1);
+        if self.steering.due(now) {
             self.plan_airtime(now, out);
         }
     }

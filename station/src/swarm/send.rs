@@ -58,7 +58,7 @@ impl SwarmState {
 
     pub(super) fn send_broadcast(&mut self, body: Body, now: Millis, out: &mut Vec<Output>) {
         self.bcast_seq = self.bcast_seq.wrapping_add(1);
-        self.bcast_meter.add(now, 1);
+        self.steering.bcast.add(now, 1);
         let tag = self.next_tag(None);
         let tx = RadioTx {
             dest: Dest::Broadcast,

@@ -1,7 +1,144 @@
 //! Airtime steering: measures each channel's load, plans it with [`crate::airtime::Planner`]
 //! and commands the telemetry rate of the blimps whose rate the plan changes.
+//!
+//! [`Steering`] holds the plans and says which changes are worth an event; [`RateSteer`] is
+//! one blimp's commanded rate (`handle(plan, load, measured, now) -> rate to send`). The
+//! swarm state measures the channels and sends the `TelemetryRate` commands.
 
 use super::*;
+
+/// How long a blimp may send well above its commanded rate before the command is resent.
+const FOLLOW_MS: Millis = 4000;
+/// How far above the commanded rate a blimp counts as not following, Hz.
+const FOLLOW_SLACK_HZ: f32 = 2.0;
+
+/// The airtime plans of every channel, and when the next one is due.
+#[derive(Debug, Clone)]
+pub(super) struct Steering {
+    planner: Planner,
+    plans: Vec<AirPlanView>,
+    next_plan_at: Millis,
+    rot: usize,
+    /// Broadcast frames sent (they load every channel).
+    pub(super) bcast: RateMeter,
+}
+
+impl Steering {
+    pub(super) fn new(cfg: AirtimeConfig) -> Self {
+        Steering {
+            planner: Planner::new(cfg),
+            plans: Vec::new(),
+            next_plan_at: 0,
+            rot: 0,
+            bcast: RateMeter::default(),
+        }
+    }
+
+    /// Retune the planner (its hysteresis starts afresh).
+    pub(super) fn configure(&mut self, cfg: AirtimeConfig) {
+        self.planner = Planner::new(cfg);
+    }
+
+    /// The planner's tuning.
+    pub(super) fn cfg(&self) -> &AirtimeConfig {
+        &self.planner.cfg
+    }
+
+    /// The last plan of each channel.
+    pub(super) fn plans(&self) -> &[AirPlanView] {
+        &self.plans
+    }
+
+    /// A plan is due at `now` (the next one is then a period later).
+    pub(super) fn due(&mut self, now: Millis) -> bool {
+        if now < self.next_plan_at {
+            return false;
+        }
+        self.next_plan_at = now + self.planner.cfg.period_ms.max(1);
+        true
+    }
+
+    /// The event a channel's new `plan` is worth against its last one: throttled (or
+    /// throttled to another rate), or back to full rate. `(level, kind, message)`.
+    pub(super) fn announce(
+        &self,
+        plan: &ChannelPlan,
+    ) -> Option<(&'static str, &'static str, String)> {
+        let cap = self.planner.cfg.capacity_fps.max(1.0);
+        let was = self
+            .plans
+            .iter()
+            .find(|v| v.plan.channel == plan.channel)
+            .map(|v| v.plan);
+        if plan.throttled && was.is_none_or(|w| !w.throttled || w.telemetry_hz != plan.telemetry_hz)
+        {
+            let lvl = if plan.over_budget { "warn" } else { "info" };
+            let msg = format!(
+                "channel {}: airtime demand {:.0} % of {cap:.0} frames/s: telemetry lowered to {} Hz{}",
+                plan.channel,
+                100.0 * plan.demand_fps / cap,
+                plan.telemetry_hz,
+                if plan.over_budget {
+                    " (the floor; still over budget)"
+                } else {
+                    ""
+                }
+            );
+            Some((lvl, "airtime_throttle", msg))
+        } else if !plan.throttled && was.is_some_and(|w| w.throttled) {
+            let msg = format!(
+                "channel {}: airtime demand {:.0} %: telemetry back to full rate",
+                plan.channel,
+                100.0 * plan.demand_fps / cap
+            );
+            Some(("info", "airtime_restore", msg))
+        } else {
+            None
+        }
+    }
+}
+/// A blimp's telemetry rate as the airtime plan last commanded it.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub(super) struct RateSteer {
+    /// The rate commanded (`None`: never lowered, or restored).
+    cmd: Option<u8>,
+    /// When it was commanded.
+    at: Millis,
+}
+
+impl RateSteer {
+    /// The rate to command now, if any, for a blimp under `plan` with `load`, measured
+    /// sending `measured_hz`: a lowered rate when the plan lowers it, its nominal rate when
+    /// the plan lifts a lowered one, and the same rate again when the blimp plainly did not
+    /// follow (a reboot or a parameter change resets its rate).
+    pub(super) fn handle(
+        &mut self,
+        plan: &ChannelPlan,
+        load: &BlimpLoad,
+        measured_hz: f32,
+        now: Millis,
+    ) -> Option<u8> {
+        let nominal = load.nominal_hz.round().clamp(0.0, 255.0) as u8;
+        let want = plan.rate_for(load).round().clamp(0.0, 255.0) as u8;
+        let target = (plan.throttled && want < nominal).then_some(want);
+        let send = match (target, self.cmd) {
+            (Some(w), Some(c)) if c == w => {
+                // Following? Measured well above the plan long after the command: resend.
+                now.saturating_sub(self.at) > FOLLOW_MS
+                    && measured_hz > f32::from(w) + FOLLOW_SLACK_HZ
+            }
+            (Some(_), _) => true,
+            (None, Some(_)) => true,
+            (None, None) => false,
+        };
+        if !send {
+            return None;
+        }
+        self.cmd = target;
+        self.at = now;
+        Some(target.unwrap_or(nominal))
+    }
+}
 
 /// The last airtime plan of one channel, with what was measured.
 #[derive(Debug, Clone)]
@@ -15,7 +152,7 @@ pub(super) struct AirPlanView {
 impl SwarmState {
     /// Set the airtime plan's tuning (see [`crate::airtime`]).
     pub fn set_airtime(&mut self, cfg: AirtimeConfig) {
-        self.planner = Planner::new(cfg);
+        self.steering.configure(cfg);
     }
 
     /// The telemetry rate blimp `i` sends when not throttled: its `telem_hz` parameter when
@@ -37,7 +174,7 @@ impl SwarmState {
 
     /// Measure every channel, plan it, and tell the blimps whose rate changes.
     pub(super) fn plan_airtime(&mut self, now: Millis, out: &mut Vec<Output>) {
-        let bcast = self.bcast_meter.rate(now);
+        let bcast = self.steering.bcast.rate(now);
         let mut chans: BTreeMap<u8, (ChannelLoad, Vec<usize>, f32)> = BTreeMap::new();
         for l in &self.links {
             if let Some(h) = l.hello {
@@ -78,8 +215,7 @@ impl SwarmState {
             e.2 += rx + tx;
         }
         let loads: Vec<ChannelLoad> = chans.values().map(|(l, _, _)| l.clone()).collect();
-        let plans = self.planner.plan(&loads);
-        let cap = self.planner.cfg.capacity_fps.max(1.0);
+        let plans = self.steering.planner.plan(&loads);
         let mut views = Vec::with_capacity(plans.len());
         for (plan, (load, idx, used)) in plans.into_iter().zip(chans.into_values()) {
             let link = self
@@ -87,46 +223,8 @@ impl SwarmState {
                 .iter()
                 .position(|l| l.hello.is_some_and(|h| h.channel == plan.channel))
                 .or_else(|| idx.first().and_then(|&i| self.link_of(i)));
-            let was = self
-                .plans
-                .iter()
-                .find(|v| v.plan.channel == plan.channel)
-                .map(|v| v.plan);
-            if plan.throttled
-                && was.is_none_or(|w| !w.throttled || w.telemetry_hz != plan.telemetry_hz)
-            {
-                let lvl = if plan.over_budget { "warn" } else { "info" };
-                self.event(
-                    now,
-                    lvl,
-                    None,
-                    "airtime_throttle",
-                    format!(
-                        "channel {}: airtime demand {:.0} % of {cap:.0} frames/s: telemetry lowered to {} Hz{}",
-                        plan.channel,
-                        100.0 * plan.demand_fps / cap,
-                        plan.telemetry_hz,
-                        if plan.over_budget {
-                            " (the floor; still over budget)"
-                        } else {
-                            ""
-                        }
-                    ),
-                    out,
-                );
-            } else if !plan.throttled && was.is_some_and(|w| w.throttled) {
-                self.event(
-                    now,
-                    "info",
-                    None,
-                    "airtime_restore",
-                    format!(
-                        "channel {}: airtime demand {:.0} %: telemetry back to full rate",
-                        plan.channel,
-                        100.0 * plan.demand_fps / cap
-                    ),
-                    out,
-                );
+            if let Some((lvl, kind, msg)) = self.steering.announce(&plan) {
+                self.event(now, lvl, None, kind, msg, out);
             }
             let steerable = link.and_then(|k| self.links.get(k)).is_some_and(|l| {
                 l.caps.transmit && l.caps.telemetry_slots.is_none() && l.state == api::LinkState::Up
@@ -140,7 +238,7 @@ impl SwarmState {
                     .unwrap_or(19);
                 let mut budget = slots.saturating_sub(4).max(1);
                 let n = idx.len();
-                let start = self.steer_rot % n;
+                let start = self.steering.rot % n;
                 for j in 0..n {
                     if budget == 0 {
                         break;
@@ -158,8 +256,8 @@ impl SwarmState {
                 used_fps: used + load.shared_fps,
             });
         }
-        self.plans = views;
-        self.steer_rot = self.steer_rot.wrapping_add(7);
+        self.steering.plans = views;
+        self.steering.rot = self.steering.rot.wrapping_add(7);
     }
 
     /// Command blimp `i`'s telemetry rate when the plan changes it (and again when the blimp
@@ -176,26 +274,116 @@ impl SwarmState {
         if !b.online || b.hb.is_none() {
             return false;
         }
-        let nominal = load.nominal_hz.round().clamp(0.0, 255.0) as u8;
-        let want = plan.rate_for(load).round().clamp(0.0, 255.0) as u8;
-        let target = (plan.throttled && want < nominal).then_some(want);
-        let send = match (target, b.telem_cmd) {
-            (Some(w), Some(c)) if c == w => {
-                // Following? Measured well above the plan long after the command: resend.
-                now.saturating_sub(b.telem_cmd_at) > 4000
-                    && b.telem_meter.rate(now) > f32::from(w) + 2.0
-            }
-            (Some(_), _) => true,
-            (None, Some(_)) => true,
-            (None, None) => false,
-        };
-        if !send {
+        let measured = b.telem_meter.rate(now);
+        let Some(hz) = self.blimps[i].rate.handle(plan, load, measured, now) else {
             return false;
-        }
-        let hz = target.unwrap_or(nominal);
-        self.blimps[i].telem_cmd = target;
-        self.blimps[i].telem_cmd_at = now;
+        };
         self.start_one(i, None, Body::TelemetryRate { hz }, Expect::Acked, now, out);
         true
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn plan(throttled: bool, hz: f32) -> ChannelPlan {
+        ChannelPlan {
+            channel: 1,
+            throttled,
+            telemetry_hz: hz,
+            demand_fps: 480.0,
+            planned_fps: 300.0,
+            over_budget: false,
+        }
+    }
+
+    fn load(manual: bool) -> BlimpLoad {
+        BlimpLoad {
+            nominal_hz: 10.0,
+            manual,
+            other_fps: 4.0,
+        }
+    }
+
+    #[test]
+    fn a_lowered_rate_is_commanded_once_and_again_only_when_the_blimp_does_not_follow() {
+        let mut r = RateSteer::default();
+        let (lowered, free) = (plan(true, 4.0), plan(false, 10.0));
+        assert_eq!(
+            r.handle(&free, &load(false), 10.0, 0),
+            None,
+            "nothing to change"
+        );
+        assert_eq!(r.handle(&lowered, &load(false), 10.0, 1000), Some(4));
+        assert_eq!(
+            r.handle(&lowered, &load(false), 10.0, 2000),
+            None,
+            "just sent"
+        );
+        assert_eq!(
+            r.handle(&lowered, &load(false), 4.5, 6000),
+            None,
+            "following"
+        );
+        assert_eq!(
+            r.handle(&lowered, &load(false), 10.0, 6000),
+            Some(4),
+            "still at 10 Hz long after the command: resent"
+        );
+        assert_eq!(r.handle(&plan(true, 3.0), &load(false), 4.0, 6500), Some(3));
+        assert_eq!(
+            r.handle(&free, &load(false), 3.0, 7000),
+            Some(10),
+            "lifted: back to its nominal rate"
+        );
+        assert_eq!(
+            r.handle(&free, &load(false), 10.0, 8000),
+            None,
+            "restored once"
+        );
+    }
+
+    #[test]
+    fn a_blimp_in_manual_keeps_its_rate() {
+        let mut r = RateSteer::default();
+        assert_eq!(r.handle(&plan(true, 4.0), &load(true), 10.0, 0), None);
+    }
+
+    #[test]
+    fn a_throttle_and_its_end_are_announced_once_each() {
+        let mut s = Steering::new(AirtimeConfig::default());
+        let view = |p: ChannelPlan| AirPlanView {
+            plan: p,
+            link: Some(0),
+            blimps: 12,
+            used_fps: 300.0,
+        };
+        let (lvl, kind, msg) = s.announce(&plan(true, 4.0)).expect("throttled");
+        assert_eq!((lvl, kind), ("info", "airtime_throttle"));
+        assert_eq!(
+            msg,
+            "channel 1: airtime demand 80 % of 600 frames/s: telemetry lowered to 4 Hz"
+        );
+        s.plans = vec![view(plan(true, 4.0))];
+        assert!(s.announce(&plan(true, 4.0)).is_none(), "unchanged");
+        let over = ChannelPlan {
+            over_budget: true,
+            ..plan(true, 2.0)
+        };
+        let (lvl, _, msg) = s.announce(&over).expect("a lower rate");
+        assert_eq!(lvl, "warn");
+        assert!(msg.ends_with("(the floor; still over budget)"), "{msg}");
+        let (_, kind, _) = s.announce(&plan(false, 10.0)).expect("restored");
+        assert_eq!(kind, "airtime_restore");
+        s.plans = vec![view(plan(false, 10.0))];
+        assert!(s.announce(&plan(false, 10.0)).is_none());
+    }
+
+    #[test]
+    fn a_plan_is_due_once_a_period() {
+        let mut s = Steering::new(AirtimeConfig::default());
+        let due: Vec<Millis> = (0..3000).step_by(100).filter(|&t| s.due(t)).collect();
+        assert_eq!(due, vec![0, 1000, 2000]);
     }
 }

@@ -97,8 +97,9 @@ pub fn api_capabilities(c: Capabilities) -> api::Capabilities {
 impl SwarmState {
     /// The airtime budget per channel, as last planned.
     pub fn airtime(&self) -> Vec<api::ChannelAirtime> {
-        let cap = self.planner.cfg.capacity_fps;
-        self.plans
+        let cap = self.steering.cfg().capacity_fps;
+        self.steering
+            .plans()
             .iter()
             .map(|v| api::ChannelAirtime {
                 channel: v.plan.channel,
