@@ -54,7 +54,7 @@ use links::LinkView;
 pub use params::ParamPlan;
 use params::{ParamJob, ParamOp};
 use replay_time::ReplayTime;
-use send::TAG_RING;
+use send::Tags;
 use steering::{RateSteer, Steering};
 pub use views::{api_capabilities, api_mode, api_state, parse_mode, proto_mode, value_json};
 
@@ -334,9 +334,7 @@ pub struct SwarmState {
     ops: HashMap<u64, ParamOp>,
     next_op: u64,
     estop: Estop,
-    bcast_seq: u16,
-    next_tag: u16,
-    tags: Vec<Option<Mac>>,
+    tags: Tags,
     auth_failed: u64,
     bad_frames: u64,
     /// Channel drops reported by the caller.
@@ -380,9 +378,7 @@ impl SwarmState {
             ops: HashMap::new(),
             next_op: 1,
             estop: Estop::default(),
-            bcast_seq: 0,
-            next_tag: 0,
-            tags: vec![None; TAG_RING],
+            tags: Tags::default(),
             auth_failed: 0,
             bad_frames: 0,
             drops: ChannelDrops::default(),
@@ -494,8 +490,8 @@ impl SwarmState {
         match ev {
             Inbound::Radio(rx) => self.on_radio(from, rx, now, out),
             Inbound::SendStatus { tag, status } => {
-                if let Some(Some(mac)) = self.tags.get(tag as usize % TAG_RING)
-                    && let Some(&i) = self.index.get(mac)
+                if let Some(mac) = self.tags.mac_of(tag)
+                    && let Some(&i) = self.index.get(&mac)
                     && matches!(status, SendStatusCode::NoAck | SendStatusCode::RadioError)
                 {
                     self.blimps[i].link.handle(link_health::Input::MacFail, now);

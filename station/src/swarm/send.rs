@@ -4,16 +4,50 @@
 
 use super::*;
 
-pub(super) const TAG_RING: usize = 1024;
+/// Frames whose send status can still be matched to their blimp.
+const TAG_RING: usize = 1024;
 
-impl SwarmState {
-    pub(super) fn next_tag(&mut self, mac: Option<Mac>) -> u16 {
-        let t = self.next_tag;
-        self.next_tag = self.next_tag.wrapping_add(1);
-        self.tags[t as usize % TAG_RING] = mac;
+/// The numbering of the station's frames: a tag per frame, which the dongle's send status
+/// names, and the sequence of broadcasts.
+#[derive(Debug, Clone)]
+pub(super) struct Tags {
+    next: u16,
+    ring: Vec<Option<Mac>>,
+    bcast_seq: u16,
+}
+
+impl Default for Tags {
+    fn default() -> Self {
+        Tags {
+            next: 0,
+            ring: vec![None; TAG_RING],
+            bcast_seq: 0,
+        }
+    }
+}
+
+impl Tags {
+    /// The tag of a new frame to `mac` (`None`: a broadcast).
+    pub(super) fn tag(&mut self, mac: Option<Mac>) -> u16 {
+        let t = self.next;
+        self.next = self.next.wrapping_add(1);
+        self.ring[t as usize % TAG_RING] = mac;
         t
     }
 
+    /// The blimp a send status of `tag` is about (`None`: a broadcast, or too old).
+    pub(super) fn mac_of(&self, tag: u16) -> Option<Mac> {
+        self.ring.get(tag as usize % TAG_RING).copied().flatten()
+    }
+
+    /// The sequence number of a new broadcast.
+    pub(super) fn next_broadcast(&mut self) -> u16 {
+        self.bcast_seq = self.bcast_seq.wrapping_add(1);
+        self.bcast_seq
+    }
+}
+
+impl SwarmState {
     /// A new message to blimp `i`: returns its seq.
     pub(super) fn send_new(
         &mut self,
@@ -37,7 +71,7 @@ impl SwarmState {
         out: &mut Vec<Output>,
     ) {
         let mac = self.blimps[i].mac;
-        let tag = self.next_tag(Some(mac));
+        let tag = self.tags.tag(Some(mac));
         let b = &mut self.blimps[i];
         b.tx_meter.add(now, 1);
         b.link.handle(link_health::Input::Sent { seq }, now);
@@ -57,20 +91,42 @@ impl SwarmState {
     }
 
     pub(super) fn send_broadcast(&mut self, body: Body, now: Millis, out: &mut Vec<Output>) {
-        self.bcast_seq = self.bcast_seq.wrapping_add(1);
+        let seq = self.tags.next_broadcast();
         self.steering.bcast.add(now, 1);
-        let tag = self.next_tag(None);
+        let tag = self.tags.tag(None);
         let tx = RadioTx {
             dest: Dest::Broadcast,
             dst_id: BROADCAST_ID,
             swarm: self.roster.swarm,
             priority: body.priority(),
-            seq: self.bcast_seq,
+            seq,
             ack: 0,
             ack_bits: 0,
             tag,
             body,
         };
         out.push(Output::Link(Outbound::Radio(tx)));
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_send_status_finds_the_blimp_of_its_frame_until_the_ring_wraps() {
+        let mut t = Tags::default();
+        let (a, b) = (crate::fake::fake_mac(1), crate::fake::fake_mac(2));
+        let ta = t.tag(Some(a));
+        let tb = t.tag(None);
+        assert_eq!(t.mac_of(ta), Some(a));
+        assert_eq!(t.mac_of(tb), None, "a broadcast is no blimp's");
+        for _ in 0..TAG_RING - 2 {
+            t.tag(Some(b));
+        }
+        assert_eq!(t.mac_of(ta), Some(a), "still within the ring");
+        t.tag(Some(b));
+        assert_eq!(t.mac_of(ta), Some(b), "the ring reused the slot");
+        assert_eq!((t.next_broadcast(), t.next_broadcast()), (1, 2));
     }
 }
