@@ -12,7 +12,8 @@
 //! groups), `leases` (Manual), `estop`, `params` (parameter transactions), `steering` (the
 //! airtime plan's telemetry rates), `links` (which dongle link reaches a blimp), `send`
 //! (frames out), `rejects` (dropped frames by cause), `request` (the API request dispatch),
-//! `views` (what the API shows) and `replay_time` (the clock of a replay).
+//! `roster` (adopting a heard blimp), `views` (what the API shows) and `replay_time` (the
+//! clock of a replay).
 
 use std::collections::{BTreeMap, HashMap, VecDeque};
 
@@ -41,6 +42,7 @@ mod params;
 mod rejects;
 mod replay_time;
 mod request;
+mod roster;
 mod send;
 mod steering;
 #[cfg(test)]
@@ -49,7 +51,7 @@ mod views;
 
 use commands::{CmdInput, Commands, Expect, Groups};
 use estop::{Estop, EstopMark, MarkInput};
-use leases::{Lease, LeaseInput, LeaseTiming, lease_held};
+use leases::{Lease, LeaseInput};
 use links::LinkView;
 pub use params::ParamPlan;
 use params::{ParamJob, ParamOp};

@@ -230,6 +230,144 @@ pub(super) fn lease_held(label: &str, holder: &str) -> RpcError {
 }
 
 impl SwarmState {
+    /// `client` takes the blimp `blimp` names into Manual: answered at once when it already
+    /// holds it or the link cannot confirm, else when the blimp confirms or the take expires.
+    pub(super) fn take_manual(
+        &mut self,
+        client: ClientId,
+        req: ReqId,
+        blimp: &str,
+        now: Millis,
+        out: &mut Vec<Output>,
+    ) -> Result<Option<serde_json::Value>, RpcError> {
+        let i = self.commandable(blimp, client)?;
+        let caps = self.caps_of(i);
+        let holder = self.client_name(client);
+        if let Some(l) = &self.blimps[i].lease {
+            // Already ours: answer at once.
+            let r = api::CommandResult {
+                blimp: self.blimps[i].label(),
+                confirmed: l.confirmed(),
+                attempts: 0,
+                elapsed_ms: 0,
+                detail: Some("already held by this client".into()),
+            };
+            return Ok(Some(to_json(&r)?));
+        }
+        // Start from where the blimp is: hold height and yaw, no thrust.
+        let inputs = match self.blimps[i].telemetry {
+            Some((t, _)) => ManualInputs {
+                height_sp: t.height,
+                yaw_sp: t.yaw,
+                fx: 0.0,
+                aux: 0.0,
+            },
+            None => ManualInputs::default(),
+        };
+        self.blimps[i].lease = Some(Lease::new(
+            client,
+            holder.clone(),
+            inputs,
+            // A link that cannot confirm (the legacy transceiver) answers at once.
+            caps.confirmations.then_some(req),
+            LeaseTiming::of(&self.timing),
+            now,
+        ));
+        out.push(Output::Link(Outbound::Pin(self.blimps[i].mac)));
+        self.renew_lease(i, now, out);
+        self.blimp_event(
+            i,
+            now,
+            "info",
+            "manual_take",
+            |l| format!("{holder} takes {l} into Manual"),
+            out,
+        );
+        if !caps.leases {
+            self.blimp_event(
+                i,
+                now,
+                "warn",
+                "manual_no_lease",
+                |l| {
+                    format!(
+                        "{l}: this link has no Manual lease: the blimp keeps its last \
+                         command if the station goes away"
+                    )
+                },
+                out,
+            );
+        }
+        if caps.confirmations {
+            return Ok(None);
+        }
+        let r = api::CommandResult {
+            blimp: self.blimps[i].label(),
+            confirmed: false,
+            attempts: 1,
+            elapsed_ms: 0,
+            detail: Some("sent; this link cannot confirm".into()),
+        };
+        Ok(Some(to_json(&r)?))
+    }
+
+    /// New setpoints from `client` for the blimp `blimp` names, which it must hold.
+    pub(super) fn steer_manual(
+        &mut self,
+        client: ClientId,
+        blimp: &str,
+        inputs: ManualInputs,
+        now: Millis,
+    ) -> Result<Option<serde_json::Value>, RpcError> {
+        let i = self.resolve(blimp)?;
+        let label = self.blimps[i].label();
+        match self.blimps[i].lease.as_mut() {
+            Some(l) if l.client == client => {
+                l.steer(inputs, now)?;
+                Ok(Some(json!(true)))
+            }
+            Some(l) => Err(lease_held(&label, &l.holder)),
+            None => Err(RpcError::new(
+                codes::NOT_HOLDER,
+                format!("{label} is not in Manual; manual.take first"),
+            )),
+        }
+    }
+
+    /// `client` hands the blimp `blimp` names back, in `mode` (Auto for Manual), answered
+    /// once the blimp confirms the mode.
+    pub(super) fn release_manual(
+        &mut self,
+        client: ClientId,
+        req: ReqId,
+        blimp: &str,
+        mode: Mode,
+        now: Millis,
+        out: &mut Vec<Output>,
+    ) -> Result<Option<serde_json::Value>, RpcError> {
+        let i = self.resolve(blimp)?;
+        let label = self.blimps[i].label();
+        match &self.blimps[i].lease {
+            Some(l) if l.client == client => {}
+            Some(l) => return Err(lease_held(&label, &l.holder)),
+            None => {
+                return Err(RpcError::new(
+                    codes::NOT_HOLDER,
+                    format!("{label} is not held by this client"),
+                ));
+            }
+        }
+        self.end_lease(i, "released", now, out);
+        self.can_transmit()?;
+        let mode = if mode == Mode::Manual {
+            Mode::Auto
+        } else {
+            mode
+        };
+        self.start_mode(i, req, mode, now, out);
+        Ok(None)
+    }
+
     /// Feed `input` to blimp `i`'s lease (if any) and carry out what it says.
     pub(super) fn lease_input(
         &mut self,

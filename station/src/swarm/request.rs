@@ -117,65 +117,7 @@ impl SwarmState {
                 Ok(Some(to_json(&ev)?))
             }
             Command::RosterList => Ok(Some(to_json(&self.roster_entries())?)),
-            Command::RosterAdd { mac, name } => {
-                let Some(&i) = self.index.get(&mac) else {
-                    return Err(RpcError::new(
-                        codes::UNKNOWN_BLIMP,
-                        format!("blimp {mac} has not been heard"),
-                    ));
-                };
-                if self.roster.by_mac(&mac).is_some() {
-                    return Err(RpcError::invalid_params(format!(
-                        "{mac} is already in the roster"
-                    )));
-                }
-                let id = match self.blimps[i].heard_id.filter(|id| {
-                    mochi_proto::ids::is_blimp_id(*id)
-                        && self.roster.members.iter().all(|m| m.id != *id)
-                }) {
-                    Some(id) => id,
-                    None => self
-                        .roster
-                        .free_id()
-                        .ok_or_else(|| RpcError::new(codes::INTERNAL_ERROR, "no free radio id"))?,
-                };
-                let name = name.unwrap_or_else(|| format!("blimp-{id:02}"));
-                // The channel of the dongle that heard it (several dongles), else the first.
-                let channel = self.blimps[i]
-                    .heard_link
-                    .and_then(|k| self.links.get(k))
-                    .and_then(|l| l.hello.map(|h| h.channel))
-                    .or_else(|| self.links.iter().find_map(|l| l.hello.map(|h| h.channel)))
-                    .unwrap_or(1);
-                let m = Member {
-                    name: name.clone(),
-                    id,
-                    mac,
-                    channel,
-                };
-                self.roster
-                    .add(m.clone())
-                    .map_err(RpcError::invalid_params)?;
-                let b = &mut self.blimps[i];
-                b.name = Some(name.clone());
-                b.id = Some(id);
-                b.channel = Some(channel);
-                out.push(Output::RosterChanged);
-                self.event(
-                    now,
-                    "info",
-                    Some(name.clone()),
-                    "adopted",
-                    format!("{mac} adopted as {name} (id {id})"),
-                    out,
-                );
-                Ok(Some(to_json(&api::RosterEntry {
-                    name,
-                    id,
-                    mac: mac.to_string(),
-                    channel,
-                })?))
-            }
+            Command::RosterAdd { mac, name } => self.adopt(mac, name, now, out),
             Command::SetMode { blimp, mode } => {
                 if mode == Mode::Manual {
                     return Err(RpcError::invalid_params("use manual.take to enter Manual"));
@@ -241,114 +183,12 @@ impl SwarmState {
                 }
                 Ok(None)
             }
-            Command::ManualTake { blimp } => {
-                let i = self.commandable(&blimp, client)?;
-                let caps = self.caps_of(i);
-                let holder = self.client_name(client);
-                if let Some(l) = &self.blimps[i].lease {
-                    // Already ours: answer at once.
-                    let r = api::CommandResult {
-                        blimp: self.blimps[i].label(),
-                        confirmed: l.confirmed(),
-                        attempts: 0,
-                        elapsed_ms: 0,
-                        detail: Some("already held by this client".into()),
-                    };
-                    return Ok(Some(to_json(&r)?));
-                }
-                // Start from where the blimp is: hold height and yaw, no thrust.
-                let inputs = match self.blimps[i].telemetry {
-                    Some((t, _)) => ManualInputs {
-                        height_sp: t.height,
-                        yaw_sp: t.yaw,
-                        fx: 0.0,
-                        aux: 0.0,
-                    },
-                    None => ManualInputs::default(),
-                };
-                self.blimps[i].lease = Some(Lease::new(
-                    client,
-                    holder.clone(),
-                    inputs,
-                    // A link that cannot confirm (the legacy transceiver) answers at once.
-                    caps.confirmations.then_some(req),
-                    LeaseTiming::of(&self.timing),
-                    now,
-                ));
-                out.push(Output::Link(Outbound::Pin(self.blimps[i].mac)));
-                self.renew_lease(i, now, out);
-                self.blimp_event(
-                    i,
-                    now,
-                    "info",
-                    "manual_take",
-                    |l| format!("{holder} takes {l} into Manual"),
-                    out,
-                );
-                if !caps.leases {
-                    self.blimp_event(
-                        i,
-                        now,
-                        "warn",
-                        "manual_no_lease",
-                        |l| {
-                            format!(
-                                "{l}: this link has no Manual lease: the blimp keeps its last \
-                                 command if the station goes away"
-                            )
-                        },
-                        out,
-                    );
-                }
-                if caps.confirmations {
-                    return Ok(None);
-                }
-                let r = api::CommandResult {
-                    blimp: self.blimps[i].label(),
-                    confirmed: false,
-                    attempts: 1,
-                    elapsed_ms: 0,
-                    detail: Some("sent; this link cannot confirm".into()),
-                };
-                Ok(Some(to_json(&r)?))
-            }
+            Command::ManualTake { blimp } => self.take_manual(client, req, &blimp, now, out),
             Command::ManualInput { blimp, inputs } => {
-                let i = self.resolve(&blimp)?;
-                let label = self.blimps[i].label();
-                match self.blimps[i].lease.as_mut() {
-                    Some(l) if l.client == client => {
-                        l.steer(inputs, now)?;
-                        Ok(Some(json!(true)))
-                    }
-                    Some(l) => Err(lease_held(&label, &l.holder)),
-                    None => Err(RpcError::new(
-                        codes::NOT_HOLDER,
-                        format!("{label} is not in Manual; manual.take first"),
-                    )),
-                }
+                self.steer_manual(client, &blimp, inputs, now)
             }
             Command::ManualRelease { blimp, mode } => {
-                let i = self.resolve(&blimp)?;
-                let label = self.blimps[i].label();
-                match &self.blimps[i].lease {
-                    Some(l) if l.client == client => {}
-                    Some(l) => return Err(lease_held(&label, &l.holder)),
-                    None => {
-                        return Err(RpcError::new(
-                            codes::NOT_HOLDER,
-                            format!("{label} is not held by this client"),
-                        ));
-                    }
-                }
-                self.end_lease(i, "released", now, out);
-                self.can_transmit()?;
-                let mode = if mode == Mode::Manual {
-                    Mode::Auto
-                } else {
-                    mode
-                };
-                self.start_mode(i, req, mode, now, out);
-                Ok(None)
+                self.release_manual(client, req, &blimp, mode, now, out)
             }
             Command::EstopAll => {
                 self.can_transmit()?;

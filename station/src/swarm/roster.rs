@@ -1,0 +1,72 @@
+//! Adopting a heard blimp into the roster.
+
+use super::*;
+
+impl SwarmState {
+    /// Adopt the heard blimp `mac` into the roster as `name` (default `blimp-<id>`): its heard
+    /// radio id when free, else a free one; the channel of the dongle that heard it.
+    pub(super) fn adopt(
+        &mut self,
+        mac: Mac,
+        name: Option<String>,
+        now: Millis,
+        out: &mut Vec<Output>,
+    ) -> Result<Option<serde_json::Value>, RpcError> {
+        let Some(&i) = self.index.get(&mac) else {
+            return Err(RpcError::new(
+                codes::UNKNOWN_BLIMP,
+                format!("blimp {mac} has not been heard"),
+            ));
+        };
+        if self.roster.by_mac(&mac).is_some() {
+            return Err(RpcError::invalid_params(format!(
+                "{mac} is already in the roster"
+            )));
+        }
+        let id = match self.blimps[i].heard_id.filter(|id| {
+            mochi_proto::ids::is_blimp_id(*id) && self.roster.members.iter().all(|m| m.id != *id)
+        }) {
+            Some(id) => id,
+            None => self
+                .roster
+                .free_id()
+                .ok_or_else(|| RpcError::new(codes::INTERNAL_ERROR, "no free radio id"))?,
+        };
+        let name = name.unwrap_or_else(|| format!("blimp-{id:02}"));
+        // The channel of the dongle that heard it (several dongles), else the first.
+        let channel = self.blimps[i]
+            .heard_link
+            .and_then(|k| self.links.get(k))
+            .and_then(|l| l.hello.map(|h| h.channel))
+            .or_else(|| self.links.iter().find_map(|l| l.hello.map(|h| h.channel)))
+            .unwrap_or(1);
+        let m = Member {
+            name: name.clone(),
+            id,
+            mac,
+            channel,
+        };
+        self.roster
+            .add(m.clone())
+            .map_err(RpcError::invalid_params)?;
+        let b = &mut self.blimps[i];
+        b.name = Some(name.clone());
+        b.id = Some(id);
+        b.channel = Some(channel);
+        out.push(Output::RosterChanged);
+        self.event(
+            now,
+            "info",
+            Some(name.clone()),
+            "adopted",
+            format!("{mac} adopted as {name} (id {id})"),
+            out,
+        );
+        Ok(Some(to_json(&api::RosterEntry {
+            name,
+            id,
+            mac: mac.to_string(),
+            channel,
+        })?))
+    }
+}
