@@ -438,6 +438,7 @@ impl SwarmState {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::swarm::tests::{Drive, Harness, hello, legacy_caps};
 
     const RETRY: Backoff = Backoff {
         base_ms: 100,
@@ -626,5 +627,116 @@ mod tests {
             g.add(silent, result("b1", true)).is_none(),
             "no request, no answer"
         );
+    }
+
+    #[test]
+    fn commands_retry_then_report_unconfirmed_and_refuse_without_link() {
+        let mut h = Harness::new(2, 2);
+        h.run(600);
+        let ok = h.request(
+            1,
+            Command::SetMode {
+                blimp: "b2".into(),
+                mode: Mode::AutoBalloon,
+            },
+        );
+        let rs: Vec<api::CommandResult> =
+            serde_json::from_value(h.run_until(ok, 500).unwrap()).unwrap();
+        let r = &rs[0];
+        assert!(r.confirmed);
+        assert_eq!(r.attempts, 1);
+        assert_eq!(h.fakes[1].mode, Mode::AutoBalloon);
+        // A silent blimp: retried with backoff, then reported unconfirmed.
+        h.fakes[0].dead = true;
+        let sent_before = h.sent.len();
+        let bad = h.request(1, Command::Stop { blimp: "b1".into() });
+        let rs: Vec<api::CommandResult> =
+            serde_json::from_value(h.run_until(bad, 5000).unwrap()).unwrap();
+        let r = &rs[0];
+        assert!(!r.confirmed);
+        let tries = h.sent[sent_before..]
+            .iter()
+            .filter(|t| t.body == Body::Stop)
+            .count();
+        assert!((3..=10).contains(&tries), "{tries} attempts in 3 s");
+        // Retransmissions keep the seq (the blimp acts once).
+        let seqs: std::collections::BTreeSet<u16> = h.sent[sent_before..]
+            .iter()
+            .filter(|t| t.body == Body::Stop)
+            .map(|t| t.seq)
+            .collect();
+        assert_eq!(seqs.len(), 1);
+        // Without a link, commands are refused at once with a typed error.
+        h.input(Input::Link(Inbound::Down {
+            link: 0,
+            reason: "unplugged".into(),
+        }));
+        let r = h.request(
+            1,
+            Command::SetMode {
+                blimp: "b2".into(),
+                mode: Mode::Auto,
+            },
+        );
+        assert_eq!(
+            h.replies.remove(&r).unwrap().unwrap_err().code,
+            codes::LINK_DOWN
+        );
+        let r = h.request(
+            1,
+            Command::SetMode {
+                blimp: "nobody".into(),
+                mode: Mode::Auto,
+            },
+        );
+        h.input(Input::Link(Inbound::Up {
+            link: 0,
+            hello: hello(),
+            name: "fake".into(),
+        }));
+        let r2 = h.request(
+            1,
+            Command::SetMode {
+                blimp: "nobody".into(),
+                mode: Mode::Auto,
+            },
+        );
+        assert!(h.replies.remove(&r).unwrap().is_err());
+        assert_eq!(
+            h.replies.remove(&r2).unwrap().unwrap_err().code,
+            codes::UNKNOWN_BLIMP
+        );
+    }
+
+    #[test]
+    fn without_confirmations_a_command_is_sent_once_and_answered_as_unconfirmed() {
+        let mut h = Harness::with_caps(2, 2, legacy_caps());
+        h.run(600);
+        let req = h.request(
+            1,
+            Command::SetMode {
+                blimp: "b2".into(),
+                mode: Mode::AutoBalloon,
+            },
+        );
+        let rs: Vec<api::CommandResult> =
+            serde_json::from_value(h.run_until(req, 20).unwrap()).unwrap();
+        let r = &rs[0];
+        assert!(!r.confirmed);
+        assert_eq!(r.detail.as_deref(), Some("sent; this link cannot confirm"));
+        h.run(3000);
+        let n = h
+            .sent
+            .iter()
+            .filter(|t| matches!(t.body, Body::SetMode(_)))
+            .count();
+        assert_eq!(n, 1, "no retries on a link that cannot confirm");
+        assert!(!h.events.iter().any(|e| e.kind == "unconfirmed"));
+        // Manual stays allowed, answered the same way (a deliberate choice).
+        let req = h.request(1, Command::ManualTake { blimp: "b1".into() });
+        let r: api::CommandResult = serde_json::from_value(h.run_until(req, 20).unwrap()).unwrap();
+        assert!(!r.confirmed);
+        assert_eq!(r.detail.as_deref(), Some("sent; this link cannot confirm"));
+        assert!(h.events.iter().any(|e| e.kind == "manual_no_lease"));
     }
 }

@@ -361,6 +361,7 @@ impl SwarmState {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::swarm::tests::{Drive, Harness, legacy_caps};
 
     const RETRY: Backoff = Backoff {
         base_ms: 50,
@@ -461,5 +462,86 @@ mod tests {
         assert_eq!(rep.unconfirmed, vec![bs[2].label()]);
         assert!(e.latched(), "reported, still latched");
         assert!(e.progress(2000, &mut bs).is_none(), "reported once");
+    }
+
+    #[test]
+    fn estop_bursts_then_confirms_each_blimp_and_backs_off_from_the_unreachable() {
+        let mut h = Harness::new(4, 4);
+        h.run(600);
+        h.fakes[3].dead = true;
+        let t = h.request(1, Command::ManualTake { blimp: "b1".into() });
+        h.run_until(t, 1000).unwrap();
+        let before = h.sent.len();
+        let req = h.request(1, Command::EstopAll);
+        let burst = h.sent[before..]
+            .iter()
+            .filter(|t| t.dest == Dest::Broadcast && t.body == Body::EStop(EStopAction::Latch))
+            .count();
+        assert_eq!(burst, 15);
+        assert!(
+            h.sent[before..]
+                .iter()
+                .all(|t| t.priority == mochi_proto::serial::Priority::EStop)
+        );
+        let rep: api::EstopReport =
+            serde_json::from_value(h.run_until(req, 8000).unwrap()).unwrap();
+        assert_eq!(rep.confirmed, vec!["b1", "b2", "b3"]);
+        assert_eq!(rep.unreachable, vec!["b4"]);
+        // Backoff: over 5 s the unreachable blimp got a handful of unicasts, not hundreds.
+        let to_dead = h.sent[before..]
+            .iter()
+            .filter(|t| t.dest == Dest::Unicast(h.fakes[3].mac))
+            .count();
+        assert!(
+            (3..=15).contains(&to_dead),
+            "{to_dead} frames to the unreachable blimp"
+        );
+        assert!(
+            h.fakes[..3]
+                .iter()
+                .all(|f| f.state == FlightState::EStopped)
+        );
+        assert!(h.view("b1").lease.is_none(), "e-stop ends leases");
+        assert_eq!(h.view("b4").estop, "unreachable");
+        // Latched: Manual is refused until release.
+        let t = h.request(1, Command::ManualTake { blimp: "b2".into() });
+        assert_eq!(h.replies.remove(&t).unwrap().unwrap_err().code, codes::BUSY);
+        let rel = h.request(1, Command::EstopRelease);
+        let res: Vec<api::CommandResult> =
+            serde_json::from_value(h.run_until(rel, 5000).unwrap()).unwrap();
+        assert_eq!(res.iter().filter(|r| r.confirmed).count(), 3);
+        assert!(
+            h.fakes[..3]
+                .iter()
+                .all(|f| f.state != FlightState::EStopped)
+        );
+        assert!(!h.st.snapshot(h.now).estop_latched);
+    }
+
+    #[test]
+    fn on_a_link_that_cannot_confirm_an_estop_is_sent_and_reported_as_such_not_as_unreachable() {
+        let mut h = Harness::with_caps(2, 2, legacy_caps());
+        h.run(600);
+        let before = h.sent.len();
+        let req = h.request(1, Command::EstopAll);
+        // Answered at once: nothing to wait for on this link.
+        let rep: api::EstopReport = serde_json::from_value(h.run_until(req, 50).unwrap()).unwrap();
+        assert!(rep.confirmed.is_empty());
+        assert!(rep.unreachable.is_empty(), "{:?}", rep.unreachable);
+        assert_eq!(rep.unconfirmed, vec!["b1", "b2"]);
+        assert!(
+            h.sent[before..]
+                .iter()
+                .any(|t| t.dest == Dest::Broadcast && t.body == Body::EStop(EStopAction::Latch)),
+            "the burst still goes out"
+        );
+        assert_eq!(h.view("b1").estop, "sent");
+        assert!(h.st.snapshot(h.now).estop_latched);
+        assert!(
+            h.events
+                .iter()
+                .any(|e| e.kind == "estop_report" && e.message.contains("cannot confirm")),
+            "the event log says so"
+        );
     }
 }

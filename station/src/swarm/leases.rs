@@ -500,6 +500,7 @@ impl SwarmState {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::swarm::tests::{Drive, Harness};
 
     const T: LeaseTiming = LeaseTiming {
         renew_ms: 40,
@@ -638,5 +639,106 @@ mod tests {
         );
         l.handle(LeaseInput::Heartbeat(Mode::Manual), 810);
         assert!(l.confirmed());
+    }
+
+    #[test]
+    fn manual_is_one_holder_renewed_at_20hz_and_stops_with_the_client() {
+        let mut h = Harness::new(2, 2);
+        h.run(600);
+        h.request(
+            1,
+            Command::Hello {
+                name: "console-A".into(),
+            },
+        );
+        let take = h.request(1, Command::ManualTake { blimp: "b1".into() });
+        let r: api::CommandResult =
+            serde_json::from_value(h.run_until(take, 1000).unwrap()).unwrap();
+        assert!(r.confirmed);
+        assert_eq!(h.fakes[0].mode, Mode::Manual);
+        assert!(h.pins.contains(&Outbound::Pin(h.fakes[0].mac)));
+        // It starts from where the blimp is (telemetry height 2.0), not from zero.
+        assert_eq!(h.fakes[0].last_control.unwrap().manual.height_sp, 2.0);
+        // A second client is refused and told who holds it.
+        h.request(
+            2,
+            Command::Hello {
+                name: "script-B".into(),
+            },
+        );
+        let other = h.request(2, Command::ManualTake { blimp: "b1".into() });
+        let e = h.replies.remove(&other).unwrap().unwrap_err();
+        assert_eq!(e.code, codes::LEASE_HELD);
+        assert!(e.message.contains("console-A"), "{}", e.message);
+        let drive = h.request(
+            2,
+            Command::ManualInput {
+                blimp: "b1".into(),
+                inputs: ManualInputs::default(),
+            },
+        );
+        assert_eq!(
+            h.replies.remove(&drive).unwrap().unwrap_err().code,
+            codes::LEASE_HELD
+        );
+        // Inputs of the holder reach the blimp; renewals run at >= 20 Hz.
+        let inp = ManualInputs {
+            height_sp: 3.5,
+            yaw_sp: 1.0,
+            fx: 2.0,
+            aux: 0.0,
+        };
+        let ok = h.request(
+            1,
+            Command::ManualInput {
+                blimp: "b1".into(),
+                inputs: inp,
+            },
+        );
+        assert!(h.replies.remove(&ok).unwrap().is_ok());
+        let before = h.fakes[0].controls;
+        h.run(1000);
+        let per_s = h.fakes[0].controls - before;
+        assert!(per_s >= 20, "{per_s} lease renewals in 1 s");
+        let c = h.fakes[0].last_control.unwrap();
+        assert_eq!(c.manual.height_sp, 3.5);
+        assert_eq!(c.manual.fx, 1.0, "forward is clamped to 1");
+        assert_eq!(
+            h.fakes[1].controls, 0,
+            "only the held blimp gets Control frames"
+        );
+        // The holder disconnects: the stream stops, the pin is released.
+        h.input(Input::ClientGone(1));
+        let at = h.fakes[0].controls;
+        h.run(500);
+        assert_eq!(h.fakes[0].controls, at);
+        assert!(h.pins.contains(&Outbound::Unpin(h.fakes[0].mac)));
+        assert!(h.view("b1").lease.is_none());
+        // Now B may take it.
+        let take_b = h.request(2, Command::ManualTake { blimp: "b1".into() });
+        assert!(h.run_until(take_b, 1000).is_ok());
+        assert_eq!(h.view("b1").lease.unwrap().holder, "script-B");
+    }
+
+    #[test]
+    fn release_hands_back_and_confirms_the_mode() {
+        let mut h = Harness::new(1, 1);
+        h.run(600);
+        let t = h.request(1, Command::ManualTake { blimp: "1".into() });
+        h.run_until(t, 1000).unwrap();
+        let r = h.request(
+            1,
+            Command::ManualRelease {
+                blimp: "b1".into(),
+                mode: Mode::AutoGoal,
+            },
+        );
+        let res: api::CommandResult =
+            serde_json::from_value(h.run_until(r, 1000).unwrap()).unwrap();
+        assert!(res.confirmed);
+        assert_eq!(h.fakes[0].mode, Mode::AutoGoal);
+        let at = h.fakes[0].controls;
+        h.run(300);
+        assert_eq!(h.fakes[0].controls, at, "no renewals after release");
     }
 }

@@ -70,3 +70,45 @@ impl SwarmState {
         })?))
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::fake::FakeBlimp;
+    use crate::swarm::tests::Harness;
+
+    #[test]
+    fn unknown_blimp_is_flagged_then_adopted_with_a_free_id() {
+        let mut h = Harness::new(2, 2);
+        let mut stranger = FakeBlimp::new(9);
+        stranger.id = 77;
+        // Telemetry alone does not make it appear; a heartbeat does.
+        let t = stranger.telemetry();
+        h.hear(t);
+        assert_eq!(h.st.len(), 2);
+        let hb = stranger.heartbeat();
+        h.hear(hb);
+        let v = h.view("02:4d:42:00:00:08");
+        assert!(!v.known);
+        assert!(h.events.iter().any(|e| e.kind == "unknown_blimp"));
+        let adopt = Command::RosterAdd {
+            mac: stranger.mac,
+            name: None,
+        };
+        let req = h.request(1, adopt.clone());
+        let r: api::RosterEntry =
+            serde_json::from_value(h.replies.remove(&req).unwrap().unwrap()).unwrap();
+        // It keeps the id it already uses when that id is free.
+        assert_eq!(r.id, 77);
+        assert_eq!(r.name, "blimp-77");
+        assert!(h.roster_changed);
+        assert!(h.view("blimp-77").known);
+        assert_eq!(h.st.roster().members.len(), 3);
+        // Adopting twice is refused.
+        let req = h.request(1, adopt);
+        assert_eq!(
+            h.replies.remove(&req).unwrap().unwrap_err().code,
+            codes::INVALID_PARAMS
+        );
+    }
+}

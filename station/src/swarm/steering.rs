@@ -286,6 +286,7 @@ impl SwarmState {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::swarm::tests::{Drive, Harness, set_params};
 
     fn plan(throttled: bool, hz: f32) -> ChannelPlan {
         ChannelPlan {
@@ -385,5 +386,101 @@ mod tests {
         let mut s = Steering::new(AirtimeConfig::default());
         let due: Vec<Millis> = (0..3000).step_by(100).filter(|&t| s.due(t)).collect();
         assert_eq!(due, vec![0, 1000, 2000]);
+    }
+
+    /// Six blimps on a small channel: 95 frames/s, a budget of 57.
+    fn small_channel() -> Harness {
+        let mut h = Harness::new(6, 6);
+        h.st.set_airtime(crate::airtime::AirtimeConfig {
+            capacity_fps: 95.0,
+            ..Default::default()
+        });
+        h
+    }
+
+    fn telemetry_rates_sent(h: &Harness, mac: Mac) -> Vec<u8> {
+        h.sent
+            .iter()
+            .filter(|tx| tx.dest == Dest::Unicast(mac))
+            .filter_map(|tx| match tx.body {
+                Body::TelemetryRate { hz } => Some(hz),
+                _ => None,
+            })
+            .collect()
+    }
+
+    #[test]
+    fn a_channel_over_its_budget_lowers_telemetry_and_restores_it_when_load_falls() {
+        // Six blimps at 10 frames/s (8 telemetry + 2 heartbeat) on the small channel demand
+        // 6 × (2 + 10 nominal) = 72: throttled to ⌊(57 − 12) / 6⌋ = 7 Hz at first; the rate
+        // commands and their acknowledgements cost air too, so it may settle lower. These fakes
+        // ignore the rate, so the plan never sees relief.
+        let mut h = small_channel();
+        h.run(1100);
+        let a = h.st.snapshot(h.now).airtime;
+        assert_eq!(a.len(), 1);
+        assert!(a[0].throttled, "{a:?}");
+        assert_eq!(a[0].telemetry_hz, 7.0);
+        h.run(2000);
+        let a = h.st.snapshot(h.now).airtime;
+        assert!(
+            a[0].throttled && (4.0..=7.0).contains(&a[0].telemetry_hz),
+            "{a:?}"
+        );
+        for k in 1..=6 {
+            let rates = telemetry_rates_sent(&h, crate::fake::fake_mac(k));
+            // Each blimp was told each new level once, going down, ending at the plan's level.
+            assert_eq!(rates[0], 7, "b{k}: {rates:?}");
+            assert!(rates.windows(2).all(|w| w[1] < w[0]), "b{k}: {rates:?}");
+            assert_eq!(f32::from(*rates.last().unwrap()), a[0].telemetry_hz);
+        }
+        let level = a[0].telemetry_hz as u8;
+        assert!(h.events.iter().any(|e| e.kind == "airtime_throttle"));
+        // Four blimps leave: 2 × 12 = 24 < 47.5 (50 %): restored to their nominal 10 Hz.
+        for k in 2..6 {
+            h.fakes[k].dead = true;
+        }
+        h.run(5000);
+        let a = h.st.snapshot(h.now).airtime;
+        assert!(!a[0].throttled, "{a:?}");
+        let r1 = telemetry_rates_sent(&h, crate::fake::fake_mac(1));
+        assert_eq!(r1.last(), Some(&10), "{r1:?}");
+        // The dead ones were not told anything more (retries of the last level aside).
+        let mut r6 = telemetry_rates_sent(&h, crate::fake::fake_mac(6));
+        r6.dedup();
+        assert!(!r6.contains(&10), "{r6:?}");
+        let _ = level;
+        assert!(h.events.iter().any(|e| e.kind == "airtime_restore"));
+    }
+
+    #[test]
+    fn a_blimp_held_in_manual_keeps_its_full_telemetry_rate() {
+        let mut h = small_channel();
+        h.run(600);
+        let req = h.request(1, Command::ManualTake { blimp: "b1".into() });
+        h.run_until(req, 3000).unwrap();
+        h.run(3000);
+        let a = h.st.snapshot(h.now).airtime;
+        assert!(a[0].throttled, "{a:?}");
+        // The 25 Hz Manual stream (and its acknowledgements) costs the others: lower than
+        // without it (7 Hz).
+        assert!(a[0].telemetry_hz < 7.0, "{a:?}");
+        assert!(telemetry_rates_sent(&h, crate::fake::fake_mac(1)).is_empty());
+        assert!(!telemetry_rates_sent(&h, crate::fake::fake_mac(2)).is_empty());
+    }
+
+    #[test]
+    fn a_known_telem_hz_parameter_is_the_nominal_rate() {
+        let mut h = small_channel();
+        h.run(600);
+        // The operator set telem_hz = 4 on every blimp: demand 6 × (2 + 4) = 36 < 60.
+        let telem_hz = mochi_params::ids::TELEM_HZ.id();
+        let req = h.request(1, set_params("all", vec![(telem_hz, Value::I32(4))], false));
+        h.run_until(req, 10_000).unwrap();
+        // Once the push's own traffic has left the 4 s window, the demand is under 50 %.
+        h.run(6000);
+        let a = h.st.snapshot(h.now).airtime;
+        assert!(!a[0].throttled, "{a:?}");
+        assert_eq!(a[0].telemetry_hz, 4.0);
     }
 }
