@@ -796,11 +796,11 @@ impl SwarmState {
     }
 
     fn on_tick(&mut self, now: Millis, out: &mut Vec<Output>) {
-        let t = self.timing.clone();
+        let offline_ms = self.timing.offline_ms;
         for i in 0..self.blimps.len() {
             // Online / offline.
             let heard = self.blimps[i].link.last_heard();
-            let online = heard.is_some_and(|h| now.saturating_sub(h) < t.offline_ms);
+            let online = heard.is_some_and(|h| now.saturating_sub(h) < offline_ms);
             if self.blimps[i].online && !online {
                 self.blimps[i].online = false;
                 self.blimp_event(
@@ -808,7 +808,7 @@ impl SwarmState {
                     now,
                     "warn",
                     "left",
-                    |l| format!("{l} not heard for {} ms", t.offline_ms),
+                    |l| format!("{l} not heard for {offline_ms} ms"),
                     out,
                 );
             }
