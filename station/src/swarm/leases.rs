@@ -221,7 +221,7 @@ impl Lease {
 }
 
 /// The refusal of a command to `label` while `holder` holds it in Manual.
-pub(super) fn lease_held(label: &str, holder: &str) -> RpcError {
+fn lease_held(label: &str, holder: &str) -> RpcError {
     RpcError::with_data(
         codes::LEASE_HELD,
         format!("{label} is held in Manual by {holder}"),

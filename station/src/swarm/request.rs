@@ -4,6 +4,7 @@
 use super::*;
 
 impl SwarmState {
+    /// The blimp `sel` names: a roster name, a radio id or a heard MAC.
     pub(super) fn resolve(&self, sel: &str) -> Result<usize, RpcError> {
         let s = sel.trim();
         if let Some(m) = self.roster.members.iter().find(|m| m.name == s)
@@ -28,6 +29,8 @@ impl SwarmState {
         ))
     }
 
+    /// The blimps `sels` select: each a name, id or MAC, a comma list of them, or `"all"`;
+    /// sorted, each once.
     pub(super) fn resolve_many(&self, sels: &[String]) -> Result<Vec<usize>, RpcError> {
         if sels.is_empty() {
             return Err(RpcError::invalid_params("no blimps selected (use \"all\")"));
