@@ -141,6 +141,10 @@ pub enum Kind {
     ParamCommitResult = 0x25,
     ParamTable = 0x26,
     ParamEntry = 0x27,
+    ParamSetBatch = 0x28,
+    ParamBatchResult = 0x29,
+    ParamRead = 0x2a,
+    ParamValues = 0x2b,
     TelemetryRate = 0x30,
     Ack = 0x31,
     StationHello = 0x32,
@@ -148,7 +152,7 @@ pub enum Kind {
 
 impl Kind {
     /// Every kind this build knows.
-    pub const ALL: [Kind; 21] = [
+    pub const ALL: [Kind; 25] = [
         Kind::Heartbeat,
         Kind::Telemetry,
         Kind::CameraGrid,
@@ -167,6 +171,10 @@ impl Kind {
         Kind::ParamCommitResult,
         Kind::ParamTable,
         Kind::ParamEntry,
+        Kind::ParamSetBatch,
+        Kind::ParamBatchResult,
+        Kind::ParamRead,
+        Kind::ParamValues,
         Kind::TelemetryRate,
         Kind::Ack,
         Kind::StationHello,
@@ -175,6 +183,19 @@ impl Kind {
     /// The kind for a byte, if this build knows it.
     pub fn from_u8(b: u8) -> Option<Kind> {
         Kind::ALL.iter().copied().find(|k| *k as u8 == b)
+    }
+
+    /// The protocol minor version that added this kind: a peer announcing an older minor
+    /// does not know it (docs/protocol.md §3, version plan).
+    pub const fn since(self) -> u8 {
+        use crate::version::{PARAM_BATCH_SINCE, STATION_HELLO_SINCE};
+        match self {
+            Kind::StationHello => STATION_HELLO_SINCE,
+            Kind::ParamSetBatch | Kind::ParamBatchResult | Kind::ParamRead | Kind::ParamValues => {
+                PARAM_BATCH_SINCE
+            }
+            _ => 0,
+        }
     }
 }
 
@@ -558,6 +579,81 @@ pub struct ParamEntry {
     pub flags: u8,
 }
 
+/// Entries of one [`ParamSetBatch`]: as many as fit the radio body when every entry has its
+/// largest encoding (id 3 bytes, value 6 bytes).
+pub const MAX_PARAM_BATCH: usize = 23;
+/// Values of one [`ParamValues`] answer (each at most 6 bytes).
+pub const MAX_PARAM_VALUES: usize = 34;
+
+/// One parameter of a batch: id and value.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ParamPair {
+    /// Parameter id.
+    pub id: u16,
+    /// Value.
+    pub value: Value,
+}
+
+/// Station → blimp: set several parameters of the active bank at once. All or nothing: the
+/// blimp checks every entry (known id, not read-only, type, range, safe state for
+/// `SAFE_ONLY` parameters) before it applies any; one refused entry leaves the active bank
+/// as it was.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ParamSetBatch {
+    /// Transaction the batch belongs to (chosen by the station; echoed in the result).
+    pub txn: u16,
+    /// Position of the batch's first entry in the transaction (echoed in the result).
+    pub first: u16,
+    /// The values, applied in order.
+    pub entries: heapless::Vec<ParamPair, MAX_PARAM_BATCH>,
+}
+
+/// Blimp → station: the outcome of one [`ParamSetBatch`].
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ParamBatchResult {
+    /// The batch's transaction.
+    pub txn: u16,
+    /// The batch's `first`.
+    pub first: u16,
+    /// Entries the batch carried.
+    pub count: u8,
+    /// `Ok` (every entry applied) or the refusal of the first refused entry (none applied).
+    pub result: ParamResult,
+    /// The id of the refused entry (`None` when `result` is `Ok`).
+    pub failed: Option<u16>,
+    /// Hash of the active bank afterwards (as in the heartbeat).
+    pub active_hash: u32,
+    /// On `Ok`: each entry's active value before the batch, in the batch's order (what a
+    /// station sends back, in reverse order, to undo it). Empty on a refusal.
+    pub previous: heapless::Vec<Value, MAX_PARAM_BATCH>,
+}
+
+/// Station → blimp: read `count` values of a bank by table position, from `first`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct ParamRead {
+    /// Bank to read.
+    pub bank: Bank,
+    /// Table position of the first value.
+    pub first: u16,
+    /// Values wanted (at most [`MAX_PARAM_VALUES`] are answered).
+    pub count: u8,
+}
+
+/// Blimp → station: values of a bank by table position (answer to [`ParamRead`]).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ParamValues {
+    /// Bank read.
+    pub bank: Bank,
+    /// Table position of the first value.
+    pub first: u16,
+    /// Parameters in the blimp's table.
+    pub table_len: u16,
+    /// Hash of the whole bank (as in the heartbeat).
+    pub hash: u32,
+    /// Values at positions `first ..`; fewer than asked at the end of the table.
+    pub values: heapless::Vec<Value, MAX_PARAM_VALUES>,
+}
+
 /// Radio message bodies; the header's `kind` byte selects the variant.
 #[derive(Clone, Debug, PartialEq)]
 pub enum Body {
@@ -624,6 +720,14 @@ pub enum Body {
     },
     /// Blimp → station: one table row.
     ParamEntry(ParamEntry),
+    /// Station → blimp: set several active values, all or nothing (protocol 1.2).
+    ParamSetBatch(ParamSetBatch),
+    /// Blimp → station: outcome of a batch (protocol 1.2).
+    ParamBatchResult(ParamBatchResult),
+    /// Station → blimp: read values of a bank by table position (protocol 1.2).
+    ParamRead(ParamRead),
+    /// Blimp → station: values of a bank (protocol 1.2).
+    ParamValues(ParamValues),
     /// Station → blimp: telemetry rate, Hz (0 = off).
     TelemetryRate {
         /// Rate, Hz.
@@ -712,6 +816,10 @@ impl Body {
             Body::ParamCommitResult { .. } => Kind::ParamCommitResult,
             Body::ParamTable { .. } => Kind::ParamTable,
             Body::ParamEntry(_) => Kind::ParamEntry,
+            Body::ParamSetBatch(_) => Kind::ParamSetBatch,
+            Body::ParamBatchResult(_) => Kind::ParamBatchResult,
+            Body::ParamRead(_) => Kind::ParamRead,
+            Body::ParamValues(_) => Kind::ParamValues,
             Body::TelemetryRate { .. } => Kind::TelemetryRate,
             Body::Ack => Kind::Ack,
             Body::StationHello { .. } => Kind::StationHello,
@@ -744,6 +852,10 @@ impl Body {
             } => put(&(result, stored_hash), out),
             Body::ParamTable { page } => put(page, out),
             Body::ParamEntry(v) => put(v, out),
+            Body::ParamSetBatch(v) => put(v, out),
+            Body::ParamBatchResult(v) => put(v, out),
+            Body::ParamRead(v) => put(v, out),
+            Body::ParamValues(v) => put(v, out),
             Body::TelemetryRate { hz } => put(hz, out),
             Body::StationHello { dongle } => put(dongle, out),
             Body::Stop | Body::ParamCommit | Body::ParamRevert | Body::Ack => Ok(0),
@@ -793,6 +905,10 @@ impl Body {
             }
             Kind::ParamTable => Body::ParamTable { page: take(b)? },
             Kind::ParamEntry => Body::ParamEntry(take(b)?),
+            Kind::ParamSetBatch => Body::ParamSetBatch(take(b)?),
+            Kind::ParamBatchResult => Body::ParamBatchResult(take(b)?),
+            Kind::ParamRead => Body::ParamRead(take(b)?),
+            Kind::ParamValues => Body::ParamValues(take(b)?),
             Kind::TelemetryRate => Body::TelemetryRate { hz: take(b)? },
             Kind::Ack => Body::Ack,
             Kind::StationHello => Body::StationHello { dongle: take(b)? },
@@ -819,6 +935,10 @@ impl Body {
                 | Body::ParamCommitResult { .. }
                 | Body::ParamTable { .. }
                 | Body::ParamEntry(_)
+                | Body::ParamSetBatch(_)
+                | Body::ParamBatchResult(_)
+                | Body::ParamRead(_)
+                | Body::ParamValues(_)
                 | Body::TelemetryRate { .. }
         )
     }
@@ -839,7 +959,11 @@ impl Body {
             | Body::ParamCommit
             | Body::ParamRevert
             | Body::ParamValue { .. }
-            | Body::ParamCommitResult { .. } => Priority::Param,
+            | Body::ParamCommitResult { .. }
+            | Body::ParamSetBatch(_)
+            | Body::ParamBatchResult(_)
+            | Body::ParamRead(_)
+            | Body::ParamValues(_) => Priority::Param,
             _ => Priority::Bulk,
         }
     }

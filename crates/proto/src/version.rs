@@ -9,13 +9,18 @@ use core::fmt;
 /// Major protocol version: changes when a byte layout changes incompatibly.
 pub const PROTO_MAJOR: u8 = 1;
 /// Minor protocol version: changes when messages are added (1.1: `StationHello`, the
-/// authentic announcement of the dongle a blimp sends its reports to). The version plan is
-/// in docs/protocol.md §3.
-pub const PROTO_MINOR: u8 = 1;
+/// authentic announcement of the dongle a blimp sends its reports to; 1.2: the batched
+/// parameter exchange). The version plan is in docs/protocol.md §3.
+pub const PROTO_MINOR: u8 = 2;
 
 /// The minor version that added `StationHello`: a blimp below it sends its reports to the
 /// MAC of the last authentic station frame it accepted (docs/protocol.md §3).
 pub const STATION_HELLO_SINCE: u8 = 1;
+
+/// The minor version that added the batched parameter exchange (`ParamSetBatch`,
+/// `ParamBatchResult`, `ParamRead`, `ParamValues`): a station sends them only to a blimp
+/// whose frames announce this minor or a later one (docs/protocol.md §3).
+pub const PARAM_BATCH_SINCE: u8 = 2;
 
 /// The one-byte version carried by every radio header: major in the high nibble, minor in
 /// the low nibble (`0x10` = 1.0).

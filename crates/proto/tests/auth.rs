@@ -148,6 +148,39 @@ fn largest_bodies() -> Vec<Body> {
             unit: full_string(),
             flags: u8::MAX,
         }),
+        Body::ParamSetBatch(ParamSetBatch {
+            txn: u16::MAX,
+            first: u16::MAX,
+            entries: core::iter::repeat_n(
+                ParamPair {
+                    id: u16::MAX,
+                    value: big_value,
+                },
+                MAX_PARAM_BATCH,
+            )
+            .collect(),
+        }),
+        Body::ParamBatchResult(ParamBatchResult {
+            txn: u16::MAX,
+            first: u16::MAX,
+            count: u8::MAX,
+            result: ParamResult::Busy,
+            failed: Some(u16::MAX),
+            active_hash: m,
+            previous: core::iter::repeat_n(big_value, MAX_PARAM_BATCH).collect(),
+        }),
+        Body::ParamRead(ParamRead {
+            bank: Bank::Stored,
+            first: u16::MAX,
+            count: u8::MAX,
+        }),
+        Body::ParamValues(ParamValues {
+            bank: Bank::Stored,
+            first: u16::MAX,
+            table_len: u16::MAX,
+            hash: m,
+            values: core::iter::repeat_n(big_value, MAX_PARAM_VALUES).collect(),
+        }),
         Body::TelemetryRate { hz: u8::MAX },
         Body::Ack,
         Body::StationHello {

@@ -257,6 +257,80 @@ fn examples() -> Vec<(&'static str, Vec<u8>)> {
         "radio-ack",
         radio(hdr(7, STATION_ID, 12, 1003, 503, 19, 0b111), &Body::Ack),
     ));
+    let pair = |id, value| ParamPair { id, value };
+    v.push((
+        "radio-param-set-batch",
+        radio(
+            hdr(STATION_ID, 7, 3, 45, 20, 503, 0b1),
+            &Body::ParamSetBatch(ParamSetBatch {
+                txn: 9,
+                first: 23,
+                entries: [
+                    pair(0x0105, Value::F32(0.5)),
+                    pair(0x0201, Value::I32(-3)),
+                    pair(0x0302, Value::Bool(true)),
+                ]
+                .into_iter()
+                .collect(),
+            }),
+        ),
+    ));
+    v.push((
+        "radio-param-batch-result",
+        radio(
+            hdr(7, STATION_ID, 12, 1004, 504, 20, 0b11),
+            &Body::ParamBatchResult(ParamBatchResult {
+                txn: 9,
+                first: 23,
+                count: 3,
+                result: ParamResult::Ok,
+                failed: None,
+                active_hash: 0x55667788,
+                previous: [Value::F32(0.25), Value::I32(0), Value::Bool(false)]
+                    .into_iter()
+                    .collect(),
+            }),
+        ),
+    ));
+    v.push((
+        "radio-param-batch-refused",
+        radio(
+            hdr(7, STATION_ID, 12, 1005, 505, 20, 0b11),
+            &Body::ParamBatchResult(ParamBatchResult {
+                txn: 9,
+                first: 23,
+                count: 3,
+                result: ParamResult::OutOfRange,
+                failed: Some(0x0201),
+                active_hash: 0x11223344,
+                previous: heapless::Vec::new(),
+            }),
+        ),
+    ));
+    v.push((
+        "radio-param-read",
+        radio(
+            hdr(STATION_ID, 7, 3, 46, 21, 505, 0b11),
+            &Body::ParamRead(ParamRead {
+                bank: Bank::Active,
+                first: 0,
+                count: 34,
+            }),
+        ),
+    ));
+    v.push((
+        "radio-param-values",
+        radio(
+            hdr(7, STATION_ID, 12, 1006, 506, 21, 0b111),
+            &Body::ParamValues(ParamValues {
+                bank: Bank::Active,
+                first: 0,
+                table_len: 2,
+                hash: 0x55667788,
+                values: [Value::F32(1.5), Value::Bool(true)].into_iter().collect(),
+            }),
+        ),
+    ));
     // --- camera
     v.push((
         "ibus-balloon",

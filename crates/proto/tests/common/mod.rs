@@ -416,6 +416,55 @@ pub fn body() -> impl Strategy<Value = Body> {
         }),
         any::<u8>().prop_map(|page| Body::ParamTable { page }),
         param_entry().prop_map(Body::ParamEntry),
+        (
+            any::<u16>(),
+            any::<u16>(),
+            vec((any::<u16>(), value()), 0..=MAX_PARAM_BATCH)
+        )
+            .prop_map(|(txn, first, e)| Body::ParamSetBatch(ParamSetBatch {
+                txn,
+                first,
+                entries: e
+                    .into_iter()
+                    .map(|(id, value)| ParamPair { id, value })
+                    .collect(),
+            })),
+        (
+            any::<u16>(),
+            any::<u16>(),
+            any::<u8>(),
+            param_result(),
+            proptest::option::of(any::<u16>()),
+            any::<u32>(),
+            vec(value(), 0..=MAX_PARAM_BATCH)
+        )
+            .prop_map(|(txn, first, count, result, failed, active_hash, p)| {
+                Body::ParamBatchResult(ParamBatchResult {
+                    txn,
+                    first,
+                    count,
+                    result,
+                    failed,
+                    active_hash,
+                    previous: p.into_iter().collect(),
+                })
+            }),
+        (bank(), any::<u16>(), any::<u8>())
+            .prop_map(|(bank, first, count)| Body::ParamRead(ParamRead { bank, first, count })),
+        (
+            bank(),
+            any::<u16>(),
+            any::<u16>(),
+            any::<u32>(),
+            vec(value(), 0..=MAX_PARAM_VALUES)
+        )
+            .prop_map(|(bank, first, table_len, hash, v)| Body::ParamValues(ParamValues {
+                bank,
+                first,
+                table_len,
+                hash,
+                values: v.into_iter().collect(),
+            })),
         any::<u8>().prop_map(|hz| Body::TelemetryRate { hz }),
         Just(Body::Ack),
     ]
