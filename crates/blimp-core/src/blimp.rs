@@ -37,10 +37,15 @@ use mochi_proto::ibus::CameraMode;
 use mochi_proto::ids::{BROADCAST_ID, Mac, RadioId, STATION_ID, SwarmId, is_blimp_id};
 use mochi_proto::peer::{PeerLink, RxVerdict};
 use mochi_proto::radio::{
-    Bank, Body, CameraGrid, GRID_COLS, GRID_ROWS, Heartbeat, MAX_RADIO_FRAME, PARAM_PAGE,
-    ParamResult, ServiceResult, Telemetry, Value, faults,
+    Bank, Body, CameraGrid, GRID_COLS, GRID_ROWS, Heartbeat, Kind, MAX_PARAM_VALUES,
+    MAX_RADIO_FRAME, PARAM_PAGE, ParamBatchResult, ParamRead, ParamResult, ParamSetBatch,
+    ParamValues, ServiceResult, Telemetry, Value, faults,
 };
 use mochi_proto::usb::{HostToBlimpUsb, Provision, ProvisionCode};
+
+/// Results of the latest parameter batches a brain keeps to answer a retransmitted batch
+/// with the result it gave the first time (docs/protocol.md §6.5).
+pub const BATCH_RESULTS_KEPT: usize = 8;
 
 /// A step gap above this (twice the 200 Hz period) counts as an overrun, s.
 pub const OVERRUN_S: f32 = 0.010;
@@ -164,6 +169,20 @@ impl Periodic {
     }
 }
 
+/// Checks one value for `id` against the table and the blimp's state (`safe`: disarmed or
+/// landed) and sets it in `bank` (the active bank or a copy of it).
+fn set_checked(bank: &mut Params, id: u16, value: Value, safe: bool) -> ParamResult {
+    match mochi_params::def(id) {
+        None => ParamResult::UnknownId,
+        Some(d) if d.flags & param_flags::READ_ONLY != 0 => ParamResult::ReadOnly,
+        Some(d) if d.flags & param_flags::SAFE_ONLY != 0 && !safe => ParamResult::NotSafe,
+        Some(_) => match bank.set(id, value) {
+            Ok(()) => ParamResult::Ok,
+            Err(e) => e,
+        },
+    }
+}
+
 fn period(hz: u8) -> u64 {
     if hz == 0 { 0 } else { 1000 / u64::from(hz) }
 }
@@ -211,6 +230,8 @@ pub struct Blimp<F: Flash> {
     last_epoch_save_ms: u64,
     overruns: u16,
     overrun_flag: bool,
+    /// Results of the latest parameter batches, oldest first.
+    batch_results: heapless::Deque<ParamBatchResult, BATCH_RESULTS_KEPT>,
 }
 
 impl<F: Flash> Blimp<F> {
@@ -269,6 +290,7 @@ impl<F: Flash> Blimp<F> {
             last_epoch_save_ms: 0,
             overruns: 0,
             overrun_flag: false,
+            batch_results: heapless::Deque::new(),
             cfg: config,
             flash,
             store,
@@ -713,16 +735,17 @@ impl<F: Flash> Blimp<F> {
             return;
         }
         self.store.note_station_epoch(h.epoch);
-        let speaks_1_0 = self.proto & 0x0f == 0;
-        if speaks_1_0 {
+        let minor = self.proto & 0x0f;
+        if minor < mochi_proto::version::STATION_HELLO_SINCE {
             // A 1.0 blimp replies to whoever delivered the last authentic frame.
             self.station_mac = Some(rx.src_mac);
         }
+        // A brain of an older minor does not know the kinds added after it.
+        if Kind::from_u8(h.kind).is_some_and(|k| k.since() > minor) {
+            d.unknown_kind = d.unknown_kind.wrapping_add(1);
+            return;
+        }
         let body = match Body::decode(h.kind, raw) {
-            Ok(Body::StationHello { .. }) if speaks_1_0 => {
-                d.unknown_kind = d.unknown_kind.wrapping_add(1);
-                return;
-            }
             Ok(b) => b,
             Err(mochi_proto::radio::BodyDecodeError::UnknownKind(_)) => {
                 d.unknown_kind = d.unknown_kind.wrapping_add(1);
@@ -737,8 +760,22 @@ impl<F: Flash> Blimp<F> {
             let verdict = self.peer.receive(&h).verdict;
             if verdict != RxVerdict::New {
                 self.drops.duplicates = self.drops.duplicates.wrapping_add(1);
-                if !matches!(body, Body::Ack | Body::Control(_)) {
-                    self.send(&Body::Ack, out);
+                match body {
+                    // Answered again with the result of the first time: not applied twice.
+                    Body::ParamSetBatch(b) => match self.batch_result_of(&b) {
+                        Some(r) => {
+                            self.send(&Body::ParamBatchResult(r), out);
+                        }
+                        None => {
+                            self.send(&Body::Ack, out);
+                        }
+                    },
+                    // Reading changes nothing: answered again.
+                    Body::ParamRead(r) => self.param_values(r, out),
+                    Body::Ack | Body::Control(_) => {}
+                    _ => {
+                        self.send(&Body::Ack, out);
+                    }
                 }
                 return;
             }
@@ -775,6 +812,77 @@ impl<F: Flash> Blimp<F> {
         );
     }
 
+    /// Applies a batch all or nothing: every entry is checked on a copy of the active bank,
+    /// which replaces the active bank only if every entry passed.
+    fn apply_batch(&mut self, b: &ParamSetBatch) -> ParamBatchResult {
+        let safe = self.sup.is_safe();
+        let mut next = self.active.clone();
+        let mut previous = heapless::Vec::new();
+        let mut refusal = None;
+        for e in &b.entries {
+            let before = next.get(e.id).unwrap_or(Value::I32(0));
+            let r = set_checked(&mut next, e.id, e.value, safe);
+            if r != ParamResult::Ok {
+                refusal = Some((r, e.id));
+                break;
+            }
+            // Capacity: `entries` and `previous` hold the same number of items.
+            let _ = previous.push(before);
+        }
+        let (result, failed) = match refusal {
+            Some((r, id)) => {
+                previous.clear();
+                (r, Some(id))
+            }
+            None => {
+                self.active = next;
+                self.retune();
+                (ParamResult::Ok, None)
+            }
+        };
+        ParamBatchResult {
+            txn: b.txn,
+            first: b.first,
+            count: u8::try_from(b.entries.len()).unwrap_or(u8::MAX),
+            result,
+            failed,
+            active_hash: self.active_hash,
+            previous,
+        }
+    }
+
+    /// The result this brain gave to `b` (same transaction and position), if it still has it.
+    fn batch_result_of(&self, b: &ParamSetBatch) -> Option<ParamBatchResult> {
+        self.batch_results
+            .iter()
+            .rev()
+            .find(|r| r.txn == b.txn && r.first == b.first)
+            .cloned()
+    }
+
+    fn param_values(&mut self, r: ParamRead, out: &mut StepOutput) {
+        let bank = match r.bank {
+            Bank::Default => Params::defaults(),
+            Bank::Active => self.active.clone(),
+            Bank::Stored => self.store.stored().clone(),
+        };
+        let first = usize::from(r.first);
+        let n = usize::from(r.count).min(MAX_PARAM_VALUES);
+        let values = (first..COUNT.min(first.saturating_add(n)))
+            .filter_map(|i| bank.value_at(i).map(|(_, v)| v))
+            .collect();
+        self.send(
+            &Body::ParamValues(ParamValues {
+                bank: r.bank,
+                first: r.first,
+                table_len: u16::try_from(COUNT).unwrap_or(u16::MAX),
+                hash: bank.hash(),
+                values,
+            }),
+            out,
+        );
+    }
+
     fn handle(&mut self, now: u64, _boot: u64, body: Body, out: &mut StepOutput) {
         let x = self.percept(now);
         let s = self.tuning.safety;
@@ -798,22 +906,22 @@ impl<F: Flash> Blimp<F> {
         match body {
             Body::ParamGet { id, bank } => self.param_value(id, bank, ParamResult::Ok, out),
             Body::ParamSet { id, value } => {
-                let result = match mochi_params::def(id) {
-                    None => ParamResult::UnknownId,
-                    Some(d) if d.flags & param_flags::READ_ONLY != 0 => ParamResult::ReadOnly,
-                    Some(d) if d.flags & param_flags::SAFE_ONLY != 0 && !self.sup.is_safe() => {
-                        ParamResult::NotSafe
-                    }
-                    Some(_) => match self.active.set(id, value) {
-                        Ok(()) => ParamResult::Ok,
-                        Err(e) => e,
-                    },
-                };
+                let safe = self.sup.is_safe();
+                let result = set_checked(&mut self.active, id, value, safe);
                 if result == ParamResult::Ok {
                     self.retune();
                 }
                 self.param_value(id, Bank::Active, result, out);
             }
+            Body::ParamSetBatch(b) => {
+                let r = self.apply_batch(&b);
+                if self.batch_results.is_full() {
+                    self.batch_results.pop_front();
+                }
+                let _ = self.batch_results.push_back(r.clone());
+                self.send(&Body::ParamBatchResult(r), out);
+            }
+            Body::ParamRead(r) => self.param_values(r, out),
             Body::ParamCommit => {
                 let result = if !self.sup.is_safe() {
                     ParamResult::NotSafe

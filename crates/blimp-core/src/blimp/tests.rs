@@ -1009,3 +1009,333 @@ fn a_blimp_that_speaks_1_0_replies_to_the_last_sender_and_skips_station_hello() 
         (Mac::BROADCAST, mochi_proto::version::PROTO_BYTE)
     );
 }
+
+// ---- batched parameters (protocol 1.2) ----------------------------------------------------
+
+extern crate std;
+use mochi_proto::radio::{MAX_PARAM_BATCH, ParamPair};
+use std::vec::Vec;
+
+/// A value for `d` other than its default and inside its range.
+fn other_value(d: &mochi_params::ParamDef) -> Value {
+    match (d.default, d.max, d.min) {
+        (Value::Bool(b), _, _) => Value::Bool(!b),
+        (Value::I32(x), Value::I32(hi), Value::I32(lo)) => {
+            Value::I32(if x < hi { x + 1 } else { lo })
+        }
+        (Value::F32(x), Value::F32(hi), Value::F32(lo)) => {
+            Value::F32(if x < hi { (x + hi) / 2.0 } else { lo })
+        }
+        (v, _, _) => v,
+    }
+}
+
+fn batch(txn: u16, first: u16, entries: &[(u16, Value)]) -> Body {
+    Body::ParamSetBatch(ParamSetBatch {
+        txn,
+        first,
+        entries: entries
+            .iter()
+            .map(|&(id, value)| ParamPair { id, value })
+            .collect(),
+    })
+}
+
+fn only_result(got: &[Body]) -> ParamBatchResult {
+    match got {
+        [Body::ParamBatchResult(r)] => r.clone(),
+        other => panic!("expected one ParamBatchResult, got {other:?}"),
+    }
+}
+
+#[test]
+fn the_whole_table_in_several_batches_reaches_the_active_bank_with_its_hash() {
+    let mut r = Rig::armed();
+    let defaults = Params::defaults();
+    let mut want = defaults.clone();
+    let all: Vec<(u16, Value)> = mochi_params::TABLE
+        .iter()
+        .filter(|d| d.flags & param_flags::READ_ONLY == 0)
+        .map(|d| (d.id, other_value(d)))
+        .collect();
+    for &(id, v) in &all {
+        want.set(id, v).unwrap();
+    }
+    let chunks: Vec<&[(u16, Value)]> = all.chunks(MAX_PARAM_BATCH).collect();
+    assert!(chunks.len() > 1, "the table spans several frames");
+    for (k, c) in chunks.iter().enumerate() {
+        let first = (k * MAX_PARAM_BATCH) as u16;
+        let got = only_result(&r.send(batch(4, first, c)));
+        assert_eq!(
+            (got.txn, got.first, got.result, got.failed),
+            (4, first, ParamResult::Ok, None)
+        );
+        assert_eq!(usize::from(got.count), c.len());
+        let before: Vec<Value> = c.iter().map(|&(id, _)| defaults.get(id).unwrap()).collect();
+        assert_eq!(
+            got.previous.as_slice(),
+            before.as_slice(),
+            "previous values, in order"
+        );
+        assert_eq!(got.active_hash, r.b.params().hash());
+    }
+    assert_eq!(r.b.params(), &want);
+    assert_eq!(
+        r.b.params().hash(),
+        want.hash(),
+        "the station can predict the hash"
+    );
+    // The brain acts on the values at once (tuning follows the active bank).
+    assert_eq!(
+        r.b.tuning().control.height.kp,
+        want.f32(mochi_params::ids::KPZ)
+    );
+}
+
+#[test]
+fn a_batch_with_one_bad_value_applies_nothing_and_names_it() {
+    let mut r = Rig::armed();
+    let kpz = mochi_params::ids::KPZ.id();
+    let mixer = mochi_params::ids::MIXER.id();
+    let before = r.b.params().clone();
+    let cases = [
+        ((kpz, Value::F32(1e6)), ParamResult::OutOfRange),
+        ((kpz, Value::I32(1)), ParamResult::WrongType),
+        ((9999, Value::I32(1)), ParamResult::UnknownId),
+        ((kpz, Value::F32(f32::NAN)), ParamResult::OutOfRange),
+    ];
+    for (bad, why) in cases {
+        let got = only_result(&r.send(batch(
+            1,
+            0,
+            &[(mixer, Value::I32(0)), bad, (kpz, Value::F32(1.5))],
+        )));
+        assert_eq!((got.result, got.failed), (why, Some(bad.0)), "{bad:?}");
+        assert!(got.previous.is_empty());
+        assert_eq!(got.active_hash, before.hash());
+        assert_eq!(
+            r.b.params(),
+            &before,
+            "nothing of a refused batch is applied"
+        );
+    }
+    // Positive control: the same batch without the bad value applies.
+    let got = only_result(&r.send(batch(
+        2,
+        0,
+        &[(mixer, Value::I32(0)), (kpz, Value::F32(1.5))],
+    )));
+    assert_eq!(got.result, ParamResult::Ok);
+    assert_eq!(r.b.params().f32(mochi_params::ids::KPZ), 1.5);
+    assert_eq!(r.b.params().i32(mochi_params::ids::MIXER), 0);
+}
+
+#[test]
+fn a_batch_with_a_safe_only_parameter_is_refused_whole_in_flight() {
+    let mut r = Rig::armed();
+    let kpz = mochi_params::ids::KPZ.id();
+    let mixer = mochi_params::ids::MIXER.id();
+    r.send(Body::SetMode(Mode::Auto));
+    let before = r.b.params().clone();
+    let b = [(kpz, Value::F32(1.5)), (mixer, Value::I32(0))];
+    let got = only_result(&r.send(batch(7, 0, &b)));
+    assert_eq!(
+        (got.result, got.failed),
+        (ParamResult::NotSafe, Some(mixer))
+    );
+    assert_eq!(r.b.params(), &before, "the first value did not stay active");
+    r.send(Body::Stop);
+    let got = only_result(&r.send(batch(8, 0, &b)));
+    assert_eq!(got.result, ParamResult::Ok);
+    assert_eq!(r.b.params().f32(mochi_params::ids::KPZ), 1.5);
+}
+
+#[test]
+fn a_retransmitted_batch_gets_its_first_result_and_is_not_applied_again() {
+    let mut r = Rig::armed();
+    let kpz = mochi_params::ids::KPZ.id();
+    let mut buf = [0u8; MAX_RADIO_FRAME];
+    let (e, c) = r.st.tx.take().unwrap();
+    let mut h = Header::new(SWARM, STATION_ID, ID, e, c);
+    h.seq = r.st.peer.next_seq();
+    let body = batch(3, 0, &[(kpz, Value::F32(1.5))]);
+    let mut frame = |st: &mut Station, h: &Header| {
+        let n = seal(&st.key, h, &body, &mut buf).unwrap();
+        RadioRx {
+            src_mac: DONGLE,
+            data: heapless::Vec::from_slice(&buf[..n]).unwrap(),
+            rssi: 0,
+        }
+    };
+    let f = frame(&mut r.st, &h);
+    let out = r.step(&[f]);
+    let first = only_result(&r.st.read(&out));
+    assert_eq!(first.previous.as_slice(), &[Value::F32(0.9)]);
+    // Another client's value lands between the original and its retransmission.
+    r.send(Body::ParamSet {
+        id: kpz,
+        value: Value::F32(2.0),
+    });
+    h.counter = r.st.tx.take().unwrap().1;
+    let f = frame(&mut r.st, &h);
+    let out = r.step(&[f]);
+    assert_eq!(
+        only_result(&r.st.read(&out)),
+        first,
+        "the first answer, again"
+    );
+    assert_eq!(
+        r.b.params().f32(mochi_params::ids::KPZ),
+        2.0,
+        "not applied twice"
+    );
+    assert_eq!(r.b.drops().duplicates, 1);
+}
+
+#[test]
+fn param_read_gives_a_bank_by_position_with_its_hash() {
+    let mut r = Rig::armed();
+    let kpz = mochi_params::ids::KPZ.id();
+    r.send(Body::ParamSet {
+        id: kpz,
+        value: Value::F32(1.5),
+    });
+    for bank in [Bank::Active, Bank::Stored, Bank::Default] {
+        let mut values = Vec::new();
+        let mut hash = None;
+        while values.len() < COUNT {
+            let got = r.send(Body::ParamRead(ParamRead {
+                bank,
+                first: values.len() as u16,
+                count: u8::MAX,
+            }));
+            let [Body::ParamValues(v)] = got.as_slice() else {
+                panic!("expected ParamValues, got {got:?}");
+            };
+            assert_eq!(
+                (v.bank, usize::from(v.first), usize::from(v.table_len)),
+                (bank, values.len(), COUNT)
+            );
+            assert!(!v.values.is_empty());
+            values.extend(v.values.iter().copied());
+            hash = Some(v.hash);
+        }
+        let want = match bank {
+            Bank::Active => r.b.params().clone(),
+            Bank::Stored => r.b.stored_params().clone(),
+            Bank::Default => Params::defaults(),
+        };
+        let want_values: Vec<Value> = want.iter().map(|(_, v)| v).collect();
+        assert_eq!(values, want_values, "{bank:?}");
+        assert_eq!(hash, Some(want.hash()), "{bank:?}");
+    }
+    // Past the end of the table: no values, still the table length.
+    let got = r.send(Body::ParamRead(ParamRead {
+        bank: Bank::Active,
+        first: COUNT as u16,
+        count: 10,
+    }));
+    assert!(matches!(got.as_slice(), [Body::ParamValues(v)] if v.values.is_empty()));
+}
+
+#[test]
+fn a_brain_of_minor_1_skips_batches_and_answers_single_parameters() {
+    let mut c = config();
+    c.proto_minor = 1;
+    let mut b = Blimp::new(c, RamFlash::new());
+    let mut st = Station::new(1);
+    let kpz = mochi_params::ids::KPZ.id();
+    let unknown = b.drops().unknown_kind;
+    let out = b.step(
+        0,
+        &level(),
+        &[],
+        &[st.unicast(batch(1, 0, &[(kpz, Value::F32(1.5))]))],
+    );
+    assert_eq!(b.drops().unknown_kind, unknown + 1);
+    for f in &out.radio_out {
+        let (_, body) = open(&st.key, &f.data).unwrap();
+        assert!(
+            !matches!(body, Body::ParamBatchResult(_) | Body::Ack),
+            "no answer to a kind it does not know: {body:?}"
+        );
+    }
+    assert_eq!(b.params().f32(mochi_params::ids::KPZ), 0.9);
+    let out = b.step(
+        5,
+        &level(),
+        &[],
+        &[st.unicast(Body::ParamSet {
+            id: kpz,
+            value: Value::F32(1.5),
+        })],
+    );
+    let answers: Vec<(Header, Body)> = out
+        .radio_out
+        .iter()
+        .map(|f| open(&st.key, &f.data).unwrap())
+        .collect();
+    assert!(
+        answers.iter().all(|(h, _)| h.proto == 0x11),
+        "sealed as 1.1"
+    );
+    assert!(answers.iter().any(|(_, b)| matches!(
+        b,
+        Body::ParamValue {
+            result: ParamResult::Ok,
+            ..
+        }
+    )));
+    assert_eq!(b.params().f32(mochi_params::ids::KPZ), 1.5);
+}
+
+proptest::proptest! {
+    #![proptest_config(proptest::prelude::ProptestConfig::with_cases(64))]
+    /// Any batch is all or nothing, and a refusal names the first entry that a single
+    /// `ParamSet` on the same bank would refuse.
+    #[test]
+    fn any_batch_is_all_or_nothing(
+        picks in proptest::collection::vec((0usize..COUNT + 4, proptest::prelude::any::<i32>(), proptest::prelude::any::<bool>(), 0u8..3), 0..=MAX_PARAM_BATCH),
+        flying in proptest::prelude::any::<bool>(),
+    ) {
+        let mut r = Rig::armed();
+        if flying {
+            r.send(Body::SetMode(Mode::Auto));
+        }
+        let safe = !flying;
+        let entries: Vec<(u16, Value)> = picks
+            .iter()
+            .map(|&(i, x, b, ty)| {
+                let id = mochi_params::TABLE.get(i).map_or(9000 + i as u16, |d| d.id);
+                let v = match ty {
+                    0 => Value::Bool(b),
+                    1 => Value::I32(x % 50),
+                    _ => Value::F32((x % 2000) as f32 / 100.0),
+                };
+                (id, v)
+            })
+            .collect();
+        let before = r.b.params().clone();
+        let mut model = before.clone();
+        let mut refusal = None;
+        for &(id, v) in &entries {
+            let res = set_checked(&mut model, id, v, safe);
+            if res != ParamResult::Ok {
+                refusal = Some((res, id));
+                break;
+            }
+        }
+        let got = only_result(&r.send(batch(1, 0, &entries)));
+        match refusal {
+            Some((res, id)) => {
+                proptest::prop_assert_eq!((got.result, got.failed), (res, Some(id)));
+                proptest::prop_assert_eq!(r.b.params(), &before);
+            }
+            None => {
+                proptest::prop_assert_eq!(got.result, ParamResult::Ok);
+                proptest::prop_assert_eq!(r.b.params(), &model);
+                proptest::prop_assert_eq!(got.active_hash, model.hash());
+            }
+        }
+    }
+}

@@ -458,13 +458,15 @@ pub fn body() -> impl Strategy<Value = Body> {
             any::<u32>(),
             vec(value(), 0..=MAX_PARAM_VALUES)
         )
-            .prop_map(|(bank, first, table_len, hash, v)| Body::ParamValues(ParamValues {
-                bank,
-                first,
-                table_len,
-                hash,
-                values: v.into_iter().collect(),
-            })),
+            .prop_map(
+                |(bank, first, table_len, hash, v)| Body::ParamValues(ParamValues {
+                    bank,
+                    first,
+                    table_len,
+                    hash,
+                    values: v.into_iter().collect(),
+                })
+            ),
         any::<u8>().prop_map(|hz| Body::TelemetryRate { hz }),
         Just(Body::Ack),
     ]
