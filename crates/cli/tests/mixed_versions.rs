@@ -20,7 +20,7 @@ use tokio::sync::mpsc;
 
 const KEY: [u8; 32] = [0x3c; 32];
 const BLIMPS: usize = 4;
-/// The blimp (index) that speaks the previous minor.
+/// The blimp (index) that speaks protocol 1.0.
 const OLD: usize = 1;
 
 fn name(i: usize) -> String {
@@ -39,12 +39,12 @@ async fn until(h: &StationHandle, what: &str, ok: impl Fn(&api::SwarmSnapshot) -
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn a_station_controls_and_estops_a_blimp_of_the_previous_minor_among_current_ones() {
+async fn a_station_controls_and_estops_a_blimp_of_protocol_1_0_among_current_ones() {
     let cfg = TwinConfig {
         blimps: BLIMPS,
         key: Some(KEY),
         seed: 3,
-        previous_minor: vec![OLD],
+        older_minor: vec![(OLD, 0)],
         ..TwinConfig::default()
     };
     let mut roster = Roster::empty(cfg.swarm);

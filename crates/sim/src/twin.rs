@@ -54,9 +54,9 @@ pub struct TwinConfig {
     pub physical: PhysicalSpec,
     /// Blimps power on at random times in [0, boot_spread) s.
     pub boot_spread: f64,
-    /// Indices of blimps whose brains speak the previous minor protocol version (a swarm
-    /// of mixed firmware; `BlimpConfig::proto_minor`).
-    pub previous_minor: Vec<usize>,
+    /// Blimps whose brains speak an older minor protocol version, as (index, minor): a
+    /// swarm of mixed firmware (`BlimpConfig::proto_minor`).
+    pub older_minor: Vec<(usize, u8)>,
 }
 
 impl Default for TwinConfig {
@@ -75,7 +75,7 @@ impl Default for TwinConfig {
             camera_kind: CameraKind::Geometric,
             physical: PhysicalSpec::default(),
             boot_spread: 1.0,
-            previous_minor: Vec::new(),
+            older_minor: Vec::new(),
         }
     }
 }
@@ -315,8 +315,8 @@ impl Twin {
             bc.key = cfg.key.map(Key::new);
             bc.seed = cfg.seed.wrapping_mul(1000).wrapping_add(i as u64);
             bc.airframe = airframe(&params);
-            if cfg.previous_minor.contains(&i) {
-                bc.proto_minor = mochi_proto::PROTO_MINOR.saturating_sub(1);
+            if let Some(&(_, minor)) = cfg.older_minor.iter().find(|(b, _)| *b == i) {
+                bc.proto_minor = minor.min(mochi_proto::PROTO_MINOR);
             }
             let brain = Blimp::new(bc, RamFlash::new());
             let id = 100 + 10 * i as u64;
