@@ -144,6 +144,9 @@ pub struct Timing {
     pub param_attempts: u32,
     /// Wait for a heartbeat confirming the stored hash after a commit.
     pub param_confirm_ms: u64,
+    /// Deadline of a batched push to one blimp (set and verify, protocol 1.2), from its
+    /// start; a push not verified by then is undone.
+    pub param_deadline_ms: u64,
     /// Time-series points kept per blimp (ring buffer).
     pub series_len: usize,
     /// Events kept for `swarm.events`.
@@ -168,6 +171,7 @@ impl Default for Timing {
             param_timeout_ms: 250,
             param_attempts: 12,
             param_confirm_ms: 4000,
+            param_deadline_ms: 5000,
             series_len: 600,
             events_len: 500,
             stats_ms: 1000,
@@ -228,6 +232,7 @@ impl Timing {
                 ("param_timeout_ms", self.param_timeout_ms, 10, 10_000),
                 ("param_attempts", u64::from(self.param_attempts), 1, 100),
                 ("param_confirm_ms", self.param_confirm_ms, 100, 600_000),
+                ("param_deadline_ms", self.param_deadline_ms, 200, 600_000),
                 ("series_len", wide(self.series_len), 1, 36_000),
                 ("events_len", wide(self.events_len), 1, 100_000),
                 ("stats_ms", self.stats_ms, 100, 60_000),

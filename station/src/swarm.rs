@@ -221,6 +221,8 @@ struct Blimp {
     hb: Option<Heartbeat>,
     hb_mark: (u32, u32),
     proto_major: Option<u8>,
+    /// The minor protocol version of its latest frame.
+    proto_minor: Option<u8>,
     telemetry: Option<(Telemetry, Millis)>,
     camera: Option<(CameraGrid, Millis)>,
     series: VecDeque<api::SeriesPoint>,
@@ -234,6 +236,9 @@ struct Blimp {
     estop: EstopMark,
     job: Option<ParamJob>,
     job_queue: VecDeque<u64>,
+    /// Values a push could not restore (the blimp was not reachable): sent again, and
+    /// verified by hash, when it is heard.
+    restore_due: Option<params::RestoreDue>,
     /// The link it was last heard on.
     heard_link: Option<usize>,
     /// Every frame heard from it (airtime).
@@ -266,6 +271,7 @@ impl Blimp {
             hb: None,
             hb_mark: (0, 0),
             proto_major: None,
+            proto_minor: None,
             telemetry: None,
             camera: None,
             series: VecDeque::new(),
@@ -278,6 +284,7 @@ impl Blimp {
             estop: EstopMark::None,
             job: None,
             job_queue: VecDeque::new(),
+            restore_due: None,
             heard_link: None,
             rx_meter: RateMeter::default(),
             telem_meter: RateMeter::default(),
@@ -338,6 +345,8 @@ pub struct SwarmState {
     next_group: u64,
     ops: HashMap<u64, ParamOp>,
     next_op: u64,
+    /// Numbers the batched parameter transactions.
+    txn_seq: u16,
     estop: Option<EstopOp>,
     estop_latched: bool,
     bcast_seq: u16,
@@ -392,6 +401,7 @@ impl SwarmState {
             next_group: 1,
             ops: HashMap::new(),
             next_op: 1,
+            txn_seq: 0,
             estop: None,
             estop_latched: false,
             bcast_seq: 0,
@@ -797,6 +807,7 @@ impl SwarmState {
             }
             b.heard_id = Some(header.src);
             b.proto_major = Some(header.proto >> 4);
+            b.proto_minor = Some(header.proto & 0x0f);
             b.online = true;
             b.link.handle(
                 link_health::Input::Received {
@@ -879,6 +890,8 @@ impl SwarmState {
                 result,
                 stored_hash,
             } => self.on_commit_result(i, result, stored_hash, &header, now, out),
+            Body::ParamBatchResult(r) => self.on_batch_result(i, r, &header, now, out),
+            Body::ParamValues(v) => self.on_param_values(i, v, now, out),
             _ => {}
         }
     }
@@ -969,6 +982,7 @@ impl SwarmState {
         if h.ack_bits == 0 {
             return;
         }
+        self.batch_acks(i, h, now, out);
         let mut k = 0;
         while k < self.blimps[i].cmds.len() {
             let c = &self.blimps[i].cmds[k];

@@ -328,6 +328,7 @@ fn notifications_decode_into_station_messages() {
         stage: "set".into(),
         done: 0,
         total: 2,
+        ..Default::default()
     };
     let n = Notification::new("param.progress", serde_json::to_value(&p).unwrap());
     assert_eq!(

@@ -228,6 +228,7 @@ fn push_profile_to_marked_blimps_with_progress_and_results() {
             stage: "done".into(),
             done: 1,
             total: 3,
+            ..Default::default()
         }),
         now,
     );
@@ -238,6 +239,7 @@ fn push_profile_to_marked_blimps_with_progress_and_results() {
             stage: "verify".into(),
             done: 1,
             total: 3,
+            ..Default::default()
         }),
         now,
     );

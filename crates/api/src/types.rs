@@ -638,6 +638,13 @@ pub struct PushProgress {
     pub done: usize,
     /// Blimps in the transaction.
     pub total: usize,
+    /// Parameters of this blimp's push applied so far (`None`: the stage counts no
+    /// parameters, e.g. commit, or the blimp takes them one at a time).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub values_done: Option<usize>,
+    /// Parameters in this blimp's push.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub values_total: Option<usize>,
 }
 
 /// Result of `estop.all`: each blimp's confirmation.

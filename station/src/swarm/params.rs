@@ -4,6 +4,9 @@
 
 use super::*;
 
+mod batch;
+pub(super) use batch::{BatchTxn, RestoreDue};
+
 /// What a parameter transaction does on each blimp.
 #[derive(Debug, Clone, PartialEq)]
 pub enum ParamPlan {
@@ -92,6 +95,8 @@ pub(super) struct ParamJob {
     pub(super) reading: bool,
     /// Its client disconnected: the job only restores what it changed, then ends `failed`.
     pub(super) cancelled: bool,
+    /// The batched set and verify of a push to a blimp of protocol 1.2 (before `steps`).
+    pub(super) batch: Option<BatchTxn>,
 }
 
 #[derive(Debug, Clone)]
@@ -167,6 +172,11 @@ impl SwarmState {
                 continue;
             }
             job.cancelled = true;
+            let batched = job.batch.is_some();
+            if batched {
+                self.cancel_txn(i, now, out);
+                continue;
+            }
             let sets_left = job
                 .steps
                 .iter()
@@ -243,10 +253,19 @@ impl SwarmState {
 
     pub(super) fn start_next_job(&mut self, i: usize, now: Millis, out: &mut Vec<Output>) {
         while let Some(op) = self.blimps[i].job_queue.pop_front() {
+            let batched = self.speaks_batches(i);
             let Some(o) = self.ops.get(&op) else { continue };
             let mut steps = VecDeque::new();
             let mut reading = false;
+            let mut batch = None;
             match &o.plan {
+                ParamPlan::Set { values, commit } if batched => {
+                    let (values, commit) = (values.clone(), *commit);
+                    batch = Some(self.new_txn(i, &values, now));
+                    if commit {
+                        steps.push_back(Step::Commit);
+                    }
+                }
                 ParamPlan::Set { values, commit } => {
                     for &(id, v) in values {
                         steps.push_back(Step::Set(id, v));
@@ -275,6 +294,7 @@ impl SwarmState {
                 started: now,
                 reading,
                 cancelled: false,
+                batch,
             });
             self.progress(i, op, "set", out);
             if !self.caps_of(i).read_back {
@@ -323,6 +343,18 @@ impl SwarmState {
     }
 
     pub(super) fn progress(&mut self, i: usize, op: u64, stage: &str, out: &mut Vec<Output>) {
+        self.progress_values(i, op, stage, None, out);
+    }
+
+    /// Progress of blimp `i` in op `op`, with its parameters applied of its total.
+    pub(super) fn progress_values(
+        &mut self,
+        i: usize,
+        op: u64,
+        stage: &str,
+        values: Option<(usize, usize)>,
+        out: &mut Vec<Output>,
+    ) {
         if let Some(o) = self.ops.get(&op) {
             out.push(Output::Progress {
                 client: o.client,
@@ -332,6 +364,8 @@ impl SwarmState {
                     stage: stage.into(),
                     done: o.results.len(),
                     total: o.macs.len(),
+                    values_done: values.map(|v| v.0),
+                    values_total: values.map(|v| v.1),
                 },
             });
         }
@@ -342,6 +376,10 @@ impl SwarmState {
         let Some(job) = &self.blimps[i].job else {
             return;
         };
+        if job.batch.is_some() {
+            self.pump_txn(i, now, out);
+            return;
+        }
         if job.inflight.is_some() {
             return;
         }
@@ -664,6 +702,11 @@ impl SwarmState {
         now: Millis,
         out: &mut Vec<Output>,
     ) {
+        self.restore_due_heartbeat(i, hb, now, out);
+        if self.blimps[i].job.as_ref().is_some_and(|j| j.batch.is_some()) {
+            self.txn_heartbeat(i, hb, h, now, out);
+            return;
+        }
         let Some(job) = &self.blimps[i].job else {
             return;
         };
@@ -693,6 +736,10 @@ impl SwarmState {
     /// Retry blimp `i`'s parameter step when due; end the job when it runs out of attempts
     /// or its confirmation of time.
     pub(super) fn params_tick(&mut self, i: usize, now: Millis, out: &mut Vec<Output>) {
+        if self.blimps[i].job.as_ref().is_some_and(|j| j.batch.is_some()) {
+            self.txn_tick(i, now, out);
+            return;
+        }
         // Parameter retries.
         let retry = self.blimps[i].job.as_ref().and_then(|j| {
             if let Some(Step::Confirm { until, .. }) = j.steps.front() {
