@@ -16,8 +16,8 @@ use mochi_proto::auth::{Key, open, seal};
 use mochi_proto::ids::{Mac, RadioId, STATION_ID, SwarmId};
 use mochi_proto::peer::{PeerLink, RxVerdict};
 use mochi_proto::radio::{
-    Bank, Body, Control, EStopAction, FlightState, Header, Heartbeat, MAX_RADIO_FRAME, Mode,
-    ParamResult, Telemetry, Value,
+    Bank, Body, Control, EStopAction, FlightState, Header, Heartbeat, MAX_PARAM_VALUES,
+    MAX_RADIO_FRAME, Mode, ParamBatchResult, ParamResult, ParamValues, Telemetry, Value,
 };
 use mochi_proto::serial::{
     Dest, DongleStats, DongleToHost, Hello, HostToDongle, Payload, SendStatusCode,
@@ -66,6 +66,11 @@ pub struct FakeBlimp {
     pub height: f32,
     /// Yaw it reports, rad.
     pub yaw: f32,
+    /// The protocol minor it speaks: below 2 it skips the batched parameter messages.
+    pub minor: u8,
+    /// Frames of each parameter kind it received (retransmissions included), by kind byte.
+    pub param_rx: std::collections::BTreeMap<u8, u32>,
+    batch_results: Vec<ParamBatchResult>,
 }
 
 impl FakeBlimp {
@@ -89,6 +94,9 @@ impl FakeBlimp {
             last_control: None,
             height: 2.0,
             yaw: 0.5,
+            minor: mochi_proto::version::PROTO_MINOR,
+            param_rx: Default::default(),
+            batch_results: Vec::new(),
         }
     }
 
@@ -99,6 +107,7 @@ impl FakeBlimp {
         self.peer = PeerLink::new();
         self.bcast = PeerLink::new();
         self.active = self.stored.clone();
+        self.batch_results.clear();
     }
 
     /// A frame from this blimp (header filled, ready to seal).
@@ -106,7 +115,7 @@ impl FakeBlimp {
         self.counter += 1;
         let (ack, ack_bits) = self.peer.ack_fields();
         let header = Header {
-            proto: mochi_proto::version::PROTO_BYTE,
+            proto: (mochi_proto::version::PROTO_MAJOR << 4) | (self.minor & 0x0f),
             kind: body.kind() as u8,
             swarm: self.swarm,
             src: self.id,
@@ -188,6 +197,12 @@ impl FakeBlimp {
         };
         let fresh = verdict == RxVerdict::New;
         let mut out = Vec::new();
+        if body.priority() == mochi_proto::serial::Priority::Param {
+            *self.param_rx.entry(body.kind() as u8).or_default() += 1;
+        }
+        if body.kind().since() > self.minor {
+            return out;
+        }
         match body {
             Body::SetMode(m) if fresh && self.state != FlightState::EStopped => self.mode = *m,
             Body::Control(c) => {
@@ -251,6 +266,84 @@ impl FakeBlimp {
                     stored_hash,
                 }));
                 out.push(self.heartbeat());
+                return out;
+            }
+            Body::ParamSetBatch(b) => {
+                let cached = self
+                    .batch_results
+                    .iter()
+                    .find(|r| r.txn == b.txn && r.first == b.first)
+                    .cloned();
+                let r = match cached {
+                    Some(r) if !fresh => r,
+                    _ => {
+                        // All or nothing, as the brain does (mochi-blimp).
+                        let mut next = self.active.clone();
+                        let mut previous = Vec::new();
+                        let mut refusal = None;
+                        for e in &b.entries {
+                            let safe_only = mochi_params::def(e.id).is_some_and(|d| {
+                                d.flags & mochi_params::param_flags::SAFE_ONLY != 0
+                            });
+                            let before = next.get(e.id).unwrap_or(Value::I32(0));
+                            let res = if safe_only && self.flying {
+                                Err(ParamResult::NotSafe)
+                            } else {
+                                next.set(e.id, e.value)
+                            };
+                            if let Err(x) = res {
+                                refusal = Some((x, e.id));
+                                break;
+                            }
+                            previous.push(before);
+                        }
+                        let (result, failed) = match refusal {
+                            Some((x, id)) => {
+                                previous.clear();
+                                (x, Some(id))
+                            }
+                            None => {
+                                self.active = next;
+                                (ParamResult::Ok, None)
+                            }
+                        };
+                        let r = ParamBatchResult {
+                            txn: b.txn,
+                            first: b.first,
+                            count: u8::try_from(b.entries.len()).unwrap_or(u8::MAX),
+                            result,
+                            failed,
+                            active_hash: self.active.hash(),
+                            previous: previous.into_iter().collect(),
+                        };
+                        self.batch_results.push(r.clone());
+                        if self.batch_results.len() > 8 {
+                            self.batch_results.remove(0);
+                        }
+                        r
+                    }
+                };
+                out.push(self.frame(Body::ParamBatchResult(r)));
+                return out;
+            }
+            Body::ParamRead(r) => {
+                let src = match r.bank {
+                    Bank::Stored => self.stored.clone(),
+                    Bank::Default => Params::defaults(),
+                    Bank::Active => self.active.clone(),
+                };
+                let first = usize::from(r.first);
+                let n = usize::from(r.count).min(MAX_PARAM_VALUES);
+                let values = (first..first + n)
+                    .filter_map(|k| src.value_at(k).map(|(_, v)| v))
+                    .collect();
+                out.push(self.frame(Body::ParamValues(ParamValues {
+                    bank: r.bank,
+                    first: r.first,
+                    table_len: u16::try_from(mochi_params::COUNT).unwrap_or(u16::MAX),
+                    hash: src.hash(),
+                    values,
+                })));
                 return out;
             }
             Body::ParamRevert => {

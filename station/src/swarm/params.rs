@@ -650,6 +650,14 @@ impl SwarmState {
         now: Millis,
         out: &mut Vec<Output>,
     ) {
+        if self.blimps[i]
+            .job
+            .as_ref()
+            .is_some_and(|j| j.batch.is_some())
+        {
+            self.txn_revert_result(i, result, _stored_hash, h, now, out);
+            return;
+        }
         let Some(job) = &self.blimps[i].job else {
             return;
         };
@@ -703,7 +711,11 @@ impl SwarmState {
         out: &mut Vec<Output>,
     ) {
         self.restore_due_heartbeat(i, hb, now, out);
-        if self.blimps[i].job.as_ref().is_some_and(|j| j.batch.is_some()) {
+        if self.blimps[i]
+            .job
+            .as_ref()
+            .is_some_and(|j| j.batch.is_some())
+        {
             self.txn_heartbeat(i, hb, h, now, out);
             return;
         }
@@ -736,7 +748,11 @@ impl SwarmState {
     /// Retry blimp `i`'s parameter step when due; end the job when it runs out of attempts
     /// or its confirmation of time.
     pub(super) fn params_tick(&mut self, i: usize, now: Millis, out: &mut Vec<Output>) {
-        if self.blimps[i].job.as_ref().is_some_and(|j| j.batch.is_some()) {
+        if self.blimps[i]
+            .job
+            .as_ref()
+            .is_some_and(|j| j.batch.is_some())
+        {
             self.txn_tick(i, now, out);
             return;
         }

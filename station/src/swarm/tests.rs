@@ -34,6 +34,9 @@ struct Harness {
     next_req: ReqId,
     roster_changed: bool,
     held_back: Vec<RadioRx>,
+    progress: Vec<api::PushProgress>,
+    /// Scripted loss: frames of these kinds (either way) are dropped, as many as counted.
+    drop: Vec<(u8, u32)>,
 }
 
 fn header_of(tx: &RadioTx) -> Header {
@@ -97,6 +100,8 @@ impl Harness {
             next_req: 1,
             roster_changed: false,
             held_back: Vec::new(),
+            progress: Vec::new(),
+            drop: Vec::new(),
         };
         h.input(Input::Link(Inbound::Up {
             link: 0,
@@ -118,6 +123,9 @@ impl Harness {
             match o {
                 Output::Link(Outbound::Radio(tx)) => {
                     self.sent.push(tx.clone());
+                    if self.scripted_drop(tx.body.kind() as u8) {
+                        continue;
+                    }
                     let copies = match &mut self.chaos {
                         Some(c) => {
                             if c.roll() < c.loss {
@@ -145,7 +153,7 @@ impl Harness {
                     self.replies.insert(req, result);
                 }
                 Output::Event(e) => self.events.push(e),
-                Output::Progress { .. } => {}
+                Output::Progress { progress, .. } => self.progress.push(progress),
                 Output::RosterChanged => self.roster_changed = true,
             }
         }
@@ -153,6 +161,9 @@ impl Harness {
 
     /// Deliver a blimp frame to the state (with chaos: loss, duplication, reordering).
     fn deliver(&mut self, rx: RadioRx, queue: &mut VecDeque<Output>) {
+        if self.scripted_drop(rx.body.kind() as u8) {
+            return;
+        }
         let mut frames = vec![rx];
         if let Some(c) = &mut self.chaos {
             if c.roll() < c.loss {
@@ -173,6 +184,17 @@ impl Harness {
             self.st
                 .handle(Input::Link(Inbound::Radio(f)), self.now, &mut out);
             queue.extend(out);
+        }
+    }
+
+    /// Drop this frame (of kind `kind`) by the script?
+    fn scripted_drop(&mut self, kind: u8) -> bool {
+        match self.drop.iter_mut().find(|(k, n)| *k == kind && *n > 0) {
+            Some((_, n)) => {
+                *n -= 1;
+                true
+            }
+            None => false,
         }
     }
 
@@ -1236,7 +1258,11 @@ fn the_param_work_of_clients_that_left_is_dropped_and_a_live_set_goes_first() {
         )),
         "a cancelled read was sent: {after:?}"
     );
-    assert!(after.iter().any(|b| matches!(b, Body::ParamSet { .. })));
+    assert!(
+        after
+            .iter()
+            .any(|b| matches!(b, Body::ParamSet { .. } | Body::ParamSetBatch(_)))
+    );
     // Each cancelled read is answered (to nobody) and logged for every blimp.
     for r in reads {
         let got: Vec<api::BlimpParams> =
@@ -1253,8 +1279,10 @@ fn the_param_work_of_clients_that_left_is_dropped_and_a_live_set_goes_first() {
     assert_eq!(cancelled, 6 * 3, "one event per client and blimp");
 }
 
-/// A push to b1 whose first value reached the blimp (its answer lost), then the client left.
+/// A push to b1, which speaks protocol 1.1 (one value at a time), whose first value reached
+/// the blimp (its answer lost), then the client left.
 fn push_cut_after_first_value(h: &mut Harness) -> ReqId {
+    h.fakes[0].minor = 1;
     h.run(600);
     h.fakes[0].dead = true;
     let req = h.request(1, set_params("b1", push_values(), true));
@@ -1326,4 +1354,253 @@ fn a_push_of_a_client_that_stays_is_not_cancelled_by_another_leaving() {
     let rep: api::PushReport = serde_json::from_value(h.run_until(req, 10_000).unwrap()).unwrap();
     assert_eq!(rep.results[0].outcome, api::Outcome::Committed, "{rep:?}");
     assert!(!h.events.iter().any(|e| e.kind == "param_cancelled"));
+}
+
+// ---- batched pushes (protocol 1.2) --------------------------------------------------------
+
+use mochi_proto::radio::{Kind, MAX_PARAM_BATCH};
+
+/// Every parameter of the table, each at a value other than its default.
+fn whole_table() -> Vec<(u16, Value)> {
+    mochi_params::TABLE
+        .iter()
+        .map(|d| {
+            let v = match (d.default, d.min, d.max) {
+                (Value::Bool(b), _, _) => Value::Bool(!b),
+                (Value::I32(x), Value::I32(lo), Value::I32(hi)) => {
+                    Value::I32(if x < hi { x + 1 } else { lo })
+                }
+                (Value::F32(x), Value::F32(lo), Value::F32(hi)) => {
+                    Value::F32(if x < hi { (x + hi) / 2.0 } else { lo })
+                }
+                (v, _, _) => v,
+            };
+            (d.id, v)
+        })
+        .collect()
+}
+
+fn bank_with(values: &[(u16, Value)]) -> Params {
+    let mut p = Params::defaults();
+    for &(id, v) in values {
+        p.set(id, v).unwrap();
+    }
+    p
+}
+
+/// Parameter frames sent to blimp `mac`, retransmissions included.
+fn param_frames_to(h: &Harness, mac: Mac) -> Vec<Body> {
+    h.sent
+        .iter()
+        .filter(|t| t.dest == Dest::Unicast(mac))
+        .map(|t| t.body.clone())
+        .filter(|b| b.priority() == mochi_proto::serial::Priority::Param)
+        .collect()
+}
+
+fn landed(h: &mut Harness) {
+    for f in &mut h.fakes {
+        f.mode = Mode::Stop;
+        f.state = FlightState::Landed;
+    }
+}
+
+#[test]
+fn the_whole_table_travels_in_a_few_batches_and_is_verified_by_hash_without_read_back() {
+    let mut h = Harness::new(2, 2);
+    landed(&mut h);
+    h.run(600);
+    let values = whole_table();
+    let req = h.request(1, set_params("all", values.clone(), true));
+    let rep: api::PushReport = serde_json::from_value(h.run_until(req, 10_000).unwrap()).unwrap();
+    let want = bank_with(&values);
+    for (k, r) in rep.results.iter().enumerate() {
+        assert_eq!(r.outcome, api::Outcome::Committed, "{r:?}");
+        assert_eq!(h.fakes[k].active, want);
+        assert_eq!(h.fakes[k].stored, want);
+        let frames = param_frames_to(&h, h.fakes[k].mac);
+        let batches = frames
+            .iter()
+            .filter(|b| matches!(b, Body::ParamSetBatch(_)))
+            .count();
+        assert_eq!(
+            batches,
+            values.len().div_ceil(MAX_PARAM_BATCH),
+            "{frames:?}"
+        );
+        assert!(batches > 1, "the table spans several frames");
+        assert!(
+            !frames.iter().any(|b| matches!(
+                b,
+                Body::ParamGet { .. } | Body::ParamRead(_) | Body::ParamSet { .. }
+            )),
+            "verified by hash, nothing read back: {frames:?}"
+        );
+        assert_eq!(frames.len(), batches + 1, "the batches and one commit");
+    }
+    // Progress per blimp in parameters.
+    let p: Vec<&api::PushProgress> = h
+        .progress
+        .iter()
+        .filter(|p| p.blimp == "b1" && p.values_done.is_some())
+        .collect();
+    assert!(p.len() >= 2, "{:?}", h.progress);
+    assert!(p.iter().all(|p| p.values_total == Some(values.len())));
+    assert_eq!(p.last().unwrap().values_done, Some(values.len()));
+    // The station's expected hash is the blimp's: no drift.
+    h.run(600);
+    assert!(!h.view("b1").params.drift);
+}
+
+#[test]
+fn a_batch_with_one_refused_value_undoes_the_push_and_names_the_parameter() {
+    let mut h = Harness::new(1, 1);
+    h.run(600);
+    // Flying: the SAFE_ONLY mixer choice, in the second batch, is refused.
+    h.fakes[0].flying = true;
+    let mut values: Vec<(u16, Value)> = whole_table()
+        .into_iter()
+        .filter(|(id, _)| {
+            mochi_params::def(*id).unwrap().flags & mochi_params::param_flags::SAFE_ONLY == 0
+        })
+        .take(MAX_PARAM_BATCH + 3)
+        .collect();
+    let mixer = mochi_params::ids::MIXER.id();
+    values.push((mixer, Value::I32(0)));
+    let before = h.fakes[0].active.clone();
+    let req = h.request(1, set_params("b1", values, true));
+    let rep: api::PushReport = serde_json::from_value(h.run_until(req, 10_000).unwrap()).unwrap();
+    let r = &rep.results[0];
+    assert_eq!(
+        (r.outcome, r.stage.as_str()),
+        (api::Outcome::Failed, "set"),
+        "{r:?}"
+    );
+    let why = r.reason.as_deref().unwrap();
+    assert!(
+        why.starts_with(mochi_params::ids::MIXER.def().name),
+        "{why}"
+    );
+    assert!(why.contains("restored (active hash verified)"), "{why}");
+    assert_eq!(h.fakes[0].active, before, "the first batch was undone");
+    assert!(
+        !h.sent.iter().any(|t| matches!(t.body, Body::ParamCommit)),
+        "nothing committed"
+    );
+}
+
+#[test]
+fn a_push_survives_the_loss_of_every_kind_of_frame_in_the_exchange() {
+    // A partial push (the station does not know the rest of the bank): read, set, commit.
+    let kinds = [
+        Kind::ParamRead,
+        Kind::ParamValues,
+        Kind::ParamSetBatch,
+        Kind::ParamBatchResult,
+        Kind::ParamCommit,
+        Kind::ParamCommitResult,
+        Kind::Heartbeat,
+        Kind::Ack,
+    ];
+    for kind in kinds {
+        for n in [1, 3] {
+            let mut h = Harness::new(1, 1);
+            landed(&mut h);
+            h.run(600);
+            h.drop = vec![(kind as u8, n)];
+            let req = h.request(1, set_params("b1", push_values(), true));
+            let rep: api::PushReport =
+                serde_json::from_value(h.run_until(req, 10_000).unwrap()).unwrap();
+            let r = &rep.results[0];
+            assert_eq!(r.outcome, api::Outcome::Committed, "{kind:?} ×{n}: {r:?}");
+            let want = bank_with(&push_values());
+            assert_eq!(h.fakes[0].stored, want, "{kind:?} ×{n}");
+            let sent = param_frames_to(&h, h.fakes[0].mac);
+            assert!(
+                sent.iter().any(|b| matches!(b, Body::ParamRead(_))),
+                "{kind:?}"
+            );
+            assert!(
+                !sent.iter().any(|b| matches!(b, Body::ParamSet { .. })),
+                "{kind:?}"
+            );
+        }
+    }
+}
+
+#[test]
+fn a_blimp_that_reboots_mid_push_gets_every_value() {
+    let mut h = Harness::new(1, 1);
+    landed(&mut h);
+    h.run(600);
+    let values = whole_table();
+    // The answers of the first batches are lost, then the blimp reboots: its active bank is
+    // its stored bank again, and it forgot the batches.
+    h.drop = vec![(Kind::ParamBatchResult as u8, 2)];
+    let req = h.request(1, set_params("b1", values.clone(), true));
+    h.fakes[0].reboot();
+    let rep: api::PushReport = serde_json::from_value(h.run_until(req, 10_000).unwrap()).unwrap();
+    assert_eq!(rep.results[0].outcome, api::Outcome::Committed, "{rep:?}");
+    assert_eq!(h.fakes[0].stored, bank_with(&values));
+}
+
+#[test]
+fn a_mixed_swarm_gets_batches_on_1_2_and_single_values_on_1_1() {
+    let mut h = Harness::new(2, 2);
+    landed(&mut h);
+    h.fakes[1].minor = 1;
+    h.run(600);
+    let values = whole_table();
+    let req = h.request(1, set_params("all", values.clone(), true));
+    let rep: api::PushReport = serde_json::from_value(h.run_until(req, 30_000).unwrap()).unwrap();
+    let want = bank_with(&values);
+    for (k, r) in rep.results.iter().enumerate() {
+        assert_eq!(r.outcome, api::Outcome::Committed, "{r:?}");
+        assert_eq!(h.fakes[k].stored, want);
+    }
+    let batch = Kind::ParamSetBatch as u8;
+    let single = Kind::ParamSet as u8;
+    assert!(h.fakes[0].param_rx.contains_key(&batch));
+    assert!(!h.fakes[0].param_rx.contains_key(&single));
+    assert!(
+        !h.fakes[1].param_rx.contains_key(&batch),
+        "1.1 never gets a batch"
+    );
+    assert_eq!(
+        h.fakes[1].param_rx.get(&single).copied(),
+        Some(values.len() as u32)
+    );
+}
+
+#[test]
+fn a_blimp_lost_mid_push_is_reported_unverified_and_restored_when_heard_again() {
+    let mut h = Harness::new(1, 1);
+    landed(&mut h);
+    h.run(600);
+    let before = h.fakes[0].active.clone();
+    let values = whole_table();
+    // The first batch is applied, then the blimp falls silent (its answer is lost too).
+    h.drop = vec![(Kind::ParamBatchResult as u8, 1)];
+    let req = h.request(1, set_params("b1", values, true));
+    h.fakes[0].dead = true;
+    assert_ne!(h.fakes[0].active, before, "the first batch reached it");
+    let rep: api::PushReport = serde_json::from_value(h.run_until(req, 30_000).unwrap()).unwrap();
+    let r = &rep.results[0];
+    assert_eq!(r.outcome, api::Outcome::Failed, "{r:?}");
+    assert!(
+        r.reason
+            .as_deref()
+            .unwrap()
+            .contains("active bank unverified"),
+        "{r:?}"
+    );
+    // Heard again: the station undoes the push and verifies it by hash.
+    h.fakes[0].dead = false;
+    h.run(3_000);
+    assert_eq!(h.fakes[0].active, before);
+    assert!(
+        h.events.iter().any(|e| e.kind == "param_restored"),
+        "{:?}",
+        h.events
+    );
 }

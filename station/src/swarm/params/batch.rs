@@ -95,6 +95,19 @@ impl TxnFrame {
         }
     }
 
+    fn revert() -> Self {
+        Self {
+            key: 0,
+            entries: Vec::new(),
+            body: Body::ParamRevert,
+            seq: None,
+            sent: 0,
+            next_at: 0,
+            acked: false,
+            done: false,
+        }
+    }
+
     fn read(first: u16) -> Self {
         let count = u8::try_from(MAX_PARAM_VALUES).unwrap_or(u8::MAX);
         Self {
@@ -148,6 +161,9 @@ pub(in crate::swarm) struct BatchTxn {
     failure: Option<(&'static str, String)>,
     /// An undo could not cover every value the push may have changed.
     partial_restore: bool,
+    /// The active bank was the stored bank when the push started: `ParamRevert` undoes it
+    /// even where the values before are not known.
+    start_is_stored: bool,
     rounds: u32,
 }
 
@@ -156,6 +172,8 @@ pub(in crate::swarm) struct BatchTxn {
 #[derive(Debug, Clone)]
 pub(in crate::swarm) struct RestoreDue {
     entries: Vec<(u16, Value)>,
+    /// Undo by `ParamRevert` (the bank before the push was the stored bank).
+    revert: bool,
     hash: Option<u32>,
     next_at: Millis,
 }
@@ -190,8 +208,8 @@ impl SwarmState {
         // The bank the push starts from: the station's view, if it is complete and the
         // blimp's hash confirms it; the push itself, if it sets every parameter.
         let mut pushed: BTreeMap<u16, Value> = b.active.clone();
-        let view_ok = table_params(&b.active)
-            .is_some_and(|p| start_hash.is_some_and(|h| h == p.hash()));
+        let view_ok =
+            table_params(&b.active).is_some_and(|p| start_hash.is_some_and(|h| h == p.hash()));
         for &(id, v) in values {
             pushed.insert(id, v);
         }
@@ -220,6 +238,7 @@ impl SwarmState {
             applied: Vec::new(),
             failure: None,
             partial_restore: false,
+            start_is_stored: b.hb.is_some_and(|h| h.active_hash == h.stored_hash),
             rounds: 0,
         };
         if view_ok || covers {
@@ -264,7 +283,11 @@ impl SwarmState {
             let Some(t) = self.txn_mut(i) else {
                 return;
             };
-            let in_flight = t.frames.iter().filter(|f| !f.done && f.seq.is_some()).count();
+            let in_flight = t
+                .frames
+                .iter()
+                .filter(|f| !f.done && f.seq.is_some())
+                .count();
             if in_flight >= TXN_WINDOW {
                 return;
             }
@@ -331,7 +354,9 @@ impl SwarmState {
     ) {
         if let Some(t) = self.txn_mut(i) {
             for f in t.frames.iter_mut().filter(|f| !f.done) {
-                if f.seq.is_some_and(|s| PeerLink::is_acked_by(s, h.ack, h.ack_bits)) {
+                if f.seq
+                    .is_some_and(|s| PeerLink::is_acked_by(s, h.ack, h.ack_bits))
+                {
                     f.acked = true;
                 }
             }
@@ -349,6 +374,10 @@ impl SwarmState {
         let Some(t) = self.txn_mut(i) else {
             return;
         };
+        if t.epoch.is_some_and(|e| e != h.epoch) {
+            self.txn_rebooted(i, h.epoch, None, now, out);
+            return;
+        }
         if r.txn != t.txn || !matches!(t.stage, Stage::Set | Stage::Restore) {
             return;
         }
@@ -366,6 +395,10 @@ impl SwarmState {
                 t.frames[k].done = true;
             } else {
                 t.frames[k].done = true;
+                // A refused batch changed nothing.
+                let ids: Vec<u16> = entries.iter().map(|e| e.0).collect();
+                t.touched
+                    .retain(|id| !ids.contains(id) || t.applied.contains(id));
                 self.txn_fail(i, "set", reason, now, out);
                 return;
             }
@@ -391,6 +424,38 @@ impl SwarmState {
             }
         }
         self.pump_txn(i, now, out);
+    }
+
+    /// The answer to a restore's `ParamRevert`: the active bank is the stored bank.
+    /// Returns false when blimp `i` has no such frame outstanding.
+    pub(in crate::swarm) fn txn_revert_result(
+        &mut self,
+        i: usize,
+        result: ParamResult,
+        stored_hash: u32,
+        h: &Header,
+        now: Millis,
+        out: &mut Vec<Output>,
+    ) -> bool {
+        let Some(t) = self.txn_mut(i) else {
+            return false;
+        };
+        let Some(f) = t
+            .frames
+            .iter_mut()
+            .find(|f| !f.done && matches!(f.body, Body::ParamRevert))
+        else {
+            return false;
+        };
+        f.done = true;
+        if result == ParamResult::Ok {
+            t.hashes.push(stored_hash);
+            t.last_rx = t.last_rx.max((h.epoch, h.counter));
+        } else {
+            t.partial_restore = true;
+        }
+        self.pump_txn(i, now, out);
+        true
     }
 
     pub(in crate::swarm) fn on_param_values(
@@ -503,31 +568,11 @@ impl SwarmState {
         now: Millis,
         out: &mut Vec<Output>,
     ) {
-        let timeout = self.timing.param_timeout_ms.max(1);
         let Some(t) = self.txn_mut(i) else {
             return;
         };
         if t.epoch.is_some_and(|e| e != h.epoch) {
-            // It rebooted: its active bank is its stored bank, and it forgot the push.
-            t.epoch = Some(h.epoch);
-            t.start_hash = Some(hb.active_hash);
-            if t.stage == Stage::Restore || t.stage == Stage::VerifyRestore {
-                // Nothing of the push survived the reboot.
-                if t.start_hash.is_some() {
-                    self.txn_restored(i, true, now, out);
-                }
-                return;
-            }
-            t.before.clear();
-            t.applied.clear();
-            t.touched.clear();
-            t.hashes.clear();
-            t.txn = t.txn.wrapping_add(1);
-            t.stage = Stage::Read(ReadFor::Start);
-            t.read = vec![None; COUNT];
-            t.frames = read_frames();
-            let _ = timeout;
-            self.pump_txn(i, now, out);
+            self.txn_rebooted(i, h.epoch, Some(hb), now, out);
             return;
         }
         if t.epoch.is_none() {
@@ -564,6 +609,40 @@ impl SwarmState {
         }
     }
 
+    /// Blimp `i` rebooted (a frame of another epoch): its active bank is its stored bank and
+    /// it forgot the push. An undo is over; a push starts again from reading the bank.
+    fn txn_rebooted(
+        &mut self,
+        i: usize,
+        epoch: u32,
+        hb: Option<&Heartbeat>,
+        now: Millis,
+        out: &mut Vec<Output>,
+    ) {
+        let Some(t) = self.txn_mut(i) else {
+            return;
+        };
+        t.epoch = Some(epoch);
+        if matches!(t.stage, Stage::Restore | Stage::VerifyRestore) {
+            // Its active bank is the stored bank: verified when that was the bank before.
+            let ok = t.start_is_stored
+                && hb.is_none_or(|hb| hb.active_hash == hb.stored_hash)
+                && t.start_hash.is_some();
+            self.txn_restored(i, ok, now, out);
+            return;
+        }
+        t.before.clear();
+        t.applied.clear();
+        t.touched.clear();
+        t.hashes.clear();
+        t.txn = t.txn.wrapping_add(1);
+        t.stage = Stage::Read(ReadFor::Start);
+        t.read = vec![None; COUNT];
+        t.frames = read_frames();
+        t.last_rx = (epoch, 0);
+        self.pump_txn(i, now, out);
+    }
+
     /// Every value of the push is active and verified by hash: commit (the job's steps) or
     /// finish.
     fn txn_verified(&mut self, i: usize, now: Millis, out: &mut Vec<Output>) {
@@ -595,7 +674,14 @@ impl SwarmState {
     }
 
     /// The push fails at `stage`: undo what it may have applied.
-    fn txn_fail(&mut self, i: usize, stage: &'static str, reason: String, now: Millis, out: &mut Vec<Output>) {
+    fn txn_fail(
+        &mut self,
+        i: usize,
+        stage: &'static str,
+        reason: String,
+        now: Millis,
+        out: &mut Vec<Output>,
+    ) {
         let Some(t) = self.txn_mut(i) else {
             return;
         };
@@ -632,22 +718,27 @@ impl SwarmState {
         let Some(t) = self.txn_mut(i) else {
             return;
         };
-        // Every value the push may have changed, back to what it was, newest first.
+        // Every value the push may have changed, back to what it was, newest first; where a
+        // value before is not known and the push started from the stored bank, a revert.
         let mut entries = Vec::new();
+        let mut unknown = false;
         for id in t.touched.iter().rev() {
             match t.before.get(id) {
                 Some(v) => entries.push((*id, *v)),
-                None if t.applied.contains(id) => t.partial_restore = true,
-                None => t.partial_restore = true,
+                None => unknown = true,
             }
         }
         t.txn = t.txn.wrapping_add(1);
-        t.frames = set_frames(t.txn, &entries);
+        if unknown && t.start_is_stored {
+            t.frames = vec![TxnFrame::revert()];
+        } else {
+            t.partial_restore = unknown;
+            t.frames = set_frames(t.txn, &entries);
+        }
         t.hashes.clear();
         t.stage = Stage::Restore;
         t.deadline = deadline;
-        let nothing = entries.is_empty();
-        if nothing && t.touched.is_empty() {
+        if t.touched.is_empty() {
             self.txn_restored(i, true, now, out);
             return;
         }
@@ -663,10 +754,7 @@ impl SwarmState {
             return;
         };
         job.steps.clear();
-        let (stage, why) = t
-            .failure
-            .clone()
-            .unwrap_or(("set", "failed".to_string()));
+        let (stage, why) = t.failure.clone().unwrap_or(("set", "failed".to_string()));
         let cancelled = stage == "cancelled";
         let tail = if verified {
             "the values it changed were restored (active hash verified)".to_string()
@@ -677,12 +765,19 @@ impl SwarmState {
                 .rev()
                 .filter_map(|id| t.before.get(id).map(|v| (*id, *v)))
                 .collect();
-            self.blimps[i].restore_due = Some(RestoreDue {
-                entries,
-                hash: t.start_hash,
-                next_at: now,
-            });
-            "active bank unverified (restored when the blimp is heard again)".to_string()
+            let revert = t.start_is_stored;
+            let complete = revert || entries.len() == t.touched.len();
+            if complete && t.start_hash.is_some() {
+                self.blimps[i].restore_due = Some(RestoreDue {
+                    entries,
+                    revert,
+                    hash: t.start_hash,
+                    next_at: now,
+                });
+                "active bank unverified (restored when the blimp is heard again)".to_string()
+            } else {
+                "active bank unverified (the values before the push are not known)".to_string()
+            }
         };
         // `end_job` words a cancelled job's reason ("client disconnected; …").
         let reason = if cancelled {
@@ -735,14 +830,16 @@ impl SwarmState {
         let Some(r) = self.blimps[i].restore_due.as_ref() else {
             return;
         };
-        if r.hash == Some(hb.active_hash) || r.entries.is_empty() {
+        if r.hash == Some(hb.active_hash) {
             self.blimps[i].restore_due = None;
             self.blimp_event(
                 i,
                 now,
                 "info",
                 "param_restored",
-                |l| format!("{l}: the values of a failed push were restored (active hash verified)"),
+                |l| {
+                    format!("{l}: the values of a failed push were restored (active hash verified)")
+                },
                 out,
             );
             return;
@@ -750,10 +847,14 @@ impl SwarmState {
         if now < r.next_at || !self.speaks_batches(i) {
             return;
         }
-        let entries = r.entries.clone();
-        let txn = self.next_txn();
-        for f in set_frames(txn, &entries) {
-            self.send_new(i, f.body, now, out);
+        let (entries, revert) = (r.entries.clone(), r.revert);
+        if revert {
+            self.send_new(i, Body::ParamRevert, now, out);
+        } else {
+            let txn = self.next_txn();
+            for f in set_frames(txn, &entries) {
+                self.send_new(i, f.body, now, out);
+            }
         }
         if let Some(r) = self.blimps[i].restore_due.as_mut() {
             r.next_at = now + 1000;
