@@ -207,7 +207,11 @@ pub fn run(args: ParamArgs) -> anyhow::Result<ExitCode> {
                             {
                                 bar.set_length(pp.total as u64);
                                 bar.set_position(pp.done as u64);
-                                bar.set_message(format!("{}: {}", pp.blimp, pp.stage));
+                                let values = match (pp.values_done, pp.values_total) {
+                                    (Some(d), Some(t)) => format!(" {d}/{t} parameters"),
+                                    _ => String::new(),
+                                };
+                                bar.set_message(format!("{}: {}{values}", pp.blimp, pp.stage));
                             }
                         }
                         _ = tokio::time::sleep(Duration::from_millis(100)) => bar.tick(),

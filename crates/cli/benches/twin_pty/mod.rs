@@ -21,7 +21,7 @@ use std::time::{Duration, Instant};
 
 use mochi_proto::frame::FrameDecoder;
 use mochi_proto::ids::Mac;
-use mochi_proto::serial::{HostToDongle, SendRequest};
+use mochi_proto::serial::{DongleToHost, HostToDongle, SendRequest};
 use mochi_sim::twin::Twin;
 use nix::fcntl::{FcntlArg, OFlag, fcntl};
 use nix::sys::termios::{SetArg, cfmakeraw, tcgetattr, tcsetattr};
@@ -59,6 +59,9 @@ enum Ctl {
     Stop,
 }
 
+/// Radio frames received by the dongles, counted by (sender MAC, kind byte).
+pub type RxKinds = Arc<std::sync::Mutex<std::collections::HashMap<(Mac, u8), u64>>>;
+
 /// Which `Send` requests on their way to a dongle are timestamped, and under which MAC.
 pub type Watch = fn(&SendRequest) -> Option<Mac>;
 
@@ -70,6 +73,8 @@ pub struct TwinPty {
     pub links: Vec<PathBuf>,
     /// Serial frames the dongles sent to the station.
     pub rx_frames: Arc<AtomicU64>,
+    /// Radio frames the dongles handed to the station, by sender MAC and message kind.
+    pub rx_kinds: RxKinds,
     /// Twin time (µs) and wall time at the start, and the twin time now.
     clock: Arc<(Instant, AtomicU64)>,
 }
@@ -89,9 +94,16 @@ impl TwinPty {
             .collect();
         let (ctl, ctl_rx) = std_mpsc::channel();
         let rx_frames = Arc::new(AtomicU64::new(0));
+        let rx_kinds = RxKinds::default();
         let clock = Arc::new((Instant::now(), AtomicU64::new(0)));
-        let (l2, f2, c2) = (links.clone(), rx_frames.clone(), clock.clone());
-        let thread = std::thread::spawn(move || run(twin, l2, ctl_rx, watch, seen, f2, c2));
+        let (l2, f2, c2, k2) = (
+            links.clone(),
+            rx_frames.clone(),
+            clock.clone(),
+            rx_kinds.clone(),
+        );
+        let thread =
+            std::thread::spawn(move || run(twin, l2, ctl_rx, watch, seen, f2, k2, c2));
         let t = Instant::now();
         while links.iter().any(|l| std::fs::read_link(l).is_err()) {
             assert!(t.elapsed() < Duration::from_secs(10), "no pty");
@@ -102,6 +114,7 @@ impl TwinPty {
             thread: Some(thread),
             links,
             rx_frames,
+            rx_kinds,
             clock,
         }
     }
@@ -167,6 +180,7 @@ fn reader(
     }
 }
 
+#[allow(clippy::too_many_arguments)]
 fn run(
     mut twin: Twin,
     links: Vec<PathBuf>,
@@ -174,9 +188,11 @@ fn run(
     watch: Watch,
     seen: mpsc::UnboundedSender<(Mac, Instant)>,
     rx_frames: Arc<AtomicU64>,
+    rx_kinds: RxKinds,
     clock: Arc<(Instant, AtomicU64)>,
 ) {
     let n = links.len();
+    let mut rx_dec: Vec<FrameDecoder<DongleToHost>> = (0..n).map(|_| FrameDecoder::new()).collect();
     let mut ptys: Vec<Pty> = links.iter().map(|l| open_pty(l)).collect();
     let stop = Arc::new(std::sync::atomic::AtomicBool::new(false));
     let mut masters = Vec::new();
@@ -227,6 +243,15 @@ fn run(
                 fresh.iter().filter(|&&b| b == 0).count() as u64,
                 Ordering::Relaxed,
             );
+            if let Ok(mut kinds) = rx_kinds.lock() {
+                rx_dec[d].feed_slice(&fresh, |m| {
+                    if let Ok(DongleToHost::Received { src, payload, .. }) = m
+                        && let Some(&k) = payload.get(1)
+                    {
+                        *kinds.entry((src, k)).or_default() += 1;
+                    }
+                });
+            }
             let out = &mut outs[d];
             out.extend_from_slice(&fresh);
             if out.len() > 1 << 20 {

@@ -659,9 +659,9 @@ impl SwarmState {
             self.end_job(i, api::Outcome::Applied, "done", None, now, out);
             return;
         }
-        if expected.is_some() {
-            self.blimps[i].expected_hash = expected;
-        }
+        // The station's expected hash is the committed one (set by the commit's
+        // confirmation), as for a push of one value at a time.
+        let _ = expected;
         if let Some(st) = self.blimps[i]
             .job
             .as_ref()
