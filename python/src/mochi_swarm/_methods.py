@@ -82,7 +82,7 @@ METHODS: Dict[str, MethodSpec] = {
 NOTIFICATIONS: Dict[str, Tuple[str, ...]] = {
     "swarm.snapshot": ("subscription", "snapshot"),
     "swarm.event": ("subscription", "event"),
-    "param.progress": ("op", "blimp", "stage", "done", "total"),
+    "param.progress": ("op", "blimp", "stage", "done", "total", "values_done", "values_total"),
 }
 
 

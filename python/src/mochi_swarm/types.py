@@ -587,6 +587,8 @@ class PushProgress:
     stage: str = ""
     done: int = 0
     total: int = 0
+    values_done: Optional[int] = None
+    values_total: Optional[int] = None
     unknown_fields: Dict[str, Any] = _extra()
 
 
