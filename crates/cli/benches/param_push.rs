@@ -162,6 +162,8 @@ async fn run(c: &Case, values: Vec<(u16, mochi_proto::radio::Value)>) {
         .collect();
     let station = Station::spawn_links(StationOptions::new(roster, 1), links);
     let h = station.handle.clone();
+    // Keeps the station's published snapshot current (`latest`).
+    let _watch = h.watch();
     let (notes, _keep) = mpsc::channel(1024);
     let me = h.register(notes).await;
     let online = wait_online(
@@ -172,19 +174,48 @@ async fn run(c: &Case, values: Vec<(u16, mochi_proto::radio::Value)>) {
         Duration::from_secs(60),
     )
     .await;
-    // Landed and disarmed: every blimp stopped, then a pause for the heartbeats to say so.
-    for i in 0..c.blimps {
-        let _ = h
-            .request(
-                me,
-                Command::SetMode {
-                    blimp: format!("b{}", i + 1),
-                    mode: Mode::Stop,
-                },
-            )
-            .await;
+    // Landed and disarmed: every blimp stopped (again while its heartbeat says another mode
+    // or a flying state; a blimp still arming after its boot ignores the stop), at most 60 s.
+    let safe = |s: Option<mochi_api::FlightState>| {
+        matches!(
+            s,
+            Some(mochi_api::FlightState::Disarmed | mochi_api::FlightState::Landed)
+        )
+    };
+    let t = Instant::now();
+    loop {
+        let snap = h.latest();
+        let unsafe_: Vec<String> = snap
+            .blimps
+            .iter()
+            .filter(|b| !safe(b.state) || b.mode != Some(mochi_api::Mode::Stop))
+            .filter_map(|b| b.name.clone())
+            .collect();
+        if unsafe_.is_empty() || t.elapsed() > Duration::from_secs(60) {
+            if !unsafe_.is_empty() {
+                eprintln!("not disarmed after 60 s: {unsafe_:?}");
+            }
+            break;
+        }
+        for name in unsafe_ {
+            let _ = h
+                .request(
+                    me,
+                    Command::SetMode {
+                        blimp: name,
+                        mode: Mode::Stop,
+                    },
+                )
+                .await;
+        }
+        tokio::time::sleep(Duration::from_millis(1500)).await;
     }
-    tokio::time::sleep(Duration::from_secs(3)).await;
+    tokio::time::sleep(Duration::from_secs(1)).await;
+    let mut states = std::collections::BTreeMap::new();
+    for b in &h.latest().blimps {
+        *states.entry(format!("{:?}/{:?}", b.mode, b.state)).or_insert(0) += 1;
+    }
+    eprintln!("before the push (mode/state): {states:?}");
     while seen.try_recv().is_ok() {}
     let rx0 = pty.rx_kinds.lock().map(|m| m.clone()).unwrap_or_default();
 

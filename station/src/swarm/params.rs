@@ -97,6 +97,9 @@ pub(super) struct ParamJob {
     pub(super) cancelled: bool,
     /// The batched set and verify of a push to a blimp of protocol 1.2 (before `steps`).
     pub(super) batch: Option<BatchTxn>,
+    /// The active hash the batched push verified: a commit whose stored hash is this one is
+    /// confirmed by its own answer.
+    pub(super) verified_hash: Option<u32>,
 }
 
 #[derive(Debug, Clone)]
@@ -295,6 +298,7 @@ impl SwarmState {
                 reading,
                 cancelled: false,
                 batch,
+                verified_hash: None,
             });
             self.progress(i, op, "set", out);
             if !self.caps_of(i).read_back {
@@ -667,7 +671,14 @@ impl SwarmState {
             return;
         }
         let stage = job.steps.front().map(Step::stage).unwrap_or("commit");
+        let confirmed = matches!(job.steps.front(), Some(Step::Commit))
+            && job.verified_hash == Some(_stored_hash);
         match result {
+            ParamResult::Ok if confirmed => {
+                // The stored bank is the active bank the push verified.
+                self.blimps[i].expected_hash = Some(_stored_hash);
+                self.step_done(i, now, out);
+            }
             ParamResult::Ok => {
                 let until = now + self.timing.param_confirm_ms;
                 if let Some(job) = self.blimps[i].job.as_mut() {

@@ -651,6 +651,7 @@ impl SwarmState {
         };
         let expected = job.batch.as_ref().and_then(|t| t.expected);
         job.batch = None;
+        job.verified_hash = expected;
         job.inflight = None;
         let op = job.op;
         if job.cancelled {
@@ -661,7 +662,6 @@ impl SwarmState {
         }
         // The station's expected hash is the committed one (set by the commit's
         // confirmation), as for a push of one value at a time.
-        let _ = expected;
         if let Some(st) = self.blimps[i]
             .job
             .as_ref()
