@@ -101,7 +101,10 @@ fn main() {
     let only: Option<Vec<usize>> = std::env::var("MOCHI_PARAM_CASES")
         .ok()
         .map(|v| v.split(',').filter_map(|x| x.trim().parse().ok()).collect());
-    let profile_path = concat!(env!("CARGO_MANIFEST_DIR"), "/../../config/params/default.toml");
+    let profile_path = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../config/params/default.toml"
+    );
     let text = std::fs::read_to_string(profile_path).expect("config/params/default.toml");
     let profile = mochi_params::profile::parse_profile("default.toml", &text).expect("profile");
     let values: Vec<_> = profile
@@ -213,7 +216,9 @@ async fn run(c: &Case, values: Vec<(u16, mochi_proto::radio::Value)>) {
     tokio::time::sleep(Duration::from_secs(1)).await;
     let mut states = std::collections::BTreeMap::new();
     for b in &h.latest().blimps {
-        *states.entry(format!("{:?}/{:?}", b.mode, b.state)).or_insert(0) += 1;
+        *states
+            .entry(format!("{:?}/{:?}", b.mode, b.state))
+            .or_insert(0) += 1;
     }
     eprintln!("before the push (mode/state): {states:?}");
     while seen.try_recv().is_ok() {}
@@ -242,8 +247,15 @@ async fn run(c: &Case, values: Vec<(u16, mochi_proto::radio::Value)>) {
         .iter()
         .filter(|r| r.outcome == mochi_api::Outcome::Committed)
         .count();
-    for r in rep.results.iter().filter(|r| r.outcome != mochi_api::Outcome::Committed) {
-        eprintln!("{}: {:?} at {}: {:?}", r.blimp, r.outcome, r.stage, r.reason);
+    for r in rep
+        .results
+        .iter()
+        .filter(|r| r.outcome != mochi_api::Outcome::Committed)
+    {
+        eprintln!(
+            "{}: {:?} at {}: {:?}",
+            r.blimp, r.outcome, r.stage, r.reason
+        );
     }
 
     let mut to_blimp = vec![0u64; c.blimps];

@@ -468,9 +468,17 @@ impl SwarmState {
             (outcome, stage, reason)
         };
         let b = &self.blimps[i];
-        let stored_hash = b.hb.map(|h| format!("{:08x}", h.stored_hash));
+        let committed_hash = match outcome {
+            api::Outcome::Committed => job.verified_hash,
+            _ => None,
+        };
+        let stored_hash = committed_hash
+            .or(b.hb.map(|h| h.stored_hash))
+            .map(|h| format!("{h:08x}"));
         if outcome == api::Outcome::Committed {
-            let h = b.hb.map(|h| h.stored_hash);
+            // A batched push knows the hash it verified and committed; otherwise the
+            // confirming heartbeat's.
+            let h = job.verified_hash.or(b.hb.map(|h| h.stored_hash));
             self.blimps[i].expected_hash = h;
         }
         let b = &self.blimps[i];
@@ -733,6 +741,17 @@ impl SwarmState {
         let Some(job) = &self.blimps[i].job else {
             return;
         };
+        // A batched push's commit whose answer was lost: the heartbeat's stored hash is the
+        // active hash the push verified (a retransmitted commit is only acknowledged).
+        if matches!(job.steps.front(), Some(Step::Commit))
+            && job.inflight.is_some()
+            && job.verified_hash == Some(hb.stored_hash)
+            && hb.active_hash == hb.stored_hash
+        {
+            self.blimps[i].expected_hash = Some(hb.stored_hash);
+            self.step_done(i, now, out);
+            return;
+        }
         if let Some(Step::Confirm { epoch, counter, .. }) = job.steps.front() {
             let newer = (h.epoch, h.counter) > (*epoch, *counter);
             if newer {

@@ -102,8 +102,7 @@ impl TwinPty {
             clock.clone(),
             rx_kinds.clone(),
         );
-        let thread =
-            std::thread::spawn(move || run(twin, l2, ctl_rx, watch, seen, f2, k2, c2));
+        let thread = std::thread::spawn(move || run(twin, l2, ctl_rx, watch, seen, f2, k2, c2));
         let t = Instant::now();
         while links.iter().any(|l| std::fs::read_link(l).is_err()) {
             assert!(t.elapsed() < Duration::from_secs(10), "no pty");

@@ -278,7 +278,10 @@ impl SwarmState {
             self.txn_stage_done(i, now, out);
             return;
         }
-        let timeout = self.timing.param_timeout_ms.max(1);
+        // Frames of a push wait behind each other (and other blimps' pushes) in the dongle's
+        // queue: the first timer is twice the single-frame timeout; a lost frame is usually
+        // found sooner, by a later frame's answer (`answered_after`).
+        let timeout = self.timing.param_timeout_ms.max(1) * 2;
         loop {
             let Some(t) = self.txn_mut(i) else {
                 return;
@@ -405,6 +408,7 @@ impl SwarmState {
         } else {
             t.frames[k].done = true;
             t.frames[k].acked = false;
+            answered_after(&mut t.frames, k);
             t.hashes.push(r.active_hash);
             t.last_rx = t.last_rx.max((h.epoch, h.counter));
             if !restoring {
@@ -483,6 +487,7 @@ impl SwarmState {
             return;
         };
         t.frames[k].done = true;
+        answered_after(&mut t.frames, k);
         for (n, val) in v.values.iter().enumerate() {
             if let Some(slot) = t.read.get_mut(usize::from(v.first) + n) {
                 *slot = Some(*val);
@@ -858,6 +863,22 @@ impl SwarmState {
         }
         if let Some(r) = self.blimps[i].restore_due.as_mut() {
             r.next_at = now + 1000;
+        }
+    }
+}
+
+/// Frame `k` was answered: the frames sent before it that are still unanswered were lost, or
+/// their answers were (the dongle and the blimp keep the order): resend them now.
+fn answered_after(frames: &mut [TxnFrame], k: usize) {
+    let Some(sent_k) = frames.get(k).and_then(|f| f.seq) else {
+        return;
+    };
+    for f in frames.iter_mut().take(k) {
+        if !f.done
+            && f.seq
+                .is_some_and(|s| mochi_proto::peer::seq_newer(sent_k, s))
+        {
+            f.acked = true;
         }
     }
 }
