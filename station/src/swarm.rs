@@ -185,6 +185,8 @@ pub enum Input {
 }
 
 /// An output of the swarm state.
+// Radio frames (`Outbound`, up to a parameter batch) are nearly every output.
+#[allow(clippy::large_enum_variant)]
 #[derive(Debug, Clone, PartialEq)]
 pub enum Output {
     /// To the link.

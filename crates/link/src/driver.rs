@@ -137,6 +137,9 @@ pub struct RadioTx {
 }
 
 /// From the swarm state to a driver.
+// A radio frame is nearly every message, and a parameter batch makes it the largest (about
+// 330 bytes); boxing it would allocate for every frame.
+#[allow(clippy::large_enum_variant)]
 #[derive(Debug, Clone, PartialEq)]
 pub enum Outbound {
     /// Transmit a radio frame.
@@ -201,6 +204,8 @@ impl Reject {
 }
 
 /// From a driver to the swarm state.
+// As `Outbound`: received radio frames are nearly every message.
+#[allow(clippy::large_enum_variant)]
 #[derive(Debug, Clone, PartialEq)]
 pub enum Inbound {
     /// The dongle answered Hello with a compatible version (also after a reconnect or a
