@@ -200,6 +200,8 @@ pub enum Input {
 }
 
 /// An output of the swarm state.
+// Radio frames (`Outbound`, up to a parameter batch) are nearly every output.
+#[allow(clippy::large_enum_variant)]
 #[derive(Debug, Clone, PartialEq)]
 pub enum Output {
     /// To the link.
@@ -236,6 +238,8 @@ struct Blimp {
     hb: Option<Heartbeat>,
     hb_mark: (u32, u32),
     proto_major: Option<u8>,
+    /// The minor protocol version of its latest frame.
+    proto_minor: Option<u8>,
     telemetry: Option<(Telemetry, Millis)>,
     camera: Option<(CameraGrid, Millis)>,
     series: VecDeque<api::SeriesPoint>,
@@ -249,6 +253,9 @@ struct Blimp {
     estop: EstopMark,
     job: Option<ParamJob>,
     job_queue: VecDeque<u64>,
+    /// Values a push could not restore (the blimp was not reachable): sent again, and
+    /// verified by hash, when it is heard.
+    restore_due: Option<params::RestoreDue>,
     /// The link it was last heard on.
     heard_link: Option<usize>,
     /// Every frame heard from it (airtime).
@@ -279,6 +286,7 @@ impl Blimp {
             hb: None,
             hb_mark: (0, 0),
             proto_major: None,
+            proto_minor: None,
             telemetry: None,
             camera: None,
             series: VecDeque::new(),
@@ -291,6 +299,7 @@ impl Blimp {
             estop: EstopMark::None,
             job: None,
             job_queue: VecDeque::new(),
+            restore_due: None,
             heard_link: None,
             rx_meter: RateMeter::default(),
             telem_meter: RateMeter::default(),
@@ -335,6 +344,8 @@ pub struct SwarmState {
     groups: Groups,
     ops: HashMap<u64, ParamOp>,
     next_op: u64,
+    /// Numbers the batched parameter transactions.
+    txn_seq: u16,
     estop: Estop,
     tags: Tags,
     auth_failed: u64,
@@ -379,6 +390,7 @@ impl SwarmState {
             groups: Groups::default(),
             ops: HashMap::new(),
             next_op: 1,
+            txn_seq: 0,
             estop: Estop::default(),
             tags: Tags::default(),
             auth_failed: 0,
@@ -635,6 +647,7 @@ impl SwarmState {
             }
             b.heard_id = Some(header.src);
             b.proto_major = Some(header.proto >> 4);
+            b.proto_minor = Some(header.proto & 0x0f);
             b.online = true;
             b.link.handle(
                 link_health::Input::Received {
@@ -709,6 +722,8 @@ impl SwarmState {
                 result,
                 stored_hash,
             } => self.on_commit_result(i, result, stored_hash, &header, now, out),
+            Body::ParamBatchResult(r) => self.on_batch_result(i, r, &header, now, out),
+            Body::ParamValues(v) => self.on_param_values(i, v, now, out),
             _ => {}
         }
     }
@@ -772,6 +787,7 @@ impl SwarmState {
         if h.ack_bits == 0 {
             return;
         }
+        self.batch_acks(i, h, now, out);
         let acks = CmdInput::Acks {
             ack: h.ack,
             bits: h.ack_bits,

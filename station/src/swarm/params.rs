@@ -4,6 +4,9 @@
 
 use super::*;
 
+mod batch;
+pub(super) use batch::{BatchTxn, RestoreDue};
+
 /// What a parameter transaction does on each blimp.
 #[derive(Debug, Clone, PartialEq)]
 pub enum ParamPlan {
@@ -92,6 +95,11 @@ pub(super) struct ParamJob {
     pub(super) reading: bool,
     /// Its client disconnected: the job only restores what it changed, then ends `failed`.
     pub(super) cancelled: bool,
+    /// The batched set and verify of a push to a blimp of protocol 1.2 (before `steps`).
+    pub(super) batch: Option<BatchTxn>,
+    /// The active hash the batched push verified: a commit whose stored hash is this one is
+    /// confirmed by its own answer.
+    pub(super) verified_hash: Option<u32>,
 }
 
 #[derive(Debug, Clone)]
@@ -167,6 +175,11 @@ impl SwarmState {
                 continue;
             }
             job.cancelled = true;
+            let batched = job.batch.is_some();
+            if batched {
+                self.cancel_txn(i, now, out);
+                continue;
+            }
             let sets_left = job
                 .steps
                 .iter()
@@ -243,10 +256,19 @@ impl SwarmState {
 
     pub(super) fn start_next_job(&mut self, i: usize, now: Millis, out: &mut Vec<Output>) {
         while let Some(op) = self.blimps[i].job_queue.pop_front() {
+            let batched = self.speaks_batches(i);
             let Some(o) = self.ops.get(&op) else { continue };
             let mut steps = VecDeque::new();
             let mut reading = false;
+            let mut batch = None;
             match &o.plan {
+                ParamPlan::Set { values, commit } if batched => {
+                    let (values, commit) = (values.clone(), *commit);
+                    batch = Some(self.new_txn(i, &values, now));
+                    if commit {
+                        steps.push_back(Step::Commit);
+                    }
+                }
                 ParamPlan::Set { values, commit } => {
                     for &(id, v) in values {
                         steps.push_back(Step::Set(id, v));
@@ -275,6 +297,8 @@ impl SwarmState {
                 started: now,
                 reading,
                 cancelled: false,
+                batch,
+                verified_hash: None,
             });
             self.progress(i, op, "set", out);
             if !self.caps_of(i).read_back {
@@ -323,6 +347,18 @@ impl SwarmState {
     }
 
     pub(super) fn progress(&mut self, i: usize, op: u64, stage: &str, out: &mut Vec<Output>) {
+        self.progress_values(i, op, stage, None, out);
+    }
+
+    /// Progress of blimp `i` in op `op`, with its parameters applied of its total.
+    pub(super) fn progress_values(
+        &mut self,
+        i: usize,
+        op: u64,
+        stage: &str,
+        values: Option<(usize, usize)>,
+        out: &mut Vec<Output>,
+    ) {
         if let Some(o) = self.ops.get(&op) {
             out.push(Output::Progress {
                 client: o.client,
@@ -332,6 +368,8 @@ impl SwarmState {
                     stage: stage.into(),
                     done: o.results.len(),
                     total: o.macs.len(),
+                    values_done: values.map(|v| v.0),
+                    values_total: values.map(|v| v.1),
                 },
             });
         }
@@ -342,6 +380,10 @@ impl SwarmState {
         let Some(job) = &self.blimps[i].job else {
             return;
         };
+        if job.batch.is_some() {
+            self.pump_txn(i, now, out);
+            return;
+        }
         if job.inflight.is_some() {
             return;
         }
@@ -426,9 +468,17 @@ impl SwarmState {
             (outcome, stage, reason)
         };
         let b = &self.blimps[i];
-        let stored_hash = b.hb.map(|h| format!("{:08x}", h.stored_hash));
+        let committed_hash = match outcome {
+            api::Outcome::Committed => job.verified_hash,
+            _ => None,
+        };
+        let stored_hash = committed_hash
+            .or(b.hb.map(|h| h.stored_hash))
+            .map(|h| format!("{h:08x}"));
         if outcome == api::Outcome::Committed {
-            let h = b.hb.map(|h| h.stored_hash);
+            // A batched push knows the hash it verified and committed; otherwise the
+            // confirming heartbeat's.
+            let h = job.verified_hash.or(b.hb.map(|h| h.stored_hash));
             self.blimps[i].expected_hash = h;
         }
         let b = &self.blimps[i];
@@ -612,6 +662,14 @@ impl SwarmState {
         now: Millis,
         out: &mut Vec<Output>,
     ) {
+        if self.blimps[i]
+            .job
+            .as_ref()
+            .is_some_and(|j| j.batch.is_some())
+        {
+            self.txn_revert_result(i, result, _stored_hash, h, now, out);
+            return;
+        }
         let Some(job) = &self.blimps[i].job else {
             return;
         };
@@ -621,7 +679,14 @@ impl SwarmState {
             return;
         }
         let stage = job.steps.front().map(Step::stage).unwrap_or("commit");
+        let confirmed = matches!(job.steps.front(), Some(Step::Commit))
+            && job.verified_hash == Some(_stored_hash);
         match result {
+            ParamResult::Ok if confirmed => {
+                // The stored bank is the active bank the push verified.
+                self.blimps[i].expected_hash = Some(_stored_hash);
+                self.step_done(i, now, out);
+            }
             ParamResult::Ok => {
                 let until = now + self.timing.param_confirm_ms;
                 if let Some(job) = self.blimps[i].job.as_mut() {
@@ -664,9 +729,29 @@ impl SwarmState {
         now: Millis,
         out: &mut Vec<Output>,
     ) {
+        self.restore_due_heartbeat(i, hb, now, out);
+        if self.blimps[i]
+            .job
+            .as_ref()
+            .is_some_and(|j| j.batch.is_some())
+        {
+            self.txn_heartbeat(i, hb, h, now, out);
+            return;
+        }
         let Some(job) = &self.blimps[i].job else {
             return;
         };
+        // A batched push's commit whose answer was lost: the heartbeat's stored hash is the
+        // active hash the push verified (a retransmitted commit is only acknowledged).
+        if matches!(job.steps.front(), Some(Step::Commit))
+            && job.inflight.is_some()
+            && job.verified_hash == Some(hb.stored_hash)
+            && hb.active_hash == hb.stored_hash
+        {
+            self.blimps[i].expected_hash = Some(hb.stored_hash);
+            self.step_done(i, now, out);
+            return;
+        }
         if let Some(Step::Confirm { epoch, counter, .. }) = job.steps.front() {
             let newer = (h.epoch, h.counter) > (*epoch, *counter);
             if newer {
@@ -693,6 +778,14 @@ impl SwarmState {
     /// Retry blimp `i`'s parameter step when due; end the job when it runs out of attempts
     /// or its confirmation of time.
     pub(super) fn params_tick(&mut self, i: usize, now: Millis, out: &mut Vec<Output>) {
+        if self.blimps[i]
+            .job
+            .as_ref()
+            .is_some_and(|j| j.batch.is_some())
+        {
+            self.txn_tick(i, now, out);
+            return;
+        }
         // Parameter retries.
         let retry = self.blimps[i].job.as_ref().and_then(|j| {
             if let Some(Step::Confirm { until, .. }) = j.steps.front() {
