@@ -2,149 +2,21 @@
 //! session, with the sans-IO logic that turns actions and station messages into requests.
 //! Time is a parameter (`now_ms`, the console's own monotonic milliseconds).
 
-use std::collections::{BTreeMap, BTreeSet, VecDeque};
+use std::collections::{BTreeMap, BTreeSet};
 
 use mochi_api::ParamKind;
+use mochi_api::codes;
 use mochi_api::methods::ManualInputParams;
 use mochi_api::types::*;
-use mochi_api::{codes, rpc::Notification};
 use serde_json::Value;
 
-use crate::action::Action;
-use crate::conn::ConnState;
+use crate::gamepad::{Drive, Pad, PadMsg, PadNotice};
 use crate::request::{CallError, Request};
+pub use crate::state::{ConnState, State, StationMsg};
+pub use crate::view::{Action, Level, Modal, Pane, STATUS_MS, Status, View};
 
-/// Events kept for the log.
-pub const EVENTS_KEPT: usize = 500;
-/// Status messages fade after this long.
-pub const STATUS_MS: u64 = 8_000;
 /// While holding a blimp the console repeats its latest input this often.
 pub const INPUT_REPEAT_MS: u64 = 250;
-
-/// What the station sent (or what happened to the connection).
-#[derive(Debug, Clone, PartialEq)]
-pub enum StationMsg {
-    /// The connection changed state.
-    Conn(ConnState),
-    /// `station.info` after connecting.
-    Info(StationInfo),
-    /// A new snapshot.
-    Snapshot(Box<SwarmSnapshot>),
-    /// An event.
-    Event(Event),
-    /// Progress of a parameter transaction.
-    Progress(PushProgress),
-    /// The answer to a request.
-    Reply {
-        /// What was asked.
-        req: Request,
-        /// The answer.
-        result: Result<Value, CallError>,
-    },
-}
-
-impl StationMsg {
-    /// Decode a notification; `None` for one the console does not use.
-    pub fn from_notification(n: &Notification) -> Option<StationMsg> {
-        use mochi_api::methods::notify;
-        match n.method.as_str() {
-            notify::SNAPSHOT => serde_json::from_value(n.params.get("snapshot")?.clone())
-                .ok()
-                .map(|s| StationMsg::Snapshot(Box::new(s))),
-            notify::EVENT => serde_json::from_value(n.params.get("event")?.clone())
-                .ok()
-                .map(StationMsg::Event),
-            notify::PARAM_PROGRESS => serde_json::from_value(n.params.clone())
-                .ok()
-                .map(StationMsg::Progress),
-            _ => None,
-        }
-    }
-}
-
-/// Which pane the lower part of the screen shows.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-pub enum Pane {
-    /// The focus pane (charts, camera, events) of the selected blimp.
-    #[default]
-    Swarm,
-    /// The parameters of the selected blimp.
-    Params,
-}
-
-/// A popup over the screen.
-#[derive(Debug, Clone, PartialEq)]
-pub enum Modal {
-    /// The key list.
-    Help,
-    /// Quit while holding a blimp?
-    ConfirmQuit {
-        /// The held blimp.
-        label: String,
-    },
-    /// Release the e-stop?
-    ConfirmEstopRelease,
-    /// Each blimp's e-stop confirmation.
-    EstopGrid,
-    /// Commit the staged parameter values?
-    ConfirmCommit,
-    /// Edit one parameter value.
-    EditParam {
-        /// Parameter name.
-        name: String,
-        /// Text typed so far.
-        buffer: String,
-        /// Why the last submission was refused.
-        error: Option<String>,
-    },
-    /// Type the profile file to push.
-    PushPath {
-        /// Text typed so far.
-        buffer: String,
-        /// Why the last submission was refused.
-        error: Option<String>,
-    },
-    /// Progress and per-blimp results of a push or commit.
-    PushResults,
-}
-
-impl Modal {
-    /// A text field has the keyboard.
-    pub fn takes_text(&self) -> bool {
-        matches!(self, Modal::EditParam { .. } | Modal::PushPath { .. })
-    }
-    /// A yes/no question.
-    pub fn is_confirm(&self) -> bool {
-        matches!(
-            self,
-            Modal::ConfirmQuit { .. } | Modal::ConfirmEstopRelease | Modal::ConfirmCommit
-        )
-    }
-}
-
-/// How important a status line is.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Level {
-    /// Went as asked.
-    Ok,
-    /// Informational.
-    Info,
-    /// Refused or not possible now.
-    Warn,
-    /// Failed.
-    Error,
-}
-
-/// The one-line status under the screen.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Status {
-    /// Text.
-    pub text: String,
-    /// Level.
-    pub level: Level,
-    /// When it was set.
-    pub at_ms: u64,
-}
 
 /// Keyboard driving steps (each key press moves a setpoint by one step).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -314,53 +186,25 @@ fn acts_on_selected(a: Action) -> bool {
     )
 }
 
-/// The whole console: state, view, manual session.
+/// The whole console: the [`State`] the station feeds, the [`View`] on screen, and what
+/// this console is doing itself (its Manual session, staged values, marks, a push, the
+/// replay controls).
 #[derive(Debug, Clone)]
 pub struct App {
-    /// Connection to the station.
-    pub conn: ConnState,
-    /// `station.info`.
-    pub info: Option<StationInfo>,
-    /// Latest snapshot.
-    pub snapshot: SwarmSnapshot,
-    /// Event log, oldest first.
-    pub events: VecDeque<Event>,
-    /// Series of the selected blimp, oldest first.
-    pub series: VecDeque<SeriesPoint>,
-    /// Whose series it is.
-    pub series_mac: Option<String>,
-    /// Chart window, ms.
-    pub window_ms: u64,
-    /// Parameter table.
-    pub param_info: Vec<ParamInfo>,
-    /// Parameter values of the selected blimp (MAC, values).
-    pub params: Option<(String, BlimpParams)>,
+    /// What the station said.
+    pub state: State,
+    /// What is on screen.
+    pub view: View,
     /// Staged edits (name → value), for the selected blimp.
     pub staged: BTreeMap<String, Value>,
-    /// Parameter under the cursor.
-    pub param_cursor: usize,
     /// Blimps marked for a push (MACs).
     pub marked: BTreeSet<String>,
     /// Current or last push.
     pub push: Option<PushJob>,
-    /// Last e-stop report.
-    pub estop_report: Option<EstopReport>,
     /// E-stop requested and not answered yet.
     pub estop_pending: bool,
     /// This console's Manual session.
     pub manual: Option<Manual>,
-    /// Selected row.
-    pub selected: usize,
-    /// Selected blimp's MAC (keeps the selection when rows move).
-    pub selected_mac: Option<String>,
-    /// Lower pane.
-    pub pane: Pane,
-    /// Popup.
-    pub modal: Option<Modal>,
-    /// Blimp number being typed.
-    pub digits: String,
-    /// Status line.
-    pub status: Option<Status>,
     /// Driving steps.
     pub steps: Steps,
     /// Replay controls.
@@ -385,28 +229,13 @@ impl App {
     /// An empty console, not yet connected.
     pub fn new() -> App {
         App {
-            conn: ConnState::Connecting { attempt: 1 },
-            info: None,
-            snapshot: SwarmSnapshot::default(),
-            events: VecDeque::new(),
-            series: VecDeque::new(),
-            series_mac: None,
-            window_ms: 60_000,
-            param_info: Vec::new(),
-            params: None,
+            state: State::default(),
+            view: View::default(),
             staged: BTreeMap::new(),
-            param_cursor: 0,
             marked: BTreeSet::new(),
             push: None,
-            estop_report: None,
             estop_pending: false,
             manual: None,
-            selected: 0,
-            selected_mac: None,
-            pane: Pane::Swarm,
-            modal: None,
-            digits: String::new(),
-            status: None,
             steps: Steps::default(),
             replay: ReplayControl::default(),
             gamepad: crate::gamepad::PadView::default(),
@@ -420,27 +249,28 @@ impl App {
 
     /// The selected blimp, if any.
     pub fn selected_blimp(&self) -> Option<&BlimpView> {
-        self.snapshot.blimps.get(self.selected)
+        self.state.snapshot.blimps.get(self.view.selected)
     }
 
     /// The blimp number being typed (1-based row number), before `Enter` selects it.
     pub fn pending_number(&self) -> Option<usize> {
-        if self.digits.is_empty() {
+        if self.view.digits.is_empty() {
             return None;
         }
-        Some(self.digits.parse().unwrap_or(0))
+        Some(self.view.digits.parse().unwrap_or(0))
     }
 
     /// The row the number being typed points at (0-based), when there is such a row.
     pub fn pending_row(&self) -> Option<usize> {
         self.pending_number()
-            .filter(|n| (1..=self.snapshot.blimps.len()).contains(n))
+            .filter(|n| (1..=self.state.snapshot.blimps.len()).contains(n))
             .map(|n| n - 1)
     }
 
     /// This console's name as the station knows it.
     pub fn me(&self) -> Option<&str> {
-        self.info
+        self.state
+            .info
             .as_ref()
             .map(|i| i.client.as_str())
             .filter(|c| !c.is_empty())
@@ -457,27 +287,42 @@ impl App {
 
     /// The station's link can transmit (false for a replay).
     pub fn can_transmit(&self) -> bool {
-        self.snapshot.links.is_empty()
-            || self.snapshot.links.iter().any(|l| l.capabilities.transmit)
+        self.state.snapshot.links.is_empty()
+            || self
+                .state
+                .snapshot
+                .links
+                .iter()
+                .any(|l| l.capabilities.transmit)
     }
 
     /// The station serves a replay (it reports a replay clock, or its only links are ones
     /// that can seek and cannot transmit).
     pub fn is_replay(&self) -> bool {
-        self.snapshot.replay.is_some()
-            || (!self.snapshot.links.is_empty()
-                && self.snapshot.links.iter().all(|l| !l.capabilities.transmit)
-                && self.snapshot.links.iter().any(|l| l.capabilities.seek))
+        self.state.snapshot.replay.is_some()
+            || (!self.state.snapshot.links.is_empty()
+                && self
+                    .state
+                    .snapshot
+                    .links
+                    .iter()
+                    .all(|l| !l.capabilities.transmit)
+                && self
+                    .state
+                    .snapshot
+                    .links
+                    .iter()
+                    .any(|l| l.capabilities.seek))
     }
 
     /// The replay's clock, when the station reports one.
     pub fn replay_status(&self) -> Option<&ReplayStatus> {
-        self.snapshot.replay.as_ref()
+        self.state.snapshot.replay.as_ref()
     }
 
     /// The capabilities of the link `b` is reached through: its own link, or the only link.
     pub fn caps_of(&self, b: &BlimpView) -> Option<Capabilities> {
-        let links = &self.snapshot.links;
+        let links = &self.state.snapshot.links;
         match b.link_index {
             Some(i) => links.get(i).map(|l| l.capabilities),
             None if links.len() == 1 => Some(links[0].capabilities),
@@ -504,7 +349,7 @@ impl App {
     }
 
     fn set_status(&mut self, level: Level, text: impl Into<String>) {
-        self.status = Some(Status {
+        self.view.status = Some(Status {
             text: text.into(),
             level,
             at_ms: self.now_ms,
@@ -513,9 +358,7 @@ impl App {
 
     /// The status line, if still fresh.
     pub fn current_status(&self) -> Option<&Status> {
-        self.status
-            .as_ref()
-            .filter(|s| self.now_ms.saturating_sub(s.at_ms) < STATUS_MS)
+        self.view.current_status(self.now_ms)
     }
 
     fn unavailable(&mut self, what: &str) -> Vec<Request> {
@@ -531,7 +374,7 @@ impl App {
     /// Apply an operator action; returns the requests to send.
     pub fn on_action(&mut self, action: Action, now_ms: u64) -> Vec<Request> {
         self.now_ms = now_ms;
-        if let Some(m) = self.modal.clone() {
+        if let Some(m) = self.view.modal.clone() {
             return self.modal_action(m, action);
         }
         // A blimp number is being typed: a key that acts on one blimp would act on the one
@@ -546,7 +389,7 @@ impl App {
                 return Vec::new();
             }
             (Some(_), Action::SelectNext | Action::SelectPrev) => {
-                self.digits.clear();
+                self.view.digits.clear();
                 action
             }
             (_, a) => a,
@@ -554,7 +397,7 @@ impl App {
         match action {
             Action::Quit => {
                 if let Some(m) = &self.manual {
-                    self.modal = Some(Modal::ConfirmQuit {
+                    self.view.modal = Some(Modal::ConfirmQuit {
                         label: m.label.clone(),
                     });
                 } else {
@@ -563,47 +406,47 @@ impl App {
                 Vec::new()
             }
             Action::Help => {
-                self.modal = Some(Modal::Help);
+                self.view.modal = Some(Modal::Help);
                 Vec::new()
             }
             Action::Cancel => {
-                self.digits.clear();
+                self.view.digits.clear();
                 Vec::new()
             }
             Action::Confirm | Action::Input(_) | Action::InputBackspace => Vec::new(),
             Action::SwitchPane => {
-                self.pane = match self.pane {
+                self.view.pane = match self.view.pane {
                     Pane::Swarm => Pane::Params,
                     Pane::Params => Pane::Swarm,
                 };
-                if self.pane == Pane::Params {
+                if self.view.pane == Pane::Params {
                     self.params_needed()
                 } else {
                     Vec::new()
                 }
             }
             Action::SelectNext => {
-                let n = self.snapshot.blimps.len();
+                let n = self.state.snapshot.blimps.len();
                 let to = if n == 0 {
                     0
                 } else {
-                    (self.selected + 1).min(n - 1)
+                    (self.view.selected + 1).min(n - 1)
                 };
                 self.select(to)
             }
-            Action::SelectPrev => self.select(self.selected.saturating_sub(1)),
+            Action::SelectPrev => self.select(self.view.selected.saturating_sub(1)),
             Action::Digit(d) => {
-                if self.digits.len() < 4 {
-                    self.digits.push(char::from(b'0' + d));
+                if self.view.digits.len() < 4 {
+                    self.view.digits.push(char::from(b'0' + d));
                 }
                 // Whatever the status line said was about the selection before this number.
-                self.status = None;
+                self.view.status = None;
                 Vec::new()
             }
             Action::SelectTyped => {
-                let n: usize = self.digits.parse().unwrap_or(0);
-                self.digits.clear();
-                if n >= 1 && n <= self.snapshot.blimps.len() {
+                let n: usize = self.view.digits.parse().unwrap_or(0);
+                self.view.digits.clear();
+                if n >= 1 && n <= self.state.snapshot.blimps.len() {
                     self.select(n - 1)
                 } else {
                     self.set_status(Level::Warn, format!("no blimp number {n}"));
@@ -638,7 +481,7 @@ impl App {
                 if !self.can_transmit() {
                     return self.unavailable("e-stop release");
                 }
-                self.modal = Some(Modal::ConfirmEstopRelease);
+                self.view.modal = Some(Modal::ConfirmEstopRelease);
                 Vec::new()
             }
             Action::Height(k) => self.drive(|m, s| m.height += f32::from(k) * s.height),
@@ -659,21 +502,21 @@ impl App {
             Action::ParamNext => {
                 let n = self.param_rows().len();
                 if n > 0 {
-                    self.param_cursor = (self.param_cursor + 1).min(n - 1);
+                    self.view.param_cursor = (self.view.param_cursor + 1).min(n - 1);
                 }
                 Vec::new()
             }
             Action::ParamPrev => {
-                self.param_cursor = self.param_cursor.saturating_sub(1);
+                self.view.param_cursor = self.view.param_cursor.saturating_sub(1);
                 Vec::new()
             }
             Action::ParamEdit => {
                 if !self.can_transmit() {
                     return self.unavailable("editing a parameter");
                 }
-                if let Some(row) = self.param_rows().get(self.param_cursor) {
+                if let Some(row) = self.param_rows().get(self.view.param_cursor) {
                     let buffer = row.shown().map(value_text).unwrap_or_default();
-                    self.modal = Some(Modal::EditParam {
+                    self.view.modal = Some(Modal::EditParam {
                         name: row.name.clone(),
                         buffer,
                         error: None,
@@ -682,7 +525,7 @@ impl App {
                 Vec::new()
             }
             Action::ParamUnstage => {
-                if let Some(row) = self.param_rows().get(self.param_cursor) {
+                if let Some(row) = self.param_rows().get(self.view.param_cursor) {
                     let name = row.name.clone();
                     self.staged.remove(&name);
                 }
@@ -695,19 +538,19 @@ impl App {
                 if self.staged.is_empty() {
                     self.set_status(Level::Warn, "nothing staged: Enter edits a value first");
                 } else {
-                    self.modal = Some(Modal::ConfirmCommit);
+                    self.view.modal = Some(Modal::ConfirmCommit);
                 }
                 Vec::new()
             }
             Action::ParamRefresh => {
-                self.params = None;
+                self.state.params = None;
                 self.params_needed()
             }
             Action::Push => {
                 if !self.can_transmit() {
                     return self.unavailable("push");
                 }
-                self.modal = Some(Modal::PushPath {
+                self.view.modal = Some(Modal::PushPath {
                     buffer: self.profile_dir.clone(),
                     error: None,
                 });
@@ -723,7 +566,7 @@ impl App {
                     .map(|r| r.paused)
                     .unwrap_or(self.replay.paused);
                 self.replay.paused = paused;
-                if let Some(r) = self.snapshot.replay.as_mut() {
+                if let Some(r) = self.state.snapshot.replay.as_mut() {
                     r.paused = paused;
                 }
                 vec![Request::ReplayPause { paused }]
@@ -742,7 +585,7 @@ impl App {
                     .unwrap_or(self.replay.speed);
                 let speed = next_speed(now, d);
                 self.replay.speed = speed;
-                if let Some(r) = self.snapshot.replay.as_mut() {
+                if let Some(r) = self.state.snapshot.replay.as_mut() {
                     r.speed = speed;
                 }
                 vec![Request::ReplaySpeed { speed }]
@@ -755,7 +598,7 @@ impl App {
                 // Relative to where the replay stands, within the recording.
                 let (pos, end) = match self.replay_status() {
                     Some(r) => (r.position_ms, Some(r.duration_ms)),
-                    None => (self.snapshot.t_ms, None),
+                    None => (self.state.snapshot.t_ms, None),
                 };
                 let t = if d < 0 {
                     pos.saturating_sub(SEEK_STEP_MS * u64::from(d.unsigned_abs()))
@@ -776,15 +619,15 @@ impl App {
             }
             (Modal::EstopGrid | Modal::Help | Modal::PushResults, Action::EstopAll) => self.estop(),
             (Modal::EstopGrid, Action::EstopRelease) => {
-                self.modal = Some(Modal::ConfirmEstopRelease);
+                self.view.modal = Some(Modal::ConfirmEstopRelease);
                 Vec::new()
             }
             (_, Action::Cancel) => {
-                self.modal = None;
+                self.view.modal = None;
                 Vec::new()
             }
             (Modal::ConfirmQuit { .. }, Action::Confirm) => {
-                self.modal = None;
+                self.view.modal = None;
                 self.quit = true;
                 match self.manual.take() {
                     Some(m) => vec![Request::Release {
@@ -795,12 +638,12 @@ impl App {
                 }
             }
             (Modal::ConfirmEstopRelease, Action::Confirm) => {
-                self.modal = None;
+                self.view.modal = None;
                 self.set_status(Level::Info, "releasing the e-stop…");
                 vec![Request::EstopRelease]
             }
             (Modal::ConfirmCommit, Action::Confirm) => {
-                self.modal = Some(Modal::PushResults);
+                self.view.modal = Some(Modal::PushResults);
                 let Some(b) = self.selected_blimp() else {
                     return Vec::new();
                 };
@@ -825,7 +668,7 @@ impl App {
                 Action::Input(c),
             ) => {
                 buffer.push(c);
-                self.modal = Some(Modal::EditParam {
+                self.view.modal = Some(Modal::EditParam {
                     name,
                     buffer,
                     error: None,
@@ -839,7 +682,7 @@ impl App {
                 Action::InputBackspace,
             ) => {
                 buffer.pop();
-                self.modal = Some(Modal::EditParam {
+                self.view.modal = Some(Modal::EditParam {
                     name,
                     buffer,
                     error: None,
@@ -847,7 +690,7 @@ impl App {
                 Vec::new()
             }
             (Modal::EditParam { name, buffer, .. }, Action::Confirm) => {
-                let info = self.param_info.iter().find(|p| p.name == name);
+                let info = self.state.param_info.iter().find(|p| p.name == name);
                 match info.map(|i| validate(i, &buffer)) {
                     Some(Ok(v)) => {
                         self.set_status(
@@ -855,17 +698,17 @@ impl App {
                             format!("{name} = {} staged; c commits", value_text(&v)),
                         );
                         self.staged.insert(name, v);
-                        self.modal = None;
+                        self.view.modal = None;
                     }
                     Some(Err(e)) => {
-                        self.modal = Some(Modal::EditParam {
+                        self.view.modal = Some(Modal::EditParam {
                             name,
                             buffer,
                             error: Some(e),
                         })
                     }
                     None => {
-                        self.modal = Some(Modal::EditParam {
+                        self.view.modal = Some(Modal::EditParam {
                             name,
                             buffer,
                             error: Some("unknown parameter (table not loaded)".into()),
@@ -876,7 +719,7 @@ impl App {
             }
             (Modal::PushPath { mut buffer, .. }, Action::Input(c)) => {
                 buffer.push(c);
-                self.modal = Some(Modal::PushPath {
+                self.view.modal = Some(Modal::PushPath {
                     buffer,
                     error: None,
                 });
@@ -884,7 +727,7 @@ impl App {
             }
             (Modal::PushPath { mut buffer, .. }, Action::InputBackspace) => {
                 buffer.pop();
-                self.modal = Some(Modal::PushPath {
+                self.view.modal = Some(Modal::PushPath {
                     buffer,
                     error: None,
                 });
@@ -895,13 +738,13 @@ impl App {
                     Ok(profile) => {
                         let targets = self.push_targets();
                         if targets.is_empty() {
-                            self.modal = Some(Modal::PushPath {
+                            self.view.modal = Some(Modal::PushPath {
                                 buffer,
                                 error: Some("no blimp selected".into()),
                             });
                             return Vec::new();
                         }
-                        self.modal = Some(Modal::PushResults);
+                        self.view.modal = Some(Modal::PushResults);
                         self.push = Some(PushJob {
                             what: std::path::Path::new(&buffer)
                                 .file_name()
@@ -917,7 +760,7 @@ impl App {
                         }]
                     }
                     Err(e) => {
-                        self.modal = Some(Modal::PushPath {
+                        self.view.modal = Some(Modal::PushPath {
                             buffer,
                             error: Some(format!("cannot read: {e}")),
                         });
@@ -926,7 +769,7 @@ impl App {
                 }
             }
             (m, _) => {
-                self.modal = Some(m);
+                self.view.modal = Some(m);
                 Vec::new()
             }
         }
@@ -935,6 +778,7 @@ impl App {
     /// The blimps a push goes to: the marked ones, else the selected one (MAC, label).
     pub fn push_targets(&self) -> Vec<(String, String)> {
         let list: Vec<(String, String)> = self
+            .state
             .snapshot
             .blimps
             .iter()
@@ -950,38 +794,43 @@ impl App {
     }
 
     fn select(&mut self, i: usize) -> Vec<Request> {
-        let Some(b) = self.snapshot.blimps.get(i) else {
+        let Some(b) = self.state.snapshot.blimps.get(i) else {
             return Vec::new();
         };
         let mac = b.mac.clone();
-        let changed = self.selected_mac.as_deref() != Some(mac.as_str());
-        self.selected = i;
-        self.selected_mac = Some(mac);
+        let changed = self.view.selected_mac.as_deref() != Some(mac.as_str());
+        self.view.selected = i;
+        self.view.selected_mac = Some(mac);
         if !changed {
             return Vec::new();
         }
         self.staged.clear();
-        self.params = None;
-        self.param_cursor = self
+        self.state.params = None;
+        self.view.param_cursor = self
+            .view
             .param_cursor
-            .min(self.param_info.len().saturating_sub(1));
+            .min(self.state.param_info.len().saturating_sub(1));
         let mut out = self.series_needed();
-        if self.pane == Pane::Params {
+        if self.view.pane == Pane::Params {
             out.extend(self.params_needed());
         }
         out
     }
 
     fn series_needed(&mut self) -> Vec<Request> {
-        let Some(mac) = self.selected_mac.clone() else {
+        let Some(mac) = self.view.selected_mac.clone() else {
             return Vec::new();
         };
-        if self.series_mac.as_deref() == Some(mac.as_str()) {
+        if self.state.series_mac.as_deref() == Some(mac.as_str()) {
             return Vec::new();
         }
-        self.series.clear();
-        self.series_mac = Some(mac.clone());
-        let since = self.snapshot.t_ms.saturating_sub(self.window_ms);
+        self.state.series.clear();
+        self.state.series_mac = Some(mac.clone());
+        let since = self
+            .state
+            .snapshot
+            .t_ms
+            .saturating_sub(self.state.window_ms);
         vec![Request::Series {
             blimp: mac,
             since_ms: since,
@@ -990,14 +839,14 @@ impl App {
 
     fn params_needed(&mut self) -> Vec<Request> {
         let mut out = Vec::new();
-        if self.param_info.is_empty() {
+        if self.state.param_info.is_empty() {
             out.push(Request::ParamList);
         }
         // A link without read-back (the original transceiver, a replay) has no values to show:
         // the pane says so instead of asking.
         if let Some(b) = self.selected_blimp()
             && self.can_read_params(b)
-            && self.params.as_ref().is_none_or(|(m, _)| *m != b.mac)
+            && self.state.params.as_ref().is_none_or(|(m, _)| *m != b.mac)
         {
             out.push(Request::ParamGet {
                 blimp: b.mac.clone(),
@@ -1083,12 +932,12 @@ impl App {
         if !self.can_transmit() {
             return self.unavailable("e-stop");
         }
-        self.modal = Some(Modal::EstopGrid);
+        self.view.modal = Some(Modal::EstopGrid);
         // Whatever was being typed is moot once everything stops.
-        self.digits.clear();
+        self.view.digits.clear();
         self.manual = None;
         self.estop_pending = true;
-        self.estop_report = None;
+        self.state.estop_report = None;
         self.set_status(Level::Error, "E-STOP ALL sent");
         vec![Request::EstopAll]
     }
@@ -1120,11 +969,10 @@ impl App {
     /// Apply what the station sent; returns follow-up requests.
     pub fn on_station(&mut self, msg: StationMsg, now_ms: u64) -> Vec<Request> {
         self.now_ms = now_ms;
+        self.state.apply(&msg);
         match msg {
             StationMsg::Conn(c) => {
-                let up = matches!(c, ConnState::Connected);
-                self.conn = c;
-                if up {
+                if matches!(c, ConnState::Connected) {
                     // Fresh connection: reload what depends on it. A lease does not survive a
                     // disconnection (the station ends it), so the session is over.
                     if let Some(m) = self.manual.take() {
@@ -1133,27 +981,18 @@ impl App {
                             format!("{}: Manual ended by the disconnection", m.label),
                         );
                     }
-                    self.series_mac = None;
-                    self.param_info.clear();
                     let mut out = vec![Request::Events { since_ms: 0 }];
                     out.extend(self.series_needed());
-                    if self.pane == Pane::Params {
-                        self.params = None;
+                    if self.view.pane == Pane::Params {
+                        self.state.params = None;
                         out.extend(self.params_needed());
                     }
                     return out;
                 }
                 Vec::new()
             }
-            StationMsg::Info(i) => {
-                self.info = Some(i);
-                Vec::new()
-            }
-            StationMsg::Snapshot(s) => self.on_snapshot(*s),
-            StationMsg::Event(e) => {
-                self.push_event(e);
-                Vec::new()
-            }
+            StationMsg::Info(_) | StationMsg::Event(_) => Vec::new(),
+            StationMsg::Snapshot(_) => self.on_snapshot(),
             StationMsg::Progress(p) => {
                 if let Some(job) = self.push.as_mut() {
                     job.stages.insert(p.blimp.clone(), p.stage.clone());
@@ -1165,64 +1004,36 @@ impl App {
         }
     }
 
-    fn push_event(&mut self, e: Event) {
-        if self.events.back().is_some_and(|l| *l == e) {
-            return;
-        }
-        self.events.push_back(e);
-        while self.events.len() > EVENTS_KEPT {
-            self.events.pop_front();
-        }
-    }
-
-    fn on_snapshot(&mut self, s: SwarmSnapshot) -> Vec<Request> {
-        self.snapshot = s;
-        let n = self.snapshot.blimps.len();
+    /// After a snapshot: keep the selection on its blimp, notice a lease that ended.
+    fn on_snapshot(&mut self) -> Vec<Request> {
+        let n = self.state.snapshot.blimps.len();
         // Keep the selection on the same blimp.
-        if let Some(mac) = &self.selected_mac
-            && let Some(i) = self.snapshot.blimps.iter().position(|b| &b.mac == mac)
+        if let Some(mac) = &self.view.selected_mac
+            && let Some(i) = self
+                .state
+                .snapshot
+                .blimps
+                .iter()
+                .position(|b| &b.mac == mac)
         {
-            self.selected = i;
+            self.view.selected = i;
         }
-        if n > 0 && self.selected >= n {
-            self.selected = n - 1;
+        if n > 0 && self.view.selected >= n {
+            self.view.selected = n - 1;
         }
         let mut out = Vec::new();
-        if self.selected_mac.is_none() && n > 0 {
-            out.extend(self.select(self.selected));
-        } else if self.selected_mac.is_some() {
-            self.selected_mac = self.selected_blimp().map(|b| b.mac.clone());
+        if self.view.selected_mac.is_none() && n > 0 {
+            out.extend(self.select(self.view.selected));
+        } else if self.view.selected_mac.is_some() {
+            self.view.selected_mac = self.selected_blimp().map(|b| b.mac.clone());
             out.extend(self.series_needed());
         }
-        // Append the selected blimp's telemetry to its series.
-        if let Some(b) = self.selected_blimp()
-            && let Some(t) = &b.telemetry
-        {
-            let newer = self.series.back().is_none_or(|p| t.rx_ms > p.t_ms);
-            if newer && self.series_mac.as_deref() == Some(b.mac.as_str()) {
-                let mut act = [0.0; 4];
-                for (a, v) in act.iter_mut().zip(&t.actuators) {
-                    *a = *v;
-                }
-                let p = SeriesPoint {
-                    t_ms: t.rx_ms,
-                    height: t.height,
-                    height_sp: t.height_sp,
-                    yaw: t.yaw,
-                    yaw_sp: t.yaw_sp,
-                    forward: t.forward,
-                    battery_v: b.battery_v.unwrap_or(0.0),
-                    actuators: act,
-                };
-                self.series.push_back(p);
-            }
-        }
-        self.trim_series();
         // Did our lease end under us (stop, e-stop, land, lapse)? Only once a snapshot has
         // shown it: snapshots and answers travel separately, so one taken just before the
         // lease began may arrive after the grant.
         let mine = self.manual.as_ref().map(|m| {
-            self.snapshot
+            self.state
+                .snapshot
                 .blimps
                 .iter()
                 .find(|b| b.mac == m.mac)
@@ -1241,17 +1052,6 @@ impl App {
             }
         }
         out
-    }
-
-    fn trim_series(&mut self) {
-        let t = self
-            .snapshot
-            .t_ms
-            .max(self.series.back().map(|p| p.t_ms).unwrap_or(0));
-        let from = t.saturating_sub(self.window_ms);
-        while self.series.front().is_some_and(|p| p.t_ms < from) {
-            self.series.pop_front();
-        }
     }
 
     fn on_reply(&mut self, req: Request, result: Result<Value, CallError>) -> Vec<Request> {
@@ -1369,7 +1169,7 @@ impl App {
                         r.unreachable.len()
                     ),
                 );
-                self.estop_report = Some(r);
+                self.state.estop_report = Some(r);
                 Vec::new()
             }
             (Request::EstopAll, Err(e)) => {
@@ -1392,7 +1192,7 @@ impl App {
                             Level::Ok,
                             format!("e-stop released: {ok}/{} confirmed", rs.len()),
                         );
-                        self.estop_report = None;
+                        self.state.estop_report = None;
                     }
                     Err(e) => {
                         self.set_status(Level::Error, format!("e-stop release: {}", e.message))
@@ -1402,7 +1202,7 @@ impl App {
             }
             (Request::ParamList, Ok(v)) => {
                 match decoded(&v) {
-                    Ok(x) => self.param_info = x,
+                    Ok(x) => self.state.param_info = x,
                     Err(e) => self.set_status(Level::Error, e),
                 }
                 Vec::new()
@@ -1415,30 +1215,30 @@ impl App {
                         return Vec::new();
                     }
                 };
-                if self.selected_mac.as_deref() == Some(blimp.as_str()) && !list.is_empty() {
-                    self.params = Some((blimp, list.remove(0)));
+                if self.view.selected_mac.as_deref() == Some(blimp.as_str()) && !list.is_empty() {
+                    self.state.params = Some((blimp, list.remove(0)));
                 }
                 Vec::new()
             }
             (Request::ParamSet { blimp, .. }, r) => {
                 self.push_finished(r);
-                self.params = None;
-                if self.selected_mac.as_deref() == Some(blimp.as_str()) {
+                self.state.params = None;
+                if self.view.selected_mac.as_deref() == Some(blimp.as_str()) {
                     return self.params_needed();
                 }
                 Vec::new()
             }
             (Request::ParamPush { .. }, r) => {
                 self.push_finished(r);
-                self.params = None;
-                if self.pane == Pane::Params {
+                self.state.params = None;
+                if self.view.pane == Pane::Params {
                     self.params_needed()
                 } else {
                     Vec::new()
                 }
             }
             (Request::Series { blimp, .. }, Ok(v)) => {
-                if self.series_mac.as_deref() == Some(blimp.as_str()) {
+                if self.state.series_mac.as_deref() == Some(blimp.as_str()) {
                     let pts: Vec<SeriesPoint> = match decoded(&v) {
                         Ok(x) => x,
                         Err(e) => {
@@ -1448,9 +1248,9 @@ impl App {
                     };
                     let mut merged: Vec<SeriesPoint> = pts;
                     let last = merged.last().map(|p| p.t_ms).unwrap_or(0);
-                    merged.extend(self.series.iter().filter(|p| p.t_ms > last).copied());
-                    self.series = merged.into();
-                    self.trim_series();
+                    merged.extend(self.state.series.iter().filter(|p| p.t_ms > last).copied());
+                    self.state.series = merged.into();
+                    self.state.trim_series();
                 }
                 Vec::new()
             }
@@ -1463,8 +1263,8 @@ impl App {
                     }
                 };
                 for e in evs {
-                    if !self.events.contains(&e) {
-                        self.push_event(e);
+                    if !self.state.events.contains(&e) {
+                        self.state.push_event(e);
                     }
                 }
                 Vec::new()
@@ -1479,7 +1279,7 @@ impl App {
                 if let Ok(r) = serde_json::from_value::<ReplayStatus>(v) {
                     self.replay.paused = r.paused;
                     self.replay.speed = r.speed;
-                    self.snapshot.replay = Some(r);
+                    self.state.snapshot.replay = Some(r);
                 }
                 Vec::new()
             }
@@ -1545,7 +1345,8 @@ impl App {
 
     /// The blimp with this MAC is on a link that confirms (or is unknown).
     fn confirms_mac(&self, mac: &str) -> bool {
-        self.snapshot
+        self.state
+            .snapshot
             .blimps
             .iter()
             .find(|b| b.mac == mac)
@@ -1609,7 +1410,8 @@ impl App {
     }
 
     fn label_of(&self, mac: &str) -> String {
-        self.snapshot
+        self.state
+            .snapshot
             .blimps
             .iter()
             .find(|b| b.mac == mac)
@@ -1631,8 +1433,36 @@ impl App {
         }
     }
 
+    /// Feed one backend message to the console: a state drives the held blimp and fires the
+    /// actions of pressed buttons; an unplug zeroes the drive (thrust and reel off, setpoints
+    /// held: what the blimp does itself when its lease lapses) so a lost pad never leaves a
+    /// blimp under thrust; every notice goes on screen. `dt_s` is the time since the last state.
+    pub fn on_pad(&mut self, pad: &mut Pad, msg: PadMsg, dt_s: f32, now_ms: u64) -> Vec<Request> {
+        let mut out = Vec::new();
+        match msg {
+            PadMsg::State(s) => {
+                let (drive, actions) = pad.update(&s, dt_s, self.manual.is_some());
+                for a in actions {
+                    out.extend(self.on_action(a, now_ms));
+                }
+                out.extend(self.on_drive(drive, now_ms));
+            }
+            PadMsg::Notice(n) => {
+                match &n {
+                    PadNotice::Unplugged { .. } => {
+                        out.extend(self.on_drive(Drive::default(), now_ms))
+                    }
+                    PadNotice::Connected { .. } => pad.hold_all(),
+                    _ => {}
+                }
+                self.gamepad.notice = Some(n);
+            }
+        }
+        out
+    }
+
     /// Apply a continuous gamepad drive (setpoint deltas and thrust), when holding a blimp.
-    pub fn on_drive(&mut self, d: crate::gamepad::Drive, now_ms: u64) -> Vec<Request> {
+    pub fn on_drive(&mut self, d: Drive, now_ms: u64) -> Vec<Request> {
         self.now_ms = now_ms;
         let Some(m) = self.manual.as_mut() else {
             return Vec::new();
@@ -1654,10 +1484,12 @@ impl App {
     /// Rows of the parameters pane for the selected blimp.
     pub fn param_rows(&self) -> Vec<ParamRow> {
         let values = self
+            .state
             .params
             .as_ref()
-            .filter(|(m, _)| Some(m) == self.selected_mac.as_ref());
-        self.param_info
+            .filter(|(m, _)| Some(m) == self.view.selected_mac.as_ref());
+        self.state
+            .param_info
             .iter()
             .map(|info| {
                 let e = values.and_then(|(_, v)| v.entries.iter().find(|e| e.name == info.name));

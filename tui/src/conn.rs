@@ -8,32 +8,12 @@ use std::time::Duration;
 use mochi_api::Client;
 use tokio::sync::{mpsc, watch};
 
-use crate::app::StationMsg;
 use crate::request::{CallError, Request};
+pub use crate::state::ConnState;
+use crate::state::StationMsg;
 
 /// Snapshot rate the console subscribes at, Hz.
 pub const SNAPSHOT_HZ: f32 = 25.0;
-
-/// What the header shows about the connection.
-#[derive(Debug, Clone, PartialEq)]
-pub enum ConnState {
-    /// Trying to connect.
-    Connecting {
-        /// Attempt number (1 = first).
-        attempt: u32,
-    },
-    /// Connected and subscribed.
-    Connected,
-    /// Lost or refused; next attempt after a delay.
-    Reconnecting {
-        /// Attempts so far.
-        attempt: u32,
-        /// Delay before the next one, ms.
-        retry_ms: u64,
-        /// Why the last attempt failed.
-        error: String,
-    },
-}
 
 /// Reconnection backoff: `first`, doubled each failure, never above `cap`; the delays are
 /// `mochi_proto::peer::Backoff`'s, the one backoff of the project.

@@ -18,16 +18,18 @@
 //! and tracing, evdev on Linux (the kernel's input devices, no system library), and gilrs
 //! behind the `gamepad` feature (off by default: it needs libudev on Linux).
 
-pub mod action;
 pub mod app;
 pub mod conn;
 pub mod fake;
 pub mod gamepad;
 pub mod request;
 pub mod runner;
+pub mod state;
 pub mod ui;
+pub mod view;
 
-pub use action::{Action, map_key};
-pub use app::{App, StationMsg};
+pub use app::App;
 pub use request::Request;
 pub use runner::{BenchReport, ConsoleError, ConsoleOptions, bench, run, run_loop};
+pub use state::{State, StationMsg};
+pub use view::{Action, View, map_key};

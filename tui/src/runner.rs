@@ -14,10 +14,10 @@ use ratatui::Terminal;
 use ratatui::backend::{Backend, CrosstermBackend};
 use tokio::sync::mpsc;
 
-use crate::action::map_key;
 use crate::app::{App, StationMsg};
 use crate::gamepad::{self, Pad, PadMsg};
 use crate::request::Request;
+use crate::view::map_key;
 use crate::{conn, ui};
 
 /// Redraw period when something changed (the frame rate's floor while snapshots arrive).
@@ -111,7 +111,7 @@ pub async fn run_loop<B: Backend>(
             ev = inputs.recv(), if inputs_open => {
                 match ev {
                     Some(Input::Key(k)) => {
-                        if let Some(a) = map_key(k, app.modal.as_ref(), app.pane) {
+                        if let Some(a) = map_key(k, app.view.modal.as_ref(), app.view.pane) {
                             for r in app.on_action(a, now()) { send(r) }
                         }
                     }
@@ -119,7 +119,7 @@ pub async fn run_loop<B: Backend>(
                     Some(Input::Pad(m)) => {
                         let dt = last_pad.map(|t| t.elapsed().as_secs_f32()).unwrap_or(0.0).min(0.2);
                         last_pad = matches!(m, PadMsg::State(_)).then(Instant::now);
-                        for r in gamepad::apply(app, &mut pad, m, dt, now()) { send(r) }
+                        for r in app.on_pad(&mut pad, m, dt, now()) { send(r) }
                     }
                     None => inputs_open = false,
                 }
@@ -141,7 +141,7 @@ pub async fn run_loop<B: Backend>(
             }
             _ = tick.tick() => {
                 for r in app.on_tick(now()) { send(r) }
-                if app.status.is_some() { dirty = true; }
+                if app.view.status.is_some() { dirty = true; }
                 draw_now = dirty;
             }
         }

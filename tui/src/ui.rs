@@ -12,9 +12,10 @@ use ratatui::widgets::{
     Table,
 };
 
-use crate::action::HELP;
-use crate::app::{App, Level, Modal, Pane, value_text};
-use crate::conn::ConnState;
+use crate::app::{App, value_text};
+use crate::state::ConnState;
+use crate::view::HELP;
+use crate::view::{Level, Modal, Pane};
 
 const DIM: Style = Style::new().fg(Color::DarkGray);
 const OK: Style = Style::new().fg(Color::Green);
@@ -29,7 +30,7 @@ pub fn draw(f: &mut Frame, app: &App) {
     let area = f.area();
     let mut rows = vec![Constraint::Length(1)];
     let replay = app.is_replay();
-    let latched = app.snapshot.estop_latched;
+    let latched = app.state.snapshot.estop_latched;
     if replay {
         rows.push(Constraint::Length(1));
     }
@@ -91,19 +92,19 @@ pub fn draw(f: &mut Frame, app: &App) {
         k += 1;
     }
     swarm_table(f, parts[k], app);
-    match app.pane {
+    match app.view.pane {
         Pane::Swarm => focus(f, parts[k + 1], app),
         Pane::Params => params(f, parts[k + 1], app),
     }
     event_log(f, parts[k + 2], app);
     footer(f, parts[k + 3], app);
-    if let Some(m) = &app.modal {
+    if let Some(m) = &app.view.modal {
         modal(f, area, app, m);
     }
 }
 
 fn conn_span(app: &App, short: bool) -> Span<'static> {
-    match &app.conn {
+    match &app.state.conn {
         // On a narrow terminal the green dot says it; the room goes to the recording.
         ConnState::Connected if short => Span::styled("●", OK),
         ConnState::Connected => Span::styled("● connected", OK),
@@ -157,7 +158,7 @@ fn file_name(path: &str) -> String {
 
 /// The recording's header field, its file name cut to `name_w` characters.
 fn rec_spans(app: &App, name_w: usize) -> Vec<Span<'static>> {
-    let Some(r) = &app.snapshot.recording else {
+    let Some(r) = &app.state.snapshot.recording else {
         return vec![Span::styled("rec off", DIM)];
     };
     let file = file_name(&r.path);
@@ -186,7 +187,7 @@ fn rec_spans(app: &App, name_w: usize) -> Vec<Span<'static>> {
 
 /// The recorder failed: the red line under the header (flying is not affected).
 fn rec_failed(app: &App) -> Option<String> {
-    let r = app.snapshot.recording.as_ref()?;
+    let r = app.state.snapshot.recording.as_ref()?;
     (r.state == "error").then(|| {
         format!(
             " RECORDING STOPPED (flying goes on): {} ",
@@ -249,7 +250,7 @@ fn header_spans(
     if let Some(n) = app.pending_number() {
         let who = app
             .pending_row()
-            .and_then(|i| app.snapshot.blimps.get(i))
+            .and_then(|i| app.state.snapshot.blimps.get(i))
             .map(|b| b.label().to_string());
         let t = match (who, short_conn) {
             (Some(l), false) => format!("▸ #{n} {l}? Enter selects "),
@@ -259,7 +260,7 @@ fn header_spans(
         spans.push(Span::raw(" "));
         spans.push(Span::styled(t, PENDING.bold()));
     }
-    let links = &app.snapshot.links;
+    let links = &app.state.snapshot.links;
     if few_links && links.len() > 1 {
         let up = links.iter().filter(|l| l.state == "up").count();
         spans.push(Span::styled(" │ ", DIM));
@@ -303,7 +304,7 @@ fn header_spans(
             spans.push(Span::styled(format!(" {e}"), BAD));
         }
     }
-    let d = &app.snapshot.drops;
+    let d = &app.state.snapshot.drops;
     let total = d.link_rx + d.link_tx + d.api + d.auth_failed + d.bad_frames + d.dongle_queue;
     let drops = if wide && total > 0 {
         // Only the places that dropped something.
@@ -334,9 +335,9 @@ fn header_spans(
             wall_clock(r.start_unix_ms.saturating_add(r.position_ms))
         )
     } else if app.is_replay() {
-        format!("▶ {}", station_time(app.snapshot.t_ms))
-    } else if app.snapshot.wall_ms > 0 {
-        format!("{}{utc}", wall_clock(app.snapshot.wall_ms))
+        format!("▶ {}", station_time(app.state.snapshot.t_ms))
+    } else if app.state.snapshot.wall_ms > 0 {
+        format!("{}{utc}", wall_clock(app.state.snapshot.wall_ms))
     } else {
         String::new()
     };
@@ -348,7 +349,7 @@ fn header_spans(
         // `rec_spans(app, 0)` holds a name of the shortest length shown, 8.
         let fixed = width(&spans) + width(&rec_spans(app, 0)) + 3 + drops.width() + clock_w;
         let room = (w + 8).saturating_sub(fixed);
-        fits = app.snapshot.recording.is_none() || room >= REC_NAME_MIN;
+        fits = app.state.snapshot.recording.is_none() || room >= REC_NAME_MIN;
         spans.extend(rec_spans(app, room.min(40)));
     }
     spans.push(Span::styled(" │ ", DIM));
@@ -376,7 +377,7 @@ fn replay_bar(f: &mut Frame, area: Rect, app: &App) {
             Span::raw(format!(
                 " {state} {}× t {}  ",
                 fmt_speed(c.speed),
-                station_time(app.snapshot.t_ms)
+                station_time(app.state.snapshot.t_ms)
             )),
             Span::styled("read-only: no radio", WARN),
         ]);
@@ -605,8 +606,14 @@ fn det_cell(b: &BlimpView, n: usize) -> Cell<'static> {
 
 fn swarm_table(f: &mut Frame, area: Rect, app: &App) {
     let wide = area.width >= 120;
-    let n = app.snapshot.blimps.len();
-    let online = app.snapshot.blimps.iter().filter(|b| b.online).count();
+    let n = app.state.snapshot.blimps.len();
+    let online = app
+        .state
+        .snapshot
+        .blimps
+        .iter()
+        .filter(|b| b.online)
+        .count();
     // What the heights are measured from: each blimp's launch point (its barometer's zero).
     // It stays when the airtime needs the room; the word `online` gives way.
     let air = airtime_line(app, wide);
@@ -625,10 +632,10 @@ fn swarm_table(f: &mut Frame, area: Rect, app: &App) {
         .title_top(air.right_aligned())
         .border_style(DIM);
     let inner_h = area.height.saturating_sub(2) as usize;
-    let offset = if app.selected < inner_h {
+    let offset = if app.view.selected < inner_h {
         0
     } else {
-        app.selected + 1 - inner_h
+        app.view.selected + 1 - inner_h
     };
     let (hdr, widths): (Vec<&str>, Vec<Constraint>) = if wide {
         let cols = [
@@ -674,6 +681,7 @@ fn swarm_table(f: &mut Frame, area: Rect, app: &App) {
         )
     };
     let rows: Vec<Row> = app
+        .state
         .snapshot
         .blimps
         .iter()
@@ -774,7 +782,7 @@ fn swarm_table(f: &mut Frame, area: Rect, app: &App) {
             let row = Row::new(cells);
             if pending {
                 row.style(PENDING)
-            } else if i == app.selected {
+            } else if i == app.view.selected {
                 row.style(SEL)
             } else {
                 row
@@ -793,7 +801,7 @@ fn swarm_table(f: &mut Frame, area: Rect, app: &App) {
 /// Each channel's airtime: share of its capacity, the telemetry rate planned per blimp, and
 /// whether rates were lowered to fit (`throttled`). Empty when the station reports none.
 fn airtime_line(app: &App, wide: bool) -> Line<'static> {
-    let air = &app.snapshot.airtime;
+    let air = &app.state.snapshot.airtime;
     if air.is_empty() {
         return Line::default();
     }
@@ -904,8 +912,8 @@ fn focus(f: &mut Frame, area: Rect, app: &App) {
                 .replace("one telemetry slot", "1 telemetry slot")
                 .replace("parameter", "param");
         }
-        let via = match b.link_index.and_then(|i| app.snapshot.links.get(i)) {
-            Some(l) if app.snapshot.links.len() > 1 && top.width >= 100 => {
+        let via = match b.link_index.and_then(|i| app.state.snapshot.links.get(i)) {
+            Some(l) if app.state.snapshot.links.len() > 1 && top.width >= 100 => {
                 format!(" ({})", link_label(&l.name))
             }
             _ => String::new(),
@@ -983,9 +991,9 @@ fn focus(f: &mut Frame, area: Rect, app: &App) {
     let n_charts = if charts.height >= 9 { 3 } else { 2 };
     let cs =
         Layout::vertical(vec![Constraint::Ratio(1, n_charts); n_charts as usize]).split(charts);
-    let pts = &app.series;
+    let pts = &app.state.series;
     let t1 = pts.back().map(|p| p.t_ms).unwrap_or(0) as f64 / 1000.0;
-    let t0 = t1 - app.window_ms as f64 / 1000.0;
+    let t0 = t1 - app.state.window_ms as f64 / 1000.0;
     let get = |g: fn(&SeriesPoint) -> f64| -> Vec<(f64, f64)> {
         pts.iter().map(|p| (p.t_ms as f64 / 1000.0, g(p))).collect()
     };
@@ -1029,6 +1037,7 @@ fn focus(f: &mut Frame, area: Rect, app: &App) {
     if ev_h > 0 {
         let label = b.label();
         let lines: Vec<Line> = app
+            .state
             .events
             .iter()
             .rev()
@@ -1185,13 +1194,13 @@ fn params(f: &mut Frame, area: Rect, app: &App) {
         );
         return;
     }
-    let loaded = app.params.is_some();
+    let loaded = app.state.params.is_some();
     let unknown = if readable { "…" } else { "n/a" };
     let inner_h = area.height.saturating_sub(2) as usize;
-    let offset = if app.param_cursor < inner_h {
+    let offset = if app.view.param_cursor < inner_h {
         0
     } else {
-        app.param_cursor + 1 - inner_h
+        app.view.param_cursor + 1 - inner_h
     };
     let show = |v: &Option<serde_json::Value>| {
         v.as_ref()
@@ -1225,7 +1234,7 @@ fn params(f: &mut Frame, area: Rect, app: &App) {
                 Cell::from(Span::styled(range, DIM)),
                 Cell::from(Span::styled(r.unit.clone(), DIM)),
             ]);
-            if i == app.param_cursor {
+            if i == app.view.param_cursor {
                 row.style(SEL)
             } else {
                 row
@@ -1274,6 +1283,7 @@ fn event_log(f: &mut Frame, area: Rect, app: &App) {
     let n = area.height.saturating_sub(1) as usize;
     let sel = app.selected_blimp().map(|b| b.label().to_string());
     let mut lines: Vec<Line> = app
+        .state
         .events
         .iter()
         .rev()
@@ -1297,7 +1307,10 @@ fn footer(f: &mut Frame, area: Rect, app: &App) {
     if let Some(n) = app.pending_number()
         && app.current_status().is_none()
     {
-        let who = match app.pending_row().and_then(|i| app.snapshot.blimps.get(i)) {
+        let who = match app
+            .pending_row()
+            .and_then(|i| app.state.snapshot.blimps.get(i))
+        {
             Some(b) => format!(" ({})", b.label()),
             None => " (no such blimp)".to_string(),
         };
@@ -1325,7 +1338,7 @@ fn footer(f: &mut Frame, area: Rect, app: &App) {
         ])
     } else if app.manual.is_some() {
         Line::from(" +/-:height ←/→:yaw f/b:thrust Space:zero a:auto s:stop E:E-STOP ?:help")
-    } else if app.pane == Pane::Params {
+    } else if app.view.pane == Pane::Params {
         Line::from(" ↑↓:param Enter:edit ⌫:unstage c:commit r:re-read t:mark P:push Tab:swarm ?")
     } else {
         Line::from(" ?:help m:manual a:auto s:stop L:land all E:E-STOP Tab:params t:mark q:quit")
@@ -1436,7 +1449,7 @@ fn modal(f: &mut Frame, area: Rect, app: &App, m: &Modal) {
             buffer,
             error,
         } => {
-            let info = app.param_info.iter().find(|p| &p.name == name);
+            let info = app.state.param_info.iter().find(|p| &p.name == name);
             let desc = info
                 .map(|i| {
                     let range = match (&i.min, &i.max) {
@@ -1589,7 +1602,7 @@ fn push_results(f: &mut Frame, area: Rect, app: &App) {
 }
 
 fn estop_grid(f: &mut Frame, area: Rect, app: &App) {
-    let blimps = &app.snapshot.blimps;
+    let blimps = &app.state.snapshot.blimps;
     let cell_w = 14u16;
     let w = area.width.saturating_sub(4).min(cell_w * 8 + 2);
     let per_row = ((w.saturating_sub(2)) / cell_w).max(1) as usize;
@@ -1604,7 +1617,7 @@ fn estop_grid(f: &mut Frame, area: Rect, app: &App) {
     if sent > 0 {
         head.push_str(&format!(" · {sent} sent, cannot confirm"));
     }
-    if let Some(r) = &app.estop_report {
+    if let Some(r) = &app.state.estop_report {
         head.push_str(&format!(" · burst {} frames", r.burst));
     } else if app.estop_pending {
         head.push_str(" · sending…");
@@ -1614,7 +1627,7 @@ fn estop_grid(f: &mut Frame, area: Rect, app: &App) {
         let spans: Vec<Span> = chunk
             .iter()
             .map(|b| {
-                let reported = app.estop_report.as_ref();
+                let reported = app.state.estop_report.as_ref();
                 let unreach = b.estop == "unreachable"
                     || reported.is_some_and(|r| r.unreachable.iter().any(|u| u == b.label()));
                 let ok = b.estop == "confirmed"

@@ -126,7 +126,7 @@ fn legacy_focus_on_a_large_terminal_in_full_words() {
 fn the_parameters_pane_says_read_back_is_unavailable() {
     let mut a = mixed(6);
     let reqs = key(&mut a, KeyCode::Tab);
-    assert_eq!(a.pane, Pane::Params);
+    assert_eq!(a.view.pane, Pane::Params);
     assert_eq!(
         reqs,
         vec![Request::ParamList],
@@ -205,7 +205,7 @@ fn manual_on_a_legacy_blimp_shows_sent_not_confirmed() {
     });
     a.on_station(StationMsg::Snapshot(Box::new(snap)), 0);
     key(&mut a, KeyCode::Char('+'));
-    a.status = None;
+    a.view.status = None;
     let s = render(&a, 80, 24);
     let r = row(&s, "orig-01");
     assert!(r.contains("you ~"), "held, cannot be confirmed: {r}");

@@ -66,7 +66,7 @@ impl Rig {
                         self.notices.push(n.clone());
                     }
                 }
-                out.extend(gamepad::apply(&mut self.app, &mut self.pad, m, dt, self.t));
+                out.extend(self.app.on_pad(&mut self.pad, m, dt, self.t));
             }
             out.extend(self.app.on_tick(self.t));
         }
@@ -220,10 +220,10 @@ fn buttons_act_once_per_press() {
         "B while holding stops: {reqs:?}"
     );
     // The d-pad (a hat axis) selects the next blimp, once per push.
-    let before = r.app.selected;
+    let before = r.app.view.selected;
     r.kernel().send(&[abs(ABS_HAT0Y, 1)]);
     r.run(300);
-    assert_eq!(r.app.selected, before + 1);
+    assert_eq!(r.app.view.selected, before + 1);
 }
 
 #[test]
@@ -370,7 +370,7 @@ fn range(min: i32, max: i32) -> mochi_tui::gamepad::device::AbsRange {
 /// The gamepad's notice drawn on the 80×24 swarm screen.
 fn screen_with(n: PadNotice) -> String {
     let mut a = app(8);
-    gamepad::apply(&mut a, &mut Pad::default(), PadMsg::Notice(n), 0.0, T);
+    a.on_pad(&mut Pad::default(), PadMsg::Notice(n), 0.0, T);
     render(&a, 80, 24)
 }
 

@@ -73,7 +73,7 @@ fn a_failed_recording_warns_in_red_and_flying_goes_on() {
     // The swarm is still there and still flown: Manual is offered as usual.
     assert!(s.contains("blimp-07"));
     take_manual(&mut a);
-    a.status = None;
+    a.view.status = None;
     insta::assert_snapshot!(render(&a, 80, 24));
 }
 

@@ -24,18 +24,21 @@ fn held(n: usize) -> mochi_tui::App {
 #[test]
 fn selection_by_arrows_vim_keys_and_number() {
     let mut a = app(8);
-    assert_eq!(a.selected, 1);
+    assert_eq!(a.view.selected, 1);
     key(&mut a, KeyCode::Up);
     key(&mut a, KeyCode::Char('k'));
-    assert_eq!(a.selected, 0, "stops at the top");
+    assert_eq!(a.view.selected, 0, "stops at the top");
     for _ in 0..20 {
         key(&mut a, KeyCode::Char('j'));
     }
-    assert_eq!(a.selected, 7, "stops at the bottom");
+    assert_eq!(a.view.selected, 7, "stops at the bottom");
     key(&mut a, KeyCode::Char('3'));
     let reqs = key(&mut a, KeyCode::Enter);
-    assert_eq!(a.selected, 2);
-    assert_eq!(a.selected_mac.as_deref(), Some(fake::fake_mac(2).as_str()));
+    assert_eq!(a.view.selected, 2);
+    assert_eq!(
+        a.view.selected_mac.as_deref(),
+        Some(fake::fake_mac(2).as_str())
+    );
     assert_eq!(
         reqs,
         vec![Request::Series {
@@ -46,7 +49,7 @@ fn selection_by_arrows_vim_keys_and_number() {
     );
     key(&mut a, KeyCode::Char('9'));
     key(&mut a, KeyCode::Enter);
-    assert_eq!(a.selected, 2, "no blimp 9: the selection stays");
+    assert_eq!(a.view.selected, 2, "no blimp 9: the selection stays");
 }
 
 #[test]
@@ -151,7 +154,10 @@ fn a_hands_back_s_stops_l_lands_e_estops() {
     assert_eq!(key(&mut a, KeyCode::Char('L')), vec![Request::LandAll]);
     assert_eq!(Request::LandAll.params(), json!({"blimp": "all"}));
     assert_eq!(key(&mut a, KeyCode::Char('E')), vec![Request::EstopAll]);
-    assert!(matches!(a.modal, Some(mochi_tui::app::Modal::EstopGrid)));
+    assert!(matches!(
+        a.view.modal,
+        Some(mochi_tui::app::Modal::EstopGrid)
+    ));
     assert_eq!(
         key(&mut a, KeyCode::Char('E')),
         vec![Request::EstopAll],
@@ -233,7 +239,7 @@ fn q_quits_at_once_when_not_holding_and_ctrl_c_too() {
     assert!(!a.quit);
     key(&mut a, KeyCode::Esc);
     assert!(
-        !a.quit && a.modal.is_none() && a.manual.is_some(),
+        !a.quit && a.view.modal.is_none() && a.manual.is_some(),
         "Esc stays, still holding"
     );
 }

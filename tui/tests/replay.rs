@@ -59,7 +59,7 @@ fn speeds_asked(a: &mut App, c: char, times: usize) -> Vec<f32> {
 }
 
 fn status(a: &App) -> ReplayStatus {
-    a.snapshot.replay.clone().unwrap()
+    a.state.snapshot.replay.clone().unwrap()
 }
 
 #[test]
@@ -176,7 +176,7 @@ fn speed_steps_from_a_tenth_to_64_times() {
 fn seek_is_relative_to_the_replay_position_and_stays_in_the_recording() {
     // The station's own clock differs from the recording's: seek follows the recording.
     let mut a = replay_app(83_400, |_| {});
-    a.snapshot.t_ms = 5_000;
+    a.state.snapshot.t_ms = 5_000;
     assert_eq!(
         key(&mut a, KeyCode::Char('{')),
         vec![Request::ReplaySeek { t_ms: 73_400 }]
@@ -218,7 +218,7 @@ fn nothing_that_transmits_is_sent_in_a_replay() {
     for k in ['m', 'a', 's', 'L', 'E', 'R', 'P', '+', 'f'] {
         let reqs = key(&mut a, KeyCode::Char(k));
         assert!(reqs.is_empty(), "{k}: {reqs:?}");
-        assert!(a.modal.is_none(), "{k} opens nothing");
+        assert!(a.view.modal.is_none(), "{k} opens nothing");
         let st = a
             .current_status()
             .map(|s| s.text.clone())
@@ -231,7 +231,7 @@ fn nothing_that_transmits_is_sent_in_a_replay() {
 
     // The parameters pane: the table, no read-back request, no editing, no commit.
     let reqs = key(&mut a, KeyCode::Tab);
-    assert_eq!(a.pane, Pane::Params);
+    assert_eq!(a.view.pane, Pane::Params);
     assert_eq!(reqs, vec![Request::ParamList], "no param.get on a replay");
     reply(
         &mut a,
@@ -239,9 +239,9 @@ fn nothing_that_transmits_is_sent_in_a_replay() {
         serde_json::to_value(fake::fake_param_info()).unwrap(),
     );
     assert!(key(&mut a, KeyCode::Enter).is_empty());
-    assert!(a.modal.is_none(), "no editor on a replay");
+    assert!(a.view.modal.is_none(), "no editor on a replay");
     assert!(key(&mut a, KeyCode::Char('c')).is_empty());
-    a.status = None;
+    a.view.status = None;
     let s = render(&a, 80, 24);
     assert!(s.contains("replay: no read-back"), "{s}");
     insta::assert_snapshot!("replay_parameters", s);

@@ -64,7 +64,7 @@ fn manual_requested_then_confirmed_by_the_blimp() {
     key(&mut a, KeyCode::Char('+'));
     key(&mut a, KeyCode::Left);
     key(&mut a, KeyCode::Char('f'));
-    a.status = None;
+    a.view.status = None;
     let driving = render(&a, 80, 24);
     assert!(driving.contains("you ✓"));
     insta::assert_snapshot!("manual_confirmed_driving", driving);
@@ -134,8 +134,8 @@ fn parameters_pane_with_a_staged_value() {
     let mut a = params_app();
     key(&mut a, KeyCode::Down);
     edit_param(&mut a, "0.9");
-    assert!(a.modal.is_none(), "a valid value closes the editor");
-    a.status = None;
+    assert!(a.view.modal.is_none(), "a valid value closes the editor");
+    a.view.status = None;
     insta::assert_snapshot!(render(&a, 80, 24));
 }
 

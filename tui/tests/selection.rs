@@ -79,12 +79,12 @@ fn m_while_a_number_is_pending_does_nothing_but_say_so() {
             vec![],
             "{k:?} sends nothing while #3 is pending"
         );
-        assert!(a.modal.is_none() && a.marked.is_empty(), "{k:?}");
+        assert!(a.view.modal.is_none() && a.marked.is_empty(), "{k:?}");
         assert!(
             a.current_status()
                 .is_some_and(|st| st.text == "press Enter to select #3 first, Esc to cancel"),
             "{k:?}: {:?}",
-            a.status
+            a.view.status
         );
     }
     assert_eq!(a.pending_number(), Some(3));
@@ -169,7 +169,11 @@ fn in_the_parameters_pane_enter_selects_the_typed_blimp_instead_of_editing() {
     key(&mut a, KeyCode::Tab);
     key(&mut a, KeyCode::Char('5'));
     key(&mut a, KeyCode::Enter);
-    assert!(a.modal.is_none(), "no editor opened: {:?}", a.modal);
+    assert!(
+        a.view.modal.is_none(),
+        "no editor opened: {:?}",
+        a.view.modal
+    );
     assert_eq!(a.selected_blimp().unwrap().label(), "blimp-05");
 }
 

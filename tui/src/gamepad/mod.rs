@@ -10,8 +10,8 @@
 //! - [`fake`]: named pads with their documented absinfo and codes, and a scripted kernel, so
 //!   tests run the backend on synthesised event streams;
 //! - `evdev` (Linux): the kernel through the pure-Rust `evdev` crate, in the default build;
-//! - [`Pad`]: pad state → the console's drive and [`Action`]s; [`apply`] feeds both to the
-//!   [`App`].
+//! - [`Pad`]: pad state → the console's drive and [`Action`]s; `App::on_pad` feeds both to
+//!   the console.
 //!
 //! gilrs (feature `gamepad`, needs libudev) reads pads on systems other than Linux.
 
@@ -22,9 +22,7 @@ pub mod evdev;
 pub mod fake;
 pub mod layout;
 
-use crate::action::Action;
-use crate::app::App;
-use crate::request::Request;
+use crate::view::Action;
 
 pub use layout::{ConfigError, Layout, Settings};
 
@@ -274,32 +272,6 @@ impl Pad {
         }
         (drive, actions)
     }
-}
-
-/// Feed one backend message to the console: a state drives the held blimp and fires the
-/// actions of pressed buttons; an unplug zeroes the drive (thrust and reel off, setpoints
-/// held: what the blimp does itself when its lease lapses) so a lost pad never leaves a
-/// blimp under thrust; every notice goes on screen. `dt_s` is the time since the last state.
-pub fn apply(app: &mut App, pad: &mut Pad, msg: PadMsg, dt_s: f32, now_ms: u64) -> Vec<Request> {
-    let mut out = Vec::new();
-    match msg {
-        PadMsg::State(s) => {
-            let (drive, actions) = pad.update(&s, dt_s, app.manual.is_some());
-            for a in actions {
-                out.extend(app.on_action(a, now_ms));
-            }
-            out.extend(app.on_drive(drive, now_ms));
-        }
-        PadMsg::Notice(n) => {
-            match &n {
-                PadNotice::Unplugged { .. } => out.extend(app.on_drive(Drive::default(), now_ms)),
-                PadNotice::Connected { .. } => pad.hold_all(),
-                _ => {}
-            }
-            app.gamepad.notice = Some(n);
-        }
-    }
-    out
 }
 
 /// Where a backend's messages go (from its thread); `false` when the console is gone.

@@ -52,7 +52,7 @@ pub fn key(a: &mut App, code: KeyCode) -> Vec<Request> {
 /// Press a key with modifiers.
 pub fn key_mod(a: &mut App, code: KeyCode, m: KeyModifiers) -> Vec<Request> {
     let now = a.now_ms;
-    match map_key(KeyEvent::new(code, m), a.modal.as_ref(), a.pane) {
+    match map_key(KeyEvent::new(code, m), a.view.modal.as_ref(), a.view.pane) {
         Some(act) => a.on_action(act, now),
         None => Vec::new(),
     }

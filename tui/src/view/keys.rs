@@ -3,7 +3,7 @@
 
 use crossterm::event::{KeyCode, KeyEvent, KeyEventKind, KeyModifiers};
 
-use crate::app::{Modal, Pane};
+use super::{Modal, Pane};
 
 /// Everything the operator can ask for, whatever the input device.
 #[derive(Debug, Clone, Copy, PartialEq)]
