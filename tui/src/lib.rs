@@ -2,16 +2,21 @@
 //!
 //! A ratatui console that is a client of the station's local API (`mochi-api`) only, never of
 //! the station's internals; generic over the ratatui backend, so tests draw on `TestBackend`.
-//! Structure after tokio-console and gitui:
-//! - [`app`]: the State fed by the API (snapshots, events, series, parameters), the View
-//!   (selection, pane, modals) and the Manual session; sans-IO (`on_action`, `on_station`,
-//!   `on_tick` take the time and return [`request::Request`]s);
-//! - [`action`]: keys → [`action::Action`]; [`gamepad`]: pad → drive and actions, read
-//!   through evdev on Linux (pure Rust, no system library) behind a kernel trait that tests
-//!   replace with scripted event streams;
-//! - [`conn`]: the Connection (connect, subscribe, reconnect with capped backoff);
-//! - [`ui`]: drawing; [`runner`]: the `select! { biased; input, station, tick }` loop and the
-//!   terminal set-up that restores it on exit and on panic;
+//! Structure after tokio-console, in one direction (`tests/layers.rs` fails on a cycle):
+//! - [`state`]: what the station said (connection, info, snapshots, events, series,
+//!   parameters), changed only by station messages and answers;
+//! - [`view`]: what is on screen (selection, pane, popup, the swarm's order, filters and
+//!   layout) and the keys → [`view::Action`]s (the intents); reads the state;
+//! - [`conn`]: the Connection (connect, subscribe, reconnect with capped backoff); feeds
+//!   [`state::StationMsg`]s;
+//! - [`gamepad`]: pad → drive and actions, read through evdev on Linux (pure Rust, no system
+//!   library) behind a kernel trait that tests replace with scripted event streams;
+//! - [`app`]: joins state and view with this console's own doings (its Manual session,
+//!   staged values, pushes, replay controls); sans-IO (`on_action`, `on_station`, `on_tick`
+//!   take the time and return [`request::Request`]s);
+//! - [`ui`]: drawing, one module per part of the screen; [`runner`]: the
+//!   `select! { biased; input, station, tick }` loop and the terminal set-up that restores
+//!   it on exit and on panic;
 //! - [`fake`]: a deterministic fake station for snapshot tests and the frame-rate bench.
 //!
 //! It may depend on mochi-api, ratatui, crossterm, tokio, serde, serde_json, toml, thiserror
