@@ -13,7 +13,7 @@ use serde_json::Value;
 use crate::gamepad::{Drive, Pad, PadMsg, PadNotice};
 use crate::request::{CallError, Request};
 pub use crate::state::{ConnState, State, StationMsg};
-pub use crate::view::{Action, Level, Modal, Pane, STATUS_MS, Status, View};
+pub use crate::view::{Action, Layout, Level, Modal, Pane, STATUS_MS, Status, View};
 
 /// While holding a blimp the console repeats its latest input this often.
 pub const INPUT_REPEAT_MS: u64 = 250;
@@ -425,16 +425,8 @@ impl App {
                     Vec::new()
                 }
             }
-            Action::SelectNext => {
-                let n = self.state.snapshot.blimps.len();
-                let to = if n == 0 {
-                    0
-                } else {
-                    (self.view.selected + 1).min(n - 1)
-                };
-                self.select(to)
-            }
-            Action::SelectPrev => self.select(self.view.selected.saturating_sub(1)),
+            Action::SelectNext => self.select_step(1),
+            Action::SelectPrev => self.select_step(-1),
             Action::Digit(d) => {
                 if self.view.digits.len() < 4 {
                     self.view.digits.push(char::from(b'0' + d));
@@ -590,6 +582,32 @@ impl App {
                 }
                 vec![Request::ReplaySpeed { speed }]
             }
+            Action::Sort => {
+                self.view.sort = self.view.sort.next();
+                self.set_status(Level::Info, format!("sorted by {}", self.view.sort.name()));
+                Vec::new()
+            }
+            Action::AttentionOnly => {
+                self.view.attention_only = !self.view.attention_only;
+                self.filter_changed()
+            }
+            Action::ModeFilter => {
+                self.view.mode_filter = self.view.mode_filter.next();
+                self.filter_changed()
+            }
+            Action::NameFilter => {
+                self.view.modal = Some(Modal::NameFilter {
+                    buffer: self.view.name_filter.clone(),
+                });
+                Vec::new()
+            }
+            Action::Layout => {
+                self.view.layout = match self.view.layout {
+                    Layout::Table => Layout::Grid,
+                    Layout::Grid => Layout::Table,
+                };
+                Vec::new()
+            }
             Action::ReplaySeek(d) => {
                 if !self.is_replay() {
                     self.set_status(Level::Warn, "{ } seek in a replay; this is a live link");
@@ -620,6 +638,27 @@ impl App {
             (Modal::EstopGrid | Modal::Help | Modal::PushResults, Action::EstopAll) => self.estop(),
             (Modal::EstopGrid, Action::EstopRelease) => {
                 self.view.modal = Some(Modal::ConfirmEstopRelease);
+                Vec::new()
+            }
+            (Modal::NameFilter { .. }, Action::Cancel) => {
+                self.view.modal = None;
+                self.view.name_filter.clear();
+                self.filter_changed()
+            }
+            (Modal::NameFilter { mut buffer }, Action::Input(c)) => {
+                buffer.push(c);
+                self.view.name_filter = buffer.clone();
+                self.view.modal = Some(Modal::NameFilter { buffer });
+                self.filter_changed()
+            }
+            (Modal::NameFilter { mut buffer }, Action::InputBackspace) => {
+                buffer.pop();
+                self.view.name_filter = buffer.clone();
+                self.view.modal = Some(Modal::NameFilter { buffer });
+                self.filter_changed()
+            }
+            (Modal::NameFilter { .. }, Action::Confirm) => {
+                self.view.modal = None;
                 Vec::new()
             }
             (_, Action::Cancel) => {
@@ -791,6 +830,36 @@ impl App {
         self.selected_blimp()
             .map(|b| vec![(b.mac.clone(), b.label().to_string())])
             .unwrap_or_default()
+    }
+
+    /// Move the selection `d` rows down the swarm as shown (sorted and filtered); from a
+    /// blimp the filter hides, to the first one shown.
+    fn select_step(&mut self, d: isize) -> Vec<Request> {
+        let order = self.view.order(&self.state);
+        let Some(&first) = order.first() else {
+            return Vec::new();
+        };
+        let to = match order.iter().position(|&i| i == self.view.selected) {
+            Some(p) => order[p.saturating_add_signed(d).min(order.len() - 1)],
+            None => first,
+        };
+        self.select(to)
+    }
+
+    /// After a filter changed: say what is shown; a selected blimp the filter hides gives
+    /// the selection to the first one shown.
+    fn filter_changed(&mut self) -> Vec<Request> {
+        let order = self.view.order(&self.state);
+        let n = self.state.snapshot.blimps.len();
+        let text = match self.view.describe() {
+            Some(d) => format!("{} of {n} shown · {d}", order.len()),
+            None => format!("all {n} shown"),
+        };
+        self.set_status(Level::Info, text);
+        match order.first() {
+            Some(&first) if !order.contains(&self.view.selected) => self.select(first),
+            _ => Vec::new(),
+        }
     }
 
     fn select(&mut self, i: usize) -> Vec<Request> {

@@ -3,6 +3,12 @@
 use super::*;
 
 pub(super) fn footer(f: &mut Frame, area: Rect, app: &App) {
+    if let Some(Modal::NameFilter { buffer }) = &app.view.modal {
+        let shown = app.view.order(&app.state).len();
+        let t = format!(" name contains: {buffer}▏ {shown} shown · Enter keeps it, Esc clears it");
+        f.render_widget(Paragraph::new(t).style(PENDING), area);
+        return;
+    }
     // While a number is typed the footer prompts for Enter, unless a key was refused since
     // (typing a digit clears the status line), which the status line then says.
     if let Some(n) = app.pending_number()

@@ -21,6 +21,7 @@ use crate::view::{Level, Modal, Pane};
 mod events;
 mod focus;
 mod footer;
+mod grid;
 mod header;
 mod modals;
 mod params;
@@ -29,6 +30,7 @@ mod swarm;
 use events::*;
 use focus::*;
 use footer::*;
+use grid::*;
 use header::*;
 use modals::*;
 use params::*;
@@ -113,7 +115,10 @@ pub fn draw(f: &mut Frame, app: &App) {
         );
         k += 1;
     }
-    swarm_table(f, parts[k], app);
+    match app.view.layout {
+        crate::view::Layout::Table => swarm_table(f, parts[k], app),
+        crate::view::Layout::Grid => swarm_grid(f, parts[k], app),
+    }
     match app.view.pane {
         Pane::Swarm => focus(f, parts[k + 1], app),
         Pane::Params => params(f, parts[k + 1], app),

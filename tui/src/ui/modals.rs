@@ -158,6 +158,8 @@ pub(super) fn modal(f: &mut Frame, area: Rect, app: &App, m: &Modal) {
             f.render_widget(Paragraph::new(t), inner);
         }
         Modal::PushResults => push_results(f, area, app),
+        // Typed in the footer, so the swarm it filters stays in view.
+        Modal::NameFilter { .. } => {}
     }
 }
 

@@ -124,6 +124,7 @@ pub(super) fn swarm_table(f: &mut Frame, area: Rect, app: &App) {
     // What the heights are measured from: each blimp's launch point (its barometer's zero).
     // It stays when the airtime needs the room; the word `online` gives way.
     let air = airtime_line(app, wide);
+    let order = app.view.order(&app.state);
     let marked = if app.marked.is_empty() {
         String::new()
     } else {
@@ -133,168 +134,27 @@ pub(super) fn swarm_table(f: &mut Frame, area: Rect, app: &App) {
     if title.chars().count() + air.width() + 2 > usize::from(area.width) {
         title = format!(" swarm {online}/{n} · h above launch {marked}");
     }
+    if let Some(d) = app.view.describe() {
+        title.push_str(&format!("· {} shown · {d} ", order.len()));
+    }
     let block = Block::new()
         .borders(Borders::TOP)
         .title(title)
         .title_top(air.right_aligned())
         .border_style(DIM);
     let inner_h = area.height.saturating_sub(2) as usize;
-    let offset = if app.view.selected < inner_h {
-        0
-    } else {
-        app.view.selected + 1 - inner_h
-    };
-    let (hdr, widths): (Vec<&str>, Vec<Constraint>) = if wide {
-        let cols = [
-            ("#", 4),
-            ("name", 12),
-            ("mac", 8),
-            ("mode", 8),
-            ("state", 12),
-            ("h m", 5),
-            ("h sp", 5),
-            ("yaw°", 5),
-            ("bat V", 5),
-            ("loss (window)", 17),
-            ("rssi", 5),
-            ("age", 6),
-            ("lease", 16),
-            ("params", 7),
-            ("estop", 7),
-            ("detect", 8),
-        ];
-        (
-            cols.iter().map(|c| c.0).collect(),
-            cols.iter().map(|c| Constraint::Length(c.1)).collect(),
-        )
-    } else {
-        let cols = [
-            ("#", 3),
-            ("name", 8),
-            ("mac", 5),
-            ("mode·state", 13),
-            ("h m", 4),
-            ("yaw°", 4),
-            ("bat", 4),
-            ("loss", 4),
-            ("rssi", 4),
-            ("lease", 7),
-            ("par", 5),
-            ("det", 5),
-        ];
-        (
-            cols.iter().map(|c| c.0).collect(),
-            cols.iter().map(|c| Constraint::Length(c.1)).collect(),
-        )
-    };
-    let rows: Vec<Row> = app
-        .state
-        .snapshot
-        .blimps
+    let pos = order
         .iter()
-        .enumerate()
+        .position(|&i| i == app.view.selected)
+        .unwrap_or(0);
+    let offset = if pos < inner_h { 0 } else { pos + 1 - inner_h };
+    let (hdr, widths) = columns(wide);
+    let blimps = &app.state.snapshot.blimps;
+    let rows: Vec<Row> = order
+        .iter()
         .skip(offset)
         .take(inner_h)
-        .map(|(i, b)| {
-            let t = b.telemetry.as_ref();
-            let h = t
-                .map(|t| format!("{:.2}", t.height))
-                .unwrap_or_else(|| "—".into());
-            let hs = t
-                .map(|t| format!("{:.2}", t.height_sp))
-                .unwrap_or_else(|| "—".into());
-            let yaw = t
-                .map(|t| format!("{:.0}", t.yaw.to_degrees()))
-                .unwrap_or_else(|| "—".into());
-            let bat = b
-                .battery_v
-                .map(|v| format!("{v:.2}"))
-                .unwrap_or_else(|| "—".into());
-            let bat_st = match b.battery_v {
-                Some(v) if v < 3.5 => BAD,
-                Some(v) if v < 3.7 => WARN,
-                _ => Style::new(),
-            };
-            let rssi = b
-                .link
-                .rssi
-                .map(|r| r.to_string())
-                .unwrap_or_else(|| "—".into());
-            let mac = &b.mac;
-            let pending = app.pending_row() == Some(i);
-            let mark = if pending {
-                "▸"
-            } else if app.marked.contains(&b.mac) {
-                "*"
-            } else {
-                ""
-            };
-            let num = format!("{mark}{}", i + 1);
-            let name_st = if b.proto_mismatch {
-                BAD
-            } else if !b.known {
-                WARN
-            } else {
-                Style::new()
-            };
-            let mut cells: Vec<Cell> = vec![
-                Cell::from(num),
-                Cell::from(Span::styled(
-                    short(b.label(), if wide { 12 } else { 8 }),
-                    name_st,
-                )),
-            ];
-            if wide {
-                cells.push(Cell::from(mac_suffix(mac, 8)));
-                cells.push(mode_cell(app, b, true));
-                cells.push(Cell::from(short(
-                    b.state.map(|s| s.as_str()).unwrap_or("—"),
-                    12,
-                )));
-                cells.push(Cell::from(h));
-                cells.push(Cell::from(hs));
-                cells.push(Cell::from(yaw));
-                cells.push(Cell::from(Span::styled(bat, bat_st)));
-                cells.push(link_cell(b, true));
-                cells.push(Cell::from(rssi));
-                cells.push(Cell::from(
-                    b.link
-                        .age_ms
-                        .map(|a| format!("{a}ms"))
-                        .unwrap_or_else(|| "never".into()),
-                ));
-                cells.push(lease_cell(app, b, 16));
-                cells.push(param_cell(app, b));
-                let es = match b.estop.as_str() {
-                    "confirmed" => Span::styled("✓ stop", BAD),
-                    "pending" => Span::styled("…", WARN),
-                    "unreachable" => Span::styled("✗ unrch", BAD.bold()),
-                    "sent" => Span::styled("~ sent", WARN),
-                    _ => Span::styled("—", DIM),
-                };
-                cells.push(Cell::from(es));
-                cells.push(det_cell(b, 8));
-            } else {
-                cells.push(Cell::from(mac_suffix(mac, 5)));
-                cells.push(mode_cell(app, b, false));
-                cells.push(Cell::from(h));
-                cells.push(Cell::from(yaw));
-                cells.push(Cell::from(Span::styled(bat, bat_st)));
-                cells.push(link_cell(b, false));
-                cells.push(Cell::from(rssi));
-                cells.push(lease_cell(app, b, 7));
-                cells.push(param_cell(app, b));
-                cells.push(det_cell(b, 5));
-            }
-            let row = Row::new(cells);
-            if pending {
-                row.style(PENDING)
-            } else if i == app.view.selected {
-                row.style(SEL)
-            } else {
-                row
-            }
-        })
+        .map(|&i| blimp_row(app, i, &blimps[i], wide))
         .collect();
     let table = Table::new(rows, widths)
         .header(
@@ -347,4 +207,153 @@ pub(super) fn airtime_line(app: &App, wide: bool) -> Line<'static> {
     }
     spans.push(Span::raw(" "));
     Line::from(spans)
+}
+
+/// One blimp's row of the table (`i`: its index in the snapshot), all columns when `wide`.
+pub(super) fn blimp_row(app: &App, i: usize, b: &BlimpView, wide: bool) -> Row<'static> {
+    let t = b.telemetry.as_ref();
+    let h = t
+        .map(|t| format!("{:.2}", t.height))
+        .unwrap_or_else(|| "—".into());
+    let hs = t
+        .map(|t| format!("{:.2}", t.height_sp))
+        .unwrap_or_else(|| "—".into());
+    let yaw = t
+        .map(|t| format!("{:.0}", t.yaw.to_degrees()))
+        .unwrap_or_else(|| "—".into());
+    let bat = b
+        .battery_v
+        .map(|v| format!("{v:.2}"))
+        .unwrap_or_else(|| "—".into());
+    let bat_st = match b.battery_v {
+        Some(v) if v < 3.5 => BAD,
+        Some(v) if v < 3.7 => WARN,
+        _ => Style::new(),
+    };
+    let rssi = b
+        .link
+        .rssi
+        .map(|r| r.to_string())
+        .unwrap_or_else(|| "—".into());
+    let mac = &b.mac;
+    let pending = app.pending_row() == Some(i);
+    let mark = if pending {
+        "▸"
+    } else if app.marked.contains(&b.mac) {
+        "*"
+    } else {
+        ""
+    };
+    let num = format!("{mark}{}", i + 1);
+    let name_st = if b.proto_mismatch {
+        BAD
+    } else if !b.known {
+        WARN
+    } else {
+        Style::new()
+    };
+    let mut cells: Vec<Cell> = vec![
+        Cell::from(num),
+        Cell::from(Span::styled(
+            short(b.label(), if wide { 12 } else { 8 }),
+            name_st,
+        )),
+    ];
+    if wide {
+        cells.push(Cell::from(mac_suffix(mac, 8)));
+        cells.push(mode_cell(app, b, true));
+        cells.push(Cell::from(short(
+            b.state.map(|s| s.as_str()).unwrap_or("—"),
+            12,
+        )));
+        cells.push(Cell::from(h));
+        cells.push(Cell::from(hs));
+        cells.push(Cell::from(yaw));
+        cells.push(Cell::from(Span::styled(bat, bat_st)));
+        cells.push(link_cell(b, true));
+        cells.push(Cell::from(rssi));
+        cells.push(Cell::from(
+            b.link
+                .age_ms
+                .map(|a| format!("{a}ms"))
+                .unwrap_or_else(|| "never".into()),
+        ));
+        cells.push(lease_cell(app, b, 16));
+        cells.push(param_cell(app, b));
+        let es = match b.estop.as_str() {
+            "confirmed" => Span::styled("✓ stop", BAD),
+            "pending" => Span::styled("…", WARN),
+            "unreachable" => Span::styled("✗ unrch", BAD.bold()),
+            "sent" => Span::styled("~ sent", WARN),
+            _ => Span::styled("—", DIM),
+        };
+        cells.push(Cell::from(es));
+        cells.push(det_cell(b, 8));
+    } else {
+        cells.push(Cell::from(mac_suffix(mac, 5)));
+        cells.push(mode_cell(app, b, false));
+        cells.push(Cell::from(h));
+        cells.push(Cell::from(yaw));
+        cells.push(Cell::from(Span::styled(bat, bat_st)));
+        cells.push(link_cell(b, false));
+        cells.push(Cell::from(rssi));
+        cells.push(lease_cell(app, b, 7));
+        cells.push(param_cell(app, b));
+        cells.push(det_cell(b, 5));
+    }
+    let row = Row::new(cells);
+    if pending {
+        row.style(PENDING)
+    } else if i == app.view.selected {
+        row.style(SEL)
+    } else {
+        row
+    }
+}
+
+/// The table's column titles and widths, all of them when `wide`.
+pub(super) fn columns(wide: bool) -> (Vec<&'static str>, Vec<Constraint>) {
+    if wide {
+        let cols = [
+            ("#", 4),
+            ("name", 12),
+            ("mac", 8),
+            ("mode", 8),
+            ("state", 12),
+            ("h m", 5),
+            ("h sp", 5),
+            ("yaw°", 5),
+            ("bat V", 5),
+            ("loss (window)", 17),
+            ("rssi", 5),
+            ("age", 6),
+            ("lease", 16),
+            ("params", 7),
+            ("estop", 7),
+            ("detect", 8),
+        ];
+        (
+            cols.iter().map(|c| c.0).collect(),
+            cols.iter().map(|c| Constraint::Length(c.1)).collect(),
+        )
+    } else {
+        let cols = [
+            ("#", 3),
+            ("name", 8),
+            ("mac", 5),
+            ("mode·state", 13),
+            ("h m", 4),
+            ("yaw°", 4),
+            ("bat", 4),
+            ("loss", 4),
+            ("rssi", 4),
+            ("lease", 7),
+            ("par", 5),
+            ("det", 5),
+        ];
+        (
+            cols.iter().map(|c| c.0).collect(),
+            cols.iter().map(|c| Constraint::Length(c.1)).collect(),
+        )
+    }
 }

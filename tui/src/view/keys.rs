@@ -68,6 +68,16 @@ pub enum Action {
     ReplaySpeed(i8),
     /// `{` / `}`: seek 10 s back / forward.
     ReplaySeek(i8),
+    /// `o`: the next order of the swarm (roster, name, attention, battery, loss, age).
+    Sort,
+    /// `!`: only the blimps that need attention, or all again.
+    AttentionOnly,
+    /// `F`: only the blimps in the next mode (all, auto, manual, stop, land).
+    ModeFilter,
+    /// `/`: type a name filter (the swarm follows each key).
+    NameFilter,
+    /// `g`: the grid of every blimp ↔ the table.
+    Layout,
     /// A character typed into a text field.
     Input(char),
     /// Backspace in a text field.
@@ -148,6 +158,11 @@ pub fn map_key(key: KeyEvent, modal: Option<&Modal>, pane: Pane) -> Option<Actio
         KeyCode::Char(']') => Action::ReplaySpeed(1),
         KeyCode::Char('{') => Action::ReplaySeek(-1),
         KeyCode::Char('}') => Action::ReplaySeek(1),
+        KeyCode::Char('o') => Action::Sort,
+        KeyCode::Char('!') => Action::AttentionOnly,
+        KeyCode::Char('F') => Action::ModeFilter,
+        KeyCode::Char('/') => Action::NameFilter,
+        KeyCode::Char('g') => Action::Layout,
         _ => return None,
     })
 }
@@ -174,5 +189,7 @@ pub const HELP: &[(&str, &str)] = &[
     ("P", "push a profile file to marked blimps"),
     ("Enter c r ⌫", "params: edit, commit, re-read, unstage"),
     ("p [ ] { }", "replay: pause, speed, seek ±10 s"),
+    ("o ! F", "sort; show attention only; by mode"),
+    ("/ g", "filter by name; grid of every blimp"),
     ("q", "quit (asks while holding Manual)"),
 ];

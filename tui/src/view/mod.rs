@@ -61,12 +61,20 @@ pub enum Modal {
     },
     /// Progress and per-blimp results of a push or commit.
     PushResults,
+    /// Type the name filter (shown in the footer; the swarm follows each key).
+    NameFilter {
+        /// Text typed so far.
+        buffer: String,
+    },
 }
 
 impl Modal {
     /// A text field has the keyboard.
     pub fn takes_text(&self) -> bool {
-        matches!(self, Modal::EditParam { .. } | Modal::PushPath { .. })
+        matches!(
+            self,
+            Modal::EditParam { .. } | Modal::PushPath { .. } | Modal::NameFilter { .. }
+        )
     }
     /// A yes/no question.
     pub fn is_confirm(&self) -> bool {
