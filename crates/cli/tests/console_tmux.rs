@@ -1,6 +1,7 @@
 //! End to end under tmux: `mochi console --sim 4` in a real pseudo-terminal; a typed number
 //! that is not yet selected holds back `m`; take blimp 2 into Manual, drive it, hand it
-//! back, quit, asserting the screen at each step. Every wait
+//! back, quit, asserting the screen at each step; and `mochi console --sim 100` on a 45-line
+//! terminal: sort by name, filter by name, mode and attention, every blimp on the grid. Every wait
 //! polls `capture-pane` until a deadline; there are no fixed sleeps. Skips (with a message)
 //! when tmux is not installed; CI installs it.
 
@@ -123,4 +124,115 @@ fn take_drive_and_hand_back_blimp_2_under_tmux() {
         "a finished recording of the flight ({} bytes)",
         bytes.len()
     );
+}
+
+/// The swarm table's rows, top to bottom: (row number, name). A name may be cut short: the
+/// number is the roster's.
+fn table_rows(screen: &str) -> Vec<(u32, String)> {
+    screen
+        .lines()
+        .skip(3)
+        .take_while(|l| !l.starts_with(' '))
+        .filter_map(|l| {
+            let mut w = l.split_whitespace();
+            let num = w.next()?.trim_start_matches(['▸', '*']).parse().ok()?;
+            Some((num, w.next()?.to_string()))
+        })
+        .collect()
+}
+
+/// The numbers on the table's rows.
+fn numbers(screen: &str) -> Vec<u32> {
+    table_rows(screen).into_iter().map(|r| r.0).collect()
+}
+
+#[test]
+fn a_hundred_twin_blimps_sorted_filtered_and_all_on_one_grid_under_tmux() {
+    if !have_tmux("the console's hundred-blimp e2e test") {
+        return;
+    }
+    let bin = mochi();
+    let dir = tempfile::tempdir().expect("a temporary folder");
+    let t = Tmux::new("hundred");
+    let cmdline = format!(
+        "{} console --sim 100 --no-record --socket {} --log {}",
+        bin.display(),
+        dir.path().join("station.sock").display(),
+        dir.path().join("console.log").display(),
+    );
+    t.start(120, 45, &cmdline);
+    t.wait("100 blimps in the table", 60, |s| {
+        s.contains("● connected") && s.contains("/100 online") && !row(s, "mochi-02").is_empty()
+    });
+
+    // By name: mochi-100 sorts right after mochi-10.
+    t.keys(&["o"]);
+    let s = t.wait("sorted by name", 10, |s| s.contains("by name"));
+    let rows = numbers(&s);
+    assert_eq!(rows.first(), Some(&1), "{s}");
+    let i = rows
+        .iter()
+        .position(|n| *n == 10)
+        .unwrap_or_else(|| panic!("mochi-10 on screen:\n{s}"));
+    assert_eq!(rows.get(i + 1), Some(&100), "{s}");
+
+    // By name substring: the table follows the keys.
+    t.keys(&["/"]);
+    t.type_text("mochi-1");
+    let s = t.wait("11 blimps named mochi-1…", 10, |s| {
+        s.contains("11 shown · by name · name ~ mochi-1")
+    });
+    let mut rows = numbers(&s);
+    rows.sort();
+    let expected: Vec<u32> = (10..=19).chain([100]).collect();
+    assert_eq!(rows, expected, "mochi-10…19 and mochi-100:\n{s}");
+    t.keys(&["Enter"]);
+    t.wait("the filter kept", 10, |s| {
+        s.contains("name ~ mochi-1") && !s.contains("name contains:")
+    });
+    // `/` then Esc clears it.
+    t.keys(&["/", "Escape"]);
+    t.wait("every blimp again", 10, |s| {
+        !s.contains("name ~") && numbers(s).len() > 11
+    });
+
+    // By mode (all → auto → manual → stop): every row shown is stopped.
+    t.keys(&["F", "F", "F"]);
+    let s = t.wait("mode stop", 10, |s| s.contains("· mode stop"));
+    let rows = table_rows(&s);
+    assert!(!rows.is_empty(), "{s}");
+    for (_, n) in rows {
+        assert!(row(&s, &n).contains("stop"), "{n} stopped:\n{s}");
+    }
+    t.keys(&["F", "F"]);
+    t.wait("every mode again", 10, |s| !s.contains("· mode "));
+
+    // The grid: every one of the 100 blimps on the 45-line screen.
+    t.keys(&["g"]);
+    let s = t.wait("the grid", 10, |s| s.contains("need attention · grid"));
+    let lines: Vec<&str> = s.lines().collect();
+    let hdr = lines
+        .iter()
+        .position(|l| l.starts_with('#'))
+        .expect("column titles");
+    let cells: Vec<&str> = lines[hdr + 3..]
+        .iter()
+        .take_while(|l| !l.contains(" 02:4d") && !l.contains(" dc:da"))
+        .flat_map(|l| l.split(['▸', ' ']))
+        .filter(|w| !w.is_empty())
+        .collect();
+    for i in 1..=100 {
+        assert!(
+            cells.contains(&i.to_string().as_str()),
+            "blimp {i} on the grid:\n{s}"
+        );
+    }
+    // Attention only, on the grid: the title counts what is shown.
+    t.keys(&["!"]);
+    t.wait("attention only", 10, |s| {
+        s.contains("shown · by name · attention only")
+    });
+
+    t.keys(&["q"]);
+    t.wait_gone(10);
 }

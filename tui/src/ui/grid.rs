@@ -50,10 +50,14 @@ pub(super) fn swarm_grid(f: &mut Frame, area: Rect, app: &App) {
         .iter()
         .filter(|&&i| !attention(&blimps[i]).is_empty())
         .count();
-    let mut title = format!(" swarm {online}/{n} online · {need} need attention · grid ");
-    if let Some(d) = app.view.describe() {
-        title.push_str(&format!("· {} shown · {d} ", order.len()));
-    }
+    // Sorted or filtered: what is shown comes first, the right-hand title may cover the end.
+    let title = match app.view.describe() {
+        Some(d) => format!(
+            " swarm {online}/{n} · {} shown · {d} · {need} need attention · grid ",
+            order.len()
+        ),
+        None => format!(" swarm {online}/{n} online · {need} need attention · grid "),
+    };
     let wide = area.width >= 120;
     let block = Block::new()
         .borders(Borders::TOP)

@@ -134,8 +134,12 @@ pub(super) fn swarm_table(f: &mut Frame, area: Rect, app: &App) {
     if title.chars().count() + air.width() + 2 > usize::from(area.width) {
         title = format!(" swarm {online}/{n} · h above launch {marked}");
     }
+    // Sorted or filtered: what is shown comes first, the right-hand title may cover the end.
     if let Some(d) = app.view.describe() {
-        title.push_str(&format!("· {} shown · {d} ", order.len()));
+        title = format!(
+            " swarm {online}/{n} · {} shown · {d} · h above launch {marked}",
+            order.len()
+        );
     }
     let block = Block::new()
         .borders(Borders::TOP)
