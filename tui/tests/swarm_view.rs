@@ -1,6 +1,7 @@
 //! A hundred blimps on one screen: the grid shows every blimp on a 45-line terminal with the
 //! selected one's full row; `o` sorts (name, attention, battery, loss, age), `!` `F` `/`
 //! filter (attention only, by mode, by name), and ↑↓ move through the rows as shown.
+#![allow(clippy::unwrap_used)]
 
 mod common;
 
