@@ -535,7 +535,7 @@ impl App {
                 Vec::new()
             }
             Action::ParamRefresh => {
-                self.state.params = None;
+                self.state.expect_params();
                 self.params_needed()
             }
             Action::Push => {
@@ -874,7 +874,7 @@ impl App {
             return Vec::new();
         }
         self.staged.clear();
-        self.state.params = None;
+        self.state.expect_params();
         self.view.param_cursor = self
             .view
             .param_cursor
@@ -890,11 +890,9 @@ impl App {
         let Some(mac) = self.view.selected_mac.clone() else {
             return Vec::new();
         };
-        if self.state.series_mac.as_deref() == Some(mac.as_str()) {
+        if !self.state.expect_series(&mac) {
             return Vec::new();
         }
-        self.state.series.clear();
-        self.state.series_mac = Some(mac.clone());
         let since = self
             .state
             .snapshot
@@ -1006,7 +1004,7 @@ impl App {
         self.view.digits.clear();
         self.manual = None;
         self.estop_pending = true;
-        self.state.estop_report = None;
+        self.state.expect_estop_report();
         self.set_status(Level::Error, "E-STOP ALL sent");
         vec![Request::EstopAll]
     }
@@ -1053,7 +1051,7 @@ impl App {
                     let mut out = vec![Request::Events { since_ms: 0 }];
                     out.extend(self.series_needed());
                     if self.view.pane == Pane::Params {
-                        self.state.params = None;
+                        self.state.expect_params();
                         out.extend(self.params_needed());
                     }
                     return out;
@@ -1315,11 +1313,7 @@ impl App {
                             return Vec::new();
                         }
                     };
-                    let mut merged: Vec<SeriesPoint> = pts;
-                    let last = merged.last().map(|p| p.t_ms).unwrap_or(0);
-                    merged.extend(self.state.series.iter().filter(|p| p.t_ms > last).copied());
-                    self.state.series = merged.into();
-                    self.state.trim_series();
+                    self.state.merge_series(&blimp, pts);
                 }
                 Vec::new()
             }

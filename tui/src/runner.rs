@@ -6,7 +6,7 @@
 use std::io;
 use std::path::PathBuf;
 use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::time::{Duration, Instant};
 
 use crossterm::event::{self, Event as CtEvent, KeyEvent};
@@ -172,6 +172,28 @@ pub fn restore_terminal() {
 
 /// Raw mode and alternate screen, with a panic hook that restores the terminal first.
 pub fn setup_terminal() -> io::Result<Terminal<CrosstermBackend<io::Stdout>>> {
+    setup_terminal_on(io::stdout())
+}
+
+/// A writer that counts the bytes written through it.
+pub struct Counting<W> {
+    inner: W,
+    bytes: Arc<AtomicU64>,
+}
+
+impl<W: io::Write> io::Write for Counting<W> {
+    fn write(&mut self, buf: &[u8]) -> io::Result<usize> {
+        let n = self.inner.write(buf)?;
+        self.bytes.fetch_add(n as u64, Ordering::Relaxed);
+        Ok(n)
+    }
+    fn flush(&mut self) -> io::Result<()> {
+        self.inner.flush()
+    }
+}
+
+/// [`setup_terminal`] drawing through `out` (stdout, or a [`Counting`] stdout).
+fn setup_terminal_on<W: io::Write>(out: W) -> io::Result<Terminal<CrosstermBackend<W>>> {
     let prev = std::panic::take_hook();
     std::panic::set_hook(Box::new(move |info| {
         restore_terminal();
@@ -179,7 +201,7 @@ pub fn setup_terminal() -> io::Result<Terminal<CrosstermBackend<io::Stdout>>> {
     }));
     crossterm::terminal::enable_raw_mode()?;
     crossterm::execute!(io::stdout(), crossterm::terminal::EnterAlternateScreen)?;
-    let mut t = Terminal::new(CrosstermBackend::new(io::stdout()))?;
+    let mut t = Terminal::new(CrosstermBackend::new(out))?;
     t.hide_cursor()?;
     t.clear()?;
     Ok(t)
@@ -266,6 +288,8 @@ pub struct BenchReport {
     pub cpu_seconds: f64,
     /// CPU use as a percentage of one core.
     pub cpu_percent: f64,
+    /// Bytes written to the terminal per second.
+    pub bytes_per_s: f64,
 }
 
 /// CPU time (user + system) of this process so far, s, from `/proc/self/stat`.
@@ -282,7 +306,7 @@ pub fn process_cpu_seconds() -> Option<f64> {
 /// Measure the console on this terminal: a fake swarm of `blimps` publishing snapshots at
 /// 25 Hz (each one serialised and parsed as JSON, as the real client does), drawn for
 /// `seconds` on the real crossterm backend. Restores the terminal before returning.
-pub async fn bench(blimps: usize, seconds: f64) -> Result<BenchReport, ConsoleError> {
+pub async fn bench(blimps: usize, seconds: f64, grid: bool) -> Result<BenchReport, ConsoleError> {
     let (st_tx, mut st_rx) = mpsc::channel(64);
     let (_in_tx, mut in_rx) = mpsc::channel(16);
     let feeder = tokio::spawn(async move {
@@ -307,10 +331,19 @@ pub async fn bench(blimps: usize, seconds: f64) -> Result<BenchReport, ConsoleEr
             }
         }
     });
-    let mut terminal = setup_terminal()?;
+    let written = Arc::new(AtomicU64::new(0));
+    let mut terminal = setup_terminal_on(Counting {
+        inner: io::stdout(),
+        bytes: written.clone(),
+    })?;
     let stop = Arc::new(AtomicBool::new(false));
     let restore = Restore(stop);
     let mut app = App::new();
+    // A tall terminal shows the grid: every blimp on screen.
+    if grid {
+        app.view.layout = crate::view::Layout::Grid;
+    }
+    let bytes0 = written.load(Ordering::Relaxed);
     let cpu0 = process_cpu_seconds().unwrap_or(0.0);
     let t0 = Instant::now();
     let until = t0 + Duration::from_secs_f64(seconds);
@@ -334,5 +367,6 @@ pub async fn bench(blimps: usize, seconds: f64) -> Result<BenchReport, ConsoleEr
         fps: stats.frames as f64 / wall,
         cpu_seconds: cpu,
         cpu_percent: 100.0 * cpu / wall,
+        bytes_per_s: (written.load(Ordering::Relaxed) - bytes0) as f64 / wall,
     })
 }

@@ -1,5 +1,6 @@
-//! The State: what the station said, and nothing else. It changes only through
-//! [`State::apply`] and the decoded answers [`crate::app::App`] hands it, never from a key.
+//! The State: what the station said, and nothing else. It changes through [`State::apply`],
+//! the decoded answers the app hands it, and the `expect_*` calls (the console asked for
+//! something newer, so what is held is stale); never from a key directly.
 //! It depends on `mochi-api` and on [`crate::request`] (an answer names its request); the
 //! view, the connection and the drawing read it, it reads none of them.
 
@@ -177,10 +178,38 @@ impl State {
         self.trim_series();
     }
 
-    /// The loaded series of `mac` (the answer to `telemetry.series`).
-    pub fn set_series(&mut self, mac: String, points: Vec<SeriesPoint>) {
-        self.series = points.into();
-        self.series_mac = Some(mac);
+    /// The console asks for `mac`'s series: a series of another blimp is dropped. `false`
+    /// when `mac`'s is held already (nothing to ask).
+    pub fn expect_series(&mut self, mac: &str) -> bool {
+        if self.series_mac.as_deref() == Some(mac) {
+            return false;
+        }
+        self.series.clear();
+        self.series_mac = Some(mac.to_string());
+        true
+    }
+
+    /// The console asks for parameter values (another blimp's, or again): the held ones are
+    /// stale until the answer.
+    pub fn expect_params(&mut self) {
+        self.params = None;
+    }
+
+    /// The console sent an e-stop: the held report is of the one before.
+    pub fn expect_estop_report(&mut self) {
+        self.estop_report = None;
+    }
+
+    /// The answer to `swarm.series` for `mac`: its points, then those the snapshots added
+    /// since (ignored when the series held is another blimp's).
+    pub fn merge_series(&mut self, mac: &str, points: Vec<SeriesPoint>) {
+        if self.series_mac.as_deref() != Some(mac) {
+            return;
+        }
+        let mut merged = points;
+        let last = merged.last().map(|p| p.t_ms).unwrap_or(0);
+        merged.extend(self.series.iter().filter(|p| p.t_ms > last).copied());
+        self.series = merged.into();
         self.trim_series();
     }
 

@@ -51,6 +51,9 @@ pub struct ConsoleArgs {
     /// Length of the measurement, seconds.
     #[arg(long, hide = true, default_value_t = 10.0)]
     pub bench_seconds: f64,
+    /// With --bench-frames: measure the grid layout instead of the table.
+    #[arg(long, hide = true, requires = "bench_frames")]
+    pub bench_grid: bool,
 }
 
 /// Run the console until the operator quits.
@@ -67,10 +70,10 @@ pub fn run(args: ConsoleArgs) -> anyhow::Result<()> {
         .context("starting the async runtime")?;
     rt.block_on(async move {
         if let Some(n) = args.bench_frames {
-            let r = mochi_tui::bench(n, args.bench_seconds).await?;
+            let r = mochi_tui::bench(n, args.bench_seconds, args.bench_grid).await?;
             println!(
-                "console bench: {} blimps, {:.1} s, {} frames, {:.1} frames/s, CPU {:.2} s = {:.1} % of one core",
-                r.blimps, r.seconds, r.frames, r.fps, r.cpu_seconds, r.cpu_percent
+                "console bench: {} blimps, {:.1} s, {} frames, {:.1} frames/s, CPU {:.2} s = {:.1} % of one core, {:.1} KB/s to the terminal",
+                r.blimps, r.seconds, r.frames, r.fps, r.cpu_seconds, r.cpu_percent, r.bytes_per_s / 1000.0
             );
             return Ok(());
         }
