@@ -22,6 +22,9 @@ use crate::{conn, ui};
 
 /// Redraw period when something changed (the frame rate's floor while snapshots arrive).
 pub const FRAME: Duration = Duration::from_millis(40);
+/// What the station sends is drawn at most this often (10 frames/s: enough for the eye and
+/// for the charts' 60 s window); a key or pad input draws at once.
+pub const STATION_REDRAW: Duration = Duration::from_millis(100);
 
 /// Errors of the console.
 #[derive(Debug, thiserror::Error)]
@@ -83,8 +86,8 @@ fn term_err<E: std::fmt::Display>(e: E) -> io::Error {
     io::Error::other(e.to_string())
 }
 
-/// The console loop on any backend: input first, then station messages, then the tick; one
-/// draw after whatever happened. Returns when the app quits, the channels close, or `until`.
+/// The console loop on any backend: input first, then station messages, then the tick; an
+/// input is drawn at once, station messages at most every [`STATION_REDRAW`]. Returns when the app quits, the channels close, or `until`.
 pub async fn run_loop<B: Backend>(
     terminal: &mut Terminal<B>,
     app: &mut App,
@@ -104,6 +107,7 @@ pub async fn run_loop<B: Backend>(
     let mut inputs_open = true;
     terminal.draw(|f| ui::draw(f, app)).map_err(term_err)?;
     stats.frames += 1;
+    let mut last_draw = Instant::now();
     loop {
         let mut draw_now = false;
         tokio::select! {
@@ -142,7 +146,7 @@ pub async fn run_loop<B: Backend>(
             _ = tick.tick() => {
                 for r in app.on_tick(now()) { send(r) }
                 if app.view.status.is_some() { dirty = true; }
-                draw_now = dirty;
+                draw_now = dirty && last_draw.elapsed() >= STATION_REDRAW;
             }
         }
         if app.quit {
@@ -152,6 +156,7 @@ pub async fn run_loop<B: Backend>(
             terminal.draw(|f| ui::draw(f, app)).map_err(term_err)?;
             stats.frames += 1;
             dirty = false;
+            last_draw = Instant::now();
         }
         if until.is_some_and(|u| Instant::now() >= u) {
             break;
