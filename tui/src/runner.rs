@@ -6,7 +6,7 @@
 use std::io;
 use std::path::PathBuf;
 use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::time::{Duration, Instant};
 
 use crossterm::event::{self, Event as CtEvent, KeyEvent};
@@ -14,14 +14,17 @@ use ratatui::Terminal;
 use ratatui::backend::{Backend, CrosstermBackend};
 use tokio::sync::mpsc;
 
-use crate::action::map_key;
 use crate::app::{App, StationMsg};
 use crate::gamepad::{self, Pad, PadMsg};
 use crate::request::Request;
+use crate::view::map_key;
 use crate::{conn, ui};
 
 /// Redraw period when something changed (the frame rate's floor while snapshots arrive).
 pub const FRAME: Duration = Duration::from_millis(40);
+/// What the station sends is drawn at most this often (10 frames/s: enough for the eye and
+/// for the charts' 60 s window); a key or pad input draws at once.
+pub const STATION_REDRAW: Duration = Duration::from_millis(100);
 
 /// Errors of the console.
 #[derive(Debug, thiserror::Error)]
@@ -83,8 +86,8 @@ fn term_err<E: std::fmt::Display>(e: E) -> io::Error {
     io::Error::other(e.to_string())
 }
 
-/// The console loop on any backend: input first, then station messages, then the tick; one
-/// draw after whatever happened. Returns when the app quits, the channels close, or `until`.
+/// The console loop on any backend: input first, then station messages, then the tick; an
+/// input is drawn at once, station messages at most every [`STATION_REDRAW`]. Returns when the app quits, the channels close, or `until`.
 pub async fn run_loop<B: Backend>(
     terminal: &mut Terminal<B>,
     app: &mut App,
@@ -104,6 +107,7 @@ pub async fn run_loop<B: Backend>(
     let mut inputs_open = true;
     terminal.draw(|f| ui::draw(f, app)).map_err(term_err)?;
     stats.frames += 1;
+    let mut last_draw = Instant::now();
     loop {
         let mut draw_now = false;
         tokio::select! {
@@ -111,7 +115,7 @@ pub async fn run_loop<B: Backend>(
             ev = inputs.recv(), if inputs_open => {
                 match ev {
                     Some(Input::Key(k)) => {
-                        if let Some(a) = map_key(k, app.modal.as_ref(), app.pane) {
+                        if let Some(a) = map_key(k, app.view.modal.as_ref(), app.view.pane) {
                             for r in app.on_action(a, now()) { send(r) }
                         }
                     }
@@ -119,7 +123,7 @@ pub async fn run_loop<B: Backend>(
                     Some(Input::Pad(m)) => {
                         let dt = last_pad.map(|t| t.elapsed().as_secs_f32()).unwrap_or(0.0).min(0.2);
                         last_pad = matches!(m, PadMsg::State(_)).then(Instant::now);
-                        for r in gamepad::apply(app, &mut pad, m, dt, now()) { send(r) }
+                        for r in app.on_pad(&mut pad, m, dt, now()) { send(r) }
                     }
                     None => inputs_open = false,
                 }
@@ -141,8 +145,8 @@ pub async fn run_loop<B: Backend>(
             }
             _ = tick.tick() => {
                 for r in app.on_tick(now()) { send(r) }
-                if app.status.is_some() { dirty = true; }
-                draw_now = dirty;
+                if app.view.status.is_some() { dirty = true; }
+                draw_now = dirty && last_draw.elapsed() >= STATION_REDRAW;
             }
         }
         if app.quit {
@@ -152,6 +156,7 @@ pub async fn run_loop<B: Backend>(
             terminal.draw(|f| ui::draw(f, app)).map_err(term_err)?;
             stats.frames += 1;
             dirty = false;
+            last_draw = Instant::now();
         }
         if until.is_some_and(|u| Instant::now() >= u) {
             break;
@@ -172,6 +177,28 @@ pub fn restore_terminal() {
 
 /// Raw mode and alternate screen, with a panic hook that restores the terminal first.
 pub fn setup_terminal() -> io::Result<Terminal<CrosstermBackend<io::Stdout>>> {
+    setup_terminal_on(io::stdout())
+}
+
+/// A writer that counts the bytes written through it.
+pub struct Counting<W> {
+    inner: W,
+    bytes: Arc<AtomicU64>,
+}
+
+impl<W: io::Write> io::Write for Counting<W> {
+    fn write(&mut self, buf: &[u8]) -> io::Result<usize> {
+        let n = self.inner.write(buf)?;
+        self.bytes.fetch_add(n as u64, Ordering::Relaxed);
+        Ok(n)
+    }
+    fn flush(&mut self) -> io::Result<()> {
+        self.inner.flush()
+    }
+}
+
+/// [`setup_terminal`] drawing through `out` (stdout, or a [`Counting`] stdout).
+fn setup_terminal_on<W: io::Write>(out: W) -> io::Result<Terminal<CrosstermBackend<W>>> {
     let prev = std::panic::take_hook();
     std::panic::set_hook(Box::new(move |info| {
         restore_terminal();
@@ -179,7 +206,7 @@ pub fn setup_terminal() -> io::Result<Terminal<CrosstermBackend<io::Stdout>>> {
     }));
     crossterm::terminal::enable_raw_mode()?;
     crossterm::execute!(io::stdout(), crossterm::terminal::EnterAlternateScreen)?;
-    let mut t = Terminal::new(CrosstermBackend::new(io::stdout()))?;
+    let mut t = Terminal::new(CrosstermBackend::new(out))?;
     t.hide_cursor()?;
     t.clear()?;
     Ok(t)
@@ -266,6 +293,8 @@ pub struct BenchReport {
     pub cpu_seconds: f64,
     /// CPU use as a percentage of one core.
     pub cpu_percent: f64,
+    /// Bytes written to the terminal per second.
+    pub bytes_per_s: f64,
 }
 
 /// CPU time (user + system) of this process so far, s, from `/proc/self/stat`.
@@ -282,7 +311,7 @@ pub fn process_cpu_seconds() -> Option<f64> {
 /// Measure the console on this terminal: a fake swarm of `blimps` publishing snapshots at
 /// 25 Hz (each one serialised and parsed as JSON, as the real client does), drawn for
 /// `seconds` on the real crossterm backend. Restores the terminal before returning.
-pub async fn bench(blimps: usize, seconds: f64) -> Result<BenchReport, ConsoleError> {
+pub async fn bench(blimps: usize, seconds: f64, grid: bool) -> Result<BenchReport, ConsoleError> {
     let (st_tx, mut st_rx) = mpsc::channel(64);
     let (_in_tx, mut in_rx) = mpsc::channel(16);
     let feeder = tokio::spawn(async move {
@@ -307,10 +336,19 @@ pub async fn bench(blimps: usize, seconds: f64) -> Result<BenchReport, ConsoleEr
             }
         }
     });
-    let mut terminal = setup_terminal()?;
+    let written = Arc::new(AtomicU64::new(0));
+    let mut terminal = setup_terminal_on(Counting {
+        inner: io::stdout(),
+        bytes: written.clone(),
+    })?;
     let stop = Arc::new(AtomicBool::new(false));
     let restore = Restore(stop);
     let mut app = App::new();
+    // A tall terminal shows the grid: every blimp on screen.
+    if grid {
+        app.view.layout = crate::view::Layout::Grid;
+    }
+    let bytes0 = written.load(Ordering::Relaxed);
     let cpu0 = process_cpu_seconds().unwrap_or(0.0);
     let t0 = Instant::now();
     let until = t0 + Duration::from_secs_f64(seconds);
@@ -334,5 +372,6 @@ pub async fn bench(blimps: usize, seconds: f64) -> Result<BenchReport, ConsoleEr
         fps: stats.frames as f64 / wall,
         cpu_seconds: cpu,
         cpu_percent: 100.0 * cpu / wall,
+        bytes_per_s: (written.load(Ordering::Relaxed) - bytes0) as f64 / wall,
     })
 }
