@@ -107,6 +107,9 @@ pub(super) enum CmdInput<'a> {
 }
 
 /// An output of a blimp's commands.
+// A resend carries a radio body (up to a parameter batch); outputs live only until the swarm
+// state carries them out, so boxing would only add an allocation per retry.
+#[allow(clippy::large_enum_variant)]
 #[derive(Debug, Clone, PartialEq)]
 pub(super) enum CmdOutput {
     /// Retransmit `body` with its original `seq`.
