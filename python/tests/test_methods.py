@@ -101,6 +101,10 @@ def test_series_and_events(station):
     pts = station.series("mochi-01", since_ms=0)
     assert len(pts) > 3 and pts[0].t_ms < pts[-1].t_ms
     assert isinstance(pts[-1].height, float) and len(pts[-1].actuators) == 4
+    rates = station.series("mochi-01", since_ms=0, fields=["vz", "yaw_rate"])
+    assert rates and set(rates[-1].values) == {"vz", "yaw_rate"}
+    assert all(isinstance(v, float) for v in rates[-1].values.values())
+    assert pts[-1].values == {}
     later = station.series("mochi-01", since_ms=pts[-1].t_ms)
     assert all(p.t_ms > pts[-1].t_ms for p in later)
     events = station.events(since_ms=0)

@@ -588,6 +588,7 @@ impl Serve for m::Series {
         let cmd = Command::Series {
             blimp: a.blimp,
             since_ms: a.since_ms,
+            fields: a.fields,
         };
         ask::<Self>(ctx, cmd).await
     }

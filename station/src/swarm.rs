@@ -90,6 +90,8 @@ pub enum Command {
         blimp: String,
         /// Only newer points.
         since_ms: Millis,
+        /// Fields to carry in each point's `values`.
+        fields: Vec<api::SeriesField>,
     },
     /// Recent events.
     Events {
@@ -242,7 +244,7 @@ struct Blimp {
     proto_minor: Option<u8>,
     telemetry: Option<(Telemetry, Millis)>,
     camera: Option<(CameraGrid, Millis)>,
-    series: VecDeque<api::SeriesPoint>,
+    series: VecDeque<api::SeriesSample>,
     /// Its link health: sequence and acknowledgement tracking, loss both ways.
     link: LinkHealth,
     active: BTreeMap<u16, Value>,
@@ -675,20 +677,7 @@ impl SwarmState {
             Body::Heartbeat(hb) => self.on_heartbeat(i, hb, &header, now, out),
             Body::Telemetry(t) => {
                 let b = &mut self.blimps[i];
-                let p = api::SeriesPoint {
-                    t_ms: now,
-                    height: t.height,
-                    height_sp: t.height_sp,
-                    yaw: t.yaw,
-                    yaw_sp: t.yaw_sp,
-                    forward: t.fx_sp,
-                    battery_v: b
-                        .hb
-                        .map(|h| f32::from(h.battery_mv) / 1000.0)
-                        .or(b.battery_v)
-                        .unwrap_or(0.0),
-                    actuators: [t.motors[0], t.motors[1], t.servos[0], t.servos[1]],
-                };
+                let p = api::SeriesSample::of(now, &views::telemetry_view(&t, now), b.battery());
                 if b.series.len() >= self.timing.series_len.max(1) {
                     b.series.pop_front();
                 }

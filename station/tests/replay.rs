@@ -315,6 +315,7 @@ async fn check_seek(file: &Path, target_ms: u64, indexed: bool) {
                 Command::Series {
                     blimp: name.clone(),
                     since_ms: 0,
+                    fields: vec![],
                 },
             )
             .await

@@ -601,6 +601,11 @@ impl App {
                 });
                 Vec::new()
             }
+            Action::Fields => {
+                self.view.modal = Some(Modal::Fields { cursor: 0 });
+                Vec::new()
+            }
+            Action::FieldMove(_) | Action::FieldToggle => Vec::new(),
             Action::Layout => {
                 self.view.layout = match self.view.layout {
                     Layout::Table => Layout::Grid,
@@ -638,6 +643,23 @@ impl App {
             (Modal::EstopGrid | Modal::Help | Modal::PushResults, Action::EstopAll) => self.estop(),
             (Modal::EstopGrid, Action::EstopRelease) => {
                 self.view.modal = Some(Modal::ConfirmEstopRelease);
+                Vec::new()
+            }
+            (Modal::Fields { cursor }, Action::FieldMove(d)) => {
+                let n = SeriesField::KNOWN.len();
+                let cursor = (cursor + n).saturating_add_signed(isize::from(d)) % n;
+                self.view.modal = Some(Modal::Fields { cursor });
+                Vec::new()
+            }
+            (Modal::Fields { cursor }, Action::FieldToggle) => {
+                if let Some(&f) = SeriesField::KNOWN.get(cursor) {
+                    if let Some(i) = self.view.plot.iter().position(|p| *p == f) {
+                        self.view.plot.remove(i);
+                    } else {
+                        self.view.plot.push(f);
+                    }
+                }
+                self.view.modal = Some(Modal::Fields { cursor });
                 Vec::new()
             }
             (Modal::NameFilter { .. }, Action::Cancel) => {

@@ -329,20 +329,7 @@ pub fn fake_series(i: usize, t_ms: u64, span_ms: u64) -> Vec<SeriesPoint> {
             let t = k * 100;
             let b = fake_blimp(i, t);
             let tel = b.telemetry.unwrap_or_default();
-            let mut act = [0.0; 4];
-            for (a, v) in act.iter_mut().zip(tel.actuators.iter()) {
-                *a = *v;
-            }
-            SeriesPoint {
-                t_ms: t,
-                height: tel.height,
-                height_sp: tel.height_sp,
-                yaw: tel.yaw,
-                yaw_sp: tel.yaw_sp,
-                forward: tel.forward,
-                battery_v: b.battery_v.unwrap_or(0.0),
-                actuators: act,
-            }
+            SeriesSample::of(t, &tel, b.battery_v).point(&SeriesField::beyond_point())
         })
         .collect()
 }

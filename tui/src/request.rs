@@ -209,9 +209,11 @@ impl Request {
                 enc(&p)
             }
             Request::Series { blimp, since_ms } => {
+                // Every field: the chart may show any of them.
                 let p = m::SeriesParams {
                     blimp: blimp.clone(),
                     since_ms: *since_ms,
+                    fields: mochi_api::SeriesField::beyond_point(),
                 };
                 enc(&p)
             }

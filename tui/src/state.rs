@@ -159,21 +159,8 @@ impl State {
             && let Some(t) = &b.telemetry
             && self.series.back().is_none_or(|p| t.rx_ms > p.t_ms)
         {
-            let mut act = [0.0; 4];
-            for (a, v) in act.iter_mut().zip(&t.actuators) {
-                *a = *v;
-            }
-            let p = SeriesPoint {
-                t_ms: t.rx_ms,
-                height: t.height,
-                height_sp: t.height_sp,
-                yaw: t.yaw,
-                yaw_sp: t.yaw_sp,
-                forward: t.forward,
-                battery_v: b.battery_v.unwrap_or(0.0),
-                actuators: act,
-            };
-            self.series.push_back(p);
+            let p = SeriesSample::of(t.rx_ms, t, b.battery_v);
+            self.series.push_back(p.point(&SeriesField::beyond_point()));
         }
         self.trim_series();
     }
@@ -208,7 +195,7 @@ impl State {
         }
         let mut merged = points;
         let last = merged.last().map(|p| p.t_ms).unwrap_or(0);
-        merged.extend(self.series.iter().filter(|p| p.t_ms > last).copied());
+        merged.extend(self.series.iter().filter(|p| p.t_ms > last).cloned());
         self.series = merged.into();
         self.trim_series();
     }

@@ -354,3 +354,32 @@ fn reconnecting_before_any_snapshot() {
     assert!(s.contains("reconnecting in 0.8 s (attempt 3)"));
     insta::assert_snapshot!(s);
 }
+
+#[test]
+fn field_picker_and_the_picked_fields_overlaid() {
+    let mut a = app(8);
+    key(&mut a, KeyCode::Char('v'));
+    key(&mut a, KeyCode::Char(' '));
+    key(&mut a, KeyCode::Down);
+    key(&mut a, KeyCode::Down);
+    key(&mut a, KeyCode::Char(' '));
+    let picker = render(&a, 80, 24);
+    assert!(picker.contains("[1] height"), "{picker}");
+    assert!(picker.contains("[2] vz"), "{picker}");
+    insta::assert_snapshot!("field_picker", picker);
+    key(&mut a, KeyCode::Esc);
+    assert_eq!(a.view.plot, [SeriesField::Height, SeriesField::Vz]);
+    let chart = render(&a, 100, 30);
+    assert!(chart.contains("━ height m"), "{chart}");
+    assert!(chart.contains("━ vz m/s"), "{chart}");
+    assert!(
+        !chart.contains("yaw °"),
+        "the picked chart replaces the fixed ones"
+    );
+    insta::assert_snapshot!("picked_fields_overlaid", chart);
+    // Picking a field again stops plotting it.
+    key(&mut a, KeyCode::Char('v'));
+    key(&mut a, KeyCode::Char(' '));
+    key(&mut a, KeyCode::Esc);
+    assert_eq!(a.view.plot, [SeriesField::Vz]);
+}

@@ -217,15 +217,17 @@ impl Client {
         let p = methods::SubscribeParams { rate_hz, events };
         Ok(self.call::<methods::Subscribe>(&p).await?.subscription)
     }
-    /// `swarm.series`.
+    /// `swarm.series`: `fields` are carried in each point's `values` (empty: none).
     pub async fn series(
         &self,
         blimp: &str,
         since_ms: u64,
+        fields: &[crate::SeriesField],
     ) -> Result<Vec<SeriesPoint>, ClientError> {
         let p = methods::SeriesParams {
             blimp: blimp.into(),
             since_ms,
+            fields: fields.to_vec(),
         };
         self.call::<methods::Series>(&p).await
     }

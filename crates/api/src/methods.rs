@@ -12,7 +12,7 @@ use serde::de::DeserializeOwned;
 use serde::{Deserialize, Serialize};
 use serde_json::Value;
 
-use crate::vocab::Mode;
+use crate::vocab::{Mode, SeriesField};
 
 /// Version of this contract, reported by `station.info` (`api_version`). It grows when a
 /// method, a params field or a result field changes meaning or goes away.
@@ -201,10 +201,24 @@ pub struct SeriesParams {
     /// Only points newer than this station time (ms).
     #[serde(default)]
     pub since_ms: u64,
+    /// Fields to carry in each point's `values`, besides its named members (empty: none).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub fields: Vec<SeriesField>,
 }
 impl Check for SeriesParams {
     fn check(&self) -> Result<(), FieldError> {
-        check_one_blimp("blimp", &self.blimp)
+        check_one_blimp("blimp", &self.blimp)?;
+        if self.fields.contains(&SeriesField::Unknown) {
+            let known: Vec<_> = SeriesField::KNOWN.iter().map(|f| f.as_str()).collect();
+            return Err(FieldError::new(
+                "fields",
+                format!(
+                    "names a field this station does not know (known: {})",
+                    known.join(", ")
+                ),
+            ));
+        }
+        Ok(())
     }
 }
 
@@ -581,7 +595,7 @@ methods! {
     Subscribe SUBSCRIBE = "swarm.subscribe": SubscribeParams => Subscription;
     /// `swarm.unsubscribe {subscription}` → whether it existed.
     Unsubscribe UNSUBSCRIBE = "swarm.unsubscribe": UnsubscribeParams => bool;
-    /// `swarm.series {blimp, since_ms}` → the ring buffer.
+    /// `swarm.series {blimp, since_ms, fields}` → the ring buffer.
     Series SERIES = "swarm.series": SeriesParams => Vec<crate::types::SeriesPoint>;
     /// `swarm.events {since_ms}` → recent events.
     Events EVENTS = "swarm.events": EventsParams => Vec<crate::types::Event>;
@@ -683,6 +697,35 @@ mod tests {
     fn service(v: Value) -> Result<(), String> {
         let p: ServiceParams = serde_json::from_value(v).map_err(|e| e.to_string())?;
         p.check().map_err(|e| e.to_string())
+    }
+
+    #[test]
+    fn series_fields_are_named_and_an_unknown_one_is_refused_by_name() {
+        let parse = |v: Value| -> Result<SeriesParams, String> {
+            let p: SeriesParams = serde_json::from_value(v).map_err(|e| e.to_string())?;
+            p.check().map_err(|e| e.to_string())?;
+            Ok(p)
+        };
+        let p = parse(serde_json::json!({"blimp": "b1", "fields": ["vz", "battery_v"]})).unwrap();
+        assert_eq!(p.fields, [SeriesField::Vz, SeriesField::BatteryV]);
+        assert!(
+            parse(serde_json::json!({"blimp": "b1"}))
+                .unwrap()
+                .fields
+                .is_empty()
+        );
+        let e = parse(serde_json::json!({"blimp": "b1", "fields": ["vz", "warp"]})).unwrap_err();
+        assert!(e.contains("fields") && e.contains("yaw_rate"), "{e}");
+        // Without fields the params serialise as a client that does not know them sends.
+        let plain = SeriesParams {
+            blimp: "b1".into(),
+            since_ms: 5,
+            fields: vec![],
+        };
+        assert_eq!(
+            serde_json::to_value(&plain).unwrap(),
+            serde_json::json!({"blimp": "b1", "since_ms": 5})
+        );
     }
 
     #[test]

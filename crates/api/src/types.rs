@@ -13,6 +13,9 @@ use crate::vocab::{
     EstopState, EventLevel, FlightState, LinkState, Mode, ParamKind, RecordingState,
 };
 use serde_json::Value;
+use std::collections::BTreeMap;
+
+pub use crate::vocab::SeriesField;
 
 /// The station's view of the whole swarm at one instant.
 #[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq, JsonSchema)]
@@ -483,7 +486,7 @@ pub struct Event {
 }
 
 /// One sample of a blimp's time series.
-#[derive(Debug, Clone, Copy, Default, Serialize, Deserialize, PartialEq, JsonSchema)]
+#[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq, JsonSchema)]
 pub struct SeriesPoint {
     /// Station time, ms.
     pub t_ms: u64,
@@ -501,6 +504,154 @@ pub struct SeriesPoint {
     pub battery_v: f32,
     /// First four actuator outputs.
     pub actuators: [f32; 4],
+    /// The fields asked for with `fields`, by name ([`SeriesField`]); absent when none were.
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub values: BTreeMap<String, f32>,
+}
+
+impl SeriesField {
+    /// The fields every series point carries in its named members, in the order of
+    /// [`SeriesField::KNOWN`].
+    pub const POINT: &'static [SeriesField] = &[
+        SeriesField::Height,
+        SeriesField::HeightSp,
+        SeriesField::Yaw,
+        SeriesField::YawSp,
+        SeriesField::Forward,
+        SeriesField::BatteryV,
+        SeriesField::Motor0,
+        SeriesField::Motor1,
+        SeriesField::Servo0,
+        SeriesField::Servo1,
+    ];
+
+    /// The fields a point carries only in `values` (not in its named members).
+    pub fn beyond_point() -> Vec<SeriesField> {
+        SeriesField::KNOWN
+            .iter()
+            .copied()
+            .filter(|f| !SeriesField::POINT.contains(f))
+            .collect()
+    }
+
+    /// Its unit as shown beside a value (`""` for a normalised command).
+    pub fn unit(self) -> &'static str {
+        match self {
+            SeriesField::Height | SeriesField::HeightSp => "m",
+            SeriesField::Vz => "m/s",
+            SeriesField::Yaw | SeriesField::YawSp => "rad",
+            SeriesField::YawRate => "rad/s",
+            SeriesField::BatteryV => "V",
+            SeriesField::Forward
+            | SeriesField::Motor0
+            | SeriesField::Motor1
+            | SeriesField::Servo0
+            | SeriesField::Servo1
+            | SeriesField::Unknown => "",
+        }
+    }
+
+    /// Its value in a telemetry frame; `battery_v` is the blimp's battery (it travels in the
+    /// heartbeat, not the telemetry). An actuator the blimp does not report reads 0.
+    pub fn value(self, t: &TelemetryView, battery_v: Option<f32>) -> f32 {
+        let act = |i: usize| t.actuators.get(i).copied().unwrap_or(0.0);
+        match self {
+            SeriesField::Height => t.height,
+            SeriesField::HeightSp => t.height_sp,
+            SeriesField::Vz => t.vz,
+            SeriesField::Yaw => t.yaw,
+            SeriesField::YawSp => t.yaw_sp,
+            SeriesField::YawRate => t.yaw_rate,
+            SeriesField::Forward => t.forward,
+            SeriesField::BatteryV => battery_v.unwrap_or(0.0),
+            SeriesField::Motor0 => act(0),
+            SeriesField::Motor1 => act(1),
+            SeriesField::Servo0 => act(2),
+            SeriesField::Servo1 => act(3),
+            SeriesField::Unknown => 0.0,
+        }
+    }
+
+    /// Its position in [`SeriesField::KNOWN`] (`None` for `Unknown`).
+    pub fn index(self) -> Option<usize> {
+        SeriesField::KNOWN.iter().position(|f| *f == self)
+    }
+}
+
+/// One telemetry frame's value of every [`SeriesField`], in the order of
+/// [`SeriesField::KNOWN`]: what the station keeps in a blimp's series.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SeriesSample {
+    /// Station time, ms.
+    pub t_ms: u64,
+    /// The values, indexed by [`SeriesField::index`].
+    pub values: [f32; SERIES_FIELDS],
+}
+
+/// How many [`SeriesField`]s there are.
+pub const SERIES_FIELDS: usize = 12;
+
+impl SeriesSample {
+    /// The sample of one telemetry frame received at `t_ms`.
+    pub fn of(t_ms: u64, t: &TelemetryView, battery_v: Option<f32>) -> Self {
+        let mut values = [0.0; SERIES_FIELDS];
+        for (v, f) in values.iter_mut().zip(SeriesField::KNOWN) {
+            *v = f.value(t, battery_v);
+        }
+        SeriesSample { t_ms, values }
+    }
+
+    /// The value of `field` (0 for `Unknown`).
+    pub fn get(&self, field: SeriesField) -> f32 {
+        field.index().map_or(0.0, |i| self.values[i])
+    }
+
+    /// Its API point, with `fields` (besides the named members) in `values`.
+    pub fn point(&self, fields: &[SeriesField]) -> SeriesPoint {
+        let g = |f| self.get(f);
+        SeriesPoint {
+            t_ms: self.t_ms,
+            height: g(SeriesField::Height),
+            height_sp: g(SeriesField::HeightSp),
+            yaw: g(SeriesField::Yaw),
+            yaw_sp: g(SeriesField::YawSp),
+            forward: g(SeriesField::Forward),
+            battery_v: g(SeriesField::BatteryV),
+            actuators: [
+                g(SeriesField::Motor0),
+                g(SeriesField::Motor1),
+                g(SeriesField::Servo0),
+                g(SeriesField::Servo1),
+            ],
+            values: fields
+                .iter()
+                .map(|f| (f.as_str().to_string(), g(*f)))
+                .collect(),
+        }
+    }
+}
+
+impl SeriesPoint {
+    /// The value of `field` in this point: from `values` if it is there, else from the
+    /// named member that carries it; `None` when the point has neither.
+    pub fn get(&self, field: SeriesField) -> Option<f32> {
+        if let Some(v) = self.values.get(field.as_str()) {
+            return Some(*v);
+        }
+        Some(match field {
+            SeriesField::Height => self.height,
+            SeriesField::HeightSp => self.height_sp,
+            SeriesField::Yaw => self.yaw,
+            SeriesField::YawSp => self.yaw_sp,
+            SeriesField::Forward => self.forward,
+            SeriesField::BatteryV => self.battery_v,
+            SeriesField::Motor0 => self.actuators[0],
+            SeriesField::Motor1 => self.actuators[1],
+            SeriesField::Servo0 => self.actuators[2],
+            SeriesField::Servo1 => self.actuators[3],
+            SeriesField::Vz | SeriesField::YawRate | SeriesField::Unknown => return None,
+        })
+    }
 }
 
 /// Description of one parameter (from the parameter table).

@@ -228,3 +228,35 @@ mod tests {
         assert!(Mode::Land.commandable());
     }
 }
+
+vocab! {
+    /// A numeric telemetry field the station keeps a time series of (`swarm.series`'s
+    /// `fields`); its unit and how it is read from [`crate::TelemetryView`] are
+    /// [`SeriesField::unit`] and [`SeriesField::value`].
+    SeriesField {
+        /// Height, m.
+        Height = "height",
+        /// Height setpoint, m.
+        HeightSp = "height_sp",
+        /// Vertical speed, m/s.
+        Vz = "vz",
+        /// Yaw, rad.
+        Yaw = "yaw",
+        /// Yaw setpoint, rad.
+        YawSp = "yaw_sp",
+        /// Yaw rate, rad/s.
+        YawRate = "yaw_rate",
+        /// Forward command, -1…1.
+        Forward = "forward",
+        /// Battery, V.
+        BatteryV = "battery_v",
+        /// Motor 0 output, 0…1.
+        Motor0 = "motor0",
+        /// Motor 1 output, 0…1.
+        Motor1 = "motor1",
+        /// Servo 0 output.
+        Servo0 = "servo0",
+        /// Servo 1 output.
+        Servo1 = "servo1",
+    }
+}

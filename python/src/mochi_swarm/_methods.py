@@ -51,7 +51,7 @@ METHODS: Dict[str, MethodSpec] = {
     "swarm.snapshot": MethodSpec("snapshot", (), SwarmSnapshot),
     "swarm.subscribe": MethodSpec("subscribe", ("rate_hz", "events"), Subscribed),
     "swarm.unsubscribe": MethodSpec("unsubscribe", ("subscription",), bool),
-    "swarm.series": MethodSpec("series", ("blimp", "since_ms"), List[SeriesPoint]),
+    "swarm.series": MethodSpec("series", ("blimp", "since_ms", "fields"), List[SeriesPoint]),
     "swarm.events": MethodSpec("events", ("since_ms",), List[Event]),
     "blimp.set_mode": MethodSpec("set_mode", ("blimp", "mode"), List[CommandResult]),
     "blimp.stop": MethodSpec("stop", ("blimp",), List[CommandResult]),
@@ -121,9 +121,15 @@ class Methods:
         """``swarm.unsubscribe``: ``True`` if the subscription existed."""
         return self._call("swarm.unsubscribe", {"subscription": subscription}, bool)
 
-    def series(self, blimp: str, since_ms: int = 0) -> List[SeriesPoint]:
-        """``swarm.series``: the blimp's ring buffer newer than station time ``since_ms``."""
-        return self._call("swarm.series", {"blimp": blimp, "since_ms": since_ms}, List[SeriesPoint])
+    def series(
+        self, blimp: str, since_ms: int = 0, fields: Optional[List[str]] = None
+    ) -> List[SeriesPoint]:
+        """``swarm.series``: the blimp's ring buffer newer than station time ``since_ms``;
+        ``fields`` (``SeriesField`` names) are carried in each point's ``values``."""
+        params: Dict[str, Any] = {"blimp": blimp, "since_ms": since_ms}
+        if fields:
+            params["fields"] = [str(getattr(f, "value", f)) for f in fields]
+        return self._call("swarm.series", params, List[SeriesPoint])
 
     def events(self, since_ms: int = 0) -> List[Event]:
         """``swarm.events``: recent events newer than station time ``since_ms``."""

@@ -95,6 +95,24 @@ class EventLevel(WireEnum):
     UNKNOWN = "unknown"
 
 
+class SeriesField(WireEnum):
+    """A numeric telemetry field ``swarm.series`` can carry in a point's ``values``."""
+
+    HEIGHT = "height"
+    HEIGHT_SP = "height_sp"
+    VZ = "vz"
+    YAW = "yaw"
+    YAW_SP = "yaw_sp"
+    YAW_RATE = "yaw_rate"
+    FORWARD = "forward"
+    BATTERY_V = "battery_v"
+    MOTOR0 = "motor0"
+    MOTOR1 = "motor1"
+    SERVO0 = "servo0"
+    SERVO1 = "servo1"
+    UNKNOWN = "unknown"
+
+
 class RecordingState(WireEnum):
     """The state of the station's recording."""
 
@@ -459,6 +477,8 @@ class SeriesPoint:
     forward: float = 0.0
     battery_v: float = 0.0
     actuators: List[float] = field(default_factory=list)
+    #: The fields asked for with ``fields``, by name (empty when none were).
+    values: Dict[str, float] = field(default_factory=dict)
     unknown_fields: Dict[str, Any] = _extra()
 
 

@@ -100,13 +100,17 @@ impl SwarmState {
                 Ok(Some(json!({ "client": n })))
             }
             Command::Snapshot => Ok(Some(to_json(&self.snapshot_at(now))?)),
-            Command::Series { blimp, since_ms } => {
+            Command::Series {
+                blimp,
+                since_ms,
+                fields,
+            } => {
                 let i = self.resolve(&blimp)?;
                 let pts: Vec<_> = self.blimps[i]
                     .series
                     .iter()
                     .filter(|p| p.t_ms > since_ms)
-                    .copied()
+                    .map(|p| p.point(&fields))
                     .collect();
                 Ok(Some(to_json(&pts)?))
             }

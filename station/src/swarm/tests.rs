@@ -305,6 +305,65 @@ fn roster_blimps_come_online_with_telemetry_and_go_offline() {
 }
 
 #[test]
+fn the_series_serves_any_telemetry_field_asked_for() {
+    let mut h = Harness::new(1, 1);
+    h.run(600);
+    let t = Telemetry {
+        t_ms: 9_000,
+        height: 1.5,
+        vz: 0.25,
+        roll: 0.0,
+        pitch: 0.0,
+        yaw: 0.0,
+        yaw_rate: -0.5,
+        height_sp: 1.5,
+        yaw_sp: 0.0,
+        fx_sp: 0.0,
+        motors: [0.3, 0.4],
+        servos: [0.0, 0.0],
+        balloon: Default::default(),
+        goal: Default::default(),
+        overruns: 0,
+    };
+    let f = h.fakes[0].frame(Body::Telemetry(t));
+    let heard_at = h.now;
+    h.hear(f);
+    let ask = |h: &mut Harness, fields: Vec<api::SeriesField>| {
+        let req = h.request(
+            1,
+            Command::Series {
+                blimp: "b1".into(),
+                since_ms: heard_at - 1,
+                fields,
+            },
+        );
+        let v = h.run_until(req, 100).unwrap();
+        let pts = serde_json::from_value::<Vec<api::SeriesPoint>>(v).unwrap();
+        pts.last().cloned().unwrap()
+    };
+    // Without fields: the named members only, as every client reads them.
+    let plain = ask(&mut h, vec![]);
+    assert_eq!(plain.height, 1.5);
+    assert_eq!(plain.actuators[..2], [0.3, 0.4]);
+    assert!(plain.values.is_empty());
+    // Fields outside the named members come in `values`, by name.
+    let asked = ask(
+        &mut h,
+        vec![
+            api::SeriesField::Vz,
+            api::SeriesField::YawRate,
+            api::SeriesField::Motor1,
+        ],
+    );
+    let p = &asked;
+    assert_eq!(p.values.len(), 3, "{p:?}");
+    assert_eq!(p.values["vz"], 0.25);
+    assert_eq!(p.get(api::SeriesField::YawRate), Some(-0.5));
+    assert_eq!(p.get(api::SeriesField::Motor1), Some(0.4));
+    assert_eq!(plain.get(api::SeriesField::Vz), None);
+}
+
+#[test]
 fn rx_loss_is_measured_from_sequence_gaps() {
     let mut h = Harness::new(1, 1);
     for k in 0..100 {

@@ -182,23 +182,8 @@ impl SwarmState {
             state: b.hb.map(|h| api_state(h.state)),
             proto: b.proto_major.map(u16::from),
             proto_mismatch: b.proto_major.is_some_and(|p| p != PROTO_MAJOR),
-            battery_v: b
-                .hb
-                .map(|h| f32::from(h.battery_mv) / 1000.0)
-                .or(b.battery_v),
-            telemetry: b.telemetry.map(|(t, at)| api::TelemetryView {
-                t_ms: t.t_ms,
-                rx_ms: at,
-                height: t.height,
-                vz: t.vz,
-                yaw: t.yaw,
-                yaw_rate: t.yaw_rate,
-                height_sp: t.height_sp,
-                yaw_sp: t.yaw_sp,
-                forward: t.fx_sp,
-                actuators: vec![t.motors[0], t.motors[1], t.servos[0], t.servos[1]],
-                extra: Default::default(),
-            }),
+            battery_v: b.battery(),
+            telemetry: b.telemetry.map(|(t, at)| telemetry_view(&t, at)),
             camera: b.camera.as_ref().map(|(g, at)| {
                 let mut cells = Vec::new();
                 for r in 0..g.rows {
@@ -255,5 +240,31 @@ impl SwarmState {
                 channel: m.channel,
             })
             .collect()
+    }
+}
+
+/// The API's view of a telemetry frame received at station time `at`.
+pub(super) fn telemetry_view(t: &Telemetry, at: Millis) -> api::TelemetryView {
+    api::TelemetryView {
+        t_ms: t.t_ms,
+        rx_ms: at,
+        height: t.height,
+        vz: t.vz,
+        yaw: t.yaw,
+        yaw_rate: t.yaw_rate,
+        height_sp: t.height_sp,
+        yaw_sp: t.yaw_sp,
+        forward: t.fx_sp,
+        actuators: vec![t.motors[0], t.motors[1], t.servos[0], t.servos[1]],
+        extra: Default::default(),
+    }
+}
+
+impl Blimp {
+    /// Its battery, V: from its latest heartbeat, else from the roster's last known value.
+    pub(super) fn battery(&self) -> Option<f32> {
+        self.hb
+            .map(|h| f32::from(h.battery_mv) / 1000.0)
+            .or(self.battery_v)
     }
 }

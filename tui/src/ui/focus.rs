@@ -143,6 +143,83 @@ pub(super) fn focus(f: &mut Frame, area: Rect, app: &App) {
         None => "no telemetry yet".into(),
     };
     f.render_widget(Paragraph::new(line), text);
+    if !app.view.plot.is_empty() {
+        picked_chart(f, charts, app);
+    } else {
+        fixed_charts(f, charts, app);
+    }
+    if ev_h > 0 {
+        let label = b.label();
+        let lines: Vec<Line> = app
+            .state
+            .events
+            .iter()
+            .rev()
+            .filter(|e| e.blimp.as_deref() == Some(label))
+            .take(ev_h as usize)
+            .map(event_line)
+            .collect();
+        f.render_widget(
+            Paragraph::new(lines).block(
+                Block::new()
+                    .borders(Borders::TOP)
+                    .title(" its events ")
+                    .border_style(DIM),
+            ),
+            evs,
+        );
+    }
+}
+
+/// Colours of the picked fields, in pick order.
+const PICK_COLOURS: [Color; 6] = [
+    Color::Cyan,
+    Color::Yellow,
+    Color::Green,
+    Color::Magenta,
+    Color::LightRed,
+    Color::LightBlue,
+];
+
+/// The fields picked with `v`, overlaid in one chart of the window, a legend above it.
+fn picked_chart(f: &mut Frame, area: Rect, app: &App) {
+    let [legend, plot] = Layout::vertical([Constraint::Length(1), Constraint::Min(1)]).areas(area);
+    let pts = &app.state.series;
+    let t1 = pts.back().map(|p| p.t_ms).unwrap_or(0) as f64 / 1000.0;
+    let t0 = t1 - app.state.window_ms as f64 / 1000.0;
+    let data: Vec<(Vec<(f64, f64)>, Color)> = app
+        .view
+        .plot
+        .iter()
+        .zip(PICK_COLOURS.iter().cycle())
+        .map(|(field, c)| {
+            let d = pts
+                .iter()
+                .filter_map(|p| Some((p.t_ms as f64 / 1000.0, f64::from(p.get(*field)?))))
+                .collect();
+            (d, *c)
+        })
+        .collect();
+    let mut spans = vec![Span::styled(
+        format!("{:>12}", format!("{} s ", app.state.window_ms / 1000)),
+        DIM,
+    )];
+    for (field, (_, c)) in app.view.plot.iter().zip(&data) {
+        let unit = field.unit();
+        let text = if unit.is_empty() {
+            format!("━ {field}  ")
+        } else {
+            format!("━ {field} {unit}  ")
+        };
+        spans.push(Span::styled(text, Style::new().fg(*c)));
+    }
+    f.render_widget(Paragraph::new(Line::from(spans)), legend);
+    let series: Vec<(&Vec<(f64, f64)>, Color)> = data.iter().map(|(d, c)| (d, *c)).collect();
+    chart(f, plot, "picked", &series, t0, t1);
+}
+
+/// The height, yaw and motor charts of the selected blimp.
+fn fixed_charts(f: &mut Frame, charts: Rect, app: &App) {
     let n_charts = if charts.height >= 9 { 3 } else { 2 };
     let cs =
         Layout::vertical(vec![Constraint::Ratio(1, n_charts); n_charts as usize]).split(charts);
@@ -187,27 +264,6 @@ pub(super) fn focus(f: &mut Frame, area: Rect, app: &App) {
             ],
             t0,
             t1,
-        );
-    }
-    if ev_h > 0 {
-        let label = b.label();
-        let lines: Vec<Line> = app
-            .state
-            .events
-            .iter()
-            .rev()
-            .filter(|e| e.blimp.as_deref() == Some(label))
-            .take(ev_h as usize)
-            .map(event_line)
-            .collect();
-        f.render_widget(
-            Paragraph::new(lines).block(
-                Block::new()
-                    .borders(Borders::TOP)
-                    .title(" its events ")
-                    .border_style(DIM),
-            ),
-            evs,
         );
     }
 }

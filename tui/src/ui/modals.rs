@@ -160,6 +160,7 @@ pub(super) fn modal(f: &mut Frame, area: Rect, app: &App, m: &Modal) {
         Modal::PushResults => push_results(f, area, app),
         // Typed in the footer, so the swarm it filters stays in view.
         Modal::NameFilter { .. } => {}
+        Modal::Fields { cursor } => fields(f, area, app, *cursor),
     }
 }
 
@@ -295,6 +296,44 @@ pub(super) fn estop_grid(f: &mut Frame, area: Rect, app: &App) {
     }
     lines.push(Line::from(Span::styled(
         "R: release (asks) · any other key hides this grid",
+        DIM,
+    )));
+    f.render_widget(Paragraph::new(lines), inner);
+}
+
+/// The field picker: every series field, its unit, and whether the chart plots it.
+fn fields(f: &mut Frame, area: Rect, app: &App, cursor: usize) {
+    let inner = popup(
+        f,
+        area,
+        40,
+        SeriesField::KNOWN.len() as u16 + 4,
+        "plot fields",
+        Style::new().fg(Color::Cyan),
+    );
+    let mut lines: Vec<Line> = SeriesField::KNOWN
+        .iter()
+        .enumerate()
+        .map(|(i, field)| {
+            let pick = app.view.plot.iter().position(|p| p == field);
+            let mark = match pick {
+                Some(k) => format!("[{}]", k + 1),
+                None => "[ ]".into(),
+            };
+            let text = format!(" {mark} {:<10} {}", field.as_str(), field.unit());
+            let style = if i == cursor {
+                Style::new().reversed()
+            } else if pick.is_some() {
+                Style::new().bold()
+            } else {
+                Style::new()
+            };
+            Line::from(Span::styled(text, style))
+        })
+        .collect();
+    lines.push(Line::from(""));
+    lines.push(Line::from(Span::styled(
+        " ↑↓ move · Space pick · Esc close",
         DIM,
     )));
     f.render_widget(Paragraph::new(lines), inner);

@@ -78,6 +78,12 @@ pub enum Action {
     NameFilter,
     /// `g`: the grid of every blimp ↔ the table.
     Layout,
+    /// `v`: the field picker (which telemetry fields the focus chart plots).
+    Fields,
+    /// Field picker `↑`/`↓`: move the cursor.
+    FieldMove(i8),
+    /// Field picker `Space`/`Enter`: plot the field under the cursor, or stop plotting it.
+    FieldToggle,
     /// A character typed into a text field.
     Input(char),
     /// Backspace in a text field.
@@ -93,6 +99,15 @@ pub fn map_key(key: KeyEvent, modal: Option<&Modal>, pane: Pane) -> Option<Actio
         return match key.code {
             KeyCode::Char('c') => Some(Action::Quit),
             _ => None,
+        };
+    }
+    if let Some(Modal::Fields { .. }) = modal {
+        return match key.code {
+            KeyCode::Down | KeyCode::Char('j') => Some(Action::FieldMove(1)),
+            KeyCode::Up | KeyCode::Char('k') => Some(Action::FieldMove(-1)),
+            KeyCode::Char(' ') | KeyCode::Enter => Some(Action::FieldToggle),
+            KeyCode::Char('E') => Some(Action::EstopAll),
+            _ => Some(Action::Cancel),
         };
     }
     if let Some(m) = modal {
@@ -163,6 +178,7 @@ pub fn map_key(key: KeyEvent, modal: Option<&Modal>, pane: Pane) -> Option<Actio
         KeyCode::Char('F') => Action::ModeFilter,
         KeyCode::Char('/') => Action::NameFilter,
         KeyCode::Char('g') => Action::Layout,
+        KeyCode::Char('v') => Action::Fields,
         _ => return None,
     })
 }
@@ -191,5 +207,6 @@ pub const HELP: &[(&str, &str)] = &[
     ("p [ ] { }", "replay: pause, speed, seek ±10 s"),
     ("o ! F", "sort; show attention only; by mode"),
     ("/ g", "filter by name; grid of every blimp"),
+    ("v", "pick the telemetry fields the chart plots"),
     ("q", "quit (asks while holding Manual)"),
 ];

@@ -7,7 +7,7 @@
 pub mod keys;
 pub mod swarm;
 
-use mochi_api::types::BlimpView;
+use mochi_api::types::{BlimpView, SeriesField};
 
 pub use keys::{Action, HELP, map_key};
 pub use swarm::{Attention, Layout, ModeFilter, SortKey, attention};
@@ -65,6 +65,11 @@ pub enum Modal {
     NameFilter {
         /// Text typed so far.
         buffer: String,
+    },
+    /// Pick the telemetry fields the focus chart plots.
+    Fields {
+        /// The field under the cursor (index into [`SeriesField::KNOWN`]).
+        cursor: usize,
     },
 }
 
@@ -136,6 +141,9 @@ pub struct View {
     pub name_filter: String,
     /// Table or grid.
     pub layout: Layout,
+    /// The telemetry fields the focus pane plots overlaid, in one chart (empty: the height,
+    /// yaw and motor charts).
+    pub plot: Vec<SeriesField>,
 }
 
 impl View {
