@@ -358,18 +358,9 @@ impl StationConfig {
     }
 }
 
-/// Where the station keeps its state: `$XDG_STATE_HOME/mochi`, else `~/.local/state/mochi`,
-/// else a folder under the temp dir.
+/// Where the station keeps its state ([`mochi_api::default_state_dir`]).
 pub fn default_state_dir() -> PathBuf {
-    if let Some(d) = std::env::var_os("XDG_STATE_HOME").filter(|d| !d.is_empty()) {
-        return PathBuf::from(d).join("mochi");
-    }
-    if let Some(h) = std::env::var_os("HOME").filter(|d| !d.is_empty()) {
-        return PathBuf::from(h).join(".local").join("state").join("mochi");
-    }
-    std::env::temp_dir()
-        .join(format!("mochi-{}", mochi_api::user_name()))
-        .join("state")
+    mochi_api::default_state_dir()
 }
 
 /// Read, bump and persist the station's epoch (`<dir>/station.epoch`), before any frame is

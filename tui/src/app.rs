@@ -217,6 +217,8 @@ pub struct App {
     pub profile_dir: String,
     /// Console time of the last update, ms.
     pub now_ms: u64,
+    /// Where the plot picks are remembered (none: not remembered).
+    pub prefs: Option<crate::prefs::Store>,
 }
 
 impl Default for App {
@@ -242,6 +244,35 @@ impl App {
             quit: false,
             profile_dir: "config/params/".into(),
             now_ms: 0,
+            prefs: None,
+        }
+    }
+
+    /// Take the remembered settings at `path` (a warning about the file goes to the status
+    /// line); picks made from here on are written there.
+    pub fn load_prefs(&mut self, path: &std::path::Path) {
+        let (store, prefs, warning) = crate::prefs::Store::load(path);
+        self.view.plot = prefs.plot;
+        self.prefs = Some(store);
+        if let Some(w) = warning {
+            self.set_status(Level::Warn, w);
+        }
+    }
+
+    fn save_prefs(&mut self) {
+        let Some(store) = &self.prefs else {
+            return;
+        };
+        let p = crate::prefs::Prefs {
+            format: crate::prefs::FORMAT,
+            plot: self.view.plot.clone(),
+        };
+        if let Err(e) = store.save(&p) {
+            let w = format!(
+                "{}: {e}; plot picks are not remembered",
+                store.path.display()
+            );
+            self.set_status(Level::Warn, w);
         }
     }
 
@@ -658,6 +689,7 @@ impl App {
                     } else {
                         self.view.plot.push(f);
                     }
+                    self.save_prefs();
                 }
                 self.view.modal = Some(Modal::Fields { cursor });
                 Vec::new()

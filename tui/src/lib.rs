@@ -27,6 +27,7 @@ pub mod app;
 pub mod conn;
 pub mod fake;
 pub mod gamepad;
+pub mod prefs;
 pub mod request;
 pub mod runner;
 pub mod state;

@@ -255,6 +255,7 @@ pub async fn run(opts: ConsoleOptions) -> Result<(), ConsoleError> {
     let _restore = Restore(stop.clone());
     spawn_input_thread(in_tx.clone(), stop.clone());
     let mut app = App::new();
+    app.load_prefs(&crate::prefs::Store::default_path());
     if opts.gamepad {
         app.gamepad.config = opts.pad.config;
         let tx = in_tx.clone();

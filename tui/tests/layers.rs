@@ -14,13 +14,14 @@ const ALLOWED: &[(&str, &[&str])] = &[
     ("view", &["state"]),
     ("conn", &["state", "request"]),
     ("fake", &[]),
+    ("prefs", &[]),
     ("gamepad", &["view"]),
-    ("app", &["state", "view", "request", "gamepad"]),
+    ("app", &["state", "view", "request", "gamepad", "prefs"]),
     ("ui", &["app", "state", "view"]),
     (
         "runner",
         &[
-            "app", "conn", "fake", "gamepad", "request", "state", "ui", "view",
+            "app", "conn", "fake", "gamepad", "prefs", "request", "state", "ui", "view",
         ],
     ),
 ];

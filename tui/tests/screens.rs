@@ -383,3 +383,32 @@ fn field_picker_and_the_picked_fields_overlaid() {
     key(&mut a, KeyCode::Esc);
     assert_eq!(a.view.plot, [SeriesField::Vz]);
 }
+
+#[test]
+fn plot_picks_survive_a_restart_and_a_corrupt_file_is_said_and_kept() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("console-view.json");
+    let mut a = app(8);
+    a.load_prefs(&path);
+    assert!(a.view.plot.is_empty() && a.view.status.is_none());
+    key(&mut a, KeyCode::Char('v'));
+    key(&mut a, KeyCode::Down);
+    key(&mut a, KeyCode::Down);
+    key(&mut a, KeyCode::Char(' '));
+    key(&mut a, KeyCode::Esc);
+    // The next console starts with the picks.
+    let mut b = app(8);
+    b.load_prefs(&path);
+    assert_eq!(b.view.plot, [SeriesField::Vz]);
+    // A file it cannot read: the defaults, a warning on screen, the file kept.
+    std::fs::write(&path, "{not json").unwrap();
+    let mut c = app(8);
+    c.load_prefs(&path);
+    assert!(c.view.plot.is_empty());
+    let s = render(&c, 200, 24);
+    assert!(s.contains("console-view.json") && s.contains(".bak"), "{s}");
+    assert_eq!(
+        std::fs::read_to_string(dir.path().join("console-view.json.bak")).unwrap(),
+        "{not json"
+    );
+}

@@ -27,6 +27,21 @@ pub use vocab::*;
 
 use std::path::PathBuf;
 
+/// Where mochi's programs keep their state (the station's epoch and log, the console's
+/// remembered view): `$XDG_STATE_HOME/mochi`, else `~/.local/state/mochi`, else a folder
+/// under the temp dir.
+pub fn default_state_dir() -> PathBuf {
+    if let Some(d) = std::env::var_os("XDG_STATE_HOME").filter(|d| !d.is_empty()) {
+        return PathBuf::from(d).join("mochi");
+    }
+    if let Some(h) = std::env::var_os("HOME").filter(|d| !d.is_empty()) {
+        return PathBuf::from(h).join(".local").join("state").join("mochi");
+    }
+    std::env::temp_dir()
+        .join(format!("mochi-{}", user_name()))
+        .join("state")
+}
+
 /// The default socket path: `$XDG_RUNTIME_DIR/mochi/station.sock`, or, when that variable is
 /// unset, `<temp dir>/mochi-<user>/station.sock` (the station creates that folder 0700).
 pub fn default_socket_path() -> PathBuf {
