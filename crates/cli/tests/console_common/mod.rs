@@ -12,6 +12,9 @@ pub struct Tmux {
     pub socket: String,
     /// The session name.
     pub session: String,
+    /// The state directory (`XDG_STATE_HOME`) of what runs in the session: the console's
+    /// saved view of the developer's own runs never reaches a test.
+    pub state: tempfile::TempDir,
 }
 
 impl Tmux {
@@ -20,6 +23,7 @@ impl Tmux {
         Tmux {
             socket: format!("mochi-{tag}-{}", std::process::id()),
             session: "console".into(),
+            state: tempfile::tempdir().expect("a state directory for the session"),
         }
     }
     /// Run a tmux command against this server.
@@ -33,6 +37,10 @@ impl Tmux {
     /// Start `cmdline` in a detached session of `w`×`h`.
     pub fn start(&self, w: u16, h: u16, cmdline: &str) {
         let (w, h) = (w.to_string(), h.to_string());
+        let cmdline = format!(
+            "env XDG_STATE_HOME={} {cmdline}",
+            self.state.path().display()
+        );
         let o = self.cmd(&[
             "new-session",
             "-d",
@@ -42,7 +50,7 @@ impl Tmux {
             &w,
             "-y",
             &h,
-            cmdline,
+            &cmdline,
         ]);
         assert!(
             o.status.success(),
