@@ -176,15 +176,21 @@ async fn subscriptions_deliver_snapshots_at_the_rate_and_events() {
     let r = rig(3, FakeOptions::default()).await;
     let (c, mut notes) = Client::connect(&r.socket).await.unwrap();
     c.subscribe(10.0, true).await.unwrap();
+    // An event that surely comes after the subscription (the blimps may have joined before
+    // it): blimp 1 reboots.
+    r.swarm.with(1, |b| b.reboot());
     let start = tokio::time::Instant::now();
     let mut snaps = 0;
     let mut joined = 0;
+    let mut rebooted = 0;
     while start.elapsed() < Duration::from_millis(1500) {
         match tokio::time::timeout(Duration::from_millis(200), notes.recv()).await {
             Ok(Some(n)) if n.method == "swarm.snapshot" => snaps += 1,
-            Ok(Some(n)) if n.method == "swarm.event" && n.params["event"]["kind"] == "joined" => {
-                joined += 1;
-            }
+            Ok(Some(n)) if n.method == "swarm.event" => match n.params["event"]["kind"].as_str() {
+                Some("joined") => joined += 1,
+                Some("rebooted") => rebooted += 1,
+                _ => {}
+            },
             _ => {}
         }
     }
@@ -192,7 +198,26 @@ async fn subscriptions_deliver_snapshots_at_the_rate_and_events() {
         (10..=20).contains(&snaps),
         "{snaps} snapshots in 1.5 s at 10 Hz"
     );
-    assert_eq!(joined, 3);
+    assert_eq!(
+        rebooted, 1,
+        "the reboot after the subscription is delivered"
+    );
+    // Each blimp joined once; the joins the subscription missed came before it.
+    let v = raw_events(&r.socket).await;
+    let all: Vec<&serde_json::Value> = v.iter().filter(|e| e["kind"] == "joined").collect();
+    assert_eq!(all.len(), 3, "{v:?}");
+    assert!(joined <= 3);
+}
+
+/// Every event the station keeps (`swarm.events`, since 0).
+async fn raw_events(socket: &std::path::Path) -> Vec<serde_json::Value> {
+    let mut s = BufReader::new(UnixStream::connect(socket).await.unwrap());
+    let v = raw_line(
+        &mut s,
+        r#"{"jsonrpc":"2.0","id":1,"method":"swarm.events","params":{"since_ms":0}}"#,
+    )
+    .await;
+    v["result"].as_array().cloned().unwrap_or_default()
 }
 
 #[tokio::test]
