@@ -24,15 +24,14 @@ mod twin_pty;
 use std::time::{Duration, Instant};
 
 use latency::{pct, wait_online};
-use mochi_proto::auth::Key;
 use mochi_proto::ids::Mac;
 use mochi_proto::radio::Kind;
 use mochi_proto::serial::{Dest, SendRequest};
 use mochi_sim::twin::{Twin, TwinConfig, blimp_mac};
 use mochi_station::config::{Member, Roster};
-use mochi_station::native::{NativeLink, NativeOptions};
+use mochi_station::native::NativeOptions;
 use mochi_station::swarm::Command;
-use mochi_station::{Link, Station, StationOptions};
+use mochi_station::{Station, StationOptions};
 use tokio::sync::mpsc;
 use twin_pty::TwinPty;
 
@@ -100,20 +99,7 @@ async fn run() {
         backoff_min: Duration::from_millis(5),
         ..Default::default()
     };
-    let links: Vec<Box<dyn Link>> = pty
-        .links
-        .iter()
-        .map(|l| {
-            Box::new(NativeLink::serial(
-                l.clone(),
-                mochi_link::DEFAULT_BAUD,
-                Key::new(KEY),
-                swarm,
-                1,
-                opts.clone(),
-            )) as Box<dyn Link>
-        })
-        .collect();
+    let links = pty.native_links(KEY, swarm, &opts);
     let station = Station::spawn_links(StationOptions::new(roster, 1), links);
     let h = station.handle.clone();
     let (notes, _keep) = mpsc::channel(16);

@@ -26,15 +26,14 @@ mod twin_pty;
 use std::time::{Duration, Instant};
 
 use latency::wait_online;
-use mochi_proto::auth::Key;
 use mochi_proto::ids::Mac;
 use mochi_proto::radio::{Kind, Mode};
 use mochi_proto::serial::{Dest, SendRequest};
 use mochi_sim::twin::{Twin, TwinConfig, blimp_mac};
 use mochi_station::config::{Member, Roster};
-use mochi_station::native::{NativeLink, NativeOptions};
+use mochi_station::native::NativeOptions;
 use mochi_station::swarm::{Command, ParamPlan};
-use mochi_station::{Link, Station, StationOptions};
+use mochi_station::{Station, StationOptions};
 use tokio::sync::mpsc;
 use twin_pty::TwinPty;
 
@@ -149,20 +148,7 @@ async fn run(c: &Case, values: Vec<(u16, mochi_proto::radio::Value)>) {
     let swarm = cfg.swarm;
     let (seen_tx, mut seen) = mpsc::unbounded_channel();
     let pty = TwinPty::serve(Twin::new(cfg), dir.path(), exchange_frame, seen_tx);
-    let links: Vec<Box<dyn Link>> = pty
-        .links
-        .iter()
-        .map(|l| {
-            Box::new(NativeLink::serial(
-                l.clone(),
-                mochi_link::DEFAULT_BAUD,
-                Key::new(KEY),
-                swarm,
-                1,
-                NativeOptions::default(),
-            )) as Box<dyn Link>
-        })
-        .collect();
+    let links = pty.native_links(KEY, swarm, &NativeOptions::default());
     let station = Station::spawn_links(StationOptions::new(roster, 1), links);
     let h = station.handle.clone();
     // Keeps the station's published snapshot current (`latest`).

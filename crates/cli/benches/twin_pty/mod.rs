@@ -118,6 +118,29 @@ impl TwinPty {
         }
     }
 
+    /// One station driver (`NativeLink::serial` at the default baud, station epoch 1) per
+    /// dongle pty, in dongle order.
+    pub fn native_links(
+        &self,
+        key: [u8; 32],
+        swarm: mochi_proto::ids::SwarmId,
+        opts: &mochi_station::native::NativeOptions,
+    ) -> Vec<Box<dyn mochi_station::Link>> {
+        self.links
+            .iter()
+            .map(|l| {
+                Box::new(mochi_station::native::NativeLink::serial(
+                    l.clone(),
+                    mochi_link::DEFAULT_BAUD,
+                    mochi_proto::auth::Key::new(key),
+                    swarm,
+                    1,
+                    opts.clone(),
+                )) as Box<dyn mochi_station::Link>
+            })
+            .collect()
+    }
+
     /// Unplug dongle `d` (its pty closes, the dongle reboots, a new pty appears).
     pub fn unplug(&self, d: usize) {
         self.ctl.send(Ctl::Unplug(d)).expect("twin thread");
