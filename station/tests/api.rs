@@ -175,9 +175,21 @@ async fn an_oversized_line_is_refused_without_harming_other_clients() {
 async fn subscriptions_deliver_snapshots_at_the_rate_and_events() {
     let r = rig(3, FakeOptions::default()).await;
     let (c, mut notes) = Client::connect(&r.socket).await.unwrap();
+    // Every blimp joined first (kept in `swarm.events`), so that a reboot is one...
+    let deadline = tokio::time::Instant::now() + Duration::from_secs(10);
+    loop {
+        let v = raw_events(&r.socket).await;
+        if v.iter().filter(|e| e["kind"] == "joined").count() == 3 {
+            break;
+        }
+        assert!(
+            tokio::time::Instant::now() < deadline,
+            "not all joined: {v:?}"
+        );
+        tokio::time::sleep(Duration::from_millis(20)).await;
+    }
     c.subscribe(10.0, true).await.unwrap();
-    // An event that surely comes after the subscription (the blimps may have joined before
-    // it): blimp 1 reboots.
+    // ... and an event that surely comes after the subscription: blimp 1 reboots.
     r.swarm.with(1, |b| b.reboot());
     let start = tokio::time::Instant::now();
     let mut snaps = 0;
@@ -202,11 +214,10 @@ async fn subscriptions_deliver_snapshots_at_the_rate_and_events() {
         rebooted, 1,
         "the reboot after the subscription is delivered"
     );
-    // Each blimp joined once; the joins the subscription missed came before it.
-    let v = raw_events(&r.socket).await;
-    let all: Vec<&serde_json::Value> = v.iter().filter(|e| e["kind"] == "joined").collect();
-    assert_eq!(all.len(), 3, "{v:?}");
-    assert!(joined <= 3);
+    assert_eq!(
+        joined, 0,
+        "events from before the subscription are not sent again"
+    );
 }
 
 /// Every event the station keeps (`swarm.events`, since 0).
