@@ -27,8 +27,7 @@ use latency::{pct, wait_online};
 use mochi_proto::ids::Mac;
 use mochi_proto::radio::Kind;
 use mochi_proto::serial::{Dest, SendRequest};
-use mochi_sim::twin::{Twin, TwinConfig, blimp_mac};
-use mochi_station::config::{Member, Roster};
+use mochi_sim::twin::{Twin, TwinConfig};
 use mochi_station::native::NativeOptions;
 use mochi_station::swarm::Command;
 use mochi_station::{Station, StationOptions};
@@ -80,18 +79,7 @@ async fn run() {
         seed: 5,
         ..Default::default()
     };
-    let chan = |d: usize| cfg.channels[d % cfg.channels.len()];
-    let mut roster = Roster::empty(cfg.swarm);
-    for i in 0..BLIMPS {
-        roster
-            .add(Member {
-                name: format!("b{}", i + 1),
-                id: (i + 1) as u8,
-                mac: blimp_mac(i),
-                channel: chan(i % DONGLES),
-            })
-            .expect("roster");
-    }
+    let roster = TwinPty::roster(&cfg);
     let swarm = cfg.swarm;
     let (seen_tx, mut seen) = mpsc::unbounded_channel();
     let pty = TwinPty::serve(Twin::new(cfg), dir.path(), estop_frame, seen_tx);

@@ -30,7 +30,6 @@ use mochi_proto::ids::Mac;
 use mochi_proto::radio::{Kind, Mode};
 use mochi_proto::serial::{Dest, SendRequest};
 use mochi_sim::twin::{Twin, TwinConfig, blimp_mac};
-use mochi_station::config::{Member, Roster};
 use mochi_station::native::NativeOptions;
 use mochi_station::swarm::{Command, ParamPlan};
 use mochi_station::{Station, StationOptions};
@@ -133,18 +132,7 @@ async fn run(c: &Case, values: Vec<(u16, mochi_proto::radio::Value)>) {
         ..Default::default()
     };
     cfg.air.loss = c.loss;
-    let chan = |d: usize| cfg.channels[d % cfg.channels.len()];
-    let mut roster = Roster::empty(cfg.swarm);
-    for i in 0..c.blimps {
-        roster
-            .add(Member {
-                name: format!("b{}", i + 1),
-                id: (i + 1) as u8,
-                mac: blimp_mac(i),
-                channel: chan(i % c.dongles),
-            })
-            .expect("roster");
-    }
+    let roster = TwinPty::roster(&cfg);
     let swarm = cfg.swarm;
     let (seen_tx, mut seen) = mpsc::unbounded_channel();
     let pty = TwinPty::serve(Twin::new(cfg), dir.path(), exchange_frame, seen_tx);

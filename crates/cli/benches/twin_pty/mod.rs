@@ -118,6 +118,23 @@ impl TwinPty {
         }
     }
 
+    /// The station's roster for the twin of `cfg`: blimp `i` is `b{i+1}`, radio id `i + 1`, on
+    /// the channel of dongle `i mod dongles`.
+    pub fn roster(cfg: &mochi_sim::twin::TwinConfig) -> mochi_station::config::Roster {
+        let mut roster = mochi_station::config::Roster::empty(cfg.swarm);
+        for i in 0..cfg.blimps {
+            roster
+                .add(mochi_station::config::Member {
+                    name: format!("b{}", i + 1),
+                    id: (i + 1) as u8,
+                    mac: mochi_sim::twin::blimp_mac(i),
+                    channel: cfg.channels[(i % cfg.dongles.max(1)) % cfg.channels.len()],
+                })
+                .expect("roster");
+        }
+        roster
+    }
+
     /// One station driver (`NativeLink::serial` at the default baud, station epoch 1) per
     /// dongle pty, in dongle order.
     pub fn native_links(
