@@ -16,7 +16,8 @@
 //!   take the time and return [`request::Request`]s);
 //! - [`ui`]: drawing, one module per part of the screen; [`runner`]: the
 //!   `select! { biased; input, station, tick }` loop and the terminal set-up that restores
-//!   it on exit and on panic;
+//!   it on exit and on panic; [`frames`]: each frame to the terminal in one write, as a
+//!   synchronized update;
 //! - [`fake`]: a deterministic fake station for snapshot tests and the frame-rate bench.
 //!
 //! It may depend on mochi-api, ratatui, crossterm, tokio, serde, serde_json, toml, thiserror
@@ -26,6 +27,7 @@
 pub mod app;
 pub mod conn;
 pub mod fake;
+pub mod frames;
 pub mod gamepad;
 pub mod prefs;
 pub mod request;

@@ -9,6 +9,7 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::time::{Duration, Instant};
 
+use crate::frames::FrameWriter;
 use crossterm::event::{self, Event as CtEvent, KeyEvent};
 use ratatui::Terminal;
 use ratatui::backend::{Backend, CrosstermBackend};
@@ -176,8 +177,8 @@ pub fn restore_terminal() {
 }
 
 /// Raw mode and alternate screen, with a panic hook that restores the terminal first.
-pub fn setup_terminal() -> io::Result<Terminal<CrosstermBackend<io::Stdout>>> {
-    setup_terminal_on(io::stdout())
+pub fn setup_terminal() -> io::Result<Terminal<CrosstermBackend<FrameWriter<io::Stdout>>>> {
+    setup_terminal_on(FrameWriter::new(io::stdout()))
 }
 
 /// A writer that counts the bytes written through it.
@@ -197,7 +198,7 @@ impl<W: io::Write> io::Write for Counting<W> {
     }
 }
 
-/// [`setup_terminal`] drawing through `out` (stdout, or a [`Counting`] stdout).
+/// [`setup_terminal`] drawing through `out` (stdout, or a [`Counting`] stdout, in whole frames).
 fn setup_terminal_on<W: io::Write>(out: W) -> io::Result<Terminal<CrosstermBackend<W>>> {
     let prev = std::panic::take_hook();
     std::panic::set_hook(Box::new(move |info| {
@@ -338,10 +339,10 @@ pub async fn bench(blimps: usize, seconds: f64, grid: bool) -> Result<BenchRepor
         }
     });
     let written = Arc::new(AtomicU64::new(0));
-    let mut terminal = setup_terminal_on(Counting {
+    let mut terminal = setup_terminal_on(FrameWriter::new(Counting {
         inner: io::stdout(),
         bytes: written.clone(),
-    })?;
+    }))?;
     let stop = Arc::new(AtomicBool::new(false));
     let restore = Restore(stop);
     let mut app = App::new();

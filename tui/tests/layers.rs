@@ -14,6 +14,7 @@ const ALLOWED: &[(&str, &[&str])] = &[
     ("view", &["state"]),
     ("conn", &["state", "request"]),
     ("fake", &[]),
+    ("frames", &[]),
     ("prefs", &[]),
     ("gamepad", &["view"]),
     ("app", &["state", "view", "request", "gamepad", "prefs"]),
@@ -21,7 +22,7 @@ const ALLOWED: &[(&str, &[&str])] = &[
     (
         "runner",
         &[
-            "app", "conn", "fake", "gamepad", "prefs", "request", "state", "ui", "view",
+            "app", "conn", "fake", "frames", "gamepad", "prefs", "request", "state", "ui", "view",
         ],
     ),
 ];

@@ -141,6 +141,23 @@ fn table_rows(screen: &str) -> Vec<(u32, String)> {
         .collect()
 }
 
+/// The words in the grid's cells: the lines between the column titles'
+/// legend and the selected blimp's detail pane.
+fn grid_cells(screen: &str) -> Vec<String> {
+    let lines: Vec<&str> = screen.lines().collect();
+    let Some(hdr) = lines.iter().position(|l| l.starts_with('#')) else {
+        return Vec::new();
+    };
+    lines
+        .iter()
+        .skip(hdr + 3)
+        .take_while(|l| !l.contains(" 02:4d") && !l.contains(" dc:da"))
+        .flat_map(|l| l.split(['▸', ' ']))
+        .filter(|w| !w.is_empty())
+        .map(str::to_string)
+        .collect()
+}
+
 /// The numbers on the table's rows.
 fn numbers(screen: &str) -> Vec<u32> {
     table_rows(screen).into_iter().map(|r| r.0).collect()
@@ -167,7 +184,14 @@ fn a_hundred_twin_blimps_sorted_filtered_and_all_on_one_grid_under_tmux() {
 
     // By name: mochi-100 sorts right after mochi-10.
     t.keys(&["o"]);
-    let s = t.wait("sorted by name", 10, |s| s.contains("by name"));
+    let s = t.wait("sorted by name, mochi-100 after mochi-10", 10, |s| {
+        let rows = numbers(s);
+        s.contains("by name")
+            && rows
+                .iter()
+                .position(|n| *n == 10)
+                .is_some_and(|i| rows.get(i + 1) == Some(&100))
+    });
     let rows = numbers(&s);
     assert_eq!(rows.first(), Some(&1), "{s}");
     let i = rows
@@ -180,7 +204,7 @@ fn a_hundred_twin_blimps_sorted_filtered_and_all_on_one_grid_under_tmux() {
     t.keys(&["/"]);
     t.type_text("mochi-1");
     let s = t.wait("11 blimps named mochi-1…", 10, |s| {
-        s.contains("11 shown · by name · name ~ mochi-1")
+        s.contains("11 shown · by name · name ~ mochi-1") && numbers(s).len() == 11
     });
     let mut rows = numbers(&s);
     rows.sort();
@@ -198,7 +222,12 @@ fn a_hundred_twin_blimps_sorted_filtered_and_all_on_one_grid_under_tmux() {
 
     // By mode (all → auto → manual → stop): every row shown is stopped.
     t.keys(&["F", "F", "F"]);
-    let s = t.wait("mode stop", 10, |s| s.contains("· mode stop"));
+    let s = t.wait("mode stop, every row stopped", 10, |s| {
+        let rows = table_rows(s);
+        s.contains("· mode stop")
+            && !rows.is_empty()
+            && rows.iter().all(|(_, n)| row(s, n).contains("stop"))
+    });
     let rows = table_rows(&s);
     assert!(!rows.is_empty(), "{s}");
     for (_, n) in rows {
@@ -207,23 +236,20 @@ fn a_hundred_twin_blimps_sorted_filtered_and_all_on_one_grid_under_tmux() {
     t.keys(&["F", "F"]);
     t.wait("every mode again", 10, |s| !s.contains("· mode "));
 
-    // The grid: every one of the 100 blimps on the 45-line screen.
+    // The grid: every one of the 100 blimps on the 45-line screen. The wait
+    // reads whole captures until one holds the complete grid: tmux may
+    // capture a screen halfway through a redraw.
     t.keys(&["g"]);
-    let s = t.wait("the grid", 10, |s| s.contains("need attention · grid"));
-    let lines: Vec<&str> = s.lines().collect();
-    let hdr = lines
-        .iter()
-        .position(|l| l.starts_with('#'))
-        .expect("column titles");
-    let cells: Vec<&str> = lines[hdr + 3..]
-        .iter()
-        .take_while(|l| !l.contains(" 02:4d") && !l.contains(" dc:da"))
-        .flat_map(|l| l.split(['▸', ' ']))
-        .filter(|w| !w.is_empty())
-        .collect();
+    let s = t.wait("the grid with all 100 blimps", 10, |s| {
+        s.contains("need attention · grid") && {
+            let cells = grid_cells(s);
+            (1..=100).all(|i| cells.contains(&i.to_string()))
+        }
+    });
+    let cells = grid_cells(&s);
     for i in 1..=100 {
         assert!(
-            cells.contains(&i.to_string().as_str()),
+            cells.contains(&i.to_string()),
             "blimp {i} on the grid:\n{s}"
         );
     }
