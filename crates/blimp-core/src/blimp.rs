@@ -141,30 +141,34 @@ impl DropStats {
     }
 }
 
+/// A report schedule: due at the first step, then every period after it, so its phase is
+/// the blimp's own (blimps that boot at different times never send in lockstep).
 struct Periodic {
     period_ms: u64,
-    next_ms: u64,
+    /// None until the first step.
+    next_ms: Option<u64>,
 }
 
 impl Periodic {
     fn new(hz: u8) -> Self {
         Self {
             period_ms: period(hz),
-            next_ms: 0,
+            next_ms: None,
         }
     }
     fn set_hz(&mut self, hz: u8) {
         self.period_ms = period(hz);
     }
     fn due(&mut self, now: u64) -> bool {
-        if self.period_ms == 0 || now < self.next_ms {
+        let next = self.next_ms.unwrap_or(now);
+        if self.period_ms == 0 || now < next {
             return false;
         }
-        self.next_ms = if now - self.next_ms > self.period_ms {
+        self.next_ms = Some(if now - next > self.period_ms {
             now.saturating_add(self.period_ms)
         } else {
-            self.next_ms.saturating_add(self.period_ms)
-        };
+            next.saturating_add(self.period_ms)
+        });
         true
     }
 }

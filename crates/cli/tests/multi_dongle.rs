@@ -1,5 +1,5 @@
 //! Several dongles and the airtime plan, on the twin in-process: 100 blimps over 5 dongles,
-//! and 40 blimps crowding one dongle.
+//! 40 blimps crowding one dongle, and 100 blimps overloading one dongle's channel.
 //!
 //! The twin runs at real-time pace and must keep up (the station hears rates per wall
 //! second): each test checks that first. The twin's own figures are compared per simulated
@@ -297,6 +297,73 @@ async fn forty_blimps_on_one_dongle_are_throttled_to_the_plan_and_really_slow_do
         );
         assert!(rate >= plan, "blimp {i}: {rate} frames/s: silent?");
     }
+    station.shutdown();
+    twin.stop().await;
+}
+
+/// A hundred blimps on one dongle offer twice what the channel carries (13 frames/s each):
+/// the air is full at first and the blimps' radios drop frames. The station still reaches
+/// them, the plan throttles them all, the channel comes back under its capacity with no
+/// frame dropped, and commands and an e-stop are confirmed by every blimp.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_hundred_blimps_overloading_one_channel_are_throttled_until_it_carries_them() {
+    let (twin, station, _) = rig(100, 1);
+    let h = station.handle.clone();
+    let _watch = h.watch();
+    assert_twin_keeps_up(&twin).await;
+    until(&h, "100 blimps online", 60, all_online_with_telemetry(100)).await;
+    until(&h, "the channel throttled", 20, |s| {
+        s.airtime.first().is_some_and(|a| a.throttled)
+    })
+    .await;
+    // The rate commands reach every blimp: their radios drop few frames. (At the plan's
+    // floor, 2 Hz telemetry, 2 Hz heartbeats and 1 Hz camera grids, a hundred blimps still
+    // fill most of a channel: the rare burst overflows.)
+    tokio::time::sleep(Duration::from_secs(8)).await;
+    let st0 = twin.twin().channel_stats(1);
+    let t0 = twin.twin().now_us();
+    tokio::time::sleep(Duration::from_secs(4)).await;
+    let st1 = twin.twin().channel_stats(1);
+    let dt = (twin.twin().now_us() - t0) as f32 * 1e-6;
+    let air = (st1.frames - st0.frames) as f32 / dt;
+    let dropped = |d: u64, f: u64| d as f32 / (d + f).max(1) as f32;
+    let before = dropped(st0.dropped, st0.frames);
+    let after = dropped(st1.dropped - st0.dropped, st1.frames - st0.frames);
+    let a = h.latest().airtime[0].clone();
+    eprintln!(
+        "100 blimps, one channel: plan {} Hz, station {:.1} frames/s ({:.1} %), twin's air \
+         {air:.1} frames/s; frames dropped at the blimps: {:.1} % until throttled, {:.1} % after",
+        a.telemetry_hz,
+        a.used_fps,
+        100.0 * a.share,
+        100.0 * before,
+        100.0 * after
+    );
+    assert!(before > 0.2, "the channel was never overloaded: {st0:?}");
+    assert!(after < 0.1 && after < before / 3.0, "{st1:?}");
+    assert!(air < 600.0, "the air carried {air} frames/s");
+    assert!(a.telemetry_hz < 5.0, "{a:?}");
+
+    // A mode switch is confirmed by the blimp itself, and an e-stop by all hundred.
+    let client = h.register(mpsc::channel(64).0).await;
+    for name in ["mochi-005", "mochi-100"] {
+        let r = h
+            .request(
+                client,
+                Command::SetMode {
+                    blimp: name.into(),
+                    mode: Mode::Stop,
+                },
+            )
+            .await
+            .unwrap_or_else(|e| panic!("{name}: {e:?}"));
+        let r: Vec<api::CommandResult> = serde_json::from_value(r).unwrap();
+        assert!(r[0].confirmed, "{name}: {:?}", r[0]);
+    }
+    let r = h.request(client, Command::EstopAll).await.unwrap();
+    let rep: api::EstopReport = serde_json::from_value(r).unwrap();
+    assert_eq!(rep.confirmed.len(), 100, "{rep:?}");
+    assert!(rep.unreachable.is_empty(), "{rep:?}");
     station.shutdown();
     twin.stop().await;
 }

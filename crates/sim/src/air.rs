@@ -6,7 +6,11 @@
 //! (preamble, MAC header, SIFS, ACK, mean backoff) is chosen so that a typical 100-byte
 //! unicast takes ≈ 1.67 ms, i.e. ≈ 600 unicast frames/s per channel. A unicast is retried at
 //! the MAC layer when its frame or its ACK is lost; a unicast to a MAC that is not on the
-//! channel burns `absent_burn` (≈ 20 ms) of air before it reports no-ACK. Receivers lose
+//! channel burns `absent_burn` (≈ 20 ms) of air before it reports no-ACK. A blimp's radio
+//! holds a short transmit queue: a blimp frame that would wait more than `queue` (20 ms)
+//! for the air is dropped at the sender and counted, so an overloaded channel stays full
+//! without a backlog that grows for ever. A dongle sends one frame at a time and waits for
+//! its end, so its queue never overflows: its frame waits for the air. Receivers lose
 //! frames independently with `loss`; a delivered frame is duplicated with `dup` and delayed
 //! by an extra 2–20 ms (so it arrives after later frames) with `reorder`.
 
@@ -36,6 +40,9 @@ pub struct AirConfig {
     pub attempts: u32,
     /// Air burnt by a unicast to an absent MAC before no-ACK, µs.
     pub absent_burn_us: u64,
+    /// Longest a blimp's frame waits for the air before the blimp's transmit queue
+    /// overflows and drops it, µs.
+    pub queue_us: u64,
 }
 
 impl Default for AirConfig {
@@ -50,6 +57,7 @@ impl Default for AirConfig {
             broadcast_overhead_us: 550,
             attempts: 4,
             absent_burn_us: 20_000,
+            queue_us: 20_000,
         }
     }
 }
@@ -99,6 +107,9 @@ pub struct ChannelStats {
     pub no_ack: u64,
     /// Receptions dropped by loss.
     pub lost: u64,
+    /// Blimp frames dropped at the sender: the channel was busy for longer than the
+    /// transmit queue holds.
+    pub dropped: u64,
 }
 
 /// The air of the whole arena.
@@ -225,6 +236,22 @@ impl Air {
             payload,
         } = *tx;
         let start = now_us.max(self.busy_until.get(&channel).copied().unwrap_or(0));
+        if matches!(from, Node::Blimp(_)) && start - now_us > self.cfg.queue_us {
+            let mut st = self.channel_stats(channel);
+            st.dropped += 1;
+            self.stats.insert(channel, st);
+            self.push(
+                now_us,
+                AirEvent::TxDone {
+                    node: from,
+                    acked: false,
+                },
+            );
+            return TxResult {
+                end_us: now_us,
+                acked: false,
+            };
+        }
         let bytes = payload.len() as u64 + 40;
         let mut t = start;
         let mut st = self.channel_stats(channel);
@@ -349,6 +376,67 @@ mod tests {
             &l,
         );
         assert!(e2.end_us < 5_000);
+    }
+
+    #[test]
+    fn an_overloaded_channel_drops_blimp_frames_at_the_sender_and_the_dongle_still_gets_on() {
+        let mut a = Air::new(AirConfig::default(), stream(1, 4));
+        let l = listeners(100);
+        let blimp = |i: usize| Frame {
+            from: Node::Blimp(i),
+            src: mac(i as u8 + 1),
+            dst: Mac::BROADCAST,
+            payload: &[0u8; 100],
+        };
+        // A hundred blimps at 13 frames/s each offer twice what the channel carries.
+        let mut worst_dongle_wait = 0;
+        let mut offered = 0u64;
+        for ms in 0..2_000u64 {
+            let now = ms * 1000;
+            if ms % 5 == 0 {
+                let r = a.transmit(
+                    now,
+                    1,
+                    &Frame {
+                        from: Node::Dongle(0),
+                        src: mac(0),
+                        dst: mac(1),
+                        payload: &[0u8; 60],
+                    },
+                    &l,
+                );
+                worst_dongle_wait = worst_dongle_wait.max(r.end_us - now);
+            }
+            for i in 0..100 {
+                if (ms + i as u64 * 7) % 77 == 0 {
+                    a.transmit(now, 1, &blimp(i), &l);
+                    offered += 1;
+                }
+            }
+        }
+        let st = a.channel_stats(1);
+        assert!(st.dropped > 0, "{st:?}");
+        // The air stays busy, and what waits for it waits at most the queue's length.
+        assert!(st.busy_us > 1_900_000, "{st:?}");
+        assert!(
+            worst_dongle_wait <= AirConfig::default().queue_us + 10_000,
+            "the dongle waited {worst_dongle_wait} µs"
+        );
+        // Every blimp frame is either on the air (and reaches the dongle) or dropped.
+        let delivered = drain(&mut a)
+            .iter()
+            .filter(|(_, e)| {
+                matches!(
+                    e,
+                    AirEvent::Deliver {
+                        to: Node::Dongle(0),
+                        ..
+                    }
+                )
+            })
+            .count() as u64;
+        assert!(offered > 2_000, "{offered}");
+        assert_eq!(delivered + st.dropped, offered, "{st:?}");
     }
 
     #[test]

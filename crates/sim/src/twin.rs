@@ -8,7 +8,7 @@
 use crate::air::{Air, AirConfig, AirEvent, Frame, Listener, Node};
 use crate::camera::{Camera, CameraConfig, CameraKind};
 use crate::physics::{Actuation, BlimpParams, PhysicalSpec};
-use crate::rng::{RngExt, stream};
+use crate::rng::{Rng, RngExt, stream};
 use crate::sensors::{Faults, SensorConfig, SensorReadings, SensorSuite};
 use crate::world::{ArenaConfig, Balloon, Event, Hoop, World};
 use mochi_blimp::store::RamFlash;
@@ -19,6 +19,7 @@ use mochi_proto::frame::MAX_FRAME;
 use mochi_proto::ids::{Mac, RadioId, SwarmId};
 use mochi_proto::radio::FlightState;
 use nalgebra::Vector3;
+use rand::seq::SliceRandom;
 use std::collections::VecDeque;
 use std::time::{Duration, Instant};
 
@@ -191,6 +192,11 @@ pub struct Twin {
     out: Box<StepOutput>,
     /// Scratch: the listeners of the frame being sent.
     listening: Vec<Listener>,
+    /// The order the blimps step in, drawn afresh every step: frames that are ready at the
+    /// same instant contend for the air in a random order, as CSMA's random backoff makes
+    /// them (in index order, the same blimps would always come last on a full channel).
+    contention: Rng,
+    order: Vec<usize>,
 }
 
 /// Wall-clock time spent in each phase of [`Twin::step`], summed over steps (see
@@ -355,6 +361,7 @@ impl Twin {
             })
             .collect();
         let air = Air::new(cfg.air.clone(), stream(cfg.seed, 3));
+        let contention = stream(cfg.seed, 5);
         Self {
             cfg,
             t_us: 0,
@@ -366,6 +373,8 @@ impl Twin {
             profile: None,
             out: Box::default(),
             listening: Vec::new(),
+            contention,
+            order: Vec::new(),
         }
     }
 
@@ -650,7 +659,11 @@ impl Twin {
         // Blimps: sense, think, act.
         let g = self.world.bodies.first().map_or(9.81, |b| b.params.g);
         let inv_dt = 1.0 / dt;
-        for i in 0..self.blimps.len() {
+        self.order.clear();
+        self.order.extend(0..self.blimps.len());
+        self.order.shuffle(&mut self.contention);
+        for k in 0..self.order.len() {
+            let i = self.order[k];
             let sb = &mut self.blimps[i];
             let body = &self.world.bodies[i];
             let acc_w = (body.state.vel - sb.prev_vel) * inv_dt + Vector3::new(0.0, 0.0, g);

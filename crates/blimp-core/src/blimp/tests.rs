@@ -98,9 +98,13 @@ impl Rig {
             now: 0,
         }
     }
+    /// One 5 ms step. The blimp is switched on at 0 ms: its reports are due at 0 and every
+    /// period after (heartbeats at each 500 ms), so the steps between carry only what
+    /// answers the station.
     fn step(&mut self, rx: &[RadioRx]) -> StepOutput {
+        let t = self.now;
         self.now += 5;
-        self.b.step(self.now, &level(), &[], rx)
+        self.b.step(t, &level(), &[], rx)
     }
     fn run(&mut self, ms: u64) -> heapless::Vec<Body, 64> {
         let mut bodies = heapless::Vec::new();
@@ -117,9 +121,10 @@ impl Rig {
         let out = self.step(&[f]);
         self.st.read(&out)
     }
+    /// Calibrated and disarmed, just after the reports at 6000 ms.
     fn armed() -> Self {
         let mut r = Self::new();
-        r.run(6000);
+        r.run(6005);
         assert_eq!(r.b.flight_state(), FlightState::Disarmed);
         r
     }
@@ -1338,4 +1343,22 @@ proptest::proptest! {
             }
         }
     }
+}
+
+#[test]
+fn a_report_schedule_starts_at_the_blimps_first_step_whatever_the_clock_reads() {
+    // Two blimps whose first steps are 300 ms apart on one clock: their heartbeats (2 Hz)
+    // keep that offset instead of falling into step at the clock's 500 ms marks.
+    let fires = |boot: u64| -> Vec<u64> {
+        let mut p = Periodic::new(2);
+        (boot..boot + 1600).step_by(5).filter(|t| p.due(*t)).collect()
+    };
+    assert_eq!(fires(0), [0, 500, 1000, 1500]);
+    assert_eq!(fires(300), [300, 800, 1300, 1800]);
+    // A step that comes late (a stalled loop) moves the phase instead of bursting to catch up.
+    let mut p = Periodic::new(2);
+    assert!(p.due(100));
+    assert!(p.due(1700));
+    assert!(!p.due(1800));
+    assert!(p.due(2200));
 }
