@@ -393,7 +393,7 @@ mod tests {
         let mut offered = 0u64;
         for ms in 0..2_000u64 {
             let now = ms * 1000;
-            if ms % 5 == 0 {
+            if ms.is_multiple_of(5) {
                 let r = a.transmit(
                     now,
                     1,
@@ -408,7 +408,7 @@ mod tests {
                 worst_dongle_wait = worst_dongle_wait.max(r.end_us - now);
             }
             for i in 0..100 {
-                if (ms + i as u64 * 7) % 77 == 0 {
+                if (ms + i as u64 * 7).is_multiple_of(77) {
                     a.transmit(now, 1, &blimp(i), &l);
                     offered += 1;
                 }
