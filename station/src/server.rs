@@ -23,7 +23,7 @@ use tokio::sync::{Mutex, Semaphore, mpsc};
 use tokio::task::{JoinHandle, JoinSet};
 
 use crate::recorder::{self, Msg as RecMsg};
-use crate::station::StationHandle;
+use crate::station::{Reply, SnapshotJson, StationHandle};
 use crate::swarm::{ClientId, Command, ParamPlan, proto_mode, value_json};
 
 /// Requests of one connection served at once. Further lines stay unread in the socket until
@@ -165,7 +165,7 @@ pub async fn client_with(
                         format!("request line longer than {MAX_LINE} bytes refused"),
                     ),
                 );
-                send_line(&ctx.out, &Answer::from(r)).await;
+                send_line(&ctx.out, Answer::from(r)).await;
             }
             Ok(Line::Complete) => {
                 let text = String::from_utf8_lossy(&buf).into_owned();
@@ -181,7 +181,7 @@ pub async fn client_with(
                 let c = ctx.clone();
                 tasks.spawn(async move {
                     if let Some(r) = handle_line(&c, &text).await {
-                        send_line(&c.out, &r).await;
+                        send_line(&c.out, r).await;
                     }
                     drop(permit);
                 });
@@ -256,47 +256,72 @@ async fn read_line_limited<R: AsyncBufRead + Unpin>(
     }
 }
 
-async fn send_line(out: &mpsc::Sender<String>, r: &Answer) {
-    if let Ok(mut s) = serde_json::to_string(r) {
-        s.push('\n');
+async fn send_line(out: &mpsc::Sender<String>, r: Answer) {
+    if let Some(s) = r.line() {
         let _ = out.send(s).await;
     }
 }
 
 /// A response as sent: the request's `id` exactly as the client wrote it (a string, any
 /// integer however large, or `null`), then `result` or `error`.
-#[derive(Serialize)]
 struct Answer {
-    jsonrpc: &'static str,
     id: Box<RawValue>,
+    result: Result<Reply, RpcError>,
+}
+
+/// The line of an [`Answer`] whose result is a JSON value or an error.
+#[derive(Serialize)]
+struct Wire<'a> {
+    jsonrpc: &'static str,
+    id: &'a RawValue,
     #[serde(skip_serializing_if = "Option::is_none")]
-    result: Option<Value>,
+    result: Option<&'a Value>,
     #[serde(skip_serializing_if = "Option::is_none")]
-    error: Option<RpcError>,
+    error: Option<&'a RpcError>,
 }
 
 impl Answer {
-    fn new(id: Option<Box<RawValue>>, result: Result<Value, RpcError>) -> Answer {
-        let id = id.unwrap_or_else(null_id);
-        match result {
-            Ok(v) => Answer {
-                jsonrpc: JSONRPC,
-                id,
-                result: Some(v),
-                error: None,
-            },
-            Err(e) => Answer {
-                jsonrpc: JSONRPC,
-                id,
-                result: None,
-                error: Some(e),
-            },
+    fn new(id: Option<Box<RawValue>>, result: Result<Reply, RpcError>) -> Answer {
+        Answer {
+            id: id.unwrap_or_else(null_id),
+            result,
         }
     }
 
     fn err(id: Option<Box<RawValue>>, e: RpcError) -> Answer {
         Answer::new(id, Err(e))
     }
+
+    /// The answer's line, `\n`-terminated. A snapshot's shared text is copied in as it is,
+    /// never parsed or serialised again.
+    fn line(&self) -> Option<String> {
+        let wire = |result, error| Wire {
+            jsonrpc: JSONRPC,
+            id: &self.id,
+            result,
+            error,
+        };
+        let mut s = match &self.result {
+            Ok(Reply::Snapshot(j)) => snapshot_line(&self.id, j),
+            Ok(Reply::Value(v)) => serde_json::to_string(&wire(Some(v), None)).ok()?,
+            Err(e) => serde_json::to_string(&wire(None, Some(e))).ok()?,
+        };
+        s.push('\n');
+        Some(s)
+    }
+}
+
+/// `{"jsonrpc":"2.0","id":<id>,"result":<snapshot>}`, as [`Wire`] writes an answer.
+fn snapshot_line(id: &RawValue, j: &SnapshotJson) -> String {
+    let mut s = String::with_capacity(j.as_str().len() + id.get().len() + 40);
+    s.push_str("{\"jsonrpc\":\"");
+    s.push_str(JSONRPC);
+    s.push_str("\",\"id\":");
+    s.push_str(id.get());
+    s.push_str(",\"result\":");
+    s.push_str(j.as_str());
+    s.push('}');
+    s
 }
 
 impl From<Response> for Answer {
@@ -304,7 +329,7 @@ impl From<Response> for Answer {
         let id = serde_json::value::to_raw_value(&r.id).ok();
         match (r.result, r.error) {
             (_, Some(e)) => Answer::err(id, e),
-            (v, None) => Answer::new(id, Ok(v.unwrap_or(Value::Null))),
+            (v, None) => Answer::new(id, Ok(Reply::Value(v.unwrap_or(Value::Null)))),
         }
     }
 }
@@ -422,7 +447,7 @@ static AUDIT_ID: AtomicU64 = AtomicU64::new(1);
 
 /// Run one request, recording it and its result in the command audit (`/mochi/commands`)
 /// as the client sent it: the method, the params JSON, the client.
-async fn audited(ctx: &Ctx, method: &str, params: Value) -> Result<Value, RpcError> {
+async fn audited(ctx: &Ctx, method: &str, params: Value) -> Result<Reply, RpcError> {
     let rec = ctx
         .handle
         .recorder
@@ -444,7 +469,7 @@ async fn audited(ctx: &Ctx, method: &str, params: Value) -> Result<Value, RpcErr
     rec.send(RecMsg::CommandResult {
         t_ns: recorder::now_ns(),
         id,
-        result: result.clone(),
+        result: result.clone().and_then(Reply::into_value),
     });
     result
 }
@@ -460,7 +485,16 @@ trait Serve: Method {
 
 /// Decode `params` as `M`'s params (a wrong type or a missing field is -32602 naming the
 /// field), check them (ranges, selectors: -32602 naming the field), serve them.
-async fn typed<M: Serve>(ctx: &Ctx, params: Value) -> Result<Value, RpcError> {
+async fn typed<M: Serve>(ctx: &Ctx, params: Value) -> Result<Reply, RpcError> {
+    let p = checked::<M>(params)?;
+    let r = M::serve(ctx, p).await?;
+    serde_json::to_value(r)
+        .map(Reply::Value)
+        .map_err(|e| internal(M::NAME, e))
+}
+
+/// `params` decoded as `M`'s params and checked (see [`typed`]).
+fn checked<M: Method>(params: Value) -> Result<M::Params, RpcError> {
     let params = if params.is_null() { json!({}) } else { params };
     let p: M::Params = decode_field(params).map_err(|(field, message)| {
         RpcError::with_data(
@@ -476,8 +510,7 @@ async fn typed<M: Serve>(ctx: &Ctx, params: Value) -> Result<Value, RpcError> {
             json!({ "field": e.field }),
         )
     })?;
-    let r = M::serve(ctx, p).await?;
-    serde_json::to_value(r).map_err(|e| internal(M::NAME, e))
+    Ok(p)
 }
 
 fn internal(method: &str, e: impl std::fmt::Display) -> RpcError {
@@ -506,9 +539,14 @@ macro_rules! route {
 }
 
 /// Route `method` by the method table.
-async fn route(ctx: &Ctx, method: &str, params: Value) -> Result<Value, RpcError> {
+async fn route(ctx: &Ctx, method: &str, params: Value) -> Result<Reply, RpcError> {
+    if method == m::Snapshot::NAME {
+        // The state task's shared text of the snapshot, spliced into the answer as it is.
+        let m::NoParams {} = checked::<m::Snapshot>(params)?;
+        return ctx.handle.ask(ctx.client, Command::Snapshot).await;
+    }
     route!(ctx, method, params;
-        m::StationInfo, m::Hello, m::Snapshot, m::Subscribe, m::Unsubscribe, m::Series,
+        m::StationInfo, m::Hello, m::Subscribe, m::Unsubscribe, m::Series,
         m::Events, m::SetMode, m::Stop, m::Land, m::ServiceCall, m::ManualTake,
         m::ManualInput, m::ManualRelease, m::EstopAll, m::EstopRelease, m::ParamList,
         m::ParamGet, m::ParamSet, m::ParamPush, m::ParamDiff, m::ParamRevert, m::RosterList,
@@ -527,13 +565,6 @@ fn mode_arg(field: &str, mode: api::Mode) -> Result<mochi_proto::radio::Mode, Rp
     })
 }
 
-fn wall_ms() -> u64 {
-    std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map(|d| d.as_millis() as u64)
-        .unwrap_or(0)
-}
-
 impl Serve for m::StationInfo {
     async fn serve(ctx: &Ctx, _: m::NoParams) -> Result<api::StationInfo, RpcError> {
         let mut i = (*ctx.handle.info).clone();
@@ -549,14 +580,6 @@ impl Serve for m::Hello {
         let r = ask::<Self>(ctx, Command::Hello { name: a.name }).await?;
         *ctx.name.lock().await = r.client.clone();
         Ok(r)
-    }
-}
-
-impl Serve for m::Snapshot {
-    async fn serve(ctx: &Ctx, _: m::NoParams) -> Result<api::SwarmSnapshot, RpcError> {
-        let mut s = ask::<Self>(ctx, Command::Snapshot).await?;
-        s.wall_ms = wall_ms();
-        Ok(s)
     }
 }
 
@@ -1015,9 +1038,8 @@ async fn subscribe(ctx: &Ctx, rate_hz: f32, events: bool) -> u64 {
             tokio::select! {
                 _ = iv.tick(), if watch.is_some() => {
                     let Some(w) = &watch else { continue };
-                    let snap = w.rx.borrow().clone();
-                    let n = Notification::new(m::notify::SNAPSHOT, json!({ "subscription": id, "snapshot": &*snap }));
-                    if !push(&out, &n, &h) { return }
+                    let Some(p) = w.rx.borrow().clone() else { continue };
+                    if !push_line(&out, snapshot_note(id, &p.json), &h) { return }
                 }
                 e = async { match ev.as_mut() { Some(r) => r.recv().await, None => std::future::pending().await } } => {
                     match e {
@@ -1038,12 +1060,34 @@ async fn subscribe(ctx: &Ctx, rate_hz: f32, events: bool) -> u64 {
     id
 }
 
+/// The line of a `swarm.snapshot` notification of subscription `id`, the snapshot's shared
+/// text copied in as it is: `{"jsonrpc":"2.0","method":"swarm.snapshot","params":
+/// {"subscription":<id>,"snapshot":<snapshot>}}`, as `Notification` writes one.
+fn snapshot_note(id: u64, j: &SnapshotJson) -> String {
+    let mut s = String::with_capacity(j.as_str().len() + 96);
+    s.push_str("{\"jsonrpc\":\"");
+    s.push_str(JSONRPC);
+    s.push_str("\",\"method\":\"");
+    s.push_str(m::notify::SNAPSHOT);
+    s.push_str("\",\"params\":{\"subscription\":");
+    s.push_str(&id.to_string());
+    s.push_str(",\"snapshot\":");
+    s.push_str(j.as_str());
+    s.push_str("}}\n");
+    s
+}
+
 /// Queue a notification without waiting; false when the client is gone.
 fn push(out: &mpsc::Sender<String>, n: &Notification, h: &StationHandle) -> bool {
     let Ok(mut s) = serde_json::to_string(n) else {
         return true;
     };
     s.push('\n');
+    push_line(out, s, h)
+}
+
+/// Queue a notification's line without waiting; false when the client is gone.
+fn push_line(out: &mpsc::Sender<String>, s: String, h: &StationHandle) -> bool {
     match out.try_send(s) {
         Ok(()) => true,
         Err(mpsc::error::TrySendError::Full(_)) => {

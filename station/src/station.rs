@@ -69,11 +69,97 @@ impl StationOptions {
     }
 }
 
+/// A swarm snapshot serialised once (`api::SwarmSnapshot` as JSON text): every answer and
+/// notification that carries it until the swarm state's next input, or the clock's next
+/// millisecond, shares these bytes and splices them into its line unparsed.
+///
+/// Numbers are written as the JSON value of the snapshot would write them (an `f32` widened
+/// to `f64`), so the text is the same JSON value as `serde_json::to_value` of the snapshot.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct SnapshotJson(Arc<str>);
+
+impl SnapshotJson {
+    /// `s` as JSON text.
+    pub fn of(s: &api::SwarmSnapshot) -> Result<SnapshotJson, RpcError> {
+        let mut buf = Vec::with_capacity(64 * 1024);
+        let mut ser = serde_json::Serializer::with_formatter(&mut buf, WideFloats);
+        serde::Serialize::serialize(s, &mut ser)
+            .map_err(|e| RpcError::new(codes::INTERNAL_ERROR, format!("snapshot: {e}")))?;
+        // The serialiser writes UTF-8 only.
+        let text = String::from_utf8(buf)
+            .map_err(|e| RpcError::new(codes::INTERNAL_ERROR, format!("snapshot: {e}")))?;
+        Ok(SnapshotJson(text.into()))
+    }
+
+    /// The JSON text.
+    pub fn as_str(&self) -> &str {
+        &self.0
+    }
+
+    /// True when both are the same bytes in memory (one serialisation shared).
+    pub fn shares(&self, other: &SnapshotJson) -> bool {
+        Arc::ptr_eq(&self.0, &other.0)
+    }
+
+    /// The snapshot as a JSON value.
+    pub fn to_value(&self) -> Result<Value, RpcError> {
+        serde_json::from_str(&self.0)
+            .map_err(|e| RpcError::new(codes::INTERNAL_ERROR, format!("snapshot: {e}")))
+    }
+}
+
+/// The compact JSON format with each `f32` written as the `f64` it widens to, as a
+/// `serde_json::Value` holds it.
+struct WideFloats;
+
+impl serde_json::ser::Formatter for WideFloats {
+    fn write_f32<W: ?Sized + std::io::Write>(&mut self, w: &mut W, v: f32) -> std::io::Result<()> {
+        self.write_f64(w, f64::from(v))
+    }
+}
+
+/// What the state task answers a request with.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Reply {
+    /// A JSON value.
+    Value(Value),
+    /// A snapshot (`swarm.snapshot`), serialised once for every request that shares it.
+    Snapshot(SnapshotJson),
+}
+
+impl Reply {
+    /// The answer as a JSON value.
+    pub fn into_value(self) -> Result<Value, RpcError> {
+        match self {
+            Reply::Value(v) => Ok(v),
+            Reply::Snapshot(j) => j.to_value(),
+        }
+    }
+}
+
+/// A published snapshot: typed, and serialised once for every subscription.
+#[derive(Debug, Clone)]
+pub struct Published {
+    /// The snapshot.
+    pub snapshot: Arc<api::SwarmSnapshot>,
+    /// Its JSON text.
+    pub json: SnapshotJson,
+}
+
+impl Published {
+    fn of(s: api::SwarmSnapshot) -> Result<Published, RpcError> {
+        Ok(Published {
+            json: SnapshotJson::of(&s)?,
+            snapshot: Arc::new(s),
+        })
+    }
+}
+
 enum StateMsg {
     Request {
         client: ClientId,
         cmd: Command,
-        reply: oneshot::Sender<Result<Value, RpcError>>,
+        reply: oneshot::Sender<Result<Reply, RpcError>>,
     },
     Register {
         client: ClientId,
@@ -99,7 +185,7 @@ pub struct StationHandle {
     cmd: mpsc::Sender<StateMsg>,
     /// E-stop, stop and Manual requests: their own channel, served first.
     operator: mpsc::Sender<StateMsg>,
-    snapshots: watch::Receiver<Arc<api::SwarmSnapshot>>,
+    snapshots: watch::Receiver<Option<Published>>,
     events: broadcast::Sender<api::Event>,
     next_client: Arc<AtomicU64>,
     subscribers: Arc<AtomicUsize>,
@@ -151,7 +237,7 @@ impl Station {
     ) -> Station {
         let (cmd_tx, cmd_rx) = mpsc::channel(CMD_CAP);
         let (op_tx, op_rx) = mpsc::channel(OPERATOR_CAP);
-        let (snap_tx, snap_rx) = watch::channel(Arc::new(api::SwarmSnapshot::default()));
+        let (snap_tx, snap_rx) = watch::channel(None);
         let (ev_tx, _) = broadcast::channel(1024);
         let counters = Arc::new(Counters::default());
         let link_drops = Arc::new(LinkDrops::default());
@@ -201,7 +287,7 @@ impl Station {
             rec: rec.clone(),
             rec_every,
             rec_error_noted: false,
-            snapshot_reqs: Vec::new(),
+            snapshot_json: None,
             state,
             start: Instant::now(),
             cmd_rx,
@@ -280,6 +366,12 @@ impl StationHandle {
 
     /// Ask the swarm state; resolves when it answers (confirmed commands take time).
     pub async fn request(&self, client: ClientId, cmd: Command) -> Result<Value, RpcError> {
+        self.ask(client, cmd).await?.into_value()
+    }
+
+    /// [`Self::request`], with a snapshot answered as the JSON text every request between two
+    /// inputs of the swarm state shares ([`SnapshotJson`]).
+    pub async fn ask(&self, client: ClientId, cmd: Command) -> Result<Reply, RpcError> {
         let (tx, rx) = oneshot::channel();
         let chan = if cmd.is_operator() {
             &self.operator
@@ -297,9 +389,14 @@ impl StationHandle {
             .map_err(|_| RpcError::new(codes::INTERNAL_ERROR, "station is shutting down"))?
     }
 
-    /// The latest published snapshot (fresh while someone subscribes; see [`Self::watch`]).
+    /// The latest published snapshot (fresh while someone subscribes; see [`Self::watch`]);
+    /// empty before the first publication.
     pub fn latest(&self) -> Arc<api::SwarmSnapshot> {
-        self.snapshots.borrow().clone()
+        self.snapshots
+            .borrow()
+            .as_ref()
+            .map(|p| p.snapshot.clone())
+            .unwrap_or_default()
     }
 
     /// A receiver of published snapshots; keeps publication running while it lives.
@@ -319,9 +416,20 @@ impl StationHandle {
 
 /// A live subscription to snapshots (publication stops when the last one is dropped).
 pub struct SnapshotWatch {
-    /// The receiver.
-    pub rx: watch::Receiver<Arc<api::SwarmSnapshot>>,
+    /// The receiver (`None` before the first publication).
+    pub rx: watch::Receiver<Option<Published>>,
     count: Arc<AtomicUsize>,
+}
+
+impl SnapshotWatch {
+    /// The latest published snapshot, marked as seen (empty before the first publication).
+    pub fn seen(&mut self) -> Arc<api::SwarmSnapshot> {
+        self.rx
+            .borrow_and_update()
+            .as_ref()
+            .map(|p| p.snapshot.clone())
+            .unwrap_or_default()
+    }
 }
 
 impl Drop for SnapshotWatch {
@@ -337,8 +445,10 @@ struct Actor {
     rec_every: Duration,
     /// The recorder's write error was logged as an event.
     rec_error_noted: bool,
-    /// Pending `swarm.snapshot` requests (their answers get the recording status).
-    snapshot_reqs: Vec<u64>,
+    /// The snapshot of the swarm state as it stands, serialised, and the millisecond it was
+    /// taken at; dropped by each input of the state ([`Actor::state_mut`]).
+    snapshot_json: Option<(u64, SnapshotJson)>,
+    /// Only through [`Actor::state_mut`] when changing it.
     state: SwarmState,
     start: Instant,
     cmd_rx: mpsc::Receiver<StateMsg>,
@@ -350,9 +460,9 @@ struct Actor {
     next_rx: usize,
     /// One sender per link, by link index.
     out_txs: Vec<mpsc::Sender<Outbound>>,
-    snap_tx: watch::Sender<Arc<api::SwarmSnapshot>>,
+    snap_tx: watch::Sender<Option<Published>>,
     ev_tx: broadcast::Sender<api::Event>,
-    pending: HashMap<u64, oneshot::Sender<Result<Value, RpcError>>>,
+    pending: HashMap<u64, oneshot::Sender<Result<Reply, RpcError>>>,
     notes: HashMap<ClientId, mpsc::Sender<Notification>>,
     next_req: u64,
     counters: Arc<Counters>,
@@ -401,7 +511,50 @@ impl Actor {
         } else if matches!(ev, Inbound::Frame(_)) {
             return;
         }
-        self.state.handle(Input::LinkAt(k, ev), now, out);
+        self.state_mut().handle(Input::LinkAt(k, ev), now, out);
+    }
+
+    /// The swarm state, to change it: the serialised snapshot of it is dropped.
+    fn state_mut(&mut self) -> &mut SwarmState {
+        self.snapshot_json = None;
+        &mut self.state
+    }
+
+    /// The swarm as the station shows it at `now` (wall clock `wall_ms`): the state's
+    /// snapshot with the channel drops, the recording and the Foxglove view.
+    fn view(&mut self, now: u64, wall_ms: u64) -> api::SwarmSnapshot {
+        let drops = crate::swarm::ChannelDrops {
+            link_rx: self.link_drops.rx.load(Ordering::Relaxed),
+            link_tx: self.link_drops.tx.load(Ordering::Relaxed)
+                + self.counters.link_tx_drops.load(Ordering::Relaxed),
+            api: self.counters.api_drops.load(Ordering::Relaxed),
+        };
+        if self.state.drops != drops {
+            self.state_mut().drops = drops;
+        }
+        let mut s = self.state.snapshot(now);
+        s.wall_ms = wall_ms;
+        s.recording = self
+            .rec
+            .as_ref()
+            .filter(|r| r.has_file())
+            .map(RecorderHandle::status);
+        s.foxglove = self.rec.as_ref().and_then(RecorderHandle::live_status);
+        s
+    }
+
+    /// The snapshot a `swarm.snapshot` request is answered with, serialised: taken once per
+    /// input of the swarm state and millisecond, and shared by every request until then.
+    fn snapshot_json(&mut self) -> Result<SnapshotJson, RpcError> {
+        let now = self.now();
+        if let Some((at, j)) = &self.snapshot_json
+            && *at == now
+        {
+            return Ok(j.clone());
+        }
+        let j = SnapshotJson::of(&self.view(now, wall_ms()))?;
+        self.snapshot_json = Some((now, j.clone()));
+        Ok(j)
     }
 
     /// The 2 Hz snapshot of the recording; logs an error event once if the recording failed.
@@ -416,20 +569,14 @@ impl Actor {
                 status.error.as_deref().unwrap_or("write error"),
                 status.path
             );
-            self.state.note(now, "error", "recording_error", msg, out);
+            self.state_mut()
+                .note(now, "error", "recording_error", msg, out);
         }
         if !r.is_open() {
             return;
         }
-        self.state.drops.link_rx = self.link_drops.rx.load(Ordering::Relaxed);
-        self.state.drops.link_tx = self.link_drops.tx.load(Ordering::Relaxed)
-            + self.counters.link_tx_drops.load(Ordering::Relaxed);
-        self.state.drops.api = self.counters.api_drops.load(Ordering::Relaxed);
         let t_ns = recorder::now_ns();
-        let mut s = self.state.snapshot(self.now());
-        s.wall_ms = t_ns / 1_000_000;
-        s.recording = r.has_file().then_some(status);
-        s.foxglove = r.live_status();
+        let s = self.view(self.now(), t_ns / 1_000_000);
         r.send(RecMsg::Snapshot {
             t_ns,
             snap: Arc::new(s),
@@ -485,7 +632,7 @@ impl Actor {
                 }
                 _ = tick.tick() => {
                     let now = self.now();
-                    self.state.handle(Input::Tick, now, &mut out);
+                    self.state_mut().handle(Input::Tick, now, &mut out);
                 }
                 _ = publish.tick() => {
                     if self.subscribers.load(Ordering::Relaxed) > 0 {
@@ -511,14 +658,20 @@ impl Actor {
     fn state_msg(&mut self, m: StateMsg, out: &mut Vec<Output>) {
         let now = self.now();
         match m {
+            // Read from the state as it stands, without an input (the serialised snapshot
+            // stays shared).
+            StateMsg::Request {
+                cmd: Command::Snapshot,
+                reply,
+                ..
+            } => {
+                let _ = reply.send(self.snapshot_json().map(Reply::Snapshot));
+            }
             StateMsg::Request { client, cmd, reply } => {
                 let req = self.next_req;
                 self.next_req += 1;
                 self.pending.insert(req, reply);
-                if self.rec.is_some() && matches!(cmd, Command::Snapshot) {
-                    self.snapshot_reqs.push(req);
-                }
-                self.state
+                self.state_mut()
                     .handle(Input::Request { client, req, cmd }, now, out);
             }
             StateMsg::Register { client, notes } => {
@@ -526,28 +679,23 @@ impl Actor {
             }
             StateMsg::Gone(c) => {
                 self.notes.remove(&c);
-                self.state.handle(Input::ClientGone(c), now, out);
+                self.state_mut().handle(Input::ClientGone(c), now, out);
             }
         }
     }
 
+    /// The snapshot for subscribers; its JSON text also answers `swarm.snapshot` requests
+    /// until the state's next input.
     fn publish(&mut self) {
-        self.state.drops.link_rx = self.link_drops.rx.load(Ordering::Relaxed);
-        self.state.drops.link_tx = self.link_drops.tx.load(Ordering::Relaxed)
-            + self.counters.link_tx_drops.load(Ordering::Relaxed);
-        self.state.drops.api = self.counters.api_drops.load(Ordering::Relaxed);
-        let mut s = self.state.snapshot(self.now());
-        s.wall_ms = SystemTime::now()
-            .duration_since(UNIX_EPOCH)
-            .map(|d| d.as_millis() as u64)
-            .unwrap_or(0);
-        s.recording = self
-            .rec
-            .as_ref()
-            .filter(|r| r.has_file())
-            .map(RecorderHandle::status);
-        s.foxglove = self.rec.as_ref().and_then(RecorderHandle::live_status);
-        let _ = self.snap_tx.send(Arc::new(s));
+        let now = self.now();
+        let s = self.view(now, wall_ms());
+        match Published::of(s) {
+            Ok(p) => {
+                self.snapshot_json = Some((now, p.json.clone()));
+                let _ = self.snap_tx.send(Some(p));
+            }
+            Err(e) => tracing::error!("snapshot not published: {}", e.message),
+        }
     }
 
     fn dispatch(&mut self, out: &mut Vec<Output>) {
@@ -571,21 +719,9 @@ impl Actor {
                         self.counters.link_tx_drops.fetch_add(1, Ordering::Relaxed);
                     }
                 },
-                Output::Reply { req, mut result } => {
-                    // `swarm.snapshot` answers carry the recording status too.
-                    if let Some(i) = self.snapshot_reqs.iter().position(|&q| q == req) {
-                        self.snapshot_reqs.swap_remove(i);
-                        if let (Some(r), Ok(Value::Object(o))) =
-                            (self.rec.as_ref().filter(|r| r.has_file()), &mut result)
-                        {
-                            o.insert(
-                                "recording".into(),
-                                serde_json::to_value(r.status()).unwrap_or(Value::Null),
-                            );
-                        }
-                    }
+                Output::Reply { req, result } => {
                     if let Some(tx) = self.pending.remove(&req) {
-                        let _ = tx.send(result);
+                        let _ = tx.send(result.map(Reply::Value));
                     }
                 }
                 Output::Progress { client, progress } => {
@@ -626,6 +762,14 @@ impl Actor {
             }
         }
     }
+}
+
+/// Wall-clock time, ms since the Unix epoch.
+fn wall_ms() -> u64 {
+    SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .map(|d| d.as_millis() as u64)
+        .unwrap_or(0)
 }
 
 /// Start the recorder of a station; a failure to start is logged (the station runs on).

@@ -152,6 +152,60 @@ async fn a_client_that_pipelines_and_reads_gets_every_answer() {
     let _wr = writer.await.unwrap();
 }
 
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_operator_is_answered_while_a_pipelining_client_has_its_window_full() {
+    let r = rig(4, 4, Limits::default()).await;
+    let (op, _n) = Client::connect(&r.socket).await.unwrap();
+    wait_online(&op, 4).await;
+    // A client pipelines N snapshot requests and reads the answers as they come.
+    const N: u64 = 20_000;
+    let s = UnixStream::connect(&r.socket).await.unwrap();
+    let (rd, mut wr) = s.into_split();
+    let writer = tokio::spawn(async move {
+        for k in 0..N {
+            let line =
+                format!("{{\"jsonrpc\":\"2.0\",\"id\":{k},\"method\":\"swarm.snapshot\"}}\n");
+            if wr.write_all(line.as_bytes()).await.is_err() {
+                return;
+            }
+        }
+    });
+    let answered = std::sync::Arc::new(std::sync::atomic::AtomicU64::new(0));
+    let (first_tx, first) = tokio::sync::oneshot::channel();
+    let a2 = answered.clone();
+    let reader = tokio::spawn(async move {
+        let mut lines = BufReader::new(rd).lines();
+        let mut first_tx = Some(first_tx);
+        while let Ok(Some(_)) = lines.next_line().await {
+            a2.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+            if let Some(t) = first_tx.take() {
+                let _ = t.send(());
+            }
+        }
+    });
+    first.await.unwrap();
+    // While more than a full window of its requests is unanswered, the operator's Manual and
+    // e-stop are carried out and answered: they do not wait behind the queue.
+    let left = |what: &str| {
+        let got = answered.load(std::sync::atomic::Ordering::Relaxed);
+        println!("{what}: answered after {got} of the other client's {N} requests");
+        assert!(
+            got + (server::MAX_IN_FLIGHT as u64) < N,
+            "{what} was answered after {got} of the other client's {N} requests"
+        );
+    };
+    let taken = op.take_manual("b1").await.unwrap();
+    left("manual.take");
+    assert!(taken.confirmed, "{taken:?}");
+    let e = op.estop_all().await.unwrap();
+    left("estop.all");
+    assert_eq!(e.confirmed.len(), 4, "{e:?}");
+    writer.abort();
+    reader.abort();
+    let released = op.estop_release().await.unwrap();
+    assert!(released.iter().all(|c| c.confirmed), "{released:?}");
+}
+
 async fn exchange(stream: &mut BufReader<UnixStream>, line: &str) -> String {
     stream.get_mut().write_all(line.as_bytes()).await.unwrap();
     stream.get_mut().write_all(b"\n").await.unwrap();
@@ -188,6 +242,22 @@ async fn ids_are_answered_as_written_and_null_is_a_request() {
         )
         .await;
         assert!(a.contains(&format!("\"id\":{id},")), "{id}: {a}");
+        // A snapshot's answer too (its result is spliced in as shared text).
+        let a = exchange(
+            &mut s,
+            &format!(r#"{{"jsonrpc":"2.0","id":{id},"method":"swarm.snapshot"}}"#),
+        )
+        .await;
+        assert!(
+            a.starts_with(&format!("{{\"jsonrpc\":\"2.0\",\"id\":{id},\"result\":{{")),
+            "{id}: {a}"
+        );
+        let v: Value = serde_json::from_str(&a).unwrap();
+        assert_eq!(
+            v["result"]["blimps"].as_array().map(Vec::len),
+            Some(2),
+            "{a}"
+        );
     }
     // Positive controls: a small integer and a string id, and a notification gets no answer
     // (the next line read answers the request after it).

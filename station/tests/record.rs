@@ -333,11 +333,10 @@ async fn a_full_disk_stops_recording_with_an_error_event_and_flying_goes_on() {
     let rx = |s: &mochi_api::SwarmSnapshot| s.blimps.iter().map(|b| b.link.rx_frames).sum::<u64>();
     assert!(rx(&after) > rx(&before), "telemetry still flows");
     // The published snapshot shows the error.
-    let watch = s.handle.watch();
-    let mut rxw = watch.rx.clone();
+    let mut watch = s.handle.watch();
     let deadline = tokio::time::Instant::now() + Duration::from_secs(5);
     loop {
-        let snap = rxw.borrow_and_update().clone();
+        let snap = watch.seen();
         if let Some(r) = &snap.recording
             && r.state == "error"
         {

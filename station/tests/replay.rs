@@ -157,7 +157,7 @@ async fn wait_until(
     let mut w = h.watch();
     let deadline = tokio::time::Instant::now() + Duration::from_secs(10);
     loop {
-        let s = w.rx.borrow_and_update().clone();
+        let s = w.seen();
         if f(&s) {
             return (*s).clone();
         }

@@ -99,6 +99,8 @@ impl SwarmState {
                 self.clients.insert(client, n.clone());
                 Ok(Some(json!({ "client": n })))
             }
+            // The station answers it from the snapshot's shared text (`station::SnapshotJson`),
+            // the same JSON value.
             Command::Snapshot => Ok(Some(to_json(&self.snapshot_at(now))?)),
             Command::Series {
                 blimp,

@@ -127,7 +127,7 @@ pub async fn follow_replay(
     let deadline = tokio::time::Instant::now() + within;
     loop {
         let _ = tokio::time::timeout(Duration::from_millis(100), w.rx.changed()).await;
-        let s = w.rx.borrow_and_update().clone();
+        let s = w.seen();
         assert!(
             tokio::time::Instant::now() < deadline,
             "the replay did not end"
