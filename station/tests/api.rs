@@ -175,19 +175,9 @@ async fn an_oversized_line_is_refused_without_harming_other_clients() {
 async fn subscriptions_deliver_snapshots_at_the_rate_and_events() {
     let r = rig(3, FakeOptions::default()).await;
     let (c, mut notes) = Client::connect(&r.socket).await.unwrap();
-    // Every blimp joined first (kept in `swarm.events`), so that a reboot is one...
-    let deadline = tokio::time::Instant::now() + Duration::from_secs(10);
-    loop {
-        let v = raw_events(&r.socket).await;
-        if v.iter().filter(|e| e["kind"] == "joined").count() == 3 {
-            break;
-        }
-        assert!(
-            tokio::time::Instant::now() < deadline,
-            "not all joined: {v:?}"
-        );
-        tokio::time::sleep(Duration::from_millis(20)).await;
-    }
+    // Every blimp joined first (its first heartbeat, which gives it a mode, is its join), so
+    // that a reboot is one... (`swarm.events` since 0 would not show joins stamped at 0 ms.)
+    wait_for(&c, |s| s.blimps.iter().all(|b| b.mode.is_some())).await;
     c.subscribe(10.0, true).await.unwrap();
     // ... and an event that surely comes after the subscription: blimp 1 reboots.
     r.swarm.with(1, |b| b.reboot());
@@ -218,17 +208,6 @@ async fn subscriptions_deliver_snapshots_at_the_rate_and_events() {
         joined, 0,
         "events from before the subscription are not sent again"
     );
-}
-
-/// Every event the station keeps (`swarm.events`, since 0).
-async fn raw_events(socket: &std::path::Path) -> Vec<serde_json::Value> {
-    let mut s = BufReader::new(UnixStream::connect(socket).await.unwrap());
-    let v = raw_line(
-        &mut s,
-        r#"{"jsonrpc":"2.0","id":1,"method":"swarm.events","params":{"since_ms":0}}"#,
-    )
-    .await;
-    v["result"].as_array().cloned().unwrap_or_default()
 }
 
 #[tokio::test]
