@@ -307,14 +307,26 @@ impl FakeBlimp {
                                 (ParamResult::Ok, None)
                             }
                         };
+                        let active_hash = self.active.hash();
+                        // The commit it asks for, of the expected bank only.
+                        let commit = (result == ParamResult::Ok && b.commit == Some(active_hash))
+                            .then(|| {
+                                if self.flying {
+                                    ParamResult::NotSafe
+                                } else {
+                                    self.stored = self.active.clone();
+                                    ParamResult::Ok
+                                }
+                            });
                         let r = ParamBatchResult {
                             txn: b.txn,
                             first: b.first,
                             count: u8::try_from(b.entries.len()).unwrap_or(u8::MAX),
                             result,
                             failed,
-                            active_hash: self.active.hash(),
+                            active_hash,
                             previous: previous.into_iter().collect(),
+                            commit,
                         };
                         self.batch_results.push(r.clone());
                         if self.batch_results.len() > 8 {

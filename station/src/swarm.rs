@@ -506,11 +506,16 @@ impl SwarmState {
         match ev {
             Inbound::Radio(rx) => self.on_radio(from, rx, now, out),
             Inbound::SendStatus { tag, status } => {
-                if let Some(mac) = self.tags.mac_of(tag)
+                if let Some(l) = self.links.get_mut(from) {
+                    l.send_statuses = true;
+                }
+                if let Some((mac, seq)) = self.tags.sent_of(tag)
                     && let Some(&i) = self.index.get(&mac)
-                    && matches!(status, SendStatusCode::NoAck | SendStatusCode::RadioError)
                 {
-                    self.blimps[i].link.handle(link_health::Input::MacFail, now);
+                    if matches!(status, SendStatusCode::NoAck | SendStatusCode::RadioError) {
+                        self.blimps[i].link.handle(link_health::Input::MacFail, now);
+                    }
+                    self.batch_status(i, seq, status, now, out);
                 }
             }
             Inbound::Up { link, hello, name } => {

@@ -848,6 +848,23 @@ impl<F: Flash> Blimp<F> {
             failed,
             active_hash: self.active_hash,
             previous,
+            commit: None,
+        }
+    }
+
+    /// Writes the active bank to the stored bank, in a safe state only.
+    fn commit_active(&mut self) -> ParamResult {
+        if !self.sup.is_safe() {
+            return ParamResult::NotSafe;
+        }
+        match self.store.commit(&mut self.flash, &self.active) {
+            Ok(()) => ParamResult::Ok,
+            Err(
+                StoreError::Flash(_)
+                | StoreError::Verify
+                | StoreError::TooSmall
+                | StoreError::EpochExhausted,
+            ) => ParamResult::FlashError,
         }
     }
 
@@ -914,7 +931,11 @@ impl<F: Flash> Blimp<F> {
                 self.param_value(id, Bank::Active, result, out);
             }
             Body::ParamSetBatch(b) => {
-                let r = self.apply_batch(&b);
+                let mut r = self.apply_batch(&b);
+                // The commit it asks for: only of the bank the station expects.
+                if r.result == ParamResult::Ok && b.commit == Some(r.active_hash) {
+                    r.commit = Some(self.commit_active());
+                }
                 if self.batch_results.is_full() {
                     self.batch_results.pop_front();
                 }
@@ -923,17 +944,7 @@ impl<F: Flash> Blimp<F> {
             }
             Body::ParamRead(r) => self.param_values(r, out),
             Body::ParamCommit => {
-                let result = if !self.sup.is_safe() {
-                    ParamResult::NotSafe
-                } else {
-                    match self.store.commit(&mut self.flash, &self.active) {
-                        Ok(()) => ParamResult::Ok,
-                        Err(StoreError::Flash(_) | StoreError::Verify | StoreError::TooSmall) => {
-                            ParamResult::FlashError
-                        }
-                        Err(StoreError::EpochExhausted) => ParamResult::FlashError,
-                    }
-                };
+                let result = self.commit_active();
                 let stored_hash = self.store.stored_hash();
                 self.send(
                     &Body::ParamCommitResult {

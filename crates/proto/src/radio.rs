@@ -606,6 +606,11 @@ pub struct ParamSetBatch {
     pub first: u16,
     /// The values, applied in order.
     pub entries: heapless::Vec<ParamPair, MAX_PARAM_BATCH>,
+    /// Commit after this batch: when the batch is applied and the active bank's hash is then
+    /// this one (the hash the station expects at the end of the whole transaction), the blimp
+    /// writes the active bank to the stored bank (in a safe state only) and says so in the
+    /// result's `commit`. Any other hash: nothing is stored.
+    pub commit: Option<u32>,
 }
 
 /// Blimp → station: the outcome of one [`ParamSetBatch`].
@@ -626,6 +631,11 @@ pub struct ParamBatchResult {
     /// On `Ok`: each entry's active value before the batch, in the batch's order (what a
     /// station sends back, in reverse order, to undo it). Empty on a refusal.
     pub previous: heapless::Vec<Value, MAX_PARAM_BATCH>,
+    /// The outcome of the commit the batch asked for: `None` when it asked for none or the
+    /// active hash after the batch was not the one it named (nothing stored); `Ok` when the
+    /// stored bank is now the active bank (stored hash = `active_hash`); `NotSafe` or
+    /// `FlashError` as for [`Body::ParamCommit`].
+    pub commit: Option<ParamResult>,
 }
 
 /// Station → blimp: read `count` values of a bank by table position, from `first`.

@@ -159,6 +159,7 @@ fn largest_bodies() -> Vec<Body> {
                 MAX_PARAM_BATCH,
             )
             .collect(),
+            commit: Some(m),
         }),
         Body::ParamBatchResult(ParamBatchResult {
             txn: u16::MAX,
@@ -168,6 +169,7 @@ fn largest_bodies() -> Vec<Body> {
             failed: Some(u16::MAX),
             active_hash: m,
             previous: core::iter::repeat_n(big_value, MAX_PARAM_BATCH).collect(),
+            commit: Some(ParamResult::FlashError),
         }),
         Body::ParamRead(ParamRead {
             bank: Bank::Stored,

@@ -272,6 +272,7 @@ fn examples() -> Vec<(&'static str, Vec<u8>)> {
                 ]
                 .into_iter()
                 .collect(),
+                commit: Some(0x55667788),
             }),
         ),
     ));
@@ -289,6 +290,7 @@ fn examples() -> Vec<(&'static str, Vec<u8>)> {
                 previous: [Value::F32(0.25), Value::I32(0), Value::Bool(false)]
                     .into_iter()
                     .collect(),
+                commit: Some(ParamResult::Ok),
             }),
         ),
     ));
@@ -304,6 +306,7 @@ fn examples() -> Vec<(&'static str, Vec<u8>)> {
                 failed: Some(0x0201),
                 active_hash: 0x11223344,
                 previous: heapless::Vec::new(),
+                commit: None,
             }),
         ),
     ));

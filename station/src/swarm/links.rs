@@ -16,6 +16,8 @@ pub(super) struct LinkView {
     /// Dropped frames that are no blimp's own figures (see [`api::LinkStatus::rejects`]).
     pub(super) rejects: api::RejectCounts,
     pub(super) rejects_by_id: BTreeMap<u8, api::RejectCounts>,
+    /// Its dongle reports the send status of each frame.
+    pub(super) send_statuses: bool,
 }
 
 impl SwarmState {

@@ -264,7 +264,7 @@ impl SwarmState {
             match &o.plan {
                 ParamPlan::Set { values, commit } if batched => {
                     let (values, commit) = (values.clone(), *commit);
-                    batch = Some(self.new_txn(i, &values, now));
+                    batch = Some(self.new_txn(i, &values, commit, now));
                     if commit {
                         steps.push_back(Step::Commit);
                     }
@@ -704,11 +704,8 @@ impl SwarmState {
             }
             ParamResult::Busy => {}
             ParamResult::NotSafe => {
-                let st = self.blimps[i]
-                    .hb
-                    .map(|h| api_state(h.state))
-                    .unwrap_or_default();
-                self.end_job(i, api::Outcome::NotCommitted, stage, Some(format!("not in a safe state ({st}): values are active but not stored; land it and push again")), now, out);
+                let why = self.not_safe_reason(i);
+                self.end_job(i, api::Outcome::NotCommitted, stage, Some(why), now, out);
             }
             r => self.end_job(
                 i,
@@ -719,6 +716,17 @@ impl SwarmState {
                 out,
             ),
         }
+    }
+
+    /// Why blimp `i` did not commit: it is not in a safe state.
+    pub(super) fn not_safe_reason(&self, i: usize) -> String {
+        let st = self.blimps[i]
+            .hb
+            .map(|h| api_state(h.state))
+            .unwrap_or_default();
+        format!(
+            "not in a safe state ({st}): values are active but not stored; land it and push again"
+        )
     }
 
     pub(super) fn on_param_heartbeat(

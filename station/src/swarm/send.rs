@@ -12,7 +12,8 @@ const TAG_RING: usize = 1024;
 #[derive(Debug, Clone)]
 pub(super) struct Tags {
     next: u16,
-    ring: Vec<Option<Mac>>,
+    /// Each tag's blimp and the seq of its frame.
+    ring: Vec<Option<(Mac, u16)>>,
     bcast_seq: u16,
 }
 
@@ -27,16 +28,17 @@ impl Default for Tags {
 }
 
 impl Tags {
-    /// The tag of a new frame to `mac` (`None`: a broadcast).
-    pub(super) fn tag(&mut self, mac: Option<Mac>) -> u16 {
+    /// The tag of a new frame to a blimp, (its MAC, the frame's seq) (`None`: a broadcast).
+    pub(super) fn tag(&mut self, to: Option<(Mac, u16)>) -> u16 {
         let t = self.next;
         self.next = self.next.wrapping_add(1);
-        self.ring[t as usize % TAG_RING] = mac;
+        self.ring[t as usize % TAG_RING] = to;
         t
     }
 
-    /// The blimp a send status of `tag` is about (`None`: a broadcast, or too old).
-    pub(super) fn mac_of(&self, tag: u16) -> Option<Mac> {
+    /// The blimp and the seq of the frame a send status of `tag` is about (`None`: a
+    /// broadcast, or too old).
+    pub(super) fn sent_of(&self, tag: u16) -> Option<(Mac, u16)> {
         self.ring.get(tag as usize % TAG_RING).copied().flatten()
     }
 
@@ -71,7 +73,7 @@ impl SwarmState {
         out: &mut Vec<Output>,
     ) {
         let mac = self.blimps[i].mac;
-        let tag = self.tags.tag(Some(mac));
+        let tag = self.tags.tag(Some((mac, seq)));
         let b = &mut self.blimps[i];
         b.tx_meter.add(now, 1);
         b.link.handle(link_health::Input::Sent { seq }, now);
@@ -114,19 +116,19 @@ mod tests {
     use super::*;
 
     #[test]
-    fn a_send_status_finds_the_blimp_of_its_frame_until_the_ring_wraps() {
+    fn a_send_status_finds_the_blimp_and_seq_of_its_frame_until_the_ring_wraps() {
         let mut t = Tags::default();
         let (a, b) = (crate::fake::fake_mac(1), crate::fake::fake_mac(2));
-        let ta = t.tag(Some(a));
+        let ta = t.tag(Some((a, 7)));
         let tb = t.tag(None);
-        assert_eq!(t.mac_of(ta), Some(a));
-        assert_eq!(t.mac_of(tb), None, "a broadcast is no blimp's");
+        assert_eq!(t.sent_of(ta), Some((a, 7)));
+        assert_eq!(t.sent_of(tb), None, "a broadcast is no blimp's");
         for _ in 0..TAG_RING - 2 {
-            t.tag(Some(b));
+            t.tag(Some((b, 2)));
         }
-        assert_eq!(t.mac_of(ta), Some(a), "still within the ring");
-        t.tag(Some(b));
-        assert_eq!(t.mac_of(ta), Some(b), "the ring reused the slot");
+        assert_eq!(t.sent_of(ta), Some((a, 7)), "still within the ring");
+        t.tag(Some((b, 2)));
+        assert_eq!(t.sent_of(ta), Some((b, 2)), "the ring reused the slot");
         assert_eq!((t.next_broadcast(), t.next_broadcast()), (1, 2));
     }
 }

@@ -810,7 +810,11 @@ fn the_whole_table_travels_in_a_few_batches_and_is_verified_by_hash_without_read
             )),
             "verified by hash, nothing read back: {frames:?}"
         );
-        assert_eq!(frames.len(), batches + 1, "the batches and one commit");
+        assert_eq!(frames.len(), batches, "the commit rides on the last batch");
+        assert!(
+            matches!(frames.last(), Some(Body::ParamSetBatch(b)) if b.commit == Some(want.hash())),
+            "the last batch asks for the commit of the expected bank: {frames:?}"
+        );
     }
     // Progress per blimp in parameters.
     let p: Vec<&api::PushProgress> = h
@@ -857,10 +861,82 @@ fn a_batch_with_one_refused_value_undoes_the_push_and_names_the_parameter() {
     );
     assert!(why.contains("restored (active hash verified)"), "{why}");
     assert_eq!(h.fakes[0].active, before, "the first batch was undone");
+    assert_eq!(h.fakes[0].stored, Params::defaults(), "nothing committed");
     assert!(
         !h.sent.iter().any(|t| matches!(t.body, Body::ParamCommit)),
         "nothing committed"
     );
+}
+
+#[test]
+fn a_bank_the_station_did_not_predict_is_not_stored_by_the_batch_but_after_the_read_back() {
+    let mut h = Harness::new(1, 1);
+    landed(&mut h);
+    h.run(600);
+    let req = h.request(1, set_params("b1", whole_table(), true));
+    let rep: api::PushReport = serde_json::from_value(h.run_until(req, 10_000).unwrap()).unwrap();
+    assert_eq!(rep.results[0].outcome, api::Outcome::Committed, "{rep:?}");
+    // A heartbeat confirms the station's view of the whole bank.
+    h.run(600);
+    // A value changes behind the station's back (no heartbeat has told it yet), then a push
+    // of a few other values: the hash the station predicts is not the blimp's.
+    let kiz = mochi_params::ids::KIZ.id();
+    h.fakes[0].active.set(kiz, Value::F32(0.5)).unwrap();
+    let mark = h.sent.len();
+    let req = h.request(1, set_params("b1", push_values(), true));
+    let rep: api::PushReport = serde_json::from_value(h.run_until(req, 10_000).unwrap()).unwrap();
+    let r = &rep.results[0];
+    assert_eq!(r.outcome, api::Outcome::Committed, "{r:?}");
+    for (id, v) in push_values() {
+        assert_eq!(h.fakes[0].stored.get(id), Some(v));
+    }
+    assert_eq!(
+        h.fakes[0].stored, h.fakes[0].active,
+        "the bank the blimp has"
+    );
+    assert_eq!(
+        r.stored_hash,
+        Some(format!("{:08x}", h.fakes[0].stored.hash()))
+    );
+    let after: Vec<&Body> = h.sent[mark..].iter().map(|t| &t.body).collect();
+    assert!(
+        after.iter().any(|b| matches!(b, Body::ParamRead(_))),
+        "read back: {after:?}"
+    );
+    assert_eq!(
+        after
+            .iter()
+            .filter(|b| matches!(b, Body::ParamCommit))
+            .count(),
+        1,
+        "committed once the push's values were verified: {after:?}"
+    );
+}
+
+#[test]
+fn a_push_to_a_flying_blimp_is_active_but_not_stored() {
+    let mut h = Harness::new(1, 1);
+    h.run(600);
+    h.fakes[0].flying = true;
+    let values: Vec<(u16, Value)> = whole_table()
+        .into_iter()
+        .filter(|(id, _)| {
+            mochi_params::def(*id).unwrap().flags & mochi_params::param_flags::SAFE_ONLY == 0
+        })
+        .collect();
+    let stored = h.fakes[0].stored.clone();
+    let req = h.request(1, set_params("b1", values.clone(), true));
+    let rep: api::PushReport = serde_json::from_value(h.run_until(req, 10_000).unwrap()).unwrap();
+    let r = &rep.results[0];
+    assert_eq!(r.outcome, api::Outcome::NotCommitted, "{r:?}");
+    assert!(
+        r.reason.as_deref().unwrap().contains("not in a safe state"),
+        "{r:?}"
+    );
+    for (id, v) in &values {
+        assert_eq!(h.fakes[0].active.get(*id), Some(*v));
+    }
+    assert_eq!(h.fakes[0].stored, stored);
 }
 
 #[test]
@@ -953,9 +1029,14 @@ fn a_blimp_lost_mid_push_is_reported_unverified_and_restored_when_heard_again() 
     h.run(600);
     let before = h.fakes[0].active.clone();
     let values = whole_table();
-    // The first batch is applied, then the blimp falls silent (its answer is lost too).
-    h.drop = vec![(Kind::ParamBatchResult as u8, 1)];
+    // The first batch is applied (its answer is lost), then the blimp falls silent.
+    h.fakes[0].dead = true;
+    let mark = h.sent.len();
     let req = h.request(1, set_params("b1", values, true));
+    let first = h.sent[mark].clone();
+    assert!(matches!(first.body, Body::ParamSetBatch(_)), "{first:?}");
+    h.fakes[0].dead = false;
+    let _lost = h.fakes[0].receive(first.dest, &header_of(&first), &first.body);
     h.fakes[0].dead = true;
     assert_ne!(h.fakes[0].active, before, "the first batch reached it");
     let rep: api::PushReport = serde_json::from_value(h.run_until(req, 30_000).unwrap()).unwrap();
@@ -977,4 +1058,45 @@ fn a_blimp_lost_mid_push_is_reported_unverified_and_restored_when_heard_again() 
         "{:?}",
         h.events
     );
+}
+
+#[test]
+fn batches_waiting_for_the_air_are_not_sent_twice_and_one_the_blimp_missed_goes_again_at_once() {
+    let mut h = Harness::new(1, 1);
+    landed(&mut h);
+    h.run(600);
+    // The dongle reports the send status of its frames.
+    h.input(Input::Link(Inbound::SendStatus {
+        tag: u16::MAX,
+        status: SendStatusCode::Acked,
+    }));
+    // The batches reach no blimp and get no status yet: they are still queued for the air.
+    h.fakes[0].dead = true;
+    let mark = h.sent.len();
+    let req = h.request(1, set_params("b1", whole_table(), true));
+    let batches = |h: &Harness| {
+        h.sent[mark..]
+            .iter()
+            .filter(|t| matches!(t.body, Body::ParamSetBatch(_)))
+            .count()
+    };
+    let first_wave = batches(&h);
+    assert_eq!(
+        first_wave,
+        whole_table().len().div_ceil(MAX_PARAM_BATCH) - 1
+    );
+    h.run(1_500);
+    assert_eq!(batches(&h), first_wave, "nothing sent again while queued");
+    // The first batch went out and the blimp did not acknowledge it: sent again at once.
+    let first = h.sent[mark].clone();
+    h.input(Input::Link(Inbound::SendStatus {
+        tag: first.tag,
+        status: SendStatusCode::NoAck,
+    }));
+    assert_eq!(batches(&h), first_wave + 1);
+    // The blimp hears again: the push completes.
+    h.fakes[0].dead = false;
+    let rep: api::PushReport = serde_json::from_value(h.run_until(req, 10_000).unwrap()).unwrap();
+    assert_eq!(rep.results[0].outcome, api::Outcome::Committed, "{rep:?}");
+    assert_eq!(h.fakes[0].stored, bank_with(&whole_table()));
 }

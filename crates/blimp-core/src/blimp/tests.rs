@@ -1038,7 +1038,19 @@ fn batch(txn: u16, first: u16, entries: &[(u16, Value)]) -> Body {
             .iter()
             .map(|&(id, value)| ParamPair { id, value })
             .collect(),
+        commit: None,
     })
+}
+
+/// A batch that asks for the commit of the bank whose hash is `expect`.
+fn batch_commit(txn: u16, first: u16, entries: &[(u16, Value)], expect: u32) -> Body {
+    match batch(txn, first, entries) {
+        Body::ParamSetBatch(mut b) => {
+            b.commit = Some(expect);
+            Body::ParamSetBatch(b)
+        }
+        other => other,
+    }
 }
 
 fn only_result(got: &[Body]) -> ParamBatchResult {
@@ -1090,6 +1102,42 @@ fn the_whole_table_in_several_batches_reaches_the_active_bank_with_its_hash() {
         r.b.tuning().control.height.kp,
         want.f32(mochi_params::ids::KPZ)
     );
+}
+
+#[test]
+fn the_last_batch_commits_only_the_bank_the_station_expects() {
+    let mut r = Rig::armed();
+    let stored = r.b.stored_params().clone();
+    let kpz = mochi_params::ids::KPZ.id();
+    let kiz = mochi_params::ids::KIZ.id();
+    let mut want = r.b.params().clone();
+    want.set(kpz, Value::F32(1.5)).unwrap();
+    want.set(kiz, Value::F32(0.25)).unwrap();
+    // The first batch was lost: the bank after the last one is not the expected one, so
+    // nothing is stored.
+    let got = only_result(&r.send(batch_commit(5, 1, &[(kiz, Value::F32(0.25))], want.hash())));
+    assert_eq!((got.result, got.commit), (ParamResult::Ok, None));
+    assert_ne!(got.active_hash, want.hash());
+    assert_eq!(r.b.stored_params(), &stored, "nothing stored");
+    // Every batch arrived: the bank is the expected one and is stored.
+    only_result(&r.send(batch(6, 0, &[(kpz, Value::F32(1.5))])));
+    let got = only_result(&r.send(batch_commit(6, 1, &[(kiz, Value::F32(0.25))], want.hash())));
+    assert_eq!(
+        (got.result, got.commit, got.active_hash),
+        (ParamResult::Ok, Some(ParamResult::Ok), want.hash())
+    );
+    assert_eq!(r.b.stored_params(), &want);
+    // In flight the values apply but the commit is refused: active, not stored.
+    r.send(Body::SetMode(Mode::Auto));
+    let mut next = want.clone();
+    next.set(kpz, Value::F32(2.0)).unwrap();
+    let got = only_result(&r.send(batch_commit(7, 0, &[(kpz, Value::F32(2.0))], next.hash())));
+    assert_eq!(
+        (got.result, got.commit),
+        (ParamResult::Ok, Some(ParamResult::NotSafe))
+    );
+    assert_eq!(r.b.params(), &next);
+    assert_eq!(r.b.stored_params(), &want);
 }
 
 #[test]

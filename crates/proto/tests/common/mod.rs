@@ -419,16 +419,20 @@ pub fn body() -> impl Strategy<Value = Body> {
         (
             any::<u16>(),
             any::<u16>(),
-            vec((any::<u16>(), value()), 0..=MAX_PARAM_BATCH)
+            vec((any::<u16>(), value()), 0..=MAX_PARAM_BATCH),
+            proptest::option::of(any::<u32>())
         )
-            .prop_map(|(txn, first, e)| Body::ParamSetBatch(ParamSetBatch {
-                txn,
-                first,
-                entries: e
-                    .into_iter()
-                    .map(|(id, value)| ParamPair { id, value })
-                    .collect(),
-            })),
+            .prop_map(
+                |(txn, first, e, commit)| Body::ParamSetBatch(ParamSetBatch {
+                    txn,
+                    first,
+                    entries: e
+                        .into_iter()
+                        .map(|(id, value)| ParamPair { id, value })
+                        .collect(),
+                    commit,
+                })
+            ),
         (
             any::<u16>(),
             any::<u16>(),
@@ -436,19 +440,23 @@ pub fn body() -> impl Strategy<Value = Body> {
             param_result(),
             proptest::option::of(any::<u16>()),
             any::<u32>(),
-            vec(value(), 0..=MAX_PARAM_BATCH)
+            vec(value(), 0..=MAX_PARAM_BATCH),
+            proptest::option::of(param_result())
         )
-            .prop_map(|(txn, first, count, result, failed, active_hash, p)| {
-                Body::ParamBatchResult(ParamBatchResult {
-                    txn,
-                    first,
-                    count,
-                    result,
-                    failed,
-                    active_hash,
-                    previous: p.into_iter().collect(),
-                })
-            }),
+            .prop_map(
+                |(txn, first, count, result, failed, active_hash, p, commit)| {
+                    Body::ParamBatchResult(ParamBatchResult {
+                        txn,
+                        first,
+                        count,
+                        result,
+                        failed,
+                        active_hash,
+                        previous: p.into_iter().collect(),
+                        commit,
+                    })
+                }
+            ),
         (bank(), any::<u16>(), any::<u8>())
             .prop_map(|(bank, first, count)| Body::ParamRead(ParamRead { bank, first, count })),
         (

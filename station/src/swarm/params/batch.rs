@@ -67,6 +67,10 @@ pub(in crate::swarm) struct TxnFrame {
     seq: Option<u16>,
     sent: u32,
     next_at: Millis,
+    /// When it was last handed to the link.
+    queued_at: Millis,
+    /// The dongle reported the send status of its latest transmission.
+    aired: bool,
     /// A frame from the blimp acknowledged it, and its answer has not come: resend at once
     /// (the blimp answers a duplicate with its first answer).
     acked: bool,
@@ -74,7 +78,7 @@ pub(in crate::swarm) struct TxnFrame {
 }
 
 impl TxnFrame {
-    fn batch(txn: u16, key: u16, entries: Vec<(u16, Value)>) -> Self {
+    fn batch(txn: u16, key: u16, entries: Vec<(u16, Value)>, commit: Option<u32>) -> Self {
         let body = Body::ParamSetBatch(ParamSetBatch {
             txn,
             first: key,
@@ -82,6 +86,7 @@ impl TxnFrame {
                 .iter()
                 .map(|&(id, value)| ParamPair { id, value })
                 .collect(),
+            commit,
         });
         Self {
             key,
@@ -90,6 +95,8 @@ impl TxnFrame {
             seq: None,
             sent: 0,
             next_at: 0,
+            queued_at: 0,
+            aired: false,
             acked: false,
             done: false,
         }
@@ -103,6 +110,8 @@ impl TxnFrame {
             seq: None,
             sent: 0,
             next_at: 0,
+            queued_at: 0,
+            aired: false,
             acked: false,
             done: false,
         }
@@ -121,6 +130,8 @@ impl TxnFrame {
             seq: None,
             sent: 0,
             next_at: 0,
+            queued_at: 0,
+            aired: false,
             acked: false,
             done: false,
         }
@@ -165,6 +176,12 @@ pub(in crate::swarm) struct BatchTxn {
     /// even where the values before are not known.
     start_is_stored: bool,
     rounds: u32,
+    /// The push commits: its last batch of values asks the blimp to commit the expected bank.
+    commit: bool,
+    /// A batch asking for the commit went out: the stored bank may be the pushed bank.
+    commit_sent: bool,
+    /// The outcome of the commit a batch asked for (the bank was the expected one).
+    committed: Option<ParamResult>,
 }
 
 /// An undo the blimp was not reachable for: sent again when it is heard, until its active
@@ -176,6 +193,14 @@ pub(in crate::swarm) struct RestoreDue {
     revert: bool,
     hash: Option<u32>,
     next_at: Millis,
+}
+
+impl BatchTxn {
+    /// The hash a batch of values asks the blimp to commit: the expected one, when the push
+    /// commits.
+    fn commit_with(&self) -> Option<u32> {
+        self.expected.filter(|_| self.commit)
+    }
 }
 
 fn table_params(values: &BTreeMap<u16, Value>) -> Option<Params> {
@@ -200,6 +225,7 @@ impl SwarmState {
         &mut self,
         i: usize,
         values: &[(u16, Value)],
+        commit: bool,
         now: Millis,
     ) -> BatchTxn {
         let txn = self.next_txn();
@@ -240,10 +266,13 @@ impl SwarmState {
             partial_restore: false,
             start_is_stored: b.hb.is_some_and(|h| h.active_hash == h.stored_hash),
             rounds: 0,
+            commit,
+            commit_sent: false,
+            committed: None,
         };
         if view_ok || covers {
             t.expected = table_params(&pushed).map(|p| p.hash());
-            t.frames = set_frames(txn, values);
+            t.frames = set_frames(txn, values, t.commit_with());
         } else {
             t.stage = Stage::Read(ReadFor::Start);
             t.frames = read_frames();
@@ -298,6 +327,16 @@ impl SwarmState {
                 return;
             };
             let body = t.frames[k].body.clone();
+            let commits = matches!(&body, Body::ParamSetBatch(b) if b.commit.is_some());
+            if commits && t.frames.iter().enumerate().any(|(j, f)| j != k && !f.done) {
+                // The batch that commits goes last, once every other one is answered: the
+                // bank is then the expected one when it arrives, and until it is sent a
+                // cancel still undoes the push.
+                return;
+            }
+            if commits {
+                t.commit_sent = true;
+            }
             if t.stage == Stage::Set {
                 let ids: Vec<u16> = t.frames[k].entries.iter().map(|e| e.0).collect();
                 for id in ids {
@@ -314,22 +353,40 @@ impl SwarmState {
                     f.seq = Some(seq);
                     f.sent = 1;
                     f.next_at = now + timeout;
+                    f.queued_at = now;
+                    f.aired = false;
                 }
             }
         }
     }
 
     /// Retries: a frame acknowledged without its answer at once, the others on their timer.
+    /// On a link whose dongle reports send statuses, a frame without one is still waiting
+    /// for the air (behind the other frames of the link): its timer waits too, for at most
+    /// as long as the driver keeps a frame without a status.
     pub(in crate::swarm) fn txn_tick(&mut self, i: usize, now: Millis, out: &mut Vec<Output>) {
         let back = self.timing.param_backoff();
+        let wait = self.timing.param_timeout_ms.max(1);
+        let statuses = self
+            .link_of(i)
+            .and_then(|k| self.links.get(k))
+            .is_some_and(|l| l.send_statuses);
         let due: Vec<(usize, u16, Body)> = match self.txn_mut(i) {
-            Some(t) => t
-                .frames
-                .iter()
-                .enumerate()
-                .filter(|(_, f)| !f.done && (f.acked || now >= f.next_at))
-                .filter_map(|(k, f)| f.seq.map(|s| (k, s, f.body.clone())))
-                .collect(),
+            Some(t) => {
+                for f in t.frames.iter_mut().filter(|f| !f.done && !f.acked) {
+                    let queued =
+                        statuses && !f.aired && now < f.queued_at + crate::native::PACER_EXPIRE_MS;
+                    if queued && now >= f.next_at {
+                        f.next_at = now + wait;
+                    }
+                }
+                t.frames
+                    .iter()
+                    .enumerate()
+                    .filter(|(_, f)| !f.done && (f.acked || now >= f.next_at))
+                    .filter_map(|(k, f)| f.seq.map(|s| (k, s, f.body.clone())))
+                    .collect()
+            }
             None => return,
         };
         for (k, seq, body) in due {
@@ -340,10 +397,42 @@ impl SwarmState {
                     f.sent += 1;
                     f.acked = false;
                     f.next_at = now + back.delay(sent(f.sent));
+                    f.queued_at = now;
+                    f.aired = false;
                 }
             }
         }
         self.pump_txn(i, now, out);
+    }
+
+    /// The dongle's send status of a frame to blimp `i` (`seq`): once a frame of the push is
+    /// on the air, its answer is due within one timeout; one the blimp did not acknowledge
+    /// at the MAC layer is sent again at once (its first two times; then on its timer).
+    pub(in crate::swarm) fn batch_status(
+        &mut self,
+        i: usize,
+        seq: u16,
+        status: mochi_proto::serial::SendStatusCode,
+        now: Millis,
+        out: &mut Vec<Output>,
+    ) {
+        use mochi_proto::serial::SendStatusCode as S;
+        let wait = self.timing.param_timeout_ms.max(1);
+        let Some(t) = self.txn_mut(i) else {
+            return;
+        };
+        let Some(f) = t.frames.iter_mut().find(|f| !f.done && f.seq == Some(seq)) else {
+            return;
+        };
+        f.aired = true;
+        match status {
+            S::Acked => f.next_at = now + wait,
+            S::NoAck | S::RadioError if f.sent <= 2 => {
+                f.acked = true;
+                self.txn_tick(i, now, out);
+            }
+            _ => {}
+        }
     }
 
     /// Acknowledgements in any frame of blimp `i`: a frame of the push it acknowledges but
@@ -411,6 +500,13 @@ impl SwarmState {
             answered_after(&mut t.frames, k);
             t.hashes.push(r.active_hash);
             t.last_rx = t.last_rx.max((h.epoch, h.counter));
+            // The blimp compared its whole bank with the expected hash and committed it.
+            let committed = (!restoring && t.expected == Some(r.active_hash))
+                .then_some(r.commit)
+                .flatten();
+            if committed.is_some() {
+                t.committed = committed;
+            }
             if !restoring {
                 for ((id, _), prev) in entries.iter().zip(r.previous.iter()) {
                     t.before.entry(*id).or_insert(*prev);
@@ -425,6 +521,12 @@ impl SwarmState {
             }
             if !restoring {
                 self.txn_progress(i, out);
+            }
+            if committed.is_some() {
+                // Every value of the push is active (the hash says so), whatever answers of
+                // earlier batches are still on their way.
+                self.txn_verified(i, now, out);
+                return;
             }
         }
         self.pump_txn(i, now, out);
@@ -541,7 +643,7 @@ impl SwarmState {
                     wrong
                 };
                 t.txn = t.txn.wrapping_add(1);
-                t.frames = set_frames(t.txn, &send);
+                t.frames = set_frames(t.txn, &send, t.commit_with());
                 t.stage = Stage::Set;
                 self.pump_txn(i, now, out);
             }
@@ -582,6 +684,20 @@ impl SwarmState {
         }
         if t.epoch.is_none() {
             t.epoch = Some(h.epoch);
+        }
+        // A commit that rode on a batch whose answer was lost: the heartbeat's banks are both
+        // the expected one.
+        if t.commit_sent
+            && matches!(
+                t.stage,
+                Stage::Set | Stage::Verify | Stage::Read(ReadFor::Repair)
+            )
+            && t.expected == Some(hb.active_hash)
+            && hb.stored_hash == hb.active_hash
+        {
+            t.committed = Some(ParamResult::Ok);
+            self.txn_verified(i, now, out);
+            return;
         }
         if (h.epoch, h.counter) <= t.last_rx {
             return;
@@ -640,6 +756,8 @@ impl SwarmState {
         t.applied.clear();
         t.touched.clear();
         t.hashes.clear();
+        t.commit_sent = false;
+        t.committed = None;
         t.txn = t.txn.wrapping_add(1);
         t.stage = Stage::Read(ReadFor::Start);
         t.read = vec![None; COUNT];
@@ -655,10 +773,27 @@ impl SwarmState {
             return;
         };
         let expected = job.batch.as_ref().and_then(|t| t.expected);
+        let committed = job.batch.as_ref().and_then(|t| t.committed);
         job.batch = None;
         job.verified_hash = expected;
         job.inflight = None;
         let op = job.op;
+        if let Some(result) = committed {
+            // The commit rode on the last batch: its outcome ends the job.
+            job.steps.retain(|s| !matches!(s, Step::Commit));
+            match result {
+                ParamResult::Ok => self.advance_job(i, now, out),
+                ParamResult::NotSafe => {
+                    let why = self.not_safe_reason(i);
+                    self.end_job(i, api::Outcome::NotCommitted, "commit", Some(why), now, out);
+                }
+                r => {
+                    let why = param_result_text(r).to_string();
+                    self.end_job(i, api::Outcome::Failed, "commit", Some(why), now, out);
+                }
+            }
+            return;
+        }
         if job.cancelled {
             // A cancel that came when every value was already verified: undo is no longer
             // possible without a new push; report it as it is.
@@ -703,6 +838,14 @@ impl SwarmState {
         if matches!(t.stage, Stage::Restore | Stage::VerifyRestore) {
             return;
         }
+        if t.commit_sent {
+            // The commit is out with the last batch: the values may be stored; the push
+            // finishes, as one whose commit is sent does.
+            if let Some(job) = self.blimps[i].job.as_mut() {
+                job.cancelled = false;
+            }
+            return;
+        }
         if t.touched.is_empty() {
             self.end_job(
                 i,
@@ -738,7 +881,7 @@ impl SwarmState {
             t.frames = vec![TxnFrame::revert()];
         } else {
             t.partial_restore = unknown;
-            t.frames = set_frames(t.txn, &entries);
+            t.frames = set_frames(t.txn, &entries, None);
         }
         t.hashes.clear();
         t.stage = Stage::Restore;
@@ -857,7 +1000,7 @@ impl SwarmState {
             self.send_new(i, Body::ParamRevert, now, out);
         } else {
             let txn = self.next_txn();
-            for f in set_frames(txn, &entries) {
+            for f in set_frames(txn, &entries, None) {
                 self.send_new(i, f.body, now, out);
             }
         }
@@ -883,13 +1026,16 @@ fn answered_after(frames: &mut [TxnFrame], k: usize) {
     }
 }
 
-fn set_frames(txn: u16, values: &[(u16, Value)]) -> Vec<TxnFrame> {
+/// The batches of `values`; the last one asks for the commit of the bank whose hash is
+/// `commit`.
+fn set_frames(txn: u16, values: &[(u16, Value)], commit: Option<u32>) -> Vec<TxnFrame> {
+    let last = values.len().div_ceil(MAX_PARAM_BATCH).saturating_sub(1);
     values
         .chunks(MAX_PARAM_BATCH)
         .enumerate()
         .map(|(k, c)| {
             let first = u16::try_from(k * MAX_PARAM_BATCH).unwrap_or(u16::MAX);
-            TxnFrame::batch(txn, first, c.to_vec())
+            TxnFrame::batch(txn, first, c.to_vec(), commit.filter(|_| k == last))
         })
         .collect()
 }
