@@ -27,6 +27,10 @@ pub const BLESS_ENV: &str = "MOCHI_BLESS";
 /// Path of the generated parameter docs, relative to the repository root.
 pub const DOCS_PATH: &str = "docs/parameters.md";
 
+/// The hand-written part of the parameter docs, `crates/params/src/pushing.md` (how a
+/// profile is pushed, and the measured figures): [`render_markdown`] appends it.
+const PUSHING_MD: &str = include_str!("pushing.md");
+
 /// Path of the generated default profile, relative to the repository root.
 pub const DEFAULT_PROFILE_PATH: &str = "config/params/default.toml";
 
@@ -497,8 +501,8 @@ pub fn render_markdown() -> String {
     let mut out = String::new();
     out.push_str("# Parameters\n\n");
     out.push_str(
-        "<!-- GENERATED from crates/params/src/table.rs; do not edit. Regenerate with\n     \
-         MOCHI_BLESS=1 cargo test -p mochi-params --test generated -->\n\n",
+        "<!-- GENERATED from crates/params/src/table.rs and crates/params/src/pushing.md; do\n     \
+         not edit. Regenerate with MOCHI_BLESS=1 cargo test -p mochi-params --test generated -->\n\n",
     );
     let _ = writeln!(
         out,
@@ -565,6 +569,8 @@ pub fn render_markdown() -> String {
             md_escape(d.doc)
         );
     }
+    out.push('\n');
+    out.push_str(PUSHING_MD);
     out
 }
 
