@@ -198,7 +198,7 @@ impl Check for UnsubscribeParams {}
 pub struct SeriesParams {
     /// Blimp (one).
     pub blimp: String,
-    /// Only points newer than this station time (ms).
+    /// Only points newer than this station time (ms); 0 (the default): every point.
     #[serde(default)]
     pub since_ms: u64,
     /// Fields to carry in each point's `values`, besides its named members (empty: none).
@@ -225,7 +225,7 @@ impl Check for SeriesParams {
 /// `swarm.events`.
 #[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq, JsonSchema)]
 pub struct EventsParams {
-    /// Only events newer than this station time (ms).
+    /// Only events newer than this station time (ms); 0 (the default): every event.
     #[serde(default)]
     pub since_ms: u64,
 }

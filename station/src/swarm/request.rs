@@ -111,7 +111,7 @@ impl SwarmState {
                 let pts: Vec<_> = self.blimps[i]
                     .series
                     .iter()
-                    .filter(|p| p.t_ms > since_ms)
+                    .filter(|p| newer(p.t_ms, since_ms))
                     .map(|p| p.point(&fields))
                     .collect();
                 Ok(Some(to_json(&pts)?))
@@ -120,7 +120,7 @@ impl SwarmState {
                 let ev: Vec<_> = self
                     .events
                     .iter()
-                    .filter(|e| e.t_ms > since_ms)
+                    .filter(|e| newer(e.t_ms, since_ms))
                     .cloned()
                     .collect();
                 Ok(Some(to_json(&ev)?))
@@ -238,4 +238,10 @@ impl SwarmState {
         }
         Ok(targets)
     }
+}
+
+/// `since_ms` of `swarm.series` and `swarm.events`: what came after it, so a client polls with
+/// the last `t_ms` it has; 0 (the default) is "from the start", stamped at 0 ms included.
+fn newer(t_ms: Millis, since_ms: Millis) -> bool {
+    since_ms == 0 || t_ms > since_ms
 }

@@ -275,6 +275,27 @@ impl Drive for Harness {
 }
 
 #[test]
+fn events_from_the_start_include_those_stamped_at_0_ms_and_a_poll_gets_only_newer_ones() {
+    let mut h = Harness::new(1, 1);
+    let mut out = Vec::new();
+    h.st.event(0, "info", None, "note", "at 0 ms".into(), &mut out);
+    h.st.event(7, "info", None, "note", "at 7 ms".into(), &mut out);
+    let ask = |h: &mut Harness, since_ms| {
+        let req = h.request(1, Command::Events { since_ms });
+        let v = h.run_until(req, 100).unwrap();
+        serde_json::from_value::<Vec<api::Event>>(v)
+            .unwrap()
+            .into_iter()
+            .filter(|e| e.kind == "note")
+            .map(|e| e.message)
+            .collect::<Vec<_>>()
+    };
+    assert_eq!(ask(&mut h, 0), ["at 0 ms", "at 7 ms"]);
+    assert_eq!(ask(&mut h, 1), ["at 7 ms"]);
+    assert!(ask(&mut h, 7).is_empty());
+}
+
+#[test]
 fn roster_blimps_come_online_with_telemetry_and_go_offline() {
     let mut h = Harness::new(3, 3);
     assert!(!h.view("b1").online);
