@@ -36,6 +36,7 @@ mod twin_pty;
 use std::time::{Duration, Instant};
 
 use latency::{Seen, pct, switch_in_process, wait_online};
+use mochi_api::rpc::Notification;
 use mochi_proto::ids::Mac;
 use mochi_proto::radio::{Kind, Mode};
 use mochi_proto::serial::{Dest, SendRequest};
@@ -288,9 +289,51 @@ fn telemetry_of(pty: &TwinPty, macs: &[Mac]) -> u64 {
         .sum()
 }
 
+/// The twin of `cfg` on its ptys (frames `watch` picks reported on `seen`), the station on
+/// them, this bench's client, and how many blimps were online within 60 s. Bind every field
+/// (no `..`): the folder, the snapshot watch and the notes live as long as the rig.
+struct Rig {
+    _dir: tempfile::TempDir,
+    pty: TwinPty,
+    station: Station,
+    h: StationHandle,
+    /// Keeps the station's published snapshot current (`latest`).
+    _watch: mochi_station::station::SnapshotWatch,
+    _notes: mpsc::Receiver<Notification>,
+    me: ClientId,
+    online: usize,
+    seen: Seen,
+}
+
+async fn rig(cfg: TwinConfig, watch: twin_pty::Watch) -> Rig {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let roster = TwinPty::roster(&cfg);
+    let (swarm, n) = (cfg.swarm, cfg.blimps);
+    let (seen_tx, seen) = mpsc::unbounded_channel();
+    let pty = TwinPty::serve(Twin::new(cfg), dir.path(), watch, seen_tx);
+    let links = pty.native_links(KEY, swarm, &NativeOptions::default());
+    let station = Station::spawn_links(StationOptions::new(roster, 1), links);
+    let h = station.handle.clone();
+    let watch = h.watch();
+    let (notes, keep) = mpsc::channel(1024);
+    let me = h.register(notes).await;
+    let every = Duration::from_millis(100);
+    let online = wait_online(&h, me, n, every, Duration::from_secs(60)).await;
+    Rig {
+        _dir: dir,
+        pty,
+        station,
+        h,
+        _watch: watch,
+        _notes: keep,
+        me,
+        online,
+        seen,
+    }
+}
+
 /// Case 4 (see the module docs).
 async fn under_load(values: Vec<(u16, mochi_proto::radio::Value)>, samples: usize) {
-    let dir = tempfile::tempdir().expect("tempdir");
     let cfg = TwinConfig {
         blimps: LOAD_PUSHED + 1,
         dongles: 1,
@@ -298,24 +341,17 @@ async fn under_load(values: Vec<(u16, mochi_proto::radio::Value)>, samples: usiz
         seed: 9,
         ..Default::default()
     };
-    let roster = TwinPty::roster(&cfg);
-    let swarm = cfg.swarm;
-    let (seen_tx, mut seen) = mpsc::unbounded_channel();
-    let pty = TwinPty::serve(Twin::new(cfg), dir.path(), exchange_or_control, seen_tx);
-    let links = pty.native_links(KEY, swarm, &NativeOptions::default());
-    let station = Station::spawn_links(StationOptions::new(roster, 1), links);
-    let h = station.handle.clone();
-    let _watch = h.watch();
-    let (notes, _keep) = mpsc::channel(1024);
-    let me = h.register(notes).await;
-    let online = wait_online(
-        &h,
+    let Rig {
+        pty,
+        station,
+        h,
         me,
-        LOAD_PUSHED + 1,
-        Duration::from_millis(100),
-        Duration::from_secs(60),
-    )
-    .await;
+        online,
+        mut seen,
+        _dir,
+        _watch,
+        _notes,
+    } = rig(cfg, exchange_or_control).await;
     let pushed: Vec<String> = (1..=LOAD_PUSHED).map(|k| format!("b{k}")).collect();
     let pushed_macs: Vec<Mac> = (0..LOAD_PUSHED).map(blimp_mac).collect();
     let manual = vec![(format!("b{}", LOAD_PUSHED + 1), blimp_mac(LOAD_PUSHED))];
@@ -417,7 +453,6 @@ async fn under_load(values: Vec<(u16, mochi_proto::radio::Value)>, samples: usiz
 }
 
 async fn run(c: &Case, values: Vec<(u16, mochi_proto::radio::Value)>) {
-    let dir = tempfile::tempdir().expect("tempdir");
     let mut cfg = TwinConfig {
         blimps: c.blimps,
         dongles: c.dongles,
@@ -426,25 +461,17 @@ async fn run(c: &Case, values: Vec<(u16, mochi_proto::radio::Value)>) {
         ..Default::default()
     };
     cfg.air.loss = c.loss;
-    let roster = TwinPty::roster(&cfg);
-    let swarm = cfg.swarm;
-    let (seen_tx, mut seen) = mpsc::unbounded_channel();
-    let pty = TwinPty::serve(Twin::new(cfg), dir.path(), exchange_frame, seen_tx);
-    let links = pty.native_links(KEY, swarm, &NativeOptions::default());
-    let station = Station::spawn_links(StationOptions::new(roster, 1), links);
-    let h = station.handle.clone();
-    // Keeps the station's published snapshot current (`latest`).
-    let _watch = h.watch();
-    let (notes, _keep) = mpsc::channel(1024);
-    let me = h.register(notes).await;
-    let online = wait_online(
-        &h,
+    let Rig {
+        pty,
+        station,
+        h,
         me,
-        c.blimps,
-        Duration::from_millis(100),
-        Duration::from_secs(60),
-    )
-    .await;
+        online,
+        mut seen,
+        _dir,
+        _watch,
+        _notes,
+    } = rig(cfg, exchange_frame).await;
     // Landed and disarmed: every blimp stopped.
     let names: Vec<String> = (1..=c.blimps).map(|k| format!("b{k}")).collect();
     stop_all(&h, me, &names).await;

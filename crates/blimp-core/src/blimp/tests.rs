@@ -1399,7 +1399,10 @@ fn a_report_schedule_starts_at_the_blimps_first_step_whatever_the_clock_reads() 
     // keep that offset instead of falling into step at the clock's 500 ms marks.
     let fires = |boot: u64| -> Vec<u64> {
         let mut p = Periodic::new(2);
-        (boot..boot + 1600).step_by(5).filter(|t| p.due(*t)).collect()
+        (boot..boot + 1600)
+            .step_by(5)
+            .filter(|t| p.due(*t))
+            .collect()
     };
     assert_eq!(fires(0), [0, 500, 1000, 1500]);
     assert_eq!(fires(300), [300, 800, 1300, 1800]);
