@@ -141,7 +141,7 @@ impl DropStats {
     }
 }
 
-/// A report schedule: due at the first step, then every period after it, so its phase is
+/// A report schedule: due at the first step, then every period after it, so its timing is
 /// the blimp's own (blimps that boot at different times never send in lockstep).
 struct Periodic {
     period_ms: u64,

@@ -414,8 +414,11 @@ impl Recording {
         let file = self.file.try_clone().map_err(|e| self.io_err(e))?;
         let mut blk = Block::new(&file, self.file_len);
         let mut off = MAGIC.len() as u64;
+        // Messages counted from the chunks' message indexes; files written without them
+        // (the recorder's) leave the count unknown.
         let mut count = 0u64;
         let mut counted = true;
+        let mut indexes = 0u64;
         loop {
             if off == self.file_len {
                 self.torn = Some(format!("the file ends at offset {off} without a footer"));
@@ -487,7 +490,10 @@ impl Recording {
                     });
                 }
                 // Channel id (2), then an array (u32 byte length) of 16-byte entries.
-                op::MESSAGE_INDEX if len >= 6 => count += (len - 6) / 16,
+                op::MESSAGE_INDEX if len >= 6 => {
+                    count += (len - 6) / 16;
+                    indexes += 1;
+                }
                 op::METADATA | op::SCHEMA | op::CHANNEL | op::MESSAGE => {
                     let body = match blk.get(off + 9, len as usize).map_err(|e| self.io_err(e))? {
                         Some(b) => b.to_vec(),
@@ -513,6 +519,9 @@ impl Recording {
                 _ => {}
             }
             off += total;
+        }
+        if indexes == 0 && !self.chunks.is_empty() {
+            counted = false;
         }
         self.message_count = counted.then_some(count);
         self.time_range_from_chunks();
@@ -1124,6 +1133,29 @@ mod tests {
         assert_eq!(rec.message_count(), Some(84));
         assert_eq!(rec.end_ns(), T0 + 39 * 100_000_000 + 30_000_000);
         assert!(rec.known_channels().any(|c| c.topic == "/mochi/link"));
+    }
+
+    #[test]
+    fn a_torn_recording_of_the_recorder_reads_whole_with_its_count_unknown() {
+        // The recorder writes no message indexes: a file it never finished has no count to
+        // give, and every message up to its last flush still reads.
+        let d = tempfile::tempdir().unwrap();
+        let p = d.path().join("torn.mcap");
+        let opts = crate::writer::WriterOptions::default();
+        let mut w = crate::writer::Writer::new(File::create(&p).unwrap(), opts).unwrap();
+        let c = w.json_channel("/x", "x", "{}").unwrap();
+        for i in 0..30u64 {
+            let t = T0 + i * 100_000_000;
+            w.write_json(c, t, None, &serde_json::json!({ "i": i }))
+                .unwrap();
+            w.tick(t).unwrap();
+        }
+        w.flush().unwrap();
+        w.abandon();
+        let mut rec = Recording::open(&p).unwrap();
+        assert!(!rec.indexed());
+        assert_eq!(rec.message_count(), None);
+        assert_eq!(all(&mut rec, 0).len(), 30);
     }
 
     #[test]

@@ -163,6 +163,12 @@ impl<W: Write> Writer<W> {
             .compression_level(opts.compression_level)
             .compression_threads(0)
             .chunk_size(Some(opts.chunk_size))
+            // No message indexes: the `mcap` writer keeps each chunk's index in memory until
+            // the summary, and with them that index holds an offset per channel in the chunk
+            // (hundreds with a hundred blimps, one chunk a second): memory that grows with
+            // the recording's length. Readers find messages by the chunk index (time) and
+            // read a chunk whole (one second of data).
+            .emit_message_indexes(false)
             .disable_seeking(true)
             .library(opts.library.clone())
             .profile("")
@@ -441,6 +447,53 @@ mod tests {
             verdict: FrameVerdict::Accepted,
             payload: vec![i; 40],
         }
+    }
+
+    #[test]
+    fn a_long_recording_of_many_channels_keeps_no_index_per_channel_per_chunk() {
+        // 500 channels (a hundred blimps) and a chunk a second for 200 s: the summary's chunk
+        // indexes (what the writer keeps in memory until it finishes) carry no per-channel
+        // offsets, and every message still reads back on its channel.
+        let mut w = Writer::new(Vec::new(), WriterOptions::default()).unwrap();
+        let chans: Vec<ChannelId> = (0..500)
+            .map(|k| {
+                w.json_channel(&format!("/blimp/b{k}/telemetry"), "t", "{}")
+                    .unwrap()
+            })
+            .collect();
+        let t0 = 1_700_000_000_000_000_000u64;
+        for s in 0..200u64 {
+            for (k, c) in chans.iter().enumerate() {
+                let t = t0 + s * 1_000_000_000 + k as u64;
+                w.write_json(*c, t, None, &serde_json::json!({ "k": k, "s": s }))
+                    .unwrap();
+            }
+            w.tick(t0 + s * 1_000_000_000 + 999_000_000).unwrap();
+        }
+        let (bytes, fin) = w.finish().unwrap();
+        assert_eq!(fin.messages, 500 * 200);
+        let summary = mcap::Summary::read(&bytes).unwrap().unwrap();
+        assert!(
+            summary.chunk_indexes.len() >= 199,
+            "{}",
+            summary.chunk_indexes.len()
+        );
+        assert!(
+            summary
+                .chunk_indexes
+                .iter()
+                .all(|c| c.message_index_offsets.is_empty()),
+            "per-channel offsets kept for every chunk"
+        );
+        let mut seen = vec![0u32; 500];
+        for m in mcap::MessageStream::new(&bytes).unwrap() {
+            let m = m.unwrap();
+            let v: serde_json::Value = serde_json::from_slice(&m.data).unwrap();
+            let k = v["k"].as_u64().unwrap() as usize;
+            assert_eq!(m.channel.topic, format!("/blimp/b{k}/telemetry"));
+            seen[k] += 1;
+        }
+        assert!(seen.iter().all(|n| *n == 200));
     }
 
     #[test]

@@ -1406,7 +1406,7 @@ fn a_report_schedule_starts_at_the_blimps_first_step_whatever_the_clock_reads() 
     };
     assert_eq!(fires(0), [0, 500, 1000, 1500]);
     assert_eq!(fires(300), [300, 800, 1300, 1800]);
-    // A step that comes late (a stalled loop) moves the phase instead of bursting to catch up.
+    // A step that comes late (a stalled loop) moves the schedule instead of bursting to catch up.
     let mut p = Periodic::new(2);
     assert!(p.due(100));
     assert!(p.due(1700));
