@@ -164,12 +164,14 @@ fn bench(c: &mut Criterion<OnCpu>) {
                 }
                 v
             },
-            |fs| {
-                for rx in fs {
+            // The emptied input goes back to criterion, which frees it outside the timing.
+            |mut fs| {
+                for rx in fs.drain(..) {
                     now += 1;
                     state.handle(Input::Link(Inbound::Radio(rx)), now / 100, &mut out);
                     out.clear();
                 }
+                fs
             },
             BatchSize::LargeInput,
         )

@@ -340,6 +340,9 @@ pub struct SwarmState {
     caps: Capabilities,
     blimps: Vec<Blimp>,
     index: HashMap<Mac, usize>,
+    /// The blimp that owns each radio id (the roster's, or an adopted blimp's), by id: every
+    /// frame is checked against it, so it is a table, not a search.
+    owners: [Option<usize>; 256],
     clients: HashMap<ClientId, String>,
     links: Vec<LinkView>,
     events: VecDeque<api::Event>,
@@ -386,6 +389,7 @@ impl SwarmState {
             caps: Capabilities::default(),
             blimps: Vec::new(),
             index: HashMap::new(),
+            owners: [None; 256],
             clients: HashMap::new(),
             links: Vec::new(),
             events: VecDeque::new(),
@@ -435,7 +439,16 @@ impl SwarmState {
         self.blimps
             .push(Blimp::new(mac, member, self.timing.link_window_ms));
         self.index.insert(mac, i);
+        if let Some(id) = member.map(|m| m.id) {
+            self.own_id(i, id);
+        }
         i
+    }
+
+    /// Blimp `i` has radio id `id` (the first blimp to claim an id keeps it).
+    fn own_id(&mut self, i: usize, id: RadioId) {
+        self.blimps[i].id = Some(id);
+        self.owners[usize::from(id)].get_or_insert(i);
     }
 
     fn event(

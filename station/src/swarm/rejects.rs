@@ -8,7 +8,7 @@ use super::*;
 impl SwarmState {
     /// The roster blimp whose radio id is `id`.
     pub(super) fn owner_of(&self, id: RadioId) -> Option<usize> {
-        self.blimps.iter().position(|b| b.id == Some(id))
+        self.owners[usize::from(id)]
     }
 
     /// A frame dropped for `why` on link `link`, from `mac` claiming sender `id`: causes

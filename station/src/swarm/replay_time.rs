@@ -71,6 +71,7 @@ impl SwarmState {
         let roster = self.roster.clone();
         self.blimps.clear();
         self.index.clear();
+        self.owners = [None; 256];
         for m in roster.members.iter() {
             self.insert_blimp(m.mac, Some(m));
         }

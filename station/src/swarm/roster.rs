@@ -49,9 +49,9 @@ impl SwarmState {
         self.roster
             .add(m.clone())
             .map_err(RpcError::invalid_params)?;
+        self.own_id(i, id);
         let b = &mut self.blimps[i];
         b.name = Some(name.clone());
-        b.id = Some(id);
         b.channel = Some(channel);
         out.push(Output::RosterChanged);
         self.event(
@@ -104,6 +104,13 @@ mod tests {
         assert!(h.roster_changed);
         assert!(h.view("blimp-77").known);
         assert_eq!(h.st.roster().members.len(), 3);
+        // Its id is its own from now on: the same id carried by another MAC is a relay.
+        let mut relay = stranger.heartbeat();
+        relay.mac = Mac([0x02, 0x66, 0, 0, 0, 1]);
+        h.hear(relay);
+        assert_eq!(h.view("blimp-77").link.rejects.wrong_mac, 1);
+        assert!(h.events.iter().any(|e| e.kind == "wrong_sender_mac"));
+        assert_eq!(h.st.len(), 3, "the relay is no blimp of its own");
         // Adopting twice is refused.
         let req = h.request(1, adopt);
         assert_eq!(
