@@ -11,9 +11,15 @@
 //!   [`state::StationMsg`]s;
 //! - [`gamepad`]: pad → drive and actions, read through evdev on Linux (pure Rust, no system
 //!   library) behind a kernel trait that tests replace with scripted event streams;
-//! - [`app`]: joins state and view with this console's own doings (its Manual session,
-//!   staged values, pushes, replay controls); sans-IO (`on_action`, `on_station`, `on_tick`
-//!   take the time and return [`request::Request`]s);
+//! - [`app`]: joins state and view with this console's own doings; sans-IO (`on_action`,
+//!   `on_station`, `on_tick`, `on_pad`, `on_drive` take the time and return
+//!   [`request::Request`]s). `app/mod.rs` holds [`App`], those entry points (each hands its
+//!   input to the file of its concern), the status line and the queries; one file per
+//!   concern: `selection`, `screen` (pane, order, filters, layout), `plot` (the plotted
+//!   fields and the prefs file), `links` (what a link can do), `manual` (Manual control:
+//!   take, drive, release), `commands` (stop, land all), `estop`, `params` (the pane, staged
+//!   edits), `push` (commit and profile pushes), `replay`, `events`, `modals` (the keys in
+//!   a popup);
 //! - [`ui`]: drawing, one module per part of the screen; [`runner`]: the
 //!   `select! { biased; input, station, tick }` loop and the terminal set-up that restores
 //!   it on exit and on panic; [`frames`]: each frame to the terminal in one write, as a

@@ -1,4 +1,4 @@
-//! This console's Manual lease on one blimp: taking it, driving it (keys step the
+//! This console's Manual control of one blimp: taking it, driving it (keys step the
 //! setpoints, the gamepad drives them, the latest input is repeated), handing it back to
 //! autonomy, noticing the lease end, quitting while holding it; and the answers to all
 //! of these.
@@ -37,7 +37,7 @@ impl Default for Steps {
     }
 }
 
-/// This console's Manual session on one blimp.
+/// This console's Manual control of one blimp.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Manual {
     /// Blimp MAC.

@@ -10,7 +10,7 @@
 //! - `screen.rs`: help, the pane, the swarm's order, filters and layout;
 //! - `plot.rs`: the fields the focus chart plots, remembered in the prefs file;
 //! - `links.rs`: what the station's links can do (transmit, confirm, read back, replay);
-//! - `manual.rs`: this console's Manual lease on a blimp: take, drive (keys, pad, the
+//! - `manual.rs`: this console's Manual control of a blimp: take, drive (keys, pad, the
 //!   repeated input), release, autonomy, quitting while holding one;
 //! - `commands.rs`: stop one blimp, land all;
 //! - `estop.rs`: e-stop all and its release;
@@ -73,7 +73,7 @@ fn acts_on_selected(a: Action) -> bool {
 }
 
 /// The whole console: the [`State`] the station feeds, the [`View`] on screen, and what
-/// this console is doing itself (its Manual session, staged values, marks, a push, the
+/// this console is doing itself (its Manual control, staged values, marks, a push, the
 /// replay controls).
 #[derive(Debug, Clone)]
 pub struct App {
@@ -89,7 +89,7 @@ pub struct App {
     pub push: Option<PushJob>,
     /// E-stop requested and not answered yet.
     pub estop_pending: bool,
-    /// This console's Manual session.
+    /// This console's Manual control of a blimp.
     pub manual: Option<Manual>,
     /// Driving steps.
     pub steps: Steps,
