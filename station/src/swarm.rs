@@ -54,7 +54,7 @@ use estop::{Estop, EstopMark, MarkInput};
 use leases::{Lease, LeaseInput};
 use links::LinkView;
 pub use params::ParamPlan;
-use params::{ParamJob, ParamOp};
+use params::{ParamJob, ParamOp, TxnInput};
 use replay_time::ReplayTime;
 use send::Tags;
 use steering::{RateSteer, Steering};
@@ -729,7 +729,14 @@ impl SwarmState {
                 result,
                 stored_hash,
             } => self.on_commit_result(i, result, stored_hash, &header, now, out),
-            Body::ParamBatchResult(r) => self.on_batch_result(i, r, &header, now, out),
+            Body::ParamBatchResult(r) => {
+                let input = TxnInput::Result {
+                    result: &r,
+                    epoch: header.epoch,
+                    counter: header.counter,
+                };
+                self.txn_input(i, input, now, out);
+            }
             Body::ParamValues(v) => self.on_param_values(i, v, now, out),
             _ => {}
         }
@@ -794,7 +801,11 @@ impl SwarmState {
         if h.ack_bits == 0 {
             return;
         }
-        self.batch_acks(i, h, now, out);
+        let acks = TxnInput::Acks {
+            ack: h.ack,
+            bits: h.ack_bits,
+        };
+        self.txn_input(i, acks, now, out);
         let acks = CmdInput::Acks {
             ack: h.ack,
             bits: h.ack_bits,

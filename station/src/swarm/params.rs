@@ -5,7 +5,7 @@
 use super::*;
 
 mod batch;
-pub(super) use batch::{BatchTxn, RestoreDue};
+pub(super) use batch::{BatchTxn, RestoreDue, TxnInput};
 
 /// What a parameter transaction does on each blimp.
 #[derive(Debug, Clone, PartialEq)]
@@ -177,7 +177,7 @@ impl SwarmState {
             job.cancelled = true;
             let batched = job.batch.is_some();
             if batched {
-                self.cancel_txn(i, now, out);
+                self.txn_input(i, TxnInput::Cancel, now, out);
                 continue;
             }
             let sets_left = job
@@ -381,7 +381,7 @@ impl SwarmState {
             return;
         };
         if job.batch.is_some() {
-            self.pump_txn(i, now, out);
+            self.txn_input(i, TxnInput::Pump, now, out);
             return;
         }
         if job.inflight.is_some() {
@@ -667,7 +667,13 @@ impl SwarmState {
             .as_ref()
             .is_some_and(|j| j.batch.is_some())
         {
-            self.txn_revert_result(i, result, _stored_hash, h, now, out);
+            let input = TxnInput::Reverted {
+                result,
+                stored_hash: _stored_hash,
+                epoch: h.epoch,
+                counter: h.counter,
+            };
+            self.txn_input(i, input, now, out);
             return;
         }
         let Some(job) = &self.blimps[i].job else {
@@ -743,7 +749,13 @@ impl SwarmState {
             .as_ref()
             .is_some_and(|j| j.batch.is_some())
         {
-            self.txn_heartbeat(i, hb, h, now, out);
+            let input = TxnInput::Heartbeat {
+                active_hash: hb.active_hash,
+                stored_hash: hb.stored_hash,
+                epoch: h.epoch,
+                counter: h.counter,
+            };
+            self.txn_input(i, input, now, out);
             return;
         }
         let Some(job) = &self.blimps[i].job else {

@@ -7,6 +7,11 @@
 //! deadline or a cancel undoes what the push applied (the values the blimp reported before
 //! each batch, sent back in reverse order) and verifies the undo by hash; a blimp that cannot
 //! be reached to undo it is reported "active bank unverified" and undone when it is heard.
+//!
+//! [`BatchTxn`] is one blimp's push (`handle(input, now) -> outputs`): it takes the blimp's
+//! answers, acknowledgements, send statuses, heartbeats and time as [`TxnInput`] and decides
+//! the frames to send, the progress and the end ([`TxnOutput`]); the swarm state feeds it
+//! (`txn_input`) and carries its outputs out.
 
 use super::*;
 use mochi_params::{COUNT, Params};
@@ -182,11 +187,14 @@ pub(in crate::swarm) struct BatchTxn {
     commit_sent: bool,
     /// The outcome of the commit a batch asked for (the bank was the expected one).
     committed: Option<ParamResult>,
+    timing: TxnTiming,
+    /// The push ended (its `Ended` output is out).
+    over: bool,
 }
 
 /// An undo the blimp was not reachable for: sent again when it is heard, until its active
 /// hash is the one before the push.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, PartialEq)]
 pub(in crate::swarm) struct RestoreDue {
     entries: Vec<(u16, Value)>,
     /// Undo by `ParamRevert` (the bank before the push was the stored bank).
@@ -195,11 +203,770 @@ pub(in crate::swarm) struct RestoreDue {
     next_at: Millis,
 }
 
+/// The timers of a push, from the station's [`Timing`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(in crate::swarm) struct TxnTiming {
+    /// The answer timeout of one frame (`param_timeout_ms`).
+    pub(in crate::swarm) timeout_ms: Millis,
+    /// Retries of a frame (`param_backoff`).
+    pub(in crate::swarm) backoff: Backoff,
+    /// What one push, and one undo, may take (`param_deadline_ms`).
+    pub(in crate::swarm) deadline_ms: Millis,
+}
+
+impl TxnTiming {
+    pub(in crate::swarm) fn of(t: &Timing) -> Self {
+        Self {
+            timeout_ms: t.param_timeout_ms.max(1),
+            backoff: t.param_backoff(),
+            deadline_ms: t.param_deadline_ms,
+        }
+    }
+}
+
+/// What a push knows of the blimp and the station when it starts.
+#[derive(Debug, Clone, Copy)]
+pub(in crate::swarm) struct TxnStart<'a> {
+    /// Its transaction number (the rounds of the push count on from it).
+    pub(in crate::swarm) txn: u16,
+    /// The values, by id.
+    pub(in crate::swarm) values: &'a [(u16, Value)],
+    /// The last batch asks the blimp to commit the expected bank.
+    pub(in crate::swarm) commit: bool,
+    /// The station's view of the blimp's active bank.
+    pub(in crate::swarm) active: &'a BTreeMap<u16, Value>,
+    /// (active hash, stored hash) of the blimp's latest heartbeat.
+    pub(in crate::swarm) hashes: Option<(u32, u32)>,
+    /// The blimp's boot epoch, when it has been heard.
+    pub(in crate::swarm) epoch: Option<u32>,
+    pub(in crate::swarm) timing: TxnTiming,
+}
+
+/// An input of a push.
+#[derive(Debug, Clone, Copy)]
+pub(in crate::swarm) enum TxnInput<'a> {
+    /// Send what the window allows (the push's start).
+    Pump,
+    /// Time passed: retries, the window, the deadline. `statuses`: the blimp's link reports
+    /// the send status of each frame.
+    Tick { statuses: bool },
+    /// The dongle's send status of the frame `seq` (`statuses` as for `Tick`).
+    SendStatus {
+        seq: u16,
+        status: SendStatusCode,
+        statuses: bool,
+    },
+    /// The acknowledgement fields of a frame from the blimp.
+    Acks { ack: u16, bits: u32 },
+    /// The answer to a batch, in a frame of this epoch and counter.
+    Result {
+        result: &'a ParamBatchResult,
+        epoch: u32,
+        counter: u32,
+    },
+    /// The answer to a `ParamRevert` (a `ParamCommitResult`).
+    Reverted {
+        result: ParamResult,
+        stored_hash: u32,
+        epoch: u32,
+        counter: u32,
+    },
+    /// Values of a bank read.
+    Values(&'a ParamValues),
+    /// A heartbeat's banks, in a frame of this epoch and counter.
+    Heartbeat {
+        active_hash: u32,
+        stored_hash: u32,
+        epoch: u32,
+        counter: u32,
+    },
+    /// The push's client left: undo what it changed.
+    Cancel,
+}
+
+/// How a push ended.
+#[derive(Debug, Clone, PartialEq)]
+pub(in crate::swarm) enum TxnEnd {
+    /// Every value is active, verified by the blimp's hash `hash`; `committed` is the outcome
+    /// of the commit that rode on the last batch.
+    Verified {
+        hash: Option<u32>,
+        committed: Option<ParamResult>,
+    },
+    /// The push failed at `stage` (undone, or the undo unverified, as `reason` says);
+    /// `restore` is an undo to send again when the blimp is heard.
+    Failed {
+        stage: &'static str,
+        reason: String,
+        restore: Option<RestoreDue>,
+    },
+}
+
+/// An output of a push.
+// A frame carries a radio body (up to a parameter batch); outputs live only until the swarm
+// state carries them out.
+#[allow(clippy::large_enum_variant)]
+#[derive(Debug, Clone, PartialEq)]
+pub(in crate::swarm) enum TxnOutput {
+    /// Send `body` as a new frame and tell the push its seq ([`BatchTxn::sent_as`]).
+    Send { frame: usize, body: Body },
+    /// Retransmit `body` with its `seq`.
+    Resend { body: Body, seq: u16 },
+    /// The blimp reports these values active.
+    Active(Vec<(u16, Value)>),
+    /// Values the blimp applied, of the push's total.
+    Progress { done: usize, total: usize },
+    /// A cancel came after the commit went out: the push finishes, not cancelled.
+    Finishes,
+    /// The push is over (the last output of the push).
+    Ended(TxnEnd),
+}
+
 impl BatchTxn {
+    /// The push `s` describes, started at `now`: it sets the values at once when the station
+    /// can predict the hash after the push (its view of the bank is complete and the blimp's
+    /// hash confirms it, or the push sets every parameter), else reads the bank first.
+    pub(in crate::swarm) fn new(s: TxnStart<'_>, now: Millis) -> Self {
+        let start_hash = s.hashes.map(|h| h.0);
+        let mut pushed: BTreeMap<u16, Value> = s.active.clone();
+        let view_ok =
+            table_params(s.active).is_some_and(|p| start_hash.is_some_and(|h| h == p.hash()));
+        for &(id, v) in s.values {
+            pushed.insert(id, v);
+        }
+        let covers = mochi_params::TABLE
+            .iter()
+            .all(|d| s.values.iter().any(|(id, _)| *id == d.id));
+        let mut t = BatchTxn {
+            txn: s.txn,
+            stage: Stage::Set,
+            values: s.values.to_vec(),
+            frames: Vec::new(),
+            deadline: now + s.timing.deadline_ms,
+            epoch: s.epoch,
+            start_hash,
+            bank: None,
+            read: vec![None; COUNT],
+            expected: None,
+            hashes: Vec::new(),
+            last_rx: (0, 0),
+            before: if view_ok {
+                s.active.clone()
+            } else {
+                BTreeMap::new()
+            },
+            touched: Vec::new(),
+            applied: Vec::new(),
+            failure: None,
+            partial_restore: false,
+            start_is_stored: s.hashes.is_some_and(|(active, stored)| active == stored),
+            rounds: 0,
+            commit: s.commit,
+            commit_sent: false,
+            committed: None,
+            timing: s.timing,
+            over: false,
+        };
+        if view_ok || covers {
+            t.expected = table_params(&pushed).map(|p| p.hash());
+            t.frames = set_frames(t.txn, s.values, t.commit_with());
+        } else {
+            t.stage = Stage::Read(ReadFor::Start);
+            t.frames = read_frames();
+        }
+        t
+    }
+
+    /// Takes one input at `now`; an `Ended` output is the last one, and the push takes no
+    /// input after it.
+    pub(in crate::swarm) fn handle(&mut self, input: TxnInput<'_>, now: Millis) -> Vec<TxnOutput> {
+        let mut out = Vec::new();
+        if self.over {
+            return out;
+        }
+        match input {
+            TxnInput::Pump => self.pump(now, &mut out),
+            TxnInput::Tick { statuses } => self.tick(statuses, now, &mut out),
+            TxnInput::SendStatus {
+                seq,
+                status,
+                statuses,
+            } => self.send_status(seq, status, statuses, now, &mut out),
+            TxnInput::Acks { ack, bits } => self.acks(ack, bits),
+            TxnInput::Result {
+                result,
+                epoch,
+                counter,
+            } => self.batch_result(result, (epoch, counter), now, &mut out),
+            TxnInput::Reverted {
+                result,
+                stored_hash,
+                epoch,
+                counter,
+            } => self.reverted(result, stored_hash, (epoch, counter), now, &mut out),
+            TxnInput::Values(v) => self.values(v, now, &mut out),
+            TxnInput::Heartbeat {
+                active_hash,
+                stored_hash,
+                epoch,
+                counter,
+            } => self.heartbeat(active_hash, stored_hash, (epoch, counter), now, &mut out),
+            TxnInput::Cancel => self.cancel(now, &mut out),
+        }
+        out
+    }
+
+    /// The frame `frame` of a `Send` went out as `seq`.
+    pub(in crate::swarm) fn sent_as(&mut self, frame: usize, seq: u16) {
+        if let Some(f) = self.frames.get_mut(frame) {
+            f.seq = Some(seq);
+        }
+    }
+
     /// The hash a batch of values asks the blimp to commit: the expected one, when the push
     /// commits.
     fn commit_with(&self) -> Option<u32> {
         self.expected.filter(|_| self.commit)
+    }
+
+    fn end(&mut self, e: TxnEnd, out: &mut Vec<TxnOutput>) {
+        self.over = true;
+        out.push(TxnOutput::Ended(e));
+    }
+
+    /// Send what the window allows; move to the next stage when every frame is answered.
+    fn pump(&mut self, now: Millis, out: &mut Vec<TxnOutput>) {
+        if now >= self.deadline {
+            self.deadline_passed(now, out);
+            return;
+        }
+        if matches!(self.stage, Stage::Verify | Stage::VerifyRestore) {
+            return;
+        }
+        if self.frames.iter().all(|f| f.done) {
+            self.stage_done(now, out);
+            return;
+        }
+        // Frames of a push wait behind each other (and other blimps' pushes) in the dongle's
+        // queue: the first timer is twice the single-frame timeout; a lost frame is usually
+        // found sooner, by a later frame's answer (`answered_after`).
+        let timeout = self.timing.timeout_ms * 2;
+        loop {
+            let in_flight = self.frames.iter().filter(|f| !f.done && f.sent > 0).count();
+            if in_flight >= TXN_WINDOW {
+                return;
+            }
+            let Some(k) = self.frames.iter().position(|f| f.sent == 0) else {
+                return;
+            };
+            let commits =
+                matches!(&self.frames[k].body, Body::ParamSetBatch(b) if b.commit.is_some());
+            if commits
+                && self
+                    .frames
+                    .iter()
+                    .enumerate()
+                    .any(|(j, f)| j != k && !f.done)
+            {
+                // The batch that commits goes last, once every other one is answered: the
+                // bank is then the expected one when it arrives, and until it is sent a
+                // cancel still undoes the push.
+                return;
+            }
+            if commits {
+                self.commit_sent = true;
+            }
+            if self.stage == Stage::Set {
+                for &(id, _) in &self.frames[k].entries {
+                    if !self.touched.contains(&id) {
+                        self.touched.push(id);
+                    }
+                }
+            }
+            let f = &mut self.frames[k];
+            f.sent = 1;
+            f.next_at = now + timeout;
+            f.queued_at = now;
+            f.aired = false;
+            out.push(TxnOutput::Send {
+                frame: k,
+                body: f.body.clone(),
+            });
+        }
+    }
+
+    /// Retries: a frame acknowledged without its answer at once, the others on their timer.
+    /// On a link whose dongle reports send statuses, a frame without one is still waiting
+    /// for the air (behind the other frames of the link): its timer waits too, for at most
+    /// as long as the driver keeps a frame without a status.
+    fn tick(&mut self, statuses: bool, now: Millis, out: &mut Vec<TxnOutput>) {
+        let (back, wait) = (self.timing.backoff, self.timing.timeout_ms);
+        for f in self.frames.iter_mut().filter(|f| !f.done && !f.acked) {
+            let queued = statuses && !f.aired && now < f.queued_at + crate::native::PACER_EXPIRE_MS;
+            if queued && now >= f.next_at {
+                f.next_at = now + wait;
+            }
+        }
+        for f in self
+            .frames
+            .iter_mut()
+            .filter(|f| !f.done && (f.acked || now >= f.next_at))
+        {
+            let Some(seq) = f.seq else {
+                continue;
+            };
+            out.push(TxnOutput::Resend {
+                body: f.body.clone(),
+                seq,
+            });
+            f.sent += 1;
+            f.acked = false;
+            f.next_at = now + back.delay(sent(f.sent));
+            f.queued_at = now;
+            f.aired = false;
+        }
+        self.pump(now, out);
+    }
+
+    /// The dongle's send status of frame `seq`: once a frame of the push is on the air, its
+    /// answer is due within one timeout; one the blimp did not acknowledge at the MAC layer
+    /// is sent again at once (its first two times; then on its timer).
+    fn send_status(
+        &mut self,
+        seq: u16,
+        status: SendStatusCode,
+        statuses: bool,
+        now: Millis,
+        out: &mut Vec<TxnOutput>,
+    ) {
+        use SendStatusCode as S;
+        let wait = self.timing.timeout_ms;
+        let Some(f) = self
+            .frames
+            .iter_mut()
+            .find(|f| !f.done && f.seq == Some(seq))
+        else {
+            return;
+        };
+        f.aired = true;
+        match status {
+            S::Acked => f.next_at = now + wait,
+            S::NoAck | S::RadioError if f.sent <= 2 => {
+                f.acked = true;
+                self.tick(statuses, now, out);
+            }
+            _ => {}
+        }
+    }
+
+    /// Acknowledgements in any frame of the blimp: a frame of the push it acknowledges but
+    /// has not answered lost its answer on the way (answers travel in order).
+    fn acks(&mut self, ack: u16, bits: u32) {
+        for f in self.frames.iter_mut().filter(|f| !f.done) {
+            if f.seq.is_some_and(|s| PeerLink::is_acked_by(s, ack, bits)) {
+                f.acked = true;
+            }
+        }
+    }
+
+    fn batch_result(
+        &mut self,
+        r: &ParamBatchResult,
+        rx: (u32, u32),
+        now: Millis,
+        out: &mut Vec<TxnOutput>,
+    ) {
+        if self.epoch.is_some_and(|e| e != rx.0) {
+            self.rebooted(rx.0, None, now, out);
+            return;
+        }
+        if r.txn != self.txn || !matches!(self.stage, Stage::Set | Stage::Restore) {
+            return;
+        }
+        let Some(k) = self.frames.iter().position(|f| f.key == r.first && !f.done) else {
+            return;
+        };
+        let restoring = self.stage == Stage::Restore;
+        let entries = self.frames[k].entries.clone();
+        if r.result != ParamResult::Ok {
+            let id = r.failed.unwrap_or(0);
+            let name = mochi_params::def(id).map(|d| d.name).unwrap_or("?");
+            let reason = format!("{name}: {}", param_result_text(r.result));
+            self.frames[k].done = true;
+            if restoring {
+                self.partial_restore = true;
+            } else {
+                // A refused batch changed nothing.
+                let applied = &self.applied;
+                self.touched
+                    .retain(|id| !entries.iter().any(|e| e.0 == *id) || applied.contains(id));
+                self.fail("set", reason, now, out);
+                return;
+            }
+        } else {
+            self.frames[k].done = true;
+            self.frames[k].acked = false;
+            answered_after(&mut self.frames, k);
+            self.hashes.push(r.active_hash);
+            self.last_rx = self.last_rx.max(rx);
+            // The blimp compared its whole bank with the expected hash and committed it.
+            let committed = (!restoring && self.expected == Some(r.active_hash))
+                .then_some(r.commit)
+                .flatten();
+            if committed.is_some() {
+                self.committed = committed;
+            }
+            if !restoring {
+                for ((id, _), prev) in entries.iter().zip(r.previous.iter()) {
+                    self.before.entry(*id).or_insert(*prev);
+                    if !self.applied.contains(id) {
+                        self.applied.push(*id);
+                    }
+                }
+            }
+            out.push(TxnOutput::Active(entries));
+            if !restoring {
+                out.push(TxnOutput::Progress {
+                    done: self.applied.len(),
+                    total: self.values.len(),
+                });
+            }
+            if committed.is_some() {
+                // Every value of the push is active (the hash says so), whatever answers of
+                // earlier batches are still on their way.
+                self.verified(out);
+                return;
+            }
+        }
+        self.pump(now, out);
+    }
+
+    /// The answer to a restore's `ParamRevert`: the active bank is the stored bank.
+    fn reverted(
+        &mut self,
+        result: ParamResult,
+        stored_hash: u32,
+        rx: (u32, u32),
+        now: Millis,
+        out: &mut Vec<TxnOutput>,
+    ) {
+        let Some(f) = self
+            .frames
+            .iter_mut()
+            .find(|f| !f.done && matches!(f.body, Body::ParamRevert))
+        else {
+            return;
+        };
+        f.done = true;
+        if result == ParamResult::Ok {
+            self.hashes.push(stored_hash);
+            self.last_rx = self.last_rx.max(rx);
+        } else {
+            self.partial_restore = true;
+        }
+        self.pump(now, out);
+    }
+
+    fn values(&mut self, v: &ParamValues, now: Millis, out: &mut Vec<TxnOutput>) {
+        if !matches!(self.stage, Stage::Read(_)) || v.bank != Bank::Active {
+            return;
+        }
+        let Some(k) = self.frames.iter().position(|f| f.key == v.first && !f.done) else {
+            return;
+        };
+        self.frames[k].done = true;
+        answered_after(&mut self.frames, k);
+        for (n, val) in v.values.iter().enumerate() {
+            if let Some(slot) = self.read.get_mut(usize::from(v.first) + n) {
+                *slot = Some(*val);
+            }
+        }
+        self.hashes.push(v.hash);
+        self.pump(now, out);
+    }
+
+    /// Every frame of the current stage is answered.
+    fn stage_done(&mut self, now: Millis, out: &mut Vec<TxnOutput>) {
+        match self.stage {
+            Stage::Read(why) => {
+                let mut bank = Params::defaults();
+                let mut map = BTreeMap::new();
+                for (d, v) in mochi_params::TABLE.iter().zip(self.read.iter()) {
+                    if let Some(v) = v {
+                        let _ = bank.set(d.id, *v);
+                        map.insert(d.id, *v);
+                    }
+                }
+                if why == ReadFor::Start {
+                    self.before = map;
+                    self.start_hash = Some(bank.hash());
+                }
+                let mut want = bank.clone();
+                for &(id, v) in &self.values {
+                    let _ = want.set(id, v);
+                }
+                let wrong: Vec<(u16, Value)> = self
+                    .values
+                    .iter()
+                    .filter(|(id, _)| bank.get(*id) != want.get(*id))
+                    .copied()
+                    .collect();
+                self.expected = Some(want.hash());
+                self.bank = Some(bank);
+                self.hashes.clear();
+                if why == ReadFor::Repair && wrong.is_empty() {
+                    // Every value of the push is active; the rest of the bank is the
+                    // blimp's own business.
+                    self.verified(out);
+                    return;
+                }
+                let send = if why == ReadFor::Start {
+                    self.values.clone()
+                } else {
+                    wrong
+                };
+                self.txn = self.txn.wrapping_add(1);
+                self.frames = set_frames(self.txn, &send, self.commit_with());
+                self.stage = Stage::Set;
+                self.pump(now, out);
+            }
+            Stage::Set => {
+                if self.expected.is_some_and(|e| self.hashes.contains(&e)) {
+                    self.verified(out);
+                } else {
+                    self.stage = Stage::Verify;
+                }
+            }
+            Stage::Restore => {
+                if !self.partial_restore
+                    && self.start_hash.is_some_and(|s| self.hashes.contains(&s))
+                {
+                    self.restored(true, now, out);
+                } else {
+                    self.stage = Stage::VerifyRestore;
+                }
+            }
+            Stage::Verify | Stage::VerifyRestore => {}
+        }
+    }
+
+    /// A heartbeat during the push: a reboot starts it again; in a verify stage, a heartbeat
+    /// newer than the latest answer decides.
+    fn heartbeat(
+        &mut self,
+        active_hash: u32,
+        stored_hash: u32,
+        rx: (u32, u32),
+        now: Millis,
+        out: &mut Vec<TxnOutput>,
+    ) {
+        if self.epoch.is_some_and(|e| e != rx.0) {
+            self.rebooted(rx.0, Some((active_hash, stored_hash)), now, out);
+            return;
+        }
+        if self.epoch.is_none() {
+            self.epoch = Some(rx.0);
+        }
+        // A commit that rode on a batch whose answer was lost: the heartbeat's banks are both
+        // the expected one.
+        if self.commit_sent
+            && matches!(
+                self.stage,
+                Stage::Set | Stage::Verify | Stage::Read(ReadFor::Repair)
+            )
+            && self.expected == Some(active_hash)
+            && stored_hash == active_hash
+        {
+            self.committed = Some(ParamResult::Ok);
+            self.verified(out);
+            return;
+        }
+        if rx <= self.last_rx {
+            return;
+        }
+        match self.stage {
+            Stage::Verify => {
+                if self.expected == Some(active_hash) {
+                    self.verified(out);
+                } else if self.rounds < REPAIR_ROUNDS {
+                    self.rounds += 1;
+                    self.stage = Stage::Read(ReadFor::Repair);
+                    self.read = vec![None; COUNT];
+                    self.frames = read_frames();
+                    self.hashes.clear();
+                    self.pump(now, out);
+                } else {
+                    let reason = format!(
+                        "active hash {:08x} differs from the expected {:08x}",
+                        active_hash,
+                        self.expected.unwrap_or(0)
+                    );
+                    self.fail("verify", reason, now, out);
+                }
+            }
+            Stage::VerifyRestore => {
+                let ok = !self.partial_restore && self.start_hash == Some(active_hash);
+                self.restored(ok, now, out);
+            }
+            _ => {}
+        }
+    }
+
+    /// The blimp rebooted (a frame of another epoch; `hashes`: its heartbeat's active and
+    /// stored hash): its active bank is its stored bank and it forgot the push. An undo is
+    /// over; a push starts again from reading the bank.
+    fn rebooted(
+        &mut self,
+        epoch: u32,
+        hashes: Option<(u32, u32)>,
+        now: Millis,
+        out: &mut Vec<TxnOutput>,
+    ) {
+        self.epoch = Some(epoch);
+        if matches!(self.stage, Stage::Restore | Stage::VerifyRestore) {
+            // Its active bank is the stored bank: verified when that was the bank before.
+            let ok = self.start_is_stored
+                && hashes.is_none_or(|(active, stored)| active == stored)
+                && self.start_hash.is_some();
+            self.restored(ok, now, out);
+            return;
+        }
+        self.before.clear();
+        self.applied.clear();
+        self.touched.clear();
+        self.hashes.clear();
+        self.commit_sent = false;
+        self.committed = None;
+        self.txn = self.txn.wrapping_add(1);
+        self.stage = Stage::Read(ReadFor::Start);
+        self.read = vec![None; COUNT];
+        self.frames = read_frames();
+        self.last_rx = (epoch, 0);
+        self.pump(now, out);
+    }
+
+    /// Every value of the push is active and verified by hash.
+    fn verified(&mut self, out: &mut Vec<TxnOutput>) {
+        let e = TxnEnd::Verified {
+            hash: self.expected,
+            committed: self.committed,
+        };
+        self.end(e, out);
+    }
+
+    /// The push fails at `stage`: undo what it may have applied.
+    fn fail(&mut self, stage: &'static str, reason: String, now: Millis, out: &mut Vec<TxnOutput>) {
+        if self.failure.is_none() {
+            self.failure = Some((stage, reason));
+        }
+        self.start_restore(now, out);
+    }
+
+    fn cancel(&mut self, now: Millis, out: &mut Vec<TxnOutput>) {
+        if matches!(self.stage, Stage::Restore | Stage::VerifyRestore) {
+            return;
+        }
+        if self.commit_sent {
+            // The commit is out with the last batch: the values may be stored; the push
+            // finishes, as one whose commit is sent does.
+            out.push(TxnOutput::Finishes);
+            return;
+        }
+        if self.touched.is_empty() {
+            let e = TxnEnd::Failed {
+                stage: "cancelled",
+                reason: "nothing was changed".into(),
+                restore: None,
+            };
+            self.end(e, out);
+            return;
+        }
+        self.failure = Some(("cancelled", "client disconnected".into()));
+        self.start_restore(now, out);
+    }
+
+    fn start_restore(&mut self, now: Millis, out: &mut Vec<TxnOutput>) {
+        // Every value the push may have changed, back to what it was, newest first; where a
+        // value before is not known and the push started from the stored bank, a revert.
+        let mut entries = Vec::new();
+        let mut unknown = false;
+        for id in self.touched.iter().rev() {
+            match self.before.get(id) {
+                Some(v) => entries.push((*id, *v)),
+                None => unknown = true,
+            }
+        }
+        self.txn = self.txn.wrapping_add(1);
+        if unknown && self.start_is_stored {
+            self.frames = vec![TxnFrame::revert()];
+        } else {
+            self.partial_restore = unknown;
+            self.frames = set_frames(self.txn, &entries, None);
+        }
+        self.hashes.clear();
+        self.stage = Stage::Restore;
+        self.deadline = now + self.timing.deadline_ms;
+        if self.touched.is_empty() {
+            self.restored(true, now, out);
+            return;
+        }
+        self.pump(now, out);
+    }
+
+    /// The undo is over: `verified` when the blimp's active hash is the one before the push.
+    fn restored(&mut self, verified: bool, now: Millis, out: &mut Vec<TxnOutput>) {
+        let (stage, why) = self
+            .failure
+            .clone()
+            .unwrap_or(("set", "failed".to_string()));
+        let cancelled = stage == "cancelled";
+        let mut restore = None;
+        let tail = if verified {
+            "the values it changed were restored (active hash verified)".to_string()
+        } else {
+            let entries: Vec<(u16, Value)> = self
+                .touched
+                .iter()
+                .rev()
+                .filter_map(|id| self.before.get(id).map(|v| (*id, *v)))
+                .collect();
+            let revert = self.start_is_stored;
+            let complete = revert || entries.len() == self.touched.len();
+            if complete && self.start_hash.is_some() {
+                restore = Some(RestoreDue {
+                    entries,
+                    revert,
+                    hash: self.start_hash,
+                    next_at: now,
+                });
+                "active bank unverified (restored when the blimp is heard again)".to_string()
+            } else {
+                "active bank unverified (the values before the push are not known)".to_string()
+            }
+        };
+        // `end_job` words a cancelled job's reason ("client disconnected; …").
+        let reason = if cancelled {
+            tail
+        } else {
+            format!("{why}; {tail}")
+        };
+        let e = TxnEnd::Failed {
+            stage,
+            reason,
+            restore,
+        };
+        self.end(e, out);
+    }
+
+    fn deadline_passed(&mut self, now: Millis, out: &mut Vec<TxnOutput>) {
+        match self.stage {
+            Stage::Restore | Stage::VerifyRestore => self.restored(false, now, out),
+            st => {
+                let ms = self.timing.deadline_ms;
+                let reason = format!("not verified within {ms} ms (no answer)");
+                self.fail(st.name(), reason, now, out);
+            }
+        }
     }
 }
 
@@ -221,6 +988,7 @@ impl SwarmState {
                 .is_some_and(|m| m >= PARAM_BATCH_SINCE)
     }
 
+    /// A push of `values` to blimp `i`, from what the station knows of it.
     pub(in crate::swarm) fn new_txn(
         &mut self,
         i: usize,
@@ -230,54 +998,16 @@ impl SwarmState {
     ) -> BatchTxn {
         let txn = self.next_txn();
         let b = &self.blimps[i];
-        let start_hash = b.hb.map(|h| h.active_hash);
-        // The bank the push starts from: the station's view, if it is complete and the
-        // blimp's hash confirms it; the push itself, if it sets every parameter.
-        let mut pushed: BTreeMap<u16, Value> = b.active.clone();
-        let view_ok =
-            table_params(&b.active).is_some_and(|p| start_hash.is_some_and(|h| h == p.hash()));
-        for &(id, v) in values {
-            pushed.insert(id, v);
-        }
-        let covers = mochi_params::TABLE
-            .iter()
-            .all(|d| values.iter().any(|(id, _)| *id == d.id));
-        let mut t = BatchTxn {
+        let start = TxnStart {
             txn,
-            stage: Stage::Set,
-            values: values.to_vec(),
-            frames: Vec::new(),
-            deadline: now + self.timing.param_deadline_ms,
-            epoch: Some(b.hb_mark.0).filter(|_| b.hb.is_some()),
-            start_hash,
-            bank: None,
-            read: vec![None; COUNT],
-            expected: None,
-            hashes: Vec::new(),
-            last_rx: (0, 0),
-            before: if view_ok {
-                b.active.clone()
-            } else {
-                BTreeMap::new()
-            },
-            touched: Vec::new(),
-            applied: Vec::new(),
-            failure: None,
-            partial_restore: false,
-            start_is_stored: b.hb.is_some_and(|h| h.active_hash == h.stored_hash),
-            rounds: 0,
+            values,
             commit,
-            commit_sent: false,
-            committed: None,
+            active: &b.active,
+            hashes: b.hb.map(|h| (h.active_hash, h.stored_hash)),
+            epoch: Some(b.hb_mark.0).filter(|_| b.hb.is_some()),
+            timing: TxnTiming::of(&self.timing),
         };
-        if view_ok || covers {
-            t.expected = table_params(&pushed).map(|p| p.hash());
-            t.frames = set_frames(txn, values, t.commit_with());
-        } else {
-            t.stage = Stage::Read(ReadFor::Start);
-            t.frames = read_frames();
-        }
-        t
+        BatchTxn::new(start, now)
     }
 
     /// A transaction number; the rounds of one push (read, set, repair, undo) count on
@@ -287,281 +1017,100 @@ impl SwarmState {
         self.txn_seq
     }
 
-    fn txn_mut(&mut self, i: usize) -> Option<&mut BatchTxn> {
-        self.blimps[i].job.as_mut().and_then(|j| j.batch.as_mut())
-    }
-
-    /// Send what the window allows; move to the next stage when every frame is answered.
-    pub(in crate::swarm) fn pump_txn(&mut self, i: usize, now: Millis, out: &mut Vec<Output>) {
-        let Some(t) = self.txn_mut(i) else {
-            return;
-        };
-        if now >= t.deadline {
-            self.txn_deadline(i, now, out);
-            return;
-        }
-        if matches!(t.stage, Stage::Verify | Stage::VerifyRestore) {
-            return;
-        }
-        if t.frames.iter().all(|f| f.done) {
-            self.txn_stage_done(i, now, out);
-            return;
-        }
-        // Frames of a push wait behind each other (and other blimps' pushes) in the dongle's
-        // queue: the first timer is twice the single-frame timeout; a lost frame is usually
-        // found sooner, by a later frame's answer (`answered_after`).
-        let timeout = self.timing.param_timeout_ms.max(1) * 2;
-        loop {
-            let Some(t) = self.txn_mut(i) else {
-                return;
-            };
-            let in_flight = t
-                .frames
-                .iter()
-                .filter(|f| !f.done && f.seq.is_some())
-                .count();
-            if in_flight >= TXN_WINDOW {
-                return;
-            }
-            let Some(k) = t.frames.iter().position(|f| f.seq.is_none()) else {
-                return;
-            };
-            let body = t.frames[k].body.clone();
-            let commits = matches!(&body, Body::ParamSetBatch(b) if b.commit.is_some());
-            if commits && t.frames.iter().enumerate().any(|(j, f)| j != k && !f.done) {
-                // The batch that commits goes last, once every other one is answered: the
-                // bank is then the expected one when it arrives, and until it is sent a
-                // cancel still undoes the push.
-                return;
-            }
-            if commits {
-                t.commit_sent = true;
-            }
-            if t.stage == Stage::Set {
-                let ids: Vec<u16> = t.frames[k].entries.iter().map(|e| e.0).collect();
-                for id in ids {
-                    if !t.touched.contains(&id) {
-                        t.touched.push(id);
-                    }
-                }
-            }
-            let seq = self.send_new(i, body, now, out);
-            if let Some(job) = self.blimps[i].job.as_mut() {
-                job.attempts += 1;
-                if let Some(t) = job.batch.as_mut() {
-                    let f = &mut t.frames[k];
-                    f.seq = Some(seq);
-                    f.sent = 1;
-                    f.next_at = now + timeout;
-                    f.queued_at = now;
-                    f.aired = false;
-                }
-            }
-        }
-    }
-
-    /// Retries: a frame acknowledged without its answer at once, the others on their timer.
-    /// On a link whose dongle reports send statuses, a frame without one is still waiting
-    /// for the air (behind the other frames of the link): its timer waits too, for at most
-    /// as long as the driver keeps a frame without a status.
-    pub(in crate::swarm) fn txn_tick(&mut self, i: usize, now: Millis, out: &mut Vec<Output>) {
-        let back = self.timing.param_backoff();
-        let wait = self.timing.param_timeout_ms.max(1);
-        let statuses = self
-            .link_of(i)
+    /// Whether blimp `i`'s link reports the send status of each frame.
+    fn send_statuses(&self, i: usize) -> bool {
+        self.link_of(i)
             .and_then(|k| self.links.get(k))
-            .is_some_and(|l| l.send_statuses);
-        let due: Vec<(usize, u16, Body)> = match self.txn_mut(i) {
-            Some(t) => {
-                for f in t.frames.iter_mut().filter(|f| !f.done && !f.acked) {
-                    let queued =
-                        statuses && !f.aired && now < f.queued_at + crate::native::PACER_EXPIRE_MS;
-                    if queued && now >= f.next_at {
-                        f.next_at = now + wait;
+            .is_some_and(|l| l.send_statuses)
+    }
+
+    /// Feeds `input` to blimp `i`'s push, if it has one, and carries out what it decides:
+    /// frames, the station's view of the active bank, progress and the job's end.
+    pub(in crate::swarm) fn txn_input(
+        &mut self,
+        i: usize,
+        input: TxnInput<'_>,
+        now: Millis,
+        out: &mut Vec<Output>,
+    ) {
+        let Some(t) = self.blimps[i].job.as_mut().and_then(|j| j.batch.as_mut()) else {
+            return;
+        };
+        for o in t.handle(input, now) {
+            match o {
+                TxnOutput::Send { frame, body } => {
+                    let seq = self.send_new(i, body, now, out);
+                    if let Some(job) = self.blimps[i].job.as_mut() {
+                        job.attempts += 1;
+                        if let Some(t) = job.batch.as_mut() {
+                            t.sent_as(frame, seq);
+                        }
                     }
                 }
-                t.frames
-                    .iter()
-                    .enumerate()
-                    .filter(|(_, f)| !f.done && (f.acked || now >= f.next_at))
-                    .filter_map(|(k, f)| f.seq.map(|s| (k, s, f.body.clone())))
-                    .collect()
-            }
-            None => return,
-        };
-        for (k, seq, body) in due {
-            self.send_seq(i, body, seq, now, out);
-            if let Some(job) = self.blimps[i].job.as_mut() {
-                job.attempts += 1;
-                if let Some(f) = job.batch.as_mut().and_then(|t| t.frames.get_mut(k)) {
-                    f.sent += 1;
-                    f.acked = false;
-                    f.next_at = now + back.delay(sent(f.sent));
-                    f.queued_at = now;
-                    f.aired = false;
+                TxnOutput::Resend { body, seq } => {
+                    self.send_seq(i, body, seq, now, out);
+                    if let Some(job) = self.blimps[i].job.as_mut() {
+                        job.attempts += 1;
+                    }
+                }
+                TxnOutput::Active(entries) => {
+                    let b = &mut self.blimps[i];
+                    for (id, v) in entries {
+                        b.active.insert(id, v);
+                    }
+                }
+                TxnOutput::Progress { done, total } => {
+                    if let Some(op) = self.blimps[i].job.as_ref().map(|j| j.op) {
+                        self.progress_values(i, op, "set", Some((done, total)), out);
+                    }
+                }
+                TxnOutput::Finishes => {
+                    if let Some(job) = self.blimps[i].job.as_mut() {
+                        job.cancelled = false;
+                    }
+                }
+                TxnOutput::Ended(TxnEnd::Verified { hash, committed }) => {
+                    self.txn_verified(i, hash, committed, now, out);
+                    return;
+                }
+                TxnOutput::Ended(TxnEnd::Failed {
+                    stage,
+                    reason,
+                    restore,
+                }) => {
+                    if let Some(job) = self.blimps[i].job.as_mut() {
+                        job.batch = None;
+                    }
+                    if restore.is_some() {
+                        self.blimps[i].restore_due = restore;
+                    }
+                    self.end_job(i, api::Outcome::Failed, stage, Some(reason), now, out);
+                    return;
                 }
             }
         }
-        self.pump_txn(i, now, out);
     }
 
-    /// The dongle's send status of a frame to blimp `i` (`seq`): once a frame of the push is
-    /// on the air, its answer is due within one timeout; one the blimp did not acknowledge
-    /// at the MAC layer is sent again at once (its first two times; then on its timer).
+    pub(in crate::swarm) fn txn_tick(&mut self, i: usize, now: Millis, out: &mut Vec<Output>) {
+        let statuses = self.send_statuses(i);
+        self.txn_input(i, TxnInput::Tick { statuses }, now, out);
+    }
+
     pub(in crate::swarm) fn batch_status(
         &mut self,
         i: usize,
         seq: u16,
-        status: mochi_proto::serial::SendStatusCode,
+        status: SendStatusCode,
         now: Millis,
         out: &mut Vec<Output>,
     ) {
-        use mochi_proto::serial::SendStatusCode as S;
-        let wait = self.timing.param_timeout_ms.max(1);
-        let Some(t) = self.txn_mut(i) else {
-            return;
+        let statuses = self.send_statuses(i);
+        let input = TxnInput::SendStatus {
+            seq,
+            status,
+            statuses,
         };
-        let Some(f) = t.frames.iter_mut().find(|f| !f.done && f.seq == Some(seq)) else {
-            return;
-        };
-        f.aired = true;
-        match status {
-            S::Acked => f.next_at = now + wait,
-            S::NoAck | S::RadioError if f.sent <= 2 => {
-                f.acked = true;
-                self.txn_tick(i, now, out);
-            }
-            _ => {}
-        }
-    }
-
-    /// Acknowledgements in any frame of blimp `i`: a frame of the push it acknowledges but
-    /// has not answered lost its answer on the way (answers travel in order).
-    pub(in crate::swarm) fn batch_acks(
-        &mut self,
-        i: usize,
-        h: &Header,
-        _now: Millis,
-        _out: &mut Vec<Output>,
-    ) {
-        if let Some(t) = self.txn_mut(i) {
-            for f in t.frames.iter_mut().filter(|f| !f.done) {
-                if f.seq
-                    .is_some_and(|s| PeerLink::is_acked_by(s, h.ack, h.ack_bits))
-                {
-                    f.acked = true;
-                }
-            }
-        }
-    }
-
-    pub(in crate::swarm) fn on_batch_result(
-        &mut self,
-        i: usize,
-        r: ParamBatchResult,
-        h: &Header,
-        now: Millis,
-        out: &mut Vec<Output>,
-    ) {
-        let Some(t) = self.txn_mut(i) else {
-            return;
-        };
-        if t.epoch.is_some_and(|e| e != h.epoch) {
-            self.txn_rebooted(i, h.epoch, None, now, out);
-            return;
-        }
-        if r.txn != t.txn || !matches!(t.stage, Stage::Set | Stage::Restore) {
-            return;
-        }
-        let Some(k) = t.frames.iter().position(|f| f.key == r.first && !f.done) else {
-            return;
-        };
-        let restoring = t.stage == Stage::Restore;
-        let entries = t.frames[k].entries.clone();
-        if r.result != ParamResult::Ok {
-            let id = r.failed.unwrap_or(0);
-            let name = mochi_params::def(id).map(|d| d.name).unwrap_or("?");
-            let reason = format!("{name}: {}", param_result_text(r.result));
-            if restoring {
-                t.partial_restore = true;
-                t.frames[k].done = true;
-            } else {
-                t.frames[k].done = true;
-                // A refused batch changed nothing.
-                let ids: Vec<u16> = entries.iter().map(|e| e.0).collect();
-                t.touched
-                    .retain(|id| !ids.contains(id) || t.applied.contains(id));
-                self.txn_fail(i, "set", reason, now, out);
-                return;
-            }
-        } else {
-            t.frames[k].done = true;
-            t.frames[k].acked = false;
-            answered_after(&mut t.frames, k);
-            t.hashes.push(r.active_hash);
-            t.last_rx = t.last_rx.max((h.epoch, h.counter));
-            // The blimp compared its whole bank with the expected hash and committed it.
-            let committed = (!restoring && t.expected == Some(r.active_hash))
-                .then_some(r.commit)
-                .flatten();
-            if committed.is_some() {
-                t.committed = committed;
-            }
-            if !restoring {
-                for ((id, _), prev) in entries.iter().zip(r.previous.iter()) {
-                    t.before.entry(*id).or_insert(*prev);
-                    if !t.applied.contains(id) {
-                        t.applied.push(*id);
-                    }
-                }
-            }
-            let b = &mut self.blimps[i];
-            for &(id, v) in &entries {
-                b.active.insert(id, v);
-            }
-            if !restoring {
-                self.txn_progress(i, out);
-            }
-            if committed.is_some() {
-                // Every value of the push is active (the hash says so), whatever answers of
-                // earlier batches are still on their way.
-                self.txn_verified(i, now, out);
-                return;
-            }
-        }
-        self.pump_txn(i, now, out);
-    }
-
-    /// The answer to a restore's `ParamRevert`: the active bank is the stored bank.
-    /// Returns false when blimp `i` has no such frame outstanding.
-    pub(in crate::swarm) fn txn_revert_result(
-        &mut self,
-        i: usize,
-        result: ParamResult,
-        stored_hash: u32,
-        h: &Header,
-        now: Millis,
-        out: &mut Vec<Output>,
-    ) -> bool {
-        let Some(t) = self.txn_mut(i) else {
-            return false;
-        };
-        let Some(f) = t
-            .frames
-            .iter_mut()
-            .find(|f| !f.done && matches!(f.body, Body::ParamRevert))
-        else {
-            return false;
-        };
-        f.done = true;
-        if result == ParamResult::Ok {
-            t.hashes.push(stored_hash);
-            t.last_rx = t.last_rx.max((h.epoch, h.counter));
-        } else {
-            t.partial_restore = true;
-        }
-        self.pump_txn(i, now, out);
-        true
+        self.txn_input(i, input, now, out);
     }
 
     pub(in crate::swarm) fn on_param_values(
@@ -579,203 +1128,24 @@ impl SwarmState {
                 }
             }
         }
-        let Some(t) = self.txn_mut(i) else {
-            return;
-        };
-        if !matches!(t.stage, Stage::Read(_)) || v.bank != Bank::Active {
-            return;
-        }
-        let Some(k) = t.frames.iter().position(|f| f.key == v.first && !f.done) else {
-            return;
-        };
-        t.frames[k].done = true;
-        answered_after(&mut t.frames, k);
-        for (n, val) in v.values.iter().enumerate() {
-            if let Some(slot) = t.read.get_mut(usize::from(v.first) + n) {
-                *slot = Some(*val);
-            }
-        }
-        t.hashes.push(v.hash);
-        self.pump_txn(i, now, out);
+        self.txn_input(i, TxnInput::Values(&v), now, out);
     }
 
-    /// Every frame of the current stage is answered.
-    fn txn_stage_done(&mut self, i: usize, now: Millis, out: &mut Vec<Output>) {
-        let Some(t) = self.txn_mut(i) else {
-            return;
-        };
-        match t.stage {
-            Stage::Read(why) => {
-                let mut bank = Params::defaults();
-                let mut map = BTreeMap::new();
-                for (d, v) in mochi_params::TABLE.iter().zip(t.read.iter()) {
-                    if let Some(v) = v {
-                        let _ = bank.set(d.id, *v);
-                        map.insert(d.id, *v);
-                    }
-                }
-                if why == ReadFor::Start {
-                    t.before = map;
-                    t.start_hash = Some(bank.hash());
-                }
-                let mut want = bank.clone();
-                for &(id, v) in &t.values {
-                    let _ = want.set(id, v);
-                }
-                let wrong: Vec<(u16, Value)> = t
-                    .values
-                    .iter()
-                    .filter(|(id, _)| bank.get(*id) != want.get(*id))
-                    .copied()
-                    .collect();
-                t.expected = Some(want.hash());
-                t.bank = Some(bank);
-                t.hashes.clear();
-                if why == ReadFor::Repair && wrong.is_empty() {
-                    // Every value of the push is active; the rest of the bank is the
-                    // blimp's own business.
-                    self.txn_verified(i, now, out);
-                    return;
-                }
-                let send = if why == ReadFor::Start {
-                    t.values.clone()
-                } else {
-                    wrong
-                };
-                t.txn = t.txn.wrapping_add(1);
-                t.frames = set_frames(t.txn, &send, t.commit_with());
-                t.stage = Stage::Set;
-                self.pump_txn(i, now, out);
-            }
-            Stage::Set => {
-                if t.expected.is_some_and(|e| t.hashes.contains(&e)) {
-                    self.txn_verified(i, now, out);
-                } else {
-                    t.stage = Stage::Verify;
-                }
-            }
-            Stage::Restore => {
-                if !t.partial_restore && t.start_hash.is_some_and(|s| t.hashes.contains(&s)) {
-                    self.txn_restored(i, true, now, out);
-                } else {
-                    t.stage = Stage::VerifyRestore;
-                }
-            }
-            Stage::Verify | Stage::VerifyRestore => {}
-        }
-    }
-
-    /// A heartbeat during the push: a reboot starts it again; in a verify stage, a heartbeat
-    /// newer than the latest answer decides.
-    pub(in crate::swarm) fn txn_heartbeat(
+    /// Blimp `i`'s push verified every value (`hash`, the blimp's active hash): the commit
+    /// that rode on its last batch (`committed`) ends the job, else the job's steps go on.
+    fn txn_verified(
         &mut self,
         i: usize,
-        hb: &Heartbeat,
-        h: &Header,
+        hash: Option<u32>,
+        committed: Option<ParamResult>,
         now: Millis,
         out: &mut Vec<Output>,
     ) {
-        let Some(t) = self.txn_mut(i) else {
-            return;
-        };
-        if t.epoch.is_some_and(|e| e != h.epoch) {
-            self.txn_rebooted(i, h.epoch, Some(hb), now, out);
-            return;
-        }
-        if t.epoch.is_none() {
-            t.epoch = Some(h.epoch);
-        }
-        // A commit that rode on a batch whose answer was lost: the heartbeat's banks are both
-        // the expected one.
-        if t.commit_sent
-            && matches!(
-                t.stage,
-                Stage::Set | Stage::Verify | Stage::Read(ReadFor::Repair)
-            )
-            && t.expected == Some(hb.active_hash)
-            && hb.stored_hash == hb.active_hash
-        {
-            t.committed = Some(ParamResult::Ok);
-            self.txn_verified(i, now, out);
-            return;
-        }
-        if (h.epoch, h.counter) <= t.last_rx {
-            return;
-        }
-        match t.stage {
-            Stage::Verify => {
-                if t.expected == Some(hb.active_hash) {
-                    self.txn_verified(i, now, out);
-                } else if t.rounds < REPAIR_ROUNDS {
-                    t.rounds += 1;
-                    t.stage = Stage::Read(ReadFor::Repair);
-                    t.read = vec![None; COUNT];
-                    t.frames = read_frames();
-                    t.hashes.clear();
-                    self.pump_txn(i, now, out);
-                } else {
-                    let reason = format!(
-                        "active hash {:08x} differs from the expected {:08x}",
-                        hb.active_hash,
-                        t.expected.unwrap_or(0)
-                    );
-                    self.txn_fail(i, "verify", reason, now, out);
-                }
-            }
-            Stage::VerifyRestore => {
-                let ok = !t.partial_restore && t.start_hash == Some(hb.active_hash);
-                self.txn_restored(i, ok, now, out);
-            }
-            _ => {}
-        }
-    }
-
-    /// Blimp `i` rebooted (a frame of another epoch): its active bank is its stored bank and
-    /// it forgot the push. An undo is over; a push starts again from reading the bank.
-    fn txn_rebooted(
-        &mut self,
-        i: usize,
-        epoch: u32,
-        hb: Option<&Heartbeat>,
-        now: Millis,
-        out: &mut Vec<Output>,
-    ) {
-        let Some(t) = self.txn_mut(i) else {
-            return;
-        };
-        t.epoch = Some(epoch);
-        if matches!(t.stage, Stage::Restore | Stage::VerifyRestore) {
-            // Its active bank is the stored bank: verified when that was the bank before.
-            let ok = t.start_is_stored
-                && hb.is_none_or(|hb| hb.active_hash == hb.stored_hash)
-                && t.start_hash.is_some();
-            self.txn_restored(i, ok, now, out);
-            return;
-        }
-        t.before.clear();
-        t.applied.clear();
-        t.touched.clear();
-        t.hashes.clear();
-        t.commit_sent = false;
-        t.committed = None;
-        t.txn = t.txn.wrapping_add(1);
-        t.stage = Stage::Read(ReadFor::Start);
-        t.read = vec![None; COUNT];
-        t.frames = read_frames();
-        t.last_rx = (epoch, 0);
-        self.pump_txn(i, now, out);
-    }
-
-    /// Every value of the push is active and verified by hash: commit (the job's steps) or
-    /// finish.
-    fn txn_verified(&mut self, i: usize, now: Millis, out: &mut Vec<Output>) {
         let Some(job) = self.blimps[i].job.as_mut() else {
             return;
         };
-        let expected = job.batch.as_ref().and_then(|t| t.expected);
-        let committed = job.batch.as_ref().and_then(|t| t.committed);
         job.batch = None;
-        job.verified_hash = expected;
+        job.verified_hash = hash;
         job.inflight = None;
         let op = job.op;
         if let Some(result) = committed {
@@ -811,156 +1181,6 @@ impl SwarmState {
             self.progress(i, op, st, out);
         }
         self.advance_job(i, now, out);
-    }
-
-    /// The push fails at `stage`: undo what it may have applied.
-    fn txn_fail(
-        &mut self,
-        i: usize,
-        stage: &'static str,
-        reason: String,
-        now: Millis,
-        out: &mut Vec<Output>,
-    ) {
-        let Some(t) = self.txn_mut(i) else {
-            return;
-        };
-        if t.failure.is_none() {
-            t.failure = Some((stage, reason));
-        }
-        self.start_restore(i, now, out);
-    }
-
-    pub(in crate::swarm) fn cancel_txn(&mut self, i: usize, now: Millis, out: &mut Vec<Output>) {
-        let Some(t) = self.txn_mut(i) else {
-            return;
-        };
-        if matches!(t.stage, Stage::Restore | Stage::VerifyRestore) {
-            return;
-        }
-        if t.commit_sent {
-            // The commit is out with the last batch: the values may be stored; the push
-            // finishes, as one whose commit is sent does.
-            if let Some(job) = self.blimps[i].job.as_mut() {
-                job.cancelled = false;
-            }
-            return;
-        }
-        if t.touched.is_empty() {
-            self.end_job(
-                i,
-                api::Outcome::Failed,
-                "cancelled",
-                Some("nothing was changed".into()),
-                now,
-                out,
-            );
-            return;
-        }
-        t.failure = Some(("cancelled", "client disconnected".into()));
-        self.start_restore(i, now, out);
-    }
-
-    fn start_restore(&mut self, i: usize, now: Millis, out: &mut Vec<Output>) {
-        let deadline = now + self.timing.param_deadline_ms;
-        let Some(t) = self.txn_mut(i) else {
-            return;
-        };
-        // Every value the push may have changed, back to what it was, newest first; where a
-        // value before is not known and the push started from the stored bank, a revert.
-        let mut entries = Vec::new();
-        let mut unknown = false;
-        for id in t.touched.iter().rev() {
-            match t.before.get(id) {
-                Some(v) => entries.push((*id, *v)),
-                None => unknown = true,
-            }
-        }
-        t.txn = t.txn.wrapping_add(1);
-        if unknown && t.start_is_stored {
-            t.frames = vec![TxnFrame::revert()];
-        } else {
-            t.partial_restore = unknown;
-            t.frames = set_frames(t.txn, &entries, None);
-        }
-        t.hashes.clear();
-        t.stage = Stage::Restore;
-        t.deadline = deadline;
-        if t.touched.is_empty() {
-            self.txn_restored(i, true, now, out);
-            return;
-        }
-        self.pump_txn(i, now, out);
-    }
-
-    /// The undo is over: `verified` when the blimp's active hash is the one before the push.
-    fn txn_restored(&mut self, i: usize, verified: bool, now: Millis, out: &mut Vec<Output>) {
-        let Some(job) = self.blimps[i].job.as_mut() else {
-            return;
-        };
-        let Some(t) = job.batch.take() else {
-            return;
-        };
-        job.steps.clear();
-        let (stage, why) = t.failure.clone().unwrap_or(("set", "failed".to_string()));
-        let cancelled = stage == "cancelled";
-        let tail = if verified {
-            "the values it changed were restored (active hash verified)".to_string()
-        } else {
-            let entries: Vec<(u16, Value)> = t
-                .touched
-                .iter()
-                .rev()
-                .filter_map(|id| t.before.get(id).map(|v| (*id, *v)))
-                .collect();
-            let revert = t.start_is_stored;
-            let complete = revert || entries.len() == t.touched.len();
-            if complete && t.start_hash.is_some() {
-                self.blimps[i].restore_due = Some(RestoreDue {
-                    entries,
-                    revert,
-                    hash: t.start_hash,
-                    next_at: now,
-                });
-                "active bank unverified (restored when the blimp is heard again)".to_string()
-            } else {
-                "active bank unverified (the values before the push are not known)".to_string()
-            }
-        };
-        // `end_job` words a cancelled job's reason ("client disconnected; …").
-        let reason = if cancelled {
-            tail
-        } else {
-            format!("{why}; {tail}")
-        };
-        self.end_job(i, api::Outcome::Failed, stage, Some(reason), now, out);
-    }
-
-    fn txn_deadline(&mut self, i: usize, now: Millis, out: &mut Vec<Output>) {
-        let ms = self.timing.param_deadline_ms;
-        let Some(t) = self.txn_mut(i) else {
-            return;
-        };
-        match t.stage {
-            Stage::Restore | Stage::VerifyRestore => self.txn_restored(i, false, now, out),
-            st => {
-                let reason = format!("not verified within {ms} ms (no answer)");
-                self.txn_fail(i, st.name(), reason, now, out);
-            }
-        }
-    }
-
-    /// Progress of blimp `i`'s push in parameters.
-    fn txn_progress(&mut self, i: usize, out: &mut Vec<Output>) {
-        let Some(job) = &self.blimps[i].job else {
-            return;
-        };
-        let Some(t) = &job.batch else {
-            return;
-        };
-        let (done, total) = (t.applied.len(), t.values.len());
-        let op = job.op;
-        self.progress_values(i, op, "set", Some((done, total)), out);
     }
 
     /// An undo that could not be verified: sent again (one batch at a time, at most once a
