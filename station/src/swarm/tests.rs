@@ -410,7 +410,7 @@ pub(super) fn set_params(sel: &str, values: Vec<(u16, Value)>, commit: bool) -> 
     params(sel, ParamPlan::Set { values, commit })
 }
 
-fn push_values() -> Vec<(u16, Value)> {
+pub(super) fn push_values() -> Vec<(u16, Value)> {
     vec![
         (mochi_params::ids::KPZ.id(), Value::F32(1.25)),
         (mochi_params::ids::KDZ.id(), Value::F32(0.75)),
@@ -756,7 +756,7 @@ fn a_push_of_a_client_that_stays_is_not_cancelled_by_another_leaving() {
 use mochi_proto::radio::{Kind, MAX_PARAM_BATCH};
 
 /// Every parameter of the table, each at a value other than its default.
-fn whole_table() -> Vec<(u16, Value)> {
+pub(super) fn whole_table() -> Vec<(u16, Value)> {
     mochi_params::TABLE
         .iter()
         .map(|d| {
@@ -775,7 +775,7 @@ fn whole_table() -> Vec<(u16, Value)> {
         .collect()
 }
 
-fn bank_with(values: &[(u16, Value)]) -> Params {
+pub(super) fn bank_with(values: &[(u16, Value)]) -> Params {
     let mut p = Params::defaults();
     for &(id, v) in values {
         p.set(id, v).unwrap();

@@ -1266,3 +1266,463 @@ fn read_frames() -> Vec<TxnFrame> {
         .map(|p| TxnFrame::read(u16::try_from(p).unwrap_or(u16::MAX)))
         .collect()
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::swarm::tests::{bank_with, push_values, whole_table};
+    use mochi_params::TABLE;
+
+    const TIMING: TxnTiming = TxnTiming {
+        timeout_ms: 100,
+        backoff: Backoff {
+            base_ms: 100,
+            max_ms: 800,
+            max_attempts: u8::MAX,
+        },
+        deadline_ms: 5000,
+    };
+    const EPOCH: u32 = 7;
+
+    /// A blimp's banks, answering the frames of a push as its firmware does.
+    struct Blimp {
+        active: Params,
+        stored: Params,
+        counter: u32,
+        /// A batch carrying this id is refused (out of range).
+        refuse: Option<u16>,
+    }
+
+    enum Answer {
+        Batch(ParamBatchResult),
+        Values(ParamValues),
+    }
+
+    impl Blimp {
+        fn answer(&mut self, body: &Body) -> Answer {
+            self.counter += 1;
+            match body {
+                Body::ParamSetBatch(b) => {
+                    let count = u8::try_from(b.entries.len()).unwrap();
+                    if let Some(id) = self
+                        .refuse
+                        .filter(|id| b.entries.iter().any(|e| e.id == *id))
+                    {
+                        return Answer::Batch(ParamBatchResult {
+                            txn: b.txn,
+                            first: b.first,
+                            count,
+                            result: ParamResult::OutOfRange,
+                            failed: Some(id),
+                            active_hash: self.active.hash(),
+                            previous: Default::default(),
+                            commit: None,
+                        });
+                    }
+                    let previous = b
+                        .entries
+                        .iter()
+                        .map(|e| self.active.get(e.id).unwrap())
+                        .collect();
+                    for e in &b.entries {
+                        self.active.set(e.id, e.value).unwrap();
+                    }
+                    let hash = self.active.hash();
+                    let commit = b.commit.filter(|h| *h == hash).map(|_| {
+                        self.stored = self.active.clone();
+                        ParamResult::Ok
+                    });
+                    Answer::Batch(ParamBatchResult {
+                        txn: b.txn,
+                        first: b.first,
+                        count,
+                        result: ParamResult::Ok,
+                        failed: None,
+                        active_hash: hash,
+                        previous,
+                        commit,
+                    })
+                }
+                Body::ParamRead(r) => {
+                    let first = usize::from(r.first);
+                    let values = TABLE
+                        .iter()
+                        .skip(first)
+                        .take(usize::from(r.count))
+                        .map(|d| self.active.get(d.id).unwrap())
+                        .collect();
+                    Answer::Values(ParamValues {
+                        bank: Bank::Active,
+                        first: r.first,
+                        table_len: u16::try_from(COUNT).unwrap(),
+                        hash: self.active.hash(),
+                        values,
+                    })
+                }
+                other => panic!("not a frame of a push: {other:?}"),
+            }
+        }
+    }
+
+    /// One push on virtual time, against one blimp: the frames it sends, in order.
+    struct Rig {
+        t: BatchTxn,
+        blimp: Blimp,
+        next_seq: u16,
+        /// (seq, body) of every transmission, new and repeated.
+        sent: Vec<(u16, Body)>,
+        ended: Option<TxnEnd>,
+    }
+
+    impl Rig {
+        /// A push of `values` to a blimp whose banks are the defaults, as the station knows.
+        fn new(values: &[(u16, Value)], commit: bool) -> Self {
+            let defaults = Params::defaults();
+            let active: BTreeMap<u16, Value> = TABLE.iter().map(|d| (d.id, d.default)).collect();
+            let start = TxnStart {
+                txn: 16,
+                values,
+                commit,
+                active: &active,
+                hashes: Some((defaults.hash(), defaults.hash())),
+                epoch: Some(EPOCH),
+                timing: TIMING,
+            };
+            Self {
+                t: BatchTxn::new(start, 0),
+                blimp: Blimp {
+                    active: defaults.clone(),
+                    stored: defaults,
+                    counter: 0,
+                    refuse: None,
+                },
+                next_seq: 0,
+                sent: Vec::new(),
+                ended: None,
+            }
+        }
+
+        /// Feeds `input`; gives each new frame its seq, as the swarm state does.
+        fn feed(&mut self, input: TxnInput<'_>, now: Millis) -> Vec<TxnOutput> {
+            let outs = self.t.handle(input, now);
+            for o in &outs {
+                match o {
+                    TxnOutput::Send { frame, body } => {
+                        self.next_seq += 1;
+                        self.t.sent_as(*frame, self.next_seq);
+                        self.sent.push((self.next_seq, body.clone()));
+                    }
+                    TxnOutput::Resend { body, seq } => self.sent.push((*seq, body.clone())),
+                    TxnOutput::Ended(e) => self.ended = Some(e.clone()),
+                    _ => {}
+                }
+            }
+            outs
+        }
+
+        /// The blimp answers the latest transmission of `seq`.
+        fn answer(&mut self, seq: u16, now: Millis) -> Vec<TxnOutput> {
+            let body = self
+                .sent
+                .iter()
+                .rev()
+                .find(|(s, _)| *s == seq)
+                .map(|(_, b)| b.clone())
+                .unwrap();
+            let (epoch, counter) = (EPOCH, self.blimp.counter + 1);
+            match self.blimp.answer(&body) {
+                Answer::Batch(r) => self.feed(
+                    TxnInput::Result {
+                        result: &r,
+                        epoch,
+                        counter,
+                    },
+                    now,
+                ),
+                Answer::Values(v) => self.feed(TxnInput::Values(&v), now),
+            }
+        }
+
+        /// The blimp answers every frame sent and not yet answered, oldest first, until the
+        /// push sends no more.
+        fn answer_all(&mut self, now: Millis) {
+            let mut k = 0;
+            while k < self.sent.len() && self.ended.is_none() {
+                let seq = self.sent[k].0;
+                if self.sent[..k].iter().all(|(s, _)| *s != seq) {
+                    self.answer(seq, now);
+                }
+                k += 1;
+            }
+        }
+
+        fn heartbeat(&mut self, now: Millis) -> Vec<TxnOutput> {
+            self.blimp.counter += 1;
+            let input = TxnInput::Heartbeat {
+                active_hash: self.blimp.active.hash(),
+                stored_hash: self.blimp.stored.hash(),
+                epoch: EPOCH,
+                counter: self.blimp.counter,
+            };
+            self.feed(input, now)
+        }
+
+        fn batches(&self) -> Vec<&ParamSetBatch> {
+            self.sent
+                .iter()
+                .filter_map(|(_, b)| match b {
+                    Body::ParamSetBatch(b) => Some(b),
+                    _ => None,
+                })
+                .collect()
+        }
+
+        fn reads(&self) -> usize {
+            self.sent
+                .iter()
+                .filter(|(_, b)| matches!(b, Body::ParamRead(_)))
+                .count()
+        }
+    }
+
+    fn resent(outs: &[TxnOutput]) -> Vec<u16> {
+        outs.iter()
+            .filter_map(|o| match o {
+                TxnOutput::Resend { seq, .. } => Some(*seq),
+                _ => None,
+            })
+            .collect()
+    }
+
+    fn failed_reason(e: &Option<TxnEnd>) -> (&'static str, String) {
+        match e {
+            Some(TxnEnd::Failed { stage, reason, .. }) => (stage, reason.clone()),
+            other => panic!("not failed: {other:?}"),
+        }
+    }
+
+    #[test]
+    fn a_whole_table_push_sends_every_batch_at_once_and_the_commit_rides_on_the_last() {
+        let values = whole_table();
+        let batches = COUNT.div_ceil(MAX_PARAM_BATCH);
+        let mut r = Rig::new(&values, true);
+        r.feed(TxnInput::Pump, 0);
+        // Every batch but the one that commits is out at once.
+        assert_eq!(r.batches().len(), batches - 1);
+        assert!(r.batches().iter().all(|b| b.commit.is_none()));
+        r.answer_all(10);
+        let expected = bank_with(&values).hash();
+        let all = r.batches();
+        assert_eq!(all.len(), batches);
+        assert_eq!(all[batches - 1].commit, Some(expected));
+        assert_eq!(
+            r.ended,
+            Some(TxnEnd::Verified {
+                hash: Some(expected),
+                committed: Some(ParamResult::Ok)
+            })
+        );
+        // Verified by the hash: no read-back; the blimp stored the pushed bank.
+        assert_eq!(r.reads(), 0);
+        assert_eq!(r.blimp.stored.hash(), expected);
+    }
+
+    #[test]
+    fn a_frame_acknowledged_without_its_answer_goes_again_at_once_and_one_still_queued_waits() {
+        let values = whole_table();
+        let mut r = Rig::new(&values, false);
+        r.feed(TxnInput::Pump, 0);
+        // The blimp acknowledged seq 1 in a frame, but its answer was lost.
+        r.feed(TxnInput::Acks { ack: 1, bits: 1 }, 10);
+        assert_eq!(resent(&r.feed(TxnInput::Tick { statuses: true }, 20)), [1]);
+        // Past their timers, the frames without a send status are still in the dongle's
+        // queue: not sent twice.
+        assert!(resent(&r.feed(TxnInput::Tick { statuses: true }, 500)).is_empty());
+        // One the blimp missed at the MAC layer goes again at once.
+        let missed = TxnInput::SendStatus {
+            seq: 3,
+            status: SendStatusCode::NoAck,
+            statuses: true,
+        };
+        assert_eq!(resent(&r.feed(missed, 510)), [3]);
+        // On a link without send statuses, the timers alone decide.
+        let mut r = Rig::new(&values, false);
+        r.feed(TxnInput::Pump, 0);
+        let sent: Vec<u16> = r.sent.iter().map(|(s, _)| *s).collect();
+        assert_eq!(
+            resent(&r.feed(TxnInput::Tick { statuses: false }, 500)),
+            sent
+        );
+    }
+
+    #[test]
+    fn a_refused_value_undoes_the_batches_before_with_the_values_they_replaced() {
+        let values = whole_table();
+        let mut r = Rig::new(&values, false);
+        let refused = TABLE[MAX_PARAM_BATCH + 1];
+        r.blimp.refuse = Some(refused.id);
+        r.feed(TxnInput::Pump, 0);
+        let pushed = r.batches().len();
+        r.answer(1, 10);
+        r.answer(2, 20);
+        // The undo: the first batch's values back to the defaults, newest first (the
+        // batches sent after the refused one too, which the blimp may have applied).
+        let undo: Vec<(u16, Value)> = r.batches()[pushed..]
+            .iter()
+            .flat_map(|b| b.entries.iter().map(|e| (e.id, e.value)))
+            .collect();
+        assert!(r.batches()[pushed..].iter().all(|b| b.commit.is_none()));
+        let first: Vec<(u16, Value)> = TABLE[..MAX_PARAM_BATCH]
+            .iter()
+            .rev()
+            .map(|d| (d.id, d.default))
+            .collect();
+        assert!(undo.ends_with(&first), "{undo:?}");
+        assert!(!undo.iter().any(|(id, _)| *id == refused.id));
+        r.answer_all(30);
+        let (stage, reason) = failed_reason(&r.ended);
+        assert_eq!(stage, "set");
+        assert_eq!(
+            reason,
+            format!(
+                "{}: value out of range; the values it changed were restored (active hash verified)",
+                refused.name
+            )
+        );
+        assert_eq!(r.blimp.active.hash(), Params::defaults().hash());
+    }
+
+    #[test]
+    fn the_deadline_undoes_the_push_and_an_undo_without_answer_is_kept_for_when_the_blimp_is_heard()
+    {
+        let values = push_values();
+        let mut r = Rig::new(&values, false);
+        r.feed(TxnInput::Pump, 0);
+        r.feed(TxnInput::Tick { statuses: false }, 4999);
+        assert!(r.ended.is_none());
+        r.feed(TxnInput::Tick { statuses: false }, 5000);
+        let undo = r.batches().last().map(|b| b.entries.clone()).unwrap();
+        let before: Vec<ParamPair> = values
+            .iter()
+            .rev()
+            .map(|(id, _)| ParamPair {
+                id: *id,
+                value: mochi_params::def(*id).unwrap().default,
+            })
+            .collect();
+        assert_eq!(undo.as_slice(), before.as_slice());
+        assert!(r.ended.is_none());
+        // The undo has its own deadline.
+        r.feed(TxnInput::Tick { statuses: false }, 10_000);
+        let Some(TxnEnd::Failed {
+            stage,
+            reason,
+            restore,
+        }) = &r.ended
+        else {
+            panic!("{:?}", r.ended);
+        };
+        assert_eq!(*stage, "set");
+        assert_eq!(
+            reason,
+            "not verified within 5000 ms (no answer); active bank unverified (restored when \
+             the blimp is heard again)"
+        );
+        let due = restore.as_ref().unwrap();
+        assert_eq!(due.hash, Some(Params::defaults().hash()));
+        assert!(due.revert);
+    }
+
+    #[test]
+    fn after_the_last_batch_the_hash_verifies_the_push_or_has_the_bank_read_back() {
+        // The bank the station predicted: verified by the batch's hash alone.
+        let values = push_values();
+        let mut r = Rig::new(&values, false);
+        r.feed(TxnInput::Pump, 0);
+        r.answer_all(10);
+        let expected = bank_with(&values).hash();
+        assert_eq!(
+            r.ended,
+            Some(TxnEnd::Verified {
+                hash: Some(expected),
+                committed: None
+            })
+        );
+        assert_eq!(r.reads(), 0);
+        // A bank the station did not predict (another value changed on the blimp): the next
+        // heartbeat disagrees, the bank is read back, and the values pushed are found active.
+        let mut r = Rig::new(&values, false);
+        let other = TABLE
+            .iter()
+            .find(|d| values.iter().all(|(id, _)| *id != d.id) && d.min != d.max)
+            .unwrap();
+        r.blimp.active.set(other.id, other.min).unwrap();
+        r.feed(TxnInput::Pump, 0);
+        r.answer_all(10);
+        assert!(r.ended.is_none());
+        r.heartbeat(100);
+        assert_eq!(r.reads(), COUNT.div_ceil(MAX_PARAM_VALUES));
+        r.answer_all(110);
+        assert_eq!(
+            r.ended,
+            Some(TxnEnd::Verified {
+                hash: Some(r.blimp.active.hash()),
+                committed: None
+            })
+        );
+        assert_eq!(r.batches().len(), 1);
+    }
+
+    #[test]
+    fn a_cancel_undoes_what_was_sent_but_not_a_push_whose_commit_is_out() {
+        let values = push_values();
+        // Nothing sent: nothing to undo.
+        let mut r = Rig::new(&values, false);
+        r.feed(TxnInput::Cancel, 0);
+        assert_eq!(
+            failed_reason(&r.ended),
+            ("cancelled", "nothing was changed".to_string())
+        );
+        assert!(r.sent.is_empty());
+        // Sent, not answered: undone and verified.
+        let mut r = Rig::new(&values, false);
+        r.feed(TxnInput::Pump, 0);
+        r.feed(TxnInput::Cancel, 10);
+        assert_eq!(r.batches().len(), 2);
+        r.answer_all(20);
+        assert_eq!(
+            failed_reason(&r.ended),
+            (
+                "cancelled",
+                "the values it changed were restored (active hash verified)".to_string()
+            )
+        );
+        // The commit rides on the only batch: once it is out the push finishes.
+        let mut r = Rig::new(&values, true);
+        r.feed(TxnInput::Pump, 0);
+        assert_eq!(r.feed(TxnInput::Cancel, 10), [TxnOutput::Finishes]);
+        r.answer_all(20);
+        assert!(matches!(
+            r.ended,
+            Some(TxnEnd::Verified {
+                committed: Some(ParamResult::Ok),
+                ..
+            })
+        ));
+    }
+
+    #[test]
+    fn a_reboot_during_the_push_reads_the_bank_and_pushes_again() {
+        let values = push_values();
+        let mut r = Rig::new(&values, false);
+        r.feed(TxnInput::Pump, 0);
+        let input = TxnInput::Heartbeat {
+            active_hash: r.blimp.active.hash(),
+            stored_hash: r.blimp.stored.hash(),
+            epoch: EPOCH + 1,
+            counter: 1,
+        };
+        r.feed(input, 10);
+        assert_eq!(r.reads(), COUNT.div_ceil(MAX_PARAM_VALUES));
+    }
+}
