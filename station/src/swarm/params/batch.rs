@@ -1532,7 +1532,7 @@ mod tests {
         let values = whole_table();
         let mut r = Rig::new(&values, false);
         r.feed(TxnInput::Pump, 0);
-        // The blimp acknowledged seq 1 in a frame, but its answer was lost.
+        // The blimp acknowledged seq 1 in a frame; its answer did not arrive.
         r.feed(TxnInput::Acks { ack: 1, bits: 1 }, 10);
         assert_eq!(resent(&r.feed(TxnInput::Tick { statuses: true }, 20)), [1]);
         // Past their timers, the frames without a send status are still in the dongle's
