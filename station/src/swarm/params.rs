@@ -100,6 +100,13 @@ pub(super) struct ParamJob {
     /// The active hash the batched push verified: a commit whose stored hash is this one is
     /// confirmed by its own answer.
     pub(super) verified_hash: Option<u32>,
+    /// The values of a set (what a read-back must find), empty for other plans.
+    pub(super) sets: Vec<(u16, Value)>,
+    /// The job ends `committed` (a set that commits, a revert).
+    pub(super) commits: bool,
+    pub(super) timing: JobTiming,
+    /// The job ended (its `End` output is out).
+    pub(super) over: bool,
 }
 
 #[derive(Debug, Clone)]
@@ -109,6 +116,390 @@ pub(super) struct ParamOp {
     pub(super) macs: Vec<Mac>,
     pub(super) plan: ParamPlan,
     pub(super) results: BTreeMap<Mac, api::BlimpResult>,
+}
+
+/// The timers and limits of a per-value job, from the station's [`Timing`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(super) struct JobTiming {
+    /// The answer timeout of one frame (`param_timeout_ms`).
+    pub(super) timeout_ms: Millis,
+    /// Retries of a frame (`param_backoff`).
+    pub(super) backoff: Backoff,
+    /// Transmissions of one frame before the job gives up (`param_attempts`).
+    pub(super) attempts: u32,
+    /// How long a commit waits for the heartbeat that confirms it (`param_confirm_ms`).
+    pub(super) confirm_ms: Millis,
+}
+
+impl JobTiming {
+    pub(super) fn of(t: &Timing) -> Self {
+        Self {
+            timeout_ms: t.param_timeout_ms.max(1),
+            backoff: t.param_backoff(),
+            attempts: t.param_attempts,
+            confirm_ms: t.param_confirm_ms,
+        }
+    }
+}
+
+/// An input of a per-value job (its steps; a batched push is [`BatchTxn`]'s).
+#[derive(Debug, Clone, Copy)]
+pub(super) enum JobInput {
+    /// Send the current step, if none is in flight, or finish.
+    Advance,
+    /// A `ParamValue` answer.
+    Value {
+        id: u16,
+        bank: Bank,
+        value: Value,
+        result: ParamResult,
+    },
+    /// A `ParamCommitResult`, in a frame of this epoch and counter.
+    CommitResult {
+        result: ParamResult,
+        stored_hash: u32,
+        epoch: u32,
+        counter: u32,
+    },
+    /// A heartbeat's banks, in a frame of this epoch and counter.
+    Heartbeat {
+        active_hash: u32,
+        stored_hash: u32,
+        epoch: u32,
+        counter: u32,
+    },
+    /// Time passed: the retry of the step in flight, the confirmation's time.
+    Tick,
+    /// The job's client left: undo what it changed.
+    Cancel,
+}
+
+/// An output of a per-value job.
+#[derive(Debug, Clone, PartialEq)]
+pub(super) enum JobOutput {
+    /// Send `body` as a new frame and tell the job its seq ([`ParamJob::sent_as`]).
+    Send(Body),
+    /// Retransmit `body` with its `seq`.
+    Resend { body: Body, seq: u16 },
+    /// The job is at `stage`.
+    Progress(&'static str),
+    /// The blimp's stored bank is confirmed, with this hash.
+    Stored(u32),
+    /// The job ends (the last output of the job).
+    End {
+        outcome: api::Outcome,
+        stage: &'static str,
+        reason: Option<String>,
+    },
+    /// The job ends at `stage`: the blimp refused the commit, not being in a safe state
+    /// (the swarm state words why).
+    NotSafe { stage: &'static str },
+}
+
+impl ParamJob {
+    /// Takes one input at `now`; an `End` or `NotSafe` output is the last one, and the job
+    /// takes no input after it. Only the job's steps: a job with a batched push in progress
+    /// takes none.
+    pub(super) fn handle(&mut self, input: JobInput, now: Millis) -> Vec<JobOutput> {
+        let mut out = Vec::new();
+        if self.over || self.batch.is_some() {
+            return out;
+        }
+        match input {
+            JobInput::Advance => self.advance(now, &mut out),
+            JobInput::Value {
+                id,
+                bank,
+                value,
+                result,
+            } => self.value(id, bank, value, result, now, &mut out),
+            JobInput::CommitResult {
+                result,
+                stored_hash,
+                epoch,
+                counter,
+            } => self.commit_result(result, stored_hash, (epoch, counter), now, &mut out),
+            JobInput::Heartbeat {
+                active_hash,
+                stored_hash,
+                epoch,
+                counter,
+            } => self.heartbeat(active_hash, stored_hash, (epoch, counter), now, &mut out),
+            JobInput::Tick => self.tick(now, &mut out),
+            JobInput::Cancel => self.cancel(now, &mut out),
+        }
+        out
+    }
+
+    /// The frame of a `Send` went out as `seq`.
+    pub(super) fn sent_as(&mut self, seq: u16) {
+        if let Some(f) = self.inflight.as_mut() {
+            f.seq = seq;
+        }
+    }
+
+    fn end(
+        &mut self,
+        outcome: api::Outcome,
+        stage: &'static str,
+        reason: Option<String>,
+        out: &mut Vec<JobOutput>,
+    ) {
+        self.over = true;
+        out.push(JobOutput::End {
+            outcome,
+            stage,
+            reason,
+        });
+    }
+
+    /// Send the current step (if none in flight), or finish.
+    fn advance(&mut self, now: Millis, out: &mut Vec<JobOutput>) {
+        if self.inflight.is_some() {
+            return;
+        }
+        let Some(step) = self.steps.front().cloned() else {
+            if self.cancelled {
+                self.end(api::Outcome::Failed, "done", None, out);
+                return;
+            }
+            let outcome = if self.commits {
+                api::Outcome::Committed
+            } else {
+                api::Outcome::Applied
+            };
+            self.end(outcome, "done", None, out);
+            return;
+        };
+        let Some(body) = step.body() else {
+            if let Step::Confirm { until, .. } = step
+                && now >= until
+            {
+                let why = "no heartbeat confirmed the stored values".to_string();
+                self.end(api::Outcome::Failed, "confirm", Some(why), out);
+            }
+            return;
+        };
+        out.push(JobOutput::Send(body));
+        self.attempts += 1;
+        self.inflight = Some(Inflight {
+            seq: 0,
+            attempts: 1,
+            next_at: now + self.timing.timeout_ms,
+        });
+    }
+
+    fn step_done(&mut self, now: Millis, out: &mut Vec<JobOutput>) {
+        let old = self.steps.pop_front();
+        self.inflight = None;
+        if let (Some(o), Some(n)) = (old, self.steps.front())
+            && o.stage() != n.stage()
+        {
+            out.push(JobOutput::Progress(n.stage()));
+        }
+        self.advance(now, out);
+    }
+
+    fn value(
+        &mut self,
+        id: u16,
+        bank: Bank,
+        value: Value,
+        result: ParamResult,
+        now: Millis,
+        out: &mut Vec<JobOutput>,
+    ) {
+        if self.inflight.is_none() {
+            return;
+        }
+        match self.steps.front() {
+            Some(Step::Set(sid, want)) if *sid == id && bank == Bank::Active => {
+                let want = *want;
+                match result {
+                    ParamResult::Ok if value == want => self.step_done(now, out),
+                    ParamResult::Ok | ParamResult::Busy => {} // stale echo or busy: the retry timer resends
+                    r => self.refused("set", id, r, out),
+                }
+            }
+            Some(Step::Get(gid, gbank)) if *gid == id && *gbank == bank => {
+                let want = self.sets.iter().find(|(x, _)| *x == id).map(|(_, v)| *v);
+                match (result, want) {
+                    (ParamResult::Ok, Some(w)) if w == value => self.step_done(now, out),
+                    (ParamResult::Ok, Some(w)) => {
+                        // Read-back disagrees: set it again (one retry path), never accept it.
+                        self.steps.push_front(Step::Set(id, w));
+                        self.inflight = None;
+                        self.advance(now, out);
+                    }
+                    (ParamResult::Ok, None) => self.step_done(now, out),
+                    (ParamResult::Busy, _) => {}
+                    (r, _) => self.refused("verify", id, r, out),
+                }
+            }
+            _ => {}
+        }
+    }
+
+    /// The job ends: at `stage`, the blimp answered parameter `id` with `r`.
+    fn refused(&mut self, stage: &'static str, id: u16, r: ParamResult, out: &mut Vec<JobOutput>) {
+        let name = mochi_params::def(id).map(|d| d.name).unwrap_or("?");
+        let reason = format!("{name}: {}", param_result_text(r));
+        self.end(api::Outcome::Failed, stage, Some(reason), out);
+    }
+
+    fn commit_result(
+        &mut self,
+        result: ParamResult,
+        stored_hash: u32,
+        rx: (u32, u32),
+        now: Millis,
+        out: &mut Vec<JobOutput>,
+    ) {
+        if self.inflight.is_none()
+            || !matches!(self.steps.front(), Some(Step::Commit) | Some(Step::Revert))
+        {
+            return;
+        }
+        let stage = self.steps.front().map(Step::stage).unwrap_or("commit");
+        let confirmed = matches!(self.steps.front(), Some(Step::Commit))
+            && self.verified_hash == Some(stored_hash);
+        match result {
+            ParamResult::Ok if confirmed => {
+                // The stored bank is the active bank the push verified.
+                out.push(JobOutput::Stored(stored_hash));
+                self.step_done(now, out);
+            }
+            ParamResult::Ok => {
+                // Wait for a heartbeat newer than this answer.
+                self.steps.pop_front();
+                self.inflight = None;
+                self.steps.push_front(Step::Confirm {
+                    epoch: rx.0,
+                    counter: rx.1,
+                    until: now + self.timing.confirm_ms,
+                });
+                out.push(JobOutput::Progress("confirm"));
+            }
+            ParamResult::Busy => {}
+            ParamResult::NotSafe => {
+                self.over = true;
+                out.push(JobOutput::NotSafe { stage });
+            }
+            r => self.end(
+                api::Outcome::Failed,
+                stage,
+                Some(param_result_text(r).into()),
+                out,
+            ),
+        }
+    }
+
+    fn heartbeat(
+        &mut self,
+        active_hash: u32,
+        stored_hash: u32,
+        rx: (u32, u32),
+        now: Millis,
+        out: &mut Vec<JobOutput>,
+    ) {
+        // A batched push's commit whose answer was lost: the heartbeat's stored hash is the
+        // active hash the push verified (a retransmitted commit is only acknowledged).
+        if matches!(self.steps.front(), Some(Step::Commit))
+            && self.inflight.is_some()
+            && self.verified_hash == Some(stored_hash)
+            && active_hash == stored_hash
+        {
+            out.push(JobOutput::Stored(stored_hash));
+            self.step_done(now, out);
+            return;
+        }
+        if let Some(Step::Confirm { epoch, counter, .. }) = self.steps.front()
+            && rx > (*epoch, *counter)
+        {
+            if stored_hash == active_hash {
+                out.push(JobOutput::Stored(stored_hash));
+                self.step_done(now, out);
+            } else {
+                let why = format!(
+                    "stored hash {stored_hash:08x} differs from active hash {active_hash:08x} \
+                     after the commit"
+                );
+                self.end(api::Outcome::Failed, "confirm", Some(why), out);
+            }
+        }
+    }
+
+    /// Retry the step in flight when due; end the job when it runs out of attempts or its
+    /// confirmation of time.
+    fn tick(&mut self, now: Millis, out: &mut Vec<JobOutput>) {
+        if let Some(Step::Confirm { until, .. }) = self.steps.front() {
+            if now >= *until {
+                let why = "no heartbeat confirmed the stored hash".to_string();
+                self.end(api::Outcome::Failed, "confirm", Some(why), out);
+            }
+            return;
+        }
+        let Some((seq, attempts)) = self
+            .inflight
+            .as_ref()
+            .filter(|f| now >= f.next_at)
+            .map(|f| (f.seq, f.attempts))
+        else {
+            return;
+        };
+        if attempts >= self.timing.attempts {
+            let stage = self.steps.front().map(Step::stage).unwrap_or("set");
+            let why = format!("no answer after {attempts} attempts");
+            self.end(api::Outcome::Failed, stage, Some(why), out);
+            return;
+        }
+        let Some(step) = self.steps.front() else {
+            return;
+        };
+        let body = step.body().unwrap_or(Body::Ack);
+        out.push(JobOutput::Resend { body, seq });
+        let back = self.timing.backoff.delay(sent(attempts + 1));
+        self.attempts += 1;
+        if let Some(f) = self.inflight.as_mut() {
+            f.attempts += 1;
+            f.next_at = now + back;
+        }
+    }
+
+    /// The client left: a job that has sent a value restores the active bank from the
+    /// stored bank (`ParamRevert`); one whose commit is out finishes; one that changed
+    /// nothing ends.
+    fn cancel(&mut self, now: Millis, out: &mut Vec<JobOutput>) {
+        self.cancelled = true;
+        let sets_left = self
+            .steps
+            .iter()
+            .filter(|s| matches!(s, Step::Set(..)))
+            .count();
+        let sets = self.sets.len();
+        let set_in_flight =
+            self.inflight.is_some() && matches!(self.steps.front(), Some(Step::Set(..)));
+        let committing = !self
+            .steps
+            .iter()
+            .any(|s| matches!(s, Step::Set(..) | Step::Get(..)))
+            && sets > 0;
+        if committing {
+            // The commit is out: the values are stored; let it confirm.
+            self.cancelled = false;
+            return;
+        }
+        let changed = sets > 0 && (sets_left < sets || set_in_flight);
+        if !changed {
+            let why = Some("nothing was changed".to_string());
+            self.end(api::Outcome::Failed, "cancelled", why, out);
+            return;
+        }
+        self.steps.clear();
+        self.steps.push_back(Step::Revert);
+        self.inflight = None;
+        self.advance(now, out);
+    }
 }
 
 pub(super) fn param_result_text(r: ParamResult) -> &'static str {
@@ -180,43 +571,7 @@ impl SwarmState {
                 self.txn_input(i, TxnInput::Cancel, now, out);
                 continue;
             }
-            let sets_left = job
-                .steps
-                .iter()
-                .filter(|s| matches!(s, Step::Set(..)))
-                .count();
-            let sets = match self.ops.get(&job.op).map(|o| &o.plan) {
-                Some(ParamPlan::Set { values, .. }) => values.len(),
-                _ => 0,
-            };
-            let set_in_flight =
-                job.inflight.is_some() && matches!(job.steps.front(), Some(Step::Set(..)));
-            let committing = !job
-                .steps
-                .iter()
-                .any(|s| matches!(s, Step::Set(..) | Step::Get(..)))
-                && sets > 0;
-            if committing {
-                // The commit is out: the values are stored; let it confirm.
-                job.cancelled = false;
-                continue;
-            }
-            let changed = sets > 0 && (sets_left < sets || set_in_flight);
-            if !changed {
-                self.end_job(
-                    i,
-                    api::Outcome::Failed,
-                    "cancelled",
-                    Some("nothing was changed".into()),
-                    now,
-                    out,
-                );
-                continue;
-            }
-            job.steps.clear();
-            job.steps.push_back(Step::Revert);
-            job.inflight = None;
-            self.advance_job(i, now, out);
+            self.job_input(i, JobInput::Cancel, now, out);
         }
     }
 
@@ -261,6 +616,14 @@ impl SwarmState {
             let mut steps = VecDeque::new();
             let mut reading = false;
             let mut batch = None;
+            let sets = match &o.plan {
+                ParamPlan::Set { values, .. } => values.clone(),
+                _ => Vec::new(),
+            };
+            let commits = matches!(
+                o.plan,
+                ParamPlan::Set { commit: true, .. } | ParamPlan::RevertStored
+            );
             match &o.plan {
                 ParamPlan::Set { values, commit } if batched => {
                     let (values, commit) = (values.clone(), *commit);
@@ -299,6 +662,10 @@ impl SwarmState {
                 cancelled: false,
                 batch,
                 verified_hash: None,
+                sets,
+                commits,
+                timing: JobTiming::of(&self.timing),
+                over: false,
             });
             self.progress(i, op, "set", out);
             if !self.caps_of(i).read_back {
@@ -384,66 +751,48 @@ impl SwarmState {
             self.txn_input(i, TxnInput::Pump, now, out);
             return;
         }
-        if job.inflight.is_some() {
-            return;
-        }
-        let Some(step) = job.steps.front().cloned() else {
-            if job.cancelled {
-                self.end_job(i, api::Outcome::Failed, "done", None, now, out);
-                return;
-            }
-            let op = job.op;
-            let outcome = match self.ops.get(&op).map(|o| &o.plan) {
-                Some(ParamPlan::Set { commit: true, .. }) | Some(ParamPlan::RevertStored) => {
-                    api::Outcome::Committed
-                }
-                _ => api::Outcome::Applied,
-            };
-            self.end_job(i, outcome, "done", None, now, out);
-            return;
-        };
-        let Some(body) = step.body() else {
-            if let Step::Confirm { until, .. } = step
-                && now >= until
-            {
-                self.end_job(
-                    i,
-                    api::Outcome::Failed,
-                    "confirm",
-                    Some("no heartbeat confirmed the stored values".into()),
-                    now,
-                    out,
-                );
-            }
-            return;
-        };
-        let seq = self.send_new(i, body, now, out);
-        let t = self.timing.param_timeout_ms.max(1);
-        if let Some(job) = self.blimps[i].job.as_mut() {
-            job.attempts += 1;
-            job.inflight = Some(Inflight {
-                seq,
-                attempts: 1,
-                next_at: now + t,
-            });
-        }
+        self.job_input(i, JobInput::Advance, now, out);
     }
 
-    pub(super) fn step_done(&mut self, i: usize, now: Millis, out: &mut Vec<Output>) {
-        let mut stage_change = None;
-        if let Some(job) = self.blimps[i].job.as_mut() {
-            let old = job.steps.pop_front();
-            job.inflight = None;
-            if let (Some(o), Some(n)) = (old, job.steps.front())
-                && o.stage() != n.stage()
-            {
-                stage_change = Some((job.op, n.stage()));
+    /// Feeds `input` to blimp `i`'s job, if it has one, and carries out what it decides:
+    /// frames, progress, the confirmed stored hash and the job's end.
+    pub(super) fn job_input(
+        &mut self,
+        i: usize,
+        input: JobInput,
+        now: Millis,
+        out: &mut Vec<Output>,
+    ) {
+        let Some(job) = self.blimps[i].job.as_mut() else {
+            return;
+        };
+        let op = job.op;
+        for o in job.handle(input, now) {
+            match o {
+                JobOutput::Send(body) => {
+                    let seq = self.send_new(i, body, now, out);
+                    if let Some(job) = self.blimps[i].job.as_mut() {
+                        job.sent_as(seq);
+                    }
+                }
+                JobOutput::Resend { body, seq } => self.send_seq(i, body, seq, now, out),
+                JobOutput::Progress(stage) => self.progress(i, op, stage, out),
+                JobOutput::Stored(hash) => self.blimps[i].expected_hash = Some(hash),
+                JobOutput::End {
+                    outcome,
+                    stage,
+                    reason,
+                } => {
+                    self.end_job(i, outcome, stage, reason, now, out);
+                    return;
+                }
+                JobOutput::NotSafe { stage } => {
+                    let why = self.not_safe_reason(i);
+                    self.end_job(i, api::Outcome::NotCommitted, stage, Some(why), now, out);
+                    return;
+                }
             }
         }
-        if let Some((op, st)) = stage_change {
-            self.progress(i, op, st, out);
-        }
-        self.advance_job(i, now, out);
     }
 
     pub(super) fn end_job(
@@ -593,64 +942,13 @@ impl SwarmState {
         now: Millis,
         out: &mut Vec<Output>,
     ) {
-        let Some(job) = &self.blimps[i].job else {
-            return;
+        let input = JobInput::Value {
+            id,
+            bank,
+            value,
+            result,
         };
-        if job.inflight.is_none() {
-            return;
-        }
-        match job.steps.front() {
-            Some(Step::Set(sid, want)) if *sid == id && bank == Bank::Active => {
-                let want = *want;
-                match result {
-                    ParamResult::Ok if value == want => self.step_done(i, now, out),
-                    ParamResult::Ok | ParamResult::Busy => {} // stale echo or busy: the retry timer resends
-                    r => {
-                        self.param_refused(i, "set", id, r, now, out);
-                    }
-                }
-            }
-            Some(Step::Get(gid, gbank)) if *gid == id && *gbank == bank => {
-                let want = match self.ops.get(&job.op).map(|o| &o.plan) {
-                    Some(ParamPlan::Set { values, .. }) => {
-                        values.iter().find(|(x, _)| *x == id).map(|(_, v)| *v)
-                    }
-                    _ => None,
-                };
-                match (result, want) {
-                    (ParamResult::Ok, Some(w)) if w == value => self.step_done(i, now, out),
-                    (ParamResult::Ok, Some(w)) => {
-                        // Read-back disagrees: set it again (one retry path), never accept it.
-                        if let Some(job) = self.blimps[i].job.as_mut() {
-                            job.steps.push_front(Step::Set(id, w));
-                            job.inflight = None;
-                        }
-                        self.advance_job(i, now, out);
-                    }
-                    (ParamResult::Ok, None) => self.step_done(i, now, out),
-                    (ParamResult::Busy, _) => {}
-                    (r, _) => {
-                        self.param_refused(i, "verify", id, r, now, out);
-                    }
-                }
-            }
-            _ => {}
-        }
-    }
-
-    /// End blimp `i`'s job: at `stage`, the blimp answered parameter `id` with `r`.
-    pub(super) fn param_refused(
-        &mut self,
-        i: usize,
-        stage: &str,
-        id: u16,
-        r: ParamResult,
-        now: Millis,
-        out: &mut Vec<Output>,
-    ) {
-        let name = mochi_params::def(id).map(|d| d.name).unwrap_or("?");
-        let reason = format!("{name}: {}", param_result_text(r));
-        self.end_job(i, api::Outcome::Failed, stage, Some(reason), now, out);
+        self.job_input(i, input, now, out);
     }
 
     pub(super) fn on_commit_result(
@@ -676,52 +974,13 @@ impl SwarmState {
             self.txn_input(i, input, now, out);
             return;
         }
-        let Some(job) = &self.blimps[i].job else {
-            return;
+        let input = JobInput::CommitResult {
+            result,
+            stored_hash: _stored_hash,
+            epoch: h.epoch,
+            counter: h.counter,
         };
-        if job.inflight.is_none()
-            || !matches!(job.steps.front(), Some(Step::Commit) | Some(Step::Revert))
-        {
-            return;
-        }
-        let stage = job.steps.front().map(Step::stage).unwrap_or("commit");
-        let confirmed = matches!(job.steps.front(), Some(Step::Commit))
-            && job.verified_hash == Some(_stored_hash);
-        match result {
-            ParamResult::Ok if confirmed => {
-                // The stored bank is the active bank the push verified.
-                self.blimps[i].expected_hash = Some(_stored_hash);
-                self.step_done(i, now, out);
-            }
-            ParamResult::Ok => {
-                let until = now + self.timing.param_confirm_ms;
-                if let Some(job) = self.blimps[i].job.as_mut() {
-                    job.steps.pop_front();
-                    job.inflight = None;
-                    job.steps.push_front(Step::Confirm {
-                        epoch: h.epoch,
-                        counter: h.counter,
-                        until,
-                    });
-                    let op = job.op;
-                    self.progress(i, op, "confirm", out);
-                }
-                // A heartbeat may already be newer than... no: wait for the next one.
-            }
-            ParamResult::Busy => {}
-            ParamResult::NotSafe => {
-                let why = self.not_safe_reason(i);
-                self.end_job(i, api::Outcome::NotCommitted, stage, Some(why), now, out);
-            }
-            r => self.end_job(
-                i,
-                api::Outcome::Failed,
-                stage,
-                Some(param_result_text(r).into()),
-                now,
-                out,
-            ),
-        }
+        self.job_input(i, input, now, out);
     }
 
     /// Why blimp `i` did not commit: it is not in a safe state.
@@ -758,41 +1017,13 @@ impl SwarmState {
             self.txn_input(i, input, now, out);
             return;
         }
-        let Some(job) = &self.blimps[i].job else {
-            return;
+        let input = JobInput::Heartbeat {
+            active_hash: hb.active_hash,
+            stored_hash: hb.stored_hash,
+            epoch: h.epoch,
+            counter: h.counter,
         };
-        // A batched push's commit whose answer was lost: the heartbeat's stored hash is the
-        // active hash the push verified (a retransmitted commit is only acknowledged).
-        if matches!(job.steps.front(), Some(Step::Commit))
-            && job.inflight.is_some()
-            && job.verified_hash == Some(hb.stored_hash)
-            && hb.active_hash == hb.stored_hash
-        {
-            self.blimps[i].expected_hash = Some(hb.stored_hash);
-            self.step_done(i, now, out);
-            return;
-        }
-        if let Some(Step::Confirm { epoch, counter, .. }) = job.steps.front() {
-            let newer = (h.epoch, h.counter) > (*epoch, *counter);
-            if newer {
-                if hb.stored_hash == hb.active_hash {
-                    self.blimps[i].expected_hash = Some(hb.stored_hash);
-                    self.step_done(i, now, out);
-                } else {
-                    self.end_job(
-                        i,
-                        api::Outcome::Failed,
-                        "confirm",
-                        Some(format!(
-                            "stored hash {:08x} differs from active hash {:08x} after the commit",
-                            hb.stored_hash, hb.active_hash
-                        )),
-                        now,
-                        out,
-                    );
-                }
-            }
-        }
+        self.job_input(i, input, now, out);
     }
 
     /// Retry blimp `i`'s parameter step when due; end the job when it runs out of attempts
@@ -806,62 +1037,7 @@ impl SwarmState {
             self.txn_tick(i, now, out);
             return;
         }
-        // Parameter retries.
-        let retry = self.blimps[i].job.as_ref().and_then(|j| {
-            if let Some(Step::Confirm { until, .. }) = j.steps.front() {
-                return if now >= *until { Some(None) } else { None };
-            }
-            j.inflight
-                .as_ref()
-                .filter(|f| now >= f.next_at)
-                .map(|f| Some((f.seq, f.attempts)))
-        });
-        match retry {
-            Some(None) => {
-                self.end_job(
-                    i,
-                    api::Outcome::Failed,
-                    "confirm",
-                    Some("no heartbeat confirmed the stored hash".into()),
-                    now,
-                    out,
-                );
-            }
-            Some(Some((seq, attempts))) => {
-                if attempts >= self.timing.param_attempts {
-                    let stage = self.blimps[i]
-                        .job
-                        .as_ref()
-                        .and_then(|j| j.steps.front())
-                        .map(Step::stage)
-                        .unwrap_or("set");
-                    self.end_job(
-                        i,
-                        api::Outcome::Failed,
-                        stage,
-                        Some(format!("no answer after {attempts} attempts")),
-                        now,
-                        out,
-                    );
-                } else if let Some(step) = self.blimps[i]
-                    .job
-                    .as_ref()
-                    .and_then(|j| j.steps.front().cloned())
-                {
-                    let body = step.body().unwrap_or(Body::Ack);
-                    self.send_seq(i, body, seq, now, out);
-                    let back = self.timing.param_backoff().delay(sent(attempts + 1));
-                    if let Some(job) = self.blimps[i].job.as_mut() {
-                        job.attempts += 1;
-                        if let Some(f) = job.inflight.as_mut() {
-                            f.attempts += 1;
-                            f.next_at = now + back;
-                        }
-                    }
-                }
-            }
-            None => {}
-        }
+        self.job_input(i, JobInput::Tick, now, out);
     }
 
     /// A parameter request of `client` for the blimps `blimps` names: refused with the reason
