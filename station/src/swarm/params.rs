@@ -1090,3 +1090,231 @@ impl SwarmState {
         Ok(None)
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use mochi_params::ids::{KDZ, KPZ};
+
+    const TIMING: JobTiming = JobTiming {
+        timeout_ms: 100,
+        backoff: Backoff {
+            base_ms: 100,
+            max_ms: 400,
+            max_attempts: u8::MAX,
+        },
+        attempts: 3,
+        confirm_ms: 1000,
+    };
+
+    fn values() -> Vec<(u16, Value)> {
+        vec![(KPZ.id(), Value::F32(1.25)), (KDZ.id(), Value::F32(0.75))]
+    }
+
+    /// The job of a set of `values` (as `start_next_job` builds it for a blimp below 1.2).
+    fn set_job(values: &[(u16, Value)], commit: bool) -> ParamJob {
+        let mut steps: VecDeque<Step> = values.iter().map(|&(id, v)| Step::Set(id, v)).collect();
+        steps.extend(values.iter().map(|&(id, _)| Step::Get(id, Bank::Active)));
+        if commit {
+            steps.push_back(Step::Commit);
+        }
+        ParamJob {
+            op: 1,
+            steps,
+            inflight: None,
+            attempts: 0,
+            started: 0,
+            reading: false,
+            cancelled: false,
+            batch: None,
+            verified_hash: None,
+            sets: values.to_vec(),
+            commits: commit,
+            timing: TIMING,
+            over: false,
+        }
+    }
+
+    /// Feeds `input` to `job`, giving a new frame the next seq as the swarm state does.
+    fn feed(job: &mut ParamJob, input: JobInput, now: Millis) -> Vec<JobOutput> {
+        let outs = job.handle(input, now);
+        if outs.iter().any(|o| matches!(o, JobOutput::Send(_))) {
+            let seq = job.attempts as u16;
+            job.sent_as(seq);
+        }
+        outs
+    }
+
+    fn answer(id: u16, bank: Bank, value: Value) -> JobInput {
+        JobInput::Value {
+            id,
+            bank,
+            value,
+            result: ParamResult::Ok,
+        }
+    }
+
+    fn heartbeat(hash: u32, counter: u32) -> JobInput {
+        JobInput::Heartbeat {
+            active_hash: hash,
+            stored_hash: hash,
+            epoch: 7,
+            counter,
+        }
+    }
+
+    #[test]
+    fn a_set_goes_value_by_value_is_read_back_then_committed_and_confirmed_by_a_newer_heartbeat() {
+        let v = values();
+        let (a, b) = (v[0], v[1]);
+        let mut job = set_job(&v, true);
+        let send = |body| vec![JobOutput::Send(body)];
+        assert_eq!(
+            feed(&mut job, JobInput::Advance, 0),
+            send(Body::ParamSet {
+                id: a.0,
+                value: a.1
+            })
+        );
+        assert_eq!(
+            feed(&mut job, answer(a.0, Bank::Active, a.1), 10),
+            send(Body::ParamSet {
+                id: b.0,
+                value: b.1
+            })
+        );
+        let get_a = Body::ParamGet {
+            id: a.0,
+            bank: Bank::Active,
+        };
+        assert_eq!(
+            feed(&mut job, answer(b.0, Bank::Active, b.1), 20),
+            [JobOutput::Progress("verify"), JobOutput::Send(get_a)]
+        );
+        feed(&mut job, answer(a.0, Bank::Active, a.1), 30);
+        assert_eq!(
+            feed(&mut job, answer(b.0, Bank::Active, b.1), 40),
+            [
+                JobOutput::Progress("commit"),
+                JobOutput::Send(Body::ParamCommit)
+            ]
+        );
+        let commit = JobInput::CommitResult {
+            result: ParamResult::Ok,
+            stored_hash: 0xabcd,
+            epoch: 7,
+            counter: 10,
+        };
+        assert_eq!(feed(&mut job, commit, 50), [JobOutput::Progress("confirm")]);
+        // A heartbeat no newer than the commit's answer does not confirm it.
+        assert!(feed(&mut job, heartbeat(0xabcd, 10), 60).is_empty());
+        assert_eq!(
+            feed(&mut job, heartbeat(0xabcd, 11), 70),
+            [
+                JobOutput::Stored(0xabcd),
+                JobOutput::End {
+                    outcome: api::Outcome::Committed,
+                    stage: "done",
+                    reason: None
+                }
+            ]
+        );
+    }
+
+    #[test]
+    fn a_read_back_that_disagrees_sets_the_value_again() {
+        let v = values();
+        let mut job = set_job(&v[..1], false);
+        feed(&mut job, JobInput::Advance, 0);
+        feed(&mut job, answer(v[0].0, Bank::Active, v[0].1), 10);
+        assert_eq!(
+            feed(&mut job, answer(v[0].0, Bank::Active, Value::F32(9.0)), 20),
+            [JobOutput::Send(Body::ParamSet {
+                id: v[0].0,
+                value: v[0].1
+            })]
+        );
+    }
+
+    #[test]
+    fn a_step_without_answer_is_retried_with_backoff_then_given_up() {
+        let mut job = set_job(&values(), false);
+        feed(&mut job, JobInput::Advance, 0);
+        let resent = |outs: Vec<JobOutput>| {
+            outs.iter()
+                .filter(|o| matches!(o, JobOutput::Resend { seq: 1, .. }))
+                .count()
+        };
+        assert_eq!(resent(feed(&mut job, JobInput::Tick, 99)), 0);
+        assert_eq!(resent(feed(&mut job, JobInput::Tick, 100)), 1);
+        assert_eq!(resent(feed(&mut job, JobInput::Tick, 299)), 0);
+        assert_eq!(resent(feed(&mut job, JobInput::Tick, 300)), 1);
+        assert_eq!(
+            feed(&mut job, JobInput::Tick, 700),
+            [JobOutput::End {
+                outcome: api::Outcome::Failed,
+                stage: "set",
+                reason: Some("no answer after 3 attempts".into())
+            }]
+        );
+    }
+
+    #[test]
+    fn a_refused_value_names_the_parameter_and_a_commit_refused_as_unsafe_says_so() {
+        let v = values();
+        let mut job = set_job(&v, false);
+        feed(&mut job, JobInput::Advance, 0);
+        let refused = JobInput::Value {
+            id: v[0].0,
+            bank: Bank::Active,
+            value: v[0].1,
+            result: ParamResult::OutOfRange,
+        };
+        assert_eq!(
+            feed(&mut job, refused, 10),
+            [JobOutput::End {
+                outcome: api::Outcome::Failed,
+                stage: "set",
+                reason: Some("kpz: value out of range".into())
+            }]
+        );
+        let mut job = set_job(&[], true);
+        feed(&mut job, JobInput::Advance, 0);
+        let not_safe = JobInput::CommitResult {
+            result: ParamResult::NotSafe,
+            stored_hash: 0,
+            epoch: 7,
+            counter: 3,
+        };
+        assert_eq!(
+            feed(&mut job, not_safe, 10),
+            [JobOutput::NotSafe { stage: "commit" }]
+        );
+    }
+
+    #[test]
+    fn a_cancel_reverts_once_a_value_is_sent_but_lets_a_sent_commit_confirm() {
+        let v = values();
+        let mut job = set_job(&v, true);
+        assert_eq!(
+            feed(&mut job, JobInput::Cancel, 0),
+            [JobOutput::End {
+                outcome: api::Outcome::Failed,
+                stage: "cancelled",
+                reason: Some("nothing was changed".into())
+            }]
+        );
+        let mut job = set_job(&v, true);
+        feed(&mut job, JobInput::Advance, 0);
+        assert_eq!(
+            feed(&mut job, JobInput::Cancel, 10),
+            [JobOutput::Send(Body::ParamRevert)]
+        );
+        let mut job = set_job(&v[..1], true);
+        feed(&mut job, JobInput::Advance, 0);
+        feed(&mut job, answer(v[0].0, Bank::Active, v[0].1), 10);
+        feed(&mut job, answer(v[0].0, Bank::Active, v[0].1), 20);
+        assert!(feed(&mut job, JobInput::Cancel, 30).is_empty());
+        assert!(!job.cancelled);
+    }
+}
