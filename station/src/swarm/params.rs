@@ -1,6 +1,11 @@
 //! Parameter transactions: set, verify by read-back, commit and confirm by heartbeat; read both
 //! banks; revert to the stored bank; the work of a client that leaves is cancelled and what it
 //! changed restored.
+//!
+//! [`ParamJob`] is one blimp's job (`handle(input, now) -> outputs`): the value-at-a-time
+//! exchange of a blimp below protocol 1.2, and the commit and confirmation of any push; a
+//! batched push is the job's [`BatchTxn`] (`batch.rs`). The swarm state queues and starts
+//! the jobs, feeds them (`job_input`, `txn_input`) and reports their results.
 
 use super::*;
 
