@@ -156,25 +156,18 @@ fn bench(c: &mut Criterion<OnCpu>) {
         let mut state = SwarmState::new(roster.clone(), Timing::default(), 1);
         let mut out = Vec::with_capacity(64);
         let mut now = 0u64;
-        bch.iter_batched(
-            || {
-                let mut v = Vec::with_capacity(FRAMES * PASSES);
-                for _ in 0..PASSES {
-                    v.extend(frames.iter().cloned());
-                }
-                v
-            },
-            // The emptied input goes back to criterion, which frees it outside the timing.
-            |mut fs| {
-                for rx in fs.drain(..) {
+        // Each frame is cloned from the 20,000 opened ones as the driver's channel hands it
+        // over: the working set stays in the cache, as a live station's frames are, so the
+        // case times the state and not the memory a pre-built input of every pass would take.
+        bch.iter(|| {
+            for _ in 0..PASSES {
+                for rx in frames.iter() {
                     now += 1;
-                    state.handle(Input::Link(Inbound::Radio(rx)), now / 100, &mut out);
+                    state.handle(Input::Link(Inbound::Radio(rx.clone())), now / 100, &mut out);
                     out.clear();
                 }
-                fs
-            },
-            BatchSize::LargeInput,
-        )
+            }
+        })
     });
     g.finish();
 }
