@@ -956,11 +956,13 @@ impl SwarmState {
         self.job_input(i, input, now, out);
     }
 
+    /// A commit's (or a restore's revert's) answer: to the batched push, when one runs, else
+    /// to the per-value job.
     pub(super) fn on_commit_result(
         &mut self,
         i: usize,
         result: ParamResult,
-        _stored_hash: u32,
+        stored_hash: u32,
         h: &Header,
         now: Millis,
         out: &mut Vec<Output>,
@@ -972,7 +974,7 @@ impl SwarmState {
         {
             let input = TxnInput::Reverted {
                 result,
-                stored_hash: _stored_hash,
+                stored_hash,
                 epoch: h.epoch,
                 counter: h.counter,
             };
@@ -981,7 +983,7 @@ impl SwarmState {
         }
         let input = JobInput::CommitResult {
             result,
-            stored_hash: _stored_hash,
+            stored_hash,
             epoch: h.epoch,
             counter: h.counter,
         };

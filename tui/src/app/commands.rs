@@ -4,7 +4,7 @@
 use mochi_api::types::CommandResult;
 use serde_json::Value;
 
-use super::{App, decoded};
+use super::App;
 use crate::request::{CallError, Request};
 use crate::view::Level;
 
@@ -48,12 +48,8 @@ impl App {
                 Vec::new()
             }
             (Request::LandAll, Ok(v)) => {
-                let rs: Vec<CommandResult> = match decoded(&v) {
-                    Ok(x) => x,
-                    Err(e) => {
-                        self.set_status(Level::Error, e);
-                        return Vec::new();
-                    }
+                let Some(rs) = self.answer::<Vec<CommandResult>>(&v) else {
+                    return Vec::new();
                 };
                 let ok = rs.iter().filter(|r| r.confirmed).count();
                 self.set_status(

@@ -4,7 +4,7 @@
 use mochi_api::types::{CommandResult, EstopReport};
 use serde_json::Value;
 
-use super::{App, decoded};
+use super::App;
 use crate::request::{CallError, Request};
 use crate::view::{Level, Modal};
 
@@ -54,12 +54,8 @@ impl App {
         match (req, result) {
             (Request::EstopAll, Ok(v)) => {
                 self.estop_pending = false;
-                let r: EstopReport = match decoded(&v) {
-                    Ok(x) => x,
-                    Err(e) => {
-                        self.set_status(Level::Error, e);
-                        return Vec::new();
-                    }
+                let Some(r) = self.answer::<EstopReport>(&v) else {
+                    return Vec::new();
                 };
                 self.set_status(
                     if r.unreachable.is_empty() {
@@ -84,12 +80,8 @@ impl App {
             (Request::EstopRelease, r) => {
                 match r {
                     Ok(v) => {
-                        let rs: Vec<CommandResult> = match decoded(&v) {
-                            Ok(x) => x,
-                            Err(e) => {
-                                self.set_status(Level::Error, e);
-                                return Vec::new();
-                            }
+                        let Some(rs) = self.answer::<Vec<CommandResult>>(&v) else {
+                            return Vec::new();
                         };
                         let ok = rs.iter().filter(|r| r.confirmed).count();
                         self.set_status(

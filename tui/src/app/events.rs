@@ -4,9 +4,8 @@
 use mochi_api::types::Event;
 use serde_json::Value;
 
-use super::{App, decoded};
+use super::App;
 use crate::request::{CallError, Request};
-use crate::view::Level;
 
 impl App {
     /// The whole event log (on connecting).
@@ -22,12 +21,8 @@ impl App {
     ) -> Vec<Request> {
         match (req, result) {
             (Request::Events { .. }, Ok(v)) => {
-                let evs: Vec<Event> = match decoded(&v) {
-                    Ok(x) => x,
-                    Err(e) => {
-                        self.set_status(Level::Error, e);
-                        return Vec::new();
-                    }
+                let Some(evs) = self.answer::<Vec<Event>>(&v) else {
+                    return Vec::new();
                 };
                 for e in evs {
                     if !self.state.events.contains(&e) {

@@ -8,7 +8,7 @@ use mochi_api::methods::ManualInputParams;
 use mochi_api::types::CommandResult;
 use serde_json::Value;
 
-use super::{App, decoded};
+use super::App;
 use crate::gamepad::Drive;
 use crate::request::{CallError, Request};
 use crate::view::{Level, Modal};
@@ -318,12 +318,8 @@ impl App {
     ) -> Vec<Request> {
         match (req, result) {
             (Request::TakeManual { blimp }, Ok(v)) => {
-                let r: CommandResult = match decoded(&v) {
-                    Ok(x) => x,
-                    Err(e) => {
-                        self.set_status(Level::Error, e);
-                        return Vec::new();
-                    }
+                let Some(r) = self.answer::<CommandResult>(&v) else {
+                    return Vec::new();
                 };
                 if let Some(m) = self.manual.as_mut().filter(|m| m.mac == blimp) {
                     m.granted = true;

@@ -195,6 +195,13 @@ impl App {
         });
     }
 
+    /// An answer as its type, or `None` with the reason on the status line.
+    fn answer<T: serde::de::DeserializeOwned>(&mut self, v: &Value) -> Option<T> {
+        decoded(v)
+            .map_err(|e| self.set_status(Level::Error, e))
+            .ok()
+    }
+
     /// The status line, if still fresh.
     pub fn current_status(&self) -> Option<&Status> {
         self.view.current_status(self.now_ms)

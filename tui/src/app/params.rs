@@ -6,7 +6,7 @@ use mochi_api::ParamKind;
 use mochi_api::types::{BlimpParams, ParamInfo};
 use serde_json::Value;
 
-use super::{App, decoded};
+use super::App;
 use crate::request::{CallError, Request};
 use crate::view::{Level, Modal};
 
@@ -273,19 +273,14 @@ impl App {
     ) -> Vec<Request> {
         match (req, result) {
             (Request::ParamList, Ok(v)) => {
-                match decoded(&v) {
-                    Ok(x) => self.state.param_info = x,
-                    Err(e) => self.set_status(Level::Error, e),
+                if let Some(info) = self.answer(&v) {
+                    self.state.param_info = info;
                 }
                 Vec::new()
             }
             (Request::ParamGet { blimp }, Ok(v)) => {
-                let mut list: Vec<BlimpParams> = match decoded(&v) {
-                    Ok(x) => x,
-                    Err(e) => {
-                        self.set_status(Level::Error, e);
-                        return Vec::new();
-                    }
+                let Some(mut list) = self.answer::<Vec<BlimpParams>>(&v) else {
+                    return Vec::new();
                 };
                 if self.view.selected_mac.as_deref() == Some(blimp.as_str()) && !list.is_empty() {
                     self.state.params = Some((blimp, list.remove(0)));

@@ -5,7 +5,7 @@
 use mochi_api::types::SeriesPoint;
 use serde_json::Value;
 
-use super::{App, decoded};
+use super::App;
 use crate::request::{CallError, Request};
 use crate::view::{Level, Pane};
 
@@ -134,12 +134,8 @@ impl App {
         match (req, result) {
             (Request::Series { blimp, .. }, Ok(v)) => {
                 if self.state.series_mac.as_deref() == Some(blimp.as_str()) {
-                    let pts: Vec<SeriesPoint> = match decoded(&v) {
-                        Ok(x) => x,
-                        Err(e) => {
-                            self.set_status(Level::Error, e);
-                            return Vec::new();
-                        }
+                    let Some(pts) = self.answer::<Vec<SeriesPoint>>(&v) else {
+                        return Vec::new();
                     };
                     self.state.merge_series(&blimp, pts);
                 }
